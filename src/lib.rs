@@ -1,0 +1,18 @@
+//! # pamrc
+//!
+//! Physical reservoir computing on pneumatic artificial muscles (PAMs): a digital twin of the
+//! muscle, the reservoir-computing core, information processing capacity, the paper's
+//! experiments, and (in later layers) the zenoh rig protocol and the gRPC service.
+//!
+//! # Layout
+//!
+//! - [`pam`]: the muscle model, its sensors and the digital twin. Knows nothing of networks.
+//! - [`rig`]: the [`rig::Rig`] trait every muscle implements and the types that cross it.
+//! - [`reservoir`]: input signals, time-multiplexing, ridge readout, open/closed loop, ESN and
+//!   physical-model baselines, metrics. Knows nothing of networks.
+//! - [`experiments`]: the paper's experiments as protocols over a [`rig::Rig`], with
+//!   figures and `results.json`.
+pub mod experiments;
+pub mod pam;
+pub mod reservoir;
+pub mod rig;

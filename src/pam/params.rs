@@ -1,0 +1,321 @@
+//! Parameters of the digital twin, with the spec's defaults (spec Appendix) and units in
+//! every name. Loadable from JSON; any field may be omitted and keeps its default.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use super::PamError;
+
+/// Valve law of the pressure dynamics (spec 1.5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ValveLaw {
+    /// Eq. 5 of the spec: ṗ = (u − p)/τ±, integrated exactly. The default.
+    #[default]
+    Linear,
+    /// Optional orifice law: ṗ = (u − p)/τ± · √(0.2/(|u − p| + 0.005)). Moves the bifurcation;
+    /// `rest_length_mm` and `force_efficiency` must be re-tuned with it (spec 1.5).
+    Orifice,
+}
+
+/// Every parameter of the PAM twin. Defaults are the spec's Appendix; the tag of each value
+/// ([P] paper, [P*] corrected, [A] assumption) is in its doc comment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PamParams {
+    // ---- Mechanics, spec Eq. 2-4 (paper Eq. 18), SI units ----
+    /// A of Eq. 18: stiffness over mass, s⁻² [P].
+    pub stiffness_a_per_s2: f64,
+    /// B of Eq. 18: viscous damping over mass, s⁻¹ [P].
+    pub damping_b_per_s: f64,
+    /// C of Eq. 18: Coulomb friction over mass, m s⁻² [P].
+    pub coulomb_c_m_per_s2: f64,
+    /// D of Eq. 18: inverse effective mass, kg⁻¹ [P].
+    pub inverse_mass_d_per_kg: f64,
+    /// v_s of spec Eq. 4: creep velocity of the smoothed sign, m s⁻¹ [A].
+    pub creep_velocity_m_per_s: f64,
+    /// l_n: rest length of the spring, mm [A] (window-position knob, spec 1.9).
+    pub rest_length_mm: f64,
+
+    // ---- Schulte force, spec Eq. 1 ----
+    /// l₀: equilibrium length of the muscle, mm [P].
+    pub equilibrium_length_mm: f64,
+    /// θ₀: braid angle at equilibrium, rad [P].
+    pub braid_angle_rad: f64,
+    /// D₀: inner diameter, mm [P*].
+    pub inner_diameter_mm: f64,
+    /// η_F: force efficiency of the Schulte model [A] (window-width knob, spec 1.9).
+    pub force_efficiency: f64,
+
+    // ---- Valve, spec Eq. 5 ----
+    /// Valve law.
+    pub valve: ValveLaw,
+    /// τ₊: filling time constant (u > p), s [A].
+    pub fill_tau_s: f64,
+    /// τ₋: exhausting time constant (u ≤ p), s [A].
+    pub exhaust_tau_s: f64,
+
+    // ---- External load, spec Eq. 6 ----
+    /// σ_ξ: stationary standard deviation of the load fluctuation, N [A].
+    pub load_fluctuation_sigma_n: f64,
+    /// τ_ξ: correlation time of the load fluctuation, s [A].
+    pub load_fluctuation_tau_s: f64,
+
+    // ---- Sensors, spec Eq. 7-9 ----
+    /// σ_p: pressure sensor noise, MPa [A].
+    pub pressure_noise_mpa: f64,
+    /// τ_ls: delay of the laser length sensor, s [A].
+    pub length_delay_s: f64,
+    /// Δ_l: offset of the length sensor, mm [A].
+    pub length_offset_mm: f64,
+    /// σ_l: length sensor noise, mm [A].
+    pub length_noise_mm: f64,
+    /// κ_F: pressure cross-talk of the load cell, N MPa⁻¹ [A].
+    pub load_cell_pressure_gain_n_per_mpa: f64,
+    /// Reference pressure of the load cell cross-talk, MPa [A].
+    pub load_cell_reference_pressure_mpa: f64,
+    /// σ_L: load cell noise, N [A].
+    pub load_cell_noise_n: f64,
+
+    // ---- Thickness and resistance, spec Eq. 10-14 ----
+    /// Slope of the outer diameter against length (paper Eq. 12), mm per mm [P*].
+    pub outer_diameter_slope: f64,
+    /// Intercept of the outer diameter (paper Eq. 12), mm [P*].
+    pub outer_diameter_intercept_mm: f64,
+    /// r₀: inner radius at equilibrium, mm [P].
+    pub inner_radius_mm: f64,
+    /// Thickness slope at l₀ on the extension side, mm per mm; κ_e = slope / d₀ (spec Eq. 12) [A].
+    pub extension_thickness_slope: f64,
+    /// R_ref: resistance of the relaxed wall, Ω [A].
+    pub resistance_ref_ohm: f64,
+    /// γ: gain of the fast thickness on resistance [A].
+    pub resistance_fast_gain: f64,
+    /// γ_s: gain of the slow thickness on resistance [A].
+    pub resistance_slow_gain: f64,
+    /// k_p: radial wall compression by inner pressure, mm MPa⁻¹ [A].
+    pub wall_compression_mm_per_mpa: f64,
+    /// τ_R: fast thickness relaxation time, s [A].
+    pub thickness_fast_tau_s: f64,
+    /// τ_s: slow thickness relaxation time, s [A].
+    pub thickness_slow_tau_s: f64,
+    /// σ_R: resistance noise, Ω [A].
+    pub resistance_noise_ohm: f64,
+
+    // ---- Time grid, spec 1.1 and 1.8 ----
+    /// Integration step, s [A].
+    pub dt_s: f64,
+    /// τ: input interval (one reservoir step), s [P].
+    pub tau_s: f64,
+    /// L: sub-samples per step [P].
+    pub subsamples: usize,
+
+    // ---- Rig limits (safety lives in the rig) ----
+    /// Lowest pressure the rig accepts; commands below are clamped, MPa.
+    pub pressure_min_mpa: f64,
+    /// Highest pressure the rig accepts; commands above are clamped, MPa.
+    pub pressure_max_mpa: f64,
+    /// Lowest settable external load, N.
+    pub load_min_n: f64,
+    /// Highest settable external load, N.
+    pub load_max_n: f64,
+
+    // ---- Initialisation, spec 1.8 ----
+    /// Pressure held while settling, MPa [A].
+    pub initial_pressure_mpa: f64,
+    /// External load F₀ at start, N [A].
+    pub initial_load_n: f64,
+    /// Settling time at the initial pressure before the first step, s [A].
+    pub settle_s: f64,
+    /// Draw the load fluctuation and the sensor noises. Off gives a deterministic muscle.
+    pub noise: bool,
+}
+
+impl Default for PamParams {
+    fn default() -> Self {
+        Self {
+            stiffness_a_per_s2: 6353.0,
+            damping_b_per_s: 80.05,
+            coulomb_c_m_per_s2: 10.0,
+            inverse_mass_d_per_kg: 0.635,
+            creep_velocity_m_per_s: 5e-3,
+            rest_length_mm: 97.0,
+            equilibrium_length_mm: 108.0,
+            braid_angle_rad: std::f64::consts::FRAC_PI_6,
+            inner_diameter_mm: 9.0,
+            force_efficiency: 0.81,
+            valve: ValveLaw::Linear,
+            fill_tau_s: 0.03,
+            exhaust_tau_s: 0.12,
+            load_fluctuation_sigma_n: 2.0,
+            load_fluctuation_tau_s: 0.5,
+            pressure_noise_mpa: 0.003,
+            length_delay_s: 0.01,
+            length_offset_mm: -2.0,
+            length_noise_mm: 0.02,
+            load_cell_pressure_gain_n_per_mpa: 1.25,
+            load_cell_reference_pressure_mpa: 0.3,
+            load_cell_noise_n: 1.0,
+            outer_diameter_slope: -0.3382,
+            outer_diameter_intercept_mm: 47.525,
+            inner_radius_mm: 4.5,
+            extension_thickness_slope: 0.1691,
+            resistance_ref_ohm: 172.0,
+            resistance_fast_gain: 1.0,
+            resistance_slow_gain: 0.3,
+            wall_compression_mm_per_mpa: 0.2,
+            thickness_fast_tau_s: 0.01,
+            thickness_slow_tau_s: 0.3,
+            resistance_noise_ohm: 0.2,
+            dt_s: 1e-4,
+            tau_s: 0.1,
+            subsamples: 5,
+            pressure_min_mpa: 0.0,
+            pressure_max_mpa: 0.6,
+            load_min_n: 0.0,
+            load_max_n: 400.0,
+            initial_pressure_mpa: 0.3,
+            initial_load_n: 100.0,
+            settle_s: 2.0,
+            noise: true,
+        }
+    }
+}
+
+impl PamParams {
+    /// Reads parameters from a JSON file; omitted fields keep their defaults.
+    pub fn from_json_file(path: &Path) -> Result<Self, PamError> {
+        let text = std::fs::read_to_string(path).map_err(|e| PamError::ParamsFile {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        let params: Self = serde_json::from_str(&text).map_err(|e| PamError::ParamsFile {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        params.check()?;
+        Ok(params)
+    }
+
+    /// Integration sub-steps per sub-sample interval δ = τ/L.
+    pub fn substeps_per_subsample(&self) -> usize {
+        (self.tau_s / (self.subsamples as f64 * self.dt_s)).round() as usize
+    }
+
+    /// Validates every value once; the twin only accepts checked parameters.
+    pub fn check(&self) -> Result<(), PamError> {
+        let bad = |field: &str, why: &str| {
+            Err(PamError::InvalidParam {
+                field: field.to_string(),
+                reason: why.to_string(),
+            })
+        };
+        let positive: [(&str, f64); 17] = [
+            ("stiffness_a_per_s2", self.stiffness_a_per_s2),
+            ("inverse_mass_d_per_kg", self.inverse_mass_d_per_kg),
+            ("creep_velocity_m_per_s", self.creep_velocity_m_per_s),
+            ("rest_length_mm", self.rest_length_mm),
+            ("equilibrium_length_mm", self.equilibrium_length_mm),
+            ("braid_angle_rad", self.braid_angle_rad),
+            ("inner_diameter_mm", self.inner_diameter_mm),
+            ("force_efficiency", self.force_efficiency),
+            ("fill_tau_s", self.fill_tau_s),
+            ("exhaust_tau_s", self.exhaust_tau_s),
+            ("load_fluctuation_tau_s", self.load_fluctuation_tau_s),
+            ("inner_radius_mm", self.inner_radius_mm),
+            ("resistance_ref_ohm", self.resistance_ref_ohm),
+            ("thickness_fast_tau_s", self.thickness_fast_tau_s),
+            ("thickness_slow_tau_s", self.thickness_slow_tau_s),
+            ("dt_s", self.dt_s),
+            ("tau_s", self.tau_s),
+        ];
+        for (name, value) in positive {
+            if !value.is_finite() || value <= 0.0 {
+                return bad(name, &format!("must be a finite number > 0, got {value}"));
+            }
+        }
+        let non_negative: [(&str, f64); 12] = [
+            ("damping_b_per_s", self.damping_b_per_s),
+            ("coulomb_c_m_per_s2", self.coulomb_c_m_per_s2),
+            ("load_fluctuation_sigma_n", self.load_fluctuation_sigma_n),
+            ("pressure_noise_mpa", self.pressure_noise_mpa),
+            ("length_delay_s", self.length_delay_s),
+            ("length_noise_mm", self.length_noise_mm),
+            ("load_cell_noise_n", self.load_cell_noise_n),
+            ("resistance_noise_ohm", self.resistance_noise_ohm),
+            ("pressure_min_mpa", self.pressure_min_mpa),
+            ("load_min_n", self.load_min_n),
+            ("initial_pressure_mpa", self.initial_pressure_mpa),
+            ("settle_s", self.settle_s),
+        ];
+        for (name, value) in non_negative {
+            if !value.is_finite() || value < 0.0 {
+                return bad(name, &format!("must be a finite number >= 0, got {value}"));
+            }
+        }
+        let finite: [(&str, f64); 10] = [
+            ("length_offset_mm", self.length_offset_mm),
+            (
+                "load_cell_pressure_gain_n_per_mpa",
+                self.load_cell_pressure_gain_n_per_mpa,
+            ),
+            (
+                "load_cell_reference_pressure_mpa",
+                self.load_cell_reference_pressure_mpa,
+            ),
+            ("outer_diameter_slope", self.outer_diameter_slope),
+            ("outer_diameter_intercept_mm", self.outer_diameter_intercept_mm),
+            ("extension_thickness_slope", self.extension_thickness_slope),
+            ("resistance_fast_gain", self.resistance_fast_gain),
+            ("resistance_slow_gain", self.resistance_slow_gain),
+            ("wall_compression_mm_per_mpa", self.wall_compression_mm_per_mpa),
+            ("initial_load_n", self.initial_load_n),
+        ];
+        for (name, value) in finite {
+            if !value.is_finite() {
+                return bad(name, &format!("must be finite, got {value}"));
+            }
+        }
+        if self.subsamples == 0 {
+            return bad("subsamples", "L must be at least 1");
+        }
+        let per_sub = self.tau_s / (self.subsamples as f64 * self.dt_s);
+        if per_sub < 1.0 || (per_sub - per_sub.round()).abs() > 1e-6 {
+            return bad(
+                "tau_s",
+                &format!(
+                    "tau_s / subsamples ({} s) must be a whole multiple of dt_s ({} s)",
+                    self.tau_s / self.subsamples as f64,
+                    self.dt_s
+                ),
+            );
+        }
+        if self.dt_s > 1e-3 {
+            return bad(
+                "dt_s",
+                "must be at most 1e-3 s (RK4 stability limit is 1.3 ms, spec 1.8)",
+            );
+        }
+        if !(self.pressure_max_mpa.is_finite() && self.pressure_max_mpa > self.pressure_min_mpa) {
+            return bad("pressure_max_mpa", "must be finite and above pressure_min_mpa");
+        }
+        if !(self.load_max_n.is_finite() && self.load_max_n > self.load_min_n) {
+            return bad("load_max_n", "must be finite and above load_min_n");
+        }
+        if self.initial_load_n < self.load_min_n || self.initial_load_n > self.load_max_n {
+            return bad("initial_load_n", "must lie within [load_min_n, load_max_n]");
+        }
+        let r0 = self.outer_radius_mm(self.equilibrium_length_mm);
+        if r0 <= self.inner_radius_mm {
+            return bad(
+                "outer_diameter_intercept_mm",
+                "the outer radius at l0 must exceed inner_radius_mm (the wall needs a thickness)",
+            );
+        }
+        Ok(())
+    }
+
+    /// R(l) = (slope·l + intercept)/2, the outer radius in mm (spec Eq. 10, paper Eq. 12).
+    pub fn outer_radius_mm(&self, length_mm: f64) -> f64 {
+        (self.outer_diameter_slope * length_mm + self.outer_diameter_intercept_mm) / 2.0
+    }
+}

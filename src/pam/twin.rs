@@ -1,0 +1,630 @@
+//! The digital twin: state, integration and sensors of one muscle (spec section 1).
+//!
+//! Integration (spec 1.8): dt = 1e-4 s; (x, v) by classical RK4 with p, ξ and F_ex held at
+//! their start-of-substep values; p, ξ, d_f, d_s by exact exponential updates (operator
+//! splitting). Sampling (spec 1.1): sample k of step n is read at t_n + kδ, δ = τ/L, before
+//! the sub-interval that starts there is integrated.
+
+use rand_distr::{Distribution, StandardNormal};
+
+use super::model::{with_fma, Muscle};
+use super::noise::{self, StreamRng};
+use super::params::{PamParams, ValveLaw};
+use super::PamError;
+use crate::rig::{
+    Rig, RigError, RigInfo, RigKind, RigReset, SensorInfo, StepCommand, StepFlags, StepSamples, TimingMode,
+};
+
+/// Number of sensor channels of the twin.
+pub const SENSOR_COUNT: usize = 4;
+
+/// The twin's sensor channels, in the column order of its samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Sensor {
+    /// Chamber pressure, MPa (spec Eq. 7).
+    Pressure = 0,
+    /// Laser length, mm (spec Eq. 8).
+    Length = 1,
+    /// Load cell, N (spec Eq. 9).
+    Load = 2,
+    /// Wall resistance, Ω (spec Eq. 14).
+    Resistance = 3,
+}
+
+impl Sensor {
+    /// All four, in column order.
+    pub const ALL: [Sensor; SENSOR_COUNT] = [Sensor::Pressure, Sensor::Length, Sensor::Load, Sensor::Resistance];
+
+    /// Channel name on the wire and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Sensor::Pressure => "pressure",
+            Sensor::Length => "length",
+            Sensor::Load => "load",
+            Sensor::Resistance => "resistance",
+        }
+    }
+
+    /// Unit of the readings.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Sensor::Pressure => "MPa",
+            Sensor::Length => "mm",
+            Sensor::Load => "N",
+            Sensor::Resistance => "ohm",
+        }
+    }
+
+    /// Parses a channel name.
+    pub fn from_name(name: &str) -> Option<Sensor> {
+        Sensor::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// Column index in the twin's samples.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// The twin's independent noise streams (spec 1.8: "separate seeded RNG streams").
+#[derive(Debug, Clone)]
+struct NoiseStreams {
+    load_fluctuation: StreamRng,
+    pressure: StreamRng,
+    length: StreamRng,
+    load_cell: StreamRng,
+    resistance: StreamRng,
+}
+
+impl NoiseStreams {
+    fn new(seed: u64) -> Self {
+        Self {
+            load_fluctuation: noise::stream(seed, "pam/load_fluctuation"),
+            pressure: noise::stream(seed, "pam/pressure_sensor"),
+            length: noise::stream(seed, "pam/length_sensor"),
+            load_cell: noise::stream(seed, "pam/load_cell"),
+            resistance: noise::stream(seed, "pam/resistance_sensor"),
+        }
+    }
+}
+
+#[inline]
+fn gauss(rng: &mut StreamRng) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+/// Continuous state s = (x, v, p, ξ, d_f, d_s) of spec 1.1.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TwinState {
+    /// x = l − l_n, m.
+    pub displacement_m: f64,
+    /// v = ẋ, m s⁻¹.
+    pub velocity_m_per_s: f64,
+    /// Chamber gauge pressure p, MPa.
+    pub pressure_mpa: f64,
+    /// Load fluctuation ξ, N.
+    pub load_fluctuation_n: f64,
+    /// Fast relaxed wall thickness d_f, mm.
+    pub fast_thickness_mm: f64,
+    /// Slow relaxed wall thickness d_s, mm.
+    pub slow_thickness_mm: f64,
+}
+
+/// Per-substep constants that the fixed dt allows to precompute.
+#[derive(Debug, Clone)]
+struct StepConstants {
+    dt_s: f64,
+    substeps_per_subsample: usize,
+    fill_decay: f64,
+    exhaust_decay: f64,
+    ou_decay: f64,
+    ou_kick_n: f64,
+    fast_decay: f64,
+    slow_decay: f64,
+}
+
+impl StepConstants {
+    fn new(p: &PamParams) -> Self {
+        let dt = p.dt_s;
+        let ou_decay = (-dt / p.load_fluctuation_tau_s).exp();
+        Self {
+            dt_s: dt,
+            substeps_per_subsample: p.substeps_per_subsample(),
+            fill_decay: (-dt / p.fill_tau_s).exp(),
+            exhaust_decay: (-dt / p.exhaust_tau_s).exp(),
+            ou_decay,
+            // Exact OU update (spec Eq. 6): σ_ξ √(1 − e^{−2dt/τ_ξ}).
+            ou_kick_n: p.load_fluctuation_sigma_n * (1.0 - ou_decay * ou_decay).sqrt(),
+            fast_decay: (-dt / p.thickness_fast_tau_s).exp(),
+            slow_decay: (-dt / p.thickness_slow_tau_s).exp(),
+        }
+    }
+}
+
+/// The PAM digital twin. Implements [`Rig`].
+#[derive(Debug, Clone)]
+pub struct PamTwin {
+    params: PamParams,
+    muscle: Muscle,
+    k: StepConstants,
+    info: RigInfo,
+    state: TwinState,
+    /// External load F₀, N.
+    load_n: f64,
+    /// Lengths l (mm) at the last `delay + 1` substep instants, for the delayed laser reading.
+    length_history_mm: Vec<f64>,
+    history_head: usize,
+    rng: NoiseStreams,
+    seed: u64,
+    seq: u64,
+}
+
+impl PamTwin {
+    /// A twin with id `id`, checked `params`, noise seeded by `seed`; settled at the initial
+    /// pressure and load for `params.settle_s` (spec 1.8).
+    pub fn new(id: &str, params: PamParams, seed: u64) -> Result<Self, PamError> {
+        params.check()?;
+        let muscle = Muscle::new(&params);
+        let k = StepConstants::new(&params);
+        let delay = (params.length_delay_s / params.dt_s).round() as usize;
+        let info = Self::describe(id, &params);
+        let mut twin = Self {
+            load_n: params.initial_load_n,
+            muscle,
+            k,
+            info,
+            state: TwinState {
+                displacement_m: 0.0,
+                velocity_m_per_s: 0.0,
+                pressure_mpa: 0.0,
+                load_fluctuation_n: 0.0,
+                fast_thickness_mm: 0.0,
+                slow_thickness_mm: 0.0,
+            },
+            length_history_mm: vec![0.0; delay + 1],
+            history_head: 0,
+            rng: NoiseStreams::new(seed),
+            seed,
+            seq: 0,
+            params,
+        };
+        twin.restart(seed);
+        Ok(twin)
+    }
+
+    /// A twin with the spec's default parameters.
+    pub fn with_defaults(seed: u64) -> Self {
+        // The defaults pass their own check; a failure here is a bug in the defaults.
+        Self::new("sim-0", PamParams::default(), seed).expect("default parameters are valid")
+    }
+
+    fn describe(id: &str, p: &PamParams) -> RigInfo {
+        RigInfo {
+            id: id.to_string(),
+            kind: RigKind::Simulated,
+            sensors: Sensor::ALL
+                .iter()
+                .map(|s| SensorInfo::new(s.name(), s.unit()))
+                .collect(),
+            tau_s: p.tau_s,
+            subsamples: p.subsamples,
+            pressure_limits_mpa: [p.pressure_min_mpa, p.pressure_max_mpa],
+            load_limits_n: [p.load_min_n, p.load_max_n],
+            timing: TimingMode::Lockstep,
+        }
+    }
+
+    /// Initialisation of spec 1.8: p = p_init, x at the static equilibrium, ξ = 0,
+    /// d_f = d_s = d(l), then hold u = p_init for `settle_s`.
+    fn restart(&mut self, seed: u64) {
+        self.seed = seed;
+        self.rng = NoiseStreams::new(seed);
+        self.seq = 0;
+        let p0 = self.params.initial_pressure_mpa;
+        let x0 = self.muscle.static_displacement_m(p0, self.load_n);
+        let l0 = self.muscle.length_mm(x0);
+        let d = self.muscle.thickness_mm(l0);
+        self.state = TwinState {
+            displacement_m: x0,
+            velocity_m_per_s: 0.0,
+            pressure_mpa: p0,
+            load_fluctuation_n: 0.0,
+            fast_thickness_mm: d,
+            slow_thickness_mm: d,
+        };
+        self.length_history_mm.fill(l0);
+        self.history_head = 0;
+        let settle_substeps = (self.params.settle_s / self.k.dt_s).round() as usize;
+        self.integrate(p0, settle_substeps);
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &PamParams {
+        &self.params
+    }
+
+    /// The continuous state now.
+    pub fn state(&self) -> TwinState {
+        self.state
+    }
+
+    /// Current external load F₀, N.
+    pub fn load_n(&self) -> f64 {
+        self.load_n
+    }
+
+    /// True length l = l_n + x now, mm (no sensor offset, delay or noise).
+    pub fn length_mm(&self) -> f64 {
+        self.muscle.length_mm(self.state.displacement_m)
+    }
+
+    /// The muscle's derived constants.
+    pub fn muscle(&self) -> &Muscle {
+        &self.muscle
+    }
+
+    /// One integration substep under command `u_mpa` (spec 1.8).
+    #[inline(always)]
+    fn substep(&mut self, u_mpa: f64) {
+        let m = &self.muscle;
+        let h = self.k.dt_s;
+        let s = &mut self.state;
+        let x = s.displacement_m;
+        let v = s.velocity_m_per_s;
+        let p = s.pressure_mpa;
+        // Held over the substep: p, ξ, F_ex = F₀ + ξ (spec 1.8).
+        let load_n = self.load_n + s.load_fluctuation_n;
+        // Classical RK4 on (x, v), spec Eq. 2-3.
+        let (xn, vn) = m.rk4_substep(x, v, p, load_n, h);
+        s.displacement_m = xn;
+        s.velocity_m_per_s = vn;
+
+        // Thickness relaxation toward d(l) at the start-of-substep length, spec Eq. 13.
+        let target = m.thickness_mm(m.length_mm(x));
+        s.fast_thickness_mm = target + (s.fast_thickness_mm - target) * self.k.fast_decay;
+        s.slow_thickness_mm = target + (s.slow_thickness_mm - target) * self.k.slow_decay;
+
+        // Valve, spec Eq. 5: p ← u + (p − u) e^{−dt/τ±}, τ₊ filling, τ₋ exhausting.
+        let filling = u_mpa > p;
+        let decay = match m.valve {
+            ValveLaw::Linear => {
+                if filling {
+                    self.k.fill_decay
+                } else {
+                    self.k.exhaust_decay
+                }
+            }
+            ValveLaw::Orifice => {
+                let tau = if filling {
+                    self.params.fill_tau_s
+                } else {
+                    self.params.exhaust_tau_s
+                };
+                (-h * m.valve_rate_factor(u_mpa, p) / tau).exp()
+            }
+        };
+        s.pressure_mpa = (u_mpa + (p - u_mpa) * decay).max(0.0);
+
+        // Load fluctuation, spec Eq. 6 (exact OU update).
+        if self.params.noise {
+            s.load_fluctuation_n =
+                s.load_fluctuation_n * self.k.ou_decay + self.k.ou_kick_n * gauss(&mut self.rng.load_fluctuation);
+        }
+
+        // Length history for the delayed laser reading.
+        let l_end = m.length_mm(s.displacement_m);
+        self.length_history_mm[self.history_head] = l_end;
+        self.history_head += 1;
+        if self.history_head == self.length_history_mm.len() {
+            self.history_head = 0;
+        }
+    }
+
+    /// Reads the four sensors now into `out` (column order of [`Sensor`]), spec Eq. 7-9, 14.
+    #[inline(always)]
+    fn read_sensors(&mut self, out: &mut [f64]) {
+        let s = self.state;
+        let p = &self.params;
+        // The oldest entry of the ring is l(t − τ_ls).
+        let delayed_length_mm = self.length_history_mm[self.history_head];
+        let mut pressure = s.pressure_mpa;
+        let mut length = delayed_length_mm + p.length_offset_mm;
+        let mut load = self.load_n
+            + s.load_fluctuation_n
+            + p.load_cell_pressure_gain_n_per_mpa * (s.pressure_mpa - p.load_cell_reference_pressure_mpa);
+        let mut resistance = self
+            .muscle
+            .resistance_ohm(p, s.fast_thickness_mm, s.slow_thickness_mm, s.pressure_mpa);
+        if p.noise {
+            pressure += p.pressure_noise_mpa * gauss(&mut self.rng.pressure);
+            length += p.length_noise_mm * gauss(&mut self.rng.length);
+            load += p.load_cell_noise_n * gauss(&mut self.rng.load_cell);
+            resistance += p.resistance_noise_ohm * gauss(&mut self.rng.resistance);
+        }
+        out[Sensor::Pressure.index()] = pressure;
+        out[Sensor::Length.index()] = length;
+        out[Sensor::Load.index()] = load;
+        out[Sensor::Resistance.index()] = resistance;
+    }
+
+    /// Integrates one step of τ under the (already validated) command `u_mpa`, writing L x 4
+    /// samples into `out` (sub-sample major). The hot path behind [`Rig::step`].
+    pub fn advance(&mut self, u_mpa: f64, out: &mut [f64]) {
+        let l = self.params.subsamples;
+        debug_assert_eq!(out.len(), l * SENSOR_COUNT);
+        let per_subsample = self.k.substeps_per_subsample;
+        with_fma(
+            #[inline(always)]
+            || {
+                for k in 0..l {
+                    self.read_sensors(&mut out[k * SENSOR_COUNT..(k + 1) * SENSOR_COUNT]);
+                    for _ in 0..per_subsample {
+                        self.substep(u_mpa);
+                    }
+                }
+            },
+        );
+        self.seq += 1;
+    }
+
+    /// Integrates `count` substeps under `u_mpa` without reading the sensors.
+    fn integrate(&mut self, u_mpa: f64, count: usize) {
+        with_fma(
+            #[inline(always)]
+            || {
+                for _ in 0..count {
+                    self.substep(u_mpa);
+                }
+            },
+        );
+    }
+
+    /// Reads the sensors at the current instant without advancing (e.g. s_{n+1,0}, the
+    /// single-sensor value at the end of step n, spec 1.1). Draws sensor noise.
+    pub fn read_now(&mut self) -> [f64; SENSOR_COUNT] {
+        let mut out = [0.0; SENSOR_COUNT];
+        self.read_sensors(&mut out);
+        out
+    }
+
+    fn reject(&self, reason: String) -> RigError {
+        RigError::Rejected {
+            rig: self.info.id.clone(),
+            reason,
+        }
+    }
+
+    /// Validates a command against the rig limits: clamps the pressure, rejects non-finite
+    /// values and out-of-range loads. Returns the pressure to apply and whether it was clamped.
+    pub fn validate_command(info: &RigInfo, command: &StepCommand) -> Result<(f64, bool), String> {
+        if !command.pressure_mpa.is_finite() {
+            return Err(format!(
+                "pressure must be a finite number of MPa, got {}",
+                command.pressure_mpa
+            ));
+        }
+        if let Some(load) = command.load_n {
+            let [lo, hi] = info.load_limits_n;
+            if !load.is_finite() || load < lo || load > hi {
+                return Err(format!(
+                    "load must be a finite number of N within [{lo}, {hi}], got {load}"
+                ));
+            }
+        }
+        let [u_min, u_max] = info.pressure_limits_mpa;
+        let u = command.pressure_mpa.clamp(u_min, u_max);
+        Ok((u, u != command.pressure_mpa))
+    }
+}
+
+impl Rig for PamTwin {
+    fn info(&self) -> &RigInfo {
+        &self.info
+    }
+
+    fn step(&mut self, command: &StepCommand) -> Result<StepSamples, RigError> {
+        let (u, clamped) = Self::validate_command(&self.info, command).map_err(|r| self.reject(r))?;
+        if let Some(load) = command.load_n {
+            self.load_n = load;
+        }
+        let seq = self.seq;
+        let t_s = seq as f64 * self.params.tau_s;
+        let mut values = vec![0.0; self.params.subsamples * SENSOR_COUNT];
+        self.advance(u, &mut values);
+        Ok(StepSamples {
+            seq,
+            t_s,
+            applied_pressure_mpa: u,
+            load_n: self.load_n,
+            sensors: SENSOR_COUNT,
+            values,
+            flags: StepFlags { clamped, late: false },
+        })
+    }
+
+    fn reset(&mut self, reset: &RigReset) -> Result<(), RigError> {
+        if let Some(load) = reset.load_n {
+            let [lo, hi] = self.info.load_limits_n;
+            if !load.is_finite() || load < lo || load > hi {
+                return Err(self.reject(format!("reset load must be within [{lo}, {hi}] N, got {load}")));
+            }
+        }
+        if let Some(tau) = reset.tau_s {
+            let mut params = self.params.clone();
+            params.tau_s = tau;
+            params.check().map_err(|e| self.reject(e.to_string()))?;
+            self.params = params;
+            self.k = StepConstants::new(&self.params);
+            self.info.tau_s = tau;
+        }
+        if let Some(load) = reset.load_n {
+            self.load_n = load;
+        }
+        self.restart(reset.seed);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quiet() -> PamParams {
+        PamParams {
+            noise: false,
+            ..PamParams::default()
+        }
+    }
+
+    #[test]
+    fn same_seed_same_bits() {
+        let mut a = PamTwin::with_defaults(7);
+        let mut b = PamTwin::with_defaults(7);
+        let mut c = PamTwin::with_defaults(8);
+        let cmd = StepCommand::pressure(0.4);
+        let sa = a.step(&cmd).unwrap();
+        let sb = b.step(&cmd).unwrap();
+        let sc = c.step(&cmd).unwrap();
+        assert_eq!(
+            sa.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            sb.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        assert_ne!(sa.values, sc.values);
+    }
+
+    #[test]
+    fn reset_restores_the_initial_run() {
+        let mut a = PamTwin::with_defaults(3);
+        let first: Vec<_> = (0..5)
+            .map(|i| a.step(&StepCommand::pressure(0.1 * i as f64)).unwrap())
+            .collect();
+        a.reset(&RigReset::seed(3)).unwrap();
+        let again: Vec<_> = (0..5)
+            .map(|i| a.step(&StepCommand::pressure(0.1 * i as f64)).unwrap())
+            .collect();
+        assert_eq!(first, again);
+    }
+
+    #[test]
+    fn settles_at_static_equilibrium_without_noise() {
+        let twin = PamTwin::new("t", quiet(), 1).unwrap();
+        let m = twin.muscle();
+        let x = m.static_displacement_m(0.3, 100.0);
+        assert!((twin.state().displacement_m - x).abs() < 1e-6);
+        assert!(twin.state().velocity_m_per_s.abs() < 1e-6);
+    }
+
+    #[test]
+    fn first_sample_has_not_seen_the_command() {
+        // Spec 1.1: s_{n,0} = s(t_n⁻); a step change shows from sub-sample 1 on.
+        let mut twin = PamTwin::new("t", quiet(), 1).unwrap();
+        let s = twin.step(&StepCommand::pressure(0.5)).unwrap();
+        let p = Sensor::Pressure.index();
+        assert!((s.get(0, p) - 0.3).abs() < 1e-9, "{}", s.get(0, p));
+        // After δ = 0.02 s of filling with τ₊ = 0.03 s: 0.5 − 0.2 e^{−2/3}.
+        let expected = 0.5 - 0.2 * (-0.02f64 / 0.03).exp();
+        assert!((s.get(1, p) - expected).abs() < 1e-9, "{} vs {expected}", s.get(1, p));
+        // Exhausting uses τ₋ = 0.12 s.
+        let mut twin = PamTwin::new("t", quiet(), 1).unwrap();
+        let s = twin.step(&StepCommand::pressure(0.0)).unwrap();
+        let expected = 0.3 * (-0.02f64 / 0.12).exp();
+        assert!((s.get(1, p) - expected).abs() < 1e-9);
+    }
+
+    #[test]
+    fn length_sensor_is_delayed_and_offset() {
+        let mut twin = PamTwin::new("t", quiet(), 1).unwrap();
+        let l_true = twin.length_mm();
+        let s = twin.step(&StepCommand::pressure(0.3)).unwrap();
+        assert!((s.get(0, Sensor::Length.index()) - (l_true - 2.0)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn more_pressure_shortens_more_load_lengthens() {
+        let mut twin = PamTwin::new("t", quiet(), 1).unwrap();
+        let base = twin.length_mm();
+        for _ in 0..20 {
+            twin.step(&StepCommand::pressure(0.5)).unwrap();
+        }
+        assert!(twin.length_mm() < base - 2.0);
+        for _ in 0..20 {
+            twin.step(&StepCommand {
+                pressure_mpa: 0.5,
+                load_n: Some(250.0),
+            })
+            .unwrap();
+        }
+        assert!(twin.length_mm() > base + 5.0);
+    }
+
+    #[test]
+    fn bad_commands_are_rejected_or_clamped() {
+        let mut twin = PamTwin::with_defaults(1);
+        assert!(twin.step(&StepCommand::pressure(f64::NAN)).is_err());
+        assert!(twin
+            .step(&StepCommand {
+                pressure_mpa: 0.3,
+                load_n: Some(-5.0)
+            })
+            .is_err());
+        assert!(twin
+            .step(&StepCommand {
+                pressure_mpa: 0.3,
+                load_n: Some(f64::INFINITY)
+            })
+            .is_err());
+        let s = twin.step(&StepCommand::pressure(3.0)).unwrap();
+        assert!(s.flags.clamped);
+        assert_eq!(s.applied_pressure_mpa, 0.6);
+        let s = twin.step(&StepCommand::pressure(-1.0)).unwrap();
+        assert!(s.flags.clamped);
+        assert_eq!(s.applied_pressure_mpa, 0.0);
+    }
+
+    #[test]
+    fn bad_params_are_refused() {
+        for p in [
+            PamParams {
+                tau_s: -0.1,
+                ..PamParams::default()
+            },
+            PamParams {
+                subsamples: 0,
+                ..PamParams::default()
+            },
+            PamParams {
+                tau_s: 0.10005,
+                ..PamParams::default()
+            },
+            PamParams {
+                dt_s: f64::NAN,
+                ..PamParams::default()
+            },
+        ] {
+            assert!(PamTwin::new("t", p, 1).is_err());
+        }
+    }
+
+    #[test]
+    fn reset_changes_tau() {
+        let mut twin = PamTwin::with_defaults(1);
+        twin.reset(&RigReset {
+            seed: 1,
+            tau_s: Some(0.2),
+            load_n: Some(150.0),
+        })
+        .unwrap();
+        assert_eq!(twin.info().tau_s, 0.2);
+        assert_eq!(twin.load_n(), 150.0);
+        let s = twin.step(&StepCommand::pressure(0.3)).unwrap();
+        assert_eq!(s.subsamples(), 5);
+        assert!(twin
+            .reset(&RigReset {
+                seed: 1,
+                tau_s: Some(0.0),
+                load_n: None
+            })
+            .is_err());
+    }
+}

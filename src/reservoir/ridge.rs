@@ -1,0 +1,521 @@
+//! Ridge readout (paper Eq. 4-5): W_out = (XᵀX + λI)⁻¹XᵀY on z-scored features.
+//!
+//! The data are never stored: [`Gram`] accumulates the augmented Gram matrix of
+//! [x − s, 1, y − t] step by step (s, t: the first row, a shift that keeps the sums well
+//! conditioned), in chunks of [`CHUNK_ROWS`] rows folded in by a rank-k update with faer.
+//! Memory is O((D + K)²) whatever the number of steps. From the Gram matrix follow the
+//! training means and standard deviations (z-scoring, spec 2), the standardised normal
+//! equations, and the validation error of any weights, so λ is chosen on a validation block
+//! without a second pass.
+//!
+//! The "+1" bias of paper Eq. 3 is the readout's intercept; it is not penalised.
+
+use faer::linalg::matmul::triangular::{self, BlockStructure};
+use faer::linalg::solvers::Solve;
+use faer::{Accum, Mat, Par, Side};
+use serde::{Deserialize, Serialize};
+
+use super::ReservoirError;
+
+/// Rows gathered before one rank-k update of the Gram matrix.
+pub const CHUNK_ROWS: usize = 256;
+/// Default ridge parameter (spec 2).
+pub const DEFAULT_LAMBDA: f64 = 1e-4;
+/// λ candidates for validation (spec 2): 10⁻⁸ … 10⁰.
+pub const LAMBDA_GRID: [f64; 9] = [1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1e0];
+/// Fraction of a training block held out to choose λ (spec 2: the last 10%).
+pub const VALIDATION_FRACTION: f64 = 0.1;
+
+/// How λ is set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Lambda {
+    /// This value.
+    Fixed(f64),
+    /// The candidate with the lowest NMSE on the validation block; then refit on all data.
+    Validate(Vec<f64>),
+}
+
+impl Lambda {
+    /// Validation over [`LAMBDA_GRID`].
+    pub fn grid() -> Self {
+        Lambda::Validate(LAMBDA_GRID.to_vec())
+    }
+}
+
+/// Streaming augmented Gram matrix of [x − s, 1, y − t].
+#[derive(Debug, Clone)]
+pub struct Gram {
+    dim: usize,
+    outputs: usize,
+    shift_x: Vec<f64>,
+    shift_y: Vec<f64>,
+    shifted: bool,
+    /// Lower triangle of the (D+1+K)² Gram matrix.
+    gram: Mat<f64>,
+    chunk: Mat<f64>,
+    rows_in_chunk: usize,
+    count: u64,
+}
+
+impl Gram {
+    /// An empty accumulator for `dim` features and `outputs` targets.
+    pub fn new(dim: usize, outputs: usize) -> Self {
+        let p = dim + 1 + outputs;
+        Self {
+            dim,
+            outputs,
+            shift_x: vec![0.0; dim],
+            shift_y: vec![0.0; outputs],
+            shifted: false,
+            gram: Mat::zeros(p, p),
+            chunk: Mat::zeros(CHUNK_ROWS, p),
+            rows_in_chunk: 0,
+            count: 0,
+        }
+    }
+
+    /// An empty accumulator that uses the same shift as `other` (so their sums can be added).
+    pub fn like(other: &Gram) -> Self {
+        let mut g = Self::new(other.dim, other.outputs);
+        g.shift_x.clone_from(&other.shift_x);
+        g.shift_y.clone_from(&other.shift_y);
+        g.shifted = other.shifted;
+        g
+    }
+
+    /// Number of rows so far.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// Feature dimension D.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Adds one row x (D values) with targets y (K values).
+    #[inline]
+    pub fn push(&mut self, x: &[f64], y: &[f64]) {
+        debug_assert_eq!(x.len(), self.dim);
+        debug_assert_eq!(y.len(), self.outputs);
+        if !self.shifted {
+            self.shift_x.copy_from_slice(x);
+            self.shift_y.copy_from_slice(y);
+            self.shifted = true;
+        }
+        let r = self.rows_in_chunk;
+        let d = self.dim;
+        for (j, (&v, &s)) in x.iter().zip(&self.shift_x).enumerate() {
+            self.chunk[(r, j)] = v - s;
+        }
+        self.chunk[(r, d)] = 1.0;
+        for (c, (&v, &s)) in y.iter().zip(&self.shift_y).enumerate() {
+            self.chunk[(r, d + 1 + c)] = v - s;
+        }
+        self.rows_in_chunk += 1;
+        self.count += 1;
+        if self.rows_in_chunk == CHUNK_ROWS {
+            self.flush();
+        }
+    }
+
+    /// Folds the pending rows into the Gram matrix: G += CᵀC (lower triangle).
+    fn flush(&mut self) {
+        if self.rows_in_chunk == 0 {
+            return;
+        }
+        let rows = self.chunk.as_ref().subrows(0, self.rows_in_chunk);
+        triangular::matmul(
+            self.gram.as_mut(),
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            rows.transpose(),
+            BlockStructure::Rectangular,
+            rows,
+            BlockStructure::Rectangular,
+            1.0,
+            Par::Seq,
+        );
+        self.rows_in_chunk = 0;
+    }
+
+    /// The full symmetric Gram matrix (pending rows folded in).
+    fn symmetric(&mut self) -> Mat<f64> {
+        self.flush();
+        let p = self.gram.nrows();
+        Mat::from_fn(p, p, |i, j| if i >= j { self.gram[(i, j)] } else { self.gram[(j, i)] })
+    }
+}
+
+/// Weights in the shifted frame: ŷ = wᵀ(x − s) + c + t.
+struct ShiftedSolution {
+    /// D x K.
+    w: Mat<f64>,
+    /// K intercepts.
+    c: Vec<f64>,
+}
+
+/// Solves the z-scored ridge problem (Eq. 5) from a symmetric Gram matrix.
+fn solve(g: &Mat<f64>, dim: usize, outputs: usize, lambda: f64) -> Result<ShiftedSolution, ReservoirError> {
+    let n = g[(dim, dim)];
+    if n < 1.0 {
+        return Err(ReservoirError::Training("no training rows".into()));
+    }
+    let mx: Vec<f64> = (0..dim).map(|j| g[(j, dim)] / n).collect();
+    let my: Vec<f64> = (0..outputs).map(|c| g[(dim + 1 + c, dim)] / n).collect();
+    // Centred scatter and standard deviations (population, training statistics).
+    let scale: Vec<f64> = (0..dim)
+        .map(|j| {
+            let var = (g[(j, j)] - n * mx[j] * mx[j]).max(0.0) / n;
+            let sd = var.sqrt();
+            // A constant column carries nothing; keep it unscaled so its weight stays 0.
+            if sd > 1e-12 * (1.0 + mx[j].abs()) {
+                sd
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let a = Mat::from_fn(dim, dim, |i, j| {
+        let cij = g[(i, j)] - n * mx[i] * mx[j];
+        cij / (scale[i] * scale[j]) + if i == j { lambda } else { 0.0 }
+    });
+    let b = Mat::from_fn(dim, outputs, |j, c| {
+        (g[(dim + 1 + c, j)] - n * mx[j] * my[c]) / scale[j]
+    });
+    let beta = if dim == 0 {
+        Mat::zeros(0, outputs)
+    } else {
+        let llt = a.llt(Side::Lower).map_err(|_| {
+            ReservoirError::Training(format!(
+                "the normal equations are singular at lambda = {lambda}; use lambda > 0 or fewer collinear features"
+            ))
+        })?;
+        llt.solve(&b)
+    };
+    let w = Mat::from_fn(dim, outputs, |j, c| beta[(j, c)] / scale[j]);
+    let c = (0..outputs)
+        .map(|k| my[k] - (0..dim).map(|j| w[(j, k)] * mx[j]).sum::<f64>())
+        .collect();
+    if w.col_iter().any(|col| col.iter().any(|v| !v.is_finite())) {
+        return Err(ReservoirError::Training(format!(
+            "non-finite weights at lambda = {lambda}"
+        )));
+    }
+    Ok(ShiftedSolution { w, c })
+}
+
+/// Mean over outputs of the NMSE (Eq. 8) of `sol` on the rows summarised by `g`.
+fn nmse_on(g: &Mat<f64>, dim: usize, outputs: usize, sol: &ShiftedSolution) -> f64 {
+    let n = g[(dim, dim)];
+    let mut total = 0.0;
+    for k in 0..outputs {
+        let yk = dim + 1 + k;
+        let theta: Vec<f64> = (0..dim)
+            .map(|j| sol.w[(j, k)])
+            .chain(std::iter::once(sol.c[k]))
+            .collect();
+        let mut quad = 0.0;
+        let mut cross = 0.0;
+        for (i, ti) in theta.iter().enumerate() {
+            cross += ti * g[(yk, i)];
+            for (j, tj) in theta.iter().enumerate() {
+                quad += ti * g[(i, j)] * tj;
+            }
+        }
+        let sse = (g[(yk, yk)] - 2.0 * cross + quad).max(0.0);
+        let mean = g[(yk, dim)] / n;
+        let var = g[(yk, yk)] / n - mean * mean;
+        total += if var > 0.0 { sse / n / var } else { f64::INFINITY };
+    }
+    total / outputs as f64
+}
+
+/// Training data for a readout: a fit block and an optional validation block.
+#[derive(Debug, Clone)]
+pub struct RidgeData {
+    fit: Gram,
+    validation: Option<Gram>,
+}
+
+/// A trained readout plus what training measured.
+#[derive(Debug, Clone)]
+pub struct Trained {
+    /// The readout.
+    pub readout: Readout,
+    /// NMSE on the validation block at the chosen λ (before the refit), if validated.
+    pub validation_nmse: Option<f64>,
+}
+
+impl RidgeData {
+    /// Empty data for `dim` features and `outputs` targets.
+    pub fn new(dim: usize, outputs: usize) -> Self {
+        Self {
+            fit: Gram::new(dim, outputs),
+            validation: None,
+        }
+    }
+
+    /// Adds a fit row.
+    pub fn push(&mut self, x: &[f64], y: &[f64]) {
+        self.fit.push(x, y);
+    }
+
+    /// Adds a validation row.
+    pub fn push_validation(&mut self, x: &[f64], y: &[f64]) {
+        if self.validation.is_none() {
+            self.validation = Some(Gram::like(&self.fit));
+        }
+        if let Some(v) = self.validation.as_mut() {
+            v.push(x, y);
+        }
+    }
+
+    /// Adds row `index` of a block of `total` rows: the last [`VALIDATION_FRACTION`] go to
+    /// validation.
+    pub fn push_split(&mut self, index: usize, total: usize, x: &[f64], y: &[f64]) {
+        let n_fit = total - ((total as f64 * VALIDATION_FRACTION).round() as usize).min(total.saturating_sub(1));
+        if index < n_fit {
+            self.push(x, y);
+        } else {
+            self.push_validation(x, y);
+        }
+    }
+
+    /// Rows so far (fit + validation).
+    pub fn count(&self) -> u64 {
+        self.fit.count() + self.validation.as_ref().map_or(0, Gram::count)
+    }
+
+    /// Trains the readout. With [`Lambda::Validate`], each candidate is fitted on the fit
+    /// block and scored on the validation block; the best is refitted on both.
+    pub fn train(&mut self, lambda: &Lambda) -> Result<Trained, ReservoirError> {
+        let dim = self.fit.dim;
+        let outputs = self.fit.outputs;
+        let g_fit = self.fit.symmetric();
+        let g_val = self.validation.as_mut().map(Gram::symmetric);
+        let g_all = match &g_val {
+            Some(v) => &g_fit + v,
+            None => g_fit.clone(),
+        };
+        let (chosen, validation_nmse) = match lambda {
+            Lambda::Fixed(l) => {
+                if !(l.is_finite() && *l >= 0.0) {
+                    return Err(ReservoirError::Training(format!(
+                        "lambda must be finite and >= 0, got {l}"
+                    )));
+                }
+                (*l, None)
+            }
+            Lambda::Validate(candidates) => {
+                let g_val = g_val.as_ref().ok_or_else(|| {
+                    ReservoirError::Training("choosing lambda needs a validation block; none was collected".into())
+                })?;
+                if candidates.is_empty() || candidates.iter().any(|l| !(l.is_finite() && *l >= 0.0)) {
+                    return Err(ReservoirError::Training(
+                        "lambda candidates must be a non-empty list of finite values >= 0".into(),
+                    ));
+                }
+                let mut best: Option<(f64, f64)> = None;
+                for &l in candidates {
+                    let Ok(sol) = solve(&g_fit, dim, outputs, l) else {
+                        continue;
+                    };
+                    let e = nmse_on(g_val, dim, outputs, &sol);
+                    if e.is_finite() && best.is_none_or(|(_, be)| e < be) {
+                        best = Some((l, e));
+                    }
+                }
+                let (l, e) = best.ok_or_else(|| {
+                    ReservoirError::Training("no lambda candidate gave a finite validation error".into())
+                })?;
+                (l, Some(e))
+            }
+        };
+        let sol = solve(&g_all, dim, outputs, chosen)?;
+        let fx = &self.fit.shift_x;
+        let fy = &self.fit.shift_y;
+        let weights = (0..outputs)
+            .flat_map(|k| (0..dim).map(move |j| (j, k)))
+            .map(|(j, k)| sol.w[(j, k)])
+            .collect();
+        let bias = (0..outputs)
+            .map(|k| sol.c[k] + fy[k] - (0..dim).map(|j| sol.w[(j, k)] * fx[j]).sum::<f64>())
+            .collect();
+        Ok(Trained {
+            readout: Readout {
+                dim,
+                outputs,
+                weights,
+                bias,
+                lambda: chosen,
+                n_train: self.count(),
+            },
+            validation_nmse,
+        })
+    }
+}
+
+/// A trained linear readout ŷ = Wᵀx + b (paper Eq. 4), in raw sensor units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Readout {
+    /// D, features per step.
+    pub dim: usize,
+    /// K, outputs.
+    pub outputs: usize,
+    /// K x D weights, row-major: `weights[k * D + j]`.
+    pub weights: Vec<f64>,
+    /// K intercepts (the bias row of W_out).
+    pub bias: Vec<f64>,
+    /// λ used.
+    pub lambda: f64,
+    /// Rows it was trained on.
+    pub n_train: u64,
+}
+
+impl Readout {
+    /// A readout from explicit weights (K x D row-major) and intercepts.
+    pub fn from_weights(dim: usize, weights: Vec<f64>, bias: Vec<f64>) -> Result<Self, ReservoirError> {
+        let outputs = bias.len();
+        if outputs == 0 || weights.len() != dim * outputs {
+            return Err(ReservoirError::InvalidReadout(format!(
+                "{} weights and {} intercepts do not make a {dim}-feature readout",
+                weights.len(),
+                outputs
+            )));
+        }
+        if weights.iter().chain(&bias).any(|w| !w.is_finite()) {
+            return Err(ReservoirError::InvalidReadout("weights must be finite".into()));
+        }
+        Ok(Self {
+            dim,
+            outputs,
+            weights,
+            bias,
+            lambda: 0.0,
+            n_train: 0,
+        })
+    }
+
+    /// Output k for state x.
+    #[inline]
+    pub fn predict_output(&self, x: &[f64], k: usize) -> f64 {
+        let w = &self.weights[k * self.dim..(k + 1) * self.dim];
+        w.iter().zip(x).map(|(a, b)| a * b).sum::<f64>() + self.bias[k]
+    }
+
+    /// Output 0 for state x.
+    #[inline]
+    pub fn predict(&self, x: &[f64]) -> f64 {
+        self.predict_output(x, 0)
+    }
+
+    /// Every output for state x.
+    pub fn predict_all(&self, x: &[f64]) -> Vec<f64> {
+        (0..self.outputs).map(|k| self.predict_output(x, k)).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pam::noise;
+    use rand::Rng;
+
+    #[test]
+    fn hand_solved_single_feature() {
+        // x = [1, 2, 3], y = [1, 3, 2]: mean x = 2, var x = 2/3, Cxx = 2, Cxy = 1.
+        // z-scored: (3 + λ) β = 1/√(2/3); w = β/√(2/3) = 3/(2(3 + λ)); b = ȳ − w x̄.
+        for lambda in [0.0, 1.0, 0.25] {
+            let mut d = RidgeData::new(1, 1);
+            for (x, y) in [(1.0, 1.0), (2.0, 3.0), (3.0, 2.0)] {
+                d.push(&[x], &[y]);
+            }
+            let r = d.train(&Lambda::Fixed(lambda)).unwrap().readout;
+            let w = 3.0 / (2.0 * (3.0 + lambda));
+            assert!((r.weights[0] - w).abs() < 1e-12, "{lambda}: {} vs {w}", r.weights[0]);
+            assert!((r.bias[0] - (2.0 - 2.0 * w)).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn matches_direct_normal_equations() {
+        // Independent path: nalgebra on the explicitly z-scored design, many chunks.
+        let mut rng = noise::stream(11, "test/ridge");
+        let (n, d) = (1000, 6);
+        let xs: Vec<Vec<f64>> = (0..n)
+            .map(|_| (0..d).map(|j| 100.0 * j as f64 + rng.random::<f64>()).collect())
+            .collect();
+        let ys: Vec<f64> = xs
+            .iter()
+            .map(|x| x.iter().enumerate().map(|(j, v)| (j as f64 - 2.0) * v).sum::<f64>() + rng.random::<f64>())
+            .collect();
+        let lambda = 0.5;
+        let mut data = RidgeData::new(d, 1);
+        for (x, y) in xs.iter().zip(&ys) {
+            data.push(x, &[*y]);
+        }
+        let r = data.train(&Lambda::Fixed(lambda)).unwrap().readout;
+
+        let mean: Vec<f64> = (0..d)
+            .map(|j| xs.iter().map(|x| x[j]).sum::<f64>() / n as f64)
+            .collect();
+        let sd: Vec<f64> = (0..d)
+            .map(|j| (xs.iter().map(|x| (x[j] - mean[j]).powi(2)).sum::<f64>() / n as f64).sqrt())
+            .collect();
+        let ym = ys.iter().sum::<f64>() / n as f64;
+        let z = nalgebra::DMatrix::from_fn(n, d, |i, j| (xs[i][j] - mean[j]) / sd[j]);
+        let yc = nalgebra::DVector::from_iterator(n, ys.iter().map(|y| y - ym));
+        let a = z.transpose() * &z + nalgebra::DMatrix::identity(d, d) * lambda;
+        let beta = a.lu().solve(&(z.transpose() * yc)).unwrap();
+        for j in 0..d {
+            let w = beta[j] / sd[j];
+            assert!(
+                (r.weights[j] - w).abs() < 1e-10 * (1.0 + w.abs()),
+                "{j}: {} vs {w}",
+                r.weights[j]
+            );
+        }
+        let b = ym - (0..d).map(|j| beta[j] / sd[j] * mean[j]).sum::<f64>();
+        assert!((r.bias[0] - b).abs() < 1e-8, "{} vs {b}", r.bias[0]);
+    }
+
+    #[test]
+    fn validation_picks_a_lambda_and_reports_nmse() {
+        let mut rng = noise::stream(3, "test/ridge-val");
+        let mut data = RidgeData::new(3, 1);
+        for i in 0..2000 {
+            let x: Vec<f64> = (0..3).map(|_| rng.random::<f64>()).collect();
+            let y = 2.0 * x[0] - x[1] + 0.01 * rng.random::<f64>();
+            data.push_split(i, 2000, &x, &[y]);
+        }
+        let t = data.train(&Lambda::grid()).unwrap();
+        assert!(LAMBDA_GRID.contains(&t.readout.lambda));
+        assert!(t.validation_nmse.unwrap() < 1e-3);
+        assert!((t.readout.weights[0] - 2.0).abs() < 0.01);
+        assert_eq!(t.readout.n_train, 2000);
+    }
+
+    #[test]
+    fn constant_column_gets_zero_weight() {
+        let mut data = RidgeData::new(2, 1);
+        for i in 0..50 {
+            let x = i as f64;
+            data.push(&[x, 5.0], &[3.0 * x + 1.0]);
+        }
+        let r = data.train(&Lambda::Fixed(1e-9)).unwrap().readout;
+        assert!(r.weights[1].abs() < 1e-12);
+        assert!((r.predict(&[10.0, 5.0]) - 31.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn empty_and_bad_inputs_are_errors() {
+        let mut data = RidgeData::new(2, 1);
+        assert!(data.train(&Lambda::Fixed(1e-4)).is_err());
+        data.push(&[1.0, 2.0], &[1.0]);
+        assert!(data.train(&Lambda::grid()).is_err());
+        assert!(data.train(&Lambda::Fixed(f64::NAN)).is_err());
+        assert!(Readout::from_weights(2, vec![1.0], vec![0.0]).is_err());
+    }
+}
