@@ -1,6 +1,7 @@
 //! Subcommands of the `pamrc` binary. Each submodule owns one subcommand's arguments and
 //! its `run`; errors surface as one line on stderr and a non-zero exit code.
 
+mod experiment;
 mod params;
 
 use clap::{Parser, Subcommand};
@@ -16,6 +17,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run one of the paper's experiments (or `all`) and write results.json, figures and summary.md.
+    Experiment(experiment::ExperimentArgs),
     /// Print the twin's parameters as JSON (defaults, or a file merged over them).
     Params(params::ParamsArgs),
 }
@@ -25,6 +28,7 @@ pub fn main() -> ExitCode {
     init_tracing();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Experiment(args) => experiment::run(args),
         Command::Params(args) => params::run(args),
     };
     match result {

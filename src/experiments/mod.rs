@@ -1,1 +1,371 @@
-//! placeholder
+//! The paper's experiments as protocols over a [`Rig`]: each writes `results.json`, PNG
+//! figures and a `summary.md` (measured beside the paper) into its output directory,
+//! atomically ([`output::Staging`]).
+//!
+//! **Architecture invariant:** an experiment sees rigs only through [`RigSource`]: the
+//! in-process twin, a twin over zenoh and hardware differ only in the source behind it.
+//! Every run inside an experiment starts with a reset to a seed derived from the
+//! experiment's seed and the run's name, so results do not depend on how runs are scheduled.
+
+pub mod bifurcation_open;
+pub mod output;
+pub mod plot;
+pub mod protocol;
+
+use std::path::Path;
+use std::sync::Mutex;
+
+use serde_json::Value;
+use thiserror::Error;
+
+use crate::pam::{noise, PamError, PamParams, PamTwin};
+use crate::reservoir::ReservoirError;
+use crate::rig::{Rig, RigError, RigReset};
+pub use output::{Comparison, Staging};
+
+/// Errors of an experiment.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum ExperimentError {
+    /// No experiment of that name.
+    #[error("unknown experiment `{0}`; known: {known}", known = NAMES.join(", "))]
+    Unknown(String),
+    /// The rig failed or refused.
+    #[error(transparent)]
+    Rig(#[from] RigError),
+    /// The reservoir layer failed.
+    #[error(transparent)]
+    Reservoir(#[from] ReservoirError),
+    /// Parameters were invalid.
+    #[error(transparent)]
+    Params(#[from] PamError),
+    /// A file could not be written.
+    #[error("cannot write {path}: {reason}")]
+    Io {
+        /// Path.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+    /// A figure could not be drawn.
+    #[error("figure: {0}")]
+    Plot(String),
+    /// Anything else that is wrong with the request.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Where an experiment gets its rigs.
+pub trait RigSource: Sync {
+    /// A rig reset to `reset` (seed, τ, load).
+    fn open(&self, reset: &RigReset) -> Result<Box<dyn Rig + '_>, ExperimentError>;
+
+    /// How many rigs may run at once (1 for a single remote rig).
+    fn parallelism(&self) -> usize;
+
+    /// Short description for `results.json`, e.g. `sim` or `zenoh:rig-1`.
+    fn describe(&self) -> String;
+}
+
+/// In-process twins with the given parameters: a fresh twin per run, runs in parallel.
+#[derive(Debug, Clone)]
+pub struct TwinSource {
+    params: PamParams,
+}
+
+impl TwinSource {
+    /// Twins with `params` (checked now).
+    pub fn new(params: PamParams) -> Result<Self, ExperimentError> {
+        params.check()?;
+        Ok(Self { params })
+    }
+}
+
+impl RigSource for TwinSource {
+    fn open(&self, reset: &RigReset) -> Result<Box<dyn Rig + '_>, ExperimentError> {
+        let mut params = self.params.clone();
+        if let Some(tau) = reset.tau_s {
+            params.tau_s = tau;
+        }
+        if let Some(load) = reset.load_n {
+            params.initial_load_n = load;
+        }
+        Ok(Box::new(PamTwin::new("sim", params, reset.seed)?))
+    }
+
+    fn parallelism(&self) -> usize {
+        rayon::current_num_threads()
+    }
+
+    fn describe(&self) -> String {
+        "sim".into()
+    }
+}
+
+/// One rig shared by every run (e.g. a remote rig): runs go one at a time, each starting
+/// with a reset.
+pub struct SharedRig<R: Rig> {
+    slot: Mutex<Option<R>>,
+    label: String,
+}
+
+impl<R: Rig> SharedRig<R> {
+    /// Wraps `rig`, described as `label`.
+    pub fn new(rig: R, label: &str) -> Self {
+        Self {
+            slot: Mutex::new(Some(rig)),
+            label: label.into(),
+        }
+    }
+
+    /// Gives the rig back.
+    pub fn into_inner(self) -> Option<R> {
+        self.slot.into_inner().ok().flatten()
+    }
+}
+
+/// The rig of a [`SharedRig`], lent to one run and returned on drop.
+struct Lent<'a, R: Rig> {
+    slot: &'a Mutex<Option<R>>,
+    rig: Option<R>,
+}
+
+impl<R: Rig> Lent<'_, R> {
+    fn get(&mut self) -> Result<&mut R, RigError> {
+        self.rig.as_mut().ok_or_else(|| RigError::Transport {
+            rig: "shared".into(),
+            reason: "rig already returned".into(),
+        })
+    }
+}
+
+impl<R: Rig> Drop for Lent<'_, R> {
+    fn drop(&mut self) {
+        if let (Some(rig), Ok(mut slot)) = (self.rig.take(), self.slot.lock()) {
+            *slot = Some(rig);
+        }
+    }
+}
+
+impl<R: Rig> Rig for Lent<'_, R> {
+    fn info(&self) -> &crate::rig::RigInfo {
+        // Present from creation until drop.
+        match &self.rig {
+            Some(r) => r.info(),
+            None => unreachable!("a lent rig is present until it is dropped"),
+        }
+    }
+    fn step(&mut self, command: &crate::rig::StepCommand) -> Result<crate::rig::StepSamples, RigError> {
+        self.get()?.step(command)
+    }
+    fn reset(&mut self, reset: &RigReset) -> Result<(), RigError> {
+        self.get()?.reset(reset)
+    }
+}
+
+impl<R: Rig> RigSource for SharedRig<R> {
+    fn open(&self, reset: &RigReset) -> Result<Box<dyn Rig + '_>, ExperimentError> {
+        let mut rig = self
+            .slot
+            .lock()
+            .map_err(|_| ExperimentError::Invalid("the shared rig's lock was poisoned".into()))?
+            .take()
+            .ok_or_else(|| ExperimentError::Invalid("the shared rig is busy with another run".into()))?;
+        let reset_result = rig.reset(reset);
+        let lent = Lent {
+            slot: &self.slot,
+            rig: Some(rig),
+        };
+        reset_result?;
+        Ok(Box::new(lent))
+    }
+
+    fn parallelism(&self) -> usize {
+        1
+    }
+
+    fn describe(&self) -> String {
+        self.label.clone()
+    }
+}
+
+/// Progress reporting for long runs (the CLI draws bars; the server streams it).
+pub trait Progress: Sync {
+    /// A phase of `total` units starts.
+    fn start(&self, label: &str, total: u64);
+    /// `n` units done.
+    fn advance(&self, n: u64);
+    /// The phase ended.
+    fn finish(&self);
+}
+
+/// Progress that goes nowhere.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoProgress;
+
+impl Progress for NoProgress {
+    fn start(&self, _label: &str, _total: u64) {}
+    fn advance(&self, _n: u64) {}
+    fn finish(&self) {}
+}
+
+/// Everything an experiment needs besides its own settings.
+pub struct Context<'a> {
+    /// Master seed: inputs, ESN weights, and the rig resets of every run.
+    pub seed: u64,
+    /// Where rigs come from.
+    pub rigs: &'a dyn RigSource,
+    /// Progress sink.
+    pub progress: &'a dyn Progress,
+}
+
+impl Context<'_> {
+    /// Seed of the named run.
+    pub fn run_seed(&self, run: &str) -> u64 {
+        noise::stream_seed(self.seed, &format!("run/{run}"))
+    }
+
+    /// A rig reset for the named run with τ and the starting load.
+    pub fn rig(&self, run: &str, tau_s: f64, load_n: f64) -> Result<Box<dyn Rig + '_>, ExperimentError> {
+        self.rigs.open(&RigReset {
+            seed: self.run_seed(run),
+            tau_s: Some(tau_s),
+            load_n: Some(load_n),
+        })
+    }
+
+    /// Runs `f` over `items` with up to the source's parallelism; results in input order.
+    pub fn map_runs<T: Sync, R: Send>(
+        &self,
+        items: &[T],
+        f: impl Fn(&T) -> Result<R, ExperimentError> + Sync + Send,
+    ) -> Result<Vec<R>, ExperimentError> {
+        use rayon::prelude::*;
+        if self.rigs.parallelism() > 1 {
+            items.par_iter().map(&f).collect()
+        } else {
+            items.iter().map(f).collect()
+        }
+    }
+}
+
+/// What an experiment produced, before it is committed.
+#[derive(Debug)]
+pub struct Outcome {
+    /// The `results.json` document.
+    pub results: Value,
+    /// Rows for `summary.md`.
+    pub summary: Vec<Comparison>,
+}
+
+/// Names accepted by [`run`], in the order `all` runs them.
+pub const NAMES: [&str; 12] = [
+    "bifurcation-open",
+    "length-emulation",
+    "narma2",
+    "embed-sine",
+    "embed-logistic",
+    "embed-rossler",
+    "bifurcation-closed-a",
+    "bifurcation-closed-b",
+    "bifurcation-closed-c",
+    "bifurcation-closed-d",
+    "all",
+    "list",
+];
+
+/// Titles for `summary.md`.
+fn title(name: &str) -> &'static str {
+    match name {
+        "bifurcation-open" => "Open-loop bifurcation of the resistance (Fig. 2)",
+        "length-emulation" => "Length-sensor emulation (Fig. 5)",
+        "narma2" => "NARMA2 (Supplement S3)",
+        "embed-sine" => "Limit-cycle embedding (Fig. 6)",
+        "embed-logistic" => "Logistic-map embedding (Fig. 6)",
+        "embed-rossler" => "Rössler embedding (Fig. 6)",
+        "bifurcation-closed-a" => "Closed-loop bifurcation A: sine at 100 N (Fig. 7A)",
+        "bifurcation-closed-b" => "Closed-loop bifurcation B: sines at 100 N and 250 N (Fig. 7B)",
+        "bifurcation-closed-c" => "Closed-loop bifurcation C: logistic a = 3.7 (Fig. 7C)",
+        "bifurcation-closed-d" => "Closed-loop bifurcation D: logistic a = 3.55 (Fig. 7D)",
+        _ => "Experiment",
+    }
+}
+
+fn run_one(name: &str, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
+    match name {
+        "bifurcation-open" => bifurcation_open::run(ctx, st),
+        // TEMP "length-emulation" => length_emulation::run(ctx, st),
+        // TEMP "narma2" => narma2::run(ctx, st),
+        // TEMP "embed-sine" => embed::run(ctx, st, embed::Target::Sine),
+        // TEMP "embed-logistic" => embed::run(ctx, st, embed::Target::Logistic),
+        // TEMP "embed-rossler" => embed::run(ctx, st, embed::Target::Rossler),
+        // TEMP "bifurcation-closed-a" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::A),
+        // TEMP "bifurcation-closed-b" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::B),
+        // TEMP "bifurcation-closed-c" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::C),
+        // TEMP "bifurcation-closed-d" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::D),
+        other => Err(ExperimentError::Unknown(other.to_string())),
+    }
+}
+
+/// Runs experiment `name` (or `all`) into `out`. Returns the `results.json` document.
+pub fn run(name: &str, ctx: &Context<'_>, out: &Path) -> Result<Value, ExperimentError> {
+    if !NAMES.contains(&name) || name == "list" {
+        return Err(ExperimentError::Unknown(name.to_string()));
+    }
+    if name == "all" {
+        return run_all(ctx, out);
+    }
+    let started = std::time::Instant::now();
+    let st = Staging::new(out)?;
+    let mut outcome = run_one(name, ctx, &st)?;
+    if let Value::Object(map) = &mut outcome.results {
+        map.insert("experiment".into(), Value::from(name));
+        map.insert("seed".into(), Value::from(ctx.seed));
+        map.insert("rig".into(), Value::from(ctx.rigs.describe()));
+        map.insert("elapsed_s".into(), Value::from(started.elapsed().as_secs_f64()));
+    }
+    st.write(
+        "summary.md",
+        output::summary_markdown(title(name), &outcome.summary).as_bytes(),
+    )?;
+    st.write_json("results.json", &outcome.results)?;
+    st.commit()?;
+    Ok(outcome.results)
+}
+
+fn run_all(ctx: &Context<'_>, out: &Path) -> Result<Value, ExperimentError> {
+    let started = std::time::Instant::now();
+    let mut index = serde_json::Map::new();
+    let mut summary = String::from("# pamrc: the paper's experiments, measured\n\n");
+    summary.push_str(&format!(
+        "Seed {}, rig `{}`. Each section is the experiment's own `summary.md`.\n\n",
+        ctx.seed,
+        ctx.rigs.describe()
+    ));
+    for name in NAMES.iter().filter(|n| !matches!(**n, "all" | "list")) {
+        let dir = out.join(name);
+        let results = run(name, ctx, &dir)?;
+        let elapsed = results.get("elapsed_s").and_then(Value::as_f64).unwrap_or(f64::NAN);
+        index.insert(
+            (*name).to_string(),
+            serde_json::json!({ "dir": name, "elapsed_s": elapsed }),
+        );
+        let part = std::fs::read_to_string(dir.join("summary.md")).map_err(|e| ExperimentError::Io {
+            path: dir.join("summary.md").display().to_string(),
+            reason: e.to_string(),
+        })?;
+        summary.push_str(&part);
+    }
+    let results = serde_json::json!({
+        "experiment": "all",
+        "seed": ctx.seed,
+        "rig": ctx.rigs.describe(),
+        "experiments": index,
+        "elapsed_s": started.elapsed().as_secs_f64(),
+    });
+    let st = Staging::new(out)?;
+    st.write("summary.md", summary.as_bytes())?;
+    st.write_json("results.json", &results)?;
+    st.commit()?;
+    Ok(results)
+}

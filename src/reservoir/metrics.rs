@@ -210,9 +210,18 @@ pub fn distinct_values(x: &[f64], resolution: f64) -> usize {
     keys.len()
 }
 
-/// Groups sorted values into clusters separated by gaps larger than `gap`; returns the
-/// cluster means.
-pub fn clusters(values: &[f64], gap: f64) -> Vec<f64> {
+/// A group of nearby values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Cluster {
+    /// Mean of the members.
+    pub mean: f64,
+    /// Number of members.
+    pub count: usize,
+}
+
+/// Groups values into clusters separated by gaps larger than `gap` (single linkage on the
+/// sorted values), in ascending order.
+pub fn clusters(values: &[f64], gap: f64) -> Vec<Cluster> {
     let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
     v.sort_by(f64::total_cmp);
     let mut out = Vec::new();
@@ -220,7 +229,10 @@ pub fn clusters(values: &[f64], gap: f64) -> Vec<f64> {
     for i in 1..=v.len() {
         if i == v.len() || v[i] - v[i - 1] > gap {
             if i > start {
-                out.push(v[start..i].iter().sum::<f64>() / (i - start) as f64);
+                out.push(Cluster {
+                    mean: v[start..i].iter().sum::<f64>() / (i - start) as f64,
+                    count: i - start,
+                });
             }
             start = i;
         }
@@ -279,6 +291,8 @@ mod tests {
         assert_eq!((mx, mn), (vec![1.0], vec![-1.0]));
         assert_eq!(delay_coordinates(&[1.0, 2.0, 3.0], 1), vec![(1.0, 2.0), (2.0, 3.0)]);
         assert_eq!(distinct_values(&[0.1, 0.1004, 0.2], 1e-3), 2);
-        assert_eq!(clusters(&[1.0, 1.1, 5.0, 5.2], 0.5), vec![1.05, 5.1]);
+        let c = clusters(&[5.2, 1.0, 1.1, 5.0, 9.0], 0.5);
+        assert_eq!(c.iter().map(|c| c.count).collect::<Vec<_>>(), vec![2, 2, 1]);
+        assert!((c[0].mean - 1.05).abs() < 1e-12 && (c[1].mean - 5.1).abs() < 1e-12);
     }
 }

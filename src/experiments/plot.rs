@@ -1,0 +1,361 @@
+//! Figures (PNG, plotters) with a bundled open font (DejaVu Sans, `assets/fonts`), so nothing
+//! depends on the fonts of the machine. A figure is a grid of [`Panel`]s of line or point
+//! [`Series`], or a heat map.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+use super::ExperimentError;
+
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+/// Palette (colour-blind friendly, Okabe–Ito).
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(0, 0, 0),
+    RGBColor(240, 228, 66),
+];
+
+fn ensure_font() -> Result<(), ExperimentError> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
+            && plotters::style::register_font("sans-serif", FontStyle::Bold, FONT).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(ExperimentError::Plot("the bundled font could not be loaded".into()))
+    }
+}
+
+fn plot_err<E: std::fmt::Display>(e: E) -> ExperimentError {
+    ExperimentError::Plot(e.to_string())
+}
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Style {
+    /// Connected line.
+    Line,
+    /// Dots of this radius, px.
+    Points(u32),
+}
+
+/// One data series.
+#[derive(Debug, Clone)]
+pub struct Series {
+    /// Legend label (empty: no legend entry).
+    pub label: String,
+    /// (x, y) points.
+    pub points: Vec<(f64, f64)>,
+    /// Line or points.
+    pub style: Style,
+    /// Palette index.
+    pub color: usize,
+}
+
+impl Series {
+    /// A line.
+    pub fn line(label: &str, points: Vec<(f64, f64)>, color: usize) -> Self {
+        Self {
+            label: label.into(),
+            points,
+            style: Style::Line,
+            color,
+        }
+    }
+
+    /// Dots.
+    pub fn points(label: &str, points: Vec<(f64, f64)>, color: usize, radius: u32) -> Self {
+        Self {
+            label: label.into(),
+            points,
+            style: Style::Points(radius),
+            color,
+        }
+    }
+}
+
+/// One panel of a figure.
+#[derive(Debug, Clone, Default)]
+pub struct Panel {
+    /// Title.
+    pub title: String,
+    /// x-axis label with unit.
+    pub x_label: String,
+    /// y-axis label with unit.
+    pub y_label: String,
+    /// Series.
+    pub series: Vec<Series>,
+    /// Logarithmic y axis.
+    pub log_y: bool,
+    /// Logarithmic x axis.
+    pub log_x: bool,
+}
+
+impl Panel {
+    /// A panel with labels and no series yet.
+    pub fn new(title: &str, x_label: &str, y_label: &str) -> Self {
+        Self {
+            title: title.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            ..Self::default()
+        }
+    }
+
+    /// Adds a series.
+    pub fn with(mut self, s: Series) -> Self {
+        self.series.push(s);
+        self
+    }
+
+    /// Log y axis.
+    pub fn log_y(mut self) -> Self {
+        self.log_y = true;
+        self
+    }
+
+    /// Log x axis.
+    pub fn log_x(mut self) -> Self {
+        self.log_x = true;
+        self
+    }
+}
+
+fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite() && (!log || *v > 0.0)) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return if log { (1e-3, 1.0) } else { (0.0, 1.0) };
+    }
+    if log {
+        return (lo / 1.5, hi * 1.5);
+    }
+    if (hi - lo).abs() < 1e-12 {
+        return (lo - 0.5, hi + 0.5);
+    }
+    let pad = 0.05 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Result<(), ExperimentError> {
+    let xs = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+    let ys = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+    let (x0, x1) = range(xs, panel.log_x);
+    let (y0, y1) = range(ys, panel.log_y);
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(&panel.title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64);
+    macro_rules! draw {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(panel.x_label.as_str())
+                .y_desc(panel.y_label.as_str())
+                .label_style(("sans-serif", 13))
+                .axis_desc_style(("sans-serif", 15))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(plot_err)?;
+            let mut any_label = false;
+            for s in &panel.series {
+                let color = PALETTE[s.color % PALETTE.len()];
+                let pts = s.points.iter().copied().filter(|(x, y)| {
+                    x.is_finite() && y.is_finite() && (!panel.log_x || *x > 0.0) && (!panel.log_y || *y > 0.0)
+                });
+                let anno = match s.style {
+                    Style::Line => chart
+                        .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                        .map_err(plot_err)?,
+                    Style::Points(r) => chart
+                        .draw_series(pts.map(|p| Circle::new(p, r, color.mix(0.7).filled())))
+                        .map_err(plot_err)?,
+                };
+                if !s.label.is_empty() {
+                    any_label = true;
+                    anno.label(s.label.as_str())
+                        .legend(move |(x, y)| Rectangle::new([(x, y - 4), (x + 14, y + 4)], color.filled()));
+                }
+            }
+            if any_label {
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(RGBColor(180, 180, 180))
+                    .label_font(("sans-serif", 13))
+                    .draw()
+                    .map_err(plot_err)?;
+            }
+        }};
+    }
+    match (panel.log_x, panel.log_y) {
+        (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1).map_err(plot_err)?),
+        (false, true) => draw!(builder
+            .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+            .map_err(plot_err)?),
+        (true, false) => draw!(builder
+            .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+            .map_err(plot_err)?),
+        (true, true) => {
+            draw!(builder
+                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+                .map_err(plot_err)?)
+        }
+    }
+    Ok(())
+}
+
+/// Renders `panels` on a grid of `cols` columns into a PNG at `path`; each panel is
+/// `panel_px` (width, height).
+pub fn render(path: &Path, panels: &[Panel], cols: usize, panel_px: (u32, u32)) -> Result<(), ExperimentError> {
+    ensure_font()?;
+    let cols = cols.max(1);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let size = (panel_px.0 * cols as u32, panel_px.1 * rows as u32);
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let areas = root.split_evenly((rows, cols));
+    for (area, panel) in areas.iter().zip(panels) {
+        draw_panel(area, panel)?;
+    }
+    root.present().map_err(plot_err)?;
+    Ok(())
+}
+
+/// A heat map of `values[iy][ix]` over centres `xs` x `ys` (NaN cells left blank), with a
+/// colour bar, into a PNG at `path`.
+#[allow(clippy::too_many_arguments)]
+pub fn heatmap(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    value_label: &str,
+    xs: &[f64],
+    ys: &[f64],
+    values: &[Vec<f64>],
+) -> Result<(), ExperimentError> {
+    ensure_font()?;
+    let root = BitMapBackend::new(path, (900, 640)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    let (main, bar) = root.split_horizontally(780);
+    let (vmin, vmax) = range(values.iter().flatten().copied(), false);
+    let half = |v: &[f64], i: usize| {
+        if v.len() > 1 {
+            (v[1] - v[0]).abs() / 2.0
+        } else {
+            0.5 + 0.0 * i as f64
+        }
+    };
+    let (x0, x1) = (xs[0] - half(xs, 0), xs[xs.len() - 1] + half(xs, 0));
+    let (y0, y1) = (ys[0] - half(ys, 0), ys[ys.len() - 1] + half(ys, 0));
+    let mut chart = ChartBuilder::on(&main)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 15))
+        .disable_mesh()
+        .draw()
+        .map_err(plot_err)?;
+    let color = |v: f64| {
+        let t = ((v - vmin) / (vmax - vmin)).clamp(0.0, 1.0);
+        ViridisRGB::get_color(t)
+    };
+    let (hx, hy) = (half(xs, 0), half(ys, 0));
+    for (iy, row) in values.iter().enumerate() {
+        for (ix, &v) in row.iter().enumerate() {
+            if v.is_finite() {
+                let (cx, cy) = (xs[ix], ys[iy]);
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(cx - hx, cy - hy), (cx + hx, cy + hy)],
+                        color(v).filled(),
+                    )))
+                    .map_err(plot_err)?;
+            }
+        }
+    }
+    let mut cb = ChartBuilder::on(&bar)
+        .margin_top(40)
+        .margin_bottom(52)
+        .margin_right(8)
+        .y_label_area_size(60)
+        .caption(value_label, ("sans-serif", 13))
+        .build_cartesian_2d(0.0..1.0, vmin..vmax)
+        .map_err(plot_err)?;
+    cb.configure_mesh()
+        .disable_x_axis()
+        .disable_mesh()
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(plot_err)?;
+    let steps = 100;
+    for i in 0..steps {
+        let a = vmin + (vmax - vmin) * i as f64 / steps as f64;
+        let b = vmin + (vmax - vmin) * (i + 1) as f64 / steps as f64;
+        cb.draw_series(std::iter::once(Rectangle::new([(0.0, a), (1.0, b)], color(a).filled())))
+            .map_err(plot_err)?;
+    }
+    root.present().map_err(plot_err)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn renders_a_png_with_the_bundled_font() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.png");
+        let panel = Panel::new("sine", "t (s)", "u (MPa)")
+            .with(Series::line(
+                "u",
+                (0..50).map(|i| (i as f64, (i as f64 / 5.0).sin())).collect(),
+                0,
+            ))
+            .with(Series::points("", vec![(1.0, 0.5)], 1, 3));
+        render(&path, &[panel.clone(), panel.log_x()], 2, (400, 300)).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        let hm = dir.path().join("h.png");
+        heatmap(
+            &hm,
+            "map",
+            "x",
+            "y",
+            "v",
+            &[1.0, 2.0],
+            &[0.0, 1.0, 2.0],
+            &[vec![1.0, 2.0], vec![f64::NAN, 3.0], vec![0.0, 1.0]],
+        )
+        .unwrap();
+        assert!(std::fs::metadata(&hm).unwrap().len() > 1000);
+    }
+}
