@@ -136,16 +136,12 @@ pub fn teacher_force_and_train(
     progress: &dyn Progress,
 ) -> Result<Trained, ExperimentError> {
     let mut data = RidgeData::new(lp.multiplexer().dim(), 1);
-    collect_teacher_forced(
-        lp,
-        rig,
-        targets,
-        settings.wash,
-        settings.train,
+    let block = ForcedBlock {
+        wash: settings.wash,
+        train: settings.train,
         load_n,
-        &mut data,
-        progress,
-    )?;
+    };
+    collect_teacher_forced(lp, rig, targets, block, &mut data, progress)?;
     let trained = data.train(&settings.lambda)?;
     lp.set_readout(trained.readout.clone())?;
     Ok(trained)
