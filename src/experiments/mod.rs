@@ -7,7 +7,9 @@
 //! Every run inside an experiment starts with a reset to a seed derived from the
 //! experiment's seed and the run's name, so results do not depend on how runs are scheduled.
 
+pub mod baselines;
 pub mod bifurcation_open;
+pub mod length_emulation;
 pub mod output;
 pub mod plot;
 pub mod protocol;
@@ -294,7 +296,7 @@ fn title(name: &str) -> &'static str {
 fn run_one(name: &str, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
     match name {
         "bifurcation-open" => bifurcation_open::run(ctx, st),
-        // TEMP "length-emulation" => length_emulation::run(ctx, st),
+        "length-emulation" => length_emulation::run(ctx, st),
         // TEMP "narma2" => narma2::run(ctx, st),
         // TEMP "embed-sine" => embed::run(ctx, st, embed::Target::Sine),
         // TEMP "embed-logistic" => embed::run(ctx, st, embed::Target::Logistic),

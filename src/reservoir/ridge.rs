@@ -53,6 +53,7 @@ pub struct Gram {
     shifted: bool,
     /// Lower triangle of the (D+1+K)² Gram matrix.
     gram: Mat<f64>,
+    /// (D+1+K) x CHUNK_ROWS: pending rows as columns.
     chunk: Mat<f64>,
     rows_in_chunk: usize,
     count: u64,
@@ -69,7 +70,7 @@ impl Gram {
             shift_y: vec![0.0; outputs],
             shifted: false,
             gram: Mat::zeros(p, p),
-            chunk: Mat::zeros(CHUNK_ROWS, p),
+            chunk: Mat::zeros(p, CHUNK_ROWS),
             rows_in_chunk: 0,
             count: 0,
         }
@@ -104,14 +105,18 @@ impl Gram {
             self.shift_y.copy_from_slice(y);
             self.shifted = true;
         }
-        let r = self.rows_in_chunk;
+        // The chunk is stored transposed (one contiguous column per row of data).
         let d = self.dim;
-        for (j, (&v, &s)) in x.iter().zip(&self.shift_x).enumerate() {
-            self.chunk[(r, j)] = v - s;
+        let col = self.chunk.col_mut(self.rows_in_chunk).try_as_col_major_mut();
+        let Some(col) = col.map(|c| c.as_slice_mut()) else {
+            unreachable!("a freshly allocated faer matrix has contiguous columns")
+        };
+        for ((dst, &v), &s) in col[..d].iter_mut().zip(x).zip(&self.shift_x) {
+            *dst = v - s;
         }
-        self.chunk[(r, d)] = 1.0;
-        for (c, (&v, &s)) in y.iter().zip(&self.shift_y).enumerate() {
-            self.chunk[(r, d + 1 + c)] = v - s;
+        col[d] = 1.0;
+        for ((dst, &v), &s) in col[d + 1..].iter_mut().zip(y).zip(&self.shift_y) {
+            *dst = v - s;
         }
         self.rows_in_chunk += 1;
         self.count += 1;
@@ -120,24 +125,44 @@ impl Gram {
         }
     }
 
-    /// Folds the pending rows into the Gram matrix: G += CᵀC (lower triangle).
+    /// Folds the pending rows into the Gram matrix: G += CCᵀ with C the transposed chunk
+    /// (lower triangle).
     fn flush(&mut self) {
         if self.rows_in_chunk == 0 {
             return;
         }
-        let rows = self.chunk.as_ref().subrows(0, self.rows_in_chunk);
+        let cols = self.chunk.as_ref().subcols(0, self.rows_in_chunk);
         triangular::matmul(
             self.gram.as_mut(),
             BlockStructure::TriangularLower,
             Accum::Add,
-            rows.transpose(),
+            cols,
             BlockStructure::Rectangular,
-            rows,
+            cols.transpose(),
             BlockStructure::Rectangular,
             1.0,
             Par::Seq,
         );
         self.rows_in_chunk = 0;
+    }
+
+    /// NMSE (paper Eq. 8) of `readout` on the rows summarised here, per output.
+    pub fn nmse(&mut self, readout: &Readout) -> Result<Vec<f64>, ReservoirError> {
+        if readout.dim != self.dim || readout.outputs != self.outputs {
+            return Err(ReservoirError::InvalidReadout(format!(
+                "readout is {} x {} but the data are {} x {}",
+                readout.dim, readout.outputs, self.dim, self.outputs
+            )));
+        }
+        let g = self.symmetric();
+        let (d, k) = (self.dim, self.outputs);
+        // ŷ − y = wᵀ(x − s) + (b + wᵀs − t) − (y − t): weights and intercept in the shifted frame.
+        let w = Mat::from_fn(d, k, |j, c| readout.weights[c * d + j]);
+        let c = (0..k)
+            .map(|c| readout.bias[c] + (0..d).map(|j| w[(j, c)] * self.shift_x[j]).sum::<f64>() - self.shift_y[c])
+            .collect();
+        let sol = ShiftedSolution { w, c };
+        Ok((0..k).map(|out| nmse_one(&g, d, out, &sol)).collect())
     }
 
     /// The full symmetric Gram matrix (pending rows folded in).
@@ -206,30 +231,35 @@ fn solve(g: &Mat<f64>, dim: usize, outputs: usize, lambda: f64) -> Result<Shifte
     Ok(ShiftedSolution { w, c })
 }
 
+/// NMSE (Eq. 8) of output `k` of `sol` on the rows summarised by `g`:
+/// SSE = yᵀy − 2θᵀXᵀy + θᵀXᵀXθ with θ = [w; c] in the shifted frame.
+fn nmse_one(g: &Mat<f64>, dim: usize, k: usize, sol: &ShiftedSolution) -> f64 {
+    let n = g[(dim, dim)];
+    let yk = dim + 1 + k;
+    let theta: Vec<f64> = (0..dim)
+        .map(|j| sol.w[(j, k)])
+        .chain(std::iter::once(sol.c[k]))
+        .collect();
+    let mut quad = 0.0;
+    let mut cross = 0.0;
+    for (i, ti) in theta.iter().enumerate() {
+        cross += ti * g[(yk, i)];
+        let row: f64 = theta.iter().enumerate().map(|(j, tj)| g[(i, j)] * tj).sum();
+        quad += ti * row;
+    }
+    let sse = (g[(yk, yk)] - 2.0 * cross + quad).max(0.0);
+    let mean = g[(yk, dim)] / n;
+    let var = g[(yk, yk)] / n - mean * mean;
+    if var > 0.0 {
+        sse / n / var
+    } else {
+        f64::INFINITY
+    }
+}
+
 /// Mean over outputs of the NMSE (Eq. 8) of `sol` on the rows summarised by `g`.
 fn nmse_on(g: &Mat<f64>, dim: usize, outputs: usize, sol: &ShiftedSolution) -> f64 {
-    let n = g[(dim, dim)];
-    let mut total = 0.0;
-    for k in 0..outputs {
-        let yk = dim + 1 + k;
-        let theta: Vec<f64> = (0..dim)
-            .map(|j| sol.w[(j, k)])
-            .chain(std::iter::once(sol.c[k]))
-            .collect();
-        let mut quad = 0.0;
-        let mut cross = 0.0;
-        for (i, ti) in theta.iter().enumerate() {
-            cross += ti * g[(yk, i)];
-            for (j, tj) in theta.iter().enumerate() {
-                quad += ti * g[(i, j)] * tj;
-            }
-        }
-        let sse = (g[(yk, yk)] - 2.0 * cross + quad).max(0.0);
-        let mean = g[(yk, dim)] / n;
-        let var = g[(yk, yk)] / n - mean * mean;
-        total += if var > 0.0 { sse / n / var } else { f64::INFINITY };
-    }
-    total / outputs as f64
+    (0..outputs).map(|k| nmse_one(g, dim, k, sol)).sum::<f64>() / outputs as f64
 }
 
 /// Training data for a readout: a fit block and an optional validation block.
@@ -495,6 +525,34 @@ mod tests {
         assert!(t.validation_nmse.unwrap() < 1e-3);
         assert!((t.readout.weights[0] - 2.0).abs() < 0.01);
         assert_eq!(t.readout.n_train, 2000);
+    }
+
+    #[test]
+    fn gram_nmse_equals_direct_nmse() {
+        let mut rng = noise::stream(5, "test/ridge-nmse");
+        let mut data = RidgeData::new(2, 1);
+        let rows: Vec<([f64; 2], f64)> = (0..700)
+            .map(|_| {
+                let x = [rng.random::<f64>() * 10.0 + 50.0, rng.random::<f64>()];
+                (x, 0.5 * x[0] - 2.0 * x[1] + rng.random::<f64>())
+            })
+            .collect();
+        for (x, y) in &rows[..500] {
+            data.push(x, &[*y]);
+        }
+        let r = data.train(&Lambda::Fixed(1e-3)).unwrap().readout;
+        let mut test = Gram::new(2, 1);
+        for (x, y) in &rows[500..] {
+            test.push(x, &[*y]);
+        }
+        let pred: Vec<f64> = rows[500..].iter().map(|(x, _)| r.predict(x)).collect();
+        let target: Vec<f64> = rows[500..].iter().map(|(_, y)| *y).collect();
+        let direct = crate::reservoir::metrics::nmse(&pred, &target);
+        let via_gram = test.nmse(&r).unwrap()[0];
+        assert!(
+            (direct - via_gram).abs() < 1e-9 * (1.0 + direct),
+            "{direct} vs {via_gram}"
+        );
     }
 
     #[test]
