@@ -129,6 +129,38 @@ impl StreamedFit {
     }
 }
 
+/// A readout on columns `cols` of stored states (`states` row-major, `dim_all` per step):
+/// the scores of [`StreamedFit`] and the full readout's predictions on the evaluation block.
+pub fn fit_stored(
+    states: &[f64],
+    dim_all: usize,
+    cols: &[usize],
+    targets: &[f64],
+    split: Split,
+    train_sizes: &[usize],
+) -> Result<(FitScores, Vec<f64>), ExperimentError> {
+    let mut fit = StreamedFit::new(cols.len(), split, train_sizes);
+    let mut x = vec![0.0; cols.len()];
+    let row = |n: usize, x: &mut [f64]| {
+        let r = &states[n * dim_all..(n + 1) * dim_all];
+        for (dst, &c) in x.iter_mut().zip(cols) {
+            *dst = r[c];
+        }
+    };
+    for n in 0..split.total() {
+        row(n, &mut x);
+        fit.push(n, &x, targets[n]);
+    }
+    let scores = fit.finish()?;
+    let pred = (split.wash + split.train..split.total())
+        .map(|n| {
+            row(n, &mut x);
+            scores.readout.predict(&x)
+        })
+        .collect();
+    Ok((scores, pred))
+}
+
 /// Scores of an N-node ESN (weights from `seed`) for every coupling A_cp in `couplings`,
 /// run as one batch; the readout of each coupling sees x_t after input u_t.
 pub fn esn_scores(

@@ -6,7 +6,7 @@
 use rayon::prelude::*;
 use serde_json::json;
 
-use super::baselines::{evaluate_esn, EsnEvaluation, Selection, Split, StreamedFit};
+use super::baselines::{evaluate_esn, fit_stored, EsnEvaluation, Selection, Split};
 use super::output::{fmt, Comparison};
 use super::plot::{self, Panel, Series};
 use super::protocol;
@@ -78,39 +78,6 @@ fn esn_plan(nodes: usize, seeds: usize) -> (usize, Selection) {
     }
 }
 
-/// PRC readout on sensor columns `cols` of the stored states: NMSE on the evaluation block,
-/// per training size (prefixes of the training block) and for the full block, plus the
-/// evaluation predictions of the full readout.
-fn prc(
-    states: &[f64],
-    dim_all: usize,
-    cols: &[usize],
-    targets: &[f64],
-    split: Split,
-    train_sizes: &[usize],
-) -> Result<(f64, Vec<f64>, Vec<f64>), ExperimentError> {
-    let mut fit = StreamedFit::new(cols.len(), split, train_sizes);
-    let mut x = vec![0.0; cols.len()];
-    for n in 0..split.total() {
-        let row = &states[n * dim_all..(n + 1) * dim_all];
-        for (dst, &c) in x.iter_mut().zip(cols) {
-            *dst = row[c];
-        }
-        fit.push(n, &x, targets[n]);
-    }
-    let scores = fit.finish()?;
-    let readout = &scores.readout;
-    let eval_start = split.wash + split.train;
-    let pred: Vec<f64> = (eval_start..split.total())
-        .map(|n| {
-            let row = &states[n * dim_all..(n + 1) * dim_all];
-            let x: Vec<f64> = cols.iter().map(|&c| row[c]).collect();
-            readout.predict(&x)
-        })
-        .collect();
-    Ok((scores.eval_nmse, scores.eval_nmse_by_train_size, pred))
-}
-
 /// Runs the experiment.
 pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
     let s = Settings::default();
@@ -155,8 +122,11 @@ pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> 
     let with_load = cols_of(&[0, 1, 2]);
 
     ctx.progress.start("length-emulation: readouts and baselines", 4);
-    let (prc_without, _, _) = prc(&states, dim_all, &without_load, &targets, split, &[])?;
-    let (prc_with, prc_by_size, prc_pred) = prc(&states, dim_all, &with_load, &targets, split, &s.train_sizes)?;
+    let (prc_without, _) = fit_stored(&states, dim_all, &without_load, &targets, split, &[])?;
+    let (prc_with_scores, prc_pred) = fit_stored(&states, dim_all, &with_load, &targets, split, &s.train_sizes)?;
+    let prc_without = prc_without.eval_nmse;
+    let prc_with = prc_with_scores.eval_nmse;
+    let prc_by_size = prc_with_scores.eval_nmse_by_train_size;
     ctx.progress.advance(1);
 
     // 2. Physical model of Eq. 18 driven by the measured pressures, bias on the training block.

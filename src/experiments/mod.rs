@@ -9,7 +9,9 @@
 
 pub mod baselines;
 pub mod bifurcation_open;
+pub mod embed;
 pub mod length_emulation;
+pub mod narma2;
 pub mod output;
 pub mod plot;
 pub mod protocol;
@@ -297,10 +299,10 @@ fn run_one(name: &str, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, Exper
     match name {
         "bifurcation-open" => bifurcation_open::run(ctx, st),
         "length-emulation" => length_emulation::run(ctx, st),
-        // TEMP "narma2" => narma2::run(ctx, st),
-        // TEMP "embed-sine" => embed::run(ctx, st, embed::Target::Sine),
-        // TEMP "embed-logistic" => embed::run(ctx, st, embed::Target::Logistic),
-        // TEMP "embed-rossler" => embed::run(ctx, st, embed::Target::Rossler),
+        "narma2" => narma2::run(ctx, st),
+        "embed-sine" => embed::run(ctx, st, embed::Target::Sine),
+        "embed-logistic" => embed::run(ctx, st, embed::Target::Logistic),
+        "embed-rossler" => embed::run(ctx, st, embed::Target::Rossler),
         // TEMP "bifurcation-closed-a" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::A),
         // TEMP "bifurcation-closed-b" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::B),
         // TEMP "bifurcation-closed-c" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::C),

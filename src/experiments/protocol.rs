@@ -119,7 +119,9 @@ pub fn collect_teacher_forced(
         |i| if i == 0 { load_n } else { None },
         |i, _, x| {
             if i >= wash {
-                data.push(x, &[targets[i + 1]]);
+                // The last 10% of the block is the validation block of Lambda::Validate;
+                // a fixed λ trains on all of it.
+                data.push_split(i - wash, train, x, &[targets[i + 1]]);
             }
             Ok(())
         },
