@@ -147,9 +147,9 @@ pub fn fit_stored(
             *dst = r[c];
         }
     };
-    for n in 0..split.total() {
+    for (n, &y) in targets.iter().enumerate().take(split.total()) {
         row(n, &mut x);
-        fit.push(n, &x, targets[n]);
+        fit.push(n, &x, y);
     }
     let scores = fit.finish()?;
     let pred = (split.wash + split.train..split.total())
