@@ -8,6 +8,7 @@
 //! experiment's seed and the run's name, so results do not depend on how runs are scheduled.
 
 pub mod baselines;
+pub mod bifurcation_closed;
 pub mod bifurcation_open;
 pub mod embed;
 pub mod length_emulation;
@@ -15,6 +16,7 @@ pub mod narma2;
 pub mod output;
 pub mod plot;
 pub mod protocol;
+pub mod regime;
 
 use std::path::Path;
 use std::sync::Mutex;
@@ -303,10 +305,10 @@ fn run_one(name: &str, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, Exper
         "embed-sine" => embed::run(ctx, st, embed::Target::Sine),
         "embed-logistic" => embed::run(ctx, st, embed::Target::Logistic),
         "embed-rossler" => embed::run(ctx, st, embed::Target::Rossler),
-        // TEMP "bifurcation-closed-a" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::A),
-        // TEMP "bifurcation-closed-b" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::B),
-        // TEMP "bifurcation-closed-c" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::C),
-        // TEMP "bifurcation-closed-d" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::D),
+        "bifurcation-closed-a" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::A),
+        "bifurcation-closed-b" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::B),
+        "bifurcation-closed-c" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::C),
+        "bifurcation-closed-d" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::D),
         other => Err(ExperimentError::Unknown(other.to_string())),
     }
 }

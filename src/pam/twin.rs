@@ -142,6 +142,20 @@ impl StepConstants {
     }
 }
 
+/// Values below this magnitude are flushed to zero. A pressure held at 0 MPa, or a velocity
+/// in a noise-free rest, decays geometrically and would reach subnormal floats after ~85 s
+/// of simulated time, where arithmetic is ~100x slower; nothing physical lives below 1e-300.
+const FLUSH_BELOW: f64 = 1e-300;
+
+#[inline(always)]
+fn flush_tiny(v: f64) -> f64 {
+    if v.abs() < FLUSH_BELOW {
+        0.0
+    } else {
+        v
+    }
+}
+
 /// The PAM digital twin. Implements [`Rig`].
 #[derive(Debug, Clone)]
 pub struct PamTwin {
@@ -278,7 +292,7 @@ impl PamTwin {
         // Classical RK4 on (x, v), spec Eq. 2-3.
         let (xn, vn) = m.rk4_substep(x, v, p, load_n, h);
         s.displacement_m = xn;
-        s.velocity_m_per_s = vn;
+        s.velocity_m_per_s = flush_tiny(vn);
 
         // Thickness relaxation toward d(l) at the start-of-substep length, spec Eq. 13.
         let target = m.thickness_mm(m.length_mm(x));
@@ -304,7 +318,7 @@ impl PamTwin {
                 (-h * m.valve_rate_factor(u_mpa, p) / tau).exp()
             }
         };
-        s.pressure_mpa = (u_mpa + (p - u_mpa) * decay).max(0.0);
+        s.pressure_mpa = flush_tiny((u_mpa + (p - u_mpa) * decay).max(0.0));
 
         // Load fluctuation, spec Eq. 6 (exact OU update).
         if self.params.noise {
@@ -556,6 +570,19 @@ mod tests {
             .unwrap();
         }
         assert!(twin.length_mm() > base + 5.0);
+    }
+
+    #[test]
+    fn pressure_held_at_zero_never_goes_subnormal() {
+        // Regression: 0 MPa for minutes decayed p geometrically into subnormal floats, which
+        // made closed-loop sweeps that collapse to 0 MPa four times slower.
+        let mut twin = PamTwin::new("t", quiet(), 1).unwrap();
+        for _ in 0..1000 {
+            twin.step(&StepCommand::pressure(0.0)).unwrap();
+        }
+        let s = twin.state();
+        assert_eq!(s.pressure_mpa, 0.0);
+        assert!(s.velocity_m_per_s == 0.0 || s.velocity_m_per_s.is_normal());
     }
 
     #[test]

@@ -176,11 +176,18 @@ pub fn local_minima(x: &[f64], settings: &MinimaSettings) -> Vec<Minimum> {
     out
 }
 
-/// Strict local maxima and minima of a sequence (closed-loop sine tasks, spec 4), as values.
+/// Local maxima and minima of a sequence (closed-loop sine tasks, spec 4), as values. A
+/// plateau (e.g. commands held at the clamp) counts once, like a strict extremum.
 pub fn local_extrema(x: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let mut compressed: Vec<f64> = Vec::with_capacity(x.len());
+    for &v in x {
+        if compressed.last() != Some(&v) {
+            compressed.push(v);
+        }
+    }
     let mut maxima = Vec::new();
     let mut minima = Vec::new();
-    for w in x.windows(3) {
+    for w in compressed.windows(3) {
         if w[1] > w[0] && w[1] > w[2] {
             maxima.push(w[1]);
         } else if w[1] < w[0] && w[1] < w[2] {
@@ -217,6 +224,10 @@ pub struct Cluster {
     pub mean: f64,
     /// Number of members.
     pub count: usize,
+    /// Smallest member.
+    pub min: f64,
+    /// Largest member.
+    pub max: f64,
 }
 
 /// Groups values into clusters separated by gaps larger than `gap` (single linkage on the
@@ -232,6 +243,8 @@ pub fn clusters(values: &[f64], gap: f64) -> Vec<Cluster> {
                 out.push(Cluster {
                     mean: v[start..i].iter().sum::<f64>() / (i - start) as f64,
                     count: i - start,
+                    min: v[start],
+                    max: v[i - 1],
                 });
             }
             start = i;
@@ -289,6 +302,9 @@ mod tests {
     fn extrema_delay_distinct_clusters() {
         let (mx, mn) = local_extrema(&[0.0, 1.0, 0.0, -1.0, 0.0]);
         assert_eq!((mx, mn), (vec![1.0], vec![-1.0]));
+        // Plateaus at a clamp count once.
+        let (mx, mn) = local_extrema(&[0.1, 0.5, 0.5, 0.5, 0.2, 0.0, 0.0, 0.3, 0.5, 0.5, 0.1]);
+        assert_eq!((mx, mn), (vec![0.5, 0.5], vec![0.0]));
         assert_eq!(delay_coordinates(&[1.0, 2.0, 3.0], 1), vec![(1.0, 2.0), (2.0, 3.0)]);
         assert_eq!(distinct_values(&[0.1, 0.1004, 0.2], 1e-3), 2);
         let c = clusters(&[5.2, 1.0, 1.1, 5.0, 9.0], 0.5);
