@@ -1,0 +1,83 @@
+//! Bad input on the command line: a one-line error saying what to fix, non-zero exit, and
+//! nothing half-written.
+
+use super::util::run;
+
+fn assert_one_line_error(args: &[&str], needle: &str) {
+    let out = run(args);
+    assert!(!out.status.success(), "{args:?} should fail");
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{args:?}: expected one line, got:\n{err}");
+    assert!(lines[0].starts_with("error: "), "{err}");
+    assert!(lines[0].contains(needle), "{args:?}: {err} should mention {needle}");
+}
+
+fn params_file(dir: &std::path::Path, name: &str, json: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, json).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+#[test]
+fn bad_parameters_and_names_fail_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let out = out.to_str().unwrap();
+    let cases = [
+        (params_file(dir.path(), "tau.json", r#"{"tau_s": -0.1}"#), "tau_s"),
+        (params_file(dir.path(), "l.json", r#"{"subsamples": 0}"#), "subsamples"),
+        (
+            params_file(dir.path(), "grid.json", r#"{"tau_s": 0.10005}"#),
+            "multiple of dt_s",
+        ),
+        (
+            params_file(dir.path(), "p.json", r#"{"pressure_max_mpa": -1.0}"#),
+            "pressure_max_mpa",
+        ),
+        (
+            params_file(dir.path(), "load.json", r#"{"initial_load_n": 1e6}"#),
+            "initial_load_n",
+        ),
+        (
+            params_file(dir.path(), "typo.json", r#"{"tau": 0.1}"#),
+            "unknown field `tau`",
+        ),
+        (
+            params_file(dir.path(), "garbage.json", "not json"),
+            "cannot read parameters file",
+        ),
+        (
+            dir.path().join("missing.json").to_str().unwrap().to_string(),
+            "cannot read parameters file",
+        ),
+    ];
+    for (file, needle) in &cases {
+        assert_one_line_error(
+            &["experiment", "bifurcation-open", "--out", out, "--params", file],
+            needle,
+        );
+    }
+    assert_one_line_error(
+        &["experiment", "no-such-thing", "--out", out],
+        "unknown experiment `no-such-thing`",
+    );
+    // Nothing was written for the failed runs.
+    assert!(!std::path::Path::new(out).join("results.json").exists());
+}
+
+#[test]
+fn experiment_list_names_every_experiment() {
+    let out = run(&["experiment", "list"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for name in [
+        "bifurcation-open",
+        "length-emulation",
+        "embed-logistic",
+        "bifurcation-closed-d",
+        "all",
+    ] {
+        assert!(text.lines().any(|l| l == name), "{name} missing from:\n{text}");
+    }
+}
