@@ -2,7 +2,7 @@
 //!
 //! The data are never stored: [`Gram`] accumulates the augmented Gram matrix of
 //! [x − s, 1, y − t] step by step (s, t: the first row, a shift that keeps the sums well
-//! conditioned), in chunks of [`CHUNK_ROWS`] rows folded in by a rank-k update with faer.
+//! conditioned), in chunks of about [`CHUNK_BYTES`] folded in by a rank-k update with faer.
 //! Memory is O((D + K)²) whatever the number of steps. From the Gram matrix follow the
 //! training means and standard deviations (z-scoring, spec 2), the standardised normal
 //! equations, and the validation error of any weights, so λ is chosen on a validation block
@@ -17,8 +17,15 @@ use serde::{Deserialize, Serialize};
 
 use super::ReservoirError;
 
-/// Rows gathered before one rank-k update of the Gram matrix.
-pub const CHUNK_ROWS: usize = 256;
+/// Bytes of pending rows gathered before one rank-k update of the Gram matrix: large enough
+/// to amortise the update for narrow designs, small enough for wide ones (600-node ESNs).
+pub const CHUNK_BYTES: usize = 512 * 1024;
+/// Bounds on the rows per update.
+const CHUNK_ROWS_RANGE: (usize, usize) = (32, 4096);
+
+fn chunk_rows(width: usize) -> usize {
+    (CHUNK_BYTES / (8 * width.max(1))).clamp(CHUNK_ROWS_RANGE.0, CHUNK_ROWS_RANGE.1)
+}
 /// Default ridge parameter (spec 2).
 pub const DEFAULT_LAMBDA: f64 = 1e-4;
 /// λ candidates for validation (spec 2): 10⁻⁸ … 10⁰.
@@ -53,7 +60,7 @@ pub struct Gram {
     shifted: bool,
     /// Lower triangle of the (D+1+K)² Gram matrix.
     gram: Mat<f64>,
-    /// (D+1+K) x CHUNK_ROWS: pending rows as columns.
+    /// (D+1+K) x rows: pending rows as columns.
     chunk: Mat<f64>,
     rows_in_chunk: usize,
     count: u64,
@@ -70,7 +77,7 @@ impl Gram {
             shift_y: vec![0.0; outputs],
             shifted: false,
             gram: Mat::zeros(p, p),
-            chunk: Mat::zeros(p, CHUNK_ROWS),
+            chunk: Mat::zeros(p, chunk_rows(p)),
             rows_in_chunk: 0,
             count: 0,
         }
@@ -120,7 +127,7 @@ impl Gram {
         }
         self.rows_in_chunk += 1;
         self.count += 1;
-        if self.rows_in_chunk == CHUNK_ROWS {
+        if self.rows_in_chunk == self.chunk.ncols() {
             self.flush();
         }
     }
