@@ -10,9 +10,12 @@
 //! - [`rig`]: the [`rig::Rig`] trait every muscle implements and the types that cross it.
 //! - [`reservoir`]: input signals, time-multiplexing, ridge readout, open/closed loop, ESN and
 //!   physical-model baselines, metrics. Knows nothing of networks.
+//! - [`session`]: reservoir sessions on one or more rigs as a synchronous engine (phases,
+//!   multi-PAM states, open/closed switching, load schedules). Knows nothing of networks.
 //! - [`experiments`]: the paper's experiments as protocols over a [`rig::Rig`], with
 //!   figures and `results.json`.
 pub mod experiments;
 pub mod pam;
 pub mod reservoir;
 pub mod rig;
+pub mod session;

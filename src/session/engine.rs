@@ -1,0 +1,481 @@
+//! The session engine: steps K rigs together as one reservoir.
+//!
+//! State x_n = [x_n(rig 0); …; x_n(rig K−1)], each rig's part multiplexed as paper Eq. 3;
+//! outputs ŷ_n ∈ ℝ^K (paper Eq. 4); in closed loop output k, clamped (paper Eq. 6), is the
+//! next command of rig k. With one rig the arithmetic is exactly
+//! [`crate::reservoir::ReservoirLoop`]'s.
+
+use serde::Serialize;
+
+use super::phase::{LoadSchedule, PhaseKind, PhaseSpec, TargetSpec};
+use super::SessionError;
+use crate::reservoir::ridge::Gram;
+use crate::reservoir::{clamp_command, Lambda, Multiplexer, Readout, RidgeData};
+use crate::rig::{Rig, RigInfo, StepCommand, StepSamples};
+
+/// Settings fixed at creation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EngineConfig {
+    /// Sensors in each rig's part of the state.
+    pub sensors: Vec<String>,
+    /// Eq. 6 clamp range, MPa.
+    pub clamp_mpa: [f64; 2],
+    /// Ridge setting used by [`Engine::train`] unless overridden.
+    pub lambda: Lambda,
+}
+
+/// One step as the session saw it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutcome {
+    /// Session step index n.
+    pub n: u64,
+    /// Index of the step in its phase.
+    pub phase_step: u64,
+    /// Whether the step ran closed loop.
+    pub closed: bool,
+    /// Command per rig, MPa.
+    pub u_mpa: Vec<f64>,
+    /// Outputs (empty without a readout).
+    pub y_hat: Vec<f64>,
+    /// Target per output, when the phase has one.
+    pub target: Vec<f64>,
+    /// Load per rig after the step's change, N.
+    pub load_n: Vec<f64>,
+    /// x_n.
+    pub state: Vec<f64>,
+    /// Raw samples per rig.
+    pub samples: Vec<StepSamples>,
+}
+
+/// What training measured.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrainReport {
+    /// NMSE on the collected rows, per output.
+    pub train_nmse: Vec<f64>,
+    /// NMSE on the validation block at the chosen λ (validated λ only).
+    pub validation_nmse: Option<f64>,
+    /// λ used.
+    pub lambda: f64,
+    /// Rows trained on.
+    pub rows: u64,
+}
+
+/// The engine of one session.
+#[derive(Debug, Clone)]
+pub struct Engine {
+    config: EngineConfig,
+    muxes: Vec<Multiplexer>,
+    load_limits_n: [f64; 2],
+    dim: usize,
+    data: RidgeData,
+    /// Gram of every collected row, for the training NMSE.
+    all_rows: Gram,
+    readout: Option<Readout>,
+    last_y_hat: Option<Vec<f64>>,
+    last_u_mpa: Vec<f64>,
+    loads_n: Vec<f64>,
+    state: Vec<f64>,
+    n: u64,
+    /// Open/closed override of the running phase (set by a mode switch).
+    mode_override: Option<bool>,
+    /// Load schedule override set between phases or during one, and the step it starts.
+    load_override: Option<(LoadSchedule, u64)>,
+}
+
+impl Engine {
+    /// An engine over rigs described by `rigs` (state order), with `config`.
+    pub fn new(rigs: &[RigInfo], config: EngineConfig) -> Result<Self, SessionError> {
+        if rigs.is_empty() {
+            return Err(SessionError::Invalid("a session needs at least one rig".into()));
+        }
+        let [lo, hi] = config.clamp_mpa;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(SessionError::Invalid(format!(
+                "clamp range must be finite with min < max, got [{lo}, {hi}]"
+            )));
+        }
+        let names: Vec<&str> = config.sensors.iter().map(String::as_str).collect();
+        let muxes = rigs
+            .iter()
+            .map(|info| Multiplexer::new(info, &names))
+            .collect::<Result<Vec<_>, _>>()?;
+        let dim = muxes.iter().map(Multiplexer::dim).sum();
+        let k = rigs.len();
+        let load_limits_n = rigs.iter().fold([f64::NEG_INFINITY, f64::INFINITY], |[a, b], r| {
+            [a.max(r.load_limits_n[0]), b.min(r.load_limits_n[1])]
+        });
+        Ok(Self {
+            muxes,
+            load_limits_n,
+            dim,
+            data: RidgeData::new(dim, k),
+            all_rows: Gram::new(dim, k),
+            readout: None,
+            last_y_hat: None,
+            last_u_mpa: vec![lo; k],
+            loads_n: vec![f64::NAN; k],
+            state: vec![0.0; dim],
+            n: 0,
+            mode_override: None,
+            load_override: None,
+            config,
+        })
+    }
+
+    /// State dimension D.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Outputs K (= rigs).
+    pub fn outputs(&self) -> usize {
+        self.muxes.len()
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.n
+    }
+
+    /// Rows collected.
+    pub fn collected(&self) -> u64 {
+        self.data.count()
+    }
+
+    /// The readout, if trained or set.
+    pub fn readout(&self) -> Option<&Readout> {
+        self.readout.as_ref()
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EngineConfig {
+        &self.config
+    }
+
+    /// Load limits common to every rig, N.
+    pub fn load_limits_n(&self) -> [f64; 2] {
+        self.load_limits_n
+    }
+
+    /// Sets the readout; its shape must match the state and the rigs.
+    pub fn set_readout(&mut self, readout: Readout) -> Result<(), SessionError> {
+        if readout.dim != self.dim || readout.outputs != self.outputs() {
+            return Err(SessionError::Invalid(format!(
+                "the readout is {} outputs x {} weights but the session needs {} x {}",
+                readout.outputs,
+                readout.dim,
+                self.outputs(),
+                self.dim
+            )));
+        }
+        self.last_y_hat = (self.n > 0).then(|| readout.predict_all(&self.state));
+        self.readout = Some(readout);
+        Ok(())
+    }
+
+    /// Switches open/closed from the next step until the running phase ends.
+    pub fn set_mode(&mut self, closed: bool) -> Result<u64, SessionError> {
+        if closed && self.last_y_hat.is_none() {
+            return Err(SessionError::Precondition(
+                "closed loop needs a trained readout and at least one step with it; train first".into(),
+            ));
+        }
+        self.mode_override = Some(closed);
+        Ok(self.n)
+    }
+
+    /// Sets a load schedule from the next step; it replaces the running phase's schedule
+    /// and holds until a phase with its own schedule starts.
+    pub fn set_load(&mut self, schedule: LoadSchedule) -> Result<u64, SessionError> {
+        schedule.check(self.load_limits_n)?;
+        self.load_override = Some((schedule, self.n));
+        Ok(self.n)
+    }
+
+    /// Call when a new phase starts: clears the mode override, and a phase with its own
+    /// load schedule replaces a load override.
+    pub fn begin_phase(&mut self, phase: &PhaseSpec) -> Result<(), SessionError> {
+        phase.check(self.outputs(), self.load_limits_n)?;
+        if phase.kind == PhaseKind::Closed && self.last_y_hat.is_none() {
+            return Err(SessionError::Precondition(format!(
+                "phase {}: closed loop needs a trained readout and at least one step with it; collect, train and run an open or collect step first",
+                phase.label
+            )));
+        }
+        self.mode_override = None;
+        if phase.load.is_some() {
+            self.load_override = None;
+        }
+        Ok(())
+    }
+
+    /// Trains the readout on everything collected (with `lambda`, or the session's).
+    pub fn train(&mut self, lambda: Option<&Lambda>) -> Result<TrainReport, SessionError> {
+        let lambda = lambda.unwrap_or(&self.config.lambda).clone();
+        let trained = self.data.train(&lambda)?;
+        let train_nmse = self.all_rows.nmse(&trained.readout)?;
+        let report = TrainReport {
+            train_nmse,
+            validation_nmse: trained.validation_nmse,
+            lambda: trained.readout.lambda,
+            rows: trained.readout.n_train,
+        };
+        self.set_readout(trained.readout)?;
+        Ok(report)
+    }
+
+    /// Runs step `i` of `phase` on `rigs` (in state order). Call [`Engine::begin_phase`]
+    /// before the first step of each phase.
+    pub fn step(&mut self, rigs: &mut [&mut dyn Rig], phase: &PhaseSpec, i: u64) -> Result<StepOutcome, SessionError> {
+        let k = self.outputs();
+        if rigs.len() != k {
+            return Err(SessionError::Invalid(format!(
+                "the session has {k} rigs, {} given",
+                rigs.len()
+            )));
+        }
+        let closed = self.mode_override.unwrap_or(phase.kind == PhaseKind::Closed);
+        // Commands u_n.
+        let mut u = Vec::with_capacity(k);
+        for r in 0..k {
+            let cmd = if closed {
+                let y = self.last_y_hat.as_ref().ok_or_else(|| {
+                    SessionError::Precondition("closed loop needs a trained readout and one step with it".into())
+                })?;
+                clamp_command(y[r], self.config.clamp_mpa, self.last_u_mpa[r])
+            } else {
+                // A closed phase switched open without a signal holds the last command.
+                phase.input(r, i).unwrap_or(self.last_u_mpa[r])
+            };
+            u.push(cmd);
+        }
+        // Load change of this step.
+        let load = match &self.load_override {
+            Some((s, from)) => s.change_at(self.n - from),
+            None => phase.load.as_ref().and_then(|s| s.change_at(i)),
+        };
+        // Step every rig, then build the state.
+        let mut samples = Vec::with_capacity(k);
+        for (r, rig) in rigs.iter_mut().enumerate() {
+            let s = rig.step(&StepCommand {
+                pressure_mpa: u[r],
+                load_n: load,
+            })?;
+            self.loads_n[r] = s.load_n;
+            samples.push(s);
+        }
+        let mut offset = 0;
+        for (mux, s) in self.muxes.iter().zip(&samples) {
+            mux.check(s)?;
+            mux.fill(s, &mut self.state[offset..offset + mux.dim()]);
+            offset += mux.dim();
+        }
+        let y_hat = self.readout.as_ref().map(|r| r.predict_all(&self.state));
+        // Targets.
+        let target: Vec<f64> = match (phase.kind, phase.target) {
+            (PhaseKind::Collect, TargetSpec::Sensor { column, subsample }) => {
+                samples.iter().map(|s| s.get(subsample, column)).collect()
+            }
+            (PhaseKind::Collect | PhaseKind::Open | PhaseKind::Closed, TargetSpec::NextInput) => {
+                (0..k).filter_map(|r| phase.input(r, i + 1)).collect()
+            }
+            _ => Vec::new(),
+        };
+        if phase.kind == PhaseKind::Collect {
+            if target.len() != k {
+                return Err(SessionError::Invalid(format!(
+                    "phase {}: no target for step {i}",
+                    phase.label
+                )));
+            }
+            self.data
+                .push_split(i as usize, phase.steps as usize, &self.state, &target);
+            self.all_rows.push(&self.state, &target);
+        }
+        for r in 0..k {
+            self.last_u_mpa[r] = clamp_command(u[r], self.config.clamp_mpa, self.config.clamp_mpa[0]);
+        }
+        self.last_y_hat = y_hat.clone();
+        let outcome = StepOutcome {
+            n: self.n,
+            phase_step: i,
+            closed,
+            u_mpa: u,
+            y_hat: y_hat.unwrap_or_default(),
+            target,
+            load_n: self.loads_n.clone(),
+            state: self.state.clone(),
+            samples,
+        };
+        self.n += 1;
+        Ok(outcome)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiments::protocol::{self, ClosedLoopSettings, ForcedBlock, ALL_SENSORS};
+    use crate::experiments::NoProgress;
+    use crate::pam::PamTwin;
+    use crate::reservoir::{Drive, Signal};
+    use crate::rig::RigReset;
+
+    fn config() -> EngineConfig {
+        EngineConfig {
+            sensors: ALL_SENSORS.iter().map(|s| s.to_string()).collect(),
+            clamp_mpa: [0.0, 0.5],
+            lambda: Lambda::Fixed(1e-4),
+        }
+    }
+
+    /// The engine and the experiment code give the same bits for the same protocol.
+    #[test]
+    fn one_rig_matches_the_reservoir_loop() {
+        let (wash, train, forced, closed) = (100, 400, 50, 300);
+        let series = Signal::paper_sine()
+            .generate(wash + train + forced + 1, 0.1, 7)
+            .unwrap()
+            .pressure_mpa;
+        let reset = RigReset {
+            seed: 3,
+            tau_s: Some(0.1),
+            load_n: Some(100.0),
+        };
+
+        // Experiment path.
+        let mut twin = PamTwin::with_defaults(0);
+        twin.reset(&reset).unwrap();
+        let settings = ClosedLoopSettings {
+            wash,
+            train,
+            forced,
+            closed,
+            ..Default::default()
+        };
+        let mut lp = settings.new_loop(&twin).unwrap();
+        let mut data = RidgeData::new(lp.multiplexer().dim(), 1);
+        let block = ForcedBlock {
+            wash,
+            train,
+            load_n: Some(100.0),
+        };
+        protocol::collect_teacher_forced(&mut lp, &mut twin, &series, block, &mut data, &NoProgress).unwrap();
+        lp.set_readout(data.train(&Lambda::Fixed(1e-4)).unwrap().readout)
+            .unwrap();
+        let mut expected = Vec::new();
+        for i in 0..forced {
+            lp.step(&mut twin, Drive::Open(series[wash + train + i]), None).unwrap();
+        }
+        let ramp = LoadSchedule {
+            start_n: 100.0,
+            stop_n: 120.0,
+            step_n: 5.0,
+            every_steps: 100,
+        };
+        for i in 0..closed as u64 {
+            expected.push(lp.step(&mut twin, Drive::Closed, ramp.change_at(i)).unwrap().u_mpa);
+        }
+
+        // Engine path.
+        let mut twin = PamTwin::with_defaults(0);
+        twin.reset(&reset).unwrap();
+        let mut e = Engine::new(&[twin.info().clone()], config()).unwrap();
+        let phases = [
+            PhaseSpec::new(PhaseKind::Washout, wash as u64, "w")
+                .with_signal(series.clone(), 0)
+                .with_load(LoadSchedule::constant(100.0)),
+            PhaseSpec::new(PhaseKind::Collect, train as u64, "c").with_signal(series.clone(), wash),
+        ];
+        for p in &phases {
+            e.begin_phase(p).unwrap();
+            for i in 0..p.steps {
+                e.step(&mut [&mut twin], p, i).unwrap();
+            }
+        }
+        e.train(None).unwrap();
+        let open = PhaseSpec::new(PhaseKind::Open, forced as u64, "o").with_signal(series.clone(), wash + train);
+        e.begin_phase(&open).unwrap();
+        for i in 0..open.steps {
+            e.step(&mut [&mut twin], &open, i).unwrap();
+        }
+        let close = PhaseSpec::new(PhaseKind::Closed, closed as u64, "z").with_load(ramp);
+        e.begin_phase(&close).unwrap();
+        let got: Vec<f64> = (0..close.steps)
+            .map(|i| e.step(&mut [&mut twin], &close, i).unwrap().u_mpa[0])
+            .collect();
+        assert_eq!(
+            got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            expected.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn two_rigs_train_one_readout_and_drive_both() {
+        let mut a = PamTwin::with_defaults(1);
+        let mut b = PamTwin::with_defaults(2);
+        let mut e = Engine::new(&[a.info().clone(), b.info().clone()], config()).unwrap();
+        assert_eq!((e.dim(), e.outputs()), (40, 2));
+        let s1 = Signal::paper_sine().generate(1200, 0.1, 0).unwrap().pressure_mpa;
+        let s2 = Signal::Sine {
+            amplitude_mpa: 0.2,
+            offset_mpa: 0.3,
+            period_s: 2.4,
+        }
+        .generate(1200, 0.1, 0)
+        .unwrap()
+        .pressure_mpa;
+        let collect = PhaseSpec {
+            signals: vec![s1, s2],
+            ..PhaseSpec::new(PhaseKind::Collect, 1000, "c")
+        };
+        e.begin_phase(&collect).unwrap();
+        for i in 0..collect.steps {
+            e.step(&mut [&mut a, &mut b], &collect, i).unwrap();
+        }
+        let report = e.train(None).unwrap();
+        assert_eq!(report.train_nmse.len(), 2);
+        assert!(report.train_nmse.iter().all(|v| *v < 0.05), "{report:?}");
+        let close = PhaseSpec::new(PhaseKind::Closed, 200, "z");
+        e.begin_phase(&close).unwrap();
+        let mut us = Vec::new();
+        for i in 0..close.steps {
+            let o = e.step(&mut [&mut a, &mut b], &close, i).unwrap();
+            assert_eq!(o.u_mpa.len(), 2);
+            us.push(o.u_mpa);
+        }
+        // Both muscles oscillate, at different periods.
+        let swing = |k: usize| {
+            us.iter().map(|u| u[k]).fold(f64::NEG_INFINITY, f64::max)
+                - us.iter().map(|u| u[k]).fold(f64::INFINITY, f64::min)
+        };
+        assert!(swing(0) > 0.2 && swing(1) > 0.2, "{} {}", swing(0), swing(1));
+    }
+
+    #[test]
+    fn mode_and_load_switch_at_the_next_step() {
+        let mut twin = PamTwin::with_defaults(1);
+        let mut e = Engine::new(&[twin.info().clone()], config()).unwrap();
+        let s = Signal::paper_sine().generate(2000, 0.1, 0).unwrap().pressure_mpa;
+        let collect = PhaseSpec::new(PhaseKind::Collect, 800, "c").with_signal(s.clone(), 0);
+        assert!(e.set_mode(true).is_err());
+        e.begin_phase(&collect).unwrap();
+        for i in 0..collect.steps {
+            e.step(&mut [&mut twin], &collect, i).unwrap();
+        }
+        e.train(None).unwrap();
+        let open = PhaseSpec::new(PhaseKind::Open, 100, "o").with_signal(s, 800);
+        e.begin_phase(&open).unwrap();
+        for i in 0..10 {
+            assert!(!e.step(&mut [&mut twin], &open, i).unwrap().closed);
+        }
+        e.set_mode(true).unwrap();
+        e.set_load(LoadSchedule::constant(150.0)).unwrap();
+        let o = e.step(&mut [&mut twin], &open, 10).unwrap();
+        assert!(o.closed);
+        assert_eq!(o.load_n, vec![150.0]);
+        e.set_mode(false).unwrap();
+        assert!(!e.step(&mut [&mut twin], &open, 11).unwrap().closed);
+        assert!(e.set_load(LoadSchedule::constant(1e9)).is_err());
+    }
+}

@@ -1,0 +1,258 @@
+//! Phases of a session and their load schedules.
+
+use serde::{Deserialize, Serialize};
+
+use super::SessionError;
+
+/// What a phase does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PhaseKind {
+    /// Open loop with the signal; nothing collected.
+    Washout,
+    /// Open loop with the signal; (x_n, target) rows collected.
+    Collect,
+    /// Fit the readout on everything collected.
+    Train,
+    /// Open loop with the signal; outputs computed.
+    Open,
+    /// Closed loop (paper Eq. 6).
+    Closed,
+}
+
+/// What a collect phase learns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetSpec {
+    /// Teacher forcing: each rig's next input p*_{n+1}.
+    NextInput,
+    /// A sensor of each rig (column in its samples) at a sub-sample of the same step.
+    Sensor {
+        /// Column of the sensor in the rig's samples.
+        column: usize,
+        /// Sub-sample index.
+        subsample: usize,
+    },
+}
+
+/// Load from `start_n`, changed by `step_n` every `every_steps` steps, never past `stop_n`;
+/// `every_steps = 0` holds `start_n`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LoadSchedule {
+    /// First load, N.
+    pub start_n: f64,
+    /// Bound of the ramp, N.
+    pub stop_n: f64,
+    /// Change per interval, N.
+    pub step_n: f64,
+    /// Steps per interval (0: constant).
+    pub every_steps: u64,
+}
+
+impl LoadSchedule {
+    /// A constant load.
+    pub fn constant(load_n: f64) -> Self {
+        Self {
+            start_n: load_n,
+            stop_n: load_n,
+            step_n: 0.0,
+            every_steps: 0,
+        }
+    }
+
+    /// Checks the numbers against the rigs' load limits.
+    pub fn check(&self, limits_n: [f64; 2]) -> Result<(), SessionError> {
+        let [lo, hi] = limits_n;
+        for (name, v) in [
+            ("start_n", self.start_n),
+            ("stop_n", self.stop_n),
+            ("step_n", self.step_n),
+        ] {
+            if !v.is_finite() {
+                return Err(SessionError::Invalid(format!(
+                    "load schedule {name} must be finite, got {v}"
+                )));
+            }
+        }
+        for (name, v) in [("start_n", self.start_n), ("stop_n", self.stop_n)] {
+            if v < lo || v > hi {
+                return Err(SessionError::Invalid(format!(
+                    "load schedule {name} = {v} N is outside the rigs' load range [{lo}, {hi}] N"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Load at step `i` of the phase.
+    pub fn load_at(&self, i: u64) -> f64 {
+        if self.every_steps == 0 || self.step_n == 0.0 {
+            return self.start_n;
+        }
+        let v = self.start_n + self.step_n * (i / self.every_steps) as f64;
+        if self.step_n > 0.0 {
+            v.min(self.stop_n)
+        } else {
+            v.max(self.stop_n)
+        }
+    }
+
+    /// The load to send at step `i`: at the first step and at every interval boundary.
+    pub fn change_at(&self, i: u64) -> Option<f64> {
+        let boundary = i == 0 || (self.every_steps > 0 && i % self.every_steps == 0);
+        boundary.then(|| self.load_at(i))
+    }
+}
+
+/// One phase, with its signals already generated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseSpec {
+    /// What it does.
+    pub kind: PhaseKind,
+    /// Steps (0 for train).
+    pub steps: u64,
+    /// Drive pressures per rig (one series for all rigs, or one per rig), MPa; read from
+    /// `offset`. Needs `offset + steps + 1` values for a next-input target.
+    pub signals: Vec<Vec<f64>>,
+    /// First index into the signals.
+    pub offset: usize,
+    /// Load schedule of the phase (`None`: keep the current load).
+    pub load: Option<LoadSchedule>,
+    /// Collect target.
+    pub target: TargetSpec,
+    /// Label.
+    pub label: String,
+}
+
+impl PhaseSpec {
+    /// A phase without signals.
+    pub fn new(kind: PhaseKind, steps: u64, label: &str) -> Self {
+        Self {
+            kind,
+            steps,
+            signals: Vec::new(),
+            offset: 0,
+            load: None,
+            target: TargetSpec::NextInput,
+            label: label.into(),
+        }
+    }
+
+    /// Drive signal, one series for every rig, read from `offset`.
+    pub fn with_signal(mut self, series: Vec<f64>, offset: usize) -> Self {
+        self.signals = vec![series];
+        self.offset = offset;
+        self
+    }
+
+    /// Load schedule.
+    pub fn with_load(mut self, load: LoadSchedule) -> Self {
+        self.load = Some(load);
+        self
+    }
+
+    /// Collect target.
+    pub fn with_target(mut self, target: TargetSpec) -> Self {
+        self.target = target;
+        self
+    }
+
+    /// Input of rig `k` at step `i` of the phase.
+    pub fn input(&self, k: usize, i: u64) -> Option<f64> {
+        let s = self.signals.get(k).or_else(|| self.signals.first())?;
+        s.get(self.offset + i as usize).copied()
+    }
+
+    /// Checks the phase for `rigs` rigs with load limits `limits_n`.
+    pub fn check(&self, rigs: usize, limits_n: [f64; 2]) -> Result<(), SessionError> {
+        let label = if self.label.is_empty() {
+            format!("{:?}", self.kind).to_lowercase()
+        } else {
+            self.label.clone()
+        };
+        if let Some(l) = &self.load {
+            l.check(limits_n)?;
+        }
+        let needs_signal = matches!(self.kind, PhaseKind::Washout | PhaseKind::Collect | PhaseKind::Open);
+        if self.kind != PhaseKind::Train && self.steps == 0 {
+            return Err(SessionError::Invalid(format!("phase {label}: steps must be > 0")));
+        }
+        if !self.signals.is_empty() && self.signals.len() != 1 && self.signals.len() != rigs {
+            return Err(SessionError::Invalid(format!(
+                "phase {label}: give one signal for all rigs or one per rig ({rigs}), got {}",
+                self.signals.len()
+            )));
+        }
+        if needs_signal && self.signals.is_empty() {
+            return Err(SessionError::Invalid(format!(
+                "phase {label}: a {:?} phase needs a signal",
+                self.kind
+            )));
+        }
+        let extra = usize::from(self.kind == PhaseKind::Collect && self.target == TargetSpec::NextInput);
+        for (k, s) in self.signals.iter().enumerate() {
+            let need = self.offset + self.steps as usize + extra;
+            if needs_signal && s.len() < need {
+                return Err(SessionError::Invalid(format!(
+                    "phase {label}: signal {k} has {} values but needs {need} (offset {} + {} steps{})",
+                    s.len(),
+                    self.offset,
+                    self.steps,
+                    if extra == 1 {
+                        " + 1 for the next-input target"
+                    } else {
+                        ""
+                    }
+                )));
+            }
+            if let Some((i, v)) = s.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(SessionError::Invalid(format!(
+                    "phase {label}: signal {k} value {i} is not finite ({v})"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ramp_of_the_paper() {
+        // 100 -> 250 N by 5 N every 2000 steps.
+        let s = LoadSchedule {
+            start_n: 100.0,
+            stop_n: 250.0,
+            step_n: 5.0,
+            every_steps: 2000,
+        };
+        assert_eq!(s.change_at(0), Some(100.0));
+        assert_eq!(s.change_at(1), None);
+        assert_eq!(s.change_at(2000), Some(105.0));
+        assert_eq!(s.load_at(61_999), 250.0);
+        assert_eq!(s.load_at(1_000_000), 250.0);
+        assert_eq!(LoadSchedule::constant(80.0).change_at(500), None);
+        assert!(s.check([0.0, 200.0]).is_err());
+        assert!(LoadSchedule { step_n: f64::NAN, ..s }.check([0.0, 400.0]).is_err());
+    }
+
+    #[test]
+    fn phases_are_checked() {
+        let ok = PhaseSpec::new(PhaseKind::Collect, 3, "c").with_signal(vec![0.1, 0.2, 0.3, 0.4], 0);
+        assert!(ok.check(1, [0.0, 400.0]).is_ok());
+        let short = PhaseSpec::new(PhaseKind::Collect, 4, "c").with_signal(vec![0.1, 0.2, 0.3, 0.4], 0);
+        assert!(short
+            .check(1, [0.0, 400.0])
+            .unwrap_err()
+            .to_string()
+            .contains("needs 5"));
+        assert!(PhaseSpec::new(PhaseKind::Open, 3, "o").check(1, [0.0, 400.0]).is_err());
+        assert!(PhaseSpec::new(PhaseKind::Closed, 0, "z")
+            .check(1, [0.0, 400.0])
+            .is_err());
+        let nan = PhaseSpec::new(PhaseKind::Open, 1, "n").with_signal(vec![f64::NAN, 0.1], 0);
+        assert!(nan.check(1, [0.0, 400.0]).is_err());
+    }
+}
