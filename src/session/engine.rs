@@ -292,8 +292,8 @@ impl Engine {
                 .push_split(i as usize, phase.steps as usize, &self.state, &target);
             self.all_rows.push(&self.state, &target);
         }
-        for r in 0..k {
-            self.last_u_mpa[r] = clamp_command(u[r], self.config.clamp_mpa, self.config.clamp_mpa[0]);
+        for (last, &cmd) in self.last_u_mpa.iter_mut().zip(&u) {
+            *last = clamp_command(cmd, self.config.clamp_mpa, self.config.clamp_mpa[0]);
         }
         self.last_y_hat = y_hat.clone();
         let outcome = StepOutcome {

@@ -1,5 +1,7 @@
 //! Integration tests of the `pamrc` binary and library, one module per area.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod cli_errors;
 mod experiments;
 mod util;
