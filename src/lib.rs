@@ -10,9 +10,12 @@
 //! - [`rig`]: the [`rig::Rig`] trait every muscle implements and the types that cross it.
 //! - [`reservoir`]: input signals, time-multiplexing, ridge readout, open/closed loop, ESN and
 //!   physical-model baselines, metrics. Knows nothing of networks.
+//! - [`ipc`]: information processing capacity of states driven by a scalar input
+//!   (orthonormal bases, batched projection, surrogate / χ² thresholds). Pure numerics.
 //! - [`experiments`]: the paper's experiments as protocols over a [`rig::Rig`], with
 //!   figures and `results.json`.
 pub mod experiments;
+pub mod ipc;
 pub mod pam;
 pub mod reservoir;
 pub mod rig;
