@@ -1,6 +1,7 @@
 //! Subcommands of the `pamrc` binary. Each submodule owns one subcommand's arguments and
 //! its `run`; errors surface as one line on stderr and a non-zero exit code.
 
+mod ipc;
 mod params;
 
 use clap::{Parser, Subcommand};
@@ -18,6 +19,8 @@ struct Cli {
 enum Command {
     /// Print the twin's parameters as JSON (defaults, or a file merged over them).
     Params(params::ParamsArgs),
+    /// Information processing capacity of recorded states (.npy) driven by a recorded input.
+    Ipc(ipc::IpcArgs),
 }
 
 /// Entry point of the binary.
@@ -26,6 +29,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Params(args) => params::run(args),
+        Command::Ipc(args) => ipc::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -37,23 +37,24 @@ impl PolynomialFamily {
                 // Unnormalised P_d by the recurrence, scaled by √(2d+1) at the end.
                 let (mut p_prev, mut p) = (1.0, x);
                 rest[0] = x * 3f64.sqrt();
-                for d in 1..rest.len() {
+                // rest[d] = P̃_{d+1}.
+                for (d, slot) in rest.iter_mut().enumerate().skip(1) {
                     let df = d as f64;
                     let p_next = ((2.0 * df + 1.0) * x * p - df * p_prev) / (df + 1.0);
                     p_prev = p;
                     p = p_next;
-                    rest[d] = p * (2.0 * df + 3.0).sqrt();
+                    *slot = p * (2.0 * df + 3.0).sqrt();
                 }
             }
             PolynomialFamily::Hermite => {
                 let (mut h_prev, mut h) = (1.0, x);
                 rest[0] = x;
-                for d in 1..rest.len() {
+                for (d, slot) in rest.iter_mut().enumerate().skip(1) {
                     let df = d as f64;
                     let h_next = (x * h - df.sqrt() * h_prev) / (df + 1.0).sqrt();
                     h_prev = h;
                     h = h_next;
-                    rest[d] = h;
+                    *slot = h;
                 }
             }
         }

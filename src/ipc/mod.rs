@@ -197,7 +197,9 @@ impl IpcParams {
                     return bad("surrogate threshold with 0 surrogates; use at least 1 (200 is usual)".into());
                 }
                 if !(factor.is_finite() && factor > 0.0) {
-                    return bad(format!("surrogate factor {factor} must be finite and > 0 (1.2 is usual)"));
+                    return bad(format!(
+                        "surrogate factor {factor} must be finite and > 0 (1.2 is usual)"
+                    ));
                 }
             }
             ThresholdRule::ChiSquared { p, kappa } => {
@@ -205,7 +207,9 @@ impl IpcParams {
                     return bad(format!("chi2 quantile p = {p} must lie in (0, 1) (0.999 is usual)"));
                 }
                 if !(kappa.is_finite() && kappa > 0.0) {
-                    return bad(format!("chi2 factor kappa = {kappa} must be finite and > 0 (2 is usual)"));
+                    return bad(format!(
+                        "chi2 factor kappa = {kappa} must be finite and > 0 (2 is usual)"
+                    ));
                 }
             }
             ThresholdRule::None => {}
@@ -213,18 +217,25 @@ impl IpcParams {
         match self.distribution {
             InputDistribution::Uniform { low, high } => {
                 if !(low.is_finite() && high.is_finite() && low < high) {
-                    return bad(format!("uniform input range [{low}, {high}] must be finite with low < high"));
+                    return bad(format!(
+                        "uniform input range [{low}, {high}] must be finite with low < high"
+                    ));
                 }
             }
             InputDistribution::Gaussian { mean, std } => {
                 if !(mean.is_finite() && std.is_finite() && std > 0.0) {
-                    return bad(format!("gaussian input needs a finite mean and std > 0, got mean {mean}, std {std}"));
+                    return bad(format!(
+                        "gaussian input needs a finite mean and std > 0, got mean {mean}, std {std}"
+                    ));
                 }
             }
         }
         let count = self.basis_count();
         if count > MAX_BASES {
-            return Err(IpcError::TooManyBases { count, limit: MAX_BASES });
+            return Err(IpcError::TooManyBases {
+                count,
+                limit: MAX_BASES,
+            });
         }
         Ok(())
     }
@@ -271,7 +282,9 @@ pub enum IpcError {
     #[error("the states have no variables (0 columns); give a T x N matrix with N >= 1")]
     NoStateVariables,
     /// A state value is NaN or infinite.
-    #[error("the states have a non-finite value ({value}) at row {row}, column {column}; remove or repair that sample")]
+    #[error(
+        "the states have a non-finite value ({value}) at row {row}, column {column}; remove or repair that sample"
+    )]
     NonFiniteState {
         /// Row (time index, 0-based).
         row: usize,
@@ -309,7 +322,9 @@ pub enum IpcError {
         samples: usize,
     },
     /// Not more samples than state variables.
-    #[error("{variables} state variables but only {samples} samples after washout; IPC needs more samples than variables")]
+    #[error(
+        "{variables} state variables but only {samples} samples after washout; IPC needs more samples than variables"
+    )]
     MoreVariablesThanSamples {
         /// State variables N.
         variables: usize,
@@ -337,7 +352,9 @@ pub enum IpcError {
         max_degree: u32,
     },
     /// Too many bases.
-    #[error("these degrees and delays give {count} bases, more than the limit {limit}; lower max_degree or the delays")]
+    #[error(
+        "these degrees and delays give {count} bases, more than the limit {limit}; lower max_degree or the delays"
+    )]
     TooManyBases {
         /// Bases the parameters would enumerate.
         count: u128,
@@ -575,7 +592,12 @@ fn check_data(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Res
             .enumerate()
             .find(|(_, &u)| u < low - slack || u > high + slack)
         {
-            return Err(IpcError::InputOutOfRange { index, value, low, high });
+            return Err(IpcError::InputOutOfRange {
+                index,
+                value,
+                low,
+                high,
+            });
         }
     }
     if params.washout >= t {

@@ -106,7 +106,11 @@ fn capacity_lookup_is_order_insensitive_and_zero_when_absent() {
             x2[(n, j)] = x[(n, j)];
         }
         // P̃₂(u_n)·P̃₁(u_{n−2}) up to scale.
-        x2[(n, 3)] = if n >= 2 { (3.0 * u[n] * u[n] - 1.0) * u[n - 2] } else { 0.0 };
+        x2[(n, 3)] = if n >= 2 {
+            (3.0 * u[n] * u[n] - 1.0) * u[n - 2]
+        } else {
+            0.0
+        };
     }
     let p = params(3, &[(1, 4), (2, 4), (3, 4)], ThresholdRule::None);
     let r = compute(x2.as_ref(), &u, &p).unwrap();
@@ -192,7 +196,15 @@ fn noise_states_have_no_capacity_after_surrogates() {
     let t = 20_000;
     let u = uniform_input(t, 21);
     let x = noise_states(t, 20, 22);
-    let raw = compute(x.as_ref(), &u, &IpcParams { threshold: ThresholdRule::None, ..IpcParams::default() }).unwrap();
+    let raw = compute(
+        x.as_ref(),
+        &u,
+        &IpcParams {
+            threshold: ThresholdRule::None,
+            ..IpcParams::default()
+        },
+    )
+    .unwrap();
     // Without a threshold the bias is about r/T per basis: 453 · 20/20000 ≈ 0.45.
     assert!(raw.total > 0.2, "raw total {}", raw.total);
     let r = compute(x.as_ref(), &u, &IpcParams::default()).unwrap();
@@ -289,7 +301,12 @@ fn same_seed_same_report_other_seed_other_thresholds() {
 fn report_serialises_to_the_documented_json() {
     let u = uniform_input(500, 51);
     let x = delay_line(&u, 2);
-    let r = compute(x.as_ref(), &u, &params(2, &[(1, 2), (2, 1)], ThresholdRule::surrogate())).unwrap();
+    let r = compute(
+        x.as_ref(),
+        &u,
+        &params(2, &[(1, 2), (2, 1)], ThresholdRule::surrogate()),
+    )
+    .unwrap();
     let v = serde_json::to_value(&r).unwrap();
     let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
     let mut want = vec![
@@ -335,18 +352,33 @@ fn errors_name_what_to_fix() {
     assert!(e.to_string().contains("row 17, column 2"));
     let mut bad_u = u.clone();
     bad_u[5] = f64::INFINITY;
-    assert!(matches!(err(x.as_ref(), &bad_u, &p), IpcError::NonFiniteInput { index: 5, .. }));
+    assert!(matches!(
+        err(x.as_ref(), &bad_u, &p),
+        IpcError::NonFiniteInput { index: 5, .. }
+    ));
     bad_u[5] = 3.0;
-    assert!(matches!(err(x.as_ref(), &bad_u, &p), IpcError::InputOutOfRange { index: 5, .. }));
-    let wash = IpcParams { washout: 100, ..p.clone() };
+    assert!(matches!(
+        err(x.as_ref(), &bad_u, &p),
+        IpcError::InputOutOfRange { index: 5, .. }
+    ));
+    let wash = IpcParams {
+        washout: 100,
+        ..p.clone()
+    };
     assert_eq!(
         err(x.as_ref(), &u, &wash),
-        IpcError::WashoutTooLong { washout: 100, samples: 100 }
+        IpcError::WashoutTooLong {
+            washout: 100,
+            samples: 100
+        }
     );
     let wide = Mat::from_fn(10, 12, |i, j| (i * j) as f64);
     assert!(matches!(
         err(wide.as_ref(), &u[..10], &p),
-        IpcError::MoreVariablesThanSamples { variables: 12, samples: 10 }
+        IpcError::MoreVariablesThanSamples {
+            variables: 12,
+            samples: 10
+        }
     ));
     let long_delay = params(1, &[(1, 97)], ThresholdRule::None);
     let e = err(x.as_ref(), &u, &long_delay);
@@ -355,13 +387,27 @@ fn errors_name_what_to_fix() {
     assert!(e.to_string().contains("max_degree is 0"), "{e}");
     assert_eq!(
         err(x.as_ref(), &u, &params(3, &[(1, 5), (3, 2)], ThresholdRule::None)),
-        IpcError::MissingDelay { degree: 2, max_degree: 3 }
+        IpcError::MissingDelay {
+            degree: 2,
+            max_degree: 3
+        }
     );
     assert!(matches!(
-        err(x.as_ref(), &u, &params(12, &(1..=12).map(|d| (d, 30)).collect::<Vec<_>>(), ThresholdRule::None)),
+        err(
+            x.as_ref(),
+            &u,
+            &params(12, &(1..=12).map(|d| (d, 30)).collect::<Vec<_>>(), ThresholdRule::None)
+        ),
         IpcError::TooManyBases { .. }
     ));
-    let no_surr = params(1, &[(1, 5)], ThresholdRule::Surrogate { surrogates: 0, factor: 1.2 });
+    let no_surr = params(
+        1,
+        &[(1, 5)],
+        ThresholdRule::Surrogate {
+            surrogates: 0,
+            factor: 1.2,
+        },
+    );
     assert!(matches!(err(x.as_ref(), &u, &no_surr), IpcError::InvalidParams(_)));
     let empty = Mat::<f64>::zeros(0, 3);
     assert_eq!(err(empty.as_ref(), &[], &p), IpcError::NoSamples);
