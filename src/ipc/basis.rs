@@ -21,42 +21,41 @@ pub enum PolynomialFamily {
 }
 
 impl PolynomialFamily {
-    /// Writes P̃_0(x), …, P̃_{max_degree}(x) into `out` (length max_degree + 1) by the
-    /// three-term recurrence of the family.
-    #[inline]
-    pub fn eval_all(self, x: f64, out: &mut [f64]) {
-        let Some((first, rest)) = out.split_first_mut() else {
-            return;
-        };
-        *first = 1.0;
-        if rest.is_empty() {
-            return;
-        }
+    /// P̃₁(ζ) = c₁·ζ: c₁ = √3 (Legendre), 1 (Hermite).
+    fn first(self) -> f64 {
         match self {
-            PolynomialFamily::Legendre => {
-                // Unnormalised P_d by the recurrence, scaled by √(2d+1) at the end.
-                let (mut p_prev, mut p) = (1.0, x);
-                rest[0] = x * 3f64.sqrt();
-                // rest[d] = P̃_{d+1}.
-                for (d, slot) in rest.iter_mut().enumerate().skip(1) {
-                    let df = d as f64;
-                    let p_next = ((2.0 * df + 1.0) * x * p - df * p_prev) / (df + 1.0);
-                    p_prev = p;
-                    p = p_next;
-                    *slot = p * (2.0 * df + 3.0).sqrt();
-                }
-            }
-            PolynomialFamily::Hermite => {
-                let (mut h_prev, mut h) = (1.0, x);
-                rest[0] = x;
-                for (d, slot) in rest.iter_mut().enumerate().skip(1) {
-                    let df = d as f64;
-                    let h_next = (x * h - df.sqrt() * h_prev) / (df + 1.0).sqrt();
-                    h_prev = h;
-                    h = h_next;
-                    *slot = h;
-                }
-            }
+            PolynomialFamily::Legendre => 3f64.sqrt(),
+            PolynomialFamily::Hermite => 1.0,
+        }
+    }
+
+    /// (α_d, β_d) of the normalised three-term recurrence P̃_{d+1} = α_d·ζ·P̃_d − β_d·P̃_{d−1},
+    /// d ≥ 1, from the recurrences above:
+    /// Legendre α_d = √((2d+1)(2d+3))/(d+1), β_d = d·√(2d+3)/((d+1)·√(2d−1));
+    /// Hermite α_d = 1/√(d+1), β_d = √(d/(d+1)).
+    fn recurrence(self, d: u32) -> (f64, f64) {
+        let d = f64::from(d);
+        match self {
+            PolynomialFamily::Legendre => (
+                ((2.0 * d + 1.0) * (2.0 * d + 3.0)).sqrt() / (d + 1.0),
+                d * (2.0 * d + 3.0).sqrt() / ((d + 1.0) * (2.0 * d - 1.0).sqrt()),
+            ),
+            PolynomialFamily::Hermite => (1.0 / (d + 1.0).sqrt(), (d / (d + 1.0)).sqrt()),
+        }
+    }
+
+    /// Writes P̃_0(x), …, P̃_{max_degree}(x) into `out` (length max_degree + 1) by the
+    /// normalised three-term recurrence of the family.
+    pub fn eval_all(self, x: f64, out: &mut [f64]) {
+        if let Some(p0) = out.first_mut() {
+            *p0 = 1.0;
+        }
+        if let Some(p1) = out.get_mut(1) {
+            *p1 = self.first() * x;
+        }
+        for d in 2..out.len() {
+            let (alpha, beta) = self.recurrence(d as u32 - 1);
+            out[d] = alpha * x * out[d - 1] - beta * out[d - 2];
         }
     }
 
@@ -81,20 +80,48 @@ pub struct PolynomialTable {
 impl PolynomialTable {
     /// Evaluates the family on every value of `zeta` for degrees 1..=max_degree.
     pub fn new(family: PolynomialFamily, zeta: &[f64], max_degree: u32) -> Self {
+        let mut t = Self {
+            max_degree,
+            len: 0,
+            values: Vec::new(),
+        };
+        t.rebuild(family, zeta);
+        t
+    }
+
+    /// Re-evaluates the table in place for a new series (reusing its buffer), degree by
+    /// degree over the whole series: the recurrence of [`PolynomialFamily::eval_all`] in the
+    /// same operation order, so both give the same bits.
+    pub fn rebuild(&mut self, family: PolynomialFamily, zeta: &[f64]) {
         let len = zeta.len();
-        let degrees = max_degree as usize;
-        let mut values = vec![0.0; degrees * len];
-        let mut buf = vec![0.0; degrees + 1];
-        for (n, &x) in zeta.iter().enumerate() {
-            family.eval_all(x, &mut buf);
-            for d in 1..=degrees {
-                values[(d - 1) * len + n] = buf[d];
+        let degrees = self.max_degree as usize;
+        self.len = len;
+        let values = &mut self.values;
+        values.clear();
+        values.reserve(degrees * len);
+        if degrees >= 1 {
+            let c1 = family.first();
+            values.extend(zeta.iter().map(|&x| c1 * x));
+        }
+        if degrees >= 2 {
+            let (alpha, beta) = family.recurrence(1);
+            values.resize(2 * len, 0.0);
+            let (p1, next) = values.split_at_mut(len);
+            for ((v, &x), &p) in next.iter_mut().zip(zeta).zip(p1.iter()) {
+                // P̃₀ = 1.
+                *v = alpha * x * p - beta * 1.0;
             }
         }
-        Self {
-            max_degree,
-            len,
-            values,
+        for d in 3..=degrees {
+            let (alpha, beta) = family.recurrence(d as u32 - 1);
+            let start = values.len();
+            values.resize(start + len, 0.0);
+            let (done, next) = values.split_at_mut(start);
+            let prev2 = &done[(d - 3) * len..(d - 2) * len];
+            let prev = &done[(d - 2) * len..];
+            for (((v, &x), &p), &q) in next.iter_mut().zip(zeta).zip(prev).zip(prev2) {
+                *v = alpha * x * p - beta * q;
+            }
         }
     }
 

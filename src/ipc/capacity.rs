@@ -7,15 +7,20 @@
 //! σ_i² > σ₁²·N·ε_mach (N the number of state variables, ε_mach the f64 epsilon).
 //!
 //! Q is computed once, by faer's thin SVD (Householder QR first for a tall matrix, so
-//! XᵀX is never formed). The targets are then built column by column into a tile of
-//! [`ROW_TILE`] rows × up to [`BLOCK_COLS`] targets, straight from the precomputed
-//! polynomial values (a delay is a slice offset), and projected with one faer matmul per
-//! tile, accumulating Qᵀz for the whole block; Σz and Σz² are summed while the tile is hot.
+//! XᵀX is never formed). The targets of a block of up to [`BLOCK_COLS`] bases are then
+//! written, [`ROW_TILE`] rows at a time, into one tile matrix by a [`TileSource`] (for
+//! the bases: products of slices of the precomputed polynomial values, a delay being a slice
+//! offset), and each tile is projected with one faer matmul QᵀZ (r × block), accumulated
+//! over the tiles; Σz and Σz² are summed in the same pass that writes z. Tiling the rows
+//! keeps the tile (512 KiB) in cache instead of streaming a T × B block through memory.
 //! Blocks run in parallel (rayon). Since the columns of Q are orthogonal to the constant
 //! vector up to rounding, Qᵀ(z − z̄) = Qᵀz − z̄·Qᵀ1 is formed with the stored Qᵀ1, and
 //! ‖z − z̄‖² = Σz² − (Σz)²/T.
 
+use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
+use faer::linalg::svd::{self, ComputeSvdVectors};
+use faer::diag::Diag;
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
 
@@ -32,23 +37,54 @@ pub const BLOCK_COLS: usize = 64;
 /// capacity is 0 (it carries no information).
 const CONSTANT_TARGET_REL: f64 = 1e-12;
 
-/// One target z_n = Π P̃_{d_i}(ζ_{n−k_i}) over the projector's rows: its factors
-/// (degree, delay) and the table of P̃ values they read.
+/// Writes targets over row tiles for [`Projector::project`].
+pub trait TileSource {
+    /// Number of targets.
+    fn targets(&self) -> usize;
+    /// Called before the targets of the rows t0..t0+len are written, once per row tile
+    /// and block of targets.
+    fn prepare(&mut self, _t0: usize, _len: usize) {}
+    /// Writes target `c` over the projector's rows t0..t0+col.len() into `col`, and returns
+    /// (Σz, Σz²) over those rows.
+    fn fill(&self, c: usize, t0: usize, col: &mut [f64]) -> (f64, f64);
+}
+
+/// Bases read from one polynomial table: target c is Π P̃_{d_i}(ζ_{n−k_i}) for the factors
+/// `factors[c]`, row 0 of the projector being index `origin` of the table.
 #[derive(Debug, Clone, Copy)]
-pub struct Target<'a> {
-    /// Polynomial values of the (possibly permuted) input series.
+pub struct TableTargets<'a> {
+    /// Polynomial values of the input series.
     pub table: &'a PolynomialTable,
-    /// (degree, delay) factors; every delay must be at most `origin`.
-    pub factors: &'a [(u32, u32)],
-    /// Index in `table` of the input sample at the projector's first row (delay 0).
+    /// Index in `table` of the input sample at the projector's first row (delay 0); every
+    /// delay must be at most `origin`.
     pub origin: usize,
+    /// (degree, delay) factors of each target.
+    pub factors: &'a [&'a [(u32, u32)]],
+}
+
+impl TileSource for TableTargets<'_> {
+    fn targets(&self) -> usize {
+        self.factors.len()
+    }
+
+    #[inline]
+    fn fill(&self, c: usize, t0: usize, col: &mut [f64]) -> (f64, f64) {
+        let len = col.len();
+        let start = self.origin + t0;
+        fill_product(
+            col,
+            self.factors[c]
+                .iter()
+                .map(|&(d, k)| &self.table.degree(d)[start - k as usize..start - k as usize + len]),
+        )
+    }
 }
 
 /// The orthonormal basis Q of the state space, computed once.
 #[derive(Debug, Clone)]
 pub struct Projector {
-    /// Qᵀ, r × T (column-major, so the Qᵀ slice of a row tile is contiguous).
-    qt: Mat<f64>,
+    /// Q, T × r: the leading r left singular vectors.
+    q: Mat<f64>,
     /// Qᵀ1: the r column sums of Q (zero up to rounding).
     q_sum: Vec<f64>,
     singular_values: Vec<f64>,
@@ -81,14 +117,36 @@ impl Projector {
                 *d = (v - mean) * scale;
             }
         }
-        let svd = x.thin_svd().map_err(|e| IpcError::Svd(format!("{e:?}")))?;
-        let s: Vec<f64> = svd.S().column_vector().iter().copied().collect();
+        // Thin U only (no V), into a buffer we keep.
+        let size = t.min(n);
+        let mut q = Mat::<f64>::zeros(t, size);
+        let mut sigma = Diag::<f64>::zeros(size);
+        let par = faer::get_global_parallelism();
+        let scratch = svd::svd_scratch::<f64>(
+            t,
+            n,
+            ComputeSvdVectors::Thin,
+            ComputeSvdVectors::No,
+            par,
+            Default::default(),
+        );
+        svd::svd(
+            x.as_ref(),
+            sigma.as_mut(),
+            Some(q.as_mut()),
+            None,
+            par,
+            MemStack::new(&mut MemBuffer::new(scratch)),
+            Default::default(),
+        )
+        .map_err(|e| IpcError::Svd(format!("{e:?}")))?;
+        drop(x);
+        let s: Vec<f64> = sigma.column_vector().iter().copied().collect();
         let rank = rank_by_kubota_rule(&s, n);
-        let u = svd.U();
-        let qt = Mat::from_fn(rank, t, |i, row| u[(row, i)]);
-        let q_sum = (0..rank).map(|i| u.col(i).iter().sum()).collect();
+        q.truncate(t, rank);
+        let q_sum = (0..rank).map(|i| q.col(i).iter().sum()).collect();
         Ok(Self {
-            qt,
+            q,
             q_sum,
             singular_values: s,
         })
@@ -96,12 +154,12 @@ impl Projector {
 
     /// The rank r: number of singular values kept.
     pub fn rank(&self) -> usize {
-        self.qt.nrows()
+        self.q.ncols()
     }
 
     /// Number of samples T.
     pub fn samples(&self) -> usize {
-        self.qt.ncols()
+        self.q.nrows()
     }
 
     /// All singular values of the centred states, non-increasing.
@@ -109,16 +167,17 @@ impl Projector {
         &self.singular_values
     }
 
-    /// The capacity of every target (Eq. 25), in order, blocks of [`BLOCK_COLS`] targets in
-    /// parallel.
-    pub fn capacities(&self, targets: &[Target<'_>]) -> Vec<f64> {
+    /// The capacity (Eq. 25) of every basis of `targets`, in order; blocks of
+    /// [`BLOCK_COLS`] bases run in parallel.
+    pub fn capacities(&self, targets: TableTargets<'_>) -> Vec<f64> {
         let blocks: Vec<Vec<f64>> = targets
+            .factors
             .par_chunks(BLOCK_COLS)
             .map_init(
                 || Workspace::new(self.rank()),
-                |ws, block| {
-                    let mut out = Vec::with_capacity(block.len());
-                    self.capacities_into(block, ws, &mut out);
+                |ws, factors| {
+                    let mut out = Vec::with_capacity(factors.len());
+                    self.project(&mut TableTargets { factors, ..targets }, ws, &mut out);
                     out
                 },
             )
@@ -126,62 +185,60 @@ impl Projector {
         blocks.concat()
     }
 
-    /// Appends the capacities of `targets` to `out`, on this thread, reusing `ws`.
-    pub fn capacities_into(&self, targets: &[Target<'_>], ws: &mut Workspace, out: &mut Vec<f64>) {
-        for block in targets.chunks(BLOCK_COLS) {
-            self.block(block, ws, out);
-        }
-    }
-
-    fn block(&self, targets: &[Target<'_>], ws: &mut Workspace, out: &mut Vec<f64>) {
+    /// Appends the capacity of every target of `source` to `out`, on this thread, in blocks
+    /// of [`BLOCK_COLS`] targets, reusing `ws`.
+    pub fn project(&self, source: &mut impl TileSource, ws: &mut Workspace, out: &mut Vec<f64>) {
+        let n = source.targets();
         let t = self.samples();
         let r = self.rank();
-        let b = targets.len();
-        debug_assert!(b <= BLOCK_COLS);
         if r == 0 {
-            out.extend(std::iter::repeat_n(0.0, b));
+            out.extend(std::iter::repeat_n(0.0, n));
             return;
         }
-        ws.sum[..b].fill(0.0);
-        ws.sumsq[..b].fill(0.0);
-        let mut t0 = 0;
-        while t0 < t {
-            let len = ROW_TILE.min(t - t0);
-            for (c, target) in targets.iter().enumerate() {
-                let col = &mut ws.tile.col_as_slice_mut(c)[..len];
-                fill_target(col, target, t0);
-                let (s, s2) = sum_and_sum_sq(col);
-                ws.sum[c] += s;
-                ws.sumsq[c] += s2;
-            }
-            matmul(
-                ws.acc.as_mut().subcols_mut(0, b),
-                if t0 == 0 { Accum::Replace } else { Accum::Add },
-                self.qt.as_ref().subcols(t0, len),
-                ws.tile.as_ref().submatrix(0, 0, len, b),
-                1.0,
-                Par::Seq,
-            );
-            t0 += len;
-        }
         let tf = t as f64;
-        for c in 0..b {
-            let mean = ws.sum[c] / tf;
-            let den = ws.sumsq[c] - ws.sum[c] * mean;
-            if den.is_nan() || den <= CONSTANT_TARGET_REL * ws.sumsq[c] {
-                out.push(0.0);
-                continue;
+        for c0 in (0..n).step_by(BLOCK_COLS) {
+            let b = BLOCK_COLS.min(n - c0);
+            ws.sum[..b].fill(0.0);
+            ws.sumsq[..b].fill(0.0);
+            let mut t0 = 0;
+            while t0 < t {
+                let len = ROW_TILE.min(t - t0);
+                source.prepare(t0, len);
+                for c in 0..b {
+                    let col = &mut ws.tile.col_as_slice_mut(c)[..len];
+                    let (s, s2) = source.fill(c0 + c, t0, col);
+                    ws.sum[c] += s;
+                    ws.sumsq[c] += s2;
+                }
+                matmul(
+                    ws.acc.as_mut().subcols_mut(0, b),
+                    if t0 == 0 { Accum::Replace } else { Accum::Add },
+                    self.q.as_ref().subrows(t0, len).transpose(),
+                    ws.tile.as_ref().submatrix(0, 0, len, b),
+                    1.0,
+                    Par::Seq,
+                );
+                t0 += len;
             }
-            let acc = ws.acc.col(c);
-            let num: f64 = acc
-                .iter()
-                .zip(&self.q_sum)
-                .map(|(&a, &q)| {
-                    let v = a - mean * q;
-                    v * v
-                })
-                .sum();
-            out.push(num / den);
+            for c in 0..b {
+                let mean = ws.sum[c] / tf;
+                let den = ws.sumsq[c] - ws.sum[c] * mean;
+                if den.is_nan() || den <= CONSTANT_TARGET_REL * ws.sumsq[c] {
+                    out.push(0.0);
+                    continue;
+                }
+                let num: f64 = ws
+                    .acc
+                    .col(c)
+                    .iter()
+                    .zip(&self.q_sum)
+                    .map(|(&a, &q)| {
+                        let v = a - mean * q;
+                        v * v
+                    })
+                    .sum();
+                out.push(num / den);
+            }
         }
     }
 }
@@ -217,23 +274,71 @@ impl Workspace {
     }
 }
 
-/// Writes z over rows t0..t0+len of the target: the product of its factors' slices.
+/// Most factors [`fill_product`] multiplies in one pass; more take extra passes.
+const FUSED_FACTORS: usize = 8;
+/// Rows per step of [`fill_product`]: two AVX-512 registers of f64.
+const LANES: usize = 16;
+
+/// Writes the elementwise product of the `factors` slices (each of `col.len()`) into `col`
+/// and returns (Σz, Σz²): one pass, lane-parallel partial sums so that it vectorises.
 #[inline]
-fn fill_target(col: &mut [f64], target: &Target<'_>, t0: usize) {
-    let len = col.len();
-    let at = |d: u32, k: u32| {
-        let start = target.origin + t0 - k as usize;
-        &target.table.degree(d)[start..start + len]
-    };
-    let Some((&(d0, k0), rest)) = target.factors.split_first() else {
+pub fn fill_product<'s>(col: &mut [f64], factors: impl Iterator<Item = &'s [f64]>) -> (f64, f64) {
+    let mut f: [&[f64]; FUSED_FACTORS] = [&[]; FUSED_FACTORS];
+    let mut m = 0;
+    let mut extra: Vec<&[f64]> = Vec::new();
+    for s in factors {
+        if m < FUSED_FACTORS {
+            f[m] = s;
+            m += 1;
+        } else {
+            extra.push(s);
+        }
+    }
+    if m == 0 {
         col.fill(1.0);
-        return;
-    };
-    col.copy_from_slice(at(d0, k0));
-    for &(d, k) in rest {
-        for (z, &p) in col.iter_mut().zip(at(d, k)) {
+        return (col.len() as f64, col.len() as f64);
+    }
+    let f = &f[..m];
+    let len = col.len();
+    let body = len - len % LANES;
+    let mut s = [0.0; LANES];
+    let mut s2 = [0.0; LANES];
+    let fused_sums = extra.is_empty();
+    for i in (0..body).step_by(LANES) {
+        let mut v = [0.0; LANES];
+        v.copy_from_slice(&f[0][i..i + LANES]);
+        for fj in &f[1..] {
+            let w = &fj[i..i + LANES];
+            for l in 0..LANES {
+                v[l] *= w[l];
+            }
+        }
+        col[i..i + LANES].copy_from_slice(&v);
+        if fused_sums {
+            for l in 0..LANES {
+                s[l] += v[l];
+                s2[l] += v[l] * v[l];
+            }
+        }
+    }
+    for i in body..len {
+        col[i] = f.iter().map(|fj| fj[i]).product();
+    }
+    for e in &extra {
+        for (z, &p) in col.iter_mut().zip(e.iter()) {
             *z *= p;
         }
+    }
+    if fused_sums {
+        let mut sum: f64 = s.iter().sum();
+        let mut sum_sq: f64 = s2.iter().sum();
+        for &v in &col[body..] {
+            sum += v;
+            sum_sq += v * v;
+        }
+        (sum, sum_sq)
+    } else {
+        sum_and_sum_sq(col)
     }
 }
 
@@ -281,6 +386,24 @@ mod tests {
         assert!((s2 - x.iter().map(|v| v * v).sum::<f64>()).abs() < 1e-12);
     }
 
+    #[test]
+    fn fill_product_matches_naive_for_any_factor_count() {
+        let len = 37; // two full lanes of 16 and a tail of 5
+        let slices: Vec<Vec<f64>> = (0..11)
+            .map(|j| (0..len).map(|i| 1.0 + ((i * 7 + j * 3) as f64 * 0.1).sin() * 0.5).collect())
+            .collect();
+        for m in 0..=11 {
+            let mut col = vec![0.0; len];
+            let (s, s2) = fill_product(&mut col, slices[..m].iter().map(Vec::as_slice));
+            for i in 0..len {
+                let want: f64 = slices[..m].iter().map(|v| v[i]).product();
+                assert!((col[i] - want).abs() < 1e-14, "m {m} row {i}");
+            }
+            assert!((s - col.iter().sum::<f64>()).abs() < 1e-12, "m {m}");
+            assert!((s2 - col.iter().map(|v| v * v).sum::<f64>()).abs() < 1e-12, "m {m}");
+        }
+    }
+
     /// A target spanning several row tiles and a partial last tile: capacity of a state
     /// that is exactly P̃₁(ζ_{n−1}) + P̃₂(ζ_n)P̃₁(ζ_{n−2}) in its two columns.
     #[test]
@@ -303,18 +426,12 @@ mod tests {
         });
         let proj = Projector::new(states.as_ref(), false).unwrap();
         assert_eq!(proj.rank(), 2);
-        let f_a = [(1, 1)];
-        let f_b = [(2, 0), (1, 2)];
-        let f_c = [(1, 0)];
-        let targets: Vec<Target<'_>> = [&f_a[..], &f_b[..], &f_c[..]]
-            .iter()
-            .map(|f| Target {
-                table: &table,
-                factors: f,
-                origin,
-            })
-            .collect();
-        let c = proj.capacities(&targets);
+        let factors: [&[(u32, u32)]; 3] = [&[(1, 1)], &[(2, 0), (1, 2)], &[(1, 0)]];
+        let c = proj.capacities(TableTargets {
+            table: &table,
+            origin,
+            factors: &factors,
+        });
         assert!((c[0] - 1.0).abs() < 1e-12, "{c:?}");
         assert!((c[1] - 1.0).abs() < 1e-12, "{c:?}");
         assert!(c[2] < 0.01, "{c:?}");

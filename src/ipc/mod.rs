@@ -38,7 +38,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use basis::{bases_for_pattern, count_for_pattern, partitions, Basis, PolynomialFamily, PolynomialTable};
-use capacity::{Projector, Target};
+use capacity::{Projector, TableTargets};
 
 /// Default maximum total degree.
 pub const DEFAULT_MAX_DEGREE: u32 = 3;
@@ -477,19 +477,23 @@ pub fn compute(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Re
         }
     }
 
+    let phase = Instant::now();
     let projector = Projector::new(states.subrows(first_row, rows), params.standardize)?;
     let rank = projector.rank();
-    let targets: Vec<Target<'_>> = patterns
+    tracing::debug!(rows, rank, ms = ms(phase), "ipc: states centred, SVD, Q");
+    let phase = Instant::now();
+    let factors: Vec<&[(u32, u32)]> = patterns
         .iter()
-        .flat_map(|(_, bases)| bases.iter())
-        .map(|b| Target {
-            table: &table,
-            factors: b.factors(),
-            origin: first_row,
-        })
+        .flat_map(|(_, bases)| bases.iter().map(Basis::factors))
         .collect();
-    let raw = projector.capacities(&targets);
-    drop(targets);
+    let raw = projector.capacities(TableTargets {
+        table: &table,
+        origin: first_row,
+        factors: &factors,
+    });
+    drop(factors);
+    tracing::debug!(bases = raw.len(), ms = ms(phase), "ipc: capacities of every basis");
+    let phase = Instant::now();
 
     // θ for each pattern.
     let (thetas, threshold) = match params.threshold {
@@ -537,6 +541,8 @@ pub fn compute(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Re
         }
     };
 
+    tracing::debug!(ms = ms(phase), "ipc: threshold");
+
     let mut by_degree: BTreeMap<u32, f64> = (1..=params.max_degree).map(|d| (d, 0.0)).collect();
     let mut by_delay: BTreeMap<u32, f64> = (0..=k_max).map(|k| (k, 0.0)).collect();
     let mut components = Vec::with_capacity(raw.len());
@@ -560,6 +566,10 @@ pub fn compute(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Re
         threshold,
         elapsed_s: started.elapsed().as_secs_f64(),
     })
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
 }
 
 /// Lengths, finiteness, range and sizes, in the order a user fixes them.

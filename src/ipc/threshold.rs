@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 use super::basis::{PolynomialFamily, PolynomialTable};
-use super::capacity::{Projector, Target, Workspace, BLOCK_COLS};
+use super::capacity::{fill_product, Projector, TileSource, Workspace, BLOCK_COLS};
 use crate::pam::noise;
 
 /// The name of surrogate `index`'s random stream (permutation of ζ).
@@ -44,6 +44,11 @@ pub fn chi_squared_threshold(rank: usize, samples: usize, p: f64, kappa: f64) ->
 /// delays 0..m−1 for its m factors, all within the permuted series for `origin` ≥ m − 1;
 /// as the permutation is uniform, the distribution of the surrogate capacity does not
 /// depend on which distinct delays are used.
+///
+/// The surrogates' targets are batched like the bases': [`BLOCK_COLS`]/patterns surrogates
+/// per task, all their patterns in one block, the polynomial values of each permuted series
+/// evaluated per row tile only (nothing of size T is written per surrogate but the
+/// permuted copy itself).
 #[allow(clippy::too_many_arguments)]
 pub fn surrogate_maxima(
     projector: &Projector,
@@ -59,6 +64,12 @@ pub fn surrogate_maxima(
     if patterns == 0 || surrogates == 0 {
         return vec![0.0; patterns];
     }
+    let lag = representatives
+        .iter()
+        .flat_map(|f| f.iter().map(|&(_, k)| k as usize))
+        .max()
+        .unwrap_or(0);
+    debug_assert!(lag <= origin);
     // Surrogates per task: enough targets to fill one block, at least one.
     let group = (BLOCK_COLS / patterns).max(1);
     let groups: Vec<std::ops::Range<usize>> = (0..surrogates)
@@ -68,27 +79,26 @@ pub fn surrogate_maxima(
     groups
         .into_par_iter()
         .map_init(
-            || (Workspace::new(projector.rank()), Vec::new()),
-            |(ws, out), range| {
-                let tables: Vec<PolynomialTable> = range
-                    .map(|s| {
-                        let mut shuffled = zeta.to_vec();
-                        shuffled.shuffle(&mut noise::stream(seed, &surrogate_stream_name(s)));
-                        PolynomialTable::new(family, &shuffled, max_degree)
-                    })
-                    .collect();
-                let targets: Vec<Target<'_>> = tables
-                    .iter()
-                    .flat_map(|table| {
-                        representatives.iter().map(move |f| Target {
-                            table,
-                            factors: f,
-                            origin,
-                        })
-                    })
-                    .collect();
+            || (Workspace::new(projector.rank()), Vec::new(), Vec::new()),
+            |(ws, out, series), range| {
+                series.resize_with(range.len(), Vec::new);
+                for (buf, s) in series.iter_mut().zip(range) {
+                    buf.clear();
+                    buf.extend_from_slice(zeta);
+                    buf.shuffle(&mut noise::stream(seed, &surrogate_stream_name(s)));
+                }
+                let mut source = Surrogates {
+                    family,
+                    series: &series[..],
+                    tiles: (0..series.len())
+                        .map(|_| PolynomialTable::new(family, &[], max_degree))
+                        .collect(),
+                    representatives,
+                    origin,
+                    lag,
+                };
                 out.clear();
-                projector.capacities_into(&targets, ws, out);
+                projector.project(&mut source, ws, out);
                 let mut max = vec![0.0f64; patterns];
                 for chunk in out.chunks(patterns) {
                     for (m, &c) in max.iter_mut().zip(chunk) {
@@ -102,6 +112,44 @@ pub fn surrogate_maxima(
             || vec![0.0; patterns],
             |a, b| a.iter().zip(&b).map(|(x, y)| x.max(*y)).collect(),
         )
+}
+
+/// The representative targets of a few permuted series: target c is pattern
+/// c % patterns of series c / patterns.
+struct Surrogates<'a> {
+    family: PolynomialFamily,
+    series: &'a [Vec<f64>],
+    /// Per series, P̃ over the current row tile and the `lag` samples before it.
+    tiles: Vec<PolynomialTable>,
+    representatives: &'a [&'a [(u32, u32)]],
+    origin: usize,
+    lag: usize,
+}
+
+impl TileSource for Surrogates<'_> {
+    fn targets(&self) -> usize {
+        self.series.len() * self.representatives.len()
+    }
+
+    fn prepare(&mut self, t0: usize, len: usize) {
+        let start = self.origin + t0 - self.lag;
+        for (tile, series) in self.tiles.iter_mut().zip(self.series) {
+            tile.rebuild(self.family, &series[start..start + self.lag + len]);
+        }
+    }
+
+    #[inline]
+    fn fill(&self, c: usize, _t0: usize, col: &mut [f64]) -> (f64, f64) {
+        let p = self.representatives.len();
+        let tile = &self.tiles[c / p];
+        let len = col.len();
+        fill_product(
+            col,
+            self.representatives[c % p]
+                .iter()
+                .map(|&(d, k)| &tile.degree(d)[self.lag - k as usize..self.lag - k as usize + len]),
+        )
+    }
 }
 
 #[cfg(test)]
