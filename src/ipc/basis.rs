@@ -96,32 +96,32 @@ impl PolynomialTable {
         let len = zeta.len();
         let degrees = self.max_degree as usize;
         self.len = len;
-        let values = &mut self.values;
-        values.clear();
-        values.reserve(degrees * len);
-        if degrees >= 1 {
-            let c1 = family.first();
-            values.extend(zeta.iter().map(|&x| c1 * x));
+        // Same size as last time (row tiles): no reallocation, no zeroing.
+        self.values.resize(degrees * len, 0.0);
+        let mut rows = self.values.chunks_exact_mut(len.max(1));
+        let (Some(p1), true) = (rows.next(), len > 0) else {
+            return;
+        };
+        let c1 = family.first();
+        for (v, &x) in p1.iter_mut().zip(zeta) {
+            *v = c1 * x;
         }
-        if degrees >= 2 {
-            let (alpha, beta) = family.recurrence(1);
-            values.resize(2 * len, 0.0);
-            let (p1, next) = values.split_at_mut(len);
-            for ((v, &x), &p) in next.iter_mut().zip(zeta).zip(p1.iter()) {
-                // P̃₀ = 1.
-                *v = alpha * x * p - beta * 1.0;
-            }
+        let Some(p2) = rows.next() else {
+            return;
+        };
+        let (alpha, beta) = family.recurrence(1);
+        for ((v, &x), &p) in p2.iter_mut().zip(zeta).zip(p1.iter()) {
+            // P̃₀ = 1.
+            *v = alpha * x * p - beta * 1.0;
         }
-        for d in 3..=degrees {
+        let (mut prev2, mut prev) = (p1, p2);
+        for (d, next) in (3..=degrees).zip(rows) {
             let (alpha, beta) = family.recurrence(d as u32 - 1);
-            let start = values.len();
-            values.resize(start + len, 0.0);
-            let (done, next) = values.split_at_mut(start);
-            let prev2 = &done[(d - 3) * len..(d - 2) * len];
-            let prev = &done[(d - 2) * len..];
-            for (((v, &x), &p), &q) in next.iter_mut().zip(zeta).zip(prev).zip(prev2) {
+            for (((v, &x), &p), &q) in next.iter_mut().zip(zeta).zip(prev.iter()).zip(prev2.iter()) {
                 *v = alpha * x * p - beta * q;
             }
+            prev2 = prev;
+            prev = next;
         }
     }
 

@@ -121,7 +121,7 @@ impl Projector {
         let size = t.min(n);
         let mut q = Mat::<f64>::zeros(t, size);
         let mut sigma = Diag::<f64>::zeros(size);
-        let par = faer::get_global_parallelism();
+        let par = Par::Seq;
         let scratch = svd::svd_scratch::<f64>(
             t,
             n,
@@ -275,12 +275,12 @@ impl Workspace {
 }
 
 /// Most factors [`fill_product`] multiplies in one pass; more take extra passes.
-const FUSED_FACTORS: usize = 8;
+const FUSED_FACTORS: usize = 6;
 /// Rows per step of [`fill_product`]: two AVX-512 registers of f64.
 const LANES: usize = 16;
 
 /// Writes the elementwise product of the `factors` slices (each of `col.len()`) into `col`
-/// and returns (Σz, Σz²): one pass, lane-parallel partial sums so that it vectorises.
+/// and returns (Σz, Σz²).
 #[inline]
 pub fn fill_product<'s>(col: &mut [f64], factors: impl Iterator<Item = &'s [f64]>) -> (f64, f64) {
     let mut f: [&[f64]; FUSED_FACTORS] = [&[]; FUSED_FACTORS];
@@ -294,52 +294,63 @@ pub fn fill_product<'s>(col: &mut [f64], factors: impl Iterator<Item = &'s [f64]
             extra.push(s);
         }
     }
-    if m == 0 {
-        col.fill(1.0);
-        return (col.len() as f64, col.len() as f64);
-    }
-    let f = &f[..m];
-    let len = col.len();
-    let body = len - len % LANES;
-    let mut s = [0.0; LANES];
-    let mut s2 = [0.0; LANES];
-    let fused_sums = extra.is_empty();
-    for i in (0..body).step_by(LANES) {
-        let mut v = [0.0; LANES];
-        v.copy_from_slice(&f[0][i..i + LANES]);
-        for fj in &f[1..] {
-            let w = &fj[i..i + LANES];
-            for l in 0..LANES {
-                v[l] *= w[l];
-            }
+    let sums = match m {
+        0 => {
+            col.fill(1.0);
+            return (col.len() as f64, col.len() as f64);
         }
-        col[i..i + LANES].copy_from_slice(&v);
-        if fused_sums {
-            for l in 0..LANES {
-                s[l] += v[l];
-                s2[l] += v[l] * v[l];
-            }
-        }
-    }
-    for i in body..len {
-        col[i] = f.iter().map(|fj| fj[i]).product();
+        1 => fused::<1>(col, &f),
+        2 => fused::<2>(col, &f),
+        3 => fused::<3>(col, &f),
+        4 => fused::<4>(col, &f),
+        5 => fused::<5>(col, &f),
+        _ => fused::<6>(col, &f),
+    };
+    if extra.is_empty() {
+        return sums;
     }
     for e in &extra {
         for (z, &p) in col.iter_mut().zip(e.iter()) {
             *z *= p;
         }
     }
-    if fused_sums {
-        let mut sum: f64 = s.iter().sum();
-        let mut sum_sq: f64 = s2.iter().sum();
-        for &v in &col[body..] {
-            sum += v;
-            sum_sq += v * v;
+    sum_and_sum_sq(col)
+}
+
+/// The product of the first M slices of `f` into `col` with (Σz, Σz²), in one pass of
+/// LANES rows per step with lane-parallel partial sums, so that it vectorises.
+#[inline(always)]
+fn fused<const M: usize>(col: &mut [f64], f: &[&[f64]; FUSED_FACTORS]) -> (f64, f64) {
+    let len = col.len();
+    let f: [&[f64]; M] = std::array::from_fn(|j| &f[j][..len]);
+    let mut s = [0.0; LANES];
+    let mut s2 = [0.0; LANES];
+    let mut out = col.chunks_exact_mut(LANES);
+    let mut i = 0;
+    for chunk in &mut out {
+        let mut v: [f64; LANES] = std::array::from_fn(|l| f[0][i + l]);
+        for fj in &f[1..] {
+            let w: &[f64; LANES] = fj[i..i + LANES].try_into().unwrap_or(&[1.0; LANES]);
+            for l in 0..LANES {
+                v[l] *= w[l];
+            }
         }
-        (sum, sum_sq)
-    } else {
-        sum_and_sum_sq(col)
+        chunk.copy_from_slice(&v);
+        for l in 0..LANES {
+            s[l] += v[l];
+            s2[l] += v[l] * v[l];
+        }
+        i += LANES;
     }
+    let mut sum: f64 = s.iter().sum();
+    let mut sum_sq: f64 = s2.iter().sum();
+    for (k, z) in out.into_remainder().iter_mut().enumerate() {
+        let v: f64 = f.iter().map(|fj| fj[i + k]).product();
+        *z = v;
+        sum += v;
+        sum_sq += v * v;
+    }
+    (sum, sum_sq)
 }
 
 /// (Σx, Σx²) with eight independent partial sums, so the loop vectorises.
