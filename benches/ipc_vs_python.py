@@ -118,16 +118,16 @@ def main() -> int:
         np.save(tmp / "x.npy", x)
         np.save(tmp / "u.npy", u)
 
-        walls, report = [], None
-        for i in range(args.repeat):
-            wall, report = run_pamrc(args.pamrc, tmp / "x.npy", tmp / "u.npy", tmp / f"out{i}", "surrogate")
-            walls.append(wall)
+        runs = [
+            run_pamrc(args.pamrc, tmp / "x.npy", tmp / "u.npy", tmp / f"out{i}", "surrogate")
+            for i in range(max(1, args.repeat))
+        ]
         peak_rss_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         _, raw_report = run_pamrc(args.pamrc, tmp / "x.npy", tmp / "u.npy", tmp / "raw", "none")
 
-    rust_wall = min(walls)
-    print(f"pamrc ipc: wall {rust_wall:.3f} s (runs: {', '.join(f'{w:.3f}' for w in walls)}; "
-          f"compute {report['elapsed_s']:.3f} s), peak RSS {peak_rss_mib:.0f} MiB, "
+    rust_wall, report = min(runs, key=lambda r: r[0])
+    print(f"pamrc ipc: wall {rust_wall:.3f} s (runs: {', '.join(f'{w:.3f}' for w, _ in runs)}; "
+          f"compute of the fastest {report['elapsed_s']:.3f} s), peak RSS {peak_rss_mib:.0f} MiB, "
           f"total {report['total']:.4f}, rank {report['rank']}, {report['n_bases']} bases")
 
     try:
@@ -150,6 +150,23 @@ def main() -> int:
           f"{diffs[worst]:.2e} at {list(map(list, worst))} "
           f"(pamrc {rust_raw[worst]:.6f}, ipc-module {py_raw[worst]:.6f})")
     print(f"raw totals: pamrc {sum(rust_raw.values()):.6f}, ipc-module {sum(py_raw.values()):.6f}")
+
+    # ipc-module divides by sum(z^2), not sum((z - mean z)^2) (regressor.py, BatchRegressor.calc);
+    # its numerator is the same since its Q is orthogonal to the constant. Undo that one
+    # difference to check that nothing else differs.
+    offset = max(MAX_DELAYS.values())
+    legendre = [np.polynomial.legendre.Legendre.basis(d) for d in range(6)]
+    leg = {d: legendre[d](u) for d in range(1, 6)}
+    adjusted = {}
+    for k in common:
+        z = np.ones(len(u) - offset)
+        for d, lag in k:
+            z = z * leg[d][offset - lag: len(u) - lag]
+        adjusted[k] = py_raw[k] * (z @ z) / ((z - z.mean()) @ (z - z.mean()))
+    diffs2 = {k: abs(rust_raw[k] - adjusted[k]) for k in common}
+    worst2 = max(diffs2, key=diffs2.get)
+    print(f"same, with ipc-module's denominator centred: largest difference {diffs2[worst2]:.2e} "
+          f"at {list(map(list, worst2))}")
     return 0
 
 

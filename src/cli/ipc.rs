@@ -20,7 +20,8 @@ pub struct IpcArgs {
     /// Input: a (T,) or (T x 1) float64 .npy file.
     #[arg(long, value_name = "U.npy")]
     input: PathBuf,
-    /// Leading samples discarded (states and input).
+    /// Leading samples discarded (states and input); the next K samples (K the largest
+    /// maximum delay) are dropped too, so that every target uses the same rows.
     #[arg(long, default_value_t = 0)]
     washout: usize,
     /// Largest total degree of the bases.

@@ -17,10 +17,10 @@
 //! vector up to rounding, Qᵀ(z − z̄) = Qᵀz − z̄·Qᵀ1 is formed with the stored Qᵀ1, and
 //! ‖z − z̄‖² = Σz² − (Σz)²/T.
 
+use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
 use faer::linalg::svd::{self, ComputeSvdVectors};
-use faer::diag::Diag;
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
 
@@ -401,7 +401,11 @@ mod tests {
     fn fill_product_matches_naive_for_any_factor_count() {
         let len = 37; // two full lanes of 16 and a tail of 5
         let slices: Vec<Vec<f64>> = (0..11)
-            .map(|j| (0..len).map(|i| 1.0 + ((i * 7 + j * 3) as f64 * 0.1).sin() * 0.5).collect())
+            .map(|j| {
+                (0..len)
+                    .map(|i| 1.0 + ((i * 7 + j * 3) as f64 * 0.1).sin() * 0.5)
+                    .collect()
+            })
             .collect();
         for m in 0..=11 {
             let mut col = vec![0.0; len];

@@ -150,7 +150,9 @@ pub struct IpcParams {
     pub threshold: ThresholdRule,
     /// The input's law.
     pub distribution: InputDistribution,
-    /// Leading rows (states and input) discarded before anything else.
+    /// Leading rows (states and input) discarded before anything else; the K rows after
+    /// them (K the largest maximum delay) are dropped too, so that every target is defined
+    /// on the same rows (module docs, "Rows used").
     pub washout: usize,
     /// Scale every state variable to unit variance before the SVD (changes only which
     /// singular values the rank rule keeps, not the span).
