@@ -199,7 +199,7 @@ impl Basis {
 }
 
 /// The integer partitions of `degree` into at most `max_parts` parts, each non-increasing,
-/// in reverse lexicographic order (e.g. 3: [3], [2, 1], [1, 1, 1]).
+/// in reverse lexicographic order (e.g. 3: `[3]`, `[2, 1]`, `[1, 1, 1]`).
 pub fn partitions(degree: u32, max_parts: usize) -> Vec<Vec<u32>> {
     fn rec(rest: u32, largest: u32, max_parts: usize, cur: &mut Vec<u32>, out: &mut Vec<Vec<u32>>) {
         if rest == 0 {

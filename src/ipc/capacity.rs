@@ -1,6 +1,6 @@
 //! The capacity of many targets at once (spec Eq. 25):
 //!
-//! C[z] = 1 − min_w ⟨(z_n − wᵀx̃_n − b)²⟩ / ⟨(z_n − z̄)²⟩ = ‖Qᵀ(z − z̄)‖² / ‖z − z̄‖²,
+//! C\[z\] = 1 − min_w ⟨(z_n − wᵀx̃_n − b)²⟩ / ⟨(z_n − z̄)²⟩ = ‖Qᵀ(z − z̄)‖² / ‖z − z̄‖²,
 //!
 //! Q ∈ ℝ^{T×r} the left singular vectors of the centred (optionally standardised) states
 //! that belong to the r singular values kept by Kubota's rank rule

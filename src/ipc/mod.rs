@@ -11,7 +11,7 @@
 //! 2. every product basis {(d_i, k_i)} with total degree d ≤ `max_degree` and delays
 //!    k_i ≤ `max_delays[d]` (0 = the current input u_n) is enumerated ([`basis`]); its
 //!    target is z_n = Π_i P̃_{d_i}(ζ_{n−k_i}) (Eq. 24);
-//! 3. its capacity is C[z] = ‖Qᵀ(z − z̄)‖²/‖z − z̄‖² (Eq. 25), Q the orthonormal basis of the
+//! 3. its capacity is C\[z\] = ‖Qᵀ(z − z̄)‖²/‖z − z̄‖² (Eq. 25), Q the orthonormal basis of the
 //!    centred states ([`capacity`]);
 //! 4. a finite-sample threshold removes the bias r/T of independent targets: surrogates
 //!    (Eq. 27) or χ² (Eq. 26) ([`threshold`]);

@@ -1,6 +1,6 @@
 //! Finite-sample thresholds (spec 3, "Finite-sample bias removal").
 //!
-//! For a target independent of the states, T·C[z] ~ χ²_r, so every capacity carries a bias
+//! For a target independent of the states, T·C\[z\] ~ χ²_r, so every capacity carries a bias
 //! of about r/T. Two ways to remove it:
 //!
 //! - **Surrogates** (Kubota, Takahashi, Nakajima 2021; spec Eq. 27): for every degree
