@@ -456,6 +456,9 @@ impl IpcReport {
 /// Computes the IPC of `states` (T × N, rows = time) driven by `input` (T samples):
 /// every basis of [`IpcParams`], its capacity (Eq. 25) on the rows after washout and the
 /// maximum delay (see the module docs), the threshold, and the totals.
+///
+/// Every sample, washout rows included, must be finite, and for a uniform input lie in
+/// the declared range; the errors say which sample is not.
 pub fn compute(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Result<IpcReport, IpcError> {
     let started = Instant::now();
     params.check()?;

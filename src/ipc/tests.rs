@@ -416,6 +416,43 @@ fn errors_name_what_to_fix() {
 }
 
 #[test]
+fn standardising_keeps_the_span_and_the_capacities() {
+    let t = 3000;
+    let u = uniform_input(t, 81);
+    let base = esn(&u, 5, 82, 0.8, true);
+    let scaled = |s0: f64, s3: f64| {
+        Mat::from_fn(t, 5, |n, j| {
+            base[(n, j)]
+                * match j {
+                    0 => s0,
+                    3 => s3,
+                    _ => 1.0,
+                }
+        })
+    };
+    let p = params(2, &[(1, 8), (2, 4)], ThresholdRule::None);
+    let std_p = IpcParams {
+        standardize: true,
+        ..p.clone()
+    };
+    // Scales 1e2 and 1e-2: the span, hence every capacity, is the same either way.
+    let x = scaled(1e2, 1e-2);
+    let a = compute(x.as_ref(), &u, &p).unwrap();
+    let b = compute(x.as_ref(), &u, &std_p).unwrap();
+    assert_eq!((a.rank, b.rank), (5, 5));
+    for (ca, cb) in a.components.iter().zip(&b.components) {
+        assert!((ca.capacity - cb.capacity).abs() < 1e-10, "{ca:?} {cb:?}");
+    }
+    // Scales 1e4 and 1e-3: the rank rule (relative to σ₁) drops the small column unless the
+    // variables are standardised first.
+    let x = scaled(1e4, 1e-3);
+    let a = compute(x.as_ref(), &u, &p).unwrap();
+    let b = compute(x.as_ref(), &u, &std_p).unwrap();
+    assert!(a.rank < 5, "rank {}", a.rank);
+    assert_eq!(b.rank, 5);
+}
+
+#[test]
 fn constant_states_have_rank_zero_and_no_capacity() {
     let u = uniform_input(200, 71);
     let x = Mat::from_fn(200, 3, |_, j| j as f64);
