@@ -12,9 +12,10 @@
 //!    k_i ≤ `max_delays[d]` (0 = the current input u_n) is enumerated ([`basis`]); its
 //!    target is z_n = Π_i P̃_{d_i}(ζ_{n−k_i}) (Eq. 24);
 //! 3. its capacity is C\[z\] = ‖Qᵀ(z − z̄)‖²/‖z − z̄‖² (Eq. 25), Q the orthonormal basis of the
-//!    centred states ([`capacity`]);
+//!    centred states (`capacity.rs`: one SVD, then targets batched into tiles projected by
+//!    one matmul each);
 //! 4. a finite-sample threshold removes the bias r/T of independent targets: surrogates
-//!    (Eq. 27) or χ² (Eq. 26) ([`threshold`]);
+//!    (Eq. 27) or χ² (Eq. 26) (`threshold.rs`);
 //! 5. the total C_tot = Σ C ≤ r (Eq. 7, equality under fading memory with a complete
 //!    enumeration) is split by degree and by maximum delay.
 //!
@@ -27,8 +28,10 @@
 //! **Architecture invariant:** `ipc` is pure numerics: no networks, no files.
 
 pub mod basis;
-pub mod capacity;
-pub mod threshold;
+mod capacity;
+mod threshold;
+
+pub use basis::{Basis, PolynomialFamily};
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -37,7 +40,7 @@ use faer::MatRef;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use basis::{bases_for_pattern, count_for_pattern, partitions, Basis, PolynomialFamily, PolynomialTable};
+use basis::{bases_for_pattern, count_for_pattern, partitions, PolynomialTable};
 use capacity::{Projector, TableTargets};
 
 /// Default maximum total degree.
@@ -485,7 +488,15 @@ pub fn compute(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Re
     let phase = Instant::now();
     let projector = Projector::new(states.subrows(first_row, rows), params.standardize)?;
     let rank = projector.rank();
-    tracing::debug!(rows, rank, ms = ms(phase), "ipc: states centred, SVD, Q");
+    let sv = projector.singular_values();
+    tracing::debug!(
+        rows,
+        rank,
+        sigma_max = sv.first().copied().unwrap_or(0.0),
+        sigma_min = sv.last().copied().unwrap_or(0.0),
+        ms = ms(phase),
+        "ipc: states centred, SVD, Q"
+    );
     let phase = Instant::now();
     let factors: Vec<&[(u32, u32)]> = patterns
         .iter()
