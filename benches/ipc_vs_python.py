@@ -111,6 +111,13 @@ def main() -> int:
         print(f"error: {args.pamrc} not found; run `cargo build --release` or pass --pamrc", file=sys.stderr)
         return 1
 
+    try:
+        from threadpoolctl import threadpool_info
+
+        blas = [f"{i['internal_api']} {i['version']} {i.get('architecture')} x{i['num_threads']}" for i in threadpool_info()]
+        print(f"numpy {np.__version__}, BLAS: {', '.join(blas) or 'none found'}")
+    except ImportError:
+        print(f"numpy {np.__version__} (pip install threadpoolctl to show which BLAS kernel runs)")
     print(f"workload: N = {N_UNITS}, T = {args.t}, degrees <= 5, delays {MAX_DELAYS}, {SURROGATES} surrogates")
     x, u = workload(args.t, N_UNITS)
     with tempfile.TemporaryDirectory() as tmp:
