@@ -29,7 +29,7 @@ pub fn chi_squared_threshold(rank: usize, samples: usize, p: f64, kappa: f64) ->
     }
     match ChiSquared::new(rank as f64) {
         Ok(chi2) => kappa * chi2.inverse_cdf(p) / samples as f64,
-        // Unreachable for rank ≥ 1; a NaN threshold would keep nothing, so fail closed.
+        // Cannot fail for rank ≥ 1; if it did, an infinite θ keeps nothing (fails closed).
         Err(_) => f64::INFINITY,
     }
 }
