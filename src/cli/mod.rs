@@ -2,6 +2,7 @@
 //! its `run`; errors surface as one line on stderr and a non-zero exit code.
 
 mod experiment;
+mod ipc;
 mod params;
 
 use clap::{Parser, Subcommand};
@@ -21,6 +22,8 @@ enum Command {
     Experiment(experiment::ExperimentArgs),
     /// Print the twin's parameters as JSON (defaults, or a file merged over them).
     Params(params::ParamsArgs),
+    /// Information processing capacity of recorded states (.npy) driven by a recorded input.
+    Ipc(ipc::IpcArgs),
 }
 
 /// Entry point of the binary.
@@ -30,6 +33,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Experiment(args) => experiment::run(args),
         Command::Params(args) => params::run(args),
+        Command::Ipc(args) => ipc::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
