@@ -226,7 +226,11 @@ pub fn run(ctx: &Context<'_>, st: &Staging, p: Protocol) -> Result<Outcome, Expe
             "clamp_mpa": settings.clamp_mpa,
         },
     });
-    Ok(Outcome { results, summary })
+    Ok(Outcome {
+        results,
+        summary,
+        notes: String::new(),
+    })
 }
 
 /// Coefficient of determination of a least-squares line through `pts`.

@@ -176,7 +176,11 @@ pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> 
             "accept 210–230",
         ),
     ];
-    Ok(Outcome { results, summary })
+    Ok(Outcome {
+        results,
+        summary,
+        notes: String::new(),
+    })
 }
 
 fn figures(

@@ -313,7 +313,11 @@ pub fn run(ctx: &Context<'_>, st: &Staging, target: Target) -> Result<Outcome, E
             "clamp_mpa": settings.clamp_mpa,
         },
     });
-    Ok(Outcome { results, summary })
+    Ok(Outcome {
+        results,
+        summary,
+        notes: String::new(),
+    })
 }
 
 /// Fig. 6D-E: the trained muscle, re-driven through washout and training (same seed, so the

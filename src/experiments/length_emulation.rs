@@ -241,7 +241,11 @@ pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> 
             "accept >= 2",
         ),
     ];
-    Ok(Outcome { results, summary })
+    Ok(Outcome {
+        results,
+        summary,
+        notes: String::new(),
+    })
 }
 
 #[allow(clippy::too_many_arguments)]

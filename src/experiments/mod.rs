@@ -11,6 +11,8 @@ pub mod baselines;
 pub mod bifurcation_closed;
 pub mod bifurcation_open;
 pub mod embed;
+pub mod ipc_load;
+pub mod ipc_table;
 pub mod length_emulation;
 pub mod narma2;
 pub mod output;
@@ -262,10 +264,12 @@ pub struct Outcome {
     pub results: Value,
     /// Rows for `summary.md`.
     pub summary: Vec<Comparison>,
+    /// More markdown for `summary.md` (e.g. a whole table beside the paper's).
+    pub notes: String,
 }
 
 /// Names accepted by [`run`], in the order `all` runs them.
-pub const NAMES: [&str; 12] = [
+pub const NAMES: [&str; 14] = [
     "bifurcation-open",
     "length-emulation",
     "narma2",
@@ -276,6 +280,8 @@ pub const NAMES: [&str; 12] = [
     "bifurcation-closed-b",
     "bifurcation-closed-c",
     "bifurcation-closed-d",
+    "ipc-table",
+    "ipc-load",
     "all",
     "list",
 ];
@@ -293,6 +299,8 @@ fn title(name: &str) -> &'static str {
         "bifurcation-closed-b" => "Closed-loop bifurcation B: sines at 100 N and 250 N (Fig. 7B)",
         "bifurcation-closed-c" => "Closed-loop bifurcation C: logistic a = 3.7 (Fig. 7C)",
         "bifurcation-closed-d" => "Closed-loop bifurcation D: logistic a = 3.55 (Fig. 7D)",
+        "ipc-table" => "Information processing capacity of the sensors (Table 1)",
+        "ipc-load" => "IPC against the load (Fig. 4)",
         _ => "Experiment",
     }
 }
@@ -309,6 +317,8 @@ fn run_one(name: &str, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, Exper
         "bifurcation-closed-b" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::B),
         "bifurcation-closed-c" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::C),
         "bifurcation-closed-d" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::D),
+        "ipc-table" => ipc_table::run(ctx, st),
+        "ipc-load" => ipc_load::run(ctx, st),
         other => Err(ExperimentError::Unknown(other.to_string())),
     }
 }

@@ -117,5 +117,9 @@ pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> 
             "",
         ),
     ];
-    Ok(Outcome { results, summary })
+    Ok(Outcome {
+        results,
+        summary,
+        notes: String::new(),
+    })
 }

@@ -240,6 +240,98 @@ pub fn render(path: &Path, panels: &[Panel], cols: usize, panel_px: (u32, u32)) 
     Ok(())
 }
 
+/// A panel of stacked bars: one bar per category, one stack segment per series.
+#[derive(Debug, Clone, Default)]
+pub struct Bars {
+    /// Title.
+    pub title: String,
+    /// x-axis label.
+    pub x_label: String,
+    /// y-axis label.
+    pub y_label: String,
+    /// Category names, left to right.
+    pub categories: Vec<String>,
+    /// (label, value per category), stacked bottom to top.
+    pub stacks: Vec<(String, Vec<f64>)>,
+}
+
+/// Renders stacked-bar panels on a grid of `cols` columns into a PNG at `path`.
+pub fn stacked_bars(path: &Path, panels: &[Bars], cols: usize, panel_px: (u32, u32)) -> Result<(), ExperimentError> {
+    ensure_font()?;
+    let cols = cols.max(1);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let root = BitMapBackend::new(path, (panel_px.0 * cols as u32, panel_px.1 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_err)?;
+    for (area, p) in root.split_evenly((rows, cols)).iter().zip(panels) {
+        let n = p.categories.len();
+        let top = (0..n)
+            .map(|i| {
+                p.stacks
+                    .iter()
+                    .map(|(_, v)| v.get(i).copied().unwrap_or(0.0).max(0.0))
+                    .sum::<f64>()
+            })
+            .fold(0.0, f64::max)
+            .max(1e-9);
+        let mut chart = ChartBuilder::on(area)
+            .caption(&p.title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(56)
+            .build_cartesian_2d(-0.5..(n as f64 - 0.5), 0.0..top * 1.25)
+            .map_err(plot_err)?;
+        let cats = p.categories.clone();
+        chart
+            .configure_mesh()
+            .x_desc(p.x_label.as_str())
+            .y_desc(p.y_label.as_str())
+            .x_labels(n)
+            .x_label_formatter(&|x| {
+                let i = x.round();
+                if (x - i).abs() < 1e-6 && i >= 0.0 {
+                    cats.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .label_style(("sans-serif", 12))
+            .axis_desc_style(("sans-serif", 14))
+            .disable_x_mesh()
+            .draw()
+            .map_err(plot_err)?;
+        let mut base = vec![0.0; n];
+        for (c, (label, values)) in p.stacks.iter().enumerate() {
+            let color = PALETTE[c % PALETTE.len()];
+            let rects: Vec<Rectangle<(f64, f64)>> = (0..n)
+                .map(|i| {
+                    let v = values.get(i).copied().unwrap_or(0.0).max(0.0);
+                    let r = Rectangle::new(
+                        [(i as f64 - 0.35, base[i]), (i as f64 + 0.35, base[i] + v)],
+                        color.filled(),
+                    );
+                    base[i] += v;
+                    r
+                })
+                .collect();
+            chart
+                .draw_series(rects)
+                .map_err(plot_err)?
+                .label(label.as_str())
+                .legend(move |(x, y)| Rectangle::new([(x, y - 4), (x + 14, y + 4)], color.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(180, 180, 180))
+            .label_font(("sans-serif", 12))
+            .draw()
+            .map_err(plot_err)?;
+    }
+    root.present().map_err(plot_err)?;
+    Ok(())
+}
+
 /// A heat map of `values[iy][ix]` over centres `xs` x `ys` (NaN cells left blank), with a
 /// colour bar, into a PNG at `path`.
 #[allow(clippy::too_many_arguments)]
@@ -357,5 +449,14 @@ mod tests {
         )
         .unwrap();
         assert!(std::fs::metadata(&hm).unwrap().len() > 1000);
+        let bars = Bars {
+            title: "b".into(),
+            categories: vec!["50".into(), "75".into()],
+            stacks: vec![("d1".into(), vec![0.5, 0.7]), ("d2".into(), vec![0.2, 0.1])],
+            ..Bars::default()
+        };
+        let bp = dir.path().join("b.png");
+        stacked_bars(&bp, &[bars], 1, (500, 400)).unwrap();
+        assert!(std::fs::metadata(&bp).unwrap().len() > 1000);
     }
 }

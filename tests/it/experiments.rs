@@ -98,3 +98,28 @@ fn embed_logistic_is_aperiodic_on_the_map() {
     // issue note and summary.md.
     assert!(nrmse <= 0.20, "return-map NRMSE {nrmse}");
 }
+
+#[test]
+fn ipc_table_meets_the_paper_bounds() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = experiment("ipc-table", dir.path());
+    let total = |set: &str| f64_at(&r, &["table", set, "total"]);
+    assert!(total("pressure") >= 0.98, "pressure {}", total("pressure"));
+    assert!(total("load") <= 0.02, "load {}", total("load"));
+    for set in ["length", "resistance"] {
+        assert!((0.90..=1.0).contains(&total(set)), "{set} {}", total(set));
+    }
+    assert!(total("all") >= 6.0, "all {}", total("all"));
+    for name in [
+        "P1(u_n)",
+        "P1(u_n-1)",
+        "P1(u_n-2)",
+        "P2(u_n)",
+        "P1(u_n)P1(u_n-1)",
+        "P2(u_n)P1(u_n-1)",
+    ] {
+        assert!(r["table"]["all"][name].is_f64(), "{name} missing");
+    }
+    let summary = std::fs::read_to_string(dir.path().join("summary.md")).unwrap();
+    assert!(summary.contains("9.861"), "summary.md shows the paper's Table 1");
+}
