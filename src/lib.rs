@@ -7,12 +7,18 @@
 //! # Layout
 //!
 //! - [`pam`]: the muscle model, its sensors and the digital twin. Knows nothing of networks.
-//! - [`rig`]: the [`rig::Rig`] trait every muscle implements and the types that cross it.
+//! - [`rig`]: the [`rig::Rig`] trait every muscle implements and the types that cross it,
+//!   and the zenoh rig protocol: key expressions ([`rig::topics`]), the agent that serves any
+//!   rig ([`rig::RigAgent`]), the remote handle ([`rig::RemoteRig`]), leases, discovery.
+//!   No gRPC here.
+//! - [`proto`]: the generated protobuf messages of `proto/` (package `pamrc.v1`) and their
+//!   validated conversions to the domain types.
 //! - [`reservoir`]: input signals, time-multiplexing, ridge readout, open/closed loop, ESN and
 //!   physical-model baselines, metrics. Knows nothing of networks.
 //! - [`experiments`]: the paper's experiments as protocols over a [`rig::Rig`], with
 //!   figures and `results.json`.
 pub mod experiments;
 pub mod pam;
+pub mod proto;
 pub mod reservoir;
 pub mod rig;

@@ -1,0 +1,462 @@
+//! [`RigAgent`]: serves local [`Rig`]s over the zenoh rig protocol (see [`super::topics`]).
+//!
+//! Per rig: a liveliness token on `alive`, queryables on `info`, `lease` and `reset`, a
+//! subscriber on `command`, publishers on `samples` (reliable, `CongestionControl::Block`)
+//! and `status` (telemetry, may drop). The protocol state of each rig is one [`RigCore`]
+//! behind a mutex. In lockstep the command callback steps the rig at once and publishes the
+//! samples from zenoh's receive task: no thread hop, which is what keeps the round trip
+//! within a few µs of a bare zenoh ping-pong. In realtime, clock threads own the step
+//! boundaries (one thread per group of rigs, see [`AgentOptions::clock_threads`]); a
+//! housekeeping thread expires leases and publishes heartbeats.
+
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use prost::Message;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::query::{Query, Queryable};
+use zenoh::{Session, Wait};
+
+use super::core::{Outputs, RigCore, SafetyConfig};
+use super::session::NetError;
+use super::topics::{RigTopics, DEFAULT_PREFIX};
+use super::{Rig, RigKind, TimingMode};
+use crate::proto::{self, v1};
+
+/// How often the housekeeping thread expires leases.
+pub const HOUSEKEEPING_PERIOD: Duration = Duration::from_millis(50);
+/// Default period of the `status` heartbeat.
+pub const DEFAULT_HEARTBEAT: Duration = Duration::from_secs(1);
+/// Stack of the agent's threads: they only run the rig and encode messages.
+const THREAD_STACK_BYTES: usize = 256 * 1024;
+
+/// How an agent serves its rigs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentOptions {
+    /// Key prefix.
+    pub prefix: String,
+    /// Lockstep or realtime.
+    pub timing: TimingMode,
+    /// Clamp, watchdog and safe pressure.
+    pub safety: SafetyConfig,
+    /// Whether resets are accepted; `None`: simulated rigs yes, hardware no.
+    pub reset_supported: Option<bool>,
+    /// Period of the `status` heartbeat.
+    pub heartbeat: Duration,
+    /// Realtime: threads that run the step clocks (rigs are dealt round robin); 0 = one per
+    /// core.
+    pub clock_threads: usize,
+}
+
+impl Default for AgentOptions {
+    fn default() -> Self {
+        Self {
+            prefix: DEFAULT_PREFIX.to_string(),
+            timing: TimingMode::Lockstep,
+            safety: SafetyConfig::default(),
+            reset_supported: None,
+            heartbeat: DEFAULT_HEARTBEAT,
+            clock_threads: 0,
+        }
+    }
+}
+
+/// One served rig: its state and its outgoing channels.
+struct Served {
+    core: Mutex<RigCore>,
+    topics: RigTopics,
+    samples: Publisher<'static>,
+    status: Publisher<'static>,
+}
+
+impl Served {
+    fn core(&self) -> MutexGuard<'_, RigCore> {
+        // A panic while stepping leaves the core as it was before the step: keep serving.
+        self.core.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn publish_samples(&self, samples: &v1::StepSamples) {
+        if let Err(e) = self.samples.put(samples.encode_to_vec()).wait() {
+            tracing::warn!(rig = self.topics.rig(), "cannot publish samples: {e}");
+        }
+    }
+
+    fn publish_status(&self, status: &[v1::RigStatus]) {
+        for s in status {
+            if let Err(e) = self.status.put(s.encode_to_vec()).wait() {
+                tracing::warn!(rig = self.topics.rig(), "cannot publish status: {e}");
+            }
+        }
+    }
+
+    fn publish(&self, out: &Outputs) {
+        self.publish_status(&out.status);
+        if let Some(s) = &out.samples {
+            self.publish_samples(s);
+        }
+    }
+}
+
+fn declare_err(what: String) -> impl FnOnce(zenoh::Error) -> NetError {
+    move |e| NetError::Declare {
+        what,
+        reason: e.to_string(),
+    }
+}
+
+fn reply(query: &Query, bytes: Vec<u8>) {
+    if let Err(e) = query.reply(query.key_expr().clone(), bytes).wait() {
+        tracing::warn!(key = %query.key_expr(), "cannot reply: {e}");
+    }
+}
+
+fn query_payload<M: Message + Default>(query: &Query, name: &'static str) -> Result<M, proto::ProtoError> {
+    let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+    proto::decode::<M>(name, &bytes)
+}
+
+/// The zenoh entities that keep one rig on the network; dropping them undeclares it.
+struct Entities {
+    _token: LivelinessToken,
+    _info: Queryable<()>,
+    _lease: Queryable<()>,
+    _reset: Queryable<()>,
+    _command: Subscriber<()>,
+}
+
+/// Serves rigs over zenoh until dropped (or [`RigAgent::shutdown`]).
+pub struct RigAgent {
+    served: Vec<Arc<Served>>,
+    entities: Vec<Entities>,
+    stop: Vec<Sender<()>>,
+    threads: Vec<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for RigAgent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RigAgent")
+            .field("rigs", &self.ids())
+            .finish_non_exhaustive()
+    }
+}
+
+impl RigAgent {
+    /// Serves `rigs` on `session`. Each rig's id must be unique on the network.
+    pub fn serve(session: &Session, rigs: Vec<Box<dyn Rig>>, options: &AgentOptions) -> Result<Self, NetError> {
+        let mut served = Vec::with_capacity(rigs.len());
+        let mut entities = Vec::with_capacity(rigs.len());
+        for rig in rigs {
+            let reset_supported = options.reset_supported.unwrap_or(rig.info().kind == RigKind::Simulated);
+            let topics = RigTopics::new(&options.prefix, &rig.info().id)?;
+            let core = RigCore::new(rig, options.timing, options.safety, reset_supported)?;
+            let (s, e) = Self::declare(session, topics, core)?;
+            served.push(s);
+            entities.push(e);
+        }
+        let mut agent = Self {
+            served,
+            entities,
+            stop: Vec::new(),
+            threads: Vec::new(),
+        };
+        agent.spawn_threads(options)?;
+        Ok(agent)
+    }
+
+    fn declare(session: &Session, topics: RigTopics, core: RigCore) -> Result<(Arc<Served>, Entities), NetError> {
+        let samples = session
+            .declare_publisher(topics.samples())
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::DataHigh)
+            .wait()
+            .map_err(declare_err(format!("publisher {}", topics.samples())))?;
+        let status = session
+            .declare_publisher(topics.status())
+            .congestion_control(CongestionControl::Drop)
+            .wait()
+            .map_err(declare_err(format!("publisher {}", topics.status())))?;
+        let served = Arc::new(Served {
+            core: Mutex::new(core),
+            topics: topics.clone(),
+            samples,
+            status,
+        });
+
+        let s = served.clone();
+        let info = session
+            .declare_queryable(topics.info())
+            .callback(move |query| {
+                let msg = v1::RigInfo::from(s.core().descriptor());
+                reply(&query, msg.encode_to_vec());
+            })
+            .wait()
+            .map_err(declare_err(format!("queryable {}", topics.info())))?;
+
+        let s = served.clone();
+        let lease = session
+            .declare_queryable(topics.lease())
+            .callback(move |query| {
+                let (answer, status) = match query_payload::<v1::LeaseRequest>(&query, "LeaseRequest") {
+                    Ok(req) => s.core().on_lease(&req, Instant::now()),
+                    Err(e) => (
+                        v1::LeaseReply {
+                            granted: false,
+                            reason: e.to_string(),
+                            ..v1::LeaseReply::default()
+                        },
+                        Vec::new(),
+                    ),
+                };
+                reply(&query, answer.encode_to_vec());
+                s.publish_status(&status);
+            })
+            .wait()
+            .map_err(declare_err(format!("queryable {}", topics.lease())))?;
+
+        let s = served.clone();
+        let reset = session
+            .declare_queryable(topics.reset())
+            .callback(move |query| {
+                let (answer, status) = match query_payload::<v1::ResetRequest>(&query, "ResetRequest") {
+                    Ok(req) => s.core().on_reset(&req, Instant::now()),
+                    Err(e) => (
+                        v1::ResetReply {
+                            outcome: v1::ResetOutcome::Rejected as i32,
+                            reason: e.to_string(),
+                            ..v1::ResetReply::default()
+                        },
+                        Vec::new(),
+                    ),
+                };
+                reply(&query, answer.encode_to_vec());
+                s.publish_status(&status);
+            })
+            .wait()
+            .map_err(declare_err(format!("queryable {}", topics.reset())))?;
+
+        let s = served.clone();
+        let command = session
+            .declare_subscriber(topics.command())
+            .callback(move |sample| {
+                let bytes = sample.payload().to_bytes();
+                match proto::decode::<v1::Command>("Command", &bytes) {
+                    Ok(cmd) => {
+                        let out = s.core().on_command(&cmd, Instant::now());
+                        s.publish(&out);
+                    }
+                    Err(e) => tracing::warn!(rig = s.topics.rig(), "dropping undecodable command: {e}"),
+                }
+            })
+            .wait()
+            .map_err(declare_err(format!("subscriber {}", topics.command())))?;
+
+        // Last: once a controller sees the rig alive, everything above is declared.
+        let token = session
+            .liveliness()
+            .declare_token(topics.alive())
+            .wait()
+            .map_err(declare_err(format!("liveliness token {}", topics.alive())))?;
+        Ok((
+            served,
+            Entities {
+                _token: token,
+                _info: info,
+                _lease: lease,
+                _reset: reset,
+                _command: command,
+            },
+        ))
+    }
+
+    fn spawn(&mut self, name: String, body: impl FnOnce(Receiver<()>) + Send + 'static) -> Result<(), NetError> {
+        let (tx, rx) = mpsc::channel();
+        let handle = std::thread::Builder::new()
+            .name(name.clone())
+            .stack_size(THREAD_STACK_BYTES)
+            .spawn(move || body(rx))
+            .map_err(|e| NetError::Declare {
+                what: format!("thread {name}"),
+                reason: e.to_string(),
+            })?;
+        self.stop.push(tx);
+        self.threads.push(handle);
+        Ok(())
+    }
+
+    fn spawn_threads(&mut self, options: &AgentOptions) -> Result<(), NetError> {
+        let all = self.served.clone();
+        let heartbeat = options.heartbeat;
+        self.spawn("rig-housekeeping".into(), move |stop| {
+            housekeeping(&all, heartbeat, &stop)
+        })?;
+        if options.timing == TimingMode::Realtime && !self.served.is_empty() {
+            let threads = match options.clock_threads {
+                0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+                n => n,
+            }
+            .min(self.served.len());
+            for t in 0..threads {
+                let group: Vec<_> = self.served.iter().skip(t).step_by(threads).cloned().collect();
+                self.spawn(format!("rig-clock-{t}"), move |stop| clock(group, &stop))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Ids of the served rigs.
+    pub fn ids(&self) -> Vec<String> {
+        self.served.iter().map(|s| s.topics.rig().to_string()).collect()
+    }
+
+    /// Counters of rig `id` (steps, clamped, rejected, unleased, late, watchdog trips).
+    pub fn counters(&self, id: &str) -> Option<v1::RigCounters> {
+        self.served
+            .iter()
+            .find(|s| s.topics.rig() == id)
+            .map(|s| *s.core().counters())
+    }
+
+    /// Counters summed over every served rig.
+    pub fn total_counters(&self) -> v1::RigCounters {
+        let mut t = v1::RigCounters::default();
+        for s in &self.served {
+            let c = *s.core().counters();
+            t.steps += c.steps;
+            t.clamped += c.clamped;
+            t.rejected += c.rejected;
+            t.unleased += c.unleased;
+            t.late_commands += c.late_commands;
+            t.late_steps += c.late_steps;
+            t.watchdog_trips += c.watchdog_trips;
+            t.faults += c.faults;
+        }
+        t
+    }
+
+    /// Takes the rigs off the network and stops the threads.
+    pub fn shutdown(mut self) {
+        self.stop_all();
+    }
+
+    fn stop_all(&mut self) {
+        // Tokens first: controllers see the rigs go before anything else stops answering.
+        self.entities.clear();
+        self.stop.clear();
+        for t in self.threads.drain(..) {
+            if t.join().is_err() {
+                tracing::error!("a rig agent thread panicked");
+            }
+        }
+    }
+}
+
+impl Drop for RigAgent {
+    fn drop(&mut self) {
+        self.stop_all();
+    }
+}
+
+/// Waits until `deadline` or a stop; true if stopped.
+fn stopped_before(stop: &Receiver<()>, deadline: Instant) -> bool {
+    let wait = deadline.saturating_duration_since(Instant::now());
+    !matches!(stop.recv_timeout(wait), Err(RecvTimeoutError::Timeout))
+}
+
+fn housekeeping(served: &[Arc<Served>], heartbeat: Duration, stop: &Receiver<()>) {
+    let mut next_heartbeat = Instant::now();
+    let mut next = Instant::now();
+    loop {
+        next += HOUSEKEEPING_PERIOD;
+        if stopped_before(stop, next) {
+            return;
+        }
+        let now = Instant::now();
+        let beat = now >= next_heartbeat;
+        if beat {
+            next_heartbeat = now + heartbeat;
+        }
+        for s in served {
+            let (mut status, hb) = {
+                let mut core = s.core();
+                (core.tick(now), beat.then(|| core.heartbeat(now)))
+            };
+            status.extend(hb);
+            s.publish_status(&status);
+        }
+        if next < now {
+            next = now;
+        }
+    }
+}
+
+/// One rig's place on a clock thread.
+struct Slot {
+    served: Arc<Served>,
+    boundary: Instant,
+    publish: Option<(Instant, v1::StepSamples)>,
+}
+
+/// Realtime step clock of a group of rigs. At each rig's boundary t_n it applies the newest
+/// command and takes the step; the samples are published at t_n + (L−1)τ/L, when the last
+/// sub-sample is read, which leaves the controller τ/L to answer with command n+1.
+fn clock(group: Vec<Arc<Served>>, stop: &Receiver<()>) {
+    let start = Instant::now();
+    let mut slots: Vec<Slot> = group
+        .into_iter()
+        .map(|served| Slot {
+            served,
+            boundary: start,
+            publish: None,
+        })
+        .collect();
+    loop {
+        let now = Instant::now();
+        for slot in &mut slots {
+            if let Some((at, _)) = &slot.publish {
+                if *at <= now {
+                    if let Some((_, samples)) = slot.publish.take() {
+                        slot.served.publish_samples(&samples);
+                    }
+                }
+            }
+            if slot.boundary <= now {
+                let (out, tau_s, subsamples) = {
+                    let mut core = slot.served.core();
+                    let out = core.on_boundary(now);
+                    (out, core.info().tau_s, core.info().subsamples)
+                };
+                slot.served.publish_status(&out.status);
+                let last_read =
+                    Duration::from_secs_f64(tau_s * (subsamples.saturating_sub(1)) as f64 / subsamples as f64);
+                if let Some(samples) = out.samples {
+                    // A previous step's samples still waiting go out first.
+                    if let Some((_, old)) = slot.publish.take() {
+                        slot.served.publish_samples(&old);
+                    }
+                    slot.publish = Some((slot.boundary + last_read, samples));
+                }
+                let tau = Duration::from_secs_f64(tau_s);
+                slot.boundary += tau;
+                if slot.boundary + tau < now {
+                    tracing::warn!(
+                        rig = slot.served.topics.rig(),
+                        "clock fell more than one step behind; resyncing"
+                    );
+                    slot.boundary = now + tau;
+                }
+            }
+        }
+        let next = slots
+            .iter()
+            .map(|s| s.publish.as_ref().map_or(s.boundary, |(at, _)| (*at).min(s.boundary)))
+            .min()
+            .unwrap_or(now + HOUSEKEEPING_PERIOD);
+        if stopped_before(stop, next) {
+            return;
+        }
+    }
+}

@@ -1,0 +1,603 @@
+//! [`RemoteRig`]: a rig on the network behind the synchronous [`Rig`] trait, for
+//! experiments and servers running on blocking threads.
+//!
+//! It holds the rig's lease (renewed by a small background thread at a third of its ttl),
+//! publishes commands (reliable, `CongestionControl::Block`) and waits for the matching
+//! samples in a mailbox fed by zenoh callbacks. Every wait has a deadline, and the rig's
+//! liveliness token is watched: when it goes, every pending and later call returns
+//! [`RigError::Lost`] at once (zenoh drops the token when the rig's link closes, or after
+//! the link lease, [`super::session::DEFAULT_LINK_LEASE_MS`], if the rig hangs).
+
+use std::collections::VecDeque;
+use std::sync::mpsc::{self, RecvTimeoutError, Sender};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use prost::Message;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::SampleKind;
+use zenoh::{Session, Wait};
+
+use super::lease::DEFAULT_TTL_MS;
+use super::topics::{RigTopics, DEFAULT_PREFIX};
+use super::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples, TimingMode};
+use crate::proto::{self, v1, RigDescriptor};
+
+/// Samples kept for a controller that is not reading (oldest dropped first).
+pub const MAX_QUEUED_SAMPLES: usize = 1024;
+/// Default deadline of a query (info, lease, reset).
+pub const DEFAULT_QUERY_TIMEOUT: Duration = Duration::from_secs(1);
+/// Default deadline of a lockstep step.
+pub const DEFAULT_LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(2);
+/// Stack of the lease renewal thread.
+const RENEWER_STACK_BYTES: usize = 64 * 1024;
+
+/// How to reach and hold a rig.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RemoteOptions {
+    /// Key prefix.
+    pub prefix: String,
+    /// Who asks for the lease, shown to other controllers; unique per controller.
+    pub holder: String,
+    /// Lease ttl to ask for, ms.
+    pub lease_ttl_ms: u32,
+    /// Deadline of info, lease and reset queries.
+    pub query_timeout: Duration,
+    /// Deadline of one step; `None`: 2 s in lockstep, 2τ + 1 s in realtime.
+    pub step_timeout: Option<Duration>,
+}
+
+impl Default for RemoteOptions {
+    fn default() -> Self {
+        Self {
+            prefix: DEFAULT_PREFIX.to_string(),
+            holder: default_holder(),
+            lease_ttl_ms: DEFAULT_TTL_MS,
+            query_timeout: DEFAULT_QUERY_TIMEOUT,
+            step_timeout: None,
+        }
+    }
+}
+
+/// `pamrc@{host}/{pid}/{nonce}`: unique per controller instance.
+pub fn default_holder() -> String {
+    let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "localhost".to_string());
+    format!("pamrc@{host}/{}/{:08x}", std::process::id(), rand::random::<u32>())
+}
+
+/// What zenoh callbacks deliver, read by the controller's thread.
+#[derive(Debug, Default)]
+struct Inbox {
+    samples: VecDeque<StepSamples>,
+    /// Epoch of the samples in `samples`; older epochs are dropped on arrival.
+    epoch: u64,
+    /// Newest seq seen in the current epoch.
+    newest_seq: Option<u64>,
+    /// Commands the rig rejected or failed on: (seq, error).
+    errors: VecDeque<(u64, RigError)>,
+    last_status: Option<v1::RigStatus>,
+    lost: bool,
+    lease_lost: Option<String>,
+    /// Our lease, to recognise status events about it.
+    lease_id: u64,
+    dropped_samples: u64,
+}
+
+#[derive(Debug, Default)]
+struct Mailbox {
+    inbox: Mutex<Inbox>,
+    changed: Condvar,
+}
+
+impl Mailbox {
+    fn lock(&self) -> MutexGuard<'_, Inbox> {
+        self.inbox.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn update(&self, f: impl FnOnce(&mut Inbox)) {
+        f(&mut self.lock());
+        self.changed.notify_all();
+    }
+}
+
+/// A rig over zenoh, leased by this controller.
+pub struct RemoteRig {
+    session: Session,
+    topics: RigTopics,
+    descriptor: RigDescriptor,
+    options: RemoteOptions,
+    lease_id: u64,
+    next_seq: u64,
+    mailbox: Arc<Mailbox>,
+    command: Publisher<'static>,
+    _samples: Subscriber<()>,
+    _status: Subscriber<()>,
+    _alive: Subscriber<()>,
+    renewer: Option<(Sender<()>, JoinHandle<()>)>,
+}
+
+impl std::fmt::Debug for RemoteRig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RemoteRig")
+            .field("rig", &self.topics.rig())
+            .field("next_seq", &self.next_seq)
+            .finish_non_exhaustive()
+    }
+}
+
+fn transport(rig: &str, reason: impl std::fmt::Display) -> RigError {
+    RigError::Transport {
+        rig: rig.to_string(),
+        reason: reason.to_string(),
+    }
+}
+
+/// Sends `payload` to queryable `key` and decodes the first reply as `M`, within `timeout`.
+fn query<M: Message + Default>(
+    session: &Session,
+    key: &str,
+    payload: Vec<u8>,
+    timeout: Duration,
+    rig: &str,
+    name: &'static str,
+) -> Result<M, RigError> {
+    let replies = session
+        .get(key)
+        .payload(payload)
+        .timeout(timeout)
+        .wait()
+        .map_err(|e| transport(rig, format!("query {key}: {e}")))?;
+    let timeout_err = || RigError::Timeout {
+        rig: rig.to_string(),
+        timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
+    };
+    // The query itself ends after `timeout`; the extra margin only covers scheduling.
+    let reply = replies
+        .recv_timeout(timeout + Duration::from_millis(100))
+        .map_err(|e| transport(rig, format!("query {key}: {e}")))?
+        .ok_or_else(timeout_err)?;
+    let sample = reply.into_result().map_err(|e| {
+        transport(
+            rig,
+            format!(
+                "query {key} failed: {}",
+                e.payload().try_to_string().unwrap_or_default()
+            ),
+        )
+    })?;
+    proto::decode::<M>(name, &sample.payload().to_bytes()).map_err(|e| transport(rig, e))
+}
+
+/// Reads the `info` of rig `id` (without leasing it).
+pub fn fetch_descriptor(
+    session: &Session,
+    prefix: &str,
+    id: &str,
+    timeout: Duration,
+) -> Result<RigDescriptor, RigError> {
+    let topics = RigTopics::new(prefix, id).map_err(|e| transport(id, e))?;
+    let msg: v1::RigInfo = query(session, &topics.info(), Vec::new(), timeout, id, "RigInfo")?;
+    let d = RigDescriptor::try_from(msg).map_err(|e| transport(id, e))?;
+    if d.info.id != id {
+        return Err(transport(id, format!("rig answered as {}", d.info.id)));
+    }
+    Ok(d)
+}
+
+impl RemoteRig {
+    /// Finds rig `id` (it must be alive), reads its info and acquires its lease.
+    pub fn connect(session: &Session, id: &str, options: &RemoteOptions) -> Result<Self, RigError> {
+        let topics = RigTopics::new(&options.prefix, id).map_err(|e| transport(id, e))?;
+        let mailbox = Arc::new(Mailbox::default());
+
+        // Watch presence before looking: a rig that goes between the look and the watch is
+        // still reported.
+        let m = mailbox.clone();
+        let alive = session
+            .liveliness()
+            .declare_subscriber(topics.alive())
+            .callback(move |sample| {
+                if sample.kind() == SampleKind::Delete {
+                    m.update(|i| i.lost = true);
+                }
+            })
+            .wait()
+            .map_err(|e| transport(id, format!("liveliness subscriber: {e}")))?;
+        let present = session
+            .liveliness()
+            .get(topics.alive())
+            .timeout(options.query_timeout)
+            .wait()
+            .map_err(|e| transport(id, format!("liveliness query: {e}")))?
+            .recv_timeout(options.query_timeout + Duration::from_millis(100))
+            .map_err(|e| transport(id, format!("liveliness query: {e}")))?
+            .is_some_and(|r| r.result().is_ok());
+        if !present {
+            return Err(transport(
+                id,
+                format!("no rig {id} is alive under prefix {}", options.prefix),
+            ));
+        }
+
+        let m = mailbox.clone();
+        let rig_id = id.to_string();
+        let samples = session
+            .declare_subscriber(topics.samples())
+            .callback(move |sample| {
+                let msg = match proto::decode::<v1::StepSamples>("StepSamples", &sample.payload().to_bytes()) {
+                    Ok(msg) => msg,
+                    Err(e) => {
+                        tracing::warn!(rig = rig_id, "dropping samples: {e}");
+                        return;
+                    }
+                };
+                let epoch = msg.epoch;
+                let s = match StepSamples::try_from(msg) {
+                    Ok(s) => s,
+                    Err(e) => {
+                        tracing::warn!(rig = rig_id, "dropping samples: {e}");
+                        return;
+                    }
+                };
+                m.update(|i| {
+                    if epoch < i.epoch {
+                        return;
+                    }
+                    if epoch > i.epoch {
+                        i.epoch = epoch;
+                        i.samples.clear();
+                        i.newest_seq = None;
+                    }
+                    i.newest_seq = Some(i.newest_seq.map_or(s.seq, |n| n.max(s.seq)));
+                    if i.samples.len() == MAX_QUEUED_SAMPLES {
+                        i.samples.pop_front();
+                        i.dropped_samples += 1;
+                    }
+                    i.samples.push_back(s);
+                });
+            })
+            .wait()
+            .map_err(|e| transport(id, format!("samples subscriber: {e}")))?;
+
+        let m = mailbox.clone();
+        let rig_id = id.to_string();
+        let status = session
+            .declare_subscriber(topics.status())
+            .callback(move |sample| {
+                let Ok(st) = proto::decode::<v1::RigStatus>("RigStatus", &sample.payload().to_bytes()) else {
+                    return;
+                };
+                m.update(|i| {
+                    let event = v1::RigEvent::try_from(st.event).unwrap_or(v1::RigEvent::Unspecified);
+                    match event {
+                        v1::RigEvent::CommandRejected => i.errors.push_back((
+                            st.event_seq,
+                            RigError::Rejected {
+                                rig: rig_id.clone(),
+                                reason: st.detail.clone(),
+                            },
+                        )),
+                        v1::RigEvent::Fault => i.errors.push_back((
+                            st.event_seq,
+                            RigError::Transport {
+                                rig: rig_id.clone(),
+                                reason: st.detail.clone(),
+                            },
+                        )),
+                        v1::RigEvent::CommandUnleased | v1::RigEvent::LeaseExpired
+                            if st.event_lease_id != 0 && st.event_lease_id == i.lease_id =>
+                        {
+                            i.lease_lost.get_or_insert_with(|| st.detail.clone());
+                        }
+                        _ => {}
+                    }
+                    i.last_status = Some(st);
+                });
+            })
+            .wait()
+            .map_err(|e| transport(id, format!("status subscriber: {e}")))?;
+
+        let command = session
+            .declare_publisher(topics.command())
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::DataHigh)
+            .wait()
+            .map_err(|e| transport(id, format!("command publisher: {e}")))?;
+
+        let descriptor = fetch_descriptor(session, &options.prefix, id, options.query_timeout)?;
+        let req = v1::LeaseRequest {
+            action: v1::LeaseAction::Acquire as i32,
+            holder: options.holder.clone(),
+            lease_id: 0,
+            ttl_ms: options.lease_ttl_ms,
+        };
+        let reply: v1::LeaseReply = query(
+            session,
+            &topics.lease(),
+            req.encode_to_vec(),
+            options.query_timeout,
+            id,
+            "LeaseReply",
+        )?;
+        if !reply.granted {
+            return Err(RigError::Lease {
+                rig: id.to_string(),
+                reason: reply.reason,
+            });
+        }
+        mailbox.update(|i| {
+            i.epoch = reply.epoch;
+            i.lease_id = reply.lease_id;
+        });
+        let mut rig = Self {
+            session: session.clone(),
+            topics,
+            descriptor,
+            options: options.clone(),
+            lease_id: reply.lease_id,
+            next_seq: reply.next_seq,
+            mailbox,
+            command,
+            _samples: samples,
+            _status: status,
+            _alive: alive,
+            renewer: None,
+        };
+        rig.spawn_renewer(reply.ttl_ms)?;
+        Ok(rig)
+    }
+
+    fn spawn_renewer(&mut self, ttl_ms: u32) -> Result<(), RigError> {
+        let (tx, rx) = mpsc::channel::<()>();
+        let session = self.session.clone();
+        let key = self.topics.lease();
+        let rig = self.topics.rig().to_string();
+        let mailbox = self.mailbox.clone();
+        let timeout = self.options.query_timeout;
+        let req = v1::LeaseRequest {
+            action: v1::LeaseAction::Renew as i32,
+            holder: self.options.holder.clone(),
+            lease_id: self.lease_id,
+            ttl_ms,
+        };
+        let period = Duration::from_millis(u64::from(ttl_ms) / 3);
+        let handle = std::thread::Builder::new()
+            .name(format!("lease-{rig}"))
+            .stack_size(RENEWER_STACK_BYTES)
+            .spawn(move || loop {
+                match rx.recv_timeout(period) {
+                    Err(RecvTimeoutError::Timeout) => {}
+                    _ => return,
+                }
+                match query::<v1::LeaseReply>(&session, &key, req.encode_to_vec(), timeout, &rig, "LeaseReply") {
+                    Ok(r) if r.granted => {}
+                    Ok(r) => {
+                        mailbox.update(|i| i.lease_lost = Some(r.reason));
+                        return;
+                    }
+                    // A missed renewal is retried; the rig's loss is reported by liveliness.
+                    Err(e) => tracing::warn!(rig, "lease renewal: {e}"),
+                }
+            })
+            .map_err(|e| transport(self.topics.rig(), format!("lease thread: {e}")))?;
+        self.renewer = Some((tx, handle));
+        Ok(())
+    }
+
+    /// What the rig advertised: info plus its safety settings.
+    pub fn descriptor(&self) -> &RigDescriptor {
+        &self.descriptor
+    }
+
+    /// The lease id commands are sent under.
+    pub fn lease_id(&self) -> u64 {
+        self.lease_id
+    }
+
+    /// The last `status` message received, if any.
+    pub fn last_status(&self) -> Option<v1::RigStatus> {
+        self.mailbox.lock().last_status.clone()
+    }
+
+    /// Samples dropped because the controller did not read them in time.
+    pub fn dropped_samples(&self) -> u64 {
+        self.mailbox.lock().dropped_samples
+    }
+
+    fn default_step_timeout(&self) -> Duration {
+        self.options.step_timeout.unwrap_or(match self.descriptor.info.timing {
+            TimingMode::Lockstep => DEFAULT_LOCKSTEP_TIMEOUT,
+            TimingMode::Realtime => Duration::from_secs_f64(2.0 * self.descriptor.info.tau_s + 1.0),
+        })
+    }
+
+    fn check_health(&self, inbox: &Inbox) -> Result<(), RigError> {
+        if inbox.lost {
+            return Err(RigError::Lost(self.topics.rig().to_string()));
+        }
+        if let Some(reason) = &inbox.lease_lost {
+            return Err(RigError::Lease {
+                rig: self.topics.rig().to_string(),
+                reason: format!("lease lost: {reason}"),
+            });
+        }
+        Ok(())
+    }
+
+    /// Sends `command` for the next step and returns its seq, without waiting. Lockstep: the
+    /// step after the last one sent. Realtime: the first step that has not started.
+    pub fn submit(&mut self, command: &StepCommand) -> Result<u64, RigError> {
+        let rig = self.topics.rig();
+        if !command.pressure_mpa.is_finite() {
+            return Err(RigError::Rejected {
+                rig: rig.to_string(),
+                reason: format!("pressure must be a finite number of MPa, got {}", command.pressure_mpa),
+            });
+        }
+        let seq = {
+            let inbox = self.mailbox.lock();
+            self.check_health(&inbox)?;
+            match self.descriptor.info.timing {
+                TimingMode::Lockstep => self.next_seq,
+                TimingMode::Realtime => inbox.newest_seq.map_or(self.next_seq, |n| self.next_seq.max(n + 1)),
+            }
+        };
+        let msg = proto::command_to_proto(seq, self.lease_id, command);
+        self.command
+            .put(msg.encode_to_vec())
+            .wait()
+            .map_err(|e| transport(rig, format!("publish command: {e}")))?;
+        self.next_seq = seq + 1;
+        Ok(seq)
+    }
+
+    /// Waits for the samples of step `seq`, or the rig's rejection of it, until `timeout`.
+    /// Older samples still queued are discarded.
+    pub fn wait_samples(&mut self, seq: u64, timeout: Duration) -> Result<StepSamples, RigError> {
+        let deadline = Instant::now() + timeout;
+        let mut inbox = self.mailbox.lock();
+        loop {
+            self.check_health(&inbox)?;
+            while let Some(pos) = inbox.errors.iter().position(|(s, _)| *s <= seq) {
+                if let Some((s, e)) = inbox.errors.remove(pos) {
+                    if s == seq {
+                        return Err(e);
+                    }
+                }
+            }
+            while let Some(front) = inbox.samples.front() {
+                if front.seq > seq {
+                    return Err(transport(
+                        self.topics.rig(),
+                        format!(
+                            "step {seq} was skipped by the rig (next samples are for step {})",
+                            front.seq
+                        ),
+                    ));
+                }
+                let s = inbox.samples.pop_front();
+                if let Some(s) = s.filter(|s| s.seq == seq) {
+                    return Ok(s);
+                }
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(RigError::Timeout {
+                    rig: self.topics.rig().to_string(),
+                    timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
+                });
+            }
+            inbox = self
+                .mailbox
+                .changed
+                .wait_timeout(inbox, deadline - now)
+                .unwrap_or_else(PoisonError::into_inner)
+                .0;
+        }
+    }
+
+    /// Gives the lease back and stops renewing it.
+    pub fn release(mut self) -> Result<(), RigError> {
+        self.release_lease()
+    }
+
+    fn release_lease(&mut self) -> Result<(), RigError> {
+        if let Some((stop, handle)) = self.renewer.take() {
+            drop(stop);
+            let _ = handle.join();
+        }
+        if self.lease_id == 0 || self.mailbox.lock().lost {
+            return Ok(());
+        }
+        let req = v1::LeaseRequest {
+            action: v1::LeaseAction::Release as i32,
+            holder: self.options.holder.clone(),
+            lease_id: std::mem::take(&mut self.lease_id),
+            ttl_ms: 0,
+        };
+        let reply: v1::LeaseReply = query(
+            &self.session,
+            &self.topics.lease(),
+            req.encode_to_vec(),
+            self.options.query_timeout,
+            self.topics.rig(),
+            "LeaseReply",
+        )?;
+        if reply.granted {
+            Ok(())
+        } else {
+            Err(RigError::Lease {
+                rig: self.topics.rig().to_string(),
+                reason: reply.reason,
+            })
+        }
+    }
+}
+
+impl Rig for RemoteRig {
+    fn info(&self) -> &RigInfo {
+        &self.descriptor.info
+    }
+
+    fn step(&mut self, command: &StepCommand) -> Result<StepSamples, RigError> {
+        let seq = self.submit(command)?;
+        let timeout = self.default_step_timeout();
+        self.wait_samples(seq, timeout)
+    }
+
+    fn reset(&mut self, reset: &RigReset) -> Result<(), RigError> {
+        let rig = self.topics.rig().to_string();
+        self.check_health(&self.mailbox.lock())?;
+        let req = v1::ResetRequest {
+            lease_id: self.lease_id,
+            seed: reset.seed,
+            tau_s: reset.tau_s,
+            load_n: reset.load_n,
+        };
+        let reply: v1::ResetReply = query(
+            &self.session,
+            &self.topics.reset(),
+            req.encode_to_vec(),
+            self.options.query_timeout,
+            &rig,
+            "ResetReply",
+        )?;
+        match v1::ResetOutcome::try_from(reply.outcome) {
+            Ok(v1::ResetOutcome::Done) => {
+                if let Some(info) = reply.info {
+                    self.descriptor = RigDescriptor::try_from(info).map_err(|e| transport(&rig, e))?;
+                }
+                self.next_seq = reply.next_seq;
+                self.mailbox.update(|i| {
+                    i.epoch = reply.epoch;
+                    i.samples.clear();
+                    i.errors.clear();
+                    i.newest_seq = None;
+                });
+                Ok(())
+            }
+            Ok(v1::ResetOutcome::Unsupported) => Err(RigError::Unsupported {
+                rig,
+                what: "reset".into(),
+            }),
+            Ok(v1::ResetOutcome::NotLeased) => Err(RigError::Lease {
+                rig,
+                reason: reply.reason,
+            }),
+            _ => Err(RigError::Rejected {
+                rig,
+                reason: reply.reason,
+            }),
+        }
+    }
+}
+
+impl Drop for RemoteRig {
+    fn drop(&mut self) {
+        if let Err(e) = self.release_lease() {
+            tracing::debug!(rig = self.topics.rig(), "releasing the lease on drop: {e}");
+        }
+    }
+}
