@@ -2,6 +2,8 @@
 //! its `run`; errors surface as one line on stderr and a non-zero exit code.
 
 mod params;
+mod rig;
+mod router;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -18,6 +20,10 @@ struct Cli {
 enum Command {
     /// Print the twin's parameters as JSON (defaults, or a file merged over them).
     Params(params::ParamsArgs),
+    /// Rig agents over the zenoh rig protocol (`pamrc rig sim`: simulated rigs).
+    Rig(rig::RigArgs),
+    /// A zenoh router linking rigs and controllers across hosts and sites.
+    Router(router::RouterArgs),
 }
 
 /// Entry point of the binary.
@@ -26,6 +32,8 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Params(args) => params::run(args),
+        Command::Rig(args) => rig::run(args),
+        Command::Router(args) => router::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -48,7 +56,7 @@ pub fn print_stdout(text: &str) -> anyhow::Result<()> {
 
 fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_env("PAMRC_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh::net::routing::hat=error"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

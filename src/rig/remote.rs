@@ -212,7 +212,8 @@ impl RemoteRig {
             .wait()
             .map_err(|e| transport(id, format!("liveliness query: {e}")))?
             .recv_timeout(options.query_timeout + Duration::from_millis(100))
-            .map_err(|e| transport(id, format!("liveliness query: {e}")))?
+            // A closed channel is a finished query without replies.
+            .unwrap_or(None)
             .is_some_and(|r| r.result().is_ok());
         if !present {
             return Err(transport(
@@ -444,6 +445,8 @@ impl RemoteRig {
                 TimingMode::Realtime => inbox.newest_seq.map_or(self.next_seq, |n| self.next_seq.max(n + 1)),
             }
         };
+        // Errors queued for this seq or later are from earlier attempts.
+        self.mailbox.lock().errors.retain(|(s, _)| *s < seq);
         let msg = proto::command_to_proto(seq, self.lease_id, command);
         self.command
             .put(msg.encode_to_vec())
@@ -457,12 +460,17 @@ impl RemoteRig {
     /// Older samples still queued are discarded.
     pub fn wait_samples(&mut self, seq: u64, timeout: Duration) -> Result<StepSamples, RigError> {
         let deadline = Instant::now() + timeout;
-        let mut inbox = self.mailbox.lock();
+        let mailbox = self.mailbox.clone();
+        let mut inbox = mailbox.lock();
         loop {
             self.check_health(&inbox)?;
             while let Some(pos) = inbox.errors.iter().position(|(s, _)| *s <= seq) {
                 if let Some((s, e)) = inbox.errors.remove(pos) {
                     if s == seq {
+                        if self.descriptor.info.timing == TimingMode::Lockstep {
+                            // The rig did not take the step: the seq is free again.
+                            self.next_seq = seq;
+                        }
                         return Err(e);
                     }
                 }
@@ -489,8 +497,7 @@ impl RemoteRig {
                     timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
                 });
             }
-            inbox = self
-                .mailbox
+            inbox = mailbox
                 .changed
                 .wait_timeout(inbox, deadline - now)
                 .unwrap_or_else(PoisonError::into_inner)

@@ -1,0 +1,224 @@
+//! `pamrc rig sim`: simulated rig agents. Serves one digital twin (or `--count N` twins
+//! `ID-0..ID-{N-1}`) over the zenoh rig protocol until interrupted.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use pamrc::pam::{PamParams, PamTwin};
+use pamrc::rig::{AgentOptions, Rig, RigAgent, SafetyConfig, TimingMode, ZenohMode, ZenohOptions};
+
+/// Arguments of `pamrc rig`.
+#[derive(Debug, clap::Args)]
+pub struct RigArgs {
+    #[command(subcommand)]
+    command: RigCommand,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum RigCommand {
+    /// Serve simulated rigs (digital twins) over zenoh.
+    Sim(SimArgs),
+}
+
+/// Timing mode on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Mode {
+    /// Step n is integrated when command seq = n arrives (deterministic, as fast as the CPU).
+    Lockstep,
+    /// The rig advances every τ on its own clock and applies the newest command.
+    Realtime,
+}
+
+/// Zenoh endpoints shared by the subcommands that open a session.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ZenohArgs {
+    /// Listen on this endpoint, e.g. tcp/127.0.0.1:7447 (repeatable). Default: nowhere.
+    #[arg(long = "listen", value_name = "ENDPOINT")]
+    listen: Vec<String>,
+    /// Connect to this endpoint, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(long = "connect", value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// A zenoh JSON5 configuration file; --listen, --connect and the scouting defaults
+    /// (multicast and gossip off) are applied over it.
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    /// Enable UDP multicast scouting (reaches every host on the LAN).
+    #[arg(long)]
+    multicast_scouting: bool,
+    /// Enable gossip scouting.
+    #[arg(long)]
+    gossip: bool,
+    /// Zenoh role of this process: peer (default; on one host) or client (through a router).
+    /// Ignored by `pamrc router`, which is always a router.
+    #[arg(long, value_enum)]
+    zenoh_mode: Option<ZenohMode>,
+}
+
+impl ZenohArgs {
+    /// Opens a session in `--zenoh-mode`, or `default` if not given.
+    pub fn open(&self, default: ZenohMode) -> anyhow::Result<zenoh::Session> {
+        let mode = self.zenoh_mode.unwrap_or(default);
+        self.open_as(mode)
+    }
+
+    /// Opens a session in `mode`.
+    pub fn open_as(&self, mode: ZenohMode) -> anyhow::Result<zenoh::Session> {
+        let options = ZenohOptions {
+            mode,
+            listen: self.listen.clone(),
+            connect: self.connect.clone(),
+            multicast_scouting: self.multicast_scouting,
+            gossip: self.gossip,
+            ..ZenohOptions::default()
+        };
+        let mut config = match &self.zenoh_config {
+            Some(path) => pamrc::rig::session::config_from_file(path)?,
+            None => zenoh::Config::default(),
+        };
+        if self.zenoh_config.is_some() && self.listen.is_empty() && self.connect.is_empty() {
+            // Keep the file's endpoints and scouting.
+            config
+                .insert_json5("mode", &format!("\"{}\"", mode_name(mode)))
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        } else {
+            options.apply(&mut config)?;
+        }
+        Ok(pamrc::rig::session::open(config)?)
+    }
+}
+
+fn mode_name(mode: ZenohMode) -> &'static str {
+    match mode {
+        ZenohMode::Peer => "peer",
+        ZenohMode::Client => "client",
+        ZenohMode::Router => "router",
+    }
+}
+
+/// Arguments of `pamrc rig sim`.
+#[derive(Debug, clap::Args)]
+struct SimArgs {
+    /// Rig id (with --count N: the ids are ID-0 .. ID-{N-1}).
+    #[arg(long, default_value = "sim")]
+    id: String,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    /// Timing mode.
+    #[arg(long, value_enum, default_value_t = Mode::Lockstep)]
+    mode: Mode,
+    /// Master seed of the twin's noise streams (rig i of --count gets seed + i).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Twin parameters (JSON, see `pamrc params`); omitted fields keep their defaults.
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Realtime watchdog: steps without a fresh command before the safe pressure (0 = off).
+    #[arg(long, default_value_t = pamrc::rig::core::DEFAULT_WATCHDOG_STEPS)]
+    watchdog_steps: u32,
+    /// Pressure the watchdog drops to, MPa (default: the rig's u_min).
+    #[arg(long)]
+    safe_pressure_mpa: Option<f64>,
+    /// Number of twins served by this process.
+    #[arg(long)]
+    count: Option<usize>,
+    /// Key prefix.
+    #[arg(long, default_value = pamrc::rig::topics::DEFAULT_PREFIX)]
+    prefix: String,
+    /// Period of the status heartbeat, ms.
+    #[arg(long, default_value_t = 1000)]
+    heartbeat_ms: u64,
+    /// Realtime: threads running the step clocks (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    clock_threads: usize,
+    /// Stop after this many seconds (default: run until interrupted).
+    #[arg(long)]
+    duration_s: Option<f64>,
+}
+
+/// Runs `pamrc rig ...`.
+pub fn run(args: RigArgs) -> anyhow::Result<()> {
+    match args.command {
+        RigCommand::Sim(sim) => run_sim(sim),
+    }
+}
+
+fn run_sim(args: SimArgs) -> anyhow::Result<()> {
+    let params = match &args.params {
+        Some(path) => PamParams::from_json_file(path)?,
+        None => PamParams::default(),
+    };
+    let ids: Vec<String> = match args.count {
+        None => vec![args.id.clone()],
+        Some(0) => anyhow::bail!("--count must be at least 1"),
+        Some(n) => (0..n).map(|i| format!("{}-{i}", args.id)).collect(),
+    };
+    let mut rigs: Vec<Box<dyn Rig>> = Vec::with_capacity(ids.len());
+    for (i, id) in ids.iter().enumerate() {
+        let seed = args.seed.wrapping_add(i as u64);
+        rigs.push(Box::new(PamTwin::new(id, params.clone(), seed)?));
+    }
+    let options = AgentOptions {
+        prefix: args.prefix.clone(),
+        timing: match args.mode {
+            Mode::Lockstep => TimingMode::Lockstep,
+            Mode::Realtime => TimingMode::Realtime,
+        },
+        safety: SafetyConfig {
+            safe_pressure_mpa: args.safe_pressure_mpa,
+            watchdog_steps: args.watchdog_steps,
+        },
+        reset_supported: None,
+        heartbeat: Duration::from_millis(args.heartbeat_ms.max(10)),
+        clock_threads: args.clock_threads,
+    };
+    let session = args.zenoh.open(ZenohMode::Peer)?;
+    let agent = RigAgent::serve(&session, rigs, &options).context("serving the rigs")?;
+    tracing::info!(rigs = ids.len(), mode = ?args.mode, "rig agent ready");
+    eprintln!(
+        "pamrc rig sim: serving {} rig(s) ({}{}) in {:?} mode",
+        ids.len(),
+        ids[0],
+        if ids.len() > 1 { ", ..." } else { "" },
+        args.mode
+    );
+    wait_for_shutdown(args.duration_s.map(Duration::from_secs_f64))?;
+    let totals = agent.total_counters();
+    agent.shutdown();
+    let summary = serde_json::json!({
+        "rigs": ids.len(),
+        "steps": totals.steps,
+        "clamped": totals.clamped,
+        "rejected": totals.rejected,
+        "unleased": totals.unleased,
+        "late_commands": totals.late_commands,
+        "late_steps": totals.late_steps,
+        "watchdog_trips": totals.watchdog_trips,
+        "faults": totals.faults,
+    });
+    super::print_stdout(&summary.to_string())?;
+    if let Err(e) = zenoh::Wait::wait(session.close()) {
+        tracing::debug!("closing the zenoh session: {e}");
+    }
+    Ok(())
+}
+
+/// Blocks until Ctrl-C, SIGTERM, or `duration` elapsed.
+pub fn wait_for_shutdown(duration: Option<Duration>) -> anyhow::Result<()> {
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    rt.block_on(async {
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        let limit = async {
+            match duration {
+                Some(d) => tokio::time::sleep(d).await,
+                None => std::future::pending().await,
+            }
+        };
+        tokio::select! {
+            r = tokio::signal::ctrl_c() => r?,
+            _ = term.recv() => {}
+            () = limit => {}
+        }
+        Ok::<(), anyhow::Error>(())
+    })
+}
