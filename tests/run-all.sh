@@ -15,13 +15,19 @@ cargo fmt --all -- --check
 step "cargo clippy (all targets, warnings are errors)"
 cargo clippy --workspace --all-targets --release -- -D warnings
 
+# The Python package goes in before `cargo test`: tests/rig_zenoh drives its rig-agent
+# template as a real process.
+if [ -d clients/python ] && [ -f clients/python/pyproject.toml ]; then
+  step "install the python package (with test extras)"
+  python3 -m pip install --quiet --upgrade pip >/dev/null 2>&1 || true
+  python3 -m pip install --quiet -e "clients/python[test]"
+fi
+
 step "cargo test (release)"
 cargo test --workspace --release
 
 if [ -d clients/python ] && [ -f clients/python/pyproject.toml ]; then
   step "python client"
-  python3 -m pip install --quiet --upgrade pip >/dev/null 2>&1 || true
-  python3 -m pip install --quiet -e "clients/python[test]"
   # pytest exit code 5 ("no tests collected") must fail the run.
   (cd clients/python && python3 -m pytest -q)
 fi

@@ -1,0 +1,67 @@
+"""Regenerates ``pamrc/v1/*_pb2.py(i)`` from the repository's ``proto/`` with grpcio-tools.
+
+Usage (from the repository root)::
+
+    python -m pamrc.regen            # write the modules
+    python -m pamrc.regen --check    # exit 1 if the committed modules are stale
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+PROTO_ROOT = PACKAGE_ROOT.parent.parent / "proto"
+
+
+def proto_files(root: Path = PROTO_ROOT) -> list[Path]:
+    """Every ``.proto`` under ``root``, sorted."""
+    return sorted(root.rglob("*.proto"))
+
+
+def generate(out_dir: Path, root: Path = PROTO_ROOT) -> list[Path]:
+    """Runs protoc (from grpcio-tools) on every proto under ``root`` into ``out_dir``;
+    returns the files written, relative to ``out_dir``."""
+    from grpc_tools import protoc  # test/dev extra, not needed to run an agent
+
+    files = [str(p.relative_to(root)) for p in proto_files(root)]
+    if not files:
+        raise RuntimeError(f"no .proto files under {root}")
+    args = ["protoc", f"-I{root}", f"--python_out={out_dir}", f"--pyi_out={out_dir}", *files]
+    if protoc.main(args) != 0:
+        raise RuntimeError("protoc failed: " + " ".join(args))
+    return sorted(p.relative_to(out_dir) for p in out_dir.rglob("*_pb2.py*"))
+
+
+def stale(root: Path = PROTO_ROOT) -> list[str]:
+    """Generated modules that differ from (or are missing in) the package."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        different = []
+        for rel in generate(out, root):
+            committed = PACKAGE_ROOT / rel
+            if not committed.exists() or committed.read_bytes() != (out / rel).read_bytes():
+                different.append(str(rel))
+        return different
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--check", action="store_true", help="only check, write nothing")
+    args = parser.parse_args(argv)
+    if args.check:
+        bad = stale()
+        for f in bad:
+            print(f"stale: {f}", file=sys.stderr)
+        return 1 if bad else 0
+    written = generate(PACKAGE_ROOT)
+    for f in written:
+        print(f"wrote {f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
