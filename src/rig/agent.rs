@@ -70,7 +70,11 @@ struct Served {
     core: Mutex<RigCore>,
     topics: RigTopics,
     samples: Publisher<'static>,
+    /// Status events: rejections a controller waits for, lease changes, watchdog trips.
+    /// Reliable, `CongestionControl::Block`.
     status: Publisher<'static>,
+    /// Heartbeats on the same key: telemetry, `CongestionControl::Drop`.
+    heartbeat: Publisher<'static>,
 }
 
 impl Served {
@@ -87,7 +91,12 @@ impl Served {
 
     fn publish_status(&self, status: &[v1::RigStatus]) {
         for s in status {
-            if let Err(e) = self.status.put(s.encode_to_vec()).wait() {
+            let publisher = if s.event == v1::RigEvent::Heartbeat as i32 {
+                &self.heartbeat
+            } else {
+                &self.status
+            };
+            if let Err(e) = publisher.put(s.encode_to_vec()).wait() {
                 tracing::warn!(rig = self.topics.rig(), "cannot publish status: {e}");
             }
         }
@@ -176,6 +185,11 @@ impl RigAgent {
             .map_err(declare_err(format!("publisher {}", topics.samples())))?;
         let status = session
             .declare_publisher(topics.status())
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .map_err(declare_err(format!("publisher {}", topics.status())))?;
+        let heartbeat = session
+            .declare_publisher(topics.status())
             .congestion_control(CongestionControl::Drop)
             .wait()
             .map_err(declare_err(format!("publisher {}", topics.status())))?;
@@ -184,6 +198,7 @@ impl RigAgent {
             topics: topics.clone(),
             samples,
             status,
+            heartbeat,
         });
 
         let s = served.clone();

@@ -78,6 +78,7 @@ struct Inbox {
     /// Commands the rig rejected or failed on: (seq, error).
     errors: VecDeque<(u64, RigError)>,
     last_status: Option<v1::RigStatus>,
+    seen_alive: bool,
     lost: bool,
     lease_lost: Option<String>,
     /// Our lease, to recognise status events about it.
@@ -110,6 +111,9 @@ pub struct RemoteRig {
     options: RemoteOptions,
     lease_id: u64,
     next_seq: u64,
+    /// Realtime: whether the controller has seen fresh samples since connecting (or a reset),
+    /// so that its next command can make the coming step boundary.
+    synced: bool,
     mailbox: Arc<Mailbox>,
     command: Publisher<'static>,
     _samples: Subscriber<()>,
@@ -192,34 +196,39 @@ impl RemoteRig {
         let topics = RigTopics::new(&options.prefix, id).map_err(|e| transport(id, e))?;
         let mailbox = Arc::new(Mailbox::default());
 
-        // Watch presence before looking: a rig that goes between the look and the watch is
-        // still reported.
+        // Presence: the subscriber's history reports the token if the rig is alive now, and
+        // its deletion later, whenever it happens.
         let m = mailbox.clone();
         let alive = session
             .liveliness()
             .declare_subscriber(topics.alive())
-            .callback(move |sample| {
-                if sample.kind() == SampleKind::Delete {
-                    m.update(|i| i.lost = true);
-                }
+            .history(true)
+            .callback(move |sample| match sample.kind() {
+                SampleKind::Put => m.update(|i| i.seen_alive = true),
+                SampleKind::Delete => m.update(|i| i.lost = true),
             })
             .wait()
             .map_err(|e| transport(id, format!("liveliness subscriber: {e}")))?;
-        let present = session
-            .liveliness()
-            .get(topics.alive())
-            .timeout(options.query_timeout)
-            .wait()
-            .map_err(|e| transport(id, format!("liveliness query: {e}")))?
-            .recv_timeout(options.query_timeout + Duration::from_millis(100))
-            // A closed channel is a finished query without replies.
-            .unwrap_or(None)
-            .is_some_and(|r| r.result().is_ok());
-        if !present {
-            return Err(transport(
-                id,
-                format!("no rig {id} is alive under prefix {}", options.prefix),
-            ));
+        {
+            let deadline = Instant::now() + options.query_timeout;
+            let mut inbox = mailbox.lock();
+            while !inbox.seen_alive && !inbox.lost {
+                let left = deadline.saturating_duration_since(Instant::now());
+                if left.is_zero() {
+                    return Err(transport(
+                        id,
+                        format!("no rig {id} is alive under prefix {}", options.prefix),
+                    ));
+                }
+                inbox = mailbox
+                    .changed
+                    .wait_timeout(inbox, left)
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .0;
+            }
+            if inbox.lost {
+                return Err(RigError::Lost(id.to_string()));
+            }
         }
 
         let m = mailbox.clone();
@@ -339,6 +348,7 @@ impl RemoteRig {
             options: options.clone(),
             lease_id: reply.lease_id,
             next_seq: reply.next_seq,
+            synced: false,
             mailbox,
             command,
             _samples: samples,
@@ -427,16 +437,54 @@ impl RemoteRig {
         Ok(())
     }
 
+    /// Realtime: waits for the next samples the rig publishes (newer than any seen so far)
+    /// and returns them. Right after them the controller has τ/L to command the next step.
+    pub fn next_samples(&mut self, timeout: Duration) -> Result<StepSamples, RigError> {
+        let deadline = Instant::now() + timeout;
+        let mailbox = self.mailbox.clone();
+        let mut inbox = mailbox.lock();
+        let seen = inbox.newest_seq;
+        loop {
+            self.check_health(&inbox)?;
+            if inbox.newest_seq != seen {
+                let newest = inbox.samples.back().cloned();
+                inbox.samples.clear();
+                if let Some(s) = newest {
+                    self.synced = true;
+                    return Ok(s);
+                }
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(RigError::Timeout {
+                    rig: self.topics.rig().to_string(),
+                    timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
+                });
+            }
+            inbox = mailbox
+                .changed
+                .wait_timeout(inbox, deadline - now)
+                .unwrap_or_else(PoisonError::into_inner)
+                .0;
+        }
+    }
+
     /// Sends `command` for the next step and returns its seq, without waiting. Lockstep: the
-    /// step after the last one sent. Realtime: the first step that has not started.
+    /// step after the last one sent. Realtime: the first step that has not started; the
+    /// first command after connecting (or a reset) first waits for fresh samples, so that
+    /// it does not race the rig's clock.
     pub fn submit(&mut self, command: &StepCommand) -> Result<u64, RigError> {
-        let rig = self.topics.rig();
         if !command.pressure_mpa.is_finite() {
             return Err(RigError::Rejected {
-                rig: rig.to_string(),
+                rig: self.topics.rig().to_string(),
                 reason: format!("pressure must be a finite number of MPa, got {}", command.pressure_mpa),
             });
         }
+        if self.descriptor.info.timing == TimingMode::Realtime && !self.synced {
+            let timeout = self.default_step_timeout();
+            self.next_samples(timeout)?;
+        }
+        let rig = self.topics.rig();
         let seq = {
             let inbox = self.mailbox.lock();
             self.check_health(&inbox)?;
@@ -577,6 +625,7 @@ impl Rig for RemoteRig {
                     self.descriptor = RigDescriptor::try_from(info).map_err(|e| transport(&rig, e))?;
                 }
                 self.next_seq = reply.next_seq;
+                self.synced = false;
                 self.mailbox.update(|i| {
                     i.epoch = reply.epoch;
                     i.samples.clear();

@@ -87,7 +87,8 @@ impl RigTopics {
         format!("{}/samples", self.base)
     }
 
-    /// Rig -> all: `RigStatus`, telemetry (`CongestionControl::Drop`).
+    /// Rig -> all: `RigStatus`; events reliable with `CongestionControl::Block`, heartbeats
+    /// telemetry (`CongestionControl::Drop`).
     pub fn status(&self) -> String {
         format!("{}/status", self.base)
     }

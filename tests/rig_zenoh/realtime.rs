@@ -76,6 +76,8 @@ fn a_stalled_controller_trips_the_watchdog_to_the_safe_pressure() {
     for _ in 0..10 {
         remote.step(&StepCommand::pressure(0.5)).unwrap();
     }
+    // The rig may already have tripped once before it was leased (nobody commanded it).
+    let trips_before = remote.last_status().and_then(|s| s.counters).unwrap().watchdog_trips;
     // Stall: no command for well over 3 steps.
     let stall_until = Instant::now() + Duration::from_millis(400);
     let mut tripped = None;
@@ -93,7 +95,7 @@ fn a_stalled_controller_trips_the_watchdog_to_the_safe_pressure() {
     let st = tripped.unwrap();
     assert!(st.watchdog_tripped);
     assert_eq!(st.pressure_mpa, 0.05);
-    assert_eq!(st.counters.unwrap().watchdog_trips, 1);
+    assert_eq!(st.counters.unwrap().watchdog_trips, trips_before + 1);
     assert!(st.detail.contains("safe pressure"), "{}", st.detail);
     // The samples taken while stalled show the safe pressure and the late flag.
     let s = remote.wait_samples(st.event_seq, Duration::from_secs(1)).unwrap();

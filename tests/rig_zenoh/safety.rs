@@ -97,6 +97,14 @@ fn out_of_range_and_non_finite_commands_are_clamped_or_rejected_and_flagged() {
         assert_eq!(st.counters.unwrap().rejected, 2 + i as u64);
         assert_eq!(st.next_seq, 3, "a rejected command takes no step");
     }
+    // The controller has seen the raw rejections too (they were sent under its lease, so
+    // they concern it) before it tries seq 3 itself.
+    let deadline = Instant::now() + WAIT;
+    while remote.last_status().and_then(|s| s.counters).map_or(0, |c| c.rejected) < 4 {
+        assert!(Instant::now() < deadline, "the controller never saw the rejections");
+        #[allow(clippy::disallowed_methods, reason = "bounded poll of a status snapshot")]
+        std::thread::sleep(Duration::from_millis(5));
+    }
     // The controller-side check refuses NaN before it leaves.
     assert!(remote.step(&StepCommand::pressure(f64::NAN)).is_err());
     // Nothing rejected took a step: the next step equals the twin's fourth step.

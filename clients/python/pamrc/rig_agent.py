@@ -292,7 +292,10 @@ class RigAgent:
         self._samples_pub = session.declare_publisher(
             t.samples, congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.DATA_HIGH
         )
-        self._status_pub = session.declare_publisher(t.status, congestion_control=zenoh.CongestionControl.DROP)
+        # Status events (rejections a controller waits for, lease changes, watchdog trips)
+        # must not drop; heartbeats are telemetry and may.
+        self._status_pub = session.declare_publisher(t.status, congestion_control=zenoh.CongestionControl.BLOCK)
+        self._heartbeat_pub = session.declare_publisher(t.status, congestion_control=zenoh.CongestionControl.DROP)
         self._entities = [
             session.declare_queryable(t.info, self._on_info),
             session.declare_queryable(t.lease, self._on_lease),
@@ -360,7 +363,8 @@ class RigAgent:
 
     def _publish_status(self, status: Sequence[pb.RigStatus]) -> None:
         for st in status:
-            self._status_pub.put(st.SerializeToString())
+            pub = self._heartbeat_pub if st.event == pb.RIG_EVENT_HEARTBEAT else self._status_pub
+            pub.put(st.SerializeToString())
 
     def _expire(self, now: float) -> List[pb.RigStatus]:
         if self._lease is not None and self._lease.expires <= now:
