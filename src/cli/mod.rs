@@ -4,6 +4,8 @@
 mod experiment;
 mod ipc;
 mod params;
+mod rig;
+mod router;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -24,6 +26,10 @@ enum Command {
     Params(params::ParamsArgs),
     /// Information processing capacity of recorded states (.npy) driven by a recorded input.
     Ipc(ipc::IpcArgs),
+    /// Rig agents over the zenoh rig protocol (`pamrc rig sim`: simulated rigs).
+    Rig(rig::RigArgs),
+    /// A zenoh router linking rigs and controllers across hosts and sites.
+    Router(router::RouterArgs),
 }
 
 /// Entry point of the binary.
@@ -34,6 +40,8 @@ pub fn main() -> ExitCode {
         Command::Experiment(args) => experiment::run(args),
         Command::Params(args) => params::run(args),
         Command::Ipc(args) => ipc::run(args),
+        Command::Rig(args) => rig::run(args),
+        Command::Router(args) => router::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -56,7 +64,7 @@ pub fn print_stdout(text: &str) -> anyhow::Result<()> {
 
 fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_env("PAMRC_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh::net::routing::hat=error"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
