@@ -19,6 +19,8 @@
 //!   (orthonormal bases, batched projection, surrogate / χ² thresholds). Pure numerics.
 //! - [`session`]: reservoir sessions on one or more rigs as a synchronous engine (phases,
 //!   multi-PAM states, open/closed switching, load schedules). Knows nothing of networks.
+//! - [`server`]: `pamrc serve`, the gRPC service over the rigs on zenoh: rig hub, session
+//!   threads, recordings, analysis. Composes the rest.
 //! - [`experiments`]: the paper's experiments as protocols over a [`rig::Rig`], with
 //!   figures and `results.json`.
 pub mod experiments;
@@ -27,4 +29,5 @@ pub mod pam;
 pub mod proto;
 pub mod reservoir;
 pub mod rig;
+pub mod server;
 pub mod session;

@@ -87,27 +87,7 @@ struct Range {
 }
 
 fn parse_delays(s: &str) -> Result<DelayMap, String> {
-    let mut map = BTreeMap::new();
-    for item in s.split(',').map(str::trim).filter(|t| !t.is_empty()) {
-        let (d, k) = item
-            .split_once(':')
-            .ok_or_else(|| format!("'{item}' is not DEGREE:DELAY (e.g. 1:30,2:15)"))?;
-        let d: u32 = d
-            .trim()
-            .parse()
-            .map_err(|_| format!("degree '{d}' is not a whole number"))?;
-        let k: u32 = k
-            .trim()
-            .parse()
-            .map_err(|_| format!("delay '{k}' is not a whole number"))?;
-        if map.insert(d, k).is_some() {
-            return Err(format!("degree {d} is given twice"));
-        }
-    }
-    if map.is_empty() {
-        return Err("no DEGREE:DELAY pairs (e.g. 1:30,2:15,3:10)".into());
-    }
-    Ok(DelayMap(map))
+    pamrc::ipc::parse_max_delays(s).map(DelayMap)
 }
 
 fn parse_range(s: &str) -> Result<Range, String> {

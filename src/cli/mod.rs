@@ -6,6 +6,7 @@ mod ipc;
 mod params;
 mod rig;
 mod router;
+mod serve;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -26,6 +27,8 @@ enum Command {
     Params(params::ParamsArgs),
     /// Information processing capacity of recorded states (.npy) driven by a recorded input.
     Ipc(ipc::IpcArgs),
+    /// The gRPC server over the rigs on zenoh (`--sim N`: N simulated rigs in process).
+    Serve(serve::ServeArgs),
     /// Rig agents over the zenoh rig protocol (`pamrc rig sim`: simulated rigs).
     Rig(rig::RigArgs),
     /// A zenoh router linking rigs and controllers across hosts and sites.
@@ -40,6 +43,7 @@ pub fn main() -> ExitCode {
         Command::Experiment(args) => experiment::run(args),
         Command::Params(args) => params::run(args),
         Command::Ipc(args) => ipc::run(args),
+        Command::Serve(args) => serve::run(args),
         Command::Rig(args) => rig::run(args),
         Command::Router(args) => router::run(args),
     };

@@ -62,6 +62,31 @@ pub const MAX_BASES: u128 = 5_000_000;
 /// (rounding of a rescaled input), no more.
 pub const RANGE_TOLERANCE: f64 = 1e-9;
 
+/// Parses a maximum-delay map `DEGREE:DELAY,...`, e.g. `1:30,2:15,3:10,4:6,5:5`.
+pub fn parse_max_delays(s: &str) -> Result<BTreeMap<u32, u32>, String> {
+    let mut map = BTreeMap::new();
+    for item in s.split(',').map(str::trim).filter(|t| !t.is_empty()) {
+        let (d, k) = item
+            .split_once(':')
+            .ok_or_else(|| format!("'{item}' is not DEGREE:DELAY (e.g. 1:30,2:15)"))?;
+        let d: u32 = d
+            .trim()
+            .parse()
+            .map_err(|_| format!("degree '{d}' is not a whole number"))?;
+        let k: u32 = k
+            .trim()
+            .parse()
+            .map_err(|_| format!("delay '{k}' is not a whole number"))?;
+        if map.insert(d, k).is_some() {
+            return Err(format!("degree {d} is given twice"));
+        }
+    }
+    if map.is_empty() {
+        return Err("no DEGREE:DELAY pairs (e.g. 1:30,2:15,3:10)".into());
+    }
+    Ok(map)
+}
+
 /// The law of the input, which fixes the orthonormal polynomials and the map u → ζ.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]

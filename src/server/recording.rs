@@ -1,0 +1,566 @@
+//! Recordings: every step of a session as a row of Apache Parquet, plus a JSON manifest, in
+//! the data directory (`DATA/recordings/{id}/`).
+//!
+//! Crash safety: rows are written as part files `part-NNNNN.parquet`, each a complete
+//! Parquet file (written to a temporary name, fsynced, renamed, directory fsynced) at least
+//! every [`FLUSH_INTERVAL`]; a crash loses at most the rows of the unflushed interval, never
+//! a finished part. The manifest says `recording`, `complete` or, when a server finds a
+//! `recording` manifest at start, `interrupted`. Readers take the directory of parts
+//! (pandas/pyarrow/polars read it as one dataset); [`RecordingStore::export`] merges them
+//! into one file.
+//!
+//! One row per step: `n`, `t_s`, `phase`, `phase_kind`, `closed`, then per rig
+//! `u_mpa[r]`, `load_n[r]`, per output `y_hat[k]`, `target[k]` (null when absent), then
+//! every sensor sub-sample of every rig, `{rig}.{sensor}[k]`.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use arrow_array::{ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt64Array};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::ArrowWriter;
+use serde::{Deserialize, Serialize};
+
+use super::error::{ApiError, ApiResult};
+use crate::proto::v1;
+
+/// Rows are flushed to a new part at least this often.
+pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
+/// A part is also flushed when it holds this many rows.
+pub const MAX_ROWS_PER_PART: usize = 100_000;
+/// Rows in flight between a session and its recorder; a full queue blocks the session (rows
+/// are never dropped).
+pub const QUEUE_ROWS: usize = 8192;
+
+/// Layout of a recording's rows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Layout {
+    /// Rig ids, in session order.
+    pub rigs: Vec<String>,
+    /// Sensor names of each rig's samples (all channels, in column order).
+    pub sensors: Vec<Vec<String>>,
+    /// L of each rig.
+    pub subsamples: Vec<usize>,
+    /// Readout outputs K.
+    pub outputs: usize,
+}
+
+impl Layout {
+    /// Column names of the Parquet schema.
+    pub fn columns(&self) -> Vec<String> {
+        let mut c: Vec<String> = ["n", "t_s", "phase", "phase_kind", "closed"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        for r in 0..self.rigs.len() {
+            c.push(format!("u_mpa[{r}]"));
+            c.push(format!("load_n[{r}]"));
+        }
+        for k in 0..self.outputs {
+            c.push(format!("y_hat[{k}]"));
+            c.push(format!("target[{k}]"));
+        }
+        for (r, rig) in self.rigs.iter().enumerate() {
+            for k in 0..self.subsamples[r] {
+                for s in &self.sensors[r] {
+                    c.push(format!("{rig}.{s}[{k}]"));
+                }
+            }
+        }
+        c
+    }
+
+    fn schema(&self) -> SchemaRef {
+        let fields: Vec<Field> = self
+            .columns()
+            .into_iter()
+            .enumerate()
+            .map(|(i, name)| match i {
+                0 => Field::new(name, DataType::UInt64, false),
+                2 | 3 => Field::new(name, DataType::Utf8, false),
+                4 => Field::new(name, DataType::Boolean, false),
+                _ => Field::new(name, DataType::Float64, true),
+            })
+            .collect();
+        Arc::new(Schema::new(fields))
+    }
+}
+
+/// One recorded step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    /// Session step n.
+    pub n: u64,
+    /// Time of the step start, s (n·τ of rig 0).
+    pub t_s: f64,
+    /// Phase label.
+    pub phase: Arc<str>,
+    /// Phase kind (snake case).
+    pub phase_kind: &'static str,
+    /// Closed loop.
+    pub closed: bool,
+    /// Command per rig, MPa.
+    pub u_mpa: Vec<f64>,
+    /// Load per rig, N.
+    pub load_n: Vec<f64>,
+    /// Outputs (None without a readout).
+    pub y_hat: Vec<Option<f64>>,
+    /// Targets (None when the phase has none).
+    pub target: Vec<Option<f64>>,
+    /// Samples per rig, L x M sub-sample major.
+    pub samples: Vec<Vec<f64>>,
+}
+
+/// Status of a recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Being written.
+    Recording,
+    /// Finished cleanly.
+    Complete,
+    /// The server stopped without finishing it.
+    Interrupted,
+}
+
+/// The manifest next to the parts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Recording id.
+    pub recording_id: String,
+    /// Session id.
+    pub session_id: String,
+    /// Status.
+    pub status: Status,
+    /// Rows flushed.
+    pub rows: u64,
+    /// Part files, in order.
+    pub parts: Vec<String>,
+    /// Unix time of creation, s.
+    pub created_unix_s: f64,
+    /// Unix time of the last update, s.
+    pub updated_unix_s: f64,
+    /// Row layout.
+    pub layout: Layout,
+    /// Parquet columns.
+    pub columns: Vec<String>,
+    /// The session's settings (sensors, clamp, ridge, τ, ...).
+    pub session: serde_json::Value,
+}
+
+fn unix_now() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+fn io(path: &Path, e: impl std::fmt::Display) -> ApiError {
+    ApiError::Internal(format!("recording file {}: {e}", path.display()))
+}
+
+fn fsync_dir(dir: &Path) -> ApiResult<()> {
+    fs::File::open(dir).and_then(|f| f.sync_all()).map_err(|e| io(dir, e))
+}
+
+/// Writes `bytes` to `path` atomically and durably.
+fn write_atomic(path: &Path, bytes: &[u8]) -> ApiResult<()> {
+    let dir = path.parent().ok_or_else(|| io(path, "no parent directory"))?;
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| io(path, e))?;
+    tmp.write_all(bytes)
+        .and_then(|()| tmp.as_file().sync_all())
+        .map_err(|e| io(path, e))?;
+    tmp.persist(path).map_err(|e| io(path, e))?;
+    fsync_dir(dir)
+}
+
+/// The recordings of a data directory.
+#[derive(Debug, Clone)]
+pub struct RecordingStore {
+    dir: PathBuf,
+}
+
+impl RecordingStore {
+    /// Opens `data_dir/recordings`, marking recordings a previous run left unfinished as
+    /// interrupted.
+    pub fn open(data_dir: &Path) -> ApiResult<Self> {
+        let dir = data_dir.join("recordings");
+        fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+        let store = Self { dir };
+        for id in store.ids()? {
+            if let Ok(mut m) = store.manifest(&id) {
+                if m.status == Status::Recording {
+                    // Count the rows actually on disk: the manifest may lag the last part.
+                    m.parts = store.parts_on_disk(&id)?;
+                    m.rows = store.count_rows(&id, &m.parts).unwrap_or(m.rows);
+                    m.status = Status::Interrupted;
+                    m.updated_unix_s = unix_now();
+                    store.write_manifest(&m)?;
+                    tracing::warn!(recording = %id, rows = m.rows, "recording was interrupted; its flushed rows are kept");
+                }
+            }
+        }
+        Ok(store)
+    }
+
+    fn ids(&self) -> ApiResult<Vec<String>> {
+        let mut ids: Vec<String> = fs::read_dir(&self.dir)
+            .map_err(|e| io(&self.dir, e))?
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().join("manifest.json").exists())
+            .filter_map(|e| e.file_name().into_string().ok())
+            .collect();
+        ids.sort();
+        Ok(ids)
+    }
+
+    fn path(&self, id: &str) -> ApiResult<PathBuf> {
+        if id.is_empty() || !id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+            return Err(ApiError::InvalidArgument(format!("`{id}` is not a recording id")));
+        }
+        Ok(self.dir.join(id))
+    }
+
+    fn manifest(&self, id: &str) -> ApiResult<Manifest> {
+        let p = self.path(id)?.join("manifest.json");
+        let text = fs::read_to_string(&p)
+            .map_err(|_| ApiError::NotFound(format!("no recording `{id}`; Recordings.ListRecordings lists them")))?;
+        serde_json::from_str(&text).map_err(|e| io(&p, e))
+    }
+
+    fn write_manifest(&self, m: &Manifest) -> ApiResult<()> {
+        let p = self.path(&m.recording_id)?.join("manifest.json");
+        let text = serde_json::to_vec_pretty(m).map_err(|e| io(&p, e))?;
+        write_atomic(&p, &text)
+    }
+
+    fn parts_on_disk(&self, id: &str) -> ApiResult<Vec<String>> {
+        let dir = self.path(id)?;
+        let mut parts: Vec<String> = fs::read_dir(&dir)
+            .map_err(|e| io(&dir, e))?
+            .filter_map(|e| e.ok().and_then(|e| e.file_name().into_string().ok()))
+            .filter(|n| n.starts_with("part-") && n.ends_with(".parquet"))
+            .collect();
+        parts.sort();
+        Ok(parts)
+    }
+
+    fn count_rows(&self, id: &str, parts: &[String]) -> ApiResult<u64> {
+        let dir = self.path(id)?;
+        let mut n = 0;
+        for p in parts {
+            let f = fs::File::open(dir.join(p)).map_err(|e| io(&dir.join(p), e))?;
+            let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| io(&dir.join(p), e))?;
+            n += b.metadata().file_metadata().num_rows() as u64;
+        }
+        Ok(n)
+    }
+
+    fn info(&self, m: &Manifest) -> ApiResult<v1::RecordingInfo> {
+        let status = match m.status {
+            Status::Recording => v1::RecordingStatus::Recording,
+            Status::Complete => v1::RecordingStatus::Complete,
+            Status::Interrupted => v1::RecordingStatus::Interrupted,
+        };
+        Ok(v1::RecordingInfo {
+            recording_id: m.recording_id.clone(),
+            session_id: m.session_id.clone(),
+            status: status as i32,
+            rows: m.rows,
+            columns: m.columns.clone(),
+            manifest_json: serde_json::to_string(m).map_err(|e| ApiError::Internal(e.to_string()))?,
+            path: self.path(&m.recording_id)?.display().to_string(),
+        })
+    }
+
+    /// Every recording.
+    pub fn list(&self) -> ApiResult<Vec<v1::RecordingInfo>> {
+        self.ids()?
+            .iter()
+            .filter_map(|id| self.manifest(id).ok())
+            .map(|m| self.info(&m))
+            .collect()
+    }
+
+    /// One recording.
+    pub fn describe(&self, id: &str) -> ApiResult<v1::RecordingInfo> {
+        let m = self.manifest(id)?;
+        self.info(&m)
+    }
+
+    /// The manifest and every flushed row of recording `id`.
+    pub fn read(&self, id: &str) -> ApiResult<(Manifest, Vec<RecordBatch>)> {
+        let m = self.manifest(id)?;
+        let dir = self.path(id)?;
+        let mut batches = Vec::new();
+        for p in self.parts_on_disk(id)? {
+            let path = dir.join(&p);
+            let f = fs::File::open(&path).map_err(|e| io(&path, e))?;
+            let reader = ParquetRecordBatchReaderBuilder::try_new(f)
+                .and_then(|b| b.build())
+                .map_err(|e| io(&path, e))?;
+            for b in reader {
+                batches.push(b.map_err(|e| io(&path, e))?);
+            }
+        }
+        Ok((m, batches))
+    }
+
+    /// Recording `id` as one Parquet file.
+    pub fn export(&self, id: &str) -> ApiResult<Vec<u8>> {
+        let (m, batches) = self.read(id)?;
+        let schema = m.layout.schema();
+        let mut out = Vec::new();
+        let mut w = ArrowWriter::try_new(&mut out, schema, None).map_err(|e| ApiError::Internal(e.to_string()))?;
+        for b in &batches {
+            w.write(b).map_err(|e| ApiError::Internal(e.to_string()))?;
+        }
+        w.close().map_err(|e| ApiError::Internal(e.to_string()))?;
+        Ok(out)
+    }
+
+    /// Starts recording `session_id` with `layout`; `settings` go into the manifest.
+    pub fn start(&self, session_id: &str, layout: Layout, settings: serde_json::Value) -> ApiResult<Recorder> {
+        let id = format!("{session_id}-{}", (unix_now() * 1e3) as u64);
+        let dir = self.path(&id)?;
+        fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+        let now = unix_now();
+        let manifest = Manifest {
+            recording_id: id.clone(),
+            session_id: session_id.to_string(),
+            status: Status::Recording,
+            rows: 0,
+            parts: Vec::new(),
+            created_unix_s: now,
+            updated_unix_s: now,
+            columns: layout.columns(),
+            layout,
+            session: settings,
+        };
+        self.write_manifest(&manifest)?;
+        let (tx, rx) = mpsc::sync_channel(QUEUE_ROWS);
+        let store = self.clone();
+        let thread = std::thread::Builder::new()
+            .name(format!("pamrc-rec-{session_id}"))
+            .spawn(move || {
+                Writer {
+                    store,
+                    dir,
+                    manifest,
+                    rows: Vec::new(),
+                    last_flush: Instant::now(),
+                }
+                .run(rx)
+            })
+            .map_err(|e| ApiError::Internal(format!("cannot start the recorder: {e}")))?;
+        Ok(Recorder {
+            id,
+            tx: Some(tx),
+            thread: Some(thread),
+        })
+    }
+}
+
+enum Msg {
+    Row(Box<Row>),
+    Finish,
+}
+
+/// A running recording; rows go to its writer thread.
+#[derive(Debug)]
+pub struct Recorder {
+    id: String,
+    tx: Option<SyncSender<Msg>>,
+    thread: Option<JoinHandle<ApiResult<()>>>,
+}
+
+impl Recorder {
+    /// The recording id.
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// Queues a row (blocks while the writer is [`QUEUE_ROWS`] behind; never drops).
+    pub fn record(&self, row: Row) -> ApiResult<()> {
+        let tx = self
+            .tx
+            .as_ref()
+            .ok_or_else(|| ApiError::Internal("the recording is finished".into()))?;
+        tx.send(Msg::Row(Box::new(row)))
+            .map_err(|_| ApiError::Internal(format!("the recorder of {} stopped", self.id)))
+    }
+
+    /// Flushes everything and marks the recording complete.
+    pub fn finish(mut self) -> ApiResult<()> {
+        self.stop()
+    }
+
+    fn stop(&mut self) -> ApiResult<()> {
+        if let Some(tx) = self.tx.take() {
+            let _ = tx.send(Msg::Finish);
+        }
+        match self.thread.take() {
+            Some(t) => t
+                .join()
+                .map_err(|_| ApiError::Internal("the recorder thread panicked".into()))?,
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Err(e) = self.stop() {
+            tracing::error!(recording = %self.id, "finishing the recording failed: {e}");
+        }
+    }
+}
+
+struct Writer {
+    store: RecordingStore,
+    dir: PathBuf,
+    manifest: Manifest,
+    rows: Vec<Row>,
+    last_flush: Instant,
+}
+
+impl Writer {
+    fn run(mut self, rx: Receiver<Msg>) -> ApiResult<()> {
+        loop {
+            let wait = FLUSH_INTERVAL.saturating_sub(self.last_flush.elapsed());
+            match rx.recv_timeout(wait) {
+                Ok(Msg::Row(r)) => {
+                    self.rows.push(*r);
+                    if self.rows.len() >= MAX_ROWS_PER_PART || self.last_flush.elapsed() >= FLUSH_INTERVAL {
+                        self.flush()?;
+                    }
+                }
+                Err(RecvTimeoutError::Timeout) => self.flush()?,
+                Ok(Msg::Finish) | Err(RecvTimeoutError::Disconnected) => {
+                    self.flush()?;
+                    self.manifest.status = Status::Complete;
+                    self.manifest.updated_unix_s = unix_now();
+                    return self.store.write_manifest(&self.manifest);
+                }
+            }
+        }
+    }
+
+    fn batch(&self) -> ApiResult<RecordBatch> {
+        let l = &self.manifest.layout;
+        let rows = &self.rows;
+        let mut cols: Vec<ArrayRef> = vec![
+            Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.n))),
+            Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.t_s))),
+            Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.phase.as_ref()))),
+            Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.phase_kind))),
+            Arc::new(BooleanArray::from(rows.iter().map(|r| r.closed).collect::<Vec<_>>())),
+        ];
+        let f64_col = |f: &dyn Fn(&Row) -> Option<f64>| -> ArrayRef {
+            Arc::new(Float64Array::from(rows.iter().map(f).collect::<Vec<_>>()))
+        };
+        for r in 0..l.rigs.len() {
+            cols.push(f64_col(&|row| row.u_mpa.get(r).copied()));
+            cols.push(f64_col(&|row| row.load_n.get(r).copied()));
+        }
+        for k in 0..l.outputs {
+            cols.push(f64_col(&|row| row.y_hat.get(k).copied().flatten()));
+            cols.push(f64_col(&|row| row.target.get(k).copied().flatten()));
+        }
+        for r in 0..l.rigs.len() {
+            for idx in 0..l.subsamples[r] * l.sensors[r].len() {
+                cols.push(f64_col(&|row| row.samples.get(r).and_then(|s| s.get(idx)).copied()));
+            }
+        }
+        RecordBatch::try_new(l.schema(), cols).map_err(|e| ApiError::Internal(format!("recording batch: {e}")))
+    }
+
+    fn flush(&mut self) -> ApiResult<()> {
+        self.last_flush = Instant::now();
+        if self.rows.is_empty() {
+            return Ok(());
+        }
+        let batch = self.batch()?;
+        let name = format!("part-{:05}.parquet", self.manifest.parts.len());
+        let path = self.dir.join(&name);
+        let mut tmp = tempfile::NamedTempFile::new_in(&self.dir).map_err(|e| io(&path, e))?;
+        {
+            let mut w = ArrowWriter::try_new(tmp.as_file_mut(), batch.schema(), None).map_err(|e| io(&path, e))?;
+            w.write(&batch).map_err(|e| io(&path, e))?;
+            w.close().map_err(|e| io(&path, e))?;
+        }
+        tmp.as_file().sync_all().map_err(|e| io(&path, e))?;
+        tmp.persist(&path).map_err(|e| io(&path, e))?;
+        fsync_dir(&self.dir)?;
+        self.manifest.rows += self.rows.len() as u64;
+        self.manifest.parts.push(name);
+        self.manifest.updated_unix_s = unix_now();
+        self.rows.clear();
+        self.store.write_manifest(&self.manifest)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn layout() -> Layout {
+        Layout {
+            rigs: vec!["sim-0".into()],
+            sensors: vec![vec!["pressure".into(), "length".into()]],
+            subsamples: vec![2],
+            outputs: 1,
+        }
+    }
+
+    fn row(n: u64) -> Row {
+        Row {
+            n,
+            t_s: n as f64 * 0.1,
+            phase: Arc::from("collect"),
+            phase_kind: "collect",
+            closed: false,
+            u_mpa: vec![0.3],
+            load_n: vec![100.0],
+            y_hat: vec![None],
+            target: vec![Some(0.31)],
+            samples: vec![vec![0.3, 100.0, 0.31, 100.1]],
+        }
+    }
+
+    #[test]
+    fn rows_round_trip_and_unfinished_recordings_are_marked_interrupted() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = RecordingStore::open(dir.path()).unwrap();
+        let rec = store.start("s1", layout(), serde_json::json!({})).unwrap();
+        let id = rec.id().to_string();
+        for n in 0..10 {
+            rec.record(row(n)).unwrap();
+        }
+        rec.finish().unwrap();
+        let info = store.describe(&id).unwrap();
+        assert_eq!(info.rows, 10);
+        assert_eq!(info.status, v1::RecordingStatus::Complete as i32);
+        assert_eq!(info.columns.len(), 5 + 2 + 2 + 4);
+        let (_, batches) = store.read(&id).unwrap();
+        assert_eq!(batches.iter().map(|b| b.num_rows()).sum::<usize>(), 10);
+        let bytes = store.export(&id).unwrap();
+        assert_eq!(&bytes[..4], b"PAR1");
+
+        // A manifest left `recording` (a crash) becomes `interrupted` at the next open.
+        let mut m = store.manifest(&id).unwrap();
+        m.status = Status::Recording;
+        store.write_manifest(&m).unwrap();
+        let store = RecordingStore::open(dir.path()).unwrap();
+        let info = store.describe(&id).unwrap();
+        assert_eq!(info.status, v1::RecordingStatus::Interrupted as i32);
+        assert_eq!(info.rows, 10);
+        assert!(store.describe("nope").is_err());
+        assert!(store.describe("../etc").is_err());
+    }
+}

@@ -1,0 +1,585 @@
+//! The tonic services: each handler validates its request at the edge, then calls the rig
+//! hub, the session hub or the recording store; blocking work goes to `spawn_blocking`.
+
+use std::pin::Pin;
+use std::sync::Arc;
+
+use tokio::sync::{broadcast, mpsc};
+use tokio_stream::wrappers::ReceiverStream;
+use tokio_stream::Stream;
+use tonic::{Request, Response, Status};
+
+use super::analysis;
+use super::convert;
+use super::error::{ApiError, ApiResult};
+use super::recording::RecordingStore;
+use super::rigs::RigHub;
+use super::sessions::{SessionHub, SessionRequest};
+use crate::proto::v1::{self, analysis_server, readouts_server, recordings_server, rigs_server, sessions_server};
+use crate::reservoir::Readout;
+use crate::rig::{RigReset, StepCommand};
+use crate::session::{LoadSchedule, PhaseKind, PhaseSpec};
+
+/// Metadata entry naming the client.
+pub const CLIENT_HEADER: &str = "x-pamrc-client";
+/// Client id when the header is absent.
+pub const ANONYMOUS: &str = "anonymous";
+/// Bytes per chunk of an exported recording.
+pub const EXPORT_CHUNK: usize = 1 << 20;
+/// Events buffered per server stream.
+const STREAM_BUFFER: usize = 256;
+
+/// The client id of a request.
+pub fn client_of<T>(req: &Request<T>) -> Result<String, Status> {
+    match req.metadata().get(CLIENT_HEADER) {
+        None => Ok(ANONYMOUS.to_string()),
+        Some(v) => {
+            let s = v
+                .to_str()
+                .map_err(|_| Status::invalid_argument(format!("{CLIENT_HEADER} must be ASCII text")))?;
+            if s.is_empty() || s.len() > 128 {
+                return Err(Status::invalid_argument(format!(
+                    "{CLIENT_HEADER} must be 1 to 128 characters"
+                )));
+            }
+            Ok(s.to_string())
+        }
+    }
+}
+
+async fn blocking<T: Send + 'static>(f: impl FnOnce() -> ApiResult<T> + Send + 'static) -> Result<T, Status> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| Status::internal(format!("worker failed: {e}")))?
+        .map_err(Status::from)
+}
+
+type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
+
+/// Shared state of every service.
+#[derive(Clone)]
+pub struct Api {
+    /// Rigs.
+    pub rigs: Arc<RigHub>,
+    /// Sessions.
+    pub sessions: Arc<SessionHub>,
+    /// Recordings.
+    pub store: RecordingStore,
+}
+
+/// Forwards a broadcast receiver into a bounded channel until either side ends; `map` gets
+/// the number of events skipped since the previous one.
+fn forward<T: Clone + Send + 'static, U: Send + 'static>(
+    mut rx: broadcast::Receiver<T>,
+    tx: mpsc::Sender<Result<U, Status>>,
+    map: impl Fn(T, u64) -> Option<U> + Send + 'static,
+) {
+    tokio::spawn(async move {
+        let mut skipped = 0u64;
+        loop {
+            match rx.recv().await {
+                Ok(item) => {
+                    if let Some(out) = map(item, skipped) {
+                        if tx.send(Ok(out)).await.is_err() {
+                            break;
+                        }
+                        skipped = 0;
+                    }
+                }
+                Err(broadcast::error::RecvError::Lagged(n)) => skipped += n,
+                Err(broadcast::error::RecvError::Closed) => break,
+            }
+        }
+    });
+}
+
+#[tonic::async_trait]
+impl rigs_server::Rigs for Api {
+    async fn list_rigs(&self, _req: Request<v1::ListRigsRequest>) -> Result<Response<v1::ListRigsResponse>, Status> {
+        Ok(Response::new(v1::ListRigsResponse { rigs: self.rigs.list() }))
+    }
+
+    type WatchRigsStream = ReceiverStream<Result<v1::RigChange, Status>>;
+
+    async fn watch_rigs(&self, _req: Request<v1::WatchRigsRequest>) -> Result<Response<Self::WatchRigsStream>, Status> {
+        let (tx, rx) = mpsc::channel(STREAM_BUFFER);
+        let changes = self.rigs.watch();
+        for rig in self.rigs.list() {
+            let _ = tx.try_send(Ok(v1::RigChange {
+                kind: v1::RigChangeKind::Present as i32,
+                rig: Some(rig),
+            }));
+        }
+        forward(changes, tx, |c, _| Some(c));
+        Ok(Response::new(ReceiverStream::new(rx)))
+    }
+
+    type StreamSamplesStream = ReceiverStream<Result<v1::RigSamples, Status>>;
+
+    async fn stream_samples(
+        &self,
+        req: Request<v1::StreamSamplesRequest>,
+    ) -> Result<Response<Self::StreamSamplesStream>, Status> {
+        let ids = if req.get_ref().rig_ids.is_empty() {
+            self.rigs.ids()
+        } else {
+            req.get_ref().rig_ids.clone()
+        };
+        let (tx, rx) = mpsc::channel(STREAM_BUFFER);
+        for id in ids {
+            let sub = self.rigs.samples(&id)?;
+            forward(sub, tx.clone(), move |s: Arc<v1::StepSamples>, skipped| {
+                Some(v1::RigSamples {
+                    rig_id: id.clone(),
+                    samples: Some((*s).clone()),
+                    skipped,
+                })
+            });
+        }
+        Ok(Response::new(ReceiverStream::new(rx)))
+    }
+
+    async fn set_load(&self, req: Request<v1::SetLoadRequest>) -> Result<Response<v1::SetLoadResponse>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        match self.rigs.set_load(&r.rig_id, &client, r.load_n)? {
+            Some(session) => {
+                let from = self
+                    .sessions
+                    .set_load(&session, &client, LoadSchedule::constant(r.load_n))
+                    .await?;
+                Ok(Response::new(v1::SetLoadResponse { from_seq: from }))
+            }
+            None => Ok(Response::new(v1::SetLoadResponse {
+                from_seq: self.rigs.steps_seen(&r.rig_id),
+            })),
+        }
+    }
+
+    async fn acquire_rig(&self, req: Request<v1::AcquireRigRequest>) -> Result<Response<v1::RigGrant>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        Ok(Response::new(self.rigs.acquire(&r.rig_id, &client, r.ttl_ms)?))
+    }
+
+    async fn renew_rig(&self, req: Request<v1::RenewRigRequest>) -> Result<Response<v1::RigGrant>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        Ok(Response::new(self.rigs.renew(&r.rig_id, &client, r.ttl_ms)?))
+    }
+
+    async fn release_rig(
+        &self,
+        req: Request<v1::ReleaseRigRequest>,
+    ) -> Result<Response<v1::ReleaseRigResponse>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        let rigs = self.rigs.clone();
+        blocking(move || rigs.release(&r.rig_id, &client)).await?;
+        Ok(Response::new(v1::ReleaseRigResponse {}))
+    }
+
+    async fn reset_rig(&self, req: Request<v1::ResetRigRequest>) -> Result<Response<v1::ResetRigResponse>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        for (name, v) in [("tau_s", r.tau_s), ("load_n", r.load_n)] {
+            if let Some(v) = v {
+                if !v.is_finite() || v <= 0.0 {
+                    return Err(Status::invalid_argument(format!(
+                        "{name} must be a finite number > 0, got {v}"
+                    )));
+                }
+            }
+        }
+        let rigs = self.rigs.clone();
+        let info = blocking(move || {
+            rigs.reset(
+                &r.rig_id,
+                &client,
+                RigReset {
+                    seed: r.seed,
+                    tau_s: r.tau_s,
+                    load_n: r.load_n,
+                },
+            )
+        })
+        .await?;
+        let d = crate::proto::RigDescriptor {
+            info,
+            safe_pressure_mpa: 0.0,
+            watchdog_steps: 0,
+            reset_supported: true,
+        };
+        Ok(Response::new(v1::ResetRigResponse {
+            info: Some(v1::RigInfo::from(&d)),
+        }))
+    }
+
+    async fn step_rig(&self, req: Request<v1::StepRigRequest>) -> Result<Response<v1::StepRigResponse>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        if !r.pressure_mpa.is_finite() {
+            return Err(Status::invalid_argument(format!(
+                "pressure_mpa must be finite, got {}",
+                r.pressure_mpa
+            )));
+        }
+        if let Some(l) = r.load_n {
+            if !l.is_finite() {
+                return Err(Status::invalid_argument(format!("load_n must be finite, got {l}")));
+            }
+        }
+        let rigs = self.rigs.clone();
+        let s = blocking(move || {
+            rigs.step(
+                &r.rig_id,
+                &client,
+                StepCommand {
+                    pressure_mpa: r.pressure_mpa,
+                    load_n: r.load_n,
+                },
+            )
+        })
+        .await?;
+        Ok(Response::new(v1::StepRigResponse {
+            samples: Some(v1::StepSamples::from(&s)),
+        }))
+    }
+}
+
+impl Api {
+    fn phases(
+        &self,
+        session: &str,
+        phases: &[v1::Phase],
+    ) -> ApiResult<Vec<(PhaseSpec, Option<crate::reservoir::Lambda>)>> {
+        let infos = self.sessions.rig_infos(session)?;
+        phases
+            .iter()
+            .enumerate()
+            .map(|(i, p)| convert::phase(p, i, &infos))
+            .collect()
+    }
+
+    async fn create(&self, client: String, r: &v1::CreateSessionRequest) -> Result<v1::SessionInfo, Status> {
+        let req = SessionRequest::from_proto(r)?;
+        let sessions = self.sessions.clone();
+        blocking(move || sessions.create(&client, req)).await
+    }
+}
+
+#[tonic::async_trait]
+impl sessions_server::Sessions for Api {
+    async fn create_session(
+        &self,
+        req: Request<v1::CreateSessionRequest>,
+    ) -> Result<Response<v1::SessionInfo>, Status> {
+        let client = client_of(&req)?;
+        Ok(Response::new(self.create(client, req.get_ref()).await?))
+    }
+
+    async fn get_session(&self, req: Request<v1::GetSessionRequest>) -> Result<Response<v1::SessionInfo>, Status> {
+        Ok(Response::new(self.sessions.info(&req.get_ref().session_id)?))
+    }
+
+    async fn list_sessions(
+        &self,
+        _req: Request<v1::ListSessionsRequest>,
+    ) -> Result<Response<v1::ListSessionsResponse>, Status> {
+        Ok(Response::new(v1::ListSessionsResponse {
+            sessions: self.sessions.list(),
+        }))
+    }
+
+    async fn run(&self, req: Request<v1::RunRequest>) -> Result<Response<v1::RunResponse>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        let phases = self.phases(&r.session_id, &r.phases)?;
+        let (first, results) = self.sessions.run(&r.session_id, &client, phases, r.wait).await?;
+        Ok(Response::new(v1::RunResponse {
+            first_step: first,
+            session: Some(self.sessions.info(&r.session_id)?),
+            results,
+        }))
+    }
+
+    async fn train(&self, req: Request<v1::TrainRequest>) -> Result<Response<v1::TrainResponse>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        let lambda = r.ridge.as_ref().map(|x| convert::ridge(Some(x))).transpose()?;
+        let phase = PhaseSpec::new(PhaseKind::Train, 0, "train");
+        let (_, results) = self
+            .sessions
+            .run(&r.session_id, &client, vec![(phase, lambda)], true)
+            .await?;
+        let train = results
+            .into_iter()
+            .find_map(|p| p.train)
+            .ok_or_else(|| Status::internal("training returned no result"))?;
+        Ok(Response::new(train))
+    }
+
+    async fn set_mode(&self, req: Request<v1::SetModeRequest>) -> Result<Response<v1::SetModeResponse>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        Ok(Response::new(v1::SetModeResponse {
+            from_step: self.sessions.set_mode(&r.session_id, &client, r.closed).await?,
+        }))
+    }
+
+    async fn set_session_load(
+        &self,
+        req: Request<v1::SetSessionLoadRequest>,
+    ) -> Result<Response<v1::SetSessionLoadResponse>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        let infos = self.sessions.rig_infos(&r.session_id)?;
+        let limits = infos.iter().fold([f64::NEG_INFINITY, f64::INFINITY], |[a, b], i| {
+            [a.max(i.load_limits_n[0]), b.min(i.load_limits_n[1])]
+        });
+        let schedule = match r.load {
+            Some(v1::set_session_load_request::Load::LoadN(l)) => convert::load_schedule(
+                &v1::LoadSchedule {
+                    start_n: l,
+                    ..Default::default()
+                },
+                limits,
+            )?,
+            Some(v1::set_session_load_request::Load::Schedule(s)) => convert::load_schedule(&s, limits)?,
+            None => return Err(Status::invalid_argument("set load_n or schedule")),
+        };
+        Ok(Response::new(v1::SetSessionLoadResponse {
+            from_step: self.sessions.set_load(&r.session_id, &client, schedule).await?,
+        }))
+    }
+
+    type StreamStepsStream = ReceiverStream<Result<v1::StepEvent, Status>>;
+
+    async fn stream_steps(
+        &self,
+        req: Request<v1::StreamStepsRequest>,
+    ) -> Result<Response<Self::StreamStepsStream>, Status> {
+        let r = req.into_inner();
+        let sub = self.sessions.subscribe(&r.session_id)?;
+        let (tx, rx) = mpsc::channel(STREAM_BUFFER);
+        forward(sub, tx, move |e: Arc<v1::StepEvent>, skipped| {
+            let mut e = (*e).clone();
+            if !r.include_state {
+                e.state.clear();
+            }
+            if !r.include_samples {
+                e.samples.clear();
+            }
+            e.skipped = skipped;
+            Some(e)
+        });
+        Ok(Response::new(ReceiverStream::new(rx)))
+    }
+
+    type RunProtocolStream = BoxStream<v1::ProtocolEvent>;
+
+    async fn run_protocol(
+        &self,
+        req: Request<v1::RunProtocolRequest>,
+    ) -> Result<Response<Self::RunProtocolStream>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        if r.phases.is_empty() {
+            return Err(Status::invalid_argument("the protocol has no phases: add at least one"));
+        }
+        let session = if r.session_id.is_empty() {
+            let create = r
+                .session
+                .clone()
+                .ok_or_else(|| Status::invalid_argument("give session (settings of a new session) or session_id"))?;
+            self.create(client.clone(), &create).await?.session_id
+        } else {
+            r.session_id.clone()
+        };
+        let phases = match self.phases(&session, &r.phases) {
+            Ok(p) => p,
+            Err(e) => {
+                if r.session_id.is_empty() {
+                    let sessions = self.sessions.clone();
+                    let (s, c) = (session.clone(), client.clone());
+                    let _ = blocking(move || sessions.delete(&s, &c)).await;
+                }
+                return Err(e.into());
+            }
+        };
+        let (tx, rx) = mpsc::channel(super::sessions::PROTOCOL_BUFFER);
+        self.sessions
+            .run_protocol(&session, &client, phases, tx, r.stream_steps, r.include_state)
+            .await?;
+        let stream = ReceiverStream::new(rx);
+        let mapped = tokio_stream::StreamExt::map(stream, |e| e.map_err(Status::from));
+        Ok(Response::new(Box::pin(mapped)))
+    }
+
+    async fn stop_session(&self, req: Request<v1::StopSessionRequest>) -> Result<Response<v1::SessionInfo>, Status> {
+        let client = client_of(&req)?;
+        Ok(Response::new(
+            self.sessions.stop(&req.get_ref().session_id, &client).await?,
+        ))
+    }
+
+    async fn delete_session(
+        &self,
+        req: Request<v1::DeleteSessionRequest>,
+    ) -> Result<Response<v1::DeleteSessionResponse>, Status> {
+        let client = client_of(&req)?;
+        let id = req.into_inner().session_id;
+        let sessions = self.sessions.clone();
+        blocking(move || sessions.delete(&id, &client)).await?;
+        Ok(Response::new(v1::DeleteSessionResponse {}))
+    }
+}
+
+/// The JSON document of a session's readout.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct ReadoutDoc {
+    format: String,
+    readout: Readout,
+    rigs: Vec<String>,
+    sensors: Vec<String>,
+    subsamples: usize,
+    clamp_mpa: [f64; 2],
+}
+
+/// Format tag of readout documents.
+const READOUT_FORMAT: &str = "pamrc.readout.v1";
+
+#[tonic::async_trait]
+impl readouts_server::Readouts for Api {
+    async fn get_readout(&self, req: Request<v1::GetReadoutRequest>) -> Result<Response<v1::ReadoutDocument>, Status> {
+        let id = req.into_inner().session_id;
+        let info = self.sessions.info(&id)?;
+        let infos = self.sessions.rig_infos(&id)?;
+        let readout = self.sessions.readout(&id).await?.ok_or_else(|| {
+            Status::failed_precondition(format!("session {id} has no readout yet: collect and train first"))
+        })?;
+        let doc = ReadoutDoc {
+            format: READOUT_FORMAT.into(),
+            rigs: info.rig_ids.clone(),
+            sensors: info.sensors.clone(),
+            subsamples: infos.first().map_or(0, |i| i.subsamples),
+            clamp_mpa: [info.clamp_min_mpa, info.clamp_max_mpa],
+            readout: readout.clone(),
+        };
+        let json = serde_json::to_string_pretty(&doc).map_err(|e| Status::internal(e.to_string()))?;
+        Ok(Response::new(v1::ReadoutDocument {
+            json,
+            state_dim: readout.dim as u32,
+            outputs: readout.outputs as u32,
+            lambda: readout.lambda,
+        }))
+    }
+
+    async fn put_readout(&self, req: Request<v1::PutReadoutRequest>) -> Result<Response<v1::ReadoutDocument>, Status> {
+        let client = client_of(&req)?;
+        let r = req.into_inner();
+        let doc: ReadoutDoc = serde_json::from_str(&r.json).map_err(|e| {
+            Status::invalid_argument(format!(
+                "the readout document is not valid JSON of {READOUT_FORMAT}: {e}"
+            ))
+        })?;
+        if doc.format != READOUT_FORMAT {
+            return Err(Status::invalid_argument(format!(
+                "readout format `{}` is not {READOUT_FORMAT}",
+                doc.format
+            )));
+        }
+        let info = self.sessions.info(&r.session_id)?;
+        if doc.sensors != info.sensors {
+            return Err(Status::invalid_argument(format!(
+                "the readout was trained on sensors {:?} but the session uses {:?}",
+                doc.sensors, info.sensors
+            )));
+        }
+        let ro = Readout::from_weights(doc.readout.dim, doc.readout.weights.clone(), doc.readout.bias.clone())
+            .map_err(ApiError::from)?;
+        let ro = Readout {
+            lambda: doc.readout.lambda,
+            n_train: doc.readout.n_train,
+            ..ro
+        };
+        self.sessions.put_readout(&r.session_id, &client, ro.clone()).await?;
+        Ok(Response::new(v1::ReadoutDocument {
+            json: r.json,
+            state_dim: ro.dim as u32,
+            outputs: ro.outputs as u32,
+            lambda: ro.lambda,
+        }))
+    }
+}
+
+#[tonic::async_trait]
+impl analysis_server::Analysis for Api {
+    async fn compute_ipc(&self, req: Request<v1::IpcRequest>) -> Result<Response<v1::IpcResponse>, Status> {
+        let r = req.into_inner();
+        let store = self.store.clone();
+        let sessions = self.sessions.clone();
+        Ok(Response::new(
+            blocking(move || analysis::ipc(&store, &sessions, &r)).await?,
+        ))
+    }
+
+    async fn bifurcation(
+        &self,
+        req: Request<v1::BifurcationRequest>,
+    ) -> Result<Response<v1::BifurcationResponse>, Status> {
+        let r = req.into_inner();
+        let store = self.store.clone();
+        Ok(Response::new(
+            blocking(move || analysis::bifurcation(&store, &r)).await?,
+        ))
+    }
+}
+
+#[tonic::async_trait]
+impl recordings_server::Recordings for Api {
+    async fn list_recordings(
+        &self,
+        _req: Request<v1::ListRecordingsRequest>,
+    ) -> Result<Response<v1::ListRecordingsResponse>, Status> {
+        let store = self.store.clone();
+        Ok(Response::new(v1::ListRecordingsResponse {
+            recordings: blocking(move || store.list()).await?,
+        }))
+    }
+
+    async fn describe_recording(
+        &self,
+        req: Request<v1::DescribeRecordingRequest>,
+    ) -> Result<Response<v1::RecordingInfo>, Status> {
+        let store = self.store.clone();
+        let id = req.into_inner().recording_id;
+        Ok(Response::new(blocking(move || store.describe(&id)).await?))
+    }
+
+    type ExportRecordingStream = ReceiverStream<Result<v1::RecordingChunk, Status>>;
+
+    async fn export_recording(
+        &self,
+        req: Request<v1::ExportRecordingRequest>,
+    ) -> Result<Response<Self::ExportRecordingStream>, Status> {
+        let store = self.store.clone();
+        let id = req.into_inner().recording_id;
+        let bytes = blocking(move || store.export(&id)).await?;
+        let (tx, rx) = mpsc::channel(4);
+        tokio::spawn(async move {
+            let total = bytes.len() as u64;
+            for (i, chunk) in bytes.chunks(EXPORT_CHUNK).enumerate() {
+                let msg = v1::RecordingChunk {
+                    data: chunk.to_vec(),
+                    offset: (i * EXPORT_CHUNK) as u64,
+                    total,
+                };
+                if tx.send(Ok(msg)).await.is_err() {
+                    break;
+                }
+            }
+        });
+        Ok(Response::new(ReceiverStream::new(rx)))
+    }
+}

@@ -1,0 +1,903 @@
+//! Sessions: one owner thread per session runs its [`Engine`] over its leased rigs, fed by
+//! a command channel (replies over oneshot). Steps go out on a broadcast channel (observers
+//! that fall behind skip steps and are told how many; the loop never waits for them) and to
+//! the recorder (bounded, blocking: never dropped).
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use tokio::sync::{broadcast, oneshot, watch};
+
+use super::error::{ApiError, ApiResult};
+use super::recording::{Layout, Recorder, RecordingStore, Row};
+use super::rigs::{RigHub, SessionRigs};
+use crate::pam::noise;
+use crate::proto::v1;
+use crate::reservoir::metrics::nmse;
+use crate::reservoir::{Lambda, Readout, PAPER_CLAMP_MPA};
+use crate::rig::{Rig, RigInfo, RigReset};
+use crate::session::{Engine, EngineConfig, LoadSchedule, PhaseKind, PhaseSpec, StepOutcome, TrainReport};
+
+/// Step events kept for observers that read slowly.
+pub const STEP_BUFFER: usize = 4096;
+/// Protocol events in flight to a RunProtocol client (steps beyond it are skipped).
+pub const PROTOCOL_BUFFER: usize = 65_536;
+/// Steps between progress events and session-info updates.
+pub const PROGRESS_EVERY: u64 = 250;
+/// Most sessions one server runs.
+pub const MAX_SESSIONS: usize = 256;
+/// The session thread checks for commands at least this often when idle.
+const IDLE_POLL: Duration = Duration::from_millis(200);
+/// The default sensors of a session: all four of the twin.
+pub const DEFAULT_SENSORS: [&str; 4] = ["pressure", "length", "load", "resistance"];
+
+/// A validated session request.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionRequest {
+    /// Rigs, in state order.
+    pub rig_ids: Vec<String>,
+    /// Sensors.
+    pub sensors: Vec<String>,
+    /// Clamp, MPa.
+    pub clamp_mpa: [f64; 2],
+    /// Ridge setting.
+    pub lambda: Lambda,
+    /// Record the steps.
+    pub record: bool,
+    /// Reset the rigs first: seed, τ, load.
+    pub reset: Option<RigReset>,
+}
+
+impl SessionRequest {
+    /// Validates a proto request.
+    pub fn from_proto(r: &v1::CreateSessionRequest) -> ApiResult<Self> {
+        if r.rig_ids.is_empty() {
+            return Err(ApiError::InvalidArgument(
+                "rig_ids is empty: name at least one rig (Rigs.ListRigs)".into(),
+            ));
+        }
+        let sensors: Vec<String> = if r.sensors.is_empty() {
+            DEFAULT_SENSORS.iter().map(|s| s.to_string()).collect()
+        } else {
+            r.sensors.clone()
+        };
+        let clamp_mpa = if r.clamp_min_mpa == 0.0 && r.clamp_max_mpa == 0.0 {
+            PAPER_CLAMP_MPA
+        } else {
+            [r.clamp_min_mpa, r.clamp_max_mpa]
+        };
+        let [lo, hi] = clamp_mpa;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(ApiError::InvalidArgument(format!(
+                "clamp range must be finite with min < max, got [{lo}, {hi}]"
+            )));
+        }
+        for (name, v) in [("tau_s", r.tau_s), ("load_n", r.load_n)] {
+            if !v.is_finite() || v < 0.0 {
+                return Err(ApiError::InvalidArgument(format!(
+                    "{name} must be finite and >= 0 (0 keeps the rig's), got {v}"
+                )));
+            }
+        }
+        let reset = r.reset_seed.map(|seed| RigReset {
+            seed,
+            tau_s: (r.tau_s > 0.0).then_some(r.tau_s),
+            load_n: (r.load_n > 0.0).then_some(r.load_n),
+        });
+        Ok(Self {
+            rig_ids: r.rig_ids.clone(),
+            sensors,
+            clamp_mpa,
+            lambda: super::convert::ridge(r.ridge.as_ref())?,
+            record: r.record,
+            reset,
+        })
+    }
+}
+
+/// Where a run's outcome goes.
+enum Sink {
+    /// Nobody waits.
+    None,
+    /// `Run { wait }` / `Train`: the phase results when the run ends.
+    Reply(oneshot::Sender<ApiResult<Vec<v1::PhaseResult>>>),
+    /// `RunProtocol`: every event.
+    Protocol {
+        tx: tokio::sync::mpsc::Sender<Result<v1::ProtocolEvent, ApiError>>,
+        steps: bool,
+        state: bool,
+        skipped: u64,
+    },
+}
+
+enum Command {
+    Run {
+        phases: Vec<(PhaseSpec, Option<Lambda>)>,
+        sink: Sink,
+        reply: oneshot::Sender<ApiResult<u64>>,
+    },
+    SetMode {
+        closed: bool,
+        reply: oneshot::Sender<ApiResult<u64>>,
+    },
+    SetLoad {
+        schedule: LoadSchedule,
+        reply: oneshot::Sender<ApiResult<u64>>,
+    },
+    Stop {
+        reply: oneshot::Sender<()>,
+    },
+    GetReadout {
+        reply: oneshot::Sender<Option<Readout>>,
+    },
+    PutReadout {
+        readout: Readout,
+        reply: oneshot::Sender<ApiResult<()>>,
+    },
+    Shutdown {
+        reply: Option<oneshot::Sender<()>>,
+    },
+}
+
+/// A session as the hub knows it.
+struct Handle {
+    owner: String,
+    rig_ids: Vec<String>,
+    rig_infos: Vec<RigInfo>,
+    tx: Sender<Command>,
+    info: watch::Receiver<v1::SessionInfo>,
+    steps: broadcast::Sender<Arc<v1::StepEvent>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+/// Every session of the server.
+pub struct SessionHub {
+    rigs: Arc<RigHub>,
+    store: RecordingStore,
+    sessions: Mutex<BTreeMap<String, Handle>>,
+    next: AtomicU64,
+}
+
+impl SessionHub {
+    /// An empty hub over `rigs`, recording into `store`.
+    pub fn new(rigs: Arc<RigHub>, store: RecordingStore) -> Arc<Self> {
+        Arc::new(Self {
+            rigs,
+            store,
+            sessions: Mutex::new(BTreeMap::new()),
+            next: AtomicU64::new(1),
+        })
+    }
+
+    fn lock(&self) -> MutexGuard<'_, BTreeMap<String, Handle>> {
+        self.sessions.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Creates a session for `client` (blocking: leases and resets rigs).
+    pub fn create(&self, client: &str, req: SessionRequest) -> ApiResult<v1::SessionInfo> {
+        if self.lock().len() >= MAX_SESSIONS {
+            return Err(ApiError::FailedPrecondition(format!(
+                "the server runs {MAX_SESSIONS} sessions already; delete one"
+            )));
+        }
+        let id = format!("s{}", self.next.fetch_add(1, Ordering::Relaxed));
+        let mut rigs = self.rigs.take_for_session(&req.rig_ids, client, &id)?;
+        match self.start(client, &id, &req, &mut rigs) {
+            Ok((engine, recorder, infos)) => {
+                let (info_tx, info_rx) = watch::channel(v1::SessionInfo::default());
+                let (steps, _) = broadcast::channel(STEP_BUFFER);
+                let (tx, rx) = mpsc::channel();
+                let actor = Actor {
+                    id: id.clone(),
+                    owner: client.to_string(),
+                    rig_ids: req.rig_ids.clone(),
+                    tau_s: infos[0].tau_s,
+                    engine,
+                    rigs,
+                    recorder,
+                    info: info_tx,
+                    steps: steps.clone(),
+                    queue: VecDeque::new(),
+                    runs: BTreeMap::new(),
+                    next_run: 0,
+                    current: None,
+                    error: String::new(),
+                    hub_rigs: self.rigs.clone(),
+                };
+                actor.publish_info();
+                let info = actor.info.borrow().clone();
+                let thread = std::thread::Builder::new()
+                    .name(format!("pamrc-session-{id}"))
+                    .spawn(move || actor.run(rx))
+                    .map_err(|e| ApiError::Internal(format!("cannot start the session thread: {e}")))?;
+                self.lock().insert(
+                    id,
+                    Handle {
+                        owner: client.to_string(),
+                        rig_ids: req.rig_ids,
+                        rig_infos: infos,
+                        tx,
+                        info: info_rx,
+                        steps,
+                        thread: Some(thread),
+                    },
+                );
+                Ok(info)
+            }
+            Err(e) => {
+                self.rigs.return_from_session(&req.rig_ids, rigs);
+                Err(e)
+            }
+        }
+    }
+
+    fn start(
+        &self,
+        client: &str,
+        id: &str,
+        req: &SessionRequest,
+        rigs: &mut SessionRigs,
+    ) -> ApiResult<(Engine, Option<Recorder>, Vec<RigInfo>)> {
+        if let Some(reset) = &req.reset {
+            for (r, rig) in rigs.iter_mut().enumerate() {
+                // Rig 0 gets the seed itself, so a one-rig session reproduces an in-process run.
+                let seed = if r == 0 {
+                    reset.seed
+                } else {
+                    noise::stream_seed(reset.seed, &format!("session-rig/{r}"))
+                };
+                rig.reset(&RigReset { seed, ..*reset })?;
+            }
+        }
+        let infos: Vec<RigInfo> = rigs.iter().map(|r| r.info().clone()).collect();
+        let engine = Engine::new(
+            &infos,
+            EngineConfig {
+                sensors: req.sensors.clone(),
+                clamp_mpa: req.clamp_mpa,
+                lambda: req.lambda.clone(),
+            },
+        )?;
+        let recorder = if req.record {
+            let layout = Layout {
+                rigs: req.rig_ids.clone(),
+                sensors: infos
+                    .iter()
+                    .map(|i| i.sensors.iter().map(|s| s.name.clone()).collect())
+                    .collect(),
+                subsamples: infos.iter().map(|i| i.subsamples).collect(),
+                outputs: infos.len(),
+            };
+            let settings = serde_json::json!({
+                "owner": client,
+                "rigs": infos,
+                "sensors": req.sensors,
+                "clamp_mpa": req.clamp_mpa,
+                "lambda": req.lambda,
+                "reset": req.reset.map(|r| serde_json::json!({ "seed": r.seed, "tau_s": r.tau_s, "load_n": r.load_n })),
+            });
+            Some(self.store.start(id, layout, settings)?)
+        } else {
+            None
+        };
+        Ok((engine, recorder, infos))
+    }
+
+    fn with<T>(&self, id: &str, client: Option<&str>, f: impl FnOnce(&Handle) -> ApiResult<T>) -> ApiResult<T> {
+        let sessions = self.lock();
+        let h = sessions
+            .get(id)
+            .ok_or_else(|| ApiError::NotFound(format!("no session `{id}`; Sessions.ListSessions lists them")))?;
+        if let Some(c) = client {
+            if h.owner != c {
+                return Err(ApiError::PermissionDenied(format!(
+                    "session {id} belongs to {}, not {c}",
+                    h.owner
+                )));
+            }
+        }
+        f(h)
+    }
+
+    fn send(&self, id: &str, client: &str, cmd: Command) -> ApiResult<()> {
+        self.with(id, Some(client), |h| {
+            h.tx.send(cmd)
+                .map_err(|_| ApiError::Unavailable(format!("session {id} has stopped")))
+        })
+    }
+
+    /// Info of session `id`.
+    pub fn info(&self, id: &str) -> ApiResult<v1::SessionInfo> {
+        self.with(id, None, |h| Ok(h.info.borrow().clone()))
+    }
+
+    /// Every session.
+    pub fn list(&self) -> Vec<v1::SessionInfo> {
+        self.lock().values().map(|h| h.info.borrow().clone()).collect()
+    }
+
+    /// The rigs of session `id`.
+    pub fn rig_infos(&self, id: &str) -> ApiResult<Vec<RigInfo>> {
+        self.with(id, None, |h| Ok(h.rig_infos.clone()))
+    }
+
+    /// Step events of session `id`.
+    pub fn subscribe(&self, id: &str) -> ApiResult<broadcast::Receiver<Arc<v1::StepEvent>>> {
+        self.with(id, None, |h| Ok(h.steps.subscribe()))
+    }
+
+    /// Queues phases; returns the first step index once queued.
+    pub async fn run(
+        &self,
+        id: &str,
+        client: &str,
+        phases: Vec<(PhaseSpec, Option<Lambda>)>,
+        wait: bool,
+    ) -> ApiResult<(u64, Vec<v1::PhaseResult>)> {
+        if phases.is_empty() {
+            return Err(ApiError::InvalidArgument("no phases given: add at least one".into()));
+        }
+        let (reply, queued) = oneshot::channel();
+        let (sink, done) = if wait {
+            let (tx, rx) = oneshot::channel();
+            (Sink::Reply(tx), Some(rx))
+        } else {
+            (Sink::None, None)
+        };
+        self.send(id, client, Command::Run { phases, sink, reply })?;
+        let first = queued.await.map_err(|_| stopped(id))??;
+        let results = match done {
+            Some(rx) => rx.await.map_err(|_| stopped(id))??,
+            None => Vec::new(),
+        };
+        Ok((first, results))
+    }
+
+    /// Queues a protocol whose events go to `tx`.
+    pub async fn run_protocol(
+        &self,
+        id: &str,
+        client: &str,
+        phases: Vec<(PhaseSpec, Option<Lambda>)>,
+        tx: tokio::sync::mpsc::Sender<Result<v1::ProtocolEvent, ApiError>>,
+        steps: bool,
+        state: bool,
+    ) -> ApiResult<u64> {
+        if phases.is_empty() {
+            return Err(ApiError::InvalidArgument(
+                "the protocol has no phases: add at least one".into(),
+            ));
+        }
+        let (reply, queued) = oneshot::channel();
+        self.send(
+            id,
+            client,
+            Command::Run {
+                phases,
+                sink: Sink::Protocol {
+                    tx,
+                    steps,
+                    state,
+                    skipped: 0,
+                },
+                reply,
+            },
+        )?;
+        queued.await.map_err(|_| stopped(id))?
+    }
+
+    /// Switches open/closed from the next step.
+    pub async fn set_mode(&self, id: &str, client: &str, closed: bool) -> ApiResult<u64> {
+        let (reply, rx) = oneshot::channel();
+        self.send(id, client, Command::SetMode { closed, reply })?;
+        rx.await.map_err(|_| stopped(id))?
+    }
+
+    /// Sets or schedules the load from the next step.
+    pub async fn set_load(&self, id: &str, client: &str, schedule: LoadSchedule) -> ApiResult<u64> {
+        let (reply, rx) = oneshot::channel();
+        self.send(id, client, Command::SetLoad { schedule, reply })?;
+        rx.await.map_err(|_| stopped(id))?
+    }
+
+    /// Stops the running phase and the queue.
+    pub async fn stop(&self, id: &str, client: &str) -> ApiResult<v1::SessionInfo> {
+        let (reply, rx) = oneshot::channel();
+        self.send(id, client, Command::Stop { reply })?;
+        rx.await.map_err(|_| stopped(id))?;
+        self.info(id)
+    }
+
+    /// The readout of session `id`.
+    pub async fn readout(&self, id: &str) -> ApiResult<Option<Readout>> {
+        let (reply, rx) = oneshot::channel();
+        self.with(id, None, |h| {
+            h.tx.send(Command::GetReadout { reply }).map_err(|_| stopped(id))
+        })?;
+        rx.await.map_err(|_| stopped(id))
+    }
+
+    /// Replaces the readout of session `id`.
+    pub async fn put_readout(&self, id: &str, client: &str, readout: Readout) -> ApiResult<()> {
+        let (reply, rx) = oneshot::channel();
+        self.send(id, client, Command::PutReadout { readout, reply })?;
+        rx.await.map_err(|_| stopped(id))?
+    }
+
+    /// Stops and removes session `id`; its rigs go back, its recording is finished
+    /// (blocking: joins the thread).
+    pub fn delete(&self, id: &str, client: &str) -> ApiResult<()> {
+        let handle = {
+            let mut sessions = self.lock();
+            let h = sessions
+                .get(id)
+                .ok_or_else(|| ApiError::NotFound(format!("no session `{id}`")))?;
+            if h.owner != client {
+                return Err(ApiError::PermissionDenied(format!(
+                    "session {id} belongs to {}, not {client}",
+                    h.owner
+                )));
+            }
+            sessions.remove(id)
+        };
+        if let Some(mut h) = handle {
+            let _ = h.tx.send(Command::Shutdown { reply: None });
+            if let Some(t) = h.thread.take() {
+                let _ = t.join();
+            }
+        }
+        Ok(())
+    }
+
+    /// Stops every session (server shutdown): recordings are finished, rigs released.
+    pub fn shutdown(&self) {
+        let handles: Vec<Handle> = std::mem::take(&mut *self.lock()).into_values().collect();
+        for mut h in handles {
+            let _ = h.tx.send(Command::Shutdown { reply: None });
+            if let Some(t) = h.thread.take() {
+                let _ = t.join();
+            }
+        }
+    }
+
+    /// The session using rig `rig`, if any, with its owner.
+    pub fn session_of_rig(&self, rig: &str) -> Option<(String, String)> {
+        self.lock()
+            .iter()
+            .find(|(_, h)| h.rig_ids.iter().any(|r| r == rig))
+            .map(|(id, h)| (id.clone(), h.owner.clone()))
+    }
+}
+
+fn stopped(id: &str) -> ApiError {
+    ApiError::Unavailable(format!("session {id} stopped while handling the request"))
+}
+
+struct QueuedPhase {
+    run: u64,
+    index: u32,
+    spec: PhaseSpec,
+    lambda: Option<Lambda>,
+}
+
+struct RunState {
+    sink: Sink,
+    results: Vec<v1::PhaseResult>,
+    remaining: usize,
+}
+
+struct Current {
+    phase: QueuedPhase,
+    step: u64,
+    first_step: u64,
+    label: Arc<str>,
+    /// (ŷ, target) of output 0 for the OPEN-phase NMSE.
+    pairs: (Vec<f64>, Vec<f64>),
+}
+
+struct Actor {
+    id: String,
+    owner: String,
+    rig_ids: Vec<String>,
+    tau_s: f64,
+    engine: Engine,
+    rigs: SessionRigs,
+    recorder: Option<Recorder>,
+    info: watch::Sender<v1::SessionInfo>,
+    steps: broadcast::Sender<Arc<v1::StepEvent>>,
+    queue: VecDeque<QueuedPhase>,
+    runs: BTreeMap<u64, RunState>,
+    next_run: u64,
+    current: Option<Current>,
+    error: String,
+    hub_rigs: Arc<RigHub>,
+}
+
+fn phase_kind_proto(k: PhaseKind) -> v1::PhaseKind {
+    match k {
+        PhaseKind::Washout => v1::PhaseKind::Washout,
+        PhaseKind::Collect => v1::PhaseKind::Collect,
+        PhaseKind::Train => v1::PhaseKind::Train,
+        PhaseKind::Open => v1::PhaseKind::Open,
+        PhaseKind::Closed => v1::PhaseKind::Closed,
+    }
+}
+
+fn phase_kind_name(k: PhaseKind) -> &'static str {
+    match k {
+        PhaseKind::Washout => "washout",
+        PhaseKind::Collect => "collect",
+        PhaseKind::Train => "train",
+        PhaseKind::Open => "open",
+        PhaseKind::Closed => "closed",
+    }
+}
+
+fn train_proto(r: &TrainReport) -> v1::TrainResponse {
+    v1::TrainResponse {
+        train_nmse: r.train_nmse.clone(),
+        validation_nmse: r.validation_nmse,
+        lambda: r.lambda,
+        rows: r.rows,
+    }
+}
+
+impl Actor {
+    fn publish_info(&self) {
+        let busy = self.current.is_some() || !self.queue.is_empty();
+        let state = if !self.error.is_empty() && !busy {
+            v1::SessionStateKind::Failed
+        } else if busy {
+            v1::SessionStateKind::Running
+        } else {
+            v1::SessionStateKind::Idle
+        };
+        let cfg = self.engine.config();
+        let info = v1::SessionInfo {
+            session_id: self.id.clone(),
+            owner: self.owner.clone(),
+            rig_ids: self.rig_ids.clone(),
+            sensors: cfg.sensors.clone(),
+            state_dim: self.engine.dim() as u32,
+            outputs: self.engine.outputs() as u32,
+            state: state as i32,
+            steps: self.engine.steps(),
+            collected: self.engine.collected(),
+            has_readout: self.engine.readout().is_some(),
+            closed_loop: false,
+            recording_id: self.recorder.as_ref().map(|r| r.id().to_string()).unwrap_or_default(),
+            error: self.error.clone(),
+            queued_phases: (self.queue.len() + usize::from(self.current.is_some())) as u32,
+            clamp_min_mpa: cfg.clamp_mpa[0],
+            clamp_max_mpa: cfg.clamp_mpa[1],
+        };
+        self.info.send_replace(info);
+    }
+
+    fn run(mut self, rx: Receiver<Command>) {
+        loop {
+            // Commands first: between any two steps.
+            let cmd = if self.current.is_none() && self.queue.is_empty() {
+                match rx.recv_timeout(IDLE_POLL) {
+                    Ok(c) => Some(c),
+                    Err(RecvTimeoutError::Timeout) => None,
+                    Err(RecvTimeoutError::Disconnected) => break,
+                }
+            } else {
+                rx.try_recv().ok()
+            };
+            if let Some(cmd) = cmd {
+                if !self.handle(cmd) {
+                    break;
+                }
+                continue;
+            }
+            if let Err(e) = self.advance() {
+                self.fail_current(e);
+            }
+        }
+        self.finish();
+    }
+
+    /// Handles one command; false = shut down.
+    fn handle(&mut self, cmd: Command) -> bool {
+        match cmd {
+            Command::Run { phases, sink, reply } => {
+                let run = self.next_run;
+                self.next_run += 1;
+                let n = phases.len();
+                for (index, (spec, lambda)) in phases.into_iter().enumerate() {
+                    self.queue.push_back(QueuedPhase {
+                        run,
+                        index: index as u32,
+                        spec,
+                        lambda,
+                    });
+                }
+                if let Sink::Protocol { tx, .. } = &sink {
+                    let _ = tx.try_send(Ok(v1::ProtocolEvent {
+                        event: Some(v1::protocol_event::Event::Started(self.info.borrow().clone())),
+                    }));
+                }
+                self.runs.insert(
+                    run,
+                    RunState {
+                        sink,
+                        results: Vec::new(),
+                        remaining: n,
+                    },
+                );
+                self.error.clear();
+                let _ = reply.send(Ok(self.engine.steps()));
+                self.publish_info();
+            }
+            Command::SetMode { closed, reply } => {
+                let r = if self
+                    .current
+                    .as_ref()
+                    .is_some_and(|c| c.phase.spec.kind != PhaseKind::Train)
+                {
+                    self.engine.set_mode(closed).map_err(ApiError::from)
+                } else {
+                    Err(ApiError::FailedPrecondition(
+                        "no phase is running: run an OPEN or CLOSED phase (Sessions.Run) and switch during it".into(),
+                    ))
+                };
+                let _ = reply.send(r);
+            }
+            Command::SetLoad { schedule, reply } => {
+                let _ = reply.send(self.engine.set_load(schedule).map_err(ApiError::from));
+            }
+            Command::Stop { reply } => {
+                self.abort_all(ApiError::FailedPrecondition(format!("session {} was stopped", self.id)));
+                let _ = reply.send(());
+            }
+            Command::GetReadout { reply } => {
+                let _ = reply.send(self.engine.readout().cloned());
+            }
+            Command::PutReadout { readout, reply } => {
+                let r = self.engine.set_readout(readout).map_err(ApiError::from);
+                self.publish_info();
+                let _ = reply.send(r);
+            }
+            Command::Shutdown { reply } => {
+                self.abort_all(ApiError::Unavailable(format!("session {} was deleted", self.id)));
+                if let Some(r) = reply {
+                    let _ = r.send(());
+                }
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Runs the next step (or the whole train phase) of the queue.
+    fn advance(&mut self) -> ApiResult<()> {
+        if self.current.is_none() {
+            let Some(next) = self.queue.pop_front() else {
+                return Ok(());
+            };
+            self.engine.begin_phase(&next.spec)?;
+            let label: Arc<str> = Arc::from(next.spec.label.as_str());
+            self.current = Some(Current {
+                first_step: self.engine.steps(),
+                phase: next,
+                step: 0,
+                label,
+                pairs: (Vec::new(), Vec::new()),
+            });
+            self.publish_info();
+        }
+        let Some(cur) = self.current.as_mut() else {
+            return Ok(());
+        };
+        if cur.phase.spec.kind == PhaseKind::Train {
+            let report = self.engine.train(cur.phase.lambda.as_ref())?;
+            return self.end_phase(Some(train_proto(&report)));
+        }
+        if cur.step >= cur.phase.spec.steps {
+            return self.end_phase(None);
+        }
+        let i = cur.step;
+        let mut refs: Vec<&mut dyn Rig> = self.rigs.iter_mut().map(|r| r as &mut dyn Rig).collect();
+        let out = self.engine.step(&mut refs, &cur.phase.spec, i)?;
+        cur.step += 1;
+        if cur.phase.spec.kind == PhaseKind::Open && !out.y_hat.is_empty() && !out.target.is_empty() {
+            cur.pairs.0.push(out.y_hat[0]);
+            cur.pairs.1.push(out.target[0]);
+        }
+        let kind = cur.phase.spec.kind;
+        let label = cur.label.clone();
+        let (run, index, done, total) = (cur.phase.run, cur.phase.index, cur.step, cur.phase.spec.steps);
+        self.emit(&out, kind, &label, run)?;
+        if done % PROGRESS_EVERY == 0 || done == total {
+            if let Some(RunState {
+                sink: Sink::Protocol { tx, .. },
+                ..
+            }) = self.runs.get(&run)
+            {
+                let p = v1::Progress {
+                    phase_index: index,
+                    label: label.to_string(),
+                    done_steps: done,
+                    total_steps: total,
+                };
+                let _ = tx.try_send(Ok(v1::ProtocolEvent {
+                    event: Some(v1::protocol_event::Event::Progress(p)),
+                }));
+            }
+            self.publish_info();
+        }
+        if done == total {
+            self.end_phase(None)?;
+        }
+        Ok(())
+    }
+
+    fn emit(&mut self, out: &StepOutcome, kind: PhaseKind, label: &Arc<str>, run: u64) -> ApiResult<()> {
+        let wants_protocol = matches!(
+            self.runs.get(&run),
+            Some(RunState {
+                sink: Sink::Protocol { steps: true, .. },
+                ..
+            })
+        );
+        if self.steps.receiver_count() > 0 || wants_protocol {
+            let event = v1::StepEvent {
+                n: out.n,
+                phase: label.to_string(),
+                phase_kind: phase_kind_proto(kind) as i32,
+                closed: out.closed,
+                u_mpa: out.u_mpa.clone(),
+                y_hat: out.y_hat.clone(),
+                target: out.target.clone(),
+                load_n: out.load_n.clone(),
+                state: out.state.clone(),
+                samples: out.samples.iter().map(v1::StepSamples::from).collect(),
+                skipped: 0,
+            };
+            if let Some(RunState {
+                sink:
+                    Sink::Protocol {
+                        tx,
+                        steps: true,
+                        state,
+                        skipped,
+                    },
+                ..
+            }) = self.runs.get_mut(&run)
+            {
+                let mut e = event.clone();
+                if !*state {
+                    e.state.clear();
+                    e.samples.clear();
+                }
+                e.skipped = *skipped;
+                match tx.try_send(Ok(v1::ProtocolEvent {
+                    event: Some(v1::protocol_event::Event::Step(e)),
+                })) {
+                    Ok(()) => *skipped = 0,
+                    Err(_) => *skipped += 1,
+                }
+            }
+            if self.steps.receiver_count() > 0 {
+                let _ = self.steps.send(Arc::new(event));
+            }
+        }
+        if let Some(rec) = &self.recorder {
+            let k = self.engine.outputs();
+            rec.record(Row {
+                n: out.n,
+                t_s: out.n as f64 * self.tau_s,
+                phase: label.clone(),
+                phase_kind: phase_kind_name(kind),
+                closed: out.closed,
+                u_mpa: out.u_mpa.clone(),
+                load_n: out.load_n.clone(),
+                y_hat: (0..k).map(|i| out.y_hat.get(i).copied()).collect(),
+                target: (0..k).map(|i| out.target.get(i).copied()).collect(),
+                samples: out.samples.iter().map(|s| s.values.clone()).collect(),
+            })?;
+        }
+        Ok(())
+    }
+
+    fn end_phase(&mut self, train: Option<v1::TrainResponse>) -> ApiResult<()> {
+        let Some(cur) = self.current.take() else { return Ok(()) };
+        let nmse_open = (cur.pairs.0.len() > 1)
+            .then(|| nmse(&cur.pairs.0, &cur.pairs.1))
+            .filter(|v| v.is_finite());
+        let result = v1::PhaseResult {
+            index: cur.phase.index,
+            label: cur.label.to_string(),
+            kind: phase_kind_proto(cur.phase.spec.kind) as i32,
+            first_step: cur.first_step,
+            steps: self.engine.steps() - cur.first_step,
+            train,
+            nmse: nmse_open,
+        };
+        let run = cur.phase.run;
+        if let Some(state) = self.runs.get_mut(&run) {
+            if let Sink::Protocol { tx, .. } = &state.sink {
+                let _ = tx.blocking_send(Ok(v1::ProtocolEvent {
+                    event: Some(v1::protocol_event::Event::PhaseDone(result.clone())),
+                }));
+            }
+            state.results.push(result);
+            state.remaining -= 1;
+            if state.remaining == 0 {
+                if let Some(state) = self.runs.remove(&run) {
+                    self.complete_run(state, Ok(()));
+                }
+            }
+        }
+        self.publish_info();
+        Ok(())
+    }
+
+    fn complete_run(&self, state: RunState, outcome: Result<(), ApiError>) {
+        match state.sink {
+            Sink::None => {}
+            Sink::Reply(tx) => {
+                let _ = tx.send(outcome.map(|()| state.results));
+            }
+            Sink::Protocol { tx, .. } => {
+                let event = match outcome {
+                    Ok(()) => Ok(v1::ProtocolEvent {
+                        event: Some(v1::protocol_event::Event::Finished(self.info.borrow().clone())),
+                    }),
+                    Err(e) => Err(e),
+                };
+                let _ = tx.blocking_send(event);
+            }
+        }
+    }
+
+    /// The running phase failed: its run ends with the error, its queued phases are dropped.
+    fn fail_current(&mut self, e: ApiError) {
+        let run = self
+            .current
+            .take()
+            .map(|c| c.phase.run)
+            .or_else(|| self.queue.front().map(|q| q.run));
+        tracing::warn!(session = %self.id, "phase failed: {e}");
+        self.error = e.to_string();
+        if let Some(run) = run {
+            self.queue.retain(|q| q.run != run);
+            if let Some(state) = self.runs.remove(&run) {
+                self.complete_run(state, Err(e.clone()));
+            }
+        }
+        // A lost rig ends every queued run: nothing can step anymore.
+        if matches!(e, ApiError::Unavailable(_)) {
+            self.abort_all(e);
+        }
+        self.publish_info();
+    }
+
+    fn abort_all(&mut self, e: ApiError) {
+        self.current = None;
+        self.queue.clear();
+        for (_, state) in std::mem::take(&mut self.runs) {
+            self.complete_run(state, Err(e.clone()));
+        }
+        self.publish_info();
+    }
+
+    fn finish(mut self) {
+        if let Some(rec) = self.recorder.take() {
+            if let Err(e) = rec.finish() {
+                tracing::error!(session = %self.id, "finishing the recording failed: {e}");
+            }
+        }
+        let rigs = std::mem::take(&mut self.rigs);
+        self.hub_rigs.return_from_session(&self.rig_ids, rigs);
+        let mut info = self.info.borrow().clone();
+        info.state = v1::SessionStateKind::Deleted as i32;
+        self.info.send_replace(info);
+    }
+}
