@@ -1,6 +1,7 @@
 //! Subcommands of the `pamrc` binary. Each submodule owns one subcommand's arguments and
 //! its `run`; errors surface as one line on stderr and a non-zero exit code.
 
+mod demo;
 mod experiment;
 mod ipc;
 mod params;
@@ -21,6 +22,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The main job: an embedded server with simulated rigs runs the paper's experiment A through the gRPC API.
+    Demo(demo::DemoArgs),
     /// Run one of the paper's experiments (or `all`) and write results.json, figures and summary.md.
     Experiment(experiment::ExperimentArgs),
     /// Print the twin's parameters as JSON (defaults, or a file merged over them).
@@ -40,6 +43,7 @@ pub fn main() -> ExitCode {
     init_tracing();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(args) => demo::run(args),
         Command::Experiment(args) => experiment::run(args),
         Command::Params(args) => params::run(args),
         Command::Ipc(args) => ipc::run(args),

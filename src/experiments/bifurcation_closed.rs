@@ -40,7 +40,8 @@ pub enum Protocol {
 }
 
 impl Protocol {
-    fn name(self) -> &'static str {
+    /// Experiment name.
+    pub fn name(self) -> &'static str {
         match self {
             Protocol::A => "bifurcation-closed-a",
             Protocol::B => "bifurcation-closed-b",
@@ -49,11 +50,13 @@ impl Protocol {
         }
     }
 
-    fn is_map(self) -> bool {
+    /// Logistic (map) task.
+    pub fn is_map(self) -> bool {
         matches!(self, Protocol::C | Protocol::D)
     }
 
-    fn tau_s(self) -> f64 {
+    /// τ, s.
+    pub fn tau_s(self) -> f64 {
         if self.is_map() {
             0.2
         } else {
@@ -63,7 +66,7 @@ impl Protocol {
 
     /// Training blocks in order (signal, load); the last one is at the closing load and is
     /// continued by the forced steps.
-    fn blocks(self) -> Vec<(Signal, f64)> {
+    pub fn blocks(self) -> Vec<(Signal, f64)> {
         let sine = |period_s| Signal::Sine {
             amplitude_mpa: 0.2,
             offset_mpa: 0.3,
@@ -142,7 +145,28 @@ pub fn run(ctx: &Context<'_>, st: &Staging, p: Protocol) -> Result<Outcome, Expe
     })?;
     drop(rig);
     ctx.progress.finish();
+    analyse(st, p, &u, trained.readout.lambda, trained.readout.n_train)
+}
 
+/// The load sweep of every protocol: 100 → 250 N by 5 N.
+pub fn sweep() -> Vec<f64> {
+    loads(100.0, 250.0, 5.0)
+}
+
+/// Results, summary and figure from the closed-loop commands `u` of the sweep (31 windows
+/// of [`WINDOW`] steps); shared by the in-process run and runs through a server.
+pub fn analyse(st: &Staging, p: Protocol, u: &[f64], lambda: f64, n_train: u64) -> Result<Outcome, ExperimentError> {
+    let settings = ClosedLoopSettings::default();
+    let tau = p.tau_s();
+    let blocks = p.blocks();
+    let sweep = sweep();
+    if u.len() < sweep.len() * WINDOW {
+        return Err(ExperimentError::Invalid(format!(
+            "the sweep needs {} closed-loop steps, got {}",
+            sweep.len() * WINDOW,
+            u.len()
+        )));
+    }
     let mut branches = Vec::with_capacity(sweep.len());
     let mut regimes = Vec::with_capacity(sweep.len());
     let mut periods = Vec::with_capacity(sweep.len());
@@ -163,7 +187,7 @@ pub fn run(ctx: &Context<'_>, st: &Staging, p: Protocol) -> Result<Outcome, Expe
     let trained_regime = regimes[0];
     let switch = regimes.iter().position(|r| *r != trained_regime).map(|i| sweep[i]);
 
-    figures(st, p, &sweep, &branches, &periods, &u, tau)?;
+    figures(st, p, &sweep, &branches, &periods, u, tau)?;
 
     let mut summary = vec![
         Comparison::new(
@@ -216,7 +240,7 @@ pub fn run(ctx: &Context<'_>, st: &Staging, p: Protocol) -> Result<Outcome, Expe
         "switch_load_n": switch,
         "trained_regime": trained_regime,
         "interpolation": extra,
-        "training": { "lambda": trained.readout.lambda, "n_train": trained.readout.n_train },
+        "training": { "lambda": lambda, "n_train": n_train },
         "settings": {
             "blocks": blocks.iter().map(|(s, f)| json!({ "signal": s, "load_n": f })).collect::<Vec<_>>(),
             "tau_s": tau,

@@ -1,0 +1,770 @@
+//! # pamrc-client
+//!
+//! Rust client of the pamrc gRPC API (`proto/pamrc/v1/service.proto`): an async [`Client`]
+//! with typed helpers over the generated stubs, a [`Session`] handle, builders for signals
+//! and phases ([`signal`], [`phase`]), and a [`blocking`] wrapper.
+//!
+//! ```no_run
+//! # async fn demo() -> Result<(), pamrc_client::Error> {
+//! use pamrc_client::{phase, signal, Client, SessionOptions};
+//! let client = Client::connect("http://127.0.0.1:50051", "me").await?;
+//! let session = client.create_session(SessionOptions::new(&["sim-0"])).await?;
+//! session.run(vec![phase::collect(signal::sine(0.2, 0.3, 1.2), 2000)], true).await?;
+//! let fit = session.train().await?;
+//! println!("train NMSE {:?}", fit.train_nmse);
+//! # Ok(()) }
+//! ```
+
+pub mod blocking;
+
+use std::time::Duration;
+
+use tokio_stream::StreamExt;
+use tonic::metadata::MetadataValue;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::{Channel, Endpoint};
+use tonic::{Request, Status, Streaming};
+
+/// The generated messages and clients of package `pamrc.v1`.
+#[allow(missing_docs, clippy::all, clippy::pedantic)]
+pub mod proto {
+    tonic::include_proto!("pamrc.v1");
+}
+
+use proto::{
+    analysis_client::AnalysisClient, readouts_client::ReadoutsClient, recordings_client::RecordingsClient,
+    rigs_client::RigsClient, sessions_client::SessionsClient,
+};
+
+/// Metadata entry that names the client.
+pub const CLIENT_HEADER: &str = "x-pamrc-client";
+/// Deadline of ordinary calls.
+pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(30);
+/// Deadline of calls that wait for phases to run (`Run { wait }`, `Train`).
+pub const DEFAULT_WAIT_TIMEOUT: Duration = Duration::from_secs(600);
+/// Deadline of connecting.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+/// Largest message accepted from the server, bytes.
+pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
+
+/// Errors of the client.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The server answered with an error status; the message is the server's.
+    #[error("{}: {}", .0.code(), .0.message())]
+    Status(#[from] Status),
+    /// The connection could not be made.
+    #[error("cannot connect to {addr}: {reason}")]
+    Connect {
+        /// Address.
+        addr: String,
+        /// Why.
+        reason: String,
+    },
+    /// A bad argument on the client side.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Result of the client.
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// Adds the client id to every request.
+#[derive(Debug, Clone)]
+pub struct Identify(MetadataValue<tonic::metadata::Ascii>);
+
+impl tonic::service::Interceptor for Identify {
+    fn call(&mut self, mut req: Request<()>) -> std::result::Result<Request<()>, Status> {
+        req.metadata_mut().insert(CLIENT_HEADER, self.0.clone());
+        Ok(req)
+    }
+}
+
+type Svc = InterceptedService<Channel, Identify>;
+
+/// An async client of one server.
+#[derive(Debug, Clone)]
+pub struct Client {
+    rigs: RigsClient<Svc>,
+    sessions: SessionsClient<Svc>,
+    readouts: ReadoutsClient<Svc>,
+    analysis: AnalysisClient<Svc>,
+    recordings: RecordingsClient<Svc>,
+    timeout: Duration,
+    wait_timeout: Duration,
+}
+
+fn req<T>(msg: T, timeout: Duration) -> Request<T> {
+    let mut r = Request::new(msg);
+    r.set_timeout(timeout);
+    r
+}
+
+/// Settings of a new session.
+#[derive(Debug, Clone, Default)]
+pub struct SessionOptions {
+    /// The request sent.
+    pub request: proto::CreateSessionRequest,
+}
+
+impl SessionOptions {
+    /// A session on `rigs` with the defaults (all four sensors, clamp (0, 0.5) MPa, λ = 1e-4).
+    pub fn new(rigs: &[&str]) -> Self {
+        Self {
+            request: proto::CreateSessionRequest {
+                rig_ids: rigs.iter().map(|s| s.to_string()).collect(),
+                ..Default::default()
+            },
+        }
+    }
+
+    /// Sensors of the state.
+    pub fn sensors(mut self, sensors: &[&str]) -> Self {
+        self.request.sensors = sensors.iter().map(|s| s.to_string()).collect();
+        self
+    }
+
+    /// Record every step.
+    pub fn record(mut self, on: bool) -> Self {
+        self.request.record = on;
+        self
+    }
+
+    /// Reset the (simulated) rigs first to `seed`, with τ (0 = keep) and load (0 = keep).
+    pub fn reset(mut self, seed: u64, tau_s: f64, load_n: f64) -> Self {
+        self.request.reset_seed = Some(seed);
+        self.request.tau_s = tau_s;
+        self.request.load_n = load_n;
+        self
+    }
+
+    /// Fixed ridge λ.
+    pub fn lambda(mut self, lambda: f64) -> Self {
+        self.request.ridge = Some(proto::RidgeSettings {
+            lambda,
+            lambda_grid: Vec::new(),
+        });
+        self
+    }
+
+    /// Clamp range, MPa.
+    pub fn clamp(mut self, min_mpa: f64, max_mpa: f64) -> Self {
+        self.request.clamp_min_mpa = min_mpa;
+        self.request.clamp_max_mpa = max_mpa;
+        self
+    }
+}
+
+impl Client {
+    /// Connects to `addr` (e.g. `http://127.0.0.1:50051`) as `client_id`.
+    pub async fn connect(addr: &str, client_id: &str) -> Result<Self> {
+        let url = if addr.contains("://") {
+            addr.to_string()
+        } else {
+            format!("http://{addr}")
+        };
+        let endpoint = Endpoint::from_shared(url.clone())
+            .map_err(|e| Error::Connect {
+                addr: url.clone(),
+                reason: e.to_string(),
+            })?
+            .connect_timeout(CONNECT_TIMEOUT)
+            .tcp_nodelay(true);
+        let channel = tokio::time::timeout(CONNECT_TIMEOUT, endpoint.connect())
+            .await
+            .map_err(|_| Error::Connect {
+                addr: url.clone(),
+                reason: format!("no answer within {CONNECT_TIMEOUT:?}"),
+            })?
+            .map_err(|e| Error::Connect {
+                addr: url.clone(),
+                reason: e.to_string(),
+            })?;
+        let id = MetadataValue::try_from(client_id)
+            .map_err(|_| Error::Invalid(format!("client id `{client_id}` must be ASCII")))?;
+        let ident = Identify(id);
+        let svc = InterceptedService::new(channel, ident);
+        Ok(Self {
+            rigs: RigsClient::new(svc.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES),
+            sessions: SessionsClient::new(svc.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES),
+            readouts: ReadoutsClient::new(svc.clone()),
+            analysis: AnalysisClient::new(svc.clone()).max_encoding_message_size(MAX_MESSAGE_BYTES),
+            recordings: RecordingsClient::new(svc).max_decoding_message_size(MAX_MESSAGE_BYTES),
+            timeout: DEFAULT_TIMEOUT,
+            wait_timeout: DEFAULT_WAIT_TIMEOUT,
+        })
+    }
+
+    /// Deadlines of ordinary calls and of waiting calls.
+    pub fn with_timeouts(mut self, call: Duration, wait: Duration) -> Self {
+        self.timeout = call;
+        self.wait_timeout = wait;
+        self
+    }
+
+    /// Every rig the server sees.
+    pub async fn rigs(&self) -> Result<Vec<proto::RigState>> {
+        Ok(self
+            .rigs
+            .clone()
+            .list_rigs(req(proto::ListRigsRequest {}, self.timeout))
+            .await?
+            .into_inner()
+            .rigs)
+    }
+
+    /// Rigs appearing, disappearing and changing hands (the current set first).
+    pub async fn watch_rigs(&self) -> Result<Streaming<proto::RigChange>> {
+        Ok(self
+            .rigs
+            .clone()
+            .watch_rigs(proto::WatchRigsRequest {})
+            .await?
+            .into_inner())
+    }
+
+    /// Live samples of `rigs` (empty: all).
+    pub async fn stream_samples(&self, rigs: &[&str]) -> Result<Streaming<proto::RigSamples>> {
+        let r = proto::StreamSamplesRequest {
+            rig_ids: rigs.iter().map(|s| s.to_string()).collect(),
+        };
+        Ok(self.rigs.clone().stream_samples(r).await?.into_inner())
+    }
+
+    /// Acquires the grant of `rig` for `ttl_ms` (0 = the server's default).
+    pub async fn acquire(&self, rig: &str, ttl_ms: u32) -> Result<proto::RigGrant> {
+        Ok(self
+            .rigs
+            .clone()
+            .acquire_rig(req(
+                proto::AcquireRigRequest {
+                    rig_id: rig.into(),
+                    ttl_ms,
+                },
+                self.timeout,
+            ))
+            .await?
+            .into_inner())
+    }
+
+    /// Renews the grant of `rig`.
+    pub async fn renew(&self, rig: &str, ttl_ms: u32) -> Result<proto::RigGrant> {
+        Ok(self
+            .rigs
+            .clone()
+            .renew_rig(req(
+                proto::RenewRigRequest {
+                    rig_id: rig.into(),
+                    ttl_ms,
+                },
+                self.timeout,
+            ))
+            .await?
+            .into_inner())
+    }
+
+    /// Releases the grant of `rig`.
+    pub async fn release(&self, rig: &str) -> Result<()> {
+        self.rigs
+            .clone()
+            .release_rig(req(proto::ReleaseRigRequest { rig_id: rig.into() }, self.timeout))
+            .await?;
+        Ok(())
+    }
+
+    /// Sets the load of `rig` from its next step.
+    pub async fn set_load(&self, rig: &str, load_n: f64) -> Result<u64> {
+        let r = proto::SetLoadRequest {
+            rig_id: rig.into(),
+            load_n,
+        };
+        Ok(self
+            .rigs
+            .clone()
+            .set_load(req(r, self.timeout))
+            .await?
+            .into_inner()
+            .from_seq)
+    }
+
+    /// Resets a simulated rig.
+    pub async fn reset_rig(
+        &self,
+        rig: &str,
+        seed: u64,
+        tau_s: Option<f64>,
+        load_n: Option<f64>,
+    ) -> Result<proto::RigInfo> {
+        let r = proto::ResetRigRequest {
+            rig_id: rig.into(),
+            seed,
+            tau_s,
+            load_n,
+        };
+        self.rigs
+            .clone()
+            .reset_rig(req(r, self.timeout))
+            .await?
+            .into_inner()
+            .info
+            .ok_or_else(|| Error::Invalid("reset reply without info".into()))
+    }
+
+    /// One direct lockstep step of a granted rig.
+    pub async fn step_rig(&self, rig: &str, pressure_mpa: f64, load_n: Option<f64>) -> Result<proto::StepSamples> {
+        let r = proto::StepRigRequest {
+            rig_id: rig.into(),
+            pressure_mpa,
+            load_n,
+        };
+        self.rigs
+            .clone()
+            .step_rig(req(r, self.timeout))
+            .await?
+            .into_inner()
+            .samples
+            .ok_or_else(|| Error::Invalid("step reply without samples".into()))
+    }
+
+    /// Creates a session.
+    pub async fn create_session(&self, options: SessionOptions) -> Result<Session> {
+        let info = self
+            .sessions
+            .clone()
+            .create_session(req(options.request, self.wait_timeout))
+            .await?
+            .into_inner();
+        Ok(Session {
+            client: self.clone(),
+            id: info.session_id.clone(),
+            info,
+        })
+    }
+
+    /// A handle to existing session `id`.
+    pub async fn session(&self, id: &str) -> Result<Session> {
+        let info = self
+            .sessions
+            .clone()
+            .get_session(req(proto::GetSessionRequest { session_id: id.into() }, self.timeout))
+            .await?
+            .into_inner();
+        Ok(Session {
+            client: self.clone(),
+            id: id.into(),
+            info,
+        })
+    }
+
+    /// Every session.
+    pub async fn sessions(&self) -> Result<Vec<proto::SessionInfo>> {
+        Ok(self
+            .sessions
+            .clone()
+            .list_sessions(req(proto::ListSessionsRequest {}, self.timeout))
+            .await?
+            .into_inner()
+            .sessions)
+    }
+
+    /// Runs a protocol server-side in a new session made from `options`; returns the event
+    /// stream (started, progress, phase results, optionally steps, finished).
+    pub async fn run_protocol(
+        &self,
+        options: SessionOptions,
+        phases: Vec<proto::Phase>,
+        stream_steps: bool,
+    ) -> Result<Streaming<proto::ProtocolEvent>> {
+        let r = proto::RunProtocolRequest {
+            session: Some(options.request),
+            session_id: String::new(),
+            phases,
+            stream_steps,
+            include_state: false,
+        };
+        Ok(self.sessions.clone().run_protocol(r).await?.into_inner())
+    }
+
+    /// Every recording.
+    pub async fn recordings(&self) -> Result<Vec<proto::RecordingInfo>> {
+        Ok(self
+            .recordings
+            .clone()
+            .list_recordings(req(proto::ListRecordingsRequest {}, self.timeout))
+            .await?
+            .into_inner()
+            .recordings)
+    }
+
+    /// One recording.
+    pub async fn recording(&self, id: &str) -> Result<proto::RecordingInfo> {
+        let r = proto::DescribeRecordingRequest {
+            recording_id: id.into(),
+        };
+        Ok(self
+            .recordings
+            .clone()
+            .describe_recording(req(r, self.timeout))
+            .await?
+            .into_inner())
+    }
+
+    /// A recording as the bytes of one Parquet file.
+    pub async fn export_recording(&self, id: &str) -> Result<Vec<u8>> {
+        let r = proto::ExportRecordingRequest {
+            recording_id: id.into(),
+        };
+        let mut stream = self
+            .recordings
+            .clone()
+            .export_recording(req(r, self.wait_timeout))
+            .await?
+            .into_inner();
+        let mut out = Vec::new();
+        while let Some(chunk) = stream.next().await {
+            let c = chunk?;
+            if c.offset as usize != out.len() {
+                return Err(Error::Invalid(format!(
+                    "recording chunk at {} arrived after {} bytes",
+                    c.offset,
+                    out.len()
+                )));
+            }
+            out.extend_from_slice(&c.data);
+        }
+        Ok(out)
+    }
+
+    /// IPC (Analysis.ComputeIpc); the reply carries the `results.json` document.
+    pub async fn ipc(&self, request: proto::IpcRequest) -> Result<proto::IpcResponse> {
+        Ok(self
+            .analysis
+            .clone()
+            .compute_ipc(req(request, self.wait_timeout))
+            .await?
+            .into_inner())
+    }
+
+    /// Bifurcation diagram of a recording.
+    pub async fn bifurcation(&self, request: proto::BifurcationRequest) -> Result<proto::BifurcationResponse> {
+        Ok(self
+            .analysis
+            .clone()
+            .bifurcation(req(request, self.wait_timeout))
+            .await?
+            .into_inner())
+    }
+}
+
+/// A session on the server.
+#[derive(Debug, Clone)]
+pub struct Session {
+    client: Client,
+    id: String,
+    /// The session as created.
+    pub info: proto::SessionInfo,
+}
+
+impl Session {
+    /// Session id.
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// Current info.
+    pub async fn refresh(&self) -> Result<proto::SessionInfo> {
+        let r = proto::GetSessionRequest {
+            session_id: self.id.clone(),
+        };
+        Ok(self
+            .client
+            .sessions
+            .clone()
+            .get_session(req(r, self.client.timeout))
+            .await?
+            .into_inner())
+    }
+
+    /// Queues `phases`; with `wait`, returns when they have run.
+    pub async fn run(&self, phases: Vec<proto::Phase>, wait: bool) -> Result<proto::RunResponse> {
+        let r = proto::RunRequest {
+            session_id: self.id.clone(),
+            phases,
+            wait,
+        };
+        let t = if wait {
+            self.client.wait_timeout
+        } else {
+            self.client.timeout
+        };
+        Ok(self.client.sessions.clone().run(req(r, t)).await?.into_inner())
+    }
+
+    /// Trains the readout with the session's ridge settings.
+    pub async fn train(&self) -> Result<proto::TrainResponse> {
+        let r = proto::TrainRequest {
+            session_id: self.id.clone(),
+            ridge: None,
+        };
+        Ok(self
+            .client
+            .sessions
+            .clone()
+            .train(req(r, self.client.wait_timeout))
+            .await?
+            .into_inner())
+    }
+
+    /// Switches the running phase to closed (`true`) or open loop from the next step.
+    pub async fn set_mode(&self, closed: bool) -> Result<u64> {
+        let r = proto::SetModeRequest {
+            session_id: self.id.clone(),
+            closed,
+        };
+        Ok(self
+            .client
+            .sessions
+            .clone()
+            .set_mode(req(r, self.client.timeout))
+            .await?
+            .into_inner()
+            .from_step)
+    }
+
+    /// Sets every rig's load from the next step.
+    pub async fn set_load(&self, load_n: f64) -> Result<u64> {
+        let r = proto::SetSessionLoadRequest {
+            session_id: self.id.clone(),
+            load: Some(proto::set_session_load_request::Load::LoadN(load_n)),
+        };
+        Ok(self
+            .client
+            .sessions
+            .clone()
+            .set_session_load(req(r, self.client.timeout))
+            .await?
+            .into_inner()
+            .from_step)
+    }
+
+    /// Schedules the load from the next step.
+    pub async fn schedule_load(&self, schedule: proto::LoadSchedule) -> Result<u64> {
+        let r = proto::SetSessionLoadRequest {
+            session_id: self.id.clone(),
+            load: Some(proto::set_session_load_request::Load::Schedule(schedule)),
+        };
+        Ok(self
+            .client
+            .sessions
+            .clone()
+            .set_session_load(req(r, self.client.timeout))
+            .await?
+            .into_inner()
+            .from_step)
+    }
+
+    /// Every step from now on.
+    pub async fn steps(&self, include_state: bool) -> Result<Streaming<proto::StepEvent>> {
+        let r = proto::StreamStepsRequest {
+            session_id: self.id.clone(),
+            include_state,
+            include_samples: false,
+        };
+        Ok(self.client.sessions.clone().stream_steps(r).await?.into_inner())
+    }
+
+    /// Runs `phases` on this session, streaming events.
+    pub async fn run_protocol(
+        &self,
+        phases: Vec<proto::Phase>,
+        stream_steps: bool,
+    ) -> Result<Streaming<proto::ProtocolEvent>> {
+        let r = proto::RunProtocolRequest {
+            session: None,
+            session_id: self.id.clone(),
+            phases,
+            stream_steps,
+            include_state: false,
+        };
+        Ok(self.client.sessions.clone().run_protocol(r).await?.into_inner())
+    }
+
+    /// The readout document (JSON).
+    pub async fn readout(&self) -> Result<proto::ReadoutDocument> {
+        let r = proto::GetReadoutRequest {
+            session_id: self.id.clone(),
+        };
+        Ok(self
+            .client
+            .readouts
+            .clone()
+            .get_readout(req(r, self.client.timeout))
+            .await?
+            .into_inner())
+    }
+
+    /// Replaces the readout with a document from [`Session::readout`].
+    pub async fn put_readout(&self, json: &str) -> Result<proto::ReadoutDocument> {
+        let r = proto::PutReadoutRequest {
+            session_id: self.id.clone(),
+            json: json.into(),
+        };
+        Ok(self
+            .client
+            .readouts
+            .clone()
+            .put_readout(req(r, self.client.timeout))
+            .await?
+            .into_inner())
+    }
+
+    /// Stops the running phase and the queue.
+    pub async fn stop(&self) -> Result<proto::SessionInfo> {
+        let r = proto::StopSessionRequest {
+            session_id: self.id.clone(),
+        };
+        Ok(self
+            .client
+            .sessions
+            .clone()
+            .stop_session(req(r, self.client.timeout))
+            .await?
+            .into_inner())
+    }
+
+    /// Deletes the session (its recording is finished, its rigs released).
+    pub async fn delete(self) -> Result<()> {
+        let r = proto::DeleteSessionRequest {
+            session_id: self.id.clone(),
+        };
+        self.client
+            .sessions
+            .clone()
+            .delete_session(req(r, self.client.wait_timeout))
+            .await?;
+        Ok(())
+    }
+}
+
+/// Signal builders.
+pub mod signal {
+    use super::proto::{self, signal::Kind};
+
+    fn of(kind: Kind) -> proto::Signal {
+        proto::Signal {
+            kind: Some(kind),
+            seed: 0,
+        }
+    }
+
+    /// Paper Eq. 1-2: offset + amplitude sin(2π τ n / T).
+    pub fn sine(amplitude_mpa: f64, offset_mpa: f64, period_s: f64) -> proto::Signal {
+        of(Kind::Sine(proto::SineSignal {
+            amplitude_mpa,
+            offset_mpa,
+            period_s,
+        }))
+    }
+
+    /// i.i.d. U[low, high] from `seed`.
+    pub fn uniform(low_mpa: f64, high_mpa: f64, seed: u64) -> proto::Signal {
+        proto::Signal {
+            seed,
+            ..of(Kind::Uniform(proto::UniformSignal { low_mpa, high_mpa }))
+        }
+    }
+
+    /// The logistic map, mapped to [low, high].
+    pub fn logistic(a: f64, y0: f64, low_mpa: f64, high_mpa: f64) -> proto::Signal {
+        of(Kind::Logistic(proto::LogisticSignal {
+            a,
+            y0,
+            low_mpa,
+            high_mpa,
+        }))
+    }
+
+    /// An explicit sequence, MPa.
+    pub fn sequence(values_mpa: Vec<f64>) -> proto::Signal {
+        of(Kind::Sequence(proto::SequenceSignal { values_mpa }))
+    }
+
+    /// A constant pressure.
+    pub fn constant(pressure_mpa: f64) -> proto::Signal {
+        of(Kind::Constant(proto::ConstantSignal { pressure_mpa }))
+    }
+}
+
+/// Phase builders.
+pub mod phase {
+    use super::proto;
+
+    fn of(kind: proto::PhaseKind, steps: u64, signal: Option<proto::Signal>) -> proto::Phase {
+        proto::Phase {
+            kind: kind as i32,
+            steps,
+            signals: signal.into_iter().collect(),
+            ..Default::default()
+        }
+    }
+
+    /// Open loop, nothing collected.
+    pub fn washout(signal: proto::Signal, steps: u64) -> proto::Phase {
+        of(proto::PhaseKind::Washout, steps, Some(signal))
+    }
+
+    /// Open loop, teacher-forced rows collected (target: the next input).
+    pub fn collect(signal: proto::Signal, steps: u64) -> proto::Phase {
+        of(proto::PhaseKind::Collect, steps, Some(signal))
+    }
+
+    /// Fit the readout.
+    pub fn train() -> proto::Phase {
+        of(proto::PhaseKind::Train, 0, None)
+    }
+
+    /// Open loop with outputs.
+    pub fn open(signal: proto::Signal, steps: u64) -> proto::Phase {
+        of(proto::PhaseKind::Open, steps, Some(signal))
+    }
+
+    /// Closed loop.
+    pub fn closed(steps: u64) -> proto::Phase {
+        of(proto::PhaseKind::Closed, steps, None)
+    }
+
+    /// Reads the signal from index `offset` (continue a signal across phases).
+    pub fn offset(mut p: proto::Phase, offset: u64) -> proto::Phase {
+        p.signal_offset = offset;
+        p
+    }
+
+    /// With a constant load.
+    pub fn at_load(mut p: proto::Phase, load_n: f64) -> proto::Phase {
+        p.load = Some(proto::LoadSchedule {
+            start_n: load_n,
+            stop_n: load_n,
+            step_n: 0.0,
+            every_steps: 0,
+        });
+        p
+    }
+
+    /// With a load ramp: start, +step every `every` steps, never past stop.
+    pub fn ramp(mut p: proto::Phase, start_n: f64, stop_n: f64, step_n: f64, every: u64) -> proto::Phase {
+        p.load = Some(proto::LoadSchedule {
+            start_n,
+            stop_n,
+            step_n,
+            every_steps: every,
+        });
+        p
+    }
+
+    /// With a label.
+    pub fn label(mut p: proto::Phase, label: &str) -> proto::Phase {
+        p.label = label.into();
+        p
+    }
+}
