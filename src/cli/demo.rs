@@ -114,7 +114,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         let client = Client::connect(&format!("http://{addr}"), "demo").await?;
         // The rig reset seed of the in-process experiment's run, so the numbers match it.
         let source = TwinSource::new(PamParams::default())?;
-        let ctx = ExpContext { seed: args.seed, rigs: &source, progress: &NoProgress };
+        let ctx = ExpContext { seed: args.seed, rigs: &source, progress: &NoProgress, server: None };
         let reset_seed = ctx.run_seed(Protocol::A.name());
         let options = SessionOptions::new(&["sim-0"]).record(true).reset(reset_seed, Protocol::A.tau_s(), 100.0).lambda(1e-4);
         let phases = protocol_a(args.seed)?;

@@ -7,8 +7,10 @@ use std::sync::Mutex;
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressStyle};
-use pamrc::experiments::{self, Context, Progress, TwinSource};
+use pamrc::experiments::remote::ServerRig;
+use pamrc::experiments::{self, Context, Progress, RigSource, ServerTarget, SharedRig, TwinSource};
 use pamrc::pam::PamParams;
+use pamrc::rig::{RemoteOptions, RemoteRig, ZenohMode, ZenohOptions};
 
 /// Arguments of `pamrc experiment`.
 #[derive(Debug, clap::Args)]
@@ -21,9 +23,49 @@ pub struct ExperimentArgs {
     /// Master seed of inputs, ESN weights and rig noise.
     #[arg(long, default_value_t = 7)]
     seed: u64,
-    /// Twin parameters (JSON; omitted fields keep the spec's defaults).
+    /// Twin parameters (JSON; omitted fields keep the spec's defaults). In-process twin only.
     #[arg(long)]
     params: Option<PathBuf>,
+    /// Which rig: `sim` (an in-process twin per run) or `zenoh:ID` (a rig over zenoh).
+    #[arg(long, default_value = "sim")]
+    rig: String,
+    /// zenoh endpoint to connect to for `--rig zenoh:ID` (e.g. tcp/127.0.0.1:7447).
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
+    /// Run through a `pamrc serve` server at this address: closed-loop protocols run
+    /// server-side, the other experiments step the server's rig.
+    #[arg(long, value_name = "ADDR")]
+    server: Option<String>,
+    /// The server's rig to use with `--server`.
+    #[arg(long, default_value = "sim-0")]
+    server_rig: String,
+}
+
+/// How long `--rig zenoh:ID` waits for the rig to answer.
+const ZENOH_RIG_WAIT: std::time::Duration = std::time::Duration::from_secs(10);
+
+fn zenoh_rig(id: &str, connect: &[String]) -> anyhow::Result<RemoteRig> {
+    let options = ZenohOptions {
+        mode: ZenohMode::Peer,
+        connect: connect.to_vec(),
+        ..ZenohOptions::default()
+    };
+    let session = options.open()?;
+    let deadline = std::time::Instant::now() + ZENOH_RIG_WAIT;
+    loop {
+        match RemoteRig::connect(&session, id, &RemoteOptions::default()) {
+            Ok(rig) => return Ok(rig),
+            Err(e) if std::time::Instant::now() < deadline => {
+                tracing::debug!("rig {id} not reachable yet: {e}");
+                #[allow(
+                    clippy::disallowed_methods,
+                    reason = "a retry pause on a plain thread, not async code"
+                )]
+                std::thread::sleep(std::time::Duration::from_millis(200));
+            }
+            Err(e) => return Err(anyhow::anyhow!("rig {id} over zenoh: {e}")),
+        }
+    }
 }
 
 /// indicatif bars, one per phase; hidden when stderr is not a terminal.
@@ -75,12 +117,30 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         Some(path) => PamParams::from_json_file(path)?,
         None => PamParams::default(),
     };
-    let source = TwinSource::new(params)?;
     let bars = Bars { bar: Mutex::new(None) };
+    let target = args.server.as_ref().map(|addr| ServerTarget {
+        addr: addr.clone(),
+        rig: args.server_rig.clone(),
+    });
+    let source: Box<dyn RigSource> = match (&target, args.rig.as_str()) {
+        (Some(t), "sim") => {
+            let rig = ServerRig::connect(&t.addr, &t.rig, "pamrc-experiment")?;
+            Box::new(SharedRig::new(rig, &format!("server:{}/{}", t.addr, t.rig)))
+        }
+        (Some(_), other) => {
+            anyhow::bail!("--server and --rig {other} exclude each other: the server chooses the rig (--server-rig)")
+        }
+        (None, "sim") => Box::new(TwinSource::new(params)?),
+        (None, other) => match other.strip_prefix("zenoh:") {
+            Some(id) if !id.is_empty() => Box::new(SharedRig::new(zenoh_rig(id, &args.connect)?, other)),
+            _ => anyhow::bail!("--rig must be `sim` or `zenoh:ID`, got `{other}`"),
+        },
+    };
     let ctx = Context {
         seed: args.seed,
-        rigs: &source,
+        rigs: source.as_ref(),
         progress: &bars,
+        server: target.as_ref(),
     };
     let started = std::time::Instant::now();
     experiments::run(&args.name, &ctx, &args.out).with_context(|| format!("experiment {}", args.name))?;

@@ -19,6 +19,7 @@ pub mod output;
 pub mod plot;
 pub mod protocol;
 pub mod regime;
+pub mod remote;
 
 use std::path::Path;
 use std::sync::Mutex;
@@ -217,6 +218,15 @@ impl Progress for NoProgress {
     fn finish(&self) {}
 }
 
+/// A `pamrc serve` server to run through: closed-loop protocols run server-side on `rig`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServerTarget {
+    /// gRPC address, e.g. `http://127.0.0.1:50051`.
+    pub addr: String,
+    /// Rig id on the server.
+    pub rig: String,
+}
+
 /// Everything an experiment needs besides its own settings.
 pub struct Context<'a> {
     /// Master seed: inputs, ESN weights, and the rig resets of every run.
@@ -225,6 +235,9 @@ pub struct Context<'a> {
     pub rigs: &'a dyn RigSource,
     /// Progress sink.
     pub progress: &'a dyn Progress,
+    /// Run through this server (closed-loop protocols server-side); `rigs` then steps the
+    /// server's rig.
+    pub server: Option<&'a ServerTarget>,
 }
 
 impl Context<'_> {
@@ -305,6 +318,13 @@ fn title(name: &str) -> &'static str {
     }
 }
 
+fn closed(ctx: &Context<'_>, st: &Staging, p: bifurcation_closed::Protocol) -> Result<Outcome, ExperimentError> {
+    match ctx.server {
+        Some(s) => remote::closed_through_server(&s.addr, &s.rig, p, ctx, st),
+        None => bifurcation_closed::run(ctx, st, p),
+    }
+}
+
 fn run_one(name: &str, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
     match name {
         "bifurcation-open" => bifurcation_open::run(ctx, st),
@@ -313,10 +333,10 @@ fn run_one(name: &str, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, Exper
         "embed-sine" => embed::run(ctx, st, embed::Target::Sine),
         "embed-logistic" => embed::run(ctx, st, embed::Target::Logistic),
         "embed-rossler" => embed::run(ctx, st, embed::Target::Rossler),
-        "bifurcation-closed-a" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::A),
-        "bifurcation-closed-b" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::B),
-        "bifurcation-closed-c" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::C),
-        "bifurcation-closed-d" => bifurcation_closed::run(ctx, st, bifurcation_closed::Protocol::D),
+        "bifurcation-closed-a" => closed(ctx, st, bifurcation_closed::Protocol::A),
+        "bifurcation-closed-b" => closed(ctx, st, bifurcation_closed::Protocol::B),
+        "bifurcation-closed-c" => closed(ctx, st, bifurcation_closed::Protocol::C),
+        "bifurcation-closed-d" => closed(ctx, st, bifurcation_closed::Protocol::D),
         "ipc-table" => ipc_table::run(ctx, st),
         "ipc-load" => ipc_load::run(ctx, st),
         other => Err(ExperimentError::Unknown(other.to_string())),

@@ -233,7 +233,11 @@ impl RigHub {
             if missing.is_empty() || Instant::now() >= deadline {
                 return missing;
             }
-            std::thread::park_timeout(Duration::from_millis(20));
+            #[allow(
+                clippy::disallowed_methods,
+                reason = "a polling pause on a blocking thread, not async code"
+            )]
+            std::thread::sleep(Duration::from_millis(20));
         }
     }
 

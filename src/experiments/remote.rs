@@ -1,0 +1,272 @@
+//! Experiments through a `pamrc serve` server.
+//!
+//! - The closed-loop bifurcation protocols (A–D) run **server-side**: their phases go to
+//!   `Sessions.RunProtocol` (targets generated here exactly as in process and sent as
+//!   sequences), the session records, and the analysis reads the recording. The numbers equal
+//!   the in-process run's.
+//! - Every other experiment steps a server-granted rig through `Rigs.StepRig` behind the
+//!   [`Rig`] trait ([`ServerRig`]); the experiment's loop runs in this process.
+
+use std::time::Duration;
+
+use arrow_array::{Array, Float64Array, StringArray};
+use pamrc_client::{phase, proto as cproto, signal, Client, SessionOptions};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use tokio_stream::StreamExt;
+
+use super::bifurcation_closed::{self, Protocol, WINDOW};
+use super::protocol::ClosedLoopSettings;
+use super::{Context, ExperimentError, Outcome, Progress, Staging};
+use crate::proto::v1;
+use crate::rig::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples};
+
+/// Deadline of one protocol event (the longest phase step gap).
+pub const EVENT_TIMEOUT: Duration = Duration::from_secs(60);
+
+fn remote_err(e: impl std::fmt::Display) -> ExperimentError {
+    ExperimentError::Invalid(format!("server: {e}"))
+}
+
+/// The phases of closed-loop protocol `p`: per training block a washout at its load and a
+/// collect, then train, the forced steps of the last block, and the load sweep.
+pub fn closed_protocol(p: Protocol, seed: u64) -> Result<Vec<cproto::Phase>, ExperimentError> {
+    let s = ClosedLoopSettings::default();
+    let blocks = p.blocks();
+    let mut phases = Vec::new();
+    let mut last = Vec::new();
+    for (i, (sig, load)) in blocks.iter().enumerate() {
+        let series = sig
+            .generate(s.wash + s.train + s.forced + 1, p.tau_s(), seed)?
+            .pressure_mpa;
+        let seq = signal::sequence(series.clone());
+        phases.push(phase::label(
+            phase::at_load(phase::washout(seq.clone(), s.wash as u64), *load),
+            &format!("washout-{i}@{load:.0}N"),
+        ));
+        phases.push(phase::label(
+            phase::offset(phase::collect(seq, s.train as u64), s.wash as u64),
+            &format!("collect-{i}"),
+        ));
+        last = series;
+    }
+    phases.push(phase::label(phase::train(), "train"));
+    phases.push(phase::label(
+        phase::offset(
+            phase::open(signal::sequence(last), s.forced as u64),
+            (s.wash + s.train) as u64,
+        ),
+        "forced",
+    ));
+    let n = (bifurcation_closed::sweep().len() * WINDOW) as u64;
+    phases.push(phase::label(
+        phase::ramp(phase::closed(n), 100.0, 250.0, 5.0, WINDOW as u64),
+        "closed-sweep",
+    ));
+    Ok(phases)
+}
+
+/// Commands u of the `closed` rows of a recording (Parquet bytes).
+pub fn closed_commands(parquet: &[u8]) -> Result<Vec<f64>, ExperimentError> {
+    let reader = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::copy_from_slice(parquet))
+        .and_then(|b| b.build())
+        .map_err(remote_err)?;
+    let mut u = Vec::new();
+    for batch in reader {
+        let b = batch.map_err(remote_err)?;
+        let kind = b
+            .column_by_name("phase_kind")
+            .and_then(|c| c.as_any().downcast_ref::<StringArray>());
+        let cmd = b
+            .column_by_name("u_mpa[0]")
+            .and_then(|c| c.as_any().downcast_ref::<Float64Array>());
+        let (Some(kind), Some(cmd)) = (kind, cmd) else {
+            return Err(remote_err("the recording lacks phase_kind or u_mpa[0]"));
+        };
+        for i in 0..b.num_rows() {
+            if kind.value(i) == "closed" && !cmd.is_null(i) {
+                u.push(cmd.value(i));
+            }
+        }
+    }
+    Ok(u)
+}
+
+/// Result of a protocol run server-side.
+pub struct RemoteRun {
+    /// Closed-loop commands.
+    pub u: Vec<f64>,
+    /// The recording (Parquet).
+    pub parquet: Vec<u8>,
+    /// Recording id.
+    pub recording_id: String,
+}
+
+/// Runs closed-loop protocol `p` on `rig` of the server `client` talks to, seeded like the
+/// in-process run of `ctx`; progress goes to `progress`.
+pub async fn run_closed_protocol(
+    client: &Client,
+    rig: &str,
+    p: Protocol,
+    ctx: &Context<'_>,
+    progress: &dyn Progress,
+) -> Result<RemoteRun, ExperimentError> {
+    let reset = ctx.run_seed(p.name());
+    let first_load = p.blocks().first().map_or(100.0, |b| b.1);
+    let options = SessionOptions::new(&[rig])
+        .record(true)
+        .reset(reset, p.tau_s(), first_load)
+        .lambda(1e-4);
+    let phases = closed_protocol(p, ctx.seed)?;
+    let total: u64 = phases.iter().map(|x| x.steps).sum();
+    progress.start(p.name(), total);
+    let mut events = client.run_protocol(options, phases, false).await.map_err(remote_err)?;
+    let mut session = String::new();
+    let mut done = 0u64;
+    let mut base = 0u64;
+    loop {
+        let next = tokio::time::timeout(EVENT_TIMEOUT, events.next())
+            .await
+            .map_err(|_| remote_err("no protocol event within 60 s"))?;
+        let Some(event) = next else {
+            return Err(remote_err("the protocol stream ended before it finished"));
+        };
+        match event.map_err(remote_err)?.event {
+            Some(cproto::protocol_event::Event::Started(i)) => session = i.session_id,
+            Some(cproto::protocol_event::Event::Progress(pr)) => {
+                let now = base + pr.done_steps;
+                progress.advance(now.saturating_sub(done));
+                done = now;
+            }
+            Some(cproto::protocol_event::Event::PhaseDone(r)) => base += r.steps,
+            Some(cproto::protocol_event::Event::Finished(_)) => break,
+            _ => {}
+        }
+    }
+    progress.finish();
+    let handle = client.session(&session).await.map_err(remote_err)?;
+    let recording_id = handle.refresh().await.map_err(remote_err)?.recording_id;
+    handle.delete().await.map_err(remote_err)?;
+    let parquet = client.export_recording(&recording_id).await.map_err(remote_err)?;
+    let u = closed_commands(&parquet)?;
+    Ok(RemoteRun {
+        u,
+        parquet,
+        recording_id,
+    })
+}
+
+/// Runs closed-loop protocol `p` through the server and analyses it into `st`.
+pub fn closed_through_server(
+    addr: &str,
+    rig: &str,
+    p: Protocol,
+    ctx: &Context<'_>,
+    st: &Staging,
+) -> Result<Outcome, ExperimentError> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(remote_err)?;
+    let run = rt.block_on(async {
+        let client = Client::connect(addr, "pamrc-experiment").await.map_err(remote_err)?;
+        run_closed_protocol(&client, rig, p, ctx, ctx.progress).await
+    })?;
+    st.write("recording.parquet", &run.parquet)?;
+    let s = ClosedLoopSettings::default();
+    let n_train = (p.blocks().len() * s.train) as u64;
+    let mut outcome = bifurcation_closed::analyse(st, p, &run.u, 1e-4, n_train)?;
+    if let serde_json::Value::Object(m) = &mut outcome.results {
+        m.insert("recording_id".into(), run.recording_id.into());
+    }
+    Ok(outcome)
+}
+
+/// A rig stepped through a server (`Rigs.StepRig`, `Rigs.ResetRig`), held by this client.
+pub struct ServerRig {
+    rt: tokio::runtime::Runtime,
+    client: Client,
+    id: String,
+    info: RigInfo,
+}
+
+impl std::fmt::Debug for ServerRig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "ServerRig({})", self.id)
+    }
+}
+
+fn server_rig_err(rig: &str, e: impl std::fmt::Display) -> RigError {
+    RigError::Transport {
+        rig: rig.to_string(),
+        reason: e.to_string(),
+    }
+}
+
+fn info_of(info: cproto::RigInfo) -> Result<RigInfo, String> {
+    // The two generated crates share one schema: move the message across by its bytes.
+    let bytes = prost::Message::encode_to_vec(&info);
+    let m: v1::RigInfo = prost::Message::decode(bytes.as_slice()).map_err(|e| e.to_string())?;
+    crate::proto::RigDescriptor::try_from(m)
+        .map(|d| d.info)
+        .map_err(|e| e.to_string())
+}
+
+impl ServerRig {
+    /// Acquires rig `id` on the server at `addr` as `client_id`.
+    pub fn connect(addr: &str, id: &str, client_id: &str) -> Result<Self, RigError> {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| server_rig_err(id, e))?;
+        let (client, info) = rt.block_on(async {
+            let client = Client::connect(addr, client_id)
+                .await
+                .map_err(|e| server_rig_err(id, e))?;
+            client.acquire(id, 600_000).await.map_err(|e| server_rig_err(id, e))?;
+            let rigs = client.rigs().await.map_err(|e| server_rig_err(id, e))?;
+            let state = rigs
+                .into_iter()
+                .find(|r| r.info.as_ref().is_some_and(|i| i.id == id))
+                .ok_or_else(|| RigError::Lost(id.to_string()))?;
+            let info = info_of(state.info.unwrap_or_default()).map_err(|e| server_rig_err(id, e))?;
+            Ok::<_, RigError>((client, info))
+        })?;
+        Ok(Self {
+            rt,
+            client,
+            id: id.to_string(),
+            info,
+        })
+    }
+}
+
+impl Rig for ServerRig {
+    fn info(&self) -> &RigInfo {
+        &self.info
+    }
+
+    fn step(&mut self, command: &StepCommand) -> Result<StepSamples, RigError> {
+        let s = self
+            .rt
+            .block_on(self.client.step_rig(&self.id, command.pressure_mpa, command.load_n))
+            .map_err(|e| server_rig_err(&self.id, e))?;
+        let bytes = prost::Message::encode_to_vec(&s);
+        let m: v1::StepSamples = prost::Message::decode(bytes.as_slice()).map_err(|e| server_rig_err(&self.id, e))?;
+        StepSamples::try_from(m).map_err(|e| server_rig_err(&self.id, e))
+    }
+
+    fn reset(&mut self, reset: &RigReset) -> Result<(), RigError> {
+        let info = self
+            .rt
+            .block_on(self.client.reset_rig(&self.id, reset.seed, reset.tau_s, reset.load_n))
+            .map_err(|e| server_rig_err(&self.id, e))?;
+        self.info = info_of(info).map_err(|e| server_rig_err(&self.id, e))?;
+        Ok(())
+    }
+}
+
+impl Drop for ServerRig {
+    fn drop(&mut self) {
+        let _ = self.rt.block_on(self.client.release(&self.id));
+    }
+}
