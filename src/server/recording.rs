@@ -1,13 +1,13 @@
 //! Recordings: every step of a session as a row of Apache Parquet, plus a JSON manifest, in
 //! the data directory (`DATA/recordings/{id}/`).
 //!
-//! Crash safety: rows are written as part files `part-NNNNN.parquet`, each a complete
+//! Crash safety: rows are written as part files `parts/part-NNNNN.parquet`, each a complete
 //! Parquet file (written to a temporary name, fsynced, renamed, directory fsynced) at least
 //! every [`FLUSH_INTERVAL`]; a crash loses at most the rows of the unflushed interval, never
 //! a finished part. The manifest says `recording`, `complete` or, when a server finds a
-//! `recording` manifest at start, `interrupted`. Readers take the directory of parts
-//! (pandas/pyarrow/polars read it as one dataset); [`RecordingStore::export`] merges them
-//! into one file.
+//! `recording` manifest at start, `interrupted`. Readers take the `parts/` directory
+//! (`pandas.read_parquet(".../parts")`, pyarrow and polars read it as one dataset);
+//! [`RecordingStore::export`] merges the parts into one file.
 //!
 //! One row per step: `n`, `t_s`, `phase`, `phase_kind`, `closed`, then per rig
 //! `u_mpa[r]`, `load_n[r]`, per output `y_hat[k]`, `target[k]` (null when absent), then
@@ -239,8 +239,12 @@ impl RecordingStore {
         write_atomic(&p, &text)
     }
 
+    fn parts_dir(&self, id: &str) -> ApiResult<PathBuf> {
+        Ok(self.path(id)?.join("parts"))
+    }
+
     fn parts_on_disk(&self, id: &str) -> ApiResult<Vec<String>> {
-        let dir = self.path(id)?;
+        let dir = self.parts_dir(id)?;
         let mut parts: Vec<String> = fs::read_dir(&dir)
             .map_err(|e| io(&dir, e))?
             .filter_map(|e| e.ok().and_then(|e| e.file_name().into_string().ok()))
@@ -251,7 +255,7 @@ impl RecordingStore {
     }
 
     fn count_rows(&self, id: &str, parts: &[String]) -> ApiResult<u64> {
-        let dir = self.path(id)?;
+        let dir = self.parts_dir(id)?;
         let mut n = 0;
         for p in parts {
             let f = fs::File::open(dir.join(p)).map_err(|e| io(&dir.join(p), e))?;
@@ -274,7 +278,7 @@ impl RecordingStore {
             rows: m.rows,
             columns: m.columns.clone(),
             manifest_json: serde_json::to_string(m).map_err(|e| ApiError::Internal(e.to_string()))?,
-            path: self.path(&m.recording_id)?.display().to_string(),
+            path: self.parts_dir(&m.recording_id)?.display().to_string(),
         })
     }
 
@@ -296,7 +300,7 @@ impl RecordingStore {
     /// The manifest and every flushed row of recording `id`.
     pub fn read(&self, id: &str) -> ApiResult<(Manifest, Vec<RecordBatch>)> {
         let m = self.manifest(id)?;
-        let dir = self.path(id)?;
+        let dir = self.parts_dir(id)?;
         let mut batches = Vec::new();
         for p in self.parts_on_disk(id)? {
             let path = dir.join(&p);
@@ -327,7 +331,7 @@ impl RecordingStore {
     /// Starts recording `session_id` with `layout`; `settings` go into the manifest.
     pub fn start(&self, session_id: &str, layout: Layout, settings: serde_json::Value) -> ApiResult<Recorder> {
         let id = format!("{session_id}-{}", (unix_now() * 1e3) as u64);
-        let dir = self.path(&id)?;
+        let dir = self.parts_dir(&id)?;
         fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
         let now = unix_now();
         let manifest = Manifest {

@@ -404,10 +404,12 @@ impl RigHub {
                 if ids[..i].contains(id) {
                     return Err(ApiError::InvalidArgument(format!("rig {id} is listed twice")));
                 }
-                if let Some(s) = rigs.get(id).and_then(|e| e.session_id.clone()) {
-                    return Err(ApiError::FailedPrecondition(format!("rig {id} is used by session {s}")));
-                }
                 self.claim(&mut rigs, id, client, now)?;
+                if let Some(s) = rigs.get(id).and_then(|e| e.session_id.clone()) {
+                    return Err(ApiError::FailedPrecondition(format!(
+                        "rig {id} is used by session {s}; delete it first"
+                    )));
+                }
             }
             for id in ids {
                 if let Some(e) = rigs.get_mut(id) {

@@ -681,7 +681,10 @@ impl Actor {
             let Some(next) = self.queue.pop_front() else {
                 return Ok(());
             };
-            self.engine.begin_phase(&next.spec)?;
+            if let Err(e) = self.engine.begin_phase(&next.spec) {
+                self.fail_run(next.run, e.into());
+                return Ok(());
+            }
             let label: Arc<str> = Arc::from(next.spec.label.as_str());
             self.current = Some(Current {
                 first_step: self.engine.steps(),
@@ -864,17 +867,27 @@ impl Actor {
             .take()
             .map(|c| c.phase.run)
             .or_else(|| self.queue.front().map(|q| q.run));
-        tracing::warn!(session = %self.id, "phase failed: {e}");
-        self.error = e.to_string();
-        if let Some(run) = run {
-            self.queue.retain(|q| q.run != run);
-            if let Some(state) = self.runs.remove(&run) {
-                self.complete_run(state, Err(e.clone()));
+        match run {
+            Some(run) => self.fail_run(run, e.clone()),
+            None => {
+                tracing::warn!(session = %self.id, "step failed: {e}");
+                self.error = e.to_string();
             }
         }
         // A lost rig ends every queued run: nothing can step anymore.
         if matches!(e, ApiError::Unavailable(_)) {
             self.abort_all(e);
+        }
+        self.publish_info();
+    }
+
+    /// Run `run` ends with `e`: its queued phases are dropped and its waiter told.
+    fn fail_run(&mut self, run: u64, e: ApiError) {
+        tracing::warn!(session = %self.id, "phase failed: {e}");
+        self.error = e.to_string();
+        self.queue.retain(|q| q.run != run);
+        if let Some(state) = self.runs.remove(&run) {
+            self.complete_run(state, Err(e));
         }
         self.publish_info();
     }

@@ -4,4 +4,5 @@
 
 mod cli_errors;
 mod experiments;
+mod server;
 mod util;

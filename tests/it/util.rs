@@ -41,3 +41,67 @@ pub fn f64_at(v: &serde_json::Value, path: &[&str]) -> f64 {
     cur.as_f64()
         .unwrap_or_else(|| panic!("{path:?} is not a number: {cur}"))
 }
+
+/// A `pamrc serve` process on a free loopback port, killed when dropped.
+pub struct ServerProcess {
+    child: std::process::Child,
+    addr: String,
+}
+
+/// How long a server may take to print its address.
+const SERVER_START: std::time::Duration = std::time::Duration::from_secs(60);
+
+impl ServerProcess {
+    /// Starts `pamrc serve --grpc 127.0.0.1:0` with `args` and waits for its address line.
+    pub fn start(args: &[&str]) -> Self {
+        use std::io::{BufRead, BufReader};
+        let mut all: Vec<&str> = vec!["serve", "--grpc", "127.0.0.1:0"];
+        let has_data_dir = args.contains(&"--data-dir");
+        let tmp;
+        if !has_data_dir {
+            tmp = tempfile::tempdir().expect("temp dir").keep();
+            all.extend(["--data-dir", tmp.to_str().expect("utf-8")]);
+        }
+        all.extend_from_slice(args);
+        let mut child = pamrc()
+            .args(&all)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::inherit())
+            .spawn()
+            .expect("pamrc serve starts");
+        let stdout = child.stdout.take().expect("stdout piped");
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut lines = BufReader::new(stdout).lines();
+            if let Some(Ok(line)) = lines.next() {
+                let _ = tx.send(line);
+            }
+            // Keep draining so the server never blocks on a full pipe.
+            for _ in lines {}
+        });
+        let line = rx.recv_timeout(SERVER_START).expect("pamrc serve printed its address");
+        let addr = line
+            .strip_prefix("pamrc serve listening on ")
+            .and_then(|rest| rest.split_whitespace().next())
+            .unwrap_or_else(|| panic!("unexpected first line: {line}"))
+            .to_string();
+        Self { child, addr }
+    }
+
+    /// `http://ADDR`.
+    pub fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    /// SIGKILL, and wait for the process.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for ServerProcess {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}

@@ -44,6 +44,10 @@ pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(30);
 pub const DEFAULT_WAIT_TIMEOUT: Duration = Duration::from_secs(600);
 /// Deadline of connecting.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+/// HTTP/2 receive window per stream, bytes.
+pub const STREAM_WINDOW_BYTES: u32 = 64 * 1024;
+/// HTTP/2 receive window per connection, bytes.
+pub const CONNECTION_WINDOW_BYTES: u32 = 4 << 20;
 /// Largest message accepted from the server, bytes.
 pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
 
@@ -170,7 +174,12 @@ impl Client {
                 reason: e.to_string(),
             })?
             .connect_timeout(CONNECT_TIMEOUT)
-            .tcp_nodelay(true);
+            .tcp_nodelay(true)
+            // Bounded windows: a stream read slowly keeps at most 64 KiB of small step
+            // messages buffered, well inside h2's small-frame budget for the connection.
+            .initial_stream_window_size(STREAM_WINDOW_BYTES)
+            .initial_connection_window_size(CONNECTION_WINDOW_BYTES)
+            .http2_adaptive_window(false);
         let channel = tokio::time::timeout(CONNECT_TIMEOUT, endpoint.connect())
             .await
             .map_err(|_| Error::Connect {

@@ -1,0 +1,395 @@
+//! End-to-end tests of `pamrc serve`: a real server process with embedded simulated rigs on
+//! a loopback zenoh session, driven through the gRPC API by the Rust client.
+
+use std::time::{Duration, Instant};
+
+use pamrc_client::{phase, proto, signal, Client, SessionOptions};
+use tokio_stream::StreamExt;
+use tonic::Code;
+
+use super::util::{experiment, run, ServerProcess};
+
+/// Deadline of one awaited stream item in these tests.
+const ITEM: Duration = Duration::from_secs(30);
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+async fn next<T>(s: &mut tonic::Streaming<T>) -> T {
+    tokio::time::timeout(ITEM, s.next())
+        .await
+        .expect("a stream item in time")
+        .expect("stream open")
+        .expect("no error")
+}
+
+/// A session with a trained limit-cycle readout.
+async fn trained_session(client: &Client, rigs: &[&str]) -> pamrc_client::Session {
+    let s = client
+        .create_session(SessionOptions::new(rigs).reset(11, 0.1, 100.0))
+        .await
+        .unwrap();
+    let sine = signal::sine(0.2, 0.3, 1.2);
+    s.run(
+        vec![
+            phase::washout(sine.clone(), 300),
+            phase::offset(phase::collect(sine, 1500), 300),
+        ],
+        true,
+    )
+    .await
+    .unwrap();
+    s.train().await.unwrap();
+    s
+}
+
+#[test]
+fn experiment_a_through_a_server_process_matches_in_process() {
+    let server = ServerProcess::start(&["--sim", "1"]);
+    let remote = tempfile::tempdir().unwrap();
+    let local = tempfile::tempdir().unwrap();
+    let out = run(&[
+        "experiment",
+        "bifurcation-closed-a",
+        "--server",
+        &server.url(),
+        "--out",
+        remote.path().to_str().unwrap(),
+        "--seed",
+        "7",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let a: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(remote.path().join("results.json")).unwrap()).unwrap();
+    let b = experiment("bifurcation-closed-a", local.path());
+    for key in [
+        "loads_n",
+        "branches",
+        "regime",
+        "dominant_period_s",
+        "switch_load_n",
+        "trained_regime",
+    ] {
+        assert_eq!(
+            a[key], b[key],
+            "{key} differs between the server-side and the in-process run"
+        );
+    }
+    assert!(remote.path().join("recording.parquet").exists());
+}
+
+#[test]
+fn two_rig_session_trains_one_readout_and_drives_both() {
+    let server = ServerProcess::start(&["--sim", "2"]);
+    rt().block_on(async {
+        let client = Client::connect(&server.url(), "two-rigs").await.unwrap();
+        let s = client
+            .create_session(SessionOptions::new(&["sim-0", "sim-1"]).reset(5, 0.1, 100.0))
+            .await
+            .unwrap();
+        assert_eq!((s.info.state_dim, s.info.outputs), (40, 2));
+        let collect = proto::Phase {
+            signals: vec![signal::sine(0.2, 0.3, 1.2), signal::sine(0.2, 0.3, 2.4)],
+            ..phase::collect(signal::sine(0.2, 0.3, 1.2), 2000)
+        };
+        s.run(vec![collect], true).await.unwrap();
+        let fit = s.train().await.unwrap();
+        assert_eq!(fit.train_nmse.len(), 2, "one output per muscle");
+        assert!(fit.train_nmse.iter().all(|e| *e < 0.05), "{:?}", fit.train_nmse);
+        let mut steps = s.steps(false).await.unwrap();
+        s.run(vec![phase::closed(400)], false).await.unwrap();
+        let mut u0 = Vec::new();
+        let mut u1 = Vec::new();
+        while u0.len() < 400 {
+            let e = next(&mut steps).await;
+            assert_eq!(e.u_mpa.len(), 2);
+            assert!(e.closed);
+            u0.push(e.u_mpa[0]);
+            u1.push(e.u_mpa[1]);
+        }
+        let swing = |u: &[f64]| {
+            u.iter().copied().fold(f64::NEG_INFINITY, f64::max) - u.iter().copied().fold(f64::INFINITY, f64::min)
+        };
+        assert!(
+            swing(&u0) > 0.15 && swing(&u1) > 0.15,
+            "both muscles oscillate: {} {}",
+            swing(&u0),
+            swing(&u1)
+        );
+        s.delete().await.unwrap();
+    });
+}
+
+#[test]
+fn a_slow_observer_does_not_stall_the_controller() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let server = ServerProcess::start(&["--sim", "1"]);
+    rt().block_on(async {
+        let controller = Client::connect(&server.url(), "controller").await.unwrap();
+        let s = trained_session(&controller, &["sim-0"]).await;
+        let observer = Client::connect(&server.url(), "observer").await.unwrap();
+        let steps: u64 = 40_000;
+
+        // Baseline: the closed loop with nobody watching.
+        let t0 = Instant::now();
+        s.run(vec![phase::closed(4000)], true).await.unwrap();
+        let alone = 4000.0 / t0.elapsed().as_secs_f64();
+
+        let done = Arc::new(AtomicBool::new(false));
+        let mut fast = observer.session(s.id()).await.unwrap().steps(false).await.unwrap();
+        let mut slow = observer.session(s.id()).await.unwrap().steps(false).await.unwrap();
+        let fast_task = tokio::spawn(async move {
+            let (mut seen, mut skipped) = (0u64, 0u64);
+            while seen + skipped < steps {
+                let e = next(&mut fast).await;
+                skipped += e.skipped;
+                seen += 1;
+            }
+            (seen, skipped)
+        });
+        let flag = done.clone();
+        let slow_task = tokio::spawn(async move {
+            // 100 ms per event while the controller runs, then drain.
+            let (mut seen, mut skipped, mut seen_while_running) = (0u64, 0u64, 0u64);
+            while seen + skipped < steps {
+                let e = next(&mut slow).await;
+                skipped += e.skipped;
+                seen += 1;
+                if !flag.load(Ordering::SeqCst) {
+                    seen_while_running = seen;
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+            }
+            (seen, skipped, seen_while_running)
+        });
+        let t1 = Instant::now();
+        s.run(vec![phase::closed(steps)], true).await.unwrap();
+        let with_observers = steps as f64 / t1.elapsed().as_secs_f64();
+        done.store(true, Ordering::SeqCst);
+        let (fast_seen, fast_skipped) = fast_task.await.unwrap();
+        let (slow_seen, slow_skipped, slow_while_running) = slow_task.await.unwrap();
+        println!(
+            "controller: {alone:.0} steps/s alone, {with_observers:.0} steps/s with a fast and a slow observer; \
+             fast saw {fast_seen} (skipped {fast_skipped}); slow saw {slow_while_running} while the loop ran, \
+             {slow_seen} in all, skipped {slow_skipped}"
+        );
+        // The controller ran all its steps while the slow observer (100 ms per event) had read
+        // only a handful: it was not waited for. It was told how many it missed, and every
+        // step is accounted for on both observers.
+        assert!(
+            slow_while_running < steps / 10,
+            "the slow observer read {slow_while_running} during the run"
+        );
+        assert!(slow_skipped > 0, "the slow observer fell behind and was told so");
+        assert_eq!(fast_seen + fast_skipped, steps);
+        assert_eq!(slow_seen + slow_skipped, steps);
+        s.delete().await.unwrap();
+    });
+}
+
+#[test]
+fn mode_and_load_switch_at_the_next_step_boundary() {
+    let server = ServerProcess::start(&["--sim", "1"]);
+    rt().block_on(async {
+        let client = Client::connect(&server.url(), "switcher").await.unwrap();
+        let s = trained_session(&client, &["sim-0"]).await;
+        let mut steps = s.steps(false).await.unwrap();
+        let open = phase::at_load(
+            phase::offset(phase::open(signal::sine(0.2, 0.3, 1.2), 4000), 1800),
+            100.0,
+        );
+        let first = s.run(vec![open], false).await.unwrap().first_step;
+        let mut events = Vec::new();
+        let mut switched = None;
+        let mut loaded = None;
+        let mut reopened = None;
+        while events.len() < 1200 {
+            let e = next(&mut steps).await;
+            let k = e.n - first;
+            if k == 200 && switched.is_none() {
+                switched = Some(s.set_mode(true).await.unwrap());
+            }
+            if k == 500 && loaded.is_none() {
+                loaded = Some(s.set_load(150.0).await.unwrap());
+            }
+            if k == 800 && reopened.is_none() {
+                reopened = Some(s.set_mode(false).await.unwrap());
+            }
+            events.push(e);
+        }
+        s.stop().await.unwrap();
+        let (c, l, o) = (switched.unwrap(), loaded.unwrap(), reopened.unwrap());
+        for e in &events {
+            let closed_expected = e.n >= c && e.n < o;
+            assert_eq!(
+                e.closed, closed_expected,
+                "step {}: closed = {} (switched at {c}, reopened at {o})",
+                e.n, e.closed
+            );
+            let load_expected = if e.n >= l { 150.0 } else { 100.0 };
+            assert_eq!(e.load_n[0], load_expected, "step {}: load (changed from {l})", e.n);
+        }
+        s.delete().await.unwrap();
+    });
+}
+
+#[test]
+fn sigkill_during_a_recording_keeps_every_flushed_row() {
+    let data = tempfile::tempdir().unwrap();
+    let data_dir = data.path().to_str().unwrap().to_string();
+    let mut server = ServerProcess::start(&["--sim", "1", "--data-dir", &data_dir]);
+    let (recording, rows_before) = rt().block_on(async {
+        let client = Client::connect(&server.url(), "recorder").await.unwrap();
+        let s = client
+            .create_session(SessionOptions::new(&["sim-0"]).record(true))
+            .await
+            .unwrap();
+        s.run(vec![phase::washout(signal::uniform(0.0, 0.5, 3), 500_000)], false)
+            .await
+            .unwrap();
+        let id = s.refresh().await.unwrap().recording_id;
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let info = client.recording(&id).await.unwrap();
+            if info.rows >= 2000 || Instant::now() > deadline {
+                return (id, info.rows);
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    });
+    assert!(rows_before > 0, "rows were flushed before the kill");
+    server.kill();
+    let server = ServerProcess::start(&["--sim", "1", "--data-dir", &data_dir]);
+    rt().block_on(async {
+        let client = Client::connect(&server.url(), "reader").await.unwrap();
+        let info = client.recording(&recording).await.unwrap();
+        assert_eq!(
+            info.status,
+            proto::RecordingStatus::Interrupted as i32,
+            "the manifest marks the run interrupted"
+        );
+        assert!(
+            info.rows >= rows_before,
+            "{} rows after restart, {rows_before} before the kill",
+            info.rows
+        );
+        let bytes = client.export_recording(&recording).await.unwrap();
+        assert_eq!(&bytes[..4], b"PAR1");
+    });
+    // Every flushed part reads back with the Parquet reader, row for row.
+    let dir = std::path::Path::new(&data_dir)
+        .join("recordings")
+        .join(&recording)
+        .join("parts");
+    let mut rows = 0usize;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "parquet") {
+            let f = std::fs::File::open(&p).unwrap();
+            let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
+                .unwrap()
+                .build()
+                .unwrap();
+            rows += reader.map(|b| b.unwrap().num_rows()).sum::<usize>();
+        }
+    }
+    assert!(rows as u64 >= rows_before);
+    // And with pyarrow, the way users read it.
+    let py = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import sys, pyarrow.dataset as ds; print(ds.dataset(sys.argv[1], format='parquet').count_rows())",
+            dir.to_str().unwrap(),
+        ])
+        .output();
+    match py {
+        Ok(o) if o.status.success() => {
+            let n: usize = String::from_utf8_lossy(&o.stdout).trim().parse().unwrap();
+            assert_eq!(n, rows, "pyarrow reads every flushed row");
+        }
+        Ok(o) => panic!(
+            "pyarrow could not read the recording: {}",
+            String::from_utf8_lossy(&o.stderr)
+        ),
+        Err(e) => panic!("python3 is needed to check the recording with pyarrow: {e}"),
+    }
+}
+
+#[test]
+fn bad_requests_get_the_right_code_and_message() {
+    let server = ServerProcess::start(&["--sim", "2"]);
+    rt().block_on(async {
+        let a = Client::connect(&server.url(), "alice").await.unwrap();
+        let b = Client::connect(&server.url(), "bob").await.unwrap();
+        let s = a.create_session(SessionOptions::new(&["sim-0"])).await.unwrap();
+        let nan = proto::Signal { kind: Some(proto::signal::Kind::Constant(proto::ConstantSignal { pressure_mpa: f64::NAN })), seed: 0 };
+        let code = |r: pamrc_client::Result<()>| match r {
+            Err(pamrc_client::Error::Status(st)) => (st.code(), st.message().to_string()),
+            Err(e) => panic!("not a status: {e}"),
+            Ok(()) => panic!("the request should have failed"),
+        };
+        let cases: Vec<(&str, (Code, String), Code, &str)> = vec![
+            ("unknown rig", code(a.create_session(SessionOptions::new(&["nope"])).await.map(|_| ())), Code::NotFound, "no rig `nope`"),
+            ("no rigs", code(a.create_session(SessionOptions::new(&[])).await.map(|_| ())), Code::InvalidArgument, "rig_ids is empty"),
+            ("rig held by another", code(b.create_session(SessionOptions::new(&["sim-0"])).await.map(|_| ())), Code::PermissionDenied, "held by alice"),
+            ("unknown sensor", code(a.create_session(SessionOptions::new(&["sim-1"]).sensors(&["colour"])).await.map(|_| ())), Code::InvalidArgument, "no sensor `colour`"),
+            ("bad clamp", code(a.create_session(SessionOptions::new(&["sim-1"]).clamp(0.5, 0.1)).await.map(|_| ())), Code::InvalidArgument, "clamp range"),
+            ("empty protocol", code(s.run(vec![], false).await.map(|_| ())), Code::InvalidArgument, "no phases"),
+            ("non-finite signal", code(s.run(vec![phase::washout(nan, 10)], false).await.map(|_| ())), Code::InvalidArgument, "finite"),
+            ("phase without signal", code(s.run(vec![proto::Phase { kind: proto::PhaseKind::Open as i32, steps: 5, ..Default::default() }], false).await.map(|_| ())), Code::InvalidArgument, "needs a signal"),
+            ("zero steps", code(s.run(vec![phase::washout(signal::constant(0.3), 0)], false).await.map(|_| ())), Code::InvalidArgument, "steps must be"),
+            ("load out of range", code(s.run(vec![phase::at_load(phase::washout(signal::constant(0.3), 5), 1e6)], false).await.map(|_| ())), Code::InvalidArgument, "load range"),
+            ("closed without readout", code(s.run(vec![phase::closed(5)], true).await.map(|_| ())), Code::FailedPrecondition, "readout"),
+            ("train without data", code(s.train().await.map(|_| ())), Code::FailedPrecondition, "training"),
+            ("switch with nothing running", code(s.set_mode(true).await.map(|_| ())), Code::FailedPrecondition, "no phase is running"),
+            ("readout before training", code(s.readout().await.map(|_| ())), Code::FailedPrecondition, "no readout"),
+            ("readout of the wrong width", code(s.put_readout(r#"{"format":"pamrc.readout.v1","readout":{"dim":3,"outputs":1,"weights":[0,0,0],"bias":[0],"lambda":0,"n_train":0},"rigs":["sim-0"],"sensors":["pressure","length","load","resistance"],"subsamples":5,"clamp_mpa":[0,0.5]}"#).await.map(|_| ())), Code::InvalidArgument, "needs 1 x 20"),
+            ("readout that is not JSON", code(s.put_readout("{").await.map(|_| ())), Code::InvalidArgument, "not valid JSON"),
+            ("someone else's session", code(b.session(s.id()).await.unwrap().stop().await.map(|_| ())), Code::PermissionDenied, "belongs to alice"),
+            ("unknown session", code(a.session("s999").await.map(|_| ())), Code::NotFound, "no session `s999`"),
+            ("non-finite rig load", code(a.set_load("sim-1", f64::INFINITY).await.map(|_| ())), Code::InvalidArgument, "finite"),
+            ("non-finite step", code(a.step_rig("sim-1", f64::NAN, None).await.map(|_| ())), Code::InvalidArgument, "finite"),
+            ("step a rig in a session", code(a.step_rig("sim-0", 0.3, None).await.map(|_| ())), Code::FailedPrecondition, "used by session"),
+            ("bad reset tau", code(a.reset_rig("sim-1", 1, Some(-0.1), None).await.map(|_| ())), Code::InvalidArgument, "tau_s"),
+            ("bad grant ttl", code(a.acquire("sim-1", 5).await.map(|_| ())), Code::InvalidArgument, "ttl_ms"),
+            ("unknown recording", code(a.recording("r-none").await.map(|_| ())), Code::NotFound, "no recording"),
+            ("recording id with a path", code(a.recording("../x").await.map(|_| ())), Code::InvalidArgument, "not a recording id"),
+            (
+                "IPC of a ragged matrix",
+                code(a.ipc(proto::IpcRequest { source: Some(proto::ipc_request::Source::States(proto::Matrix { rows: 3, cols: 2, values: vec![0.0; 5] })), input: vec![0.0; 3], ..Default::default() }).await.map(|_| ())),
+                Code::InvalidArgument,
+                "do not make a 3 x 2 matrix",
+            ),
+            (
+                "bifurcation without a kind",
+                code(a.bifurcation(proto::BifurcationRequest { recording_id: "x".into(), ..Default::default() }).await.map(|_| ())),
+                Code::NotFound,
+                "no recording",
+            ),
+        ];
+        for (what, (got, message), want, needle) in &cases {
+            assert_eq!(got, want, "{what}: {message}");
+            assert!(message.contains(needle), "{what}: `{message}` should mention `{needle}`");
+        }
+        // The server is still serving.
+        assert_eq!(a.rigs().await.unwrap().len(), 2);
+    });
+}
+
+#[test]
+fn demo_runs_with_the_readme_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = run(&["demo", "--out", dir.path().to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in ["results.json", "bifurcation.png", "summary.md", "recording.parquet"] {
+        assert!(dir.path().join(f).exists(), "{f} missing");
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("experiment A through the server"), "{stdout}");
+}
