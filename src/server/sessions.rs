@@ -206,6 +206,7 @@ impl SessionHub {
                     next_run: 0,
                     current: None,
                     error: String::new(),
+                    closed: false,
                     hub_rigs: self.rigs.clone(),
                 };
                 actor.publish_info();
@@ -514,6 +515,8 @@ struct Actor {
     next_run: u64,
     current: Option<Current>,
     error: String,
+    /// Whether the last step ran closed loop.
+    closed: bool,
     hub_rigs: Arc<RigHub>,
 }
 
@@ -568,7 +571,7 @@ impl Actor {
             steps: self.engine.steps(),
             collected: self.engine.collected(),
             has_readout: self.engine.readout().is_some(),
-            closed_loop: false,
+            closed_loop: self.closed,
             recording_id: self.recorder.as_ref().map(|r| r.id().to_string()).unwrap_or_default(),
             error: self.error.clone(),
             queued_phases: (self.queue.len() + usize::from(self.current.is_some())) as u32,
@@ -708,6 +711,8 @@ impl Actor {
         let i = cur.step;
         let mut refs: Vec<&mut dyn Rig> = self.rigs.iter_mut().map(|r| r as &mut dyn Rig).collect();
         let out = self.engine.step(&mut refs, &cur.phase.spec, i)?;
+        let switched = out.closed != self.closed;
+        self.closed = out.closed;
         cur.step += 1;
         if cur.phase.spec.kind == PhaseKind::Open && !out.y_hat.is_empty() && !out.target.is_empty() {
             cur.pairs.0.push(out.y_hat[0]);
@@ -717,6 +722,9 @@ impl Actor {
         let label = cur.label.clone();
         let (run, index, done, total) = (cur.phase.run, cur.phase.index, cur.step, cur.phase.spec.steps);
         self.emit(&out, kind, &label, run)?;
+        if switched {
+            self.publish_info();
+        }
         if done % PROGRESS_EVERY == 0 || done == total {
             if let Some(RunState {
                 sink: Sink::Protocol { tx, .. },
