@@ -2,7 +2,7 @@
 //!
 //! Physical reservoir computing on pneumatic artificial muscles (PAMs): a digital twin of the
 //! muscle, the reservoir-computing core, information processing capacity, the paper's
-//! experiments, and (in later layers) the zenoh rig protocol and the gRPC service.
+//! experiments, the zenoh rig protocol, and (in a later layer) the gRPC service.
 //!
 //! # Layout
 //!

@@ -73,8 +73,9 @@ struct Inbox {
     samples: VecDeque<StepSamples>,
     /// Epoch of the samples in `samples`; older epochs are dropped on arrival.
     epoch: u64,
-    /// Newest seq seen in the current epoch.
+    /// Newest seq seen in the current epoch, and when it arrived.
     newest_seq: Option<u64>,
+    newest_at: Option<Instant>,
     /// Commands the rig rejected or failed on: (seq, error).
     errors: VecDeque<(u64, RigError)>,
     last_status: Option<v1::RigStatus>,
@@ -259,8 +260,10 @@ impl RemoteRig {
                         i.epoch = epoch;
                         i.samples.clear();
                         i.newest_seq = None;
+                        i.newest_at = None;
                     }
                     i.newest_seq = Some(i.newest_seq.map_or(s.seq, |n| n.max(s.seq)));
+                    i.newest_at = Some(Instant::now());
                     if i.samples.len() == MAX_QUEUED_SAMPLES {
                         i.samples.pop_front();
                         i.dropped_samples += 1;
@@ -481,8 +484,17 @@ impl RemoteRig {
             });
         }
         if self.descriptor.info.timing == TimingMode::Realtime && !self.synced {
-            let timeout = self.default_step_timeout();
-            self.next_samples(timeout)?;
+            // Samples that arrived within the first half of the τ/L command window mean the
+            // next boundary is still ahead; otherwise wait for the next samples.
+            let info = &self.descriptor.info;
+            let window = Duration::from_secs_f64(info.tau_s / info.subsamples as f64 / 2.0);
+            let fresh = self.mailbox.lock().newest_at.is_some_and(|t| t.elapsed() < window);
+            if fresh {
+                self.synced = true;
+            } else {
+                let timeout = self.default_step_timeout();
+                self.next_samples(timeout)?;
+            }
         }
         let rig = self.topics.rig();
         let seq = {
@@ -631,6 +643,7 @@ impl Rig for RemoteRig {
                     i.samples.clear();
                     i.errors.clear();
                     i.newest_seq = None;
+                    i.newest_at = None;
                 });
                 Ok(())
             }
