@@ -25,7 +25,8 @@ use super::topics::{RigTopics, DEFAULT_PREFIX};
 use super::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples, TimingMode};
 use crate::proto::{self, v1, RigDescriptor};
 
-/// Samples kept for a controller that is not reading (oldest dropped first).
+/// Samples (and rejections) kept for a controller that is not reading (oldest dropped
+/// first).
 pub const MAX_QUEUED_SAMPLES: usize = 1024;
 /// Default deadline of a query (info, lease, reset).
 pub const DEFAULT_QUERY_TIMEOUT: Duration = Duration::from_secs(1);
@@ -283,6 +284,9 @@ impl RemoteRig {
                     return;
                 };
                 m.update(|i| {
+                    if i.errors.len() == MAX_QUEUED_SAMPLES {
+                        i.errors.pop_front();
+                    }
                     let event = v1::RigEvent::try_from(st.event).unwrap_or(v1::RigEvent::Unspecified);
                     match event {
                         v1::RigEvent::CommandRejected => i.errors.push_back((
