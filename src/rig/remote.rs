@@ -160,10 +160,12 @@ fn query<M: Message + Default>(
         timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
     };
     // The query itself ends after `timeout`; the extra margin only covers scheduling.
-    let reply = replies
-        .recv_timeout(timeout + Duration::from_millis(100))
-        .map_err(|e| transport(rig, format!("query {key}: {e}")))?
-        .ok_or_else(timeout_err)?;
+    let reply = match replies.recv_timeout(timeout + Duration::from_millis(100)) {
+        Ok(Some(reply)) => reply,
+        Ok(None) => return Err(timeout_err()),
+        // The query finished with no reply at all: nobody serves `key` (any more).
+        Err(_) => return Err(transport(rig, format!("no reply to {key}: is the rig still there?"))),
+    };
     let sample = reply.into_result().map_err(|e| {
         transport(
             rig,
