@@ -38,14 +38,16 @@ fn cpu_s(pid: &str) -> f64 {
     ticks / 100.0
 }
 
-#[derive(Default, Debug, Clone, Copy)]
+#[derive(Default, Debug, Clone)]
 struct GroupStats {
     steps: u64,
     late: u64,
     errors: u64,
+    /// Distinct moments (s since start, rounded to 10 ms) at which this group saw late steps.
+    late_moments: std::collections::BTreeMap<u64, u64>,
 }
 
-fn drive(mut rigs: Vec<RemoteRig>, stop: Arc<AtomicBool>, tau_s: f64) -> GroupStats {
+fn drive(mut rigs: Vec<RemoteRig>, stop: Arc<AtomicBool>, tau_s: f64, started: Instant) -> GroupStats {
     let mut stats = GroupStats::default();
     let mut seqs: Vec<u64> = rigs
         .iter_mut()
@@ -69,6 +71,8 @@ fn drive(mut rigs: Vec<RemoteRig>, stop: Arc<AtomicBool>, tau_s: f64) -> GroupSt
                 stats.steps += 1;
                 if s.flags.late {
                     stats.late += 1;
+                    let at = (started.elapsed().as_secs_f64() * 100.0) as u64;
+                    *stats.late_moments.entry(at).or_default() += 1;
                 }
             }
             let length_mm = s.get(s.subsamples() - 1, 1);
@@ -133,7 +137,7 @@ fn main() {
         .into_iter()
         .map(|g| {
             let stop = stop.clone();
-            std::thread::spawn(move || drive(g, stop, tau_s))
+            std::thread::spawn(move || drive(g, stop, tau_s, started))
         })
         .collect();
     let deadline = started + Duration::from_secs_f64(duration_s);
@@ -151,11 +155,24 @@ fn main() {
     let elapsed = started.elapsed().as_secs_f64();
     let cpu1 = (cpu_s("self"), cpu_s(&child_pid));
     let mut total = GroupStats::default();
-    for h in handles {
+    for (g, h) in handles.into_iter().enumerate() {
         let s = h.join().unwrap();
         total.steps += s.steps;
         total.late += s.late;
         total.errors += s.errors;
+        if !s.late_moments.is_empty() {
+            let shown: Vec<String> = s
+                .late_moments
+                .iter()
+                .take(10)
+                .map(|(t, k)| format!("{k} at {:.2} s", *t as f64 / 100.0))
+                .collect();
+            println!(
+                "controller thread {g}: late steps in {} distinct 10 ms slots: {}",
+                s.late_moments.len(),
+                shown.join(", ")
+            );
+        }
     }
     let _ = Command::new("kill").args(["-TERM", &child_pid]).status();
     let out = child.wait_with_output().unwrap();
