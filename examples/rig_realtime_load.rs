@@ -67,7 +67,9 @@ fn drive(mut rigs: Vec<RemoteRig>, stop: Arc<AtomicBool>, tau_s: f64, started: I
                 }
             };
             taken[i] += 1;
-            if taken[i] > WARMUP_STEPS {
+            // Count from the warm-up to the stop: the last round overlaps the other threads'
+            // tear-down (lease releases).
+            if taken[i] > WARMUP_STEPS && !stop.load(Ordering::Relaxed) {
                 stats.steps += 1;
                 if s.flags.late {
                     stats.late += 1;
