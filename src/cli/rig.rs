@@ -172,6 +172,7 @@ fn run_sim(args: SimArgs) -> anyhow::Result<()> {
         heartbeat: Duration::from_millis(args.heartbeat_ms.max(10)),
         clock_threads: args.clock_threads,
     };
+    let shutdown = Shutdown::install()?;
     let session = args.zenoh.open(ZenohMode::Peer)?;
     let agent = RigAgent::serve(&session, rigs, &options).context("serving the rigs")?;
     tracing::info!(rigs = ids.len(), mode = ?args.mode, "rig agent ready");
@@ -182,7 +183,7 @@ fn run_sim(args: SimArgs) -> anyhow::Result<()> {
         if ids.len() > 1 { ", ..." } else { "" },
         args.mode
     );
-    wait_for_shutdown(args.duration_s.map(Duration::from_secs_f64))?;
+    shutdown.wait(args.duration_s.map(Duration::from_secs_f64));
     let totals = agent.total_counters();
     agent.shutdown();
     let summary = serde_json::json!({
@@ -203,22 +204,45 @@ fn run_sim(args: SimArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Blocks until Ctrl-C, SIGTERM, or `duration` elapsed.
-pub fn wait_for_shutdown(duration: Option<Duration>) -> anyhow::Result<()> {
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    rt.block_on(async {
-        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
-        let limit = async {
-            match duration {
-                Some(d) => tokio::time::sleep(d).await,
-                None => std::future::pending().await,
-            }
+/// SIGINT / SIGTERM handlers, installed before a process announces itself on the network,
+/// so that a signal arriving right after start-up is not fatal (the default action) but a
+/// clean shutdown.
+pub struct Shutdown {
+    rt: tokio::runtime::Runtime,
+    interrupt: tokio::signal::unix::Signal,
+    terminate: tokio::signal::unix::Signal,
+}
+
+impl Shutdown {
+    /// Installs the handlers.
+    pub fn install() -> anyhow::Result<Self> {
+        use tokio::signal::unix::{signal, SignalKind};
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+        let (interrupt, terminate) = {
+            let _guard = rt.enter();
+            (signal(SignalKind::interrupt())?, signal(SignalKind::terminate())?)
         };
-        tokio::select! {
-            r = tokio::signal::ctrl_c() => r?,
-            _ = term.recv() => {}
-            () = limit => {}
-        }
-        Ok::<(), anyhow::Error>(())
-    })
+        Ok(Self {
+            rt,
+            interrupt,
+            terminate,
+        })
+    }
+
+    /// Blocks until SIGINT, SIGTERM, or `duration` elapsed.
+    pub fn wait(mut self, duration: Option<Duration>) {
+        self.rt.block_on(async {
+            let limit = async {
+                match duration {
+                    Some(d) => tokio::time::sleep(d).await,
+                    None => std::future::pending().await,
+                }
+            };
+            tokio::select! {
+                _ = self.interrupt.recv() => {}
+                _ = self.terminate.recv() => {}
+                () = limit => {}
+            }
+        });
+    }
 }

@@ -1,7 +1,7 @@
 //! `pamrc router`: a zenoh router (zenoh's own router mode, in this process) that links rig
 //! agents and controllers on several hosts, or two sites router to router.
 
-use super::rig::{wait_for_shutdown, ZenohArgs};
+use super::rig::{Shutdown, ZenohArgs};
 use pamrc::rig::ZenohMode;
 
 /// Arguments of `pamrc router`.
@@ -13,9 +13,10 @@ pub struct RouterArgs {
 
 /// Runs the router until interrupted.
 pub fn run(args: RouterArgs) -> anyhow::Result<()> {
+    let shutdown = Shutdown::install()?;
     let session = args.zenoh.open_as(ZenohMode::Router)?;
     eprintln!("pamrc router: running as zenoh router {}", session.zid());
-    wait_for_shutdown(None)?;
+    shutdown.wait(None);
     if let Err(e) = zenoh::Wait::wait(session.close()) {
         tracing::debug!("closing the router session: {e}");
     }

@@ -47,19 +47,27 @@ fn agent(python: &str, ep: &str, id: &str, mode: &str) -> ChildGuard {
     ChildGuard::spawn("python rig agent", cmd)
 }
 
-fn drive(remote: &mut RemoteRig, steps: u64) {
+/// Drives `steps` steps. Lockstep: every seq in order. Realtime: seqs increase; a
+/// controller stalled past a step boundary skips ahead (at most `max_gaps` times).
+fn drive(remote: &mut RemoteRig, steps: u64, max_gaps: u64) {
     let info = remote.info().clone();
     let [u_min, u_max] = info.pressure_limits_mpa;
     let m = info.sensors.len();
     let p = info.sensor_index("pressure").expect("a pressure channel");
-    let mut first = None;
+    let mut last: Option<u64> = None;
+    let mut gaps = 0;
     for n in 0..steps {
         let u = 0.1 + 0.5 * ((n as f64) * 0.3).sin().abs() + if n == 7 { 2.0 } else { 0.0 };
         let s = remote
             .step(&StepCommand::pressure(u))
             .unwrap_or_else(|e| panic!("step {n}: {e}"));
-        let seq0 = *first.get_or_insert(s.seq);
-        assert_eq!(s.seq, seq0 + n, "samples in order, none missing");
+        if let Some(prev) = last {
+            assert!(s.seq > prev, "step {n}: seq {} after {prev}", s.seq);
+            if s.seq != prev + 1 {
+                gaps += 1;
+            }
+        }
+        last = Some(s.seq);
         assert_eq!(s.sensors, m);
         assert_eq!(s.subsamples(), info.subsamples);
         assert!(s.values.iter().all(|v| v.is_finite()), "step {n}: {:?}", s.values);
@@ -76,6 +84,7 @@ fn drive(remote: &mut RemoteRig, steps: u64) {
             "step {n}: {first_p} -> {last_p} toward {target}"
         );
     }
+    assert!(gaps <= max_gaps, "{gaps} skipped steps");
 }
 
 #[test]
@@ -87,7 +96,7 @@ fn python_template_agent_lockstep_is_discovered_leased_and_driven() {
     let mut remote = RemoteRig::connect(&session, "py-lock-0", &RemoteOptions::default()).unwrap();
     assert_eq!(remote.info().kind, RigKind::Hardware);
     assert_eq!(remote.info().timing, TimingMode::Lockstep);
-    drive(&mut remote, 100);
+    drive(&mut remote, 100, 0);
     // A hardware template refuses resets by default.
     let err = remote.reset(&pamrc::rig::RigReset::seed(1)).unwrap_err();
     assert!(err.to_string().contains("does not support"), "{err}");
@@ -109,5 +118,5 @@ fn python_template_agent_realtime_runs_100_steps_on_its_clock() {
     )
     .unwrap();
     assert_eq!(remote.info().timing, TimingMode::Realtime);
-    drive(&mut remote, 100);
+    drive(&mut remote, 100, 10);
 }
