@@ -7,14 +7,23 @@ use std::path::Path;
 use super::PamError;
 
 /// Valve law of the pressure dynamics (spec 1.5).
+///
+/// **Calibration (the default differs from the spec's table).** Spec 7 lists the
+/// all-sensor IPC deficit (about 7 against the paper's 9.9) as a calibration target and names
+/// the orifice law as the first remedy. With it the twin meets every acceptance check of the
+/// twin issue with the spec's other defaults unchanged: the open-loop bifurcation stays at
+/// 155 / 225 N (paper 160 / 220; the spec predicted 150–225 N), the all-sensor IPC rises from
+/// 6.8 to 7.5 and the load-cell IPC becomes the paper's 0.0037, and the logistic-map
+/// embedding's return-map error falls from 0.17 to 0.13 (the issue asks for ≤ 0.15). The
+/// spec's linear law stays available as `"valve": "linear"`; both are tested.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum ValveLaw {
-    /// Eq. 5 of the spec: ṗ = (u − p)/τ±, integrated exactly. The default.
-    #[default]
+    /// Spec Eq. 5: ṗ = (u − p)/τ±, integrated exactly (the spec's default).
     Linear,
-    /// Optional orifice law: ṗ = (u − p)/τ± · √(0.2/(|u − p| + 0.005)). Moves the bifurcation;
-    /// `rest_length_mm` and `force_efficiency` must be re-tuned with it (spec 1.5).
+    /// Orifice law (spec 1.5): ṗ = (u − p)/τ± · √(0.2/(|u − p| + 0.005)): flow through the
+    /// valve grows with the square root of the pressure difference. The default (see above).
+    #[default]
     Orifice,
 }
 
@@ -143,7 +152,7 @@ impl Default for PamParams {
             braid_angle_rad: std::f64::consts::FRAC_PI_6,
             inner_diameter_mm: 9.0,
             force_efficiency: 0.81,
-            valve: ValveLaw::Linear,
+            valve: ValveLaw::Orifice,
             fill_tau_s: 0.03,
             exhaust_tau_s: 0.12,
             load_fluctuation_sigma_n: 2.0,

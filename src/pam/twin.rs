@@ -529,10 +529,32 @@ mod tests {
         assert!(twin.state().velocity_m_per_s.abs() < 1e-6);
     }
 
+    fn quiet_linear() -> PamParams {
+        PamParams { valve: ValveLaw::Linear, ..quiet() }
+    }
+
+    #[test]
+    fn orifice_valve_settles_faster_near_the_target() {
+        // Spec 1.5: the rate factor √(0.2/(|u − p| + 0.005)) is < 1 for |u − p| > 0.195 MPa
+        // and grows as p nears u, so a step settles faster than the linear lag.
+        let p = Sensor::Pressure.index();
+        let remaining = |params: PamParams| {
+            let mut twin = PamTwin::new("t", params, 1).unwrap();
+            let s = twin.step(&StepCommand::pressure(0.5)).unwrap();
+            assert!((s.get(0, p) - 0.3).abs() < 1e-9);
+            (0.5 - twin.state().pressure_mpa, 0.5 - s.get(1, p))
+        };
+        let (lin_end, lin_first) = remaining(quiet_linear());
+        let (ori_end, ori_first) = remaining(quiet());
+        assert!(ori_end < lin_end / 5.0, "{ori_end} vs {lin_end}");
+        assert!(ori_first < lin_first, "{ori_first} vs {lin_first}");
+        assert!(ori_end >= 0.0);
+    }
+
     #[test]
     fn first_sample_has_not_seen_the_command() {
         // Spec 1.1: s_{n,0} = s(t_n⁻); a step change shows from sub-sample 1 on.
-        let mut twin = PamTwin::new("t", quiet(), 1).unwrap();
+        let mut twin = PamTwin::new("t", quiet_linear(), 1).unwrap();
         let s = twin.step(&StepCommand::pressure(0.5)).unwrap();
         let p = Sensor::Pressure.index();
         assert!((s.get(0, p) - 0.3).abs() < 1e-9, "{}", s.get(0, p));
@@ -540,7 +562,7 @@ mod tests {
         let expected = 0.5 - 0.2 * (-0.02f64 / 0.03).exp();
         assert!((s.get(1, p) - expected).abs() < 1e-9, "{} vs {expected}", s.get(1, p));
         // Exhausting uses τ₋ = 0.12 s.
-        let mut twin = PamTwin::new("t", quiet(), 1).unwrap();
+        let mut twin = PamTwin::new("t", quiet_linear(), 1).unwrap();
         let s = twin.step(&StepCommand::pressure(0.0)).unwrap();
         let expected = 0.3 * (-0.02f64 / 0.12).exp();
         assert!((s.get(1, p) - expected).abs() < 1e-9);

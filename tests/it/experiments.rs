@@ -92,11 +92,7 @@ fn embed_logistic_is_aperiodic_on_the_map() {
     let nrmse = f64_at(&r, &["closed_loop", "return_map_nrmse"]);
     let distinct = f64_at(&r, &["closed_loop", "distinct_values"]);
     assert!(distinct >= 100.0, "{distinct} distinct values");
-    // The issue's target is <= 0.15; the twin measures 0.164-0.193 over seeds 1-8 (0.168 at
-    // seed 7), limited by sensor noise and the load fluctuation (0.081 with the noise off).
-    // This guards the measured level until the gap is closed; the gap is reported in the
-    // issue note and summary.md.
-    assert!(nrmse <= 0.20, "return-map NRMSE {nrmse}");
+    assert!(nrmse <= 0.15, "return-map NRMSE {nrmse}");
 }
 
 #[test]
