@@ -1,13 +1,194 @@
 """pamrc: Python side of the pamrc project (physical reservoir computing on pneumatic
 artificial muscles).
 
+The gRPC client of ``pamrc serve``::
+
+    import pamrc
+
+    with pamrc.Client("127.0.0.1:50051") as client:
+        print([r.id for r in client.rigs()])
+
 Modules:
 
+- :mod:`pamrc.client`: :class:`Client` (rigs, grants, sessions, analysis, recordings).
+- :mod:`pamrc.session`: :class:`Session`, :class:`ProtocolRun`, :class:`StepTable`.
+- :mod:`pamrc.signals`: :class:`Sine`, :class:`Uniform`, :class:`Logistic`,
+  :class:`Rossler`, :class:`Narma2`, :class:`Sequence`, :class:`Constant`.
+- :mod:`pamrc.phases`: :class:`Phase`, :class:`LoadSchedule`, :class:`Target`,
+  :class:`Ridge`.
+- :mod:`pamrc.models`: the answers as dataclasses, enums and numpy arrays.
+- :mod:`pamrc.recording`: :class:`Recording` (Parquet export, pandas).
+- :mod:`pamrc.errors`: :class:`PamrcError` and one subclass per gRPC status code.
+- :mod:`pamrc.analysis`: local extrema / bifurcation branches as the Rust side computes them.
+- :mod:`pamrc.local`: :class:`LocalServer`, a ``pamrc serve`` child process.
+- :mod:`pamrc.seeds`: the Rust side's seed derivation, to reproduce its runs.
+- :mod:`pamrc.api`: which method reaches which RPC.
 - :mod:`pamrc.rig_agent`: the hardware rig-agent template. A lab fills in two functions,
   ``set_pressure`` and ``read_sensors``, and its muscle speaks the zenoh rig protocol.
   Runs without hardware on a built-in fake plant.
-- :mod:`pamrc.v1`: protobuf messages of ``proto/pamrc/v1`` (generated, checked against
-  ``proto/`` by ``tests/test_proto_sync.py``).
+- :mod:`pamrc.v1`: protobuf messages and gRPC stubs of ``proto/pamrc/v1`` (generated,
+  checked against ``proto/`` by ``tests/test_proto_sync.py``).
+
+Names are imported on first use, so ``python -m pamrc.rig_agent`` does not load the gRPC
+client.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any, Dict, List
+
 __version__ = "0.1.0"
+
+# Public name -> module that defines it.
+_EXPORTS: Dict[str, str] = {
+    # client
+    "Client": "pamrc.client",
+    "Grant": "pamrc.client",
+    "DEFAULT_TARGET": "pamrc.client",
+    # sessions
+    "Session": "pamrc.session",
+    "ProtocolRun": "pamrc.session",
+    "ProtocolResult": "pamrc.session",
+    "StepTable": "pamrc.session",
+    # streams
+    "Stream": "pamrc._stream",
+    # signals
+    "Sine": "pamrc.signals",
+    "Uniform": "pamrc.signals",
+    "Logistic": "pamrc.signals",
+    "Rossler": "pamrc.signals",
+    "Narma2": "pamrc.signals",
+    "Sequence": "pamrc.signals",
+    "Constant": "pamrc.signals",
+    "Signal": "pamrc.signals",
+    # phases
+    "Phase": "pamrc.phases",
+    "LoadSchedule": "pamrc.phases",
+    "Target": "pamrc.phases",
+    "Ridge": "pamrc.phases",
+    # models
+    "RigKind": "pamrc.models",
+    "TimingMode": "pamrc.models",
+    "RigChangeKind": "pamrc.models",
+    "PhaseKind": "pamrc.models",
+    "TargetKind": "pamrc.models",
+    "SessionState": "pamrc.models",
+    "BifurcationKind": "pamrc.models",
+    "RecordingStatus": "pamrc.models",
+    "Sensor": "pamrc.models",
+    "RigInfo": "pamrc.models",
+    "RigState": "pamrc.models",
+    "RigChange": "pamrc.models",
+    "Samples": "pamrc.models",
+    "SessionInfo": "pamrc.models",
+    "TrainResult": "pamrc.models",
+    "PhaseResult": "pamrc.models",
+    "RunResult": "pamrc.models",
+    "StepEvent": "pamrc.models",
+    "Started": "pamrc.models",
+    "Progress": "pamrc.models",
+    "PhaseDone": "pamrc.models",
+    "Finished": "pamrc.models",
+    "ProtocolEvent": "pamrc.models",
+    "Readout": "pamrc.models",
+    "IpcResult": "pamrc.models",
+    "LoadBranch": "pamrc.models",
+    "Bifurcation": "pamrc.models",
+    "RecordingInfo": "pamrc.models",
+    # recordings
+    "Recording": "pamrc.recording",
+    # errors
+    "PamrcError": "pamrc.errors",
+    "InvalidArgument": "pamrc.errors",
+    "NotFound": "pamrc.errors",
+    "FailedPrecondition": "pamrc.errors",
+    "Unavailable": "pamrc.errors",
+    "DeadlineExceeded": "pamrc.errors",
+    "PermissionDenied": "pamrc.errors",
+    "AlreadyExists": "pamrc.errors",
+    "ResourceExhausted": "pamrc.errors",
+    "Cancelled": "pamrc.errors",
+    "Internal": "pamrc.errors",
+    "Unimplemented": "pamrc.errors",
+    "ProtocolError": "pamrc.errors",
+    # local server
+    "LocalServer": "pamrc.local",
+    "find_pamrc_binary": "pamrc.local",
+}
+
+__all__ = sorted(_EXPORTS)
+
+_SUBMODULES = frozenset(
+    ["analysis", "api", "client", "errors", "local", "models", "phases", "recording", "seeds", "session", "signals"]
+)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SUBMODULES:
+        return importlib.import_module(f"pamrc.{name}")
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'pamrc' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> List[str]:
+    return sorted(list(globals()) + list(_EXPORTS))
+
+
+if TYPE_CHECKING:
+    from pamrc._stream import Stream
+    from pamrc.client import DEFAULT_TARGET, Client, Grant
+    from pamrc.errors import (
+        AlreadyExists,
+        Cancelled,
+        DeadlineExceeded,
+        FailedPrecondition,
+        Internal,
+        InvalidArgument,
+        NotFound,
+        PamrcError,
+        PermissionDenied,
+        ProtocolError,
+        ResourceExhausted,
+        Unavailable,
+        Unimplemented,
+    )
+    from pamrc.local import LocalServer, find_pamrc_binary
+    from pamrc.models import (
+        Bifurcation,
+        BifurcationKind,
+        Finished,
+        IpcResult,
+        LoadBranch,
+        PhaseDone,
+        PhaseKind,
+        PhaseResult,
+        Progress,
+        ProtocolEvent,
+        Readout,
+        RecordingInfo,
+        RecordingStatus,
+        RigChange,
+        RigChangeKind,
+        RigInfo,
+        RigKind,
+        RigState,
+        RunResult,
+        Samples,
+        Sensor,
+        SessionInfo,
+        SessionState,
+        Started,
+        StepEvent,
+        TargetKind,
+        TimingMode,
+        TrainResult,
+    )
+    from pamrc.phases import LoadSchedule, Phase, Ridge, Target
+    from pamrc.recording import Recording
+    from pamrc.session import ProtocolResult, ProtocolRun, Session, StepTable
+    from pamrc.signals import Constant, Logistic, Narma2, Rossler, Sequence, Signal, Sine, Uniform

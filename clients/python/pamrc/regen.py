@@ -1,4 +1,5 @@
-"""Regenerates ``pamrc/v1/*_pb2.py(i)`` from the repository's ``proto/`` with grpcio-tools.
+"""Regenerates ``pamrc/v1/*_pb2.py(i)`` and ``*_pb2_grpc.py`` from the repository's ``proto/``
+with grpcio-tools (messages, their type stubs, and the gRPC client/server stubs).
 
 Usage (from the repository root)::
 
@@ -30,14 +31,22 @@ def generate(out_dir: Path, root: Path = PROTO_ROOT) -> list[Path]:
     files = [str(p.relative_to(root)) for p in proto_files(root)]
     if not files:
         raise RuntimeError(f"no .proto files under {root}")
-    args = ["protoc", f"-I{root}", f"--python_out={out_dir}", f"--pyi_out={out_dir}", *files]
+    args = [
+        "protoc",
+        f"-I{root}",
+        f"--python_out={out_dir}",
+        f"--pyi_out={out_dir}",
+        f"--grpc_python_out={out_dir}",
+        *files,
+    ]
     if protoc.main(args) != 0:
         raise RuntimeError("protoc failed: " + " ".join(args))
-    return sorted(p.relative_to(out_dir) for p in out_dir.rglob("*_pb2.py*"))
+    return generate_names(out_dir)
 
 
 def stale(root: Path = PROTO_ROOT) -> list[str]:
-    """Generated modules that differ from (or are missing in) the package."""
+    """Generated modules that differ from (or are missing in) the package, and committed
+    generated modules that a fresh generation no longer writes (a removed ``.proto``)."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         different = []
@@ -45,10 +54,23 @@ def stale(root: Path = PROTO_ROOT) -> list[str]:
             committed = PACKAGE_ROOT / rel
             if not committed.exists() or committed.read_bytes() != (out / rel).read_bytes():
                 different.append(str(rel))
+        fresh = {str(rel) for rel in generate_names(out)}
+        for committed in generate_names(PACKAGE_ROOT):
+            if str(committed) not in fresh:
+                different.append(str(committed))
         return different
 
 
+def generate_names(out_dir: Path) -> list[Path]:
+    """Generated files under ``out_dir``/pamrc, relative to ``out_dir``."""
+    pkg = out_dir / "pamrc"
+    written = [*pkg.rglob("*_pb2.py"), *pkg.rglob("*_pb2.pyi"), *pkg.rglob("*_pb2_grpc.py")]
+    written = [p for p in written if "__pycache__" not in p.parts]
+    return sorted(p.relative_to(out_dir) for p in written)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Command line: regenerate, or ``--check`` only."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--check", action="store_true", help="only check, write nothing")
     args = parser.parse_args(argv)
@@ -58,8 +80,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"stale: {f}", file=sys.stderr)
         return 1 if bad else 0
     written = generate(PACKAGE_ROOT)
-    for f in written:
-        print(f"wrote {f}")
+    for rel in written:
+        print(f"wrote {rel}")
     return 0
 
 

@@ -1,0 +1,87 @@
+"""Which high-level method calls which RPC: every method of the five pamrc services
+(``proto/pamrc/v1/service.proto``) and the standard health check, with the public Python
+callables that reach it.
+
+``tests/test_api_coverage.py`` checks this table against the protobuf descriptors (no RPC
+left out, every name resolves to a public callable) and, against a real server, that each
+RPC is actually sent.
+"""
+
+from __future__ import annotations
+
+from typing import Dict, List, Tuple
+
+__all__ = ["RPC_API", "SERVICES", "service_methods"]
+
+#: The pamrc services of ``service.proto``.
+SERVICES: Tuple[str, ...] = (
+    "pamrc.v1.Rigs",
+    "pamrc.v1.Sessions",
+    "pamrc.v1.Readouts",
+    "pamrc.v1.Analysis",
+    "pamrc.v1.Recordings",
+)
+
+#: Full RPC name -> the public callables that send it (``Class.method``, classes of
+#: package ``pamrc``).
+RPC_API: Dict[str, Tuple[str, ...]] = {
+    # Rigs
+    "/pamrc.v1.Rigs/ListRigs": ("Client.rigs", "Client.rig"),
+    "/pamrc.v1.Rigs/WatchRigs": ("Client.watch_rigs",),
+    "/pamrc.v1.Rigs/StreamSamples": ("Client.stream_samples",),
+    "/pamrc.v1.Rigs/SetLoad": ("Client.set_load",),
+    "/pamrc.v1.Rigs/AcquireRig": ("Client.acquire",),
+    "/pamrc.v1.Rigs/RenewRig": ("Client.renew", "Grant.renew"),
+    "/pamrc.v1.Rigs/ReleaseRig": ("Client.release", "Grant.release"),
+    "/pamrc.v1.Rigs/ResetRig": ("Client.reset_rig",),
+    "/pamrc.v1.Rigs/StepRig": ("Client.step_rig",),
+    # Sessions
+    "/pamrc.v1.Sessions/CreateSession": ("Client.create_session",),
+    "/pamrc.v1.Sessions/GetSession": ("Client.session", "Session.refresh"),
+    "/pamrc.v1.Sessions/ListSessions": ("Client.sessions",),
+    "/pamrc.v1.Sessions/Run": (
+        "Session.run",
+        "Session.washout",
+        "Session.collect",
+        "Session.drive",
+        "Session.close_loop",
+        "Session.open_loop",
+    ),
+    "/pamrc.v1.Sessions/Train": ("Session.train",),
+    "/pamrc.v1.Sessions/SetMode": ("Session.set_mode", "Session.close_loop", "Session.open_loop"),
+    "/pamrc.v1.Sessions/SetSessionLoad": ("Session.set_load", "Session.schedule_load"),
+    "/pamrc.v1.Sessions/StreamSteps": ("Session.steps",),
+    "/pamrc.v1.Sessions/RunProtocol": ("Client.run_protocol", "Session.run_protocol"),
+    "/pamrc.v1.Sessions/StopSession": ("Session.stop",),
+    "/pamrc.v1.Sessions/DeleteSession": ("Session.delete",),
+    # Readouts
+    "/pamrc.v1.Readouts/GetReadout": ("Client.readout", "Session.readout"),
+    "/pamrc.v1.Readouts/PutReadout": ("Client.put_readout", "Session.put_readout"),
+    # Analysis
+    "/pamrc.v1.Analysis/ComputeIpc": ("Client.ipc", "Session.ipc", "Recording.ipc"),
+    "/pamrc.v1.Analysis/Bifurcation": ("Client.bifurcation", "Session.bifurcation", "Recording.bifurcation"),
+    # Recordings
+    "/pamrc.v1.Recordings/ListRecordings": ("Client.recordings",),
+    "/pamrc.v1.Recordings/DescribeRecording": ("Recording.info",),
+    "/pamrc.v1.Recordings/ExportRecording": (
+        "Recording.chunks",
+        "Recording.to_bytes",
+        "Recording.save",
+        "Recording.to_arrow",
+        "Recording.to_pandas",
+    ),
+    # Standard services
+    "/grpc.health.v1.Health/Check": ("Client.health",),
+}
+
+
+def service_methods() -> List[str]:
+    """Every RPC of the pamrc services, from the protobuf descriptors, as
+    ``/package.Service/Method``."""
+    from pamrc.v1 import service_pb2
+
+    out = []
+    for svc in service_pb2.DESCRIPTOR.services_by_name.values():
+        for m in svc.methods:
+            out.append(f"/{svc.full_name}/{m.name}")
+    return out

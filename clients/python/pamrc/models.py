@@ -1,0 +1,777 @@
+"""Plain Python values of the server's answers: enums, frozen dataclasses and numpy arrays
+in place of protobuf messages.
+
+Every class has ``from_proto`` (the message it comes from is named in its docstring) and
+keeps units in field names, as the schema does: ``_mpa`` megapascal (gauge), ``_n``
+newton, ``_s`` second, ``_ms`` millisecond.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional, Tuple, Type, TypeVar, Union
+
+import numpy as np
+import numpy.typing as npt
+
+from pamrc.v1 import rig_pb2
+from pamrc.v1 import service_pb2 as pb
+
+__all__ = [
+    "FloatArray",
+    "RigKind",
+    "TimingMode",
+    "RigChangeKind",
+    "PhaseKind",
+    "TargetKind",
+    "SessionState",
+    "BifurcationKind",
+    "RecordingStatus",
+    "Sensor",
+    "RigInfo",
+    "RigState",
+    "RigChange",
+    "Samples",
+    "SessionInfo",
+    "TrainResult",
+    "PhaseResult",
+    "RunResult",
+    "StepEvent",
+    "Started",
+    "Progress",
+    "PhaseDone",
+    "Finished",
+    "ProtocolEvent",
+    "Readout",
+    "IpcResult",
+    "LoadBranch",
+    "Bifurcation",
+    "RecordingInfo",
+]
+
+#: A float64 numpy array.
+FloatArray = npt.NDArray[np.float64]
+
+E = TypeVar("E", bound=enum.IntEnum)
+
+
+def _enum(cls: Type[E], value: int) -> E:
+    """``cls(value)``, or its UNSPECIFIED member (0) for a value this client does not know
+    (a newer server)."""
+    try:
+        return cls(value)
+    except ValueError:
+        return cls(0)
+
+
+def _array(values: Any) -> FloatArray:
+    return np.asarray(list(values), dtype=np.float64)
+
+
+# ----------------------------------------------------------------------------------------
+# Enums (same numbers as the protobuf enums)
+# ----------------------------------------------------------------------------------------
+
+
+class RigKind(enum.IntEnum):
+    """Whether a rig is a simulation or hardware (``pamrc.v1.RigKind``)."""
+
+    UNSPECIFIED = 0
+    SIMULATED = 1
+    HARDWARE = 2
+
+
+class TimingMode(enum.IntEnum):
+    """How a rig advances in time (``pamrc.v1.TimingMode``)."""
+
+    UNSPECIFIED = 0
+    #: Steps when commanded; deterministic for a seed.
+    LOCKSTEP = 1
+    #: Steps every tau on its own clock.
+    REALTIME = 2
+
+
+class RigChangeKind(enum.IntEnum):
+    """What happened to a rig (``pamrc.v1.RigChangeKind``)."""
+
+    UNSPECIFIED = 0
+    #: Entry of the initial snapshot.
+    PRESENT = 1
+    APPEARED = 2
+    DISAPPEARED = 3
+    GRANTED = 4
+    RELEASED = 5
+
+
+class PhaseKind(enum.IntEnum):
+    """What a phase does (``pamrc.v1.PhaseKind``)."""
+
+    UNSPECIFIED = 0
+    #: Open loop with the signal; nothing collected.
+    WASHOUT = 1
+    #: Open loop with the signal; (x_n, target) rows collected for training.
+    COLLECT = 2
+    #: Fit the readout on everything collected.
+    TRAIN = 3
+    #: Open loop with the signal; the readout's outputs computed and streamed.
+    OPEN = 4
+    #: Closed loop (paper Eq. 6): each output, clamped, drives its rig.
+    CLOSED = 5
+
+
+class TargetKind(enum.IntEnum):
+    """What a COLLECT phase learns (``pamrc.v1.TargetKind``)."""
+
+    UNSPECIFIED = 0
+    #: Teacher forcing: each rig's next input p*_{n+1}.
+    NEXT_INPUT = 1
+    #: A sensor of each rig at a sub-sample of the same step.
+    SENSOR = 2
+
+
+class SessionState(enum.IntEnum):
+    """Lifecycle of a session (``pamrc.v1.SessionStateKind``)."""
+
+    UNSPECIFIED = 0
+    IDLE = 1
+    RUNNING = 2
+    FAILED = 3
+    DELETED = 4
+
+
+class BifurcationKind(enum.IntEnum):
+    """What a bifurcation diagram shows (``pamrc.v1.BifurcationKind``)."""
+
+    UNSPECIFIED = 0
+    #: Local minima with prominence of a sensor (open loop).
+    MINIMA = 1
+    #: Local extrema of the command u_n (closed-loop sine tasks).
+    EXTREMA = 2
+    #: The last values of u_n per window (closed-loop map tasks).
+    VALUES = 3
+
+
+class RecordingStatus(enum.IntEnum):
+    """State of a recording (``pamrc.v1.RecordingStatus``)."""
+
+    UNSPECIFIED = 0
+    RECORDING = 1
+    COMPLETE = 2
+    #: The server stopped without finishing it; flushed rows are intact.
+    INTERRUPTED = 3
+
+
+# ----------------------------------------------------------------------------------------
+# Rigs
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """One sensor channel (``pamrc.v1.SensorInfo``)."""
+
+    name: str
+    unit: str
+
+
+@dataclass(frozen=True)
+class RigInfo:
+    """What a rig is and what it accepts (``pamrc.v1.RigInfo``)."""
+
+    id: str
+    kind: RigKind
+    #: The M channels, in the column order of :attr:`Samples.values`.
+    sensors: Tuple[Sensor, ...]
+    tau_s: float
+    #: L, sub-samples per step.
+    subsamples: int
+    pressure_min_mpa: float
+    pressure_max_mpa: float
+    load_min_n: float
+    load_max_n: float
+    timing: TimingMode
+    safe_pressure_mpa: float
+    watchdog_steps: int
+    reset_supported: bool
+
+    @property
+    def sensor_names(self) -> Tuple[str, ...]:
+        """Names of the channels, in column order."""
+        return tuple(s.name for s in self.sensors)
+
+    @property
+    def pressure_limits_mpa(self) -> Tuple[float, float]:
+        """``(u_min, u_max)``: every command is clamped to it by the rig."""
+        return (self.pressure_min_mpa, self.pressure_max_mpa)
+
+    @property
+    def load_limits_n(self) -> Tuple[float, float]:
+        """Settable external load range."""
+        return (self.load_min_n, self.load_max_n)
+
+    @classmethod
+    def from_proto(cls, m: rig_pb2.RigInfo) -> RigInfo:
+        """From ``pamrc.v1.RigInfo``."""
+        return cls(
+            id=m.id,
+            kind=_enum(RigKind, m.kind),
+            sensors=tuple(Sensor(s.name, s.unit) for s in m.sensors),
+            tau_s=m.tau_s,
+            subsamples=m.subsamples,
+            pressure_min_mpa=m.pressure_min_mpa,
+            pressure_max_mpa=m.pressure_max_mpa,
+            load_min_n=m.load_min_n,
+            load_max_n=m.load_max_n,
+            timing=_enum(TimingMode, m.timing),
+            safe_pressure_mpa=m.safe_pressure_mpa,
+            watchdog_steps=m.watchdog_steps,
+            reset_supported=m.reset_supported,
+        )
+
+
+@dataclass(frozen=True)
+class RigState:
+    """A rig as the server sees it now (``pamrc.v1.RigState``)."""
+
+    info: RigInfo
+    #: Liveliness token present.
+    online: bool
+    #: External load in effect (last seen).
+    load_n: float
+    #: Client holding the grant; empty if free.
+    holder: str
+    #: Session using the rig; empty if none.
+    session_id: str
+    #: Steps seen on the rig's samples stream since the server found it.
+    steps_seen: int
+
+    @property
+    def id(self) -> str:
+        """The rig id."""
+        return self.info.id
+
+    @classmethod
+    def from_proto(cls, m: pb.RigState) -> RigState:
+        """From ``pamrc.v1.RigState``."""
+        return cls(
+            info=RigInfo.from_proto(m.info),
+            online=m.online,
+            load_n=m.load_n,
+            holder=m.holder,
+            session_id=m.session_id,
+            steps_seen=m.steps_seen,
+        )
+
+
+@dataclass(frozen=True)
+class RigChange:
+    """A rig appeared, disappeared or changed hands (``pamrc.v1.RigChange``)."""
+
+    kind: RigChangeKind
+    rig: RigState
+
+    @classmethod
+    def from_proto(cls, m: pb.RigChange) -> RigChange:
+        """From ``pamrc.v1.RigChange``."""
+        return cls(kind=_enum(RigChangeKind, m.kind), rig=RigState.from_proto(m.rig))
+
+
+@dataclass(frozen=True, eq=False)
+class Samples:
+    """What a rig measured during one step (``pamrc.v1.StepSamples``, with the rig id and
+    skip count of ``pamrc.v1.RigSamples`` when streamed)."""
+
+    rig_id: str
+    #: Step index n on the rig.
+    seq: int
+    #: Step start time t_n since the rig's last reset.
+    t_s: float
+    #: Pressure actually applied (after clamping, or held).
+    applied_pressure_mpa: float
+    #: External load in effect during the step.
+    load_n: float
+    #: L x M readings: ``values[k, m]`` is sensor m at ``t_n + k tau / L``.
+    values: FloatArray
+    #: The command was outside the rig's limits and was clamped.
+    clamped: bool
+    #: Realtime: no fresh command arrived before the step boundary.
+    late: bool
+    #: Resets since the agent started.
+    epoch: int
+    #: Samples this subscriber missed because it read too slowly.
+    skipped: int = 0
+    #: Names of the M columns, when the client knows the rig (else empty).
+    sensor_names: Tuple[str, ...] = ()
+
+    def sensor(self, name: str) -> FloatArray:
+        """The L sub-samples of sensor ``name`` (needs :attr:`sensor_names`)."""
+        try:
+            col = self.sensor_names.index(name)
+        except ValueError:
+            raise KeyError(f"sensor {name!r} is not among {list(self.sensor_names)}") from None
+        return self.values[:, col]
+
+    @classmethod
+    def from_proto(
+        cls, m: rig_pb2.StepSamples, rig_id: str = "", skipped: int = 0, sensor_names: Tuple[str, ...] = ()
+    ) -> Samples:
+        """From ``pamrc.v1.StepSamples``."""
+        values = _array(m.values)
+        rows, cols = int(m.subsamples), int(m.sensors)
+        if rows * cols == values.size and values.size > 0:
+            values = values.reshape(rows, cols)
+        else:
+            values = values.reshape(-1, cols) if cols and values.size % cols == 0 else values.reshape(1, -1)
+        names = sensor_names if len(sensor_names) == values.shape[1] else ()
+        return cls(
+            rig_id=rig_id,
+            seq=m.seq,
+            t_s=m.t_s,
+            applied_pressure_mpa=m.applied_pressure_mpa,
+            load_n=m.load_n,
+            values=values,
+            clamped=m.clamped,
+            late=m.late,
+            epoch=m.epoch,
+            skipped=skipped,
+            sensor_names=names,
+        )
+
+
+# ----------------------------------------------------------------------------------------
+# Sessions
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SessionInfo:
+    """A session's settings and progress (``pamrc.v1.SessionInfo``)."""
+
+    session_id: str
+    owner: str
+    rig_ids: Tuple[str, ...]
+    sensors: Tuple[str, ...]
+    #: D = sensors x L x rigs.
+    state_dim: int
+    #: K = rigs.
+    outputs: int
+    state: SessionState
+    #: Steps taken.
+    steps: int
+    #: Rows collected for training so far.
+    collected: int
+    has_readout: bool
+    closed_loop: bool
+    #: Empty unless the session records.
+    recording_id: str
+    #: Why the session failed (state FAILED).
+    error: str
+    queued_phases: int
+    clamp_min_mpa: float
+    clamp_max_mpa: float
+
+    @classmethod
+    def from_proto(cls, m: pb.SessionInfo) -> SessionInfo:
+        """From ``pamrc.v1.SessionInfo``."""
+        return cls(
+            session_id=m.session_id,
+            owner=m.owner,
+            rig_ids=tuple(m.rig_ids),
+            sensors=tuple(m.sensors),
+            state_dim=m.state_dim,
+            outputs=m.outputs,
+            state=_enum(SessionState, m.state),
+            steps=m.steps,
+            collected=m.collected,
+            has_readout=m.has_readout,
+            closed_loop=m.closed_loop,
+            recording_id=m.recording_id,
+            error=m.error,
+            queued_phases=m.queued_phases,
+            clamp_min_mpa=m.clamp_min_mpa,
+            clamp_max_mpa=m.clamp_max_mpa,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class TrainResult:
+    """What training measured (``pamrc.v1.TrainResponse``)."""
+
+    #: NMSE on the training rows, per output.
+    train_nmse: FloatArray
+    #: NMSE on the validation block, when lambda was chosen by validation.
+    validation_nmse: Optional[float]
+    #: The ridge parameter used.
+    lambda_: float
+    #: Rows trained on.
+    rows: int
+
+    @classmethod
+    def from_proto(cls, m: pb.TrainResponse) -> TrainResult:
+        """From ``pamrc.v1.TrainResponse``."""
+        return cls(
+            train_nmse=_array(m.train_nmse),
+            validation_nmse=m.validation_nmse if m.HasField("validation_nmse") else None,
+            lambda_=getattr(m, "lambda"),
+            rows=m.rows,
+        )
+
+
+@dataclass(frozen=True)
+class PhaseResult:
+    """The outcome of one phase (``pamrc.v1.PhaseResult``)."""
+
+    index: int
+    label: str
+    kind: PhaseKind
+    first_step: int
+    steps: int
+    #: TRAIN: the fit.
+    train: Optional[TrainResult]
+    #: OPEN with a readout and a target: NMSE of y_hat against it.
+    nmse: Optional[float]
+
+    @classmethod
+    def from_proto(cls, m: pb.PhaseResult) -> PhaseResult:
+        """From ``pamrc.v1.PhaseResult``."""
+        return cls(
+            index=m.index,
+            label=m.label,
+            kind=_enum(PhaseKind, m.kind),
+            first_step=m.first_step,
+            steps=m.steps,
+            train=TrainResult.from_proto(m.train) if m.HasField("train") else None,
+            nmse=m.nmse if m.HasField("nmse") else None,
+        )
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Answer to queuing phases (``pamrc.v1.RunResponse``)."""
+
+    #: Step index of the first queued step.
+    first_step: int
+    session: SessionInfo
+    #: With ``wait``: the phases' results.
+    results: Tuple[PhaseResult, ...]
+
+    @classmethod
+    def from_proto(cls, m: pb.RunResponse) -> RunResult:
+        """From ``pamrc.v1.RunResponse``."""
+        return cls(
+            first_step=m.first_step,
+            session=SessionInfo.from_proto(m.session),
+            results=tuple(PhaseResult.from_proto(r) for r in m.results),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class StepEvent:
+    """One step of a session (``pamrc.v1.StepEvent``); arrays have one entry per rig
+    (``u_mpa``, ``load_n``) or per output (``y_hat``, ``target``)."""
+
+    #: Session step index n.
+    n: int
+    #: Phase label.
+    phase: str
+    phase_kind: PhaseKind
+    closed: bool
+    u_mpa: FloatArray
+    #: Empty without a readout.
+    y_hat: FloatArray
+    #: Empty when the phase has no target.
+    target: FloatArray
+    load_n: FloatArray
+    #: x_n, when asked for (else ``None``).
+    state: Optional[FloatArray]
+    #: Raw samples per rig, when asked for.
+    samples: Tuple[Samples, ...]
+    #: Steps this observer missed since its previous event.
+    skipped: int
+
+    @classmethod
+    def from_proto(cls, m: pb.StepEvent, rig_ids: Tuple[str, ...] = ()) -> StepEvent:
+        """From ``pamrc.v1.StepEvent``; ``rig_ids`` (the session's) name the samples."""
+        samples = tuple(
+            Samples.from_proto(s, rig_id=rig_ids[i] if i < len(rig_ids) else "") for i, s in enumerate(m.samples)
+        )
+        return cls(
+            n=m.n,
+            phase=m.phase,
+            phase_kind=_enum(PhaseKind, m.phase_kind),
+            closed=m.closed,
+            u_mpa=_array(m.u_mpa),
+            y_hat=_array(m.y_hat),
+            target=_array(m.target),
+            load_n=_array(m.load_n),
+            state=_array(m.state) if len(m.state) else None,
+            samples=samples,
+            skipped=m.skipped,
+        )
+
+
+@dataclass(frozen=True)
+class Started:
+    """RunProtocol event: the session the protocol runs on (``ProtocolEvent.started``)."""
+
+    session: SessionInfo
+
+
+@dataclass(frozen=True)
+class Progress:
+    """RunProtocol event: steps done in the running phase (``pamrc.v1.Progress``)."""
+
+    phase_index: int
+    label: str
+    done_steps: int
+    total_steps: int
+
+    @classmethod
+    def from_proto(cls, m: pb.Progress) -> Progress:
+        """From ``pamrc.v1.Progress``."""
+        return cls(m.phase_index, m.label, m.done_steps, m.total_steps)
+
+
+@dataclass(frozen=True)
+class PhaseDone:
+    """RunProtocol event: a phase ended (``ProtocolEvent.phase_done``)."""
+
+    result: PhaseResult
+
+
+@dataclass(frozen=True)
+class Finished:
+    """RunProtocol event: every phase ended (``ProtocolEvent.finished``)."""
+
+    session: SessionInfo
+
+
+#: What iterating a protocol run yields.
+ProtocolEvent = Union[Started, Progress, PhaseDone, StepEvent, Finished]
+
+
+def protocol_event_from_proto(m: pb.ProtocolEvent, rig_ids: Tuple[str, ...] = ()) -> Optional[ProtocolEvent]:
+    """The Python value of a ``pamrc.v1.ProtocolEvent`` (``None`` for an empty one)."""
+    which = m.WhichOneof("event")
+    if which == "started":
+        return Started(SessionInfo.from_proto(m.started))
+    if which == "progress":
+        return Progress.from_proto(m.progress)
+    if which == "phase_done":
+        return PhaseDone(PhaseResult.from_proto(m.phase_done))
+    if which == "step":
+        return StepEvent.from_proto(m.step, rig_ids)
+    if which == "finished":
+        return Finished(SessionInfo.from_proto(m.finished))
+    return None
+
+
+# ----------------------------------------------------------------------------------------
+# Readouts, analysis, recordings
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Readout:
+    """A trained readout with its metadata (``pamrc.v1.ReadoutDocument``).
+
+    :attr:`json` is the server's document, unchanged: give it (or this object) back to
+    :meth:`pamrc.Session.put_readout` to reuse the readout. :attr:`document` is the same,
+    parsed.
+    """
+
+    json: str
+    #: D.
+    state_dim: int
+    #: K.
+    outputs: int
+    lambda_: float
+    document: Dict[str, Any] = field(default_factory=dict)
+
+    def _find(self, key: str) -> Any:
+        """``key`` at the top of the document or in a nested ``readout`` object."""
+        if key in self.document:
+            return self.document[key]
+        inner = self.document.get("readout")
+        if isinstance(inner, dict) and key in inner:
+            return inner[key]
+        raise KeyError(f"the readout document has no {key!r}; keys: {sorted(self.document)}")
+
+    @property
+    def weights(self) -> FloatArray:
+        """K x D weights (paper Eq. 4, W_out without the bias row)."""
+        w = np.asarray(self._find("weights"), dtype=np.float64)
+        return w.reshape(self.outputs, self.state_dim) if w.ndim == 1 else w
+
+    @property
+    def bias(self) -> FloatArray:
+        """The K intercepts."""
+        return np.asarray(self._find("bias"), dtype=np.float64)
+
+    def predict(self, states: npt.ArrayLike) -> FloatArray:
+        """Outputs ``y = W x + b`` of one state (D,) or of rows of states (T x D)."""
+        x = np.asarray(states, dtype=np.float64)
+        return x @ self.weights.T + self.bias
+
+    @classmethod
+    def from_proto(cls, m: pb.ReadoutDocument) -> Readout:
+        """From ``pamrc.v1.ReadoutDocument``."""
+        try:
+            doc = json.loads(m.json) if m.json else {}
+        except json.JSONDecodeError:
+            doc = {}
+        return cls(
+            json=m.json,
+            state_dim=m.state_dim,
+            outputs=m.outputs,
+            lambda_=getattr(m, "lambda"),
+            document=doc if isinstance(doc, dict) else {"value": doc},
+        )
+
+
+@dataclass(frozen=True)
+class IpcResult:
+    """Information processing capacity (``pamrc.v1.IpcResponse``; the document is the
+    ``results.json`` of ``pamrc ipc``)."""
+
+    #: C_tot, the sum of every basis's capacity after the threshold.
+    total: float
+    #: Rank of the centred states: the upper bound of ``total``.
+    rank: int
+    #: C summed per total degree.
+    by_degree: Dict[int, float]
+    #: C summed per maximum delay.
+    by_delay: Dict[int, float]
+    #: The full report, parsed.
+    document: Dict[str, Any]
+
+    def components(self) -> Any:
+        """Every basis with its capacity as a ``pandas.DataFrame`` (columns ``basis`` --
+        a tuple of ``(degree, delay)`` --, ``degree``, ``max_delay``, ``capacity``)."""
+        import pandas as pd
+
+        rows = []
+        for c in self.document.get("components", []):
+            basis = tuple((int(d), int(k)) for d, k in c.get("basis", []))
+            rows.append(
+                {
+                    "basis": basis,
+                    "degree": sum(d for d, _ in basis),
+                    "max_delay": max((k for _, k in basis), default=0),
+                    "capacity": float(c.get("capacity", float("nan"))),
+                }
+            )
+        return pd.DataFrame(rows, columns=["basis", "degree", "max_delay", "capacity"])
+
+    @classmethod
+    def from_proto(cls, m: pb.IpcResponse) -> IpcResult:
+        """From ``pamrc.v1.IpcResponse``."""
+        doc = json.loads(m.json) if m.json else {}
+        by_degree = {int(k): float(v) for k, v in doc.get("by_degree", {}).items()}
+        by_delay = {int(k): float(v) for k, v in doc.get("by_delay", {}).items()}
+        return cls(total=m.total, rank=m.rank, by_degree=by_degree, by_delay=by_delay, document=doc)
+
+
+@dataclass(frozen=True, eq=False)
+class LoadBranch:
+    """The diagram's values at one load (``pamrc.v1.LoadBranches``)."""
+
+    load_n: float
+    values: FloatArray
+    #: "static", "periodic:K" or "chaotic" (EXTREMA / VALUES).
+    regime: str
+    dominant_period_s: Optional[float]
+
+    @classmethod
+    def from_proto(cls, m: pb.LoadBranches) -> LoadBranch:
+        """From ``pamrc.v1.LoadBranches``."""
+        return cls(
+            load_n=m.load_n,
+            values=_array(m.values),
+            regime=m.regime,
+            dominant_period_s=m.dominant_period_s if m.HasField("dominant_period_s") else None,
+        )
+
+
+@dataclass(frozen=True)
+class Bifurcation:
+    """A bifurcation diagram: values per load (``pamrc.v1.BifurcationResponse``)."""
+
+    loads: Tuple[LoadBranch, ...]
+
+    def __iter__(self) -> Any:
+        return iter(self.loads)
+
+    def __len__(self) -> int:
+        return len(self.loads)
+
+    @property
+    def loads_n(self) -> FloatArray:
+        """The loads, in order."""
+        return np.asarray([b.load_n for b in self.loads], dtype=np.float64)
+
+    def points(self) -> Tuple[FloatArray, FloatArray]:
+        """``(load_n, value)`` of every point, for a scatter plot."""
+        xs = [np.full(b.values.shape, b.load_n) for b in self.loads]
+        ys = [b.values for b in self.loads]
+        if not xs:
+            return np.zeros(0), np.zeros(0)
+        return np.concatenate(xs), np.concatenate(ys)
+
+    def to_pandas(self) -> Any:
+        """Long format ``pandas.DataFrame``: one row per point (``load_n``, ``value``,
+        ``regime``, ``dominant_period_s``)."""
+        import pandas as pd
+
+        rows = [
+            {"load_n": b.load_n, "value": float(v), "regime": b.regime, "dominant_period_s": b.dominant_period_s}
+            for b in self.loads
+            for v in b.values
+        ]
+        return pd.DataFrame(rows, columns=["load_n", "value", "regime", "dominant_period_s"])
+
+    @classmethod
+    def from_proto(cls, m: pb.BifurcationResponse) -> Bifurcation:
+        """From ``pamrc.v1.BifurcationResponse``."""
+        return cls(tuple(LoadBranch.from_proto(b) for b in m.loads))
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    """A recording's description (``pamrc.v1.RecordingInfo``)."""
+
+    recording_id: str
+    session_id: str
+    status: RecordingStatus
+    #: Rows flushed to disk.
+    rows: int
+    #: Column names of the Parquet schema.
+    columns: Tuple[str, ...]
+    #: The manifest JSON, parsed (session settings, rigs, sensors, timestamps).
+    manifest: Dict[str, Any]
+    #: Directory of the recording on the server.
+    path: str
+
+    @classmethod
+    def from_proto(cls, m: pb.RecordingInfo) -> RecordingInfo:
+        """From ``pamrc.v1.RecordingInfo``."""
+        try:
+            manifest = json.loads(m.manifest_json) if m.manifest_json else {}
+        except json.JSONDecodeError:
+            manifest = {"raw": m.manifest_json}
+        return cls(
+            recording_id=m.recording_id,
+            session_id=m.session_id,
+            status=_enum(RecordingStatus, m.status),
+            rows=m.rows,
+            columns=tuple(m.columns),
+            manifest=manifest if isinstance(manifest, dict) else {"value": manifest},
+            path=m.path,
+        )
+
+
+def sensors_of(rigs: List[RigState]) -> Dict[str, Tuple[str, ...]]:
+    """Sensor names by rig id."""
+    return {r.id: r.info.sensor_names for r in rigs}

@@ -1,0 +1,327 @@
+"""Phases, load schedules, targets and ridge settings: the pieces of a protocol
+(``Phase``, ``LoadSchedule``, ``Target``, ``RidgeSettings`` in ``service.proto``).
+
+A protocol is a list of phases that the server runs next to the rigs::
+
+    from pamrc import Phase, Sine, LoadSchedule
+
+    sine = Sine(period_s=1.2)
+    protocol = [
+        Phase.washout(1000, sine, load=LoadSchedule.constant(100)),
+        Phase.collect(4000, sine, offset=1000),
+        Phase.train(ridge=1e-4),
+        Phase.open(1000, sine, offset=5000),
+        Phase.closed(62000, load=LoadSchedule.ramp(100, 250, 5, every_steps=2000)),
+    ]
+
+Wherever a signal is asked for, a signal constructor (:class:`pamrc.Sine`, ...), a 1-D
+array of pressures (becomes a :class:`pamrc.Sequence`), or a list with one signal per rig
+is accepted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Iterable, List, Optional, Tuple, Union
+from typing import Sequence as Seq
+
+import numpy as np
+
+from pamrc.models import PhaseKind, TargetKind
+from pamrc.signals import Sequence, Signal, is_signal, signal_from_proto
+from pamrc.v1 import service_pb2 as pb
+
+__all__ = [
+    "LoadSchedule",
+    "Ridge",
+    "RidgeLike",
+    "Target",
+    "Phase",
+    "SignalLike",
+    "signals_tuple",
+    "ridge_proto",
+]
+
+#: What a phase accepts as its drive: one signal, a 1-D array of pressures, or one per rig.
+SignalLike = Union[Signal, Seq[Signal], "np.ndarray[Any, Any]", Seq[float]]
+
+
+@dataclass(frozen=True)
+class LoadSchedule:
+    """Load from ``start_n``, changed by ``step_n`` every ``every_steps`` steps, never
+    past ``stop_n`` (``pamrc.v1.LoadSchedule``). ``every_steps = 0`` holds ``start_n``."""
+
+    start_n: float
+    stop_n: Optional[float] = None
+    step_n: float = 0.0
+    every_steps: int = 0
+
+    @classmethod
+    def constant(cls, load_n: float) -> LoadSchedule:
+        """A constant load."""
+        return cls(start_n=load_n, stop_n=load_n, step_n=0.0, every_steps=0)
+
+    @classmethod
+    def ramp(cls, start_n: float, stop_n: float, step_n: float, every_steps: int) -> LoadSchedule:
+        """``start_n``, then ``+step_n`` every ``every_steps`` steps up to ``stop_n`` (the
+        paper's sweep: ``ramp(100, 250, 5, 2000)``)."""
+        return cls(start_n=start_n, stop_n=stop_n, step_n=step_n, every_steps=every_steps)
+
+    def load_at(self, i: int) -> float:
+        """The load at step ``i`` of the schedule (the server's rule, for plots)."""
+        stop = self.start_n if self.stop_n is None else self.stop_n
+        if self.every_steps == 0 or self.step_n == 0.0:
+            return float(self.start_n)
+        v = self.start_n + self.step_n * (i // self.every_steps)
+        return float(min(v, stop) if self.step_n > 0 else max(v, stop))
+
+    def to_proto(self) -> pb.LoadSchedule:
+        """The ``pamrc.v1.LoadSchedule`` message."""
+        stop = self.start_n if self.stop_n is None else self.stop_n
+        return pb.LoadSchedule(
+            start_n=float(self.start_n),
+            stop_n=float(stop),
+            step_n=float(self.step_n),
+            every_steps=int(self.every_steps),
+        )
+
+    @classmethod
+    def from_proto(cls, m: pb.LoadSchedule) -> LoadSchedule:
+        """From ``pamrc.v1.LoadSchedule``."""
+        return cls(m.start_n, m.stop_n, m.step_n, m.every_steps)
+
+
+def _proto_enum(value: int) -> Any:
+    """An enum value for a protobuf constructor (its stubs want the protobuf enum type)."""
+    return int(value)
+
+
+def _load(load: Union[LoadSchedule, float, None]) -> Optional[LoadSchedule]:
+    if load is None or isinstance(load, LoadSchedule):
+        return load
+    return LoadSchedule.constant(float(load))
+
+
+@dataclass(frozen=True)
+class Ridge:
+    """Ridge settings of the readout (``pamrc.v1.RidgeSettings``): a fixed ``lambda_``
+    (0 = the server default 1e-4), or a ``grid`` of candidates chosen on the last 10% of
+    the collected rows."""
+
+    lambda_: float = 0.0
+    grid: Tuple[float, ...] = ()
+
+    def to_proto(self) -> pb.RidgeSettings:
+        """The ``pamrc.v1.RidgeSettings`` message."""
+        msg = pb.RidgeSettings(lambda_grid=[float(x) for x in self.grid])
+        setattr(msg, "lambda", float(self.lambda_))
+        return msg
+
+
+#: A :class:`Ridge`, a fixed lambda (float), or a grid of candidates (sequence of floats).
+RidgeLike = Union[Ridge, float, Seq[float], None]
+
+
+def ridge_proto(ridge: RidgeLike) -> Optional[pb.RidgeSettings]:
+    """``pamrc.v1.RidgeSettings`` of ``ridge`` (``None`` for ``None``)."""
+    if ridge is None:
+        return None
+    if isinstance(ridge, Ridge):
+        return ridge.to_proto()
+    if isinstance(ridge, (int, float, np.floating, np.integer)):
+        return Ridge(lambda_=float(ridge)).to_proto()
+    return Ridge(grid=tuple(float(x) for x in ridge)).to_proto()
+
+
+@dataclass(frozen=True)
+class Target:
+    """What a COLLECT phase learns (``pamrc.v1.Target``): the next input (teacher forcing,
+    the default) or a sensor reading at a sub-sample of the same step."""
+
+    kind: TargetKind = TargetKind.NEXT_INPUT
+    sensor: str = ""
+    subsample: int = 0
+
+    @classmethod
+    def next_input(cls) -> Target:
+        """Teacher forcing: each rig's next input p*_{n+1}."""
+        return cls(TargetKind.NEXT_INPUT)
+
+    @classmethod
+    def sensor_at(cls, sensor: str, subsample: int = 0) -> Target:
+        """Sensor ``sensor`` of each rig at sub-sample ``subsample`` of the same step (e.g.
+        length emulation)."""
+        return cls(TargetKind.SENSOR, sensor, subsample)
+
+    def to_proto(self) -> pb.Target:
+        """The ``pamrc.v1.Target`` message."""
+        return pb.Target(kind=_proto_enum(self.kind), sensor=self.sensor, subsample=int(self.subsample))
+
+
+def signals_tuple(signal: Optional[SignalLike]) -> Tuple[Signal, ...]:
+    """Normalises a phase's drive to a tuple of signals (empty for ``None``): a signal,
+    a 1-D array of pressures, a 2-D array (one row per rig), or a list of signals."""
+    if signal is None:
+        return ()
+    if is_signal(signal):
+        return (signal,)  # type: ignore[return-value]
+    if isinstance(signal, np.ndarray):
+        if signal.ndim == 1:
+            return (Sequence(signal),)
+        if signal.ndim == 2:
+            return tuple(Sequence(row) for row in signal)
+        raise ValueError(f"a drive array must be 1-D (all rigs) or 2-D (one row per rig), got shape {signal.shape}")
+    items: List[Any] = list(signal)  # type: ignore[arg-type]
+    if items and all(is_signal(s) for s in items):
+        return tuple(items)
+    if all(isinstance(s, (int, float, np.floating, np.integer)) for s in items):
+        return (Sequence(items),)
+    raise TypeError(
+        "a drive is a signal (Sine(...), Uniform(...), ...), an array of pressures, or a list of signals "
+        f"(one per rig); got {type(signal).__name__}"
+    )
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of a protocol (``pamrc.v1.Phase``). Build with :meth:`washout`,
+    :meth:`collect`, :meth:`train`, :meth:`open` and :meth:`closed`."""
+
+    kind: PhaseKind
+    #: Steps (not for TRAIN).
+    steps: int = 0
+    #: Drive per rig: one for all rigs, or one per rig.
+    signals: Tuple[Signal, ...] = ()
+    #: Start index into the signal.
+    offset: int = 0
+    #: Load schedule applied to every rig during the phase (``None``: keep).
+    load: Optional[LoadSchedule] = None
+    #: COLLECT only.
+    target: Optional[Target] = None
+    #: Label for recordings and progress.
+    label: str = ""
+    #: TRAIN only: overrides the session's ridge settings.
+    ridge: Optional[Ridge] = None
+
+    @classmethod
+    def washout(
+        cls,
+        steps: int,
+        signal: SignalLike,
+        *,
+        offset: int = 0,
+        load: Union[LoadSchedule, float, None] = None,
+        label: str = "",
+    ) -> Phase:
+        """Open loop with ``signal`` for ``steps`` steps; nothing collected."""
+        return cls(PhaseKind.WASHOUT, int(steps), signals_tuple(signal), int(offset), _load(load), None, label)
+
+    @classmethod
+    def collect(
+        cls,
+        steps: int,
+        signal: SignalLike,
+        *,
+        target: Optional[Target] = None,
+        offset: int = 0,
+        load: Union[LoadSchedule, float, None] = None,
+        label: str = "",
+    ) -> Phase:
+        """Open loop with ``signal``; ``(x_n, target)`` rows collected for training.
+        The default target is teacher forcing (the next input), which reads one more
+        value of the signal than ``steps``."""
+        return cls(
+            PhaseKind.COLLECT,
+            int(steps),
+            signals_tuple(signal),
+            int(offset),
+            _load(load),
+            target if target is not None else Target.next_input(),
+            label,
+        )
+
+    @classmethod
+    def train(cls, *, ridge: RidgeLike = None, label: str = "") -> Phase:
+        """Fit the readout on everything collected; ``ridge`` overrides the session's
+        settings (a lambda, a grid, or a :class:`Ridge`)."""
+        r: Optional[Ridge]
+        if ridge is None or isinstance(ridge, Ridge):
+            r = ridge
+        elif isinstance(ridge, (int, float, np.floating, np.integer)):
+            r = Ridge(lambda_=float(ridge))
+        else:
+            r = Ridge(grid=tuple(float(x) for x in ridge))
+        return cls(PhaseKind.TRAIN, 0, (), 0, None, None, label, r)
+
+    @classmethod
+    def open(
+        cls,
+        steps: int,
+        signal: SignalLike,
+        *,
+        offset: int = 0,
+        load: Union[LoadSchedule, float, None] = None,
+        label: str = "",
+    ) -> Phase:
+        """Open loop with ``signal``; the readout's outputs are computed (and their NMSE
+        against the next input is reported)."""
+        return cls(PhaseKind.OPEN, int(steps), signals_tuple(signal), int(offset), _load(load), None, label)
+
+    @classmethod
+    def closed(
+        cls,
+        steps: int,
+        *,
+        load: Union[LoadSchedule, float, None] = None,
+        signal: Optional[SignalLike] = None,
+        offset: int = 0,
+        label: str = "",
+    ) -> Phase:
+        """Closed loop (paper Eq. 6) for ``steps`` steps: each output, clamped, drives its
+        rig. ``signal`` is optional: the reference the outputs are compared with, and
+        what drives the rigs if the phase is switched to open loop."""
+        return cls(PhaseKind.CLOSED, int(steps), signals_tuple(signal), int(offset), _load(load), None, label)
+
+    def to_proto(self) -> pb.Phase:
+        """The ``pamrc.v1.Phase`` message."""
+        msg = pb.Phase(
+            kind=_proto_enum(self.kind),
+            steps=int(self.steps),
+            signals=[s.to_proto() for s in self.signals],
+            signal_offset=int(self.offset),
+            label=self.label,
+        )
+        if self.load is not None:
+            msg.load.CopyFrom(self.load.to_proto())
+        if self.target is not None:
+            msg.target.CopyFrom(self.target.to_proto())
+        if self.ridge is not None:
+            msg.ridge.CopyFrom(self.ridge.to_proto())
+        return msg
+
+    @classmethod
+    def from_proto(cls, m: pb.Phase) -> Phase:
+        """From ``pamrc.v1.Phase``."""
+        return cls(
+            kind=PhaseKind(m.kind) if m.kind in PhaseKind._value2member_map_ else PhaseKind.UNSPECIFIED,
+            steps=m.steps,
+            signals=tuple(signal_from_proto(s) for s in m.signals),
+            offset=m.signal_offset,
+            load=LoadSchedule.from_proto(m.load) if m.HasField("load") else None,
+            target=Target(TargetKind(m.target.kind), m.target.sensor, m.target.subsample)
+            if m.HasField("target")
+            else None,
+            label=m.label,
+            ridge=Ridge(getattr(m.ridge, "lambda"), tuple(m.ridge.lambda_grid)) if m.HasField("ridge") else None,
+        )
+
+
+def phases_proto(phases: Iterable[Phase]) -> List[pb.Phase]:
+    """Messages of ``phases``; raises ``TypeError`` for anything that is not a
+    :class:`Phase`."""
+    out = []
+    for i, p in enumerate(phases):
+        if not isinstance(p, Phase):
+            raise TypeError(f"phase {i} is a {type(p).__name__}, not a pamrc.Phase (use Phase.washout(...), ...)")
+        out.append(p.to_proto())
+    return out

@@ -1,0 +1,605 @@
+"""Sessions: a reservoir run on one or more rigs, steered from Python while the loop runs
+server-side (:class:`Session`), and whole protocols run server-side
+(:class:`ProtocolRun`).
+
+Phases queue on the server and run one after the other; methods that queue a phase
+(:meth:`Session.washout`, :meth:`Session.collect`, :meth:`Session.drive`, ...) wait for
+it to end by default (``wait=False`` returns as soon as it is queued, e.g. to switch the
+mode or the load while it runs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Dict, Iterator, List, Mapping, Optional, Tuple, Union
+
+import numpy as np
+
+from pamrc._stream import Stream
+from pamrc.errors import NotFound
+from pamrc.models import (
+    Bifurcation,
+    BifurcationKind,
+    Finished,
+    FloatArray,
+    IpcResult,
+    PhaseDone,
+    PhaseKind,
+    PhaseResult,
+    Progress,
+    ProtocolEvent,
+    Readout,
+    RunResult,
+    SessionInfo,
+    Started,
+    StepEvent,
+    TrainResult,
+    protocol_event_from_proto,
+)
+from pamrc.phases import LoadSchedule, Phase, RidgeLike, SignalLike, Target, phases_proto, ridge_proto
+from pamrc.v1 import service_pb2 as pb
+
+if TYPE_CHECKING:
+    from pamrc.client import Client
+    from pamrc.recording import Recording
+
+__all__ = ["Session", "ProtocolRun", "ProtocolResult", "StepTable"]
+
+
+class Session:
+    """A session on the server (see :meth:`pamrc.Client.create_session`).
+
+    As a context manager the session is deleted (its rigs released, its recording
+    finished) when the block ends.
+    """
+
+    def __init__(self, client: Client, info: SessionInfo) -> None:
+        self._client = client
+        #: The last :class:`SessionInfo` the server sent (refresh with :meth:`refresh`).
+        self.info = info
+
+    # -- identity ---------------------------------------------------------------------
+
+    @property
+    def id(self) -> str:
+        """The session id."""
+        return self.info.session_id
+
+    @property
+    def rig_ids(self) -> Tuple[str, ...]:
+        """The rigs, in state order."""
+        return self.info.rig_ids
+
+    @property
+    def recording_id(self) -> str:
+        """The recording's id (empty unless created with ``record=True``)."""
+        return self.info.recording_id
+
+    def __repr__(self) -> str:
+        i = self.info
+        return f"Session({i.session_id!r}, rigs={list(i.rig_ids)}, state={i.state.name}, steps={i.steps})"
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            self.delete()
+        except NotFound:
+            pass
+
+    def refresh(self, *, timeout_s: Optional[float] = None) -> SessionInfo:
+        """Fetches the session's current info (``Sessions.GetSession``)."""
+        self.info = self._client._get_session(self.id, timeout_s)
+        return self.info
+
+    # -- phases -----------------------------------------------------------------------
+
+    def run(
+        self, phases: Union[Phase, List[Phase]], *, wait: bool = True, timeout_s: Optional[float] = None
+    ) -> RunResult:
+        """Queues phases (``Sessions.Run``); with ``wait``, returns when they have ended,
+        with their results."""
+        ps = [phases] if isinstance(phases, Phase) else list(phases)
+        req = pb.RunRequest(session_id=self.id, phases=phases_proto(ps), wait=bool(wait))
+        c = self._client
+        t = timeout_s if timeout_s is not None else (c.wait_timeout_s if wait else c.timeout_s)
+        resp = c._unary("Sessions", "Run", c._sessions.Run, req, t)
+        result = RunResult.from_proto(resp)
+        self.info = result.session
+        return result
+
+    def washout(
+        self,
+        signal: SignalLike,
+        steps: int,
+        *,
+        offset: int = 0,
+        load: Union[LoadSchedule, float, None] = None,
+        label: str = "",
+        wait: bool = True,
+        timeout_s: Optional[float] = None,
+    ) -> RunResult:
+        """Drives open loop with ``signal`` for ``steps`` steps, collecting nothing."""
+        return self.run(
+            Phase.washout(steps, signal, offset=offset, load=load, label=label), wait=wait, timeout_s=timeout_s
+        )
+
+    def collect(
+        self,
+        signal: SignalLike,
+        steps: int,
+        *,
+        target: Optional[Target] = None,
+        offset: int = 0,
+        load: Union[LoadSchedule, float, None] = None,
+        label: str = "",
+        wait: bool = True,
+        timeout_s: Optional[float] = None,
+    ) -> RunResult:
+        """Drives open loop with ``signal`` and collects ``(x_n, target)`` rows for
+        training; the default target is teacher forcing (the next input)."""
+        phase = Phase.collect(steps, signal, target=target, offset=offset, load=load, label=label)
+        return self.run(phase, wait=wait, timeout_s=timeout_s)
+
+    def drive(
+        self,
+        signal: SignalLike,
+        steps: int,
+        *,
+        offset: int = 0,
+        load: Union[LoadSchedule, float, None] = None,
+        label: str = "",
+        wait: bool = True,
+        timeout_s: Optional[float] = None,
+    ) -> RunResult:
+        """Drives open loop with ``signal`` for ``steps`` steps (an OPEN phase: with a
+        readout, its outputs are computed and streamed)."""
+        return self.run(
+            Phase.open(steps, signal, offset=offset, load=load, label=label), wait=wait, timeout_s=timeout_s
+        )
+
+    def train(self, ridge: RidgeLike = None, *, timeout_s: Optional[float] = None) -> TrainResult:
+        """Fits the readout on everything collected (``Sessions.Train``); ``ridge``
+        overrides the session's settings (a lambda, a grid, or a :class:`pamrc.Ridge`)."""
+        req = pb.TrainRequest(session_id=self.id)
+        r = ridge_proto(ridge)
+        if r is not None:
+            req.ridge.CopyFrom(r)
+        c = self._client
+        resp = c._unary(
+            "Sessions", "Train", c._sessions.Train, req, c.wait_timeout_s if timeout_s is None else timeout_s
+        )
+        return TrainResult.from_proto(resp)
+
+    def set_mode(self, closed: bool, *, timeout_s: Optional[float] = None) -> int:
+        """Switches the running phase between open and closed loop from the next step;
+        returns that step (``Sessions.SetMode``)."""
+        c = self._client
+        resp = c._unary(
+            "Sessions",
+            "SetMode",
+            c._sessions.SetMode,
+            pb.SetModeRequest(session_id=self.id, closed=bool(closed)),
+            timeout_s,
+        )
+        return int(resp.from_step)
+
+    def close_loop(
+        self,
+        steps: Optional[int] = None,
+        *,
+        load: Union[LoadSchedule, float, None] = None,
+        signal: Optional[SignalLike] = None,
+        offset: int = 0,
+        label: str = "",
+        wait: bool = True,
+        timeout_s: Optional[float] = None,
+    ) -> Union[int, RunResult]:
+        """Closed loop.
+
+        - ``steps=None``: switches the *running* phase to closed loop from the next step
+          (``SetMode``); returns that step.
+        - ``steps=N``: runs a CLOSED phase of N steps (``Run``); returns its result.
+        """
+        if steps is None:
+            return self.set_mode(True, timeout_s=timeout_s)
+        phase = Phase.closed(steps, load=load, signal=signal, offset=offset, label=label)
+        return self.run(phase, wait=wait, timeout_s=timeout_s)
+
+    def open_loop(
+        self,
+        signal: Optional[SignalLike] = None,
+        steps: Optional[int] = None,
+        *,
+        offset: int = 0,
+        load: Union[LoadSchedule, float, None] = None,
+        label: str = "",
+        wait: bool = True,
+        timeout_s: Optional[float] = None,
+    ) -> Union[int, RunResult]:
+        """Open loop.
+
+        - no ``steps``: switches the *running* phase to open loop from the next step
+          (``SetMode``); returns that step. The phase's signal drives the rigs, or the last
+          command is held if it has none.
+        - ``signal`` and ``steps``: runs an OPEN phase (as :meth:`drive`).
+        """
+        if steps is None:
+            if signal is not None:
+                raise ValueError("open_loop(signal, steps): give steps with a signal, or neither to switch the mode")
+            return self.set_mode(False, timeout_s=timeout_s)
+        if signal is None:
+            raise ValueError("an OPEN phase needs a signal: open_loop(signal, steps)")
+        return self.drive(signal, steps, offset=offset, load=load, label=label, wait=wait, timeout_s=timeout_s)
+
+    def set_load(self, load_n: float, *, timeout_s: Optional[float] = None) -> int:
+        """Sets the load of every rig of the session from the next step; returns that
+        step (``Sessions.SetSessionLoad``)."""
+        c = self._client
+        req = pb.SetSessionLoadRequest(session_id=self.id, load_n=float(load_n))
+        resp = c._unary("Sessions", "SetSessionLoad", c._sessions.SetSessionLoad, req, timeout_s)
+        return int(resp.from_step)
+
+    def schedule_load(
+        self,
+        start: Union[float, LoadSchedule],
+        stop: Optional[float] = None,
+        step: float = 0.0,
+        every: int = 0,
+        *,
+        timeout_s: Optional[float] = None,
+    ) -> int:
+        """Schedules the load of every rig from the next step: ``start`` N, then
+        ``+step`` every ``every`` steps, never past ``stop`` (or pass a
+        :class:`pamrc.LoadSchedule`); returns the step it starts from
+        (``Sessions.SetSessionLoad``)."""
+        sched = start if isinstance(start, LoadSchedule) else LoadSchedule(float(start), stop, float(step), int(every))
+        c = self._client
+        req = pb.SetSessionLoadRequest(session_id=self.id, schedule=sched.to_proto())
+        resp = c._unary("Sessions", "SetSessionLoad", c._sessions.SetSessionLoad, req, timeout_s)
+        return int(resp.from_step)
+
+    def stop(self, *, timeout_s: Optional[float] = None) -> SessionInfo:
+        """Stops the running phase and drops the queue; the session stays
+        (``Sessions.StopSession``)."""
+        c = self._client
+        resp = c._unary(
+            "Sessions", "StopSession", c._sessions.StopSession, pb.StopSessionRequest(session_id=self.id), timeout_s
+        )
+        self.info = SessionInfo.from_proto(resp)
+        return self.info
+
+    def delete(self, *, timeout_s: Optional[float] = None) -> None:
+        """Stops and removes the session, releasing its rigs; its recording is finished
+        (``Sessions.DeleteSession``)."""
+        c = self._client
+        c._unary(
+            "Sessions",
+            "DeleteSession",
+            c._sessions.DeleteSession,
+            pb.DeleteSessionRequest(session_id=self.id),
+            timeout_s,
+        )
+
+    # -- streams ----------------------------------------------------------------------
+
+    def steps(
+        self,
+        *,
+        include_state: bool = False,
+        include_samples: bool = False,
+        idle_timeout_s: Optional[float] = None,
+        timeout_s: Optional[float] = None,
+    ) -> Stream[StepEvent]:
+        """Every step as it happens (``Sessions.StreamSteps``): n, u_n, y_hat_n, target,
+        load (numpy arrays, one entry per rig / output), and with ``include_state`` the
+        state x_n, with ``include_samples`` each rig's L x M samples. An observer that
+        reads too slowly skips steps and is told (:attr:`StepEvent.skipped`)."""
+        c = self._client
+        rig_ids = self.rig_ids
+        req = pb.StreamStepsRequest(
+            session_id=self.id, include_state=bool(include_state), include_samples=bool(include_samples)
+        )
+        return c._stream(
+            "Sessions",
+            "StreamSteps",
+            c._sessions.StreamSteps,
+            req,
+            lambda m: StepEvent.from_proto(m, rig_ids),
+            timeout_s,
+            idle_timeout_s,
+        )
+
+    def run_protocol(
+        self,
+        phases: List[Phase],
+        *,
+        stream_steps: bool = False,
+        include_state: bool = False,
+        idle_timeout_s: Optional[float] = None,
+        timeout_s: Optional[float] = None,
+    ) -> ProtocolRun:
+        """Runs ``phases`` server-side on this session, streaming progress, phase results
+        and (with ``stream_steps``) every step (``Sessions.RunProtocol``)."""
+        req = pb.RunProtocolRequest(
+            session_id=self.id,
+            phases=phases_proto(phases),
+            stream_steps=bool(stream_steps),
+            include_state=bool(include_state),
+        )
+        return self._client._run_protocol(req, idle_timeout_s, timeout_s)
+
+    # -- readout, analysis, recording --------------------------------------------------
+
+    def readout(self, *, timeout_s: Optional[float] = None) -> Readout:
+        """The trained readout (``Readouts.GetReadout``)."""
+        return self._client.readout(self.id, timeout_s=timeout_s)
+
+    def put_readout(
+        self, readout: Union[Readout, str, Mapping[str, Any]], *, timeout_s: Optional[float] = None
+    ) -> Readout:
+        """Sets the readout from a document of :meth:`readout` (``Readouts.PutReadout``)."""
+        return self._client.put_readout(self.id, readout, timeout_s=timeout_s)
+
+    def _recording_id(self) -> str:
+        if not self.info.recording_id:
+            self.refresh()
+        if not self.info.recording_id:
+            raise ValueError(f"session {self.id} does not record; create it with record=True")
+        return self.info.recording_id
+
+    def recording(self) -> Recording:
+        """The session's recording (created with ``record=True``)."""
+        return self._client.recording(self._recording_id())
+
+    def ipc(self, **kwargs: Any) -> IpcResult:
+        """IPC of this session's recording; arguments as :meth:`pamrc.Client.ipc`."""
+        return self._client.ipc(self._recording_id(), **kwargs)
+
+    def bifurcation(
+        self,
+        kind: Union[str, BifurcationKind] = "extrema",
+        *,
+        sensor: str = "",
+        discard_steps: int = 0,
+        last_steps: int = 0,
+        timeout_s: Optional[float] = None,
+    ) -> Bifurcation:
+        """Bifurcation diagram of this session's recording; see
+        :meth:`pamrc.Client.bifurcation`."""
+        return self._client.bifurcation(
+            self._recording_id(),
+            kind,
+            sensor=sensor,
+            discard_steps=discard_steps,
+            last_steps=last_steps,
+            timeout_s=timeout_s,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class StepTable:
+    """Steps as columns (one row per step): what :meth:`ProtocolRun.wait` collects from a
+    streamed protocol. 2-D columns have one column per rig (``u_mpa``, ``load_n``) or per
+    output (``y_hat``, ``target``); missing values are NaN."""
+
+    n: np.ndarray[Any, np.dtype[np.uint64]]
+    phase: Tuple[str, ...]
+    phase_kind: np.ndarray[Any, np.dtype[np.int64]]
+    closed: np.ndarray[Any, np.dtype[np.bool_]]
+    u_mpa: FloatArray
+    y_hat: FloatArray
+    target: FloatArray
+    load_n: FloatArray
+    #: x_n rows (T x D), when the protocol included the state.
+    state: Optional[FloatArray]
+
+    def __len__(self) -> int:
+        return int(self.n.shape[0])
+
+    def where(self, mask: np.ndarray[Any, np.dtype[np.bool_]]) -> StepTable:
+        """The rows where ``mask`` is true."""
+        return StepTable(
+            n=self.n[mask],
+            phase=tuple(p for p, m in zip(self.phase, mask) if m),
+            phase_kind=self.phase_kind[mask],
+            closed=self.closed[mask],
+            u_mpa=self.u_mpa[mask],
+            y_hat=self.y_hat[mask],
+            target=self.target[mask],
+            load_n=self.load_n[mask],
+            state=self.state[mask] if self.state is not None else None,
+        )
+
+    def of_phase(self, label_or_kind: Union[str, PhaseKind]) -> StepTable:
+        """The steps of the phases with this label, or of this kind."""
+        if isinstance(label_or_kind, PhaseKind):
+            return self.where(self.phase_kind == int(label_or_kind))
+        return self.where(np.asarray([p == label_or_kind for p in self.phase], dtype=bool))
+
+    def to_pandas(self) -> Any:
+        """A ``pandas.DataFrame``: ``n``, ``phase``, ``phase_kind``, ``closed``, then
+        ``u_mpa_K``, ``y_hat_K``, ``target_K``, ``load_n_K`` per rig/output K."""
+        import pandas as pd
+
+        cols: Dict[str, Any] = {
+            "n": self.n,
+            "phase": list(self.phase),
+            "phase_kind": [
+                PhaseKind(k).name.lower() if k in PhaseKind._value2member_map_ else "" for k in self.phase_kind
+            ],
+            "closed": self.closed,
+        }
+        for name in ("u_mpa", "y_hat", "target", "load_n"):
+            arr = getattr(self, name)
+            for k in range(arr.shape[1]):
+                cols[f"{name}_{k}"] = arr[:, k]
+        return pd.DataFrame(cols)
+
+    @classmethod
+    def from_events(cls, events: List[pb.StepEvent]) -> StepTable:
+        """Builds the table from ``pamrc.v1.StepEvent`` messages."""
+
+        def matrix(field: str) -> FloatArray:
+            width = max((len(getattr(e, field)) for e in events), default=0)
+            out = np.full((len(events), width), np.nan)
+            for i, e in enumerate(events):
+                v = getattr(e, field)
+                if len(v):
+                    out[i, : len(v)] = v
+            return out
+
+        has_state = any(len(e.state) for e in events)
+        return cls(
+            n=np.asarray([e.n for e in events], dtype=np.uint64),
+            phase=tuple(e.phase for e in events),
+            phase_kind=np.asarray([e.phase_kind for e in events], dtype=np.int64),
+            closed=np.asarray([e.closed for e in events], dtype=bool),
+            u_mpa=matrix("u_mpa"),
+            y_hat=matrix("y_hat"),
+            target=matrix("target"),
+            load_n=matrix("load_n"),
+            state=matrix("state") if has_state else None,
+        )
+
+
+@dataclass(frozen=True)
+class ProtocolResult:
+    """Everything a finished protocol run reported (:meth:`ProtocolRun.wait`)."""
+
+    #: The session it ran on (its state after the protocol).
+    session: SessionInfo
+    #: One result per phase, in order.
+    results: Tuple[PhaseResult, ...]
+    #: The streamed steps (``None`` unless the run streamed steps and they were kept).
+    steps: Optional[StepTable]
+
+    def phase(self, label: str) -> PhaseResult:
+        """The result of the phase labelled ``label``."""
+        for r in self.results:
+            if r.label == label:
+                return r
+        raise KeyError(f"no phase labelled {label!r}; labels: {[r.label for r in self.results]}")
+
+    @property
+    def train(self) -> Optional[TrainResult]:
+        """The fit of the last TRAIN phase, if any."""
+        fits = [r.train for r in self.results if r.train is not None]
+        return fits[-1] if fits else None
+
+
+class ProtocolRun(Iterator[ProtocolEvent]):
+    """A protocol running server-side (``Sessions.RunProtocol``).
+
+    Iterate it for events -- :class:`pamrc.Started`, :class:`pamrc.Progress`,
+    :class:`pamrc.PhaseDone`, :class:`pamrc.StepEvent` (with ``stream_steps``),
+    :class:`pamrc.Finished` -- or call :meth:`wait` for the results. Closing it (or
+    leaving its ``with`` block) before the end cancels the stream; the server then stops
+    the protocol.
+    """
+
+    def __init__(
+        self, client: Client, req: pb.RunProtocolRequest, idle_timeout_s: Optional[float], timeout_s: Optional[float]
+    ) -> None:
+        self._client = client
+        self._rig_ids: Tuple[str, ...] = tuple(req.session.rig_ids)
+        #: The session once the server has said which (``None`` before the first event).
+        self.session: Optional[Session] = None
+        if req.session_id:
+            self.session = Session(client, _placeholder_info(req.session_id, self._rig_ids))
+        #: Phase results received so far.
+        self.results: List[PhaseResult] = []
+        #: The last progress event.
+        self.progress: Optional[Progress] = None
+        #: The session's info at the end (``None`` until finished).
+        self.finished: Optional[SessionInfo] = None
+        self._stream: Stream[Any] = client._stream(
+            "Sessions",
+            "RunProtocol",
+            client._sessions.RunProtocol,
+            req,
+            lambda m: m,
+            timeout_s,
+            idle_timeout_s,
+        )
+
+    def _handle(self, m: pb.ProtocolEvent) -> Optional[ProtocolEvent]:
+        ev = protocol_event_from_proto(m, self._rig_ids)
+        if isinstance(ev, Started):
+            self._rig_ids = ev.session.rig_ids
+            self.session = Session(self._client, ev.session)
+        elif isinstance(ev, Progress):
+            self.progress = ev
+        elif isinstance(ev, PhaseDone):
+            self.results.append(ev.result)
+        elif isinstance(ev, Finished):
+            self.finished = ev.session
+            if self.session is not None:
+                self.session.info = ev.session
+            else:
+                self.session = Session(self._client, ev.session)
+        return ev
+
+    def __iter__(self) -> ProtocolRun:
+        return self
+
+    def __next__(self) -> ProtocolEvent:
+        while True:
+            m = next(self._stream)
+            ev = self._handle(m)
+            if ev is not None:
+                return ev
+
+    def wait(self, *, keep_steps: bool = True) -> ProtocolResult:
+        """Consumes the rest of the stream and returns the results; streamed steps are
+        gathered into a :class:`StepTable` (``keep_steps=False`` drops them)."""
+        raw: List[pb.StepEvent] = []
+        for m in self._stream:
+            if m.WhichOneof("event") == "step":
+                if keep_steps:
+                    raw.append(m.step)
+                continue
+            self._handle(m)
+        if self.finished is None:
+            from pamrc.errors import ProtocolError
+
+            raise ProtocolError("RunProtocol ended without a 'finished' event", method="/pamrc.v1.Sessions/RunProtocol")
+        return ProtocolResult(
+            session=self.finished,
+            results=tuple(self.results),
+            steps=StepTable.from_events(raw) if raw else None,
+        )
+
+    def close(self) -> None:
+        """Cancels the stream."""
+        self._stream.close()
+
+    def __enter__(self) -> ProtocolRun:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _placeholder_info(session_id: str, rig_ids: Tuple[str, ...]) -> SessionInfo:
+    from pamrc.models import SessionState
+
+    return SessionInfo(
+        session_id=session_id,
+        owner="",
+        rig_ids=rig_ids,
+        sensors=(),
+        state_dim=0,
+        outputs=0,
+        state=SessionState.UNSPECIFIED,
+        steps=0,
+        collected=0,
+        has_readout=False,
+        closed_loop=False,
+        recording_id="",
+        error="",
+        queued_phases=0,
+        clamp_min_mpa=0.0,
+        clamp_max_mpa=0.0,
+    )
