@@ -11,7 +11,7 @@ mode or the load while it runs).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Dict, Iterator, List, Mapping, Optional, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, Iterator, List, Mapping, Optional, Tuple, Union, overload
 
 import numpy as np
 
@@ -185,6 +185,22 @@ class Session:
         )
         return int(resp.from_step)
 
+    @overload
+    def close_loop(self, steps: None = None, *, timeout_s: Optional[float] = None) -> int: ...
+
+    @overload
+    def close_loop(
+        self,
+        steps: int,
+        *,
+        load: Union[LoadSchedule, float, None] = None,
+        signal: Optional[SignalLike] = None,
+        offset: int = 0,
+        label: str = "",
+        wait: bool = True,
+        timeout_s: Optional[float] = None,
+    ) -> RunResult: ...
+
     def close_loop(
         self,
         steps: Optional[int] = None,
@@ -206,6 +222,22 @@ class Session:
             return self.set_mode(True, timeout_s=timeout_s)
         phase = Phase.closed(steps, load=load, signal=signal, offset=offset, label=label)
         return self.run(phase, wait=wait, timeout_s=timeout_s)
+
+    @overload
+    def open_loop(self, signal: None = None, steps: None = None, *, timeout_s: Optional[float] = None) -> int: ...
+
+    @overload
+    def open_loop(
+        self,
+        signal: SignalLike,
+        steps: int,
+        *,
+        offset: int = 0,
+        load: Union[LoadSchedule, float, None] = None,
+        label: str = "",
+        wait: bool = True,
+        timeout_s: Optional[float] = None,
+    ) -> RunResult: ...
 
     def open_loop(
         self,
