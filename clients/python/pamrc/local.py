@@ -69,11 +69,11 @@ def binary_candidates(hints: Sequence[Union[str, os.PathLike[str]]] = ()) -> Lis
     exe = "pamrc.exe" if sys.platform == "win32" else "pamrc"
     out: List[Path] = []
     env_target = os.environ.get("CARGO_TARGET_DIR")
+    if env_target:
+        out.append(Path(env_target) / "release" / exe)
     hint_paths = [Path(h).resolve() for h in hints] + [Path.cwd(), Path(__file__).resolve().parent]
     for root in _repo_roots(hint_paths):
         out.append(root / "target" / "release" / exe)
-    if env_target:
-        out.append(Path(env_target) / "release" / exe)
     out.append(Path.home() / ".cache" / "pamrc-target" / "release" / exe)
     return out
 
@@ -82,8 +82,8 @@ def find_pamrc_binary(
     explicit: Optional[Union[str, os.PathLike[str]]] = None, hints: Sequence[Union[str, os.PathLike[str]]] = ()
 ) -> Path:
     """The ``pamrc`` binary: ``explicit`` if given, else ``$PAMRC_BIN``, else ``pamrc`` on
-    ``PATH``, else ``target/release/pamrc`` of the repository around ``hints`` / the
-    current directory / this package, else ``$CARGO_TARGET_DIR/release/pamrc``, else
+    ``PATH``, else ``$CARGO_TARGET_DIR/release/pamrc``, else ``target/release/pamrc`` of
+    the repository around ``hints`` / the current directory / this package, else
     ``~/.cache/pamrc-target/release/pamrc``. Raises :class:`BinaryNotFound` naming every
     place tried (build it with ``cargo build --release``)."""
     tried: List[str] = []

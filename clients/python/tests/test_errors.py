@@ -1,0 +1,52 @@
+"""The exception hierarchy: one class per status code, usable with the builtin exception
+families; and a real call to a port nobody listens on raises Unavailable."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import grpc
+import pytest
+
+import pamrc
+from pamrc import errors
+
+
+def test_each_status_code_has_its_class():
+    for code in grpc.StatusCode:
+        cls = errors.error_class(code)
+        if code is grpc.StatusCode.OK:
+            assert cls is errors.PamrcError
+        else:
+            assert cls is not errors.PamrcError and cls.code is code, code
+
+
+def test_classes_join_the_builtin_families():
+    assert issubclass(errors.NotFound, LookupError)
+    assert issubclass(errors.DeadlineExceeded, TimeoutError)
+    assert issubclass(errors.Unavailable, ConnectionError)
+    assert all(issubclass(errors.error_class(c), errors.PamrcError) for c in grpc.StatusCode)
+
+
+def test_message_is_kept_verbatim():
+    e = errors.InvalidArgument("pressure_mpa must be finite, got NaN", method="/pamrc.v1.Rigs/StepRig")
+    assert str(e) == "pressure_mpa must be finite, got NaN" and e.code is grpc.StatusCode.INVALID_ARGUMENT
+    assert "StepRig" in repr(e)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_no_server_is_unavailable_within_the_timeout():
+    with pamrc.Client(f"127.0.0.1:{free_port()}", timeout_s=2.0) as c:
+        t0 = time.monotonic()
+        with pytest.raises(pamrc.Unavailable) as ei:
+            c.rigs()
+        assert time.monotonic() - t0 < 10.0
+        assert ei.value.method == "/pamrc.v1.Rigs/ListRigs"
+        with pytest.raises(pamrc.Unavailable):
+            c.wait_ready(0.5)

@@ -1,0 +1,74 @@
+"""Finding the pamrc binary and starting `pamrc serve`: the failure paths (the success
+path is every server test)."""
+
+from __future__ import annotations
+
+import os
+import stat
+import sys
+from pathlib import Path
+
+import pytest
+
+from pamrc.local import LISTENING_RE, BinaryNotFound, LocalServer, ServerStartError, find_pamrc_binary
+
+
+def test_listening_line_forms():
+    for line, addr in [
+        ("pamrc serve listening on 127.0.0.1:43211", "127.0.0.1:43211"),
+        ("INFO pamrc: gRPC listening on grpc://127.0.0.1:5", "127.0.0.1:5"),
+        ("listening on [::1]:50051 (grpc)", "[::1]:50051"),
+        ("listening on localhost:7", "localhost:7"),
+    ]:
+        m = LISTENING_RE.search(line)
+        assert m and m.group(1) == addr, line
+    assert LISTENING_RE.search("listening soon") is None
+
+
+def test_pamrc_bin_must_be_an_executable(monkeypatch, tmp_path):
+    monkeypatch.setenv("PAMRC_BIN", str(tmp_path / "missing"))
+    with pytest.raises(BinaryNotFound, match="PAMRC_BIN"):
+        find_pamrc_binary()
+
+
+def test_explicit_binary_wins(monkeypatch, tmp_path):
+    exe = tmp_path / "pamrc"
+    exe.write_text("#!/bin/sh\nexit 0\n")
+    exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
+    monkeypatch.setenv("PAMRC_BIN", "/nonexistent")
+    assert find_pamrc_binary(exe) == exe
+
+
+def _script(tmp_path: Path, body: str) -> Path:
+    exe = tmp_path / "fake-pamrc"
+    exe.write_text(f"#!{sys.executable}\n{body}\n")
+    exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
+    return exe
+
+
+@pytest.mark.skipif(os.name != "posix", reason="shebang scripts")
+def test_a_server_that_exits_is_reported_with_its_output(tmp_path):
+    exe = _script(tmp_path, "import sys; print('bad flag --sim', file=sys.stderr); sys.exit(2)")
+    with pytest.raises(ServerStartError) as ei:
+        LocalServer(binary=exe, startup_timeout_s=10).start()
+    assert "exited with 2" in str(ei.value) and "bad flag --sim" in str(ei.value)
+
+
+@pytest.mark.skipif(os.name != "posix", reason="shebang scripts")
+def test_a_server_that_never_reports_its_address_times_out(tmp_path):
+    exe = _script(tmp_path, "import time; print('starting', flush=True); time.sleep(30)")
+    server = LocalServer(binary=exe, startup_timeout_s=1.0)
+    with pytest.raises(ServerStartError, match="no 'listening on HOST:PORT' line"):
+        server.start()
+    assert not server.running
+
+
+@pytest.mark.skipif(os.name != "posix", reason="shebang scripts")
+def test_the_address_is_read_from_stdout(tmp_path):
+    exe = _script(
+        tmp_path, "import time; print('pamrc serve listening on 127.0.0.1:45678', flush=True); time.sleep(30)"
+    )
+    with LocalServer(binary=exe, startup_timeout_s=10) as server:
+        assert server.address == "127.0.0.1:45678" and server.running
+        assert server.argv[1:5] == ["serve", "--sim", "1", "--grpc"]
+    assert not server.running

@@ -1,0 +1,151 @@
+"""Signals, phases, load schedules, targets and ridge settings become the messages of
+service.proto with the right fields; numbers are passed through for the server to check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pamrc import (
+    Constant,
+    LoadSchedule,
+    Logistic,
+    Narma2,
+    Phase,
+    PhaseKind,
+    Ridge,
+    Rossler,
+    Sequence,
+    Sine,
+    Target,
+    Uniform,
+)
+from pamrc.models import TargetKind
+from pamrc.phases import phases_proto, ridge_proto, signals_tuple
+from pamrc.signals import signal_from_proto
+from pamrc.v1 import service_pb2 as pb
+
+
+def test_sine_defaults_are_the_papers():
+    m = Sine().to_proto()
+    assert m.WhichOneof("kind") == "sine"
+    assert (m.sine.amplitude_mpa, m.sine.offset_mpa, m.sine.period_s) == (0.2, 0.3, 1.2)
+
+
+@pytest.mark.parametrize(
+    "signal, kind",
+    [
+        (Sine(0.1, 0.25, 2.4), "sine"),
+        (Uniform(0.1, 0.5, seed=9), "uniform"),
+        (Logistic(3.55, 0.3, 0.1, 0.5), "logistic"),
+        (Rossler(0.2, 0.2, 5.7, 0.5, 0.1, 0.5), "rossler"),
+        (Narma2(0.0, 0.5, seed=4), "narma2"),
+        (Sequence([0.1, 0.2, 0.3]), "sequence"),
+        (Constant(0.35), "constant"),
+    ],
+)
+def test_every_signal_round_trips_through_its_message(signal, kind):
+    m = signal.to_proto()
+    assert m.WhichOneof("kind") == kind
+    wire = pb.Signal.FromString(m.SerializeToString())
+    assert signal_from_proto(wire) == signal
+
+
+def test_random_signals_carry_their_seed():
+    assert Uniform(seed=123).to_proto().seed == 123
+    assert Narma2(seed=2**63).to_proto().seed == 2**63
+
+
+def test_sequence_copies_into_a_read_only_float_array():
+    src = np.array([1, 2, 3], dtype=np.int32)
+    s = Sequence(src)
+    src[0] = 99
+    assert s.values_mpa.dtype == np.float64 and s.values_mpa.tolist() == [1.0, 2.0, 3.0]
+    with pytest.raises(ValueError):
+        s.values_mpa[0] = 5.0
+    assert len(s) == 3 and "3 values" in repr(s)
+
+
+def test_sequence_rejects_non_1d_input():
+    with pytest.raises(ValueError, match="1-D"):
+        Sequence(np.zeros((2, 3)))
+
+
+def test_non_finite_numbers_are_left_for_the_server_to_reject():
+    assert math.isnan(Sequence([0.1, float("nan")]).to_proto().sequence.values_mpa[1])
+    assert math.isinf(Sine(period_s=float("inf")).to_proto().sine.period_s)
+
+
+def test_drive_arguments_normalise_to_signals():
+    assert signals_tuple(None) == ()
+    assert signals_tuple(Sine()) == (Sine(),)
+    assert signals_tuple([Sine(), Sine(period_s=2.4)]) == (Sine(), Sine(period_s=2.4))
+    (seq,) = signals_tuple(np.linspace(0.1, 0.5, 5))
+    assert isinstance(seq, Sequence) and len(seq) == 5
+    per_rig = signals_tuple(np.ones((2, 4)))
+    assert len(per_rig) == 2 and all(len(s) == 4 for s in per_rig)
+    assert signals_tuple([0.1, 0.2]) == (Sequence([0.1, 0.2]),)
+    with pytest.raises(TypeError, match="signal"):
+        signals_tuple(["sine"])  # type: ignore[list-item]
+    with pytest.raises(ValueError, match="1-D"):
+        signals_tuple(np.zeros((2, 2, 2)))
+
+
+def test_load_schedule_follows_the_servers_rule():
+    # Same numbers as the Rust unit test `ramp_of_the_paper` (src/session/phase.rs).
+    s = LoadSchedule.ramp(100, 250, 5, every_steps=2000)
+    assert s.load_at(0) == 100 and s.load_at(1999) == 100 and s.load_at(2000) == 105
+    assert s.load_at(61_999) == 250 and s.load_at(1_000_000) == 250
+    down = LoadSchedule.ramp(250, 100, -5, every_steps=10)
+    assert down.load_at(10) == 245 and down.load_at(10_000) == 100
+    assert LoadSchedule.constant(80).load_at(500) == 80
+    m = s.to_proto()
+    assert (m.start_n, m.stop_n, m.step_n, m.every_steps) == (100, 250, 5, 2000)
+    assert LoadSchedule(120).to_proto().stop_n == 120  # no stop: hold the start
+
+
+def test_ridge_settings():
+    assert ridge_proto(None) is None
+    fixed = ridge_proto(1e-4)
+    assert getattr(fixed, "lambda") == 1e-4 and list(fixed.lambda_grid) == []
+    grid = ridge_proto([1e-8, 1e-4, 1.0])
+    assert getattr(grid, "lambda") == 0.0 and list(grid.lambda_grid) == [1e-8, 1e-4, 1.0]
+    assert ridge_proto(Ridge(1e-3, (1e-2,))).lambda_grid == [1e-2]
+
+
+def test_phase_builders_fill_the_message():
+    sine = Sine()
+    w = Phase.washout(1000, sine, load=100, label="w").to_proto()
+    assert (w.kind, w.steps, w.signal_offset, w.label) == (pb.PHASE_KIND_WASHOUT, 1000, 0, "w")
+    assert w.HasField("load") and w.load.start_n == 100 and w.load.every_steps == 0
+    assert not w.HasField("ridge")
+
+    c = Phase.collect(4000, sine, offset=1000).to_proto()
+    assert c.kind == pb.PHASE_KIND_COLLECT and c.signal_offset == 1000
+    assert c.target.kind == pb.TARGET_KIND_NEXT_INPUT and not c.HasField("load")
+    s = Phase.collect(10, sine, target=Target.sensor_at("length", 2)).to_proto()
+    assert (s.target.kind, s.target.sensor, s.target.subsample) == (pb.TARGET_KIND_SENSOR, "length", 2)
+
+    t = Phase.train(ridge=1e-6).to_proto()
+    assert t.kind == pb.PHASE_KIND_TRAIN and t.steps == 0 and getattr(t.ridge, "lambda") == 1e-6
+    assert not Phase.train().to_proto().HasField("ridge")
+
+    o = Phase.open(1000, sine, offset=5000).to_proto()
+    assert o.kind == pb.PHASE_KIND_OPEN and len(o.signals) == 1
+
+    cl = Phase.closed(62000, load=LoadSchedule.ramp(100, 250, 5, 2000)).to_proto()
+    assert cl.kind == pb.PHASE_KIND_CLOSED and len(cl.signals) == 0 and cl.load.step_n == 5
+
+
+def test_phase_round_trips():
+    p = Phase.collect(7, [Sine(), Uniform(seed=3)], target=Target.sensor_at("load"), offset=2, load=90, label="x")
+    back = Phase.from_proto(pb.Phase.FromString(p.to_proto().SerializeToString()))
+    assert back == p
+    assert back.kind is PhaseKind.COLLECT and back.target is not None and back.target.kind is TargetKind.SENSOR
+
+
+def test_phases_proto_rejects_other_objects():
+    with pytest.raises(TypeError, match="phase 1"):
+        phases_proto([Phase.train(), "closed"])  # type: ignore[list-item]
