@@ -119,6 +119,8 @@ class LocalServer:
         env: extra environment variables.
         log_path: where the server's stderr goes (default: a temporary file, whose tail
             is shown if the server fails).
+        hints: paths inside the repository, to find its ``target/release/pamrc``.
+        cwd: working directory of the server (where relative data paths land).
 
     A context manager: the server is stopped (SIGTERM, then SIGKILL after
     :data:`STOP_TIMEOUT_S`) when the block ends.
@@ -139,6 +141,7 @@ class LocalServer:
         self.binary = Path(binary) if binary is not None else find_pamrc_binary(hints=hints)
         self.argv: List[str] = [str(self.binary), "serve", "--sim", str(int(sim)), "--grpc", listen, *args]
         self.startup_timeout_s = startup_timeout_s
+        self.cwd = Path(cwd) if cwd is not None else None
         self._env = dict(os.environ)
         self._env.update(env or {})
         self._own_log = log_path is None
@@ -184,6 +187,7 @@ class LocalServer:
             stdout=subprocess.PIPE,
             stderr=self._log,
             env=self._env,
+            cwd=self.cwd,
         )
         self._reader = threading.Thread(target=self._read_stdout, name="pamrc-serve-stdout", daemon=True)
         self._reader.start()
