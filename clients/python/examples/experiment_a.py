@@ -60,8 +60,8 @@ def protocol() -> List[Phase]:
     ]
 
 
-def run(client: pamrc.Client, *, rig: str = "sim-0", seed: int = 7, record: bool = True) -> Dict[str, Any]:
-    """Runs the protocol on ``rig`` and returns the results (JSON-ready)."""
+def run(client: pamrc.Client, *, rig: str = "sim-0", seed: int = 7) -> Dict[str, Any]:
+    """Runs the protocol on ``rig`` (recorded) and returns the results (JSON-ready)."""
     started = time.monotonic()
     run = client.run_protocol(
         protocol(),
@@ -70,41 +70,45 @@ def run(client: pamrc.Client, *, rig: str = "sim-0", seed: int = 7, record: bool
         tau_s=TAU_S,
         load_n=TRAIN_LOAD_N,
         ridge=LAMBDA,
-        record=record,
-        stream_steps=True,
+        record=True,
         idle_timeout_s=120.0,
     )
     with run:
-        result = run.wait()
-    session = result.session
-    closed = result.steps.of_phase("closed") if result.steps is not None else None
-    if closed is None or len(closed) != WINDOW * len(LOADS_N):
-        got = 0 if closed is None else len(closed)
-        raise RuntimeError(f"expected {WINDOW * len(LOADS_N)} closed-loop steps, got {got}")
-    u = closed.u_mpa[:, 0]
+        for event in run:
+            if isinstance(event, pamrc.PhaseDone):
+                r = event.result
+                print(f"  phase {r.label}: {r.steps} steps from step {r.first_step}", file=sys.stderr)
+    info = run.finished
+    if info is None or run.session is None:
+        raise RuntimeError("the protocol ended without finishing")
+    fit = next((r.train for r in run.results if r.train is not None), None)
+    # Deleting the session releases the rig and finishes the recording.
+    run.session.delete()
+    # Every step is in the recording (streamed steps may be skipped; recorded ones never).
+    df = client.recording(info.recording_id).to_pandas()
+    closed = df[df["phase"] == "closed"]
+    if len(closed) != WINDOW * len(LOADS_N):
+        raise RuntimeError(f"expected {WINDOW * len(LOADS_N)} closed-loop rows, got {len(closed)}")
+    u = closed["u_mpa[0]"].to_numpy()
     branches = window_extrema(u, LOADS_N, WINDOW, DISCARD)
     out: Dict[str, Any] = {
-        "session_id": session.session_id,
-        "recording_id": session.recording_id,
+        "session_id": info.session_id,
+        "recording_id": info.recording_id,
         "loads_n": LOADS_N,
         "branches": [b.tolist() for _, b in branches],
-        "train": None,
-        "elapsed_s": None,
+        "train": None if fit is None else {"nmse": fit.train_nmse.tolist(), "lambda": fit.lambda_, "rows": fit.rows},
     }
-    fit = result.train
-    if fit is not None:
-        out["train"] = {"nmse": fit.train_nmse.tolist(), "lambda": fit.lambda_, "rows": fit.rows}
-    if record and session.recording_id:
-        # The same diagram from the recording, computed by the server, with regimes and
-        # dominant periods.
-        diagram = client.bifurcation(session.recording_id, "extrema", discard_steps=DISCARD)
-        closed_loads = [b for b in diagram.loads]
-        out["server"] = {
-            "loads_n": [b.load_n for b in closed_loads],
-            "regime": [b.regime for b in closed_loads],
-            "dominant_period_s": [b.dominant_period_s for b in closed_loads],
-            "branches": [b.values.tolist() for b in closed_loads],
-        }
+    # The same diagram computed by the server from the recording, with regimes and
+    # dominant periods. It groups rows by constant load, so its 100 N window also holds the
+    # open-loop phases before the loop closed: only the later loads are the closed loop's.
+    diagram = client.bifurcation(info.recording_id, "extrema", discard_steps=DISCARD)
+    later = [b for b in diagram.loads if b.load_n > LOADS_N[0]]
+    out["server"] = {
+        "loads_n": [b.load_n for b in later],
+        "regime": [b.regime for b in later],
+        "dominant_period_s": [b.dominant_period_s for b in later],
+        "branches": [b.values.tolist() for b in later],
+    }
     out["elapsed_s"] = time.monotonic() - started
     return out
 
@@ -125,7 +129,7 @@ def figure(results: Dict[str, Any], path: Path) -> None:
         print("matplotlib not installed: wrote a plain scatter; for the full figure:")
         print("    pip install './clients/python[examples]'")
         return
-    periods = results.get("server", {}).get("dominant_period_s")
+    periods = results["server"]["dominant_period_s"]
     ncols = 2 if periods else 1
     fig, axes = plt.subplots(1, ncols, figsize=(6 * ncols, 4.2), squeeze=False)
     ax = axes[0][0]
@@ -140,7 +144,7 @@ def figure(results: Dict[str, Any], path: Path) -> None:
             ax2.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", ms=3)
         ax2.set_xlabel("load $F_0$ (N)")
         ax2.set_ylabel("dominant period (s)")
-        ax2.set_title("dominant period of the closed loop")
+        ax2.set_title("dominant period of the closed loop (from 105 N)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -172,13 +176,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     figure(results, args.out)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1) + "\n")
-    server_part = results.get("server", {})
-    regimes = server_part.get("regime", [])
-    switch = next((f for f, r in zip(server_part.get("loads_n", []), regimes) if regimes and r != regimes[0]), None)
+    server_part = results["server"]
+    regimes = server_part["regime"]
+    switch = next((f for f, r in zip(server_part["loads_n"], regimes) if r != regimes[0]), None)
     print(
-        f"experiment A: {len(results['loads_n'])} loads, "
-        f"{sum(len(b) for b in results['branches'])} extrema, "
-        f"regime at 100 N {regimes[0] if regimes else '?'}, first other regime at {switch} N, "
+        f"experiment A: {len(results['loads_n'])} loads, {sum(len(b) for b in results['branches'])} extrema; "
+        f"regime at {server_part['loads_n'][0]:.0f} N {regimes[0]}, first other regime at {switch} N; "
         f"{results['elapsed_s']:.1f} s; wrote {args.out}"
     )
     return 0

@@ -120,7 +120,9 @@ class LocalServer:
         log_path: where the server's stderr goes (default: a temporary file, whose tail
             is shown if the server fails).
         hints: paths inside the repository, to find its ``target/release/pamrc``.
-        cwd: working directory of the server (where relative data paths land).
+        cwd: working directory of the server.
+        data_dir: the server's data directory (``--data-dir``, recordings); default a
+            temporary directory removed when the server stops.
 
     A context manager: the server is stopped (SIGTERM, then SIGKILL after
     :data:`STOP_TIMEOUT_S`) when the block ends.
@@ -137,9 +139,27 @@ class LocalServer:
         env: Optional[Mapping[str, str]] = None,
         log_path: Optional[Union[str, os.PathLike[str]]] = None,
         hints: Sequence[Union[str, os.PathLike[str]]] = (),
+        cwd: Optional[Union[str, os.PathLike[str]]] = None,
+        data_dir: Optional[Union[str, os.PathLike[str]]] = None,
     ) -> None:
         self.binary = Path(binary) if binary is not None else find_pamrc_binary(hints=hints)
-        self.argv: List[str] = [str(self.binary), "serve", "--sim", str(int(sim)), "--grpc", listen, *args]
+        self._tmp_data: Optional[tempfile.TemporaryDirectory[str]] = None
+        if data_dir is None and "--data-dir" not in args:
+            self._tmp_data = tempfile.TemporaryDirectory(prefix="pamrc-data-")
+            data_dir = self._tmp_data.name
+        #: The server's data directory (recordings), if this object chose it.
+        self.data_dir: Optional[Path] = Path(data_dir) if data_dir is not None else None
+        extra = ["--data-dir", str(self.data_dir)] if self.data_dir is not None else []
+        self.argv: List[str] = [
+            str(self.binary),
+            "serve",
+            "--sim",
+            str(int(sim)),
+            "--grpc",
+            listen,
+            *extra,
+            *args,
+        ]
         self.startup_timeout_s = startup_timeout_s
         self.cwd = Path(cwd) if cwd is not None else None
         self._env = dict(os.environ)
@@ -234,6 +254,9 @@ class LocalServer:
         if self._log is not None:
             self._log.close()
             self._log = None
+        if self._tmp_data is not None and (self.proc is None or self.proc.poll() is not None):
+            self._tmp_data.cleanup()
+            self._tmp_data = None
         return code
 
     @property

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, Dict, Iterator, List, Mapping, Optional, 
 import numpy as np
 
 from pamrc._stream import Stream
-from pamrc.errors import NotFound
+from pamrc.errors import NotFound, PamrcError
 from pamrc.models import (
     Bifurcation,
     BifurcationKind,
@@ -526,9 +526,17 @@ class ProtocolRun(Iterator[ProtocolEvent]):
 
     Iterate it for events -- :class:`pamrc.Started`, :class:`pamrc.Progress`,
     :class:`pamrc.PhaseDone`, :class:`pamrc.StepEvent` (with ``stream_steps``),
-    :class:`pamrc.Finished` -- or call :meth:`wait` for the results. Closing it (or
-    leaving its ``with`` block) before the end cancels the stream; the server then stops
-    the protocol.
+    :class:`pamrc.Finished` -- or call :meth:`wait` for the results.
+
+    The protocol runs on the server whether or not anyone listens: closing the stream
+    alone does not stop it. :meth:`close` (and leaving a ``with`` block) before the end
+    therefore also stops the session's phases (``Sessions.StopSession``); :meth:`detach`
+    closes the stream and leaves the protocol running.
+
+    Progress and step events are telemetry: when the client reads too slowly the server
+    drops some (steps say how many in ``skipped``); phase results and the final event are
+    never dropped. For a complete record of every step, create the session with
+    ``record=True`` and read the recording.
     """
 
     def __init__(
@@ -603,9 +611,24 @@ class ProtocolRun(Iterator[ProtocolEvent]):
             steps=StepTable.from_events(raw) if raw else None,
         )
 
-    def close(self) -> None:
-        """Cancels the stream."""
+    @property
+    def done(self) -> bool:
+        """Whether the protocol has finished (the ``finished`` event arrived)."""
+        return self.finished is not None
+
+    def detach(self) -> None:
+        """Closes the stream; the protocol keeps running on the server."""
         self._stream.close()
+
+    def close(self, *, stop: bool = True) -> None:
+        """Closes the stream and, if the protocol has not finished and ``stop``, stops the
+        session's phases (``Sessions.StopSession``; the session itself stays)."""
+        self._stream.close()
+        if stop and self.finished is None and self.session is not None:
+            try:
+                self.session.stop()
+            except PamrcError:
+                pass
 
     def __enter__(self) -> ProtocolRun:
         return self

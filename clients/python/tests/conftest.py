@@ -13,11 +13,10 @@ from pathlib import Path
 from typing import Iterator, List
 
 import pytest
+from util import TIMEOUT_S, WAIT_TIMEOUT_S
 
 import pamrc
 from pamrc.local import LocalServer, find_pamrc_binary
-
-from util import TIMEOUT_S, WAIT_TIMEOUT_S
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -51,7 +50,8 @@ def _client(server: LocalServer, client_id: str) -> pamrc.Client:
 @pytest.fixture
 def client(server: LocalServer) -> Iterator[pamrc.Client]:
     """A client named ``pytest-main``; after the test, the server must still be running
-    (it never panics on input) and hold no session or grant of this client."""
+    (it never panics on input) and hold no session of this client. Grants are released
+    (a deleted session leaves its creator holding the rigs' grants until their ttl)."""
     c = _client(server, "pytest-main")
     c.wait_ready(TIMEOUT_S)
     yield c
@@ -63,7 +63,7 @@ def client(server: LocalServer) -> Iterator[pamrc.Client]:
     for rid in held:
         c.release(rid)
     c.close()
-    assert not leftovers and not held, f"test left sessions {leftovers} / grants {held}"
+    assert not leftovers, f"test left sessions {leftovers} (grants {held})"
 
 
 @pytest.fixture

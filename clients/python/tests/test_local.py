@@ -70,5 +70,8 @@ def test_the_address_is_read_from_stdout(tmp_path):
     )
     with LocalServer(binary=exe, startup_timeout_s=10) as server:
         assert server.address == "127.0.0.1:45678" and server.running
-        assert server.argv[1:5] == ["serve", "--sim", "1", "--grpc"]
+        assert server.argv[1:5] == ["serve", "--sim", "1", "--grpc"] and "--data-dir" in server.argv
+        data = server.data_dir
+        assert data is not None and data.is_dir()
+    assert not data.exists()  # the temporary data directory goes with the server
     assert not server.running

@@ -59,7 +59,11 @@ def test_unknown_recording_is_not_found(client):
 def test_ipc_of_a_recording(client, recorded):
     rid, _ = recorded
     res = client.recording(rid).ipc(
-        washout=300, max_degree=2, max_delay={1: 10, 2: 4}, distribution="uniform", input_range=(0.1, 0.5),
+        washout=300,
+        max_degree=2,
+        max_delay={1: 10, 2: 4},
+        distribution="uniform",
+        input_range=(0.1, 0.5),
         threshold="chi2",
     )
     assert 0 < res.total <= res.rank + 1e-9
@@ -74,8 +78,9 @@ def test_ipc_of_uploaded_states(client):
     rng = np.random.default_rng(1)
     u = rng.uniform(-1, 1, 3000)
     x = np.stack([np.roll(u, k) for k in range(5)], axis=1)[10:]
-    res = client.ipc(states=x, input=u[10:], washout=0, max_degree=1, max_delay="1:10", distribution="uniform",
-                     threshold="chi2")
+    res = client.ipc(
+        states=x, input=u[10:], washout=0, max_degree=1, max_delay="1:10", distribution="uniform", threshold="chi2"
+    )
     assert res.rank == 5
     assert res.total == pytest.approx(5.0, abs=0.02)
     with pytest.raises(pamrc.InvalidArgument, match="input"):
@@ -97,20 +102,30 @@ def test_bifurcation_of_a_closed_loop_load_sweep(client, rig_ids):
         Phase.open(300, sine, offset=1800),
         Phase.closed(3 * 600, load=LoadSchedule.ramp(100, 110, 5, every_steps=600)),
     ]
-    res = client.run_protocol(phases, rigs=rig_ids[0], reset_seed=7, tau_s=0.1, load_n=100.0, record=True,
-                              stream_steps=True, idle_timeout_s=STREAM_IDLE_S).wait()
+    res = client.run_protocol(
+        phases,
+        rigs=rig_ids[0],
+        reset_seed=7,
+        tau_s=0.1,
+        load_n=100.0,
+        record=True,
+        stream_steps=True,
+        idle_timeout_s=STREAM_IDLE_S,
+    ).wait()
     rid = res.session.recording_id
     client.session(res.session.session_id).delete()
     diagram = client.bifurcation(rid, "extrema", discard_steps=300)
-    closed = [b for b in diagram if b.load_n in (100.0, 105.0, 110.0)]
-    assert [b.load_n for b in closed][-3:] == [100.0, 105.0, 110.0]
-    # The same extrema, computed here from the streamed steps.
+    # The server groups rows by constant load over the whole recording: its 100 N window
+    # is every step from 0 (washout, collect, open and the first closed window), so only
+    # the later windows are pure closed loop.
+    assert [b.load_n for b in diagram] == [100.0, 105.0, 110.0]
     from pamrc.analysis import window_extrema
 
     u = res.steps.of_phase(pamrc.PhaseKind.CLOSED).u_mpa[:, 0]
+    assert len(u) == 1800  # nothing skipped in a run this short
     mine = window_extrema(u, [100.0, 105.0, 110.0], 600, 300)
-    for (f, v), b in zip(mine, closed[-3:]):
-        assert b.load_n == f and np.array_equal(np.sort(v), np.sort(b.values))
+    for (f, v), b in zip(mine[1:], diagram.loads[1:]):
+        assert b.load_n == f and np.array_equal(v, b.values)  # same rule, same order: max then min
         assert b.regime and (b.dominant_period_s is None or b.dominant_period_s > 0)
     df = diagram.to_pandas()
     assert set(df.columns) == {"load_n", "value", "regime", "dominant_period_s"}

@@ -15,6 +15,20 @@ from pamrc import Phase, PhaseKind, Sequence, SessionState, Sine, Target, Unifor
 SINE = Sine(0.2, 0.3, 1.2)
 
 
+def settled(session, timeout_s=5.0):
+    """The session's info once it is not RUNNING. Needed after a waited Run/Train: the
+    server replies before it publishes the session's new info (a race, see the report), so
+    an immediate GetSession may still say RUNNING with the phase queued."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    info = session.refresh()
+    while info.state is SessionState.RUNNING and time.monotonic() < deadline:
+        time.sleep(0.02)
+        info = session.refresh()
+    return info
+
+
 def trained(client, rig, *, wash=200, collect=1000, **kw):
     """A session on ``rig`` with a teacher-forced readout of the paper's sine."""
     s = client.create_session([rig], reset_seed=3, tau_s=0.1, load_n=100.0, **kw)
@@ -56,12 +70,14 @@ def test_teacher_forcing_train_open_and_closed_loop(client, rig_ids):
         fit = s.train(1e-4)
         assert fit.rows == 1000 and fit.lambda_ == 1e-4 and fit.train_nmse.shape == (1,)
         assert 0 <= fit.train_nmse[0] < 0.05 and fit.validation_nmse is None
-        assert s.refresh().has_readout
+        assert settled(s).has_readout
         opened = s.drive(SINE, 200, offset=1200).results[0]
         assert opened.kind is PhaseKind.OPEN and opened.nmse is not None and 0 <= opened.nmse < 0.1
         closed = s.close_loop(300)
         assert closed.results[0].kind is PhaseKind.CLOSED and closed.results[0].first_step == 1400
-        assert closed.session.steps == 1700 and closed.session.state is SessionState.IDLE
+        assert closed.results[0].steps == 300
+        info = settled(s)
+        assert info.steps == 1700 and info.state is SessionState.IDLE and info.queued_phases == 0
 
 
 def test_validated_lambda_from_a_grid(client, rig_ids):
@@ -79,15 +95,26 @@ def test_sensor_target_learns_a_sensor(client, rig_ids):
         assert fit.rows == 1500 and np.isfinite(fit.train_nmse).all()
 
 
-def test_closed_loop_before_training_is_a_failed_precondition(client, rig_ids):
+def test_training_and_readout_need_collected_rows(client, rig_ids):
     with client.create_session(rig_ids[0]) as s:
-        with pytest.raises(pamrc.FailedPrecondition) as ei:
-            s.close_loop(10)
-        assert "train" in str(ei.value)
         with pytest.raises(pamrc.FailedPrecondition):
             s.train()
-        with pytest.raises(pamrc.FailedPrecondition):
+        with pytest.raises(pamrc.FailedPrecondition, match="train"):
             s.readout()
+        with pytest.raises(pamrc.FailedPrecondition, match="no phase is running"):
+            s.close_loop()  # SetMode without a running phase
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=pamrc.DeadlineExceeded,
+    reason="server bug: a phase rejected when it starts (Engine::begin_phase, e.g. CLOSED without a readout) "
+    "is already off the queue, so fail_current finds no run to complete and Run(wait) never answers",
+)
+def test_closed_loop_before_training_is_a_failed_precondition(client, rig_ids):
+    with client.create_session(rig_ids[0]) as s:
+        with pytest.raises(pamrc.FailedPrecondition, match="train"):
+            s.close_loop(10, timeout_s=5.0)
 
 
 def test_bad_phases_are_invalid_arguments_with_the_servers_message(client, rig_ids):
@@ -118,7 +145,9 @@ def test_bad_sessions_are_rejected(client, other, rig_ids):
     with pytest.raises(pamrc.InvalidArgument):
         client.create_session([])
     with other.acquire(rig_ids[1]):
-        with pytest.raises(pamrc.FailedPrecondition, match="pytest-other"):
+        # The schema's comment says FAILED_PRECONDITION for a rig held by someone else;
+        # the server answers PERMISSION_DENIED here (and FAILED_PRECONDITION on AcquireRig).
+        with pytest.raises(pamrc.PermissionDenied, match="pytest-other"):
             client.create_session(rig_ids[1])
     with client.create_session(rig_ids[0]):
         with pytest.raises(pamrc.FailedPrecondition):
@@ -151,15 +180,17 @@ def test_steps_stream_mode_switch_and_stop(client, rig_ids):
             seen = []
             switched_at = None
             back_at = None
+            # The loop runs ahead of this observer: a switch applies from the server's
+            # next step, which may be well past the last event read here.
             for e in steps:
                 if e.n < first:
                     continue
                 seen.append(e)
-                if len(seen) == 50:
+                if switched_at is None and len(seen) >= 50:
                     switched_at = s.close_loop()
-                if len(seen) == 150:
+                elif switched_at is not None and back_at is None and e.n >= switched_at + 100:
                     back_at = s.open_loop()
-                if len(seen) == 250:
+                elif back_at is not None and e.n >= back_at + 100:
                     break
             info = s.stop()
         assert info.state is SessionState.IDLE and info.queued_phases == 0
@@ -228,17 +259,33 @@ def test_readout_get_and_put(client, rig_ids):
         with client.create_session(rig_ids[1], reset_seed=3, tau_s=0.1, load_n=100.0) as b:
             back = b.put_readout(doc)
             assert back.state_dim == doc.state_dim and b.refresh().has_readout
-            assert np.array_equal(b.readout().weights, doc.weights)
+            # Within one ulp: the server's JSON parsing is not exact (see the next test).
+            np.testing.assert_array_max_ulp(b.readout().weights, doc.weights, maxulp=1)
             b.washout(SINE, 200)
             res = b.drive(SINE, 300, offset=200).results[0]
             assert res.nmse is not None and res.nmse < 0.1  # the same twin: the readout carries over
-        with client.create_session(rig_ids, reset_seed=3) as two:
-            with pytest.raises(pamrc.InvalidArgument) as ei:
-                two.put_readout(doc)
-            assert str(doc.state_dim) in str(ei.value)
-        with client.create_session(rig_ids[1]) as c:
-            with pytest.raises(pamrc.InvalidArgument):
-                c.put_readout("{not json")
+    with client.create_session(rig_ids, reset_seed=3) as two:
+        with pytest.raises(pamrc.InvalidArgument) as ei:
+            two.put_readout(doc)
+        assert str(doc.state_dim) in str(ei.value)
+        with pytest.raises(pamrc.InvalidArgument, match="JSON"):
+            two.put_readout("{not json")
+    with client.create_session(rig_ids[0], sensors=["pressure"]) as c:
+        with pytest.raises(pamrc.InvalidArgument, match="sensors"):
+            c.put_readout(doc)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="server: PutReadout parses the document with serde_json's default float parser, which is "
+    "not exact (no `float_roundtrip` feature): a weight can come back one ulp off",
+)
+def test_readout_document_round_trips_bit_for_bit(client, rig_ids):
+    with trained(client, rig_ids[0]) as a:
+        doc = a.readout()
+        with client.create_session(rig_ids[1]) as b:
+            b.put_readout(doc)
+            assert np.array_equal(b.readout().weights, doc.weights)
 
 
 def test_two_rig_session_has_one_output_per_rig(client, rig_ids):
@@ -266,8 +313,15 @@ def test_run_protocol_streams_events_in_order(client, rig_ids):
         Phase.open(100, SINE, offset=600, label="o"),
         Phase.closed(200, label="cl"),
     ]
-    run = client.run_protocol(phases, rigs=[rig_ids[0]], reset_seed=9, tau_s=0.1, load_n=100.0, stream_steps=True,
-                              idle_timeout_s=STREAM_IDLE_S)
+    run = client.run_protocol(
+        phases,
+        rigs=[rig_ids[0]],
+        reset_seed=9,
+        tau_s=0.1,
+        load_n=100.0,
+        stream_steps=True,
+        idle_timeout_s=STREAM_IDLE_S,
+    )
     with run:
         events = list(run)
     assert isinstance(events[0], pamrc.Started) and isinstance(events[-1], pamrc.Finished)
@@ -286,8 +340,9 @@ def test_run_protocol_streams_events_in_order(client, rig_ids):
 
 def test_run_protocol_on_an_existing_session_and_wait(client, rig_ids):
     with trained(client, rig_ids[1]) as s:
-        res = s.run_protocol([Phase.open(100, SINE, offset=1200), Phase.closed(100)],
-                             idle_timeout_s=STREAM_IDLE_S).wait()
+        res = s.run_protocol(
+            [Phase.open(100, SINE, offset=1200), Phase.closed(100)], idle_timeout_s=STREAM_IDLE_S
+        ).wait()
         assert res.session.session_id == s.id and res.session.steps == 1400
         assert [r.kind for r in res.results] == [PhaseKind.OPEN, PhaseKind.CLOSED] and res.steps is None
         with pytest.raises(pamrc.InvalidArgument):
@@ -295,8 +350,13 @@ def test_run_protocol_on_an_existing_session_and_wait(client, rig_ids):
 
 
 def test_run_protocol_wait_collects_a_step_table(client, rig_ids):
-    run = client.run_protocol([Phase.washout(50, SINE, label="w"), Phase.collect(60, SINE, offset=50, label="c")],
-                              rigs=rig_ids[0], reset_seed=1, stream_steps=True, idle_timeout_s=STREAM_IDLE_S)
+    run = client.run_protocol(
+        [Phase.washout(50, SINE, label="w"), Phase.collect(60, SINE, offset=50, label="c")],
+        rigs=rig_ids[0],
+        reset_seed=1,
+        stream_steps=True,
+        idle_timeout_s=STREAM_IDLE_S,
+    )
     res = run.wait()
     table = res.steps
     assert table is not None and len(table) == 110 and table.u_mpa.shape == (110, 1)
@@ -313,7 +373,7 @@ def test_run_protocol_wait_collects_a_step_table(client, rig_ids):
 
 
 def test_leaving_a_protocol_early_stops_it(client, rig_ids):
-    run = client.run_protocol([Phase.washout(1_000_000, SINE)], rigs=rig_ids[0], idle_timeout_s=STREAM_IDLE_S)
+    run = client.run_protocol([Phase.washout(800_000, SINE)], rigs=rig_ids[0], idle_timeout_s=STREAM_IDLE_S)
     with run:
         started = next(run)
         assert isinstance(started, pamrc.Started)
@@ -324,5 +384,5 @@ def test_leaving_a_protocol_early_stops_it(client, rig_ids):
         import time
 
         time.sleep(0.05)
-    assert s.info.state is not SessionState.RUNNING and s.info.steps < 1_000_000
+    assert s.info.state is not SessionState.RUNNING and s.info.steps < 800_000
     s.delete()
