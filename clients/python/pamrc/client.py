@@ -37,6 +37,7 @@ from typing import (
     List,
     Mapping,
     Optional,
+    Set,
     Tuple,
     TypeVar,
     Union,
@@ -207,6 +208,8 @@ class Client:
         self.rpc_counts: Counter[str] = Counter()
         self._sensor_names: Dict[str, Tuple[str, ...]] = {}
         self._closed = False
+        # Rigs this client acquired explicitly (AcquireRig) and has not released.
+        self._acquired: Set[str] = set()
 
     # -- plumbing ---------------------------------------------------------------------
 
@@ -372,6 +375,7 @@ class Client:
             pb.AcquireRigRequest(rig_id=rig_id, ttl_ms=_ttl_ms(ttl_s)),
             timeout_s,
         )
+        self._acquired.add(rig_id)
         return Grant(self, resp)
 
     def renew(self, rig_id: str, ttl_s: Optional[float] = None, *, timeout_s: Optional[float] = None) -> Grant:
@@ -384,6 +388,7 @@ class Client:
     def release(self, rig_id: str, *, timeout_s: Optional[float] = None) -> None:
         """Gives a rig's grant back (``Rigs.ReleaseRig``)."""
         self._unary("Rigs", "ReleaseRig", self._rigs.ReleaseRig, pb.ReleaseRigRequest(rig_id=rig_id), timeout_s)
+        self._acquired.discard(rig_id)
 
     def reset_rig(
         self,

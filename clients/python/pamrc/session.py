@@ -304,7 +304,14 @@ class Session:
 
     def delete(self, *, timeout_s: Optional[float] = None) -> None:
         """Stops and removes the session, releasing its rigs; its recording is finished
-        (``Sessions.DeleteSession``)."""
+        (``Sessions.DeleteSession``).
+
+        The server hands the rigs back but leaves this client holding their grants (which
+        creating the session took) until their ttl runs out, so other clients could not
+        use them for up to 30 s. The client therefore also releases (``Rigs.ReleaseRig``)
+        the session's rigs that it did not acquire explicitly with
+        :meth:`pamrc.Client.acquire`; those stay granted.
+        """
         c = self._client
         c._unary(
             "Sessions",
@@ -313,6 +320,12 @@ class Session:
             pb.DeleteSessionRequest(session_id=self.id),
             timeout_s,
         )
+        for rig in self.rig_ids:
+            if rig not in c._acquired:
+                try:
+                    c.release(rig, timeout_s=timeout_s)
+                except PamrcError:
+                    pass  # held by someone else by now, or gone: nothing of ours to release
 
     # -- streams ----------------------------------------------------------------------
 

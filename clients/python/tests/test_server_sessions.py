@@ -52,7 +52,18 @@ def test_create_describes_the_reservoir(client, rig_ids):
         assert client.session(s.id).info.session_id == s.id
     with pytest.raises(pamrc.NotFound):
         client.session(s.id)
-    assert client.rig(rig_ids[0]).session_id == ""
+    after = client.rig(rig_ids[0])
+    assert after.session_id == "" and after.holder == ""  # free for others at once
+
+
+def test_an_explicit_grant_outlives_the_session(client, other, rig_ids):
+    with client.acquire(rig_ids[1], ttl_s=20.0):
+        with client.create_session(rig_ids[1]):
+            pass
+        assert client.rig(rig_ids[1]).holder == "pytest-main"
+        with pytest.raises(pamrc.PermissionDenied):
+            other.create_session(rig_ids[1])
+    assert client.rig(rig_ids[1]).holder == ""
 
 
 def test_default_session_uses_all_sensors_and_the_papers_clamp(client, rig_ids):

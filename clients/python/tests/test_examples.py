@@ -1,0 +1,56 @@
+"""The examples run end to end against the real server (and the dashboard against a server
+it starts itself), writing their figures."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from test_experiment_a import EXAMPLES, load_example
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def run_example(name: str, *args: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    out = subprocess.run(
+        [sys.executable, str(EXAMPLES / f"{name}.py"), *args], capture_output=True, text=True, timeout=timeout
+    )
+    assert out.returncode == 0, f"{name} failed:\n{out.stdout}\n{out.stderr}"
+    return out
+
+
+def test_two_rigs(server, tmp_path):
+    png = tmp_path / "two.png"
+    out = run_example("two_rigs", "--server", server.address, "--out", str(png))
+    assert "2 outputs" in out.stdout and "closed loop: 600 steps streamed" in out.stdout
+    assert png.read_bytes()[:8] == PNG
+
+
+def test_ipc_of_recording(server, tmp_path):
+    png = tmp_path / "ipc.png"
+    out = run_example("ipc_of_recording", "--server", server.address, "--out", str(png))
+    assert "IPC total" in out.stdout and "3200 rows" in out.stdout
+    assert png.read_bytes()[:8] == PNG
+
+
+def test_dashboard_drives_its_own_server(tmp_path):
+    png = tmp_path / "dash.png"
+    out = run_example("dashboard", "--frames", "5", "--save", str(png))
+    assert "drew 5 frames" in out.stdout
+    assert int(out.stdout.split(",")[1].split()[0]) > 0  # steps in view
+    assert png.read_bytes()[:8] == PNG
+
+
+def test_experiment_a_figure_without_matplotlib(monkeypatch, tmp_path):
+    exp = load_example("experiment_a")
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    results = {
+        "loads_n": [100.0, 105.0],
+        "branches": [[0.1, 0.5], [0.12, 0.48, 0.3]],
+        "server": {"loads_n": [105.0], "dominant_period_s": [1.2]},
+    }
+    path = Path(tmp_path / "plain.png")
+    exp.figure(results, path)
+    assert path.read_bytes()[:8] == PNG
