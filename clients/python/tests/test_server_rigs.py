@@ -215,3 +215,18 @@ def test_watch_rigs_snapshot_then_grant_changes(client, other, rig_ids):
 def test_health_is_serving(client):
     assert client.health() == "SERVING"
     assert client.health("pamrc.v1.Sessions") == "SERVING"
+    assert client.health("pamrc.v1.Rigs") == "SERVING"
+    with pytest.raises(pamrc.NotFound):
+        client.health("pamrc.v1.NoSuchService")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=pamrc.NotFound,
+    reason="server: the health reporter only sets Rigs and Sessions; Readouts, Analysis and Recordings "
+    "answer NOT_FOUND 'service not registered'",
+)
+def test_every_pamrc_service_reports_health(client):
+    from pamrc.api import SERVICES
+
+    assert [client.health(s) for s in SERVICES] == ["SERVING"] * len(SERVICES)

@@ -128,6 +128,29 @@ def test_closed_loop_before_training_is_a_failed_precondition(client, rig_ids):
             s.close_loop(10, timeout_s=5.0)
 
 
+@pytest.mark.xfail(
+    strict=True,
+    raises=pamrc.DeadlineExceeded,
+    reason="server bug (same root as above): RunProtocol sends `started`, then the phase fails in "
+    "begin_phase and the stream neither ends nor errors",
+)
+def test_a_protocol_whose_phase_is_rejected_at_its_start_ends_with_the_error(client, rig_ids):
+    with client.create_session(rig_ids[0]) as s:
+        with pytest.raises(pamrc.FailedPrecondition, match="train"):
+            s.run_protocol([Phase.closed(10)], idle_timeout_s=3.0).wait()
+
+
+@pytest.mark.xfail(strict=True, reason="server: SessionInfo.closed_loop is always false (publish_info hardcodes it)")
+def test_session_info_says_when_the_loop_is_closed(client, rig_ids):
+    with trained(client, rig_ids[0]) as s:
+        with s.steps(idle_timeout_s=STREAM_IDLE_S) as steps:
+            first = s.close_loop(100_000, wait=False).first_step
+            e = next(x for x in steps if x.n >= first + 300)  # past a progress update (every 250 steps)
+            assert e.closed
+            assert s.refresh().closed_loop
+        s.stop()
+
+
 def test_bad_phases_are_invalid_arguments_with_the_servers_message(client, rig_ids):
     with client.create_session(rig_ids[0]) as s:
         with pytest.raises(pamrc.InvalidArgument) as ei:
