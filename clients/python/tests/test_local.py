@@ -75,3 +75,34 @@ def test_the_address_is_read_from_stdout(tmp_path):
         assert data is not None and data.is_dir()
     assert not data.exists()  # the temporary data directory goes with the server
     assert not server.running
+
+
+def test_the_repositorys_release_binary_is_found_from_a_hint(monkeypatch, tmp_path):
+    repo = tmp_path / "checkout"
+    (repo / "clients" / "python" / "examples").mkdir(parents=True)
+    (repo / "Cargo.toml").write_text('[package]\nname = "pamrc"\nversion = "0.1.0"\n')
+    exe = repo / "target" / "release" / "pamrc"
+    exe.parent.mkdir(parents=True)
+    exe.write_text("#!/bin/sh\n")
+    exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
+    for var in ("PAMRC_BIN", "CARGO_TARGET_DIR"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    monkeypatch.chdir(tmp_path)
+    assert find_pamrc_binary(hints=[repo / "clients" / "python" / "examples"]) == exe
+
+
+def test_no_binary_anywhere_names_the_places_tried(monkeypatch, tmp_path):
+    for var in ("PAMRC_BIN",):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("CARGO_TARGET_DIR", str(tmp_path / "no-target"))
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    monkeypatch.chdir(tmp_path)
+    import pamrc.local as local
+
+    monkeypatch.setattr(local, "__file__", str(tmp_path / "site-packages" / "pamrc" / "local.py"))
+    with pytest.raises(BinaryNotFound) as ei:
+        find_pamrc_binary()
+    msg = str(ei.value)
+    assert "cargo build --release" in msg and "no-target" in msg and "PATH" in msg
