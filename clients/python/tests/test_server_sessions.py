@@ -116,28 +116,22 @@ def test_training_and_readout_need_collected_rows(client, rig_ids):
             s.close_loop()  # SetMode without a running phase
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=pamrc.DeadlineExceeded,
-    reason="server bug: a phase rejected when it starts (Engine::begin_phase, e.g. CLOSED without a readout) "
-    "is already off the queue, so fail_current finds no run to complete and Run(wait) never answers",
-)
 def test_closed_loop_before_training_is_a_failed_precondition(client, rig_ids):
+    # Regression: a phase rejected when it starts used to leave Run(wait) unanswered.
     with client.create_session(rig_ids[0]) as s:
         with pytest.raises(pamrc.FailedPrecondition, match="train"):
-            s.close_loop(10, timeout_s=5.0)
+            s.close_loop(10, timeout_s=10.0)
+        info = s.refresh()
+        assert info.state is SessionState.FAILED and "train" in info.error and info.queued_phases == 0
+        s.washout(SINE, 10)  # the session goes on
+        assert s.refresh().error == ""
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=pamrc.DeadlineExceeded,
-    reason="server bug (same root as above): RunProtocol sends `started`, then the phase fails in "
-    "begin_phase and the stream neither ends nor errors",
-)
 def test_a_protocol_whose_phase_is_rejected_at_its_start_ends_with_the_error(client, rig_ids):
+    # Regression: the stream used to stay open after `started`.
     with client.create_session(rig_ids[0]) as s:
         with pytest.raises(pamrc.FailedPrecondition, match="train"):
-            s.run_protocol([Phase.closed(10)], idle_timeout_s=3.0).wait()
+            s.run_protocol([Phase.washout(10, SINE), Phase.closed(10)], idle_timeout_s=10.0).wait()
 
 
 @pytest.mark.xfail(strict=True, reason="server: SessionInfo.closed_loop is always false (publish_info hardcodes it)")
@@ -184,8 +178,10 @@ def test_bad_sessions_are_rejected(client, other, rig_ids):
         with pytest.raises(pamrc.PermissionDenied, match="pytest-other"):
             client.create_session(rig_ids[1])
     with client.create_session(rig_ids[0]):
-        with pytest.raises(pamrc.FailedPrecondition):
-            other.create_session(rig_ids[0])  # in use by a session
+        with pytest.raises(pamrc.PermissionDenied, match="pytest-main"):
+            other.create_session(rig_ids[0])  # the session's creator holds the rig
+        with pytest.raises(pamrc.FailedPrecondition, match="used by session"):
+            client.create_session(rig_ids[0])  # even its creator: one session per rig
 
 
 def test_only_the_owner_commands_a_session(client, other, rig_ids):
