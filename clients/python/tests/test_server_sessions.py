@@ -416,3 +416,14 @@ def test_leaving_a_protocol_early_stops_it(client, rig_ids):
         time.sleep(0.05)
     assert s.info.state is not SessionState.RUNNING and s.info.steps < 800_000
     s.delete()
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="server: the `finished` event carries the session info from before the last phase ended "
+    "(complete_run is called before publish_info in end_phase): state RUNNING, one phase queued",
+)
+def test_the_finished_event_has_the_sessions_final_state(client, rig_ids):
+    res = client.run_protocol([Phase.washout(100, SINE)], rigs=rig_ids[0], idle_timeout_s=STREAM_IDLE_S).wait()
+    client.session(res.session.session_id).delete()
+    assert res.session.state is SessionState.IDLE and res.session.queued_phases == 0 and res.session.steps == 100
