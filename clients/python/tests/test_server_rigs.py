@@ -161,6 +161,8 @@ def test_set_load_applies_from_the_next_step(client, rig_ids):
 def test_set_load_reports_the_step_it_applies_from(client, rig_ids):
     rig = rig_ids[1]
     with client.acquire(rig):
+        for _ in range(5):  # steps before the reset: the server's count and the rig's seq part ways
+            client.step_rig(rig, 0.2)
         client.reset_rig(rig, seed=1, load_n=100.0)
         first = client.step_rig(rig, 0.3)
         from_seq = client.set_load(rig, 150.0)
