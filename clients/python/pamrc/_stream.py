@@ -44,6 +44,11 @@ class Stream(Generic[T], Iterator[T]):
       stream open (for dashboards and event loops).
     - :meth:`close` (or leaving a ``with`` block) cancels the call on the server.
 
+    The client's methods return a stream only once the server has accepted it (its
+    response headers arrived): a subscription is live, so a step or sample produced after
+    the method returns is in the stream. A call the server refuses (unknown rig, ...)
+    raises right there.
+
     Errors of the call are raised as :class:`pamrc.errors.PamrcError` subclasses with the
     server's message.
     """
@@ -54,6 +59,7 @@ class Stream(Generic[T], Iterator[T]):
         convert: Callable[[Any], Optional[T]],
         method: str,
         idle_timeout_s: Optional[float] = None,
+        ready_timeout_s: Optional[float] = None,
     ) -> None:
         self._call = call
         self._convert = convert
@@ -61,9 +67,27 @@ class Stream(Generic[T], Iterator[T]):
         self.idle_timeout_s = idle_timeout_s
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=BUFFER_MESSAGES)
         self._closed = threading.Event()
+        self._ready = threading.Event()
         self._done = False
         self._thread = threading.Thread(target=self._read, name=f"pamrc-stream{method}", daemon=True)
         self._thread.start()
+        if ready_timeout_s is not None:
+            self._wait_ready(ready_timeout_s)
+
+    def _wait_ready(self, timeout_s: float) -> None:
+        """Waits for the server's response headers: the server sends them once its handler
+        has accepted the call (for subscriptions: once it is subscribed), so nothing sent
+        after this returns is missed. A call the server refused raises here."""
+        if not self._ready.wait(timeout_s):
+            self.close()
+            raise DeadlineExceeded(f"{self.method}: the server did not accept the stream within {timeout_s} s")
+        done = getattr(self._call, "done", None)
+        if callable(done) and done():
+            code = self._call.code()
+            if code is not None and code != grpc.StatusCode.OK:
+                self._closed.set()
+                self._done = True
+                raise error_from_rpc(self._call, self.method)
 
     # -- reader thread ----------------------------------------------------------------
 
@@ -78,16 +102,22 @@ class Stream(Generic[T], Iterator[T]):
 
     def _read(self) -> None:
         try:
+            metadata = getattr(self._call, "initial_metadata", None)
+            if callable(metadata):
+                metadata()  # blocks until the response headers (or the end of the call)
+            self._ready.set()
             for msg in self._call:
                 if not self._put(msg):
                     return
         except grpc.RpcError as e:
+            self._ready.set()
             if self._closed.is_set():
                 self._put_final(_END)
                 return
             self._put_final(error_from_rpc(e, self.method))
             return
         except Exception as e:  # noqa: BLE001 - handed to the consumer, raised there
+            self._ready.set()
             self._put_final(e)
             return
         self._put_final(_END)

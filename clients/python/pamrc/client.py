@@ -241,7 +241,7 @@ class Client:
             call = fn(request, timeout=timeout_s, metadata=self._metadata)
         except grpc.RpcError as e:
             raise error_from_rpc(e, method) from None
-        return Stream(call, convert, method, idle_timeout_s)
+        return Stream(call, convert, method, idle_timeout_s, ready_timeout_s=self.timeout_s)
 
     def close(self) -> None:
         """Closes the channel (idempotent); open streams end."""

@@ -85,7 +85,6 @@ def test_protocol_result_lookup_and_detach(client, rig_ids):
 def test_stream_take_and_close(client, rig_ids):
     with client.acquire(rig_ids[0]):
         stream = client.stream_samples(rig_ids[0], idle_timeout_s=STREAM_IDLE_S)
-        time.sleep(0.3)
         for i in range(5):
             client.step_rig(rig_ids[0], 0.2 + 0.05 * i)
         got = stream.take(5)

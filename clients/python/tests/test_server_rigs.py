@@ -172,7 +172,6 @@ def test_set_load_reports_the_step_it_applies_from(client, rig_ids):
 def test_stream_samples_sees_every_step(client, rig_ids):
     rig = rig_ids[0]
     with client.stream_samples([rig], idle_timeout_s=STREAM_IDLE_S) as stream, client.acquire(rig):
-        time.sleep(0.3)  # let the subscription reach the server
         sent = [client.step_rig(rig, 0.2 + 0.01 * i).seq for i in range(20)]
         got = []
         while len(got) < 20:
