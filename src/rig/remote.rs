@@ -25,7 +25,8 @@ use super::topics::{RigTopics, DEFAULT_PREFIX};
 use super::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples, TimingMode};
 use crate::proto::{self, v1, RigDescriptor};
 
-/// Samples kept for a controller that is not reading (oldest dropped first).
+/// Samples (and rejections) kept for a controller that is not reading (oldest dropped
+/// first).
 pub const MAX_QUEUED_SAMPLES: usize = 1024;
 /// Default deadline of a query (info, lease, reset).
 pub const DEFAULT_QUERY_TIMEOUT: Duration = Duration::from_secs(1);
@@ -73,8 +74,9 @@ struct Inbox {
     samples: VecDeque<StepSamples>,
     /// Epoch of the samples in `samples`; older epochs are dropped on arrival.
     epoch: u64,
-    /// Newest seq seen in the current epoch.
+    /// Newest seq seen in the current epoch, and when it arrived.
     newest_seq: Option<u64>,
+    newest_at: Option<Instant>,
     /// Commands the rig rejected or failed on: (seq, error).
     errors: VecDeque<(u64, RigError)>,
     last_status: Option<v1::RigStatus>,
@@ -158,10 +160,12 @@ fn query<M: Message + Default>(
         timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
     };
     // The query itself ends after `timeout`; the extra margin only covers scheduling.
-    let reply = replies
-        .recv_timeout(timeout + Duration::from_millis(100))
-        .map_err(|e| transport(rig, format!("query {key}: {e}")))?
-        .ok_or_else(timeout_err)?;
+    let reply = match replies.recv_timeout(timeout + Duration::from_millis(100)) {
+        Ok(Some(reply)) => reply,
+        Ok(None) => return Err(timeout_err()),
+        // The query finished with no reply at all: nobody serves `key` (any more).
+        Err(_) => return Err(transport(rig, format!("no reply to {key}: is the rig still there?"))),
+    };
     let sample = reply.into_result().map_err(|e| {
         transport(
             rig,
@@ -259,8 +263,10 @@ impl RemoteRig {
                         i.epoch = epoch;
                         i.samples.clear();
                         i.newest_seq = None;
+                        i.newest_at = None;
                     }
                     i.newest_seq = Some(i.newest_seq.map_or(s.seq, |n| n.max(s.seq)));
+                    i.newest_at = Some(Instant::now());
                     if i.samples.len() == MAX_QUEUED_SAMPLES {
                         i.samples.pop_front();
                         i.dropped_samples += 1;
@@ -280,6 +286,9 @@ impl RemoteRig {
                     return;
                 };
                 m.update(|i| {
+                    if i.errors.len() == MAX_QUEUED_SAMPLES {
+                        i.errors.pop_front();
+                    }
                     let event = v1::RigEvent::try_from(st.event).unwrap_or(v1::RigEvent::Unspecified);
                     match event {
                         v1::RigEvent::CommandRejected => i.errors.push_back((
@@ -481,8 +490,17 @@ impl RemoteRig {
             });
         }
         if self.descriptor.info.timing == TimingMode::Realtime && !self.synced {
-            let timeout = self.default_step_timeout();
-            self.next_samples(timeout)?;
+            // Samples that arrived within the first half of the τ/L command window mean the
+            // next boundary is still ahead; otherwise wait for the next samples.
+            let info = &self.descriptor.info;
+            let window = Duration::from_secs_f64(info.tau_s / info.subsamples as f64 / 2.0);
+            let fresh = self.mailbox.lock().newest_at.is_some_and(|t| t.elapsed() < window);
+            if fresh {
+                self.synced = true;
+            } else {
+                let timeout = self.default_step_timeout();
+                self.next_samples(timeout)?;
+            }
         }
         let rig = self.topics.rig();
         let seq = {
@@ -631,6 +649,7 @@ impl Rig for RemoteRig {
                     i.samples.clear();
                     i.errors.clear();
                     i.newest_seq = None;
+                    i.newest_at = None;
                 });
                 Ok(())
             }
