@@ -134,15 +134,30 @@ def test_a_protocol_whose_phase_is_rejected_at_its_start_ends_with_the_error(cli
             s.run_protocol([Phase.washout(10, SINE), Phase.closed(10)], idle_timeout_s=10.0).wait()
 
 
-@pytest.mark.xfail(strict=True, reason="server: SessionInfo.closed_loop is always false (publish_info hardcodes it)")
 def test_session_info_says_when_the_loop_is_closed(client, rig_ids):
+    # Regression: SessionInfo.closed_loop used to be always false.
     with trained(client, rig_ids[0]) as s:
+        assert not s.refresh().closed_loop
         with s.steps(idle_timeout_s=STREAM_IDLE_S) as steps:
             first = s.close_loop(100_000, wait=False).first_step
-            e = next(x for x in steps if x.n >= first + 300)  # past a progress update (every 250 steps)
+            e = next(x for x in steps if x.n >= first + 10)
             assert e.closed
             assert s.refresh().closed_loop
+            s.open_loop()
+            assert not settled_flag(s, closed=False).closed_loop
         s.stop()
+
+
+def settled_flag(session, closed, timeout_s=5.0):
+    """The session's info once its closed_loop flag is ``closed`` (it follows the steps)."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    info = session.refresh()
+    while info.closed_loop != closed and time.monotonic() < deadline:
+        time.sleep(0.01)
+        info = session.refresh()
+    return info
 
 
 def test_bad_phases_are_invalid_arguments_with_the_servers_message(client, rig_ids):
