@@ -530,7 +530,10 @@ mod tests {
     }
 
     fn quiet_linear() -> PamParams {
-        PamParams { valve: ValveLaw::Linear, ..quiet() }
+        PamParams {
+            valve: ValveLaw::Linear,
+            ..quiet()
+        }
     }
 
     #[test]

@@ -31,6 +31,25 @@ fn column(m: &Manifest, batches: &[RecordBatch], name: &str) -> ApiResult<Vec<f6
     Ok(out)
 }
 
+/// Whether each row ran closed loop.
+fn closed_rows(m: &Manifest, batches: &[RecordBatch]) -> ApiResult<Vec<bool>> {
+    let idx = m
+        .columns
+        .iter()
+        .position(|c| c == "closed")
+        .ok_or_else(|| ApiError::Internal("no closed column".into()))?;
+    let mut out = Vec::new();
+    for b in batches {
+        let col = b
+            .column(idx)
+            .as_any()
+            .downcast_ref::<arrow_array::BooleanArray>()
+            .ok_or_else(|| ApiError::Internal("closed column is not boolean".into()))?;
+        out.extend((0..col.len()).map(|i| col.value(i)));
+    }
+    Ok(out)
+}
+
 /// The session's state x_n of every recorded row (its sensors x L per rig, in order).
 fn states(m: &Manifest, batches: &[RecordBatch]) -> ApiResult<(Mat<f64>, Vec<f64>)> {
     let sensors: Vec<String> = m
@@ -48,6 +67,12 @@ fn states(m: &Manifest, batches: &[RecordBatch]) -> ApiResult<(Mat<f64>, Vec<f64
     }
     let u = column(m, batches, "u_mpa[0]")?;
     let t = u.len();
+    if t == 0 {
+        return Err(ApiError::FailedPrecondition(format!(
+            "recording {} has no flushed rows yet (rows are flushed every second); try again shortly",
+            m.recording_id
+        )));
+    }
     Ok((Mat::from_fn(t, cols.len(), |i, j| cols[j][i]), u))
 }
 
@@ -149,8 +174,18 @@ pub fn ipc(store: &RecordingStore, _sessions: &SessionHub, r: &v1::IpcRequest) -
 /// after each change dropped.
 pub fn bifurcation(store: &RecordingStore, r: &v1::BifurcationRequest) -> ApiResult<v1::BifurcationResponse> {
     let (m, batches) = store.read(&r.recording_id)?;
-    let load = column(&m, &batches, "load_n[0]")?;
-    let u = column(&m, &batches, "u_mpa[0]")?;
+    let kind = v1::BifurcationKind::try_from(r.kind).unwrap_or(v1::BifurcationKind::Unspecified);
+    // Closed-loop diagrams look at the closed-loop rows only (not the training before them).
+    // (A recording without closed-loop rows is analysed whole.)
+    let closed = closed_rows(&m, &batches)?;
+    let closed_only =
+        matches!(kind, v1::BifurcationKind::Extrema | v1::BifurcationKind::Values) && closed.iter().any(|c| *c);
+    let keep = |i: usize| !closed_only || closed[i];
+    let load_all = column(&m, &batches, "load_n[0]")?;
+    let u_all = column(&m, &batches, "u_mpa[0]")?;
+    let rows: Vec<usize> = (0..load_all.len()).filter(|&i| keep(i)).collect();
+    let load: Vec<f64> = rows.iter().map(|&i| load_all[i]).collect();
+    let u: Vec<f64> = rows.iter().map(|&i| u_all[i]).collect();
     let tau = m
         .session
         .get("rigs")
@@ -166,7 +201,6 @@ pub fn bifurcation(store: &RecordingStore, r: &v1::BifurcationRequest) -> ApiRes
             _ => windows.push((f, i, i + 1)),
         }
     }
-    let kind = v1::BifurcationKind::try_from(r.kind).unwrap_or(v1::BifurcationKind::Unspecified);
     let discard = r.discard_steps as usize;
     let mut loads = Vec::new();
     for (f, start, end) in windows {
@@ -190,7 +224,8 @@ pub fn bifurcation(store: &RecordingStore, r: &v1::BifurcationRequest) -> ApiRes
                 let cols: Vec<Vec<f64>> = (0..l)
                     .map(|k| column(&m, &batches, &format!("{rig}.{sensor}[{k}]")))
                     .collect::<Result<_, _>>()?;
-                let series: Vec<f64> = (s..end).flat_map(|n| cols.iter().map(move |c| c[n])).collect();
+                let rows = &rows;
+                let series: Vec<f64> = (s..end).flat_map(|n| cols.iter().map(move |c| c[rows[n]])).collect();
                 entry.values = local_minima(&series, &MinimaSettings::default())
                     .iter()
                     .map(|x| x.value)

@@ -150,6 +150,15 @@ impl Server {
         health_reporter
             .set_serving::<v1::rigs_server::RigsServer<services::Api>>()
             .await;
+        health_reporter
+            .set_serving::<v1::readouts_server::ReadoutsServer<services::Api>>()
+            .await;
+        health_reporter
+            .set_serving::<v1::analysis_server::AnalysisServer<services::Api>>()
+            .await;
+        health_reporter
+            .set_serving::<v1::recordings_server::RecordingsServer<services::Api>>()
+            .await;
         let reflection = tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(crate::proto::FILE_DESCRIPTOR_SET)
             .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)

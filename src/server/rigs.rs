@@ -35,6 +35,8 @@ const DISCOVERY_POLL: Duration = Duration::from_millis(100);
 
 struct Telemetry {
     steps: AtomicU64,
+    /// The rig's next step index (the last seen seq + 1; 0 after a reset).
+    next_seq: AtomicU64,
     load_bits: AtomicU64,
     tx: broadcast::Sender<Arc<v1::StepSamples>>,
 }
@@ -43,6 +45,9 @@ struct Grant {
     holder: String,
     ttl_ms: u32,
     expires: Instant,
+    /// Taken implicitly by a session or a direct step on a free rig (not by AcquireRig):
+    /// it ends with the session.
+    implicit: bool,
 }
 
 struct Entry {
@@ -155,6 +160,7 @@ impl RigHub {
         let telemetry = known.unwrap_or_else(|| {
             Arc::new(Telemetry {
                 steps: AtomicU64::new(0),
+                next_seq: AtomicU64::new(0),
                 load_bits: AtomicU64::new(f64::NAN.to_bits()),
                 tx: broadcast::channel(SAMPLES_BUFFER).0,
             })
@@ -212,6 +218,7 @@ impl RigHub {
                     return;
                 };
                 t.steps.fetch_add(1, Ordering::Relaxed);
+                t.next_seq.store(msg.seq + 1, Ordering::Relaxed);
                 t.load_bits.store(msg.load_n.to_bits(), Ordering::Relaxed);
                 let _ = t.tx.send(Arc::new(msg));
             })
@@ -285,7 +292,7 @@ impl RigHub {
             }
             if let Some(h) = e.holder(now) {
                 if h != client {
-                    return Err(ApiError::FailedPrecondition(format!(
+                    return Err(ApiError::PermissionDenied(format!(
                         "rig {id} is held by {h}; wait for its grant to end or ask its holder to release it"
                     )));
                 }
@@ -294,6 +301,7 @@ impl RigHub {
                 holder: client.to_string(),
                 ttl_ms: ttl,
                 expires: now + Duration::from_millis(ttl.into()),
+                implicit: false,
             });
             e.state(id, now)
         };
@@ -313,10 +321,12 @@ impl RigHub {
         let e = rigs.get_mut(id).ok_or_else(|| not_found(id))?;
         match e.holder(now) {
             Some(h) if h == client => {
+                let implicit = e.grant.as_ref().is_some_and(|g| g.implicit);
                 e.grant = Some(Grant {
                     holder: client.into(),
                     ttl_ms: ttl,
                     expires: now + Duration::from_millis(ttl.into()),
+                    implicit,
                 });
                 Ok(v1::RigGrant {
                     rig_id: id.into(),
@@ -379,6 +389,7 @@ impl RigHub {
                     holder: client.to_string(),
                     ttl_ms: DEFAULT_GRANT_TTL_MS,
                     expires: now + Duration::from_millis(DEFAULT_GRANT_TTL_MS.into()),
+                    implicit: true,
                 });
                 Ok(true)
             }
@@ -433,17 +444,29 @@ impl RigHub {
 
     /// Takes back the rigs of a session that ends.
     pub fn return_from_session(&self, ids: &[String], rigs_back: SessionRigs) {
+        let mut released = Vec::new();
         let mut rigs = self.lock();
         let mut back = rigs_back.into_iter();
         for id in ids {
             if let Some(e) = rigs.get_mut(id) {
                 e.session_id = None;
-                if let Some(g) = e.grant.as_mut() {
-                    g.expires = Instant::now() + Duration::from_millis(g.ttl_ms.into());
+                let handle = back.next();
+                // A grant the session took on its own ends with it; an acquired one runs on.
+                if e.grant.as_ref().is_some_and(|g| g.implicit) {
+                    e.grant = None;
+                    e.controller = None;
+                    released.extend(handle);
+                } else {
+                    if let Some(g) = e.grant.as_mut() {
+                        g.expires = Instant::now() + Duration::from_millis(g.ttl_ms.into());
+                    }
+                    e.controller = handle.filter(|_| e.online);
                 }
-                e.controller = back.next().filter(|_| e.online);
             }
         }
+        drop(rigs);
+        // Releasing a lease is a network call: never under the lock.
+        drop(released);
     }
 
     /// Runs `f` on the leased handle of rig `id` for `client` when no session uses it
@@ -495,16 +518,16 @@ impl RigHub {
     }
 
     /// Resets rig `id` for `client`.
-    pub fn reset(&self, id: &str, client: &str, reset: RigReset) -> ApiResult<RigInfo> {
+    pub fn reset(&self, id: &str, client: &str, reset: RigReset) -> ApiResult<RigDescriptor> {
         let info = self.with_controller(id, client, |rig, _| {
             rig.reset(&reset)?;
             Ok(rig.info().clone())
         })?;
         let mut rigs = self.lock();
-        if let Some(e) = rigs.get_mut(id) {
-            e.descriptor.info = info.clone();
-        }
-        Ok(info)
+        let e = rigs.get_mut(id).ok_or_else(|| not_found(id))?;
+        e.descriptor.info = info;
+        e.telemetry.next_seq.store(0, Ordering::Relaxed);
+        Ok(e.descriptor.clone())
     }
 
     /// `SetLoad` on rig `id`: returns the session that must apply it, or stores it for the
@@ -532,6 +555,13 @@ impl RigHub {
         self.lock()
             .get(id)
             .map_or(0, |e| e.telemetry.steps.load(Ordering::Relaxed))
+    }
+
+    /// The next step index of rig `id` as last seen on its samples (0 after a reset).
+    pub fn next_seq(&self, id: &str) -> u64 {
+        self.lock()
+            .get(id)
+            .map_or(0, |e| e.telemetry.next_seq.load(Ordering::Relaxed))
     }
 }
 

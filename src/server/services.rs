@@ -151,7 +151,7 @@ impl rigs_server::Rigs for Api {
                 Ok(Response::new(v1::SetLoadResponse { from_seq: from }))
             }
             None => Ok(Response::new(v1::SetLoadResponse {
-                from_seq: self.rigs.steps_seen(&r.rig_id),
+                from_seq: self.rigs.next_seq(&r.rig_id),
             })),
         }
     }
@@ -192,7 +192,7 @@ impl rigs_server::Rigs for Api {
             }
         }
         let rigs = self.rigs.clone();
-        let info = blocking(move || {
+        let d = blocking(move || {
             rigs.reset(
                 &r.rig_id,
                 &client,
@@ -204,12 +204,6 @@ impl rigs_server::Rigs for Api {
             )
         })
         .await?;
-        let d = crate::proto::RigDescriptor {
-            info,
-            safe_pressure_mpa: 0.0,
-            watchdog_steps: 0,
-            reset_supported: true,
-        };
         Ok(Response::new(v1::ResetRigResponse {
             info: Some(v1::RigInfo::from(&d)),
         }))

@@ -840,13 +840,15 @@ impl Actor {
             }
             state.results.push(result);
             state.remaining -= 1;
-            if state.remaining == 0 {
-                if let Some(state) = self.runs.remove(&run) {
-                    self.complete_run(state, Ok(()));
-                }
+        }
+        // The info goes out before the waiter hears of the end, so a GetSession right after
+        // a Run(wait) or a protocol's `finished` sees the phase over.
+        self.publish_info();
+        if self.runs.get(&run).is_some_and(|s| s.remaining == 0) {
+            if let Some(state) = self.runs.remove(&run) {
+                self.complete_run(state, Ok(()));
             }
         }
-        self.publish_info();
         Ok(())
     }
 

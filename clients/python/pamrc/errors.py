@@ -11,10 +11,10 @@ exception                   when the server uses it
 :class:`InvalidArgument`    non-finite numbers, wrong sizes, out-of-range values, empty
                             protocols
 :class:`NotFound`           unknown rig, session, recording
-:class:`FailedPrecondition` no readout yet, rig held by someone else, session busy
+:class:`FailedPrecondition` no readout yet, rig used by a session, nothing running
 :class:`Unavailable`        rig lost, server unreachable
 :class:`DeadlineExceeded`   a call or a stream ran past its timeout
-:class:`PermissionDenied`   commanding what another client holds
+:class:`PermissionDenied`   a rig or session another client holds
 ==========================  =============================================================
 """
 

@@ -41,7 +41,7 @@ def test_grants_acquire_renew_release_and_exclude_others(client, other, rig_ids)
     with client.acquire(rig, ttl_s=5.0) as g:
         assert (g.rig_id, g.holder, g.ttl_ms) == (rig, "pytest-main", 5000)
         assert client.rig(rig).holder == "pytest-main"
-        with pytest.raises(pamrc.FailedPrecondition) as ei:
+        with pytest.raises(pamrc.PermissionDenied) as ei:
             other.acquire(rig)
         assert "pytest-main" in str(ei.value)  # says who holds it
         for attempt in (lambda: other.step_rig(rig, 0.2), lambda: other.renew(rig), lambda: other.release(rig)):
@@ -153,11 +153,6 @@ def test_set_load_applies_from_the_next_step(client, rig_ids):
     assert client.rig(rig).load_n == pytest.approx(150.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="server bug: SetLoadResponse.from_seq is the count of samples the server has seen on the rig "
-    "(RigHub::steps_seen), not the rig's next step seq, so it is wrong after any reset",
-)
 def test_set_load_reports_the_step_it_applies_from(client, rig_ids):
     rig = rig_ids[1]
     with client.acquire(rig):
@@ -221,12 +216,6 @@ def test_health_is_serving(client):
         client.health("pamrc.v1.NoSuchService")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=pamrc.NotFound,
-    reason="server: the health reporter only sets Rigs and Sessions; Readouts, Analysis and Recordings "
-    "answer NOT_FOUND 'service not registered'",
-)
 def test_every_pamrc_service_reports_health(client):
     from pamrc.api import SERVICES
 

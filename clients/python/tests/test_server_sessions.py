@@ -320,11 +320,6 @@ def test_readout_get_and_put(client, rig_ids):
             c.put_readout(doc)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="server: PutReadout parses the document with serde_json's default float parser, which is "
-    "not exact (no `float_roundtrip` feature): a weight can come back one ulp off",
-)
 def test_readout_document_round_trips_bit_for_bit(client, rig_ids):
     with trained(client, rig_ids[0]) as a:
         doc = a.readout()
@@ -433,11 +428,6 @@ def test_leaving_a_protocol_early_stops_it(client, rig_ids):
     s.delete()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="server: the `finished` event carries the session info from before the last phase ended "
-    "(complete_run is called before publish_info in end_phase): state RUNNING, one phase queued",
-)
 def test_the_finished_event_has_the_sessions_final_state(client, rig_ids):
     res = client.run_protocol([Phase.washout(100, SINE)], rigs=rig_ids[0], idle_timeout_s=STREAM_IDLE_S).wait()
     client.session(res.session.session_id).delete()

@@ -12,7 +12,9 @@ use tokio_stream::StreamExt;
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
-    let addr = std::env::args().nth(1).unwrap_or_else(|| "http://127.0.0.1:50051".into());
+    let addr = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "http://127.0.0.1:50051".into());
     let client = Client::connect(&addr, "example-a").await?;
     let sine = signal::sine(0.2, 0.3, 1.2);
     let phases = vec![
@@ -22,14 +24,20 @@ async fn main() -> anyhow::Result<()> {
         phase::offset(phase::open(sine, 1000), 5000),
         phase::ramp(phase::closed(31 * 2000), 100.0, 250.0, 5.0, 2000),
     ];
-    let options = SessionOptions::new(&["sim-0"]).record(true).reset(7, 0.1, 100.0).lambda(1e-4);
+    let options = SessionOptions::new(&["sim-0"])
+        .record(true)
+        .reset(7, 0.1, 100.0)
+        .lambda(1e-4);
     let mut events = client.run_protocol(options, phases, false).await?;
     let mut session = String::new();
     while let Some(e) = events.next().await {
         match e?.event {
             Some(proto::protocol_event::Event::Started(i)) => session = i.session_id,
             Some(proto::protocol_event::Event::PhaseDone(r)) => {
-                let nmse = r.train.map(|t| format!(" train NMSE {:.4}", t.train_nmse[0])).unwrap_or_default();
+                let nmse = r
+                    .train
+                    .map(|t| format!(" train NMSE {:.4}", t.train_nmse[0]))
+                    .unwrap_or_default();
                 println!("phase {:<8} {:>6} steps{nmse}", r.label, r.steps);
             }
             Some(proto::protocol_event::Event::Finished(_)) => break,
@@ -48,7 +56,13 @@ async fn main() -> anyhow::Result<()> {
         })
         .await?;
     for l in diagram.loads.iter().filter(|l| l.values.len() > 2) {
-        println!("{:5.0} N  {:<11} period {:.2} s  {} extrema", l.load_n, l.regime, l.dominant_period_s.unwrap_or(f64::NAN), l.values.len());
+        println!(
+            "{:5.0} N  {:<11} period {:.2} s  {} extrema",
+            l.load_n,
+            l.regime,
+            l.dominant_period_s.unwrap_or(f64::NAN),
+            l.values.len()
+        );
     }
     Ok(())
 }

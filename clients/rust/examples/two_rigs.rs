@@ -11,10 +11,19 @@ use tokio_stream::StreamExt;
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
-    let addr = std::env::args().nth(1).unwrap_or_else(|| "http://127.0.0.1:50051".into());
+    let addr = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "http://127.0.0.1:50051".into());
     let client = Client::connect(&addr, "example-two-rigs").await?;
-    let session = client.create_session(SessionOptions::new(&["sim-0", "sim-1"]).reset(3, 0.1, 100.0)).await?;
-    println!("session {}: state of {} variables, {} outputs", session.id(), session.info.state_dim, session.info.outputs);
+    let session = client
+        .create_session(SessionOptions::new(&["sim-0", "sim-1"]).reset(3, 0.1, 100.0))
+        .await?;
+    println!(
+        "session {}: state of {} variables, {} outputs",
+        session.id(),
+        session.info.state_dim,
+        session.info.outputs
+    );
 
     // Teacher forcing with a different limit cycle per muscle: 1.2 s and 2.4 s.
     let collect = proto::Phase {
@@ -30,7 +39,9 @@ async fn main() -> anyhow::Result<()> {
     session.run(vec![phase::closed(240)], false).await?;
     let mut n = 0;
     while n < 240 {
-        let Some(e) = tokio::time::timeout(std::time::Duration::from_secs(10), steps.next()).await? else { break };
+        let Some(e) = tokio::time::timeout(std::time::Duration::from_secs(10), steps.next()).await? else {
+            break;
+        };
         let e = e?;
         if n % 6 == 0 {
             let bar = |u: f64| "#".repeat((u * 80.0) as usize);
