@@ -142,6 +142,23 @@ impl StepConstants {
     }
 }
 
+/// e^{−x} for the small x of one substep's valve decay (x ≤ dt·√40/τ₊ ≈ 0.021 at the
+/// defaults): a degree-6 Taylor polynomial, relative error below x⁷/5040 ≤ 1.6e-13 for
+/// x ≤ 0.05; libm's exp beyond.
+#[inline(always)]
+fn exp_neg_small(x: f64) -> f64 {
+    if x > 0.05 {
+        return (-x).exp();
+    }
+    // Σ (−x)ᵏ/k!, k = 0..=6, Horner.
+    let p = (1.0 / 720.0f64).mul_add(x, -1.0 / 120.0);
+    let p = p.mul_add(x, 1.0 / 24.0);
+    let p = p.mul_add(x, -1.0 / 6.0);
+    let p = p.mul_add(x, 0.5);
+    let p = p.mul_add(x, -1.0);
+    p.mul_add(x, 1.0)
+}
+
 /// Values below this magnitude are flushed to zero. A pressure held at 0 MPa, or a velocity
 /// in a noise-free rest, decays geometrically and would reach subnormal floats after ~85 s
 /// of simulated time, where arithmetic is ~100x slower; nothing physical lives below 1e-300.
@@ -315,7 +332,7 @@ impl PamTwin {
                 } else {
                     self.params.exhaust_tau_s
                 };
-                (-h * m.valve_rate_factor(u_mpa, p) / tau).exp()
+                exp_neg_small(h * m.valve_rate_factor(u_mpa, p) / tau)
             }
         };
         s.pressure_mpa = flush_tiny((u_mpa + (p - u_mpa) * decay).max(0.0));
@@ -533,6 +550,16 @@ mod tests {
         PamParams {
             valve: ValveLaw::Linear,
             ..quiet()
+        }
+    }
+
+    #[test]
+    fn small_exponential_matches_libm() {
+        let mut x = 0.0;
+        while x < 0.2 {
+            let rel = (exp_neg_small(x) - (-x).exp()).abs() / (-x).exp();
+            assert!(rel < 2e-13, "x = {x}: {rel:e}");
+            x += 1e-4;
         }
     }
 
