@@ -10,9 +10,12 @@
 //!
 //! The "+1" bias of paper Eq. 3 is the readout's intercept; it is not penalised.
 
-use faer::linalg::matmul::triangular::{self, BlockStructure};
+use faer::linalg::matmul::{
+    self,
+    triangular::{self, BlockStructure},
+};
 use faer::linalg::solvers::Solve;
-use faer::{Accum, Mat, Par, Side};
+use faer::{Accum, Mat, MatRef, Par, Side};
 use serde::{Deserialize, Serialize};
 
 use super::ReservoirError;
@@ -22,6 +25,11 @@ use super::ReservoirError;
 pub const CHUNK_BYTES: usize = 512 * 1024;
 /// Bounds on the rows per update.
 const CHUNK_ROWS_RANGE: (usize, usize) = (32, 4096);
+/// Widest design (features + bias + outputs) updated panel by panel rather than by faer's
+/// triangular product.
+const PANEL_MAX_WIDTH: usize = 64;
+/// Columns per panel: the width of faer's f64 register tile.
+const PANEL_COLS: usize = 8;
 
 fn chunk_rows(width: usize) -> usize {
     (CHUNK_BYTES / (8 * width.max(1))).clamp(CHUNK_ROWS_RANGE.0, CHUNK_ROWS_RANGE.1)
@@ -60,8 +68,11 @@ pub struct Gram {
     shifted: bool,
     /// Lower triangle of the (D+1+K)² Gram matrix.
     gram: Mat<f64>,
-    /// (D+1+K) x rows: pending rows as columns.
-    chunk: Mat<f64>,
+    /// Pending rows, each a contiguous run of D+1+K values (a column-major (D+1+K) x rows
+    /// matrix).
+    chunk: Vec<f64>,
+    /// Rows the chunk holds when full.
+    chunk_capacity: usize,
     rows_in_chunk: usize,
     count: u64,
 }
@@ -77,7 +88,8 @@ impl Gram {
             shift_y: vec![0.0; outputs],
             shifted: false,
             gram: Mat::zeros(p, p),
-            chunk: Mat::zeros(p, chunk_rows(p)),
+            chunk: vec![0.0; p * chunk_rows(p)],
+            chunk_capacity: chunk_rows(p),
             rows_in_chunk: 0,
             count: 0,
         }
@@ -112,12 +124,11 @@ impl Gram {
             self.shift_y.copy_from_slice(y);
             self.shifted = true;
         }
-        // The chunk is stored transposed (one contiguous column per row of data).
+        // Row r of the data is the contiguous column r of the pending matrix.
         let d = self.dim;
-        let col = self.chunk.col_mut(self.rows_in_chunk).try_as_col_major_mut();
-        let Some(col) = col.map(|c| c.as_slice_mut()) else {
-            unreachable!("a freshly allocated faer matrix has contiguous columns")
-        };
+        let p = d + 1 + self.outputs;
+        let start = self.rows_in_chunk * p;
+        let col = &mut self.chunk[start..start + p];
         for ((dst, &v), &s) in col[..d].iter_mut().zip(x).zip(&self.shift_x) {
             *dst = v - s;
         }
@@ -127,7 +138,7 @@ impl Gram {
         }
         self.rows_in_chunk += 1;
         self.count += 1;
-        if self.rows_in_chunk == self.chunk.ncols() {
+        if self.rows_in_chunk == self.chunk_capacity {
             self.flush();
         }
     }
@@ -138,18 +149,36 @@ impl Gram {
         if self.rows_in_chunk == 0 {
             return;
         }
-        let cols = self.chunk.as_ref().subcols(0, self.rows_in_chunk);
-        triangular::matmul(
-            self.gram.as_mut(),
-            BlockStructure::TriangularLower,
-            Accum::Add,
-            cols,
-            BlockStructure::Rectangular,
-            cols.transpose(),
-            BlockStructure::Rectangular,
-            1.0,
-            Par::Seq,
-        );
+        let p = self.dim + 1 + self.outputs;
+        let cols = MatRef::from_column_major_slice(&self.chunk[..p * self.rows_in_chunk], p, self.rows_in_chunk);
+        if p <= PANEL_MAX_WIDTH {
+            // Narrow designs: a generic triangular update computes whole 24 x 8 register
+            // tiles and so about twice the lower triangle. Panels of PANEL_COLS columns,
+            // each from its diagonal down, keep the work near the triangle.
+            for j0 in (0..p).step_by(PANEL_COLS) {
+                let w = PANEL_COLS.min(p - j0);
+                matmul::matmul(
+                    self.gram.as_mut().submatrix_mut(j0, j0, p - j0, w),
+                    Accum::Add,
+                    cols.subrows(j0, p - j0),
+                    cols.subrows(j0, w).transpose(),
+                    1.0,
+                    Par::Seq,
+                );
+            }
+        } else {
+            triangular::matmul(
+                self.gram.as_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Add,
+                cols,
+                BlockStructure::Rectangular,
+                cols.transpose(),
+                BlockStructure::Rectangular,
+                1.0,
+                Par::Seq,
+            );
+        }
         self.rows_in_chunk = 0;
     }
 
@@ -478,9 +507,16 @@ mod tests {
 
     #[test]
     fn matches_direct_normal_equations() {
+        // One panel, several panels with a ragged last one, and faer's triangular product.
+        for d in [6, 25, PANEL_MAX_WIDTH + 6] {
+            matches_direct_normal_equations_at(d);
+        }
+    }
+
+    fn matches_direct_normal_equations_at(d: usize) {
         // Independent path: nalgebra on the explicitly z-scored design, many chunks.
         let mut rng = noise::stream(11, "test/ridge");
-        let (n, d) = (1000, 6);
+        let n = 3000;
         let xs: Vec<Vec<f64>> = (0..n)
             .map(|_| (0..d).map(|j| 100.0 * j as f64 + rng.random::<f64>()).collect())
             .collect();
@@ -510,7 +546,7 @@ mod tests {
             let w = beta[j] / sd[j];
             assert!(
                 (r.weights[j] - w).abs() < 1e-10 * (1.0 + w.abs()),
-                "{j}: {} vs {w}",
+                "d = {d}, {j}: {} vs {w}",
                 r.weights[j]
             );
         }
