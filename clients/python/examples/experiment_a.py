@@ -99,15 +99,14 @@ def run(client: pamrc.Client, *, rig: str = "sim-0", seed: int = 7) -> Dict[str,
         "train": None if fit is None else {"nmse": fit.train_nmse.tolist(), "lambda": fit.lambda_, "rows": fit.rows},
     }
     # The same diagram computed by the server from the recording, with regimes and
-    # dominant periods. It groups rows by constant load, so its 100 N window also holds the
-    # open-loop phases before the loop closed: only the later loads are the closed loop's.
+    # dominant periods (the server looks at the closed-loop rows only, so its 100 N window
+    # is the closed loop's, not the training before it).
     diagram = client.bifurcation(info.recording_id, "extrema", discard_steps=DISCARD)
-    later = [b for b in diagram.loads if b.load_n > LOADS_N[0]]
     out["server"] = {
-        "loads_n": [b.load_n for b in later],
-        "regime": [b.regime for b in later],
-        "dominant_period_s": [b.dominant_period_s for b in later],
-        "branches": [b.values.tolist() for b in later],
+        "loads_n": [b.load_n for b in diagram.loads],
+        "regime": [b.regime for b in diagram.loads],
+        "dominant_period_s": [b.dominant_period_s for b in diagram.loads],
+        "branches": [b.values.tolist() for b in diagram.loads],
     }
     out["elapsed_s"] = time.monotonic() - started
     return out
@@ -144,7 +143,7 @@ def figure(results: Dict[str, Any], path: Path) -> None:
             ax2.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", ms=3)
         ax2.set_xlabel("load $F_0$ (N)")
         ax2.set_ylabel("dominant period (s)")
-        ax2.set_title("dominant period of the closed loop (from 105 N)")
+        ax2.set_title("dominant period of the closed loop")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -5,9 +5,8 @@ Same phases, same rig seed (``pamrc.seeds.experiment_run_seed``), same twin: the
 compared bit for bit (float ==, no tolerance), per load:
 - the local extrema of u_n in each 2000-step window after discarding 1000 (computed in
   Python from the exported recording) against results.json ``branches``;
-- the server's own diagram (Analysis.Bifurcation on the recording) for 105 .. 250 N -- its
-  100 N window also holds the open-loop phases, see the report -- against ``branches``,
-  ``regime`` and ``dominant_period_s``;
+- the server's own diagram (Analysis.Bifurcation on the recording, closed-loop rows only)
+  for every load 100 .. 250 N against ``branches``, ``regime`` and ``dominant_period_s``;
 - the training rows and lambda.
 """
 
@@ -60,12 +59,12 @@ def test_experiment_a_matches_the_rust_experiment_bit_for_bit(client, rig_ids, r
     # Client-side extrema of the recording: every load, bit for bit.
     for load, mine, theirs in zip(rust["loads_n"], ours["branches"], rust["branches"]):
         assert mine == theirs, f"extrema differ at {load} N"
-    # The server's diagram of the same recording, from 105 N.
+    # The server's diagram of the same recording (closed-loop rows only): every load.
     server = ours["server"]
-    assert server["loads_n"] == rust["loads_n"][1:]
-    assert server["branches"] == rust["branches"][1:]
-    assert server["regime"] == rust["regime"][1:]
-    assert server["dominant_period_s"] == rust["dominant_period_s"][1:]
+    assert server["loads_n"] == rust["loads_n"]
+    assert server["branches"] == rust["branches"]
+    assert server["regime"] == rust["regime"]
+    assert server["dominant_period_s"] == rust["dominant_period_s"]
     # The paper's qualitative result is there too: a limit cycle at the trained load.
     assert rust["regime"][0] == rust["trained_regime"] and server["regime"][0].startswith("periodic")
 
