@@ -103,6 +103,19 @@ impl Mailbox {
         f(&mut self.lock());
         self.changed.notify_all();
     }
+
+    /// Waits for the next change, or returns `None` once `deadline` has passed.
+    fn wait_until<'a>(&self, inbox: MutexGuard<'a, Inbox>, deadline: Instant) -> Option<MutexGuard<'a, Inbox>> {
+        let left = deadline
+            .checked_duration_since(Instant::now())
+            .filter(|d| !d.is_zero())?;
+        Some(
+            self.changed
+                .wait_timeout(inbox, left)
+                .unwrap_or_else(PoisonError::into_inner)
+                .0,
+        )
+    }
 }
 
 /// A rig over zenoh, leased by this controller.
@@ -463,18 +476,10 @@ impl RemoteRig {
                     return Ok(s);
                 }
             }
-            let now = Instant::now();
-            if now >= deadline {
-                return Err(RigError::Timeout {
-                    rig: self.topics.rig().to_string(),
-                    timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
-                });
-            }
-            inbox = mailbox
-                .changed
-                .wait_timeout(inbox, deadline - now)
-                .unwrap_or_else(PoisonError::into_inner)
-                .0;
+            inbox = mailbox.wait_until(inbox, deadline).ok_or_else(|| RigError::Timeout {
+                rig: self.topics.rig().to_string(),
+                timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
+            })?;
         }
     }
 
@@ -556,18 +561,10 @@ impl RemoteRig {
                     return Ok(s);
                 }
             }
-            let now = Instant::now();
-            if now >= deadline {
-                return Err(RigError::Timeout {
-                    rig: self.topics.rig().to_string(),
-                    timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
-                });
-            }
-            inbox = mailbox
-                .changed
-                .wait_timeout(inbox, deadline - now)
-                .unwrap_or_else(PoisonError::into_inner)
-                .0;
+            inbox = mailbox.wait_until(inbox, deadline).ok_or_else(|| RigError::Timeout {
+                rig: self.topics.rig().to_string(),
+                timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
+            })?;
         }
     }
 

@@ -543,25 +543,20 @@ impl Session {
 
     /// Sets every rig's load from the next step.
     pub async fn set_load(&self, load_n: f64) -> Result<u64> {
-        let r = proto::SetSessionLoadRequest {
-            session_id: self.id.clone(),
-            load: Some(proto::set_session_load_request::Load::LoadN(load_n)),
-        };
-        Ok(self
-            .client
-            .sessions
-            .clone()
-            .set_session_load(req(r, self.client.timeout))
-            .await?
-            .into_inner()
-            .from_step)
+        self.set_session_load(proto::set_session_load_request::Load::LoadN(load_n))
+            .await
     }
 
     /// Schedules the load from the next step.
     pub async fn schedule_load(&self, schedule: proto::LoadSchedule) -> Result<u64> {
+        self.set_session_load(proto::set_session_load_request::Load::Schedule(schedule))
+            .await
+    }
+
+    async fn set_session_load(&self, load: proto::set_session_load_request::Load) -> Result<u64> {
         let r = proto::SetSessionLoadRequest {
             session_id: self.id.clone(),
-            load: Some(proto::set_session_load_request::Load::Schedule(schedule)),
+            load: Some(load),
         };
         Ok(self
             .client
