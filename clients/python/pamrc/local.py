@@ -264,6 +264,19 @@ class LocalServer:
         """Whether the process is alive."""
         return self.proc is not None and self.proc.poll() is None
 
+    @property
+    def pid(self) -> Optional[int]:
+        """The server process's id (``None`` before :meth:`start`)."""
+        return self.proc.pid if self.proc is not None else None
+
+    def __repr__(self) -> str:
+        if self.proc is None:
+            state = "not started"
+        else:
+            code = self.proc.poll()
+            state = "running" if code is None else f"exited with {code}"
+        return f"LocalServer(address={self.address!r}, pid={self.pid}, {state})"
+
     def __enter__(self) -> LocalServer:
         return self.start()
 

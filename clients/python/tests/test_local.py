@@ -106,3 +106,16 @@ def test_no_binary_anywhere_names_the_places_tried(monkeypatch, tmp_path):
         find_pamrc_binary()
     msg = str(ei.value)
     assert "cargo build --release" in msg and "no-target" in msg and "PATH" in msg
+
+
+@pytest.mark.skipif(os.name != "posix", reason="shebang scripts")
+def test_repr_shows_the_address_and_the_pid(tmp_path):
+    exe = _script(
+        tmp_path, "import time; print('pamrc serve listening on 127.0.0.1:45679', flush=True); time.sleep(30)"
+    )
+    server = LocalServer(binary=exe, startup_timeout_s=10)
+    assert repr(server) == "LocalServer(address='', pid=None, not started)"
+    with server:
+        assert server.pid is not None and server.proc is not None and server.pid == server.proc.pid
+        assert repr(server) == f"LocalServer(address='127.0.0.1:45679', pid={server.pid}, running)"
+    assert repr(server).startswith(f"LocalServer(address='127.0.0.1:45679', pid={server.pid}, exited with ")
