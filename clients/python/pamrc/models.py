@@ -57,6 +57,21 @@ FloatArray = npt.NDArray[np.float64]
 E = TypeVar("E", bound=enum.IntEnum)
 
 
+class _NamedIntEnum(enum.IntEnum):
+    """An ``IntEnum`` that prints as its name: ``str(RecordingStatus.COMPLETE)`` and
+    ``f"{status}"`` give ``"RecordingStatus.COMPLETE"`` (Python 3.11 made them ``"2"``).
+    Members still equal their protobuf numbers (``status == 2``), and numeric format
+    specs (``f"{status:d}"``) give the number."""
+
+    def __str__(self) -> str:
+        return f"{type(self).__name__}.{self.name}"
+
+    def __format__(self, format_spec: str) -> str:
+        if format_spec and format_spec[-1] in "bcdoxXneEfFgG%":
+            return int.__format__(int(self), format_spec)
+        return format(str(self), format_spec)
+
+
 def _enum(cls: Type[E], value: int) -> E:
     """``cls(value)``, or its UNSPECIFIED member (0) for a value this client does not know
     (a newer server)."""
@@ -71,11 +86,11 @@ def _array(values: Any) -> FloatArray:
 
 
 # ----------------------------------------------------------------------------------------
-# Enums (same numbers as the protobuf enums)
+# Enums (same numbers as the protobuf enums; they print as their names)
 # ----------------------------------------------------------------------------------------
 
 
-class RigKind(enum.IntEnum):
+class RigKind(_NamedIntEnum):
     """Whether a rig is a simulation or hardware (``pamrc.v1.RigKind``)."""
 
     UNSPECIFIED = 0
@@ -83,7 +98,7 @@ class RigKind(enum.IntEnum):
     HARDWARE = 2
 
 
-class TimingMode(enum.IntEnum):
+class TimingMode(_NamedIntEnum):
     """How a rig advances in time (``pamrc.v1.TimingMode``)."""
 
     UNSPECIFIED = 0
@@ -93,7 +108,7 @@ class TimingMode(enum.IntEnum):
     REALTIME = 2
 
 
-class RigChangeKind(enum.IntEnum):
+class RigChangeKind(_NamedIntEnum):
     """What happened to a rig (``pamrc.v1.RigChangeKind``)."""
 
     UNSPECIFIED = 0
@@ -105,7 +120,7 @@ class RigChangeKind(enum.IntEnum):
     RELEASED = 5
 
 
-class PhaseKind(enum.IntEnum):
+class PhaseKind(_NamedIntEnum):
     """What a phase does (``pamrc.v1.PhaseKind``)."""
 
     UNSPECIFIED = 0
@@ -121,7 +136,7 @@ class PhaseKind(enum.IntEnum):
     CLOSED = 5
 
 
-class TargetKind(enum.IntEnum):
+class TargetKind(_NamedIntEnum):
     """What a COLLECT phase learns (``pamrc.v1.TargetKind``)."""
 
     UNSPECIFIED = 0
@@ -131,7 +146,7 @@ class TargetKind(enum.IntEnum):
     SENSOR = 2
 
 
-class SessionState(enum.IntEnum):
+class SessionState(_NamedIntEnum):
     """Lifecycle of a session (``pamrc.v1.SessionStateKind``)."""
 
     UNSPECIFIED = 0
@@ -141,7 +156,7 @@ class SessionState(enum.IntEnum):
     DELETED = 4
 
 
-class BifurcationKind(enum.IntEnum):
+class BifurcationKind(_NamedIntEnum):
     """What a bifurcation diagram shows (``pamrc.v1.BifurcationKind``)."""
 
     UNSPECIFIED = 0
@@ -153,7 +168,7 @@ class BifurcationKind(enum.IntEnum):
     VALUES = 3
 
 
-class RecordingStatus(enum.IntEnum):
+class RecordingStatus(_NamedIntEnum):
     """State of a recording (``pamrc.v1.RecordingStatus``)."""
 
     UNSPECIFIED = 0

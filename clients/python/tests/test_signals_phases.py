@@ -1,5 +1,6 @@
 """Signals, phases, load schedules, targets and ridge settings become the messages of
-service.proto with the right fields; numbers are passed through for the server to check."""
+service.proto with the right fields; numbers are passed through for the server to check;
+the enums print as their names."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+import pamrc
 from pamrc import (
     Constant,
     LoadSchedule,
@@ -149,3 +151,26 @@ def test_phase_round_trips():
 def test_phases_proto_rejects_other_objects():
     with pytest.raises(TypeError, match="phase 1"):
         phases_proto([Phase.train(), "closed"])  # type: ignore[list-item]
+
+
+def test_enums_print_as_their_names_and_still_equal_their_numbers():
+    from pamrc import models
+
+    assert str(pamrc.RecordingStatus.COMPLETE) == "RecordingStatus.COMPLETE"
+    assert f"{pamrc.RigChangeKind.PRESENT}" == "RigChangeKind.PRESENT"
+    assert f"{pamrc.SessionState.RUNNING:d}" == "2" and f"{pamrc.PhaseKind.OPEN:>3d}" == "  4"
+    for cls in (
+        models.RigKind,
+        models.TimingMode,
+        models.RigChangeKind,
+        models.PhaseKind,
+        models.TargetKind,
+        models.SessionState,
+        models.BifurcationKind,
+        models.RecordingStatus,
+    ):
+        for member in cls:
+            assert str(member) == f"{cls.__name__}.{member.name}" and f"{member}" == str(member)
+            assert member == member.value and int(member) == member.value and {member.value: 1}[member] == 1
+    change = models.RigChange.from_proto(pb.RigChange(kind=pb.RIG_CHANGE_KIND_GRANTED))
+    assert "RigChangeKind.GRANTED" in repr(change) and change.kind == 4
