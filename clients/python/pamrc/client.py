@@ -49,6 +49,7 @@ import grpc
 import numpy as np
 import numpy.typing as npt
 
+from pamrc._check import U32_MAX, whole, within
 from pamrc._stream import Stream
 from pamrc.errors import error_from_rpc
 from pamrc.models import (
@@ -135,10 +136,16 @@ class Grant:
         return f"Grant(rig_id={self.rig_id!r}, holder={self.holder!r}, ttl_ms={self.ttl_ms})"
 
 
+#: Range of a grant's time to live, s (``AcquireRigRequest.ttl_ms``: 100 .. 600000 ms).
+GRANT_TTL_RANGE_S = (0.1, 600.0)
+
+
 def _ttl_ms(ttl_s: Optional[float]) -> int:
+    """``ttl_ms`` of a request: 0 (the server's default, 30 s) for ``None``."""
     if ttl_s is None:
         return 0
-    return int(round(float(ttl_s) * 1000.0))
+    lo, hi = GRANT_TTL_RANGE_S
+    return int(round(within("ttl_s", ttl_s, lo, hi, "s", note="None: the server's default, 30 s") * 1000.0))
 
 
 def _max_delay(max_delay: Union[str, Mapping[int, int], None]) -> str:
@@ -365,9 +372,10 @@ class Client:
         return int(resp.from_seq)
 
     def acquire(self, rig_id: str, *, ttl_s: Optional[float] = None, timeout_s: Optional[float] = None) -> Grant:
-        """Takes the control grant of a rig for ``ttl_s`` (0.1 .. 600 s; default 30 s)
-        (``Rigs.AcquireRig``). :class:`pamrc.errors.FailedPrecondition` if another
-        client holds it."""
+        """Takes the control grant of a rig for ``ttl_s`` (0.1 .. 600 s; ``None``: the
+        server's default, 30 s) (``Rigs.AcquireRig``). :class:`pamrc.errors.PermissionDenied`
+        if another client holds it; :class:`pamrc.errors.InvalidArgument` (a
+        ``ValueError``) for a ``ttl_s`` out of range, before any call."""
         resp = self._unary(
             "Rigs",
             "AcquireRig",
@@ -379,7 +387,8 @@ class Client:
         return Grant(self, resp)
 
     def renew(self, rig_id: str, ttl_s: Optional[float] = None, *, timeout_s: Optional[float] = None) -> Grant:
-        """Extends this client's grant on a rig (``Rigs.RenewRig``)."""
+        """Extends this client's grant on a rig to ``ttl_s`` from now (0.1 .. 600 s;
+        ``None``: the server's default, 30 s) (``Rigs.RenewRig``)."""
         resp = self._unary(
             "Rigs", "RenewRig", self._rigs.RenewRig, pb.RenewRigRequest(rig_id=rig_id, ttl_ms=_ttl_ms(ttl_s)), timeout_s
         )
@@ -401,7 +410,7 @@ class Client:
     ) -> RigInfo:
         """Restarts a simulated rig: state, noise seed, and optionally tau and the load
         (grant holder only; ``Rigs.ResetRig``). Returns the rig's info after the reset."""
-        req = pb.ResetRigRequest(rig_id=rig_id, seed=int(seed))
+        req = pb.ResetRigRequest(rig_id=rig_id, seed=whole("seed", seed))
         if tau_s is not None:
             req.tau_s = float(tau_s)
         if load_n is not None:
@@ -574,13 +583,13 @@ class Client:
             seed: seed of the surrogates.
         """
         req = pb.IpcRequest(
-            washout=int(washout),
-            max_degree=int(max_degree),
+            washout=whole("washout", washout, 0, U32_MAX),
+            max_degree=whole("max_degree", max_degree, 0, U32_MAX, note="0: the server's default"),
             max_delay=_max_delay(max_delay),
-            surrogates=int(surrogates),
+            surrogates=whole("surrogates", surrogates, 0, U32_MAX),
             distribution=distribution,
             threshold=threshold,
-            seed=int(seed),
+            seed=whole("seed", seed),
         )
         if (recording_id is None) == (states is None):
             raise ValueError("give either recording_id or states")
@@ -634,8 +643,8 @@ class Client:
             recording_id=recording_id,
             kind=cast(Any, _bifurcation_kind(kind)),
             sensor=sensor,
-            discard_steps=int(discard_steps),
-            last_steps=int(last_steps),
+            discard_steps=whole("discard_steps", discard_steps),
+            last_steps=whole("last_steps", last_steps, note="0: the server's default"),
         )
         resp = self._unary(
             "Analysis",
@@ -725,7 +734,7 @@ def session_request(
     if r is not None:
         req.ridge.CopyFrom(r)
     if reset_seed is not None:
-        req.reset_seed = int(reset_seed)
+        req.reset_seed = whole("reset_seed", reset_seed)
     if tau_s is not None:
         req.tau_s = float(tau_s)
     if load_n is not None:

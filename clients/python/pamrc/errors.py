@@ -9,7 +9,8 @@ The gRPC status code is on :attr:`PamrcError.code`, the RPC that failed on
 exception                   when the server uses it
 ==========================  =============================================================
 :class:`InvalidArgument`    non-finite numbers, wrong sizes, out-of-range values, empty
-                            protocols
+                            protocols (also raised by the client before the call for
+                            arguments out of range; a ``ValueError`` too)
 :class:`NotFound`           unknown rig, session, recording
 :class:`FailedPrecondition` no readout yet, rig used by a session, nothing running
 :class:`Unavailable`        rig lost, server unreachable
@@ -49,13 +50,15 @@ __all__ = [
 
 
 class PamrcError(Exception):
-    """Base of every error the client raises for a failed call.
+    """Base of every error the client raises for a failed call (and of
+    :class:`InvalidArgument` for an argument refused before the call).
 
     Attributes:
         code: the gRPC status code (``None`` for errors found by the client itself, e.g. a
             malformed stream).
         message: the server's message (also ``str(error)``).
-        method: the full RPC name, e.g. ``/pamrc.v1.Rigs/AcquireRig`` (empty if unknown).
+        method: the full RPC name, e.g. ``/pamrc.v1.Rigs/AcquireRig`` (empty if unknown,
+            or if no call was made).
     """
 
     code: Optional[grpc.StatusCode] = None
@@ -84,8 +87,13 @@ class UnknownError(PamrcError):
     code = grpc.StatusCode.UNKNOWN
 
 
-class InvalidArgument(PamrcError):
-    """A request field is malformed: non-finite, wrong size, out of range, missing."""
+class InvalidArgument(PamrcError, ValueError):
+    """A request field is malformed: non-finite, wrong size, out of range, missing.
+
+    Also a ``ValueError``. The client raises it itself, before any call (then
+    :attr:`method` is empty), for an argument the request cannot carry at all, e.g. a
+    negative step count or a grant ttl out of range; the message names the argument, its
+    value and the range."""
 
     code = grpc.StatusCode.INVALID_ARGUMENT
 

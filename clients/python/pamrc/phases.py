@@ -27,6 +27,8 @@ from typing import Sequence as Seq
 
 import numpy as np
 
+from pamrc._check import U32_MAX, whole
+from pamrc.errors import InvalidArgument
 from pamrc.models import PhaseKind, TargetKind
 from pamrc.signals import Sequence, Signal, is_signal, signal_from_proto
 from pamrc.v1 import service_pb2 as pb
@@ -49,12 +51,22 @@ SignalLike = Union[Signal, Seq[Signal], "np.ndarray[Any, Any]", Seq[float]]
 @dataclass(frozen=True)
 class LoadSchedule:
     """Load from ``start_n``, changed by ``step_n`` every ``every_steps`` steps, never
-    past ``stop_n`` (``pamrc.v1.LoadSchedule``). ``every_steps = 0`` holds ``start_n``."""
+    past ``stop_n`` (``pamrc.v1.LoadSchedule``). ``every_steps = 0`` holds ``start_n``.
+
+    ``every_steps`` must be a whole number >= 0, and >= 1 when ``step_n`` is not 0 (a
+    step that never applies is refused rather than ignored):
+    :class:`pamrc.errors.InvalidArgument` (a ``ValueError``) otherwise. The loads
+    themselves are checked by the server, against the rigs' limits."""
 
     start_n: float
     stop_n: Optional[float] = None
     step_n: float = 0.0
     every_steps: int = 0
+
+    def __post_init__(self) -> None:
+        every = whole("every_steps", self.every_steps, 0, note="0 holds start_n")
+        object.__setattr__(self, "every_steps", every)
+        check_ramp("every_steps", every, "step_n", self.step_n)
 
     @classmethod
     def constant(cls, load_n: float) -> LoadSchedule:
@@ -89,6 +101,16 @@ class LoadSchedule:
     def from_proto(cls, m: pb.LoadSchedule) -> LoadSchedule:
         """From ``pamrc.v1.LoadSchedule``."""
         return cls(m.start_n, m.stop_n, m.step_n, m.every_steps)
+
+
+def check_ramp(every_name: str, every: int, step_name: str, step: float) -> None:
+    """Refuses a load step with no interval: ``every = 0`` holds the start load, so the
+    step would be ignored."""
+    if every == 0 and step != 0:
+        raise InvalidArgument(
+            f"{every_name} must be a whole number >= 1 when {step_name} != 0, got {every!r} (with {step_name} = "
+            f"{step!r}); {every_name} = 0 holds the start load, so the step would never apply"
+        )
 
 
 def _proto_enum(value: int) -> Any:
@@ -142,6 +164,9 @@ class Target:
     sensor: str = ""
     subsample: int = 0
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "subsample", whole("subsample", self.subsample, 0, U32_MAX))
+
     @classmethod
     def next_input(cls) -> Target:
         """Teacher forcing: each rig's next input p*_{n+1}."""
@@ -185,7 +210,11 @@ def signals_tuple(signal: Optional[SignalLike]) -> Tuple[Signal, ...]:
 @dataclass(frozen=True)
 class Phase:
     """One phase of a protocol (``pamrc.v1.Phase``). Build with :meth:`washout`,
-    :meth:`collect`, :meth:`train`, :meth:`open` and :meth:`closed`."""
+    :meth:`collect`, :meth:`train`, :meth:`open` and :meth:`closed`.
+
+    ``steps`` must be a whole number >= 1 (except for TRAIN) and ``offset`` >= 0:
+    :class:`pamrc.errors.InvalidArgument` (a ``ValueError``) naming the argument
+    otherwise, before anything is sent."""
 
     kind: PhaseKind
     #: Steps (not for TRAIN).
@@ -203,6 +232,16 @@ class Phase:
     #: TRAIN only: overrides the session's ridge settings.
     ridge: Optional[Ridge] = None
 
+    def __post_init__(self) -> None:
+        # Whole numbers the message can carry; the server checks the rest (its maximum
+        # phase length, the signal's length, the loads).
+        if self.kind == PhaseKind.TRAIN:
+            steps = whole("steps", self.steps, 0, note="ignored by TRAIN")
+        else:
+            steps = whole("steps", self.steps, 1)
+        object.__setattr__(self, "steps", steps)
+        object.__setattr__(self, "offset", whole("offset", self.offset, 0))
+
     @classmethod
     def washout(
         cls,
@@ -214,7 +253,7 @@ class Phase:
         label: str = "",
     ) -> Phase:
         """Open loop with ``signal`` for ``steps`` steps; nothing collected."""
-        return cls(PhaseKind.WASHOUT, int(steps), signals_tuple(signal), int(offset), _load(load), None, label)
+        return cls(PhaseKind.WASHOUT, steps, signals_tuple(signal), offset, _load(load), None, label)
 
     @classmethod
     def collect(
@@ -232,9 +271,9 @@ class Phase:
         value of the signal than ``steps``."""
         return cls(
             PhaseKind.COLLECT,
-            int(steps),
+            steps,
             signals_tuple(signal),
-            int(offset),
+            offset,
             _load(load),
             target if target is not None else Target.next_input(),
             label,
@@ -265,7 +304,7 @@ class Phase:
     ) -> Phase:
         """Open loop with ``signal``; the readout's outputs are computed (and their NMSE
         against the next input is reported)."""
-        return cls(PhaseKind.OPEN, int(steps), signals_tuple(signal), int(offset), _load(load), None, label)
+        return cls(PhaseKind.OPEN, steps, signals_tuple(signal), offset, _load(load), None, label)
 
     @classmethod
     def closed(
@@ -280,7 +319,7 @@ class Phase:
         """Closed loop (paper Eq. 6) for ``steps`` steps: each output, clamped, drives its
         rig. ``signal`` is optional: the reference the outputs are compared with, and
         what drives the rigs if the phase is switched to open loop."""
-        return cls(PhaseKind.CLOSED, int(steps), signals_tuple(signal), int(offset), _load(load), None, label)
+        return cls(PhaseKind.CLOSED, steps, signals_tuple(signal), offset, _load(load), None, label)
 
     def to_proto(self) -> pb.Phase:
         """The ``pamrc.v1.Phase`` message."""

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, Dict, Iterator, List, Mapping, Optional, 
 
 import numpy as np
 
+from pamrc._check import whole
 from pamrc._stream import Stream
 from pamrc.errors import NotFound, PamrcError
 from pamrc.models import (
@@ -36,7 +37,7 @@ from pamrc.models import (
     TrainResult,
     protocol_event_from_proto,
 )
-from pamrc.phases import LoadSchedule, Phase, RidgeLike, SignalLike, Target, phases_proto, ridge_proto
+from pamrc.phases import LoadSchedule, Phase, RidgeLike, SignalLike, Target, check_ramp, phases_proto, ridge_proto
 from pamrc.v1 import service_pb2 as pb
 
 if TYPE_CHECKING:
@@ -285,8 +286,14 @@ class Session:
         """Schedules the load of every rig from the next step: ``start`` N, then
         ``+step`` every ``every`` steps, never past ``stop`` (or pass a
         :class:`pamrc.LoadSchedule`); returns the step it starts from
-        (``Sessions.SetSessionLoad``)."""
-        sched = start if isinstance(start, LoadSchedule) else LoadSchedule(float(start), stop, float(step), int(every))
+        (``Sessions.SetSessionLoad``). ``every`` is a whole number >= 0, and >= 1 when
+        ``step`` is not 0 (``every = 0`` holds ``start``)."""
+        if isinstance(start, LoadSchedule):
+            sched = start
+        else:
+            n = whole("every", every, 0, note="0 holds start")
+            check_ramp("every", n, "step", step)
+            sched = LoadSchedule(float(start), stop, float(step), n)
         c = self._client
         req = pb.SetSessionLoadRequest(session_id=self.id, schedule=sched.to_proto())
         resp = c._unary("Sessions", "SetSessionLoad", c._sessions.SetSessionLoad, req, timeout_s)

@@ -4,7 +4,9 @@
 The server generates the series from these descriptions, so a 70 000-step protocol is a
 few bytes on the wire; only :class:`Sequence` carries its values. Pressures are in MPa.
 Numbers are checked by the server (the client does not second-guess it): a bad one comes
-back as :class:`pamrc.errors.InvalidArgument` with the server's message.
+back as :class:`pamrc.errors.InvalidArgument` with the server's message. Only a ``seed``
+the message cannot carry (not a whole number in ``0 .. 2**64 - 1``) is refused here, with
+the same exception.
 
 >>> Sine(period_s=1.2).to_proto().sine.period_s
 1.2
@@ -19,6 +21,7 @@ from typing import Any, Iterable, Tuple, Union
 
 import numpy as np
 
+from pamrc._check import whole
 from pamrc.v1 import service_pb2 as pb
 
 __all__ = [
@@ -72,6 +75,9 @@ class Uniform(_SignalBase):
     low_mpa: float = 0.0
     high_mpa: float = 0.5
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "seed", whole("seed", self.seed))
 
     def to_proto(self) -> pb.Signal:
         """The ``pamrc.v1.Signal`` message."""
@@ -136,6 +142,9 @@ class Narma2(_SignalBase):
     low_mpa: float = 0.0
     high_mpa: float = 0.5
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "seed", whole("seed", self.seed))
 
     def to_proto(self) -> pb.Signal:
         """The ``pamrc.v1.Signal`` message."""

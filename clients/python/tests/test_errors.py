@@ -26,6 +26,7 @@ def test_classes_join_the_builtin_families():
     assert issubclass(errors.NotFound, LookupError)
     assert issubclass(errors.DeadlineExceeded, TimeoutError)
     assert issubclass(errors.Unavailable, ConnectionError)
+    assert issubclass(errors.InvalidArgument, ValueError)  # also raised before a call, for bad arguments
     assert all(issubclass(errors.error_class(c), errors.PamrcError) for c in grpc.StatusCode)
 
 

@@ -63,6 +63,21 @@ def test_grant_ttl_out_of_range_is_invalid(client, rig_ids):
         client.acquire(rig_ids[0], ttl_s=3600.0)
 
 
+def test_grant_ttl_is_checked_before_the_call_and_none_is_the_default(client, rig_ids):
+    rig = rig_ids[0]
+    before = client.rpc_counts["/pamrc.v1.Rigs/AcquireRig"]
+    for ttl in (1e9, 0, 0.0, -1.0, math.nan, 600.5):
+        with pytest.raises(ValueError) as ei:
+            client.acquire(rig, ttl_s=ttl)
+        assert f"ttl_s must be within 0.1..600 s (None: the server's default, 30 s), got {ttl!r}" == str(ei.value)
+    with pytest.raises(ValueError, match="ttl_s"):
+        client.renew(rig, ttl_s=1e9)
+    assert client.rpc_counts["/pamrc.v1.Rigs/AcquireRig"] == before
+    with client.acquire(rig) as g:
+        assert g.ttl_ms == 30_000
+        assert client.acquire(rig, ttl_s=600).ttl_ms == 600_000 and g.renew(0.1).ttl_ms == 100
+
+
 def test_an_expired_grant_frees_the_rig(client, other, rig_ids):
     rig = rig_ids[1]
     client.acquire(rig, ttl_s=0.2)

@@ -432,3 +432,24 @@ def test_the_finished_event_has_the_sessions_final_state(client, rig_ids):
     res = client.run_protocol([Phase.washout(100, SINE)], rigs=rig_ids[0], idle_timeout_s=STREAM_IDLE_S).wait()
     client.session(res.session.session_id).delete()
     assert res.session.state is SessionState.IDLE and res.session.queued_phases == 0 and res.session.steps == 100
+
+
+def test_out_of_range_numbers_are_value_errors_sent_nowhere(client, rig_ids):
+    with client.create_session(rig_ids[0]) as s:
+        before = dict(client.rpc_counts)
+        with pytest.raises(ValueError, match=r"steps must be a whole number >= 1, got -5"):
+            s.drive(Sine(), -5)
+        with pytest.raises(ValueError, match=r"offset must be a whole number >= 0, got -1"):
+            s.washout(Sine(), 10, offset=-1)
+        with pytest.raises(ValueError, match=r"every must be a whole number >= 0.*got -1"):
+            s.schedule_load(100, 200, 5, -1)
+        with pytest.raises(ValueError, match=r"every must be a whole number >= 1 when step != 0"):
+            s.schedule_load(100, 200, 5)  # every = 0 would hold 100 N and ignore the ramp
+        with pytest.raises(ValueError, match="seed"):
+            client.reset_rig(rig_ids[1], seed=-1)
+        with pytest.raises(ValueError, match="surrogates"):
+            client.ipc(states=np.zeros((10, 2)), input=np.zeros(10), surrogates=-1)
+        with pytest.raises(ValueError, match="discard_steps"):
+            client.bifurcation("rec", discard_steps=-1)
+        assert dict(client.rpc_counts) == before  # refused before any call
+        assert s.refresh().steps == 0

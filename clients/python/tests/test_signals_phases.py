@@ -1,6 +1,7 @@
 """Signals, phases, load schedules, targets and ridge settings become the messages of
-service.proto with the right fields; numbers are passed through for the server to check;
-the enums print as their names."""
+service.proto with the right fields; numbers are passed through for the server to check,
+except whole numbers the messages cannot carry, refused here with the argument's name; the
+enums print as their names."""
 
 from __future__ import annotations
 
@@ -151,6 +152,39 @@ def test_phase_round_trips():
 def test_phases_proto_rejects_other_objects():
     with pytest.raises(TypeError, match="phase 1"):
         phases_proto([Phase.train(), "closed"])  # type: ignore[list-item]
+
+
+@pytest.mark.parametrize(
+    "build, words",
+    [
+        (lambda: Phase.open(-5, Sine()), ["steps", "-5", ">= 1"]),
+        (lambda: Phase.washout(0, Sine()), ["steps", "0", ">= 1"]),
+        (lambda: Phase.collect(2.5, Sine()), ["steps", "2.5", "whole number"]),
+        (lambda: Phase.closed(2**64), ["steps", str(2**64), "2**64 - 1"]),
+        (lambda: Phase.open(10, Sine(), offset=-1), ["offset", "-1", ">= 0"]),
+        (lambda: LoadSchedule(100, 200, 5, -1), ["every_steps", "-1", ">= 0"]),
+        (lambda: LoadSchedule(100, 200, 5), ["every_steps", ">= 1", "step_n"]),  # a ramp that never steps
+        (lambda: LoadSchedule.ramp(100, 200, 5, 0), ["every_steps", ">= 1"]),
+        (lambda: Target.sensor_at("length", -1), ["subsample", "-1", ">= 0"]),
+        (lambda: Uniform(seed=-3), ["seed", "-3", ">= 0"]),
+        (lambda: Narma2(seed=2**64), ["seed", str(2**64)]),
+    ],
+)
+def test_whole_numbers_out_of_range_are_refused_naming_the_argument(build, words):
+    with pytest.raises(ValueError) as ei:
+        build()
+    assert isinstance(ei.value, pamrc.InvalidArgument) and ei.value.method == ""  # no call was made
+    for w in words:
+        assert w in str(ei.value), (w, str(ei.value))
+
+
+def test_whole_numbers_in_range_pass_and_are_normalised():
+    assert Phase.open(1e4, Sine()).steps == 10_000 and isinstance(Phase.open(1e4, Sine()).steps, int)
+    assert Phase.open(np.int64(5), Sine(), offset=np.uint64(3)).to_proto().signal_offset == 3
+    assert Phase.train().steps == 0
+    assert LoadSchedule(120).every_steps == 0 and LoadSchedule(120, 200, 0.0, 0).load_at(10) == 120
+    with pytest.raises(TypeError, match="steps"):
+        Phase.open("5", Sine())  # type: ignore[arg-type]
 
 
 def test_enums_print_as_their_names_and_still_equal_their_numbers():
