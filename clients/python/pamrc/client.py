@@ -148,6 +148,28 @@ def _ttl_ms(ttl_s: Optional[float]) -> int:
     return int(round(within("ttl_s", ttl_s, lo, hi, "s", note="None: the server's default, 30 s") * 1000.0))
 
 
+def _channel_target(
+    target: str, credentials: Optional[grpc.ChannelCredentials]
+) -> Tuple[str, Optional[grpc.ChannelCredentials]]:
+    """The gRPC target and credentials of ``target``: ``http://HOST:PORT`` (as the Rust
+    CLI takes it) is ``HOST:PORT`` in plaintext, ``https://HOST:PORT`` is ``HOST:PORT``
+    over TLS (with ``credentials``, or the system's root certificates); anything else
+    (``HOST:PORT``, gRPC URIs such as ``dns:///HOST:PORT`` or ``unix:/path``) is passed on
+    as it is."""
+    scheme, sep, rest = target.partition("://")
+    scheme = scheme.lower()
+    if not sep or scheme not in ("http", "https"):
+        return target, credentials
+    host, _, path = rest.partition("/")
+    if not host or path:
+        raise ValueError(f"target {target!r}: give {scheme}://HOST:PORT (a gRPC server has no URL path)")
+    if scheme == "http":
+        if credentials is not None:
+            raise ValueError(f"target {target!r} is plaintext (http://) but TLS credentials were given; use https://")
+        return host, None
+    return host, credentials if credentials is not None else grpc.ssl_channel_credentials()
+
+
 def _max_delay(max_delay: Union[str, Mapping[int, int], None]) -> str:
     if max_delay is None:
         return ""
@@ -169,12 +191,15 @@ class Client:
     """A connection to ``pamrc serve``.
 
     Args:
-        target: ``host:port`` of the server's gRPC endpoint.
+        target: ``host:port`` of the server's gRPC endpoint; ``http://host:port`` (the
+            Rust CLI's form) is the same. ``https://host:port`` connects over TLS (with
+            ``credentials``, default the system's root certificates), e.g. through a
+            TLS-terminating proxy: ``pamrc serve`` itself speaks plaintext.
         client_id: who this client is (sent as ``x-pamrc-client``); default
             :func:`default_client_id`.
         timeout_s: deadline of every unary call, s.
         wait_timeout_s: deadline of calls that wait for phases to end, s.
-        credentials: TLS channel credentials (``None``: plaintext).
+        credentials: TLS channel credentials (``None``: plaintext, unless ``https://``).
         options: extra gRPC channel options.
 
     Use as a context manager, or call :meth:`close`.
@@ -190,7 +215,9 @@ class Client:
         credentials: Optional[grpc.ChannelCredentials] = None,
         options: Optional[Seq[Tuple[str, Any]]] = None,
     ) -> None:
+        #: The target as given.
         self.target = target
+        channel_target, credentials = _channel_target(target, credentials)
         self.client_id = client_id if client_id is not None else default_client_id()
         self.timeout_s = float(timeout_s)
         self.wait_timeout_s = float(wait_timeout_s)
@@ -200,9 +227,9 @@ class Client:
         ]
         opts.extend(options or [])
         if credentials is None:
-            self._channel = grpc.insecure_channel(target, options=opts)
+            self._channel = grpc.insecure_channel(channel_target, options=opts)
         else:
-            self._channel = grpc.secure_channel(target, credentials, options=opts)
+            self._channel = grpc.secure_channel(channel_target, credentials, options=opts)
         self._metadata = ((CLIENT_METADATA_KEY, self.client_id),)
         self._rigs = pb_grpc.RigsStub(self._channel)
         self._sessions = pb_grpc.SessionsStub(self._channel)

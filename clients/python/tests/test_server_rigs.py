@@ -78,6 +78,22 @@ def test_grant_ttl_is_checked_before_the_call_and_none_is_the_default(client, ri
         assert client.acquire(rig, ttl_s=600).ttl_ms == 600_000 and g.renew(0.1).ttl_ms == 100
 
 
+def test_a_target_may_name_the_http_scheme(server, rig_ids):
+    for target in (f"http://{server.address}", f"HTTP://{server.address}/"):
+        with pamrc.Client(target, timeout_s=10.0) as c:
+            assert sorted(r.id for r in c.rigs()) == rig_ids
+            assert c.target == target
+    with pytest.raises(ValueError, match="no URL path"):
+        pamrc.Client(f"http://{server.address}/pamrc")
+    import grpc
+
+    with pytest.raises(ValueError, match="https://"):
+        pamrc.Client(f"http://{server.address}", credentials=grpc.ssl_channel_credentials())
+    # https:// is TLS (the plaintext server cannot answer it); the channel is made lazily.
+    with pamrc.Client(f"https://{server.address}", timeout_s=2.0) as c, pytest.raises(pamrc.Unavailable):
+        c.rigs()
+
+
 def test_an_expired_grant_frees_the_rig(client, other, rig_ids):
     rig = rig_ids[1]
     client.acquire(rig, ttl_s=0.2)
