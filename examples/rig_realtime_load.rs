@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use pamrc::rig::{RemoteOptions, RemoteRig, RigWatcher, StepCommand, ZenohOptions};
+use pamrc::rig::{RemoteOptions, RemoteRig, RigError, RigWatcher, StepCommand, ZenohOptions};
 
 const WARMUP_STEPS: u64 = 3;
 
@@ -43,6 +43,8 @@ struct GroupStats {
     steps: u64,
     late: u64,
     errors: u64,
+    /// Rigs that vanished from the network (no longer driven).
+    lost: u64,
     /// Distinct moments (s since start, rounded to 10 ms) at which this group saw late steps.
     late_moments: std::collections::BTreeMap<u64, u64>,
 }
@@ -55,10 +57,21 @@ fn drive(mut rigs: Vec<RemoteRig>, stop: Arc<AtomicBool>, tau_s: f64, started: I
         .collect();
     let mut taken = vec![0u64; rigs.len()];
     let timeout = Duration::from_secs_f64(2.0 * tau_s + 1.0);
-    while !stop.load(Ordering::Relaxed) {
+    let mut alive = vec![true; rigs.len()];
+    while !stop.load(Ordering::Relaxed) && alive.contains(&true) {
         for (i, rig) in rigs.iter_mut().enumerate() {
+            if !alive[i] {
+                continue;
+            }
             let s = match rig.wait_samples(seqs[i], timeout) {
                 Ok(s) => s,
+                Err(e @ RigError::Lost(_)) => {
+                    // Gone for good: stop driving it (it would fail again at once).
+                    stats.lost += 1;
+                    alive[i] = false;
+                    eprintln!("{e}");
+                    continue;
+                }
                 Err(e) => {
                     stats.errors += 1;
                     eprintln!("{e}");
@@ -162,6 +175,7 @@ fn main() {
         total.steps += s.steps;
         total.late += s.late;
         total.errors += s.errors;
+        total.lost += s.lost;
         if !s.late_moments.is_empty() {
             let shown: Vec<String> = s
                 .late_moments
@@ -182,11 +196,12 @@ fn main() {
     let summary = String::from_utf8_lossy(&out.stdout).trim().to_string();
     println!(
         "rigs {n}, tau {tau_s} s, {elapsed:.0} s, controller threads {threads}: {} closed-loop steps observed \
-         ({:.0} steps/s), late {} after warm-up, errors {}",
+         ({:.0} steps/s), late {} after warm-up, errors {}, rigs lost {}",
         total.steps,
         total.steps as f64 / elapsed,
         total.late,
         total.errors,
+        total.lost,
     );
     println!(
         "cpu: controller {:.0}% of one core, rig process {:.0}%",

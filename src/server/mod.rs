@@ -38,6 +38,9 @@ pub const EMBEDDED_RIGS_TIMEOUT: Duration = Duration::from_secs(10);
 pub const KEEPALIVE: Duration = Duration::from_secs(30);
 /// Largest gRPC message accepted, bytes (uploads of states for IPC).
 pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
+/// How long requests still open after the shutdown signal may take to finish (unary calls
+/// in flight; streams end at once) before their connections are closed.
+pub const SHUTDOWN_DRAIN: Duration = Duration::from_secs(5);
 
 /// Configuration of a server.
 #[derive(Debug, Clone)]
@@ -113,7 +116,12 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
     let store = recording::RecordingStore::open(&config.data_dir)?;
     let sessions = sessions::SessionHub::new(rigs.clone(), store.clone());
     Ok(Parts {
-        api: services::Api { rigs, sessions, store },
+        api: services::Api {
+            rigs,
+            sessions,
+            store,
+            shutdown: CancellationToken::new(),
+        },
         _agent: agent,
     })
 }
@@ -164,8 +172,20 @@ impl Server {
             .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
             .build_v1()
             .map_err(|e| ApiError::Internal(format!("reflection: {e}")))?;
+        // On shutdown, end the telemetry streams and stop every session (which finishes its
+        // recording) at once, so that the graceful drain of the gRPC connections below does
+        // not wait on streams that would never end.
+        let stopping = {
+            let (api, shutdown) = (api.clone(), shutdown.clone());
+            tokio::spawn(async move {
+                shutdown.cancelled().await;
+                api.shutdown.cancel();
+                let sessions = api.sessions.clone();
+                tokio::task::spawn_blocking(move || sessions.shutdown()).await
+            })
+        };
         let max = MAX_MESSAGE_BYTES;
-        let result = tonic::transport::Server::builder()
+        let serving = tonic::transport::Server::builder()
             .http2_keepalive_interval(Some(KEEPALIVE))
             .add_service(health)
             .add_service(reflection)
@@ -174,8 +194,22 @@ impl Server {
             .add_service(v1::readouts_server::ReadoutsServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::analysis_server::AnalysisServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::recordings_server::RecordingsServer::new(api.clone()).max_decoding_message_size(max))
-            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown.cancelled())
-            .await;
+            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown.cancelled());
+        tokio::pin!(serving);
+        let drain_deadline = async {
+            shutdown.cancelled().await;
+            tokio::time::sleep(SHUTDOWN_DRAIN).await;
+        };
+        let result = tokio::select! {
+            result = &mut serving => result,
+            () = drain_deadline => {
+                tracing::warn!("requests still open {SHUTDOWN_DRAIN:?} after the shutdown signal; closing their connections");
+                Ok(())
+            }
+        };
+        if let Err(e) = stopping.await {
+            tracing::warn!("stopping the sessions: {e}");
+        }
         let sessions = api.sessions.clone();
         let rigs = api.rigs.clone();
         tokio::task::spawn_blocking(move || {

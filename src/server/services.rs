@@ -7,6 +7,7 @@ use std::sync::Arc;
 use tokio::sync::{broadcast, mpsc};
 use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::Stream;
+use tokio_util::sync::CancellationToken;
 use tonic::{Request, Response, Status};
 
 use super::analysis;
@@ -65,19 +66,30 @@ pub struct Api {
     pub sessions: Arc<SessionHub>,
     /// Recordings.
     pub store: RecordingStore,
+    /// Cancelled when the server begins to shut down: every telemetry stream then ends.
+    pub shutdown: CancellationToken,
 }
 
-/// Forwards a broadcast receiver into a bounded channel until either side ends; `map` gets
-/// the number of events skipped since the previous one.
+/// Forwards a broadcast receiver into a bounded channel until either side ends or the
+/// server shuts down (the client then gets UNAVAILABLE); `map` gets the number of events
+/// skipped since the previous one.
 fn forward<T: Clone + Send + 'static, U: Send + 'static>(
     mut rx: broadcast::Receiver<T>,
     tx: mpsc::Sender<Result<U, Status>>,
+    shutdown: CancellationToken,
     map: impl Fn(T, u64) -> Option<U> + Send + 'static,
 ) {
     tokio::spawn(async move {
         let mut skipped = 0u64;
         loop {
-            match rx.recv().await {
+            let next = tokio::select! {
+                next = rx.recv() => next,
+                () = shutdown.cancelled() => {
+                    let _ = tx.try_send(Err(Status::unavailable("the server is shutting down")));
+                    break;
+                }
+            };
+            match next {
                 Ok(item) => {
                     if let Some(out) = map(item, skipped) {
                         if tx.send(Ok(out)).await.is_err() {
@@ -110,7 +122,7 @@ impl rigs_server::Rigs for Api {
                 rig: Some(rig),
             }));
         }
-        forward(changes, tx, |c, _| Some(c));
+        forward(changes, tx, self.shutdown.clone(), |c, _| Some(c));
         Ok(Response::new(ReceiverStream::new(rx)))
     }
 
@@ -128,13 +140,18 @@ impl rigs_server::Rigs for Api {
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
         for id in ids {
             let sub = self.rigs.samples(&id)?;
-            forward(sub, tx.clone(), move |s: Arc<v1::StepSamples>, skipped| {
-                Some(v1::RigSamples {
-                    rig_id: id.clone(),
-                    samples: Some((*s).clone()),
-                    skipped,
-                })
-            });
+            forward(
+                sub,
+                tx.clone(),
+                self.shutdown.clone(),
+                move |s: Arc<v1::StepSamples>, skipped| {
+                    Some(v1::RigSamples {
+                        rig_id: id.clone(),
+                        samples: Some((*s).clone()),
+                        skipped,
+                    })
+                },
+            );
         }
         Ok(Response::new(ReceiverStream::new(rx)))
     }
@@ -356,7 +373,7 @@ impl sessions_server::Sessions for Api {
         let r = req.into_inner();
         let sub = self.sessions.subscribe(&r.session_id)?;
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
-        forward(sub, tx, move |e: Arc<v1::StepEvent>, skipped| {
+        forward(sub, tx, self.shutdown.clone(), move |e: Arc<v1::StepEvent>, skipped| {
             let mut e = (*e).clone();
             if !r.include_state {
                 e.state.clear();

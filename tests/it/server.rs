@@ -322,6 +322,74 @@ fn sigkill_during_a_recording_keeps_every_flushed_row() {
 }
 
 #[test]
+fn sigint_ends_streams_and_sessions_and_closes_the_recording() {
+    let data = tempfile::tempdir().unwrap();
+    let data_dir = data.path().to_str().unwrap().to_string();
+    let mut server = ServerProcess::start(&["--sim", "1", "--data-dir", &data_dir]);
+    let runtime = rt();
+    let (client, recording, mut changes, mut samples) = runtime.block_on(async {
+        let client = Client::connect(&server.url(), "recorder").await.unwrap();
+        let s = client
+            .create_session(SessionOptions::new(&["sim-0"]).record(true))
+            .await
+            .unwrap();
+        // A phase far longer than the test, and two telemetry streams that never end by
+        // themselves: none of them may hold the shutdown up.
+        s.run(vec![phase::washout(signal::uniform(0.0, 0.5, 3), 800_000)], false)
+            .await
+            .unwrap();
+        let mut changes = client.watch_rigs().await.unwrap();
+        let mut samples = client.stream_samples(&["sim-0"]).await.unwrap();
+        next(&mut changes).await;
+        next(&mut samples).await;
+        let id = s.refresh().await.unwrap().recording_id;
+        (client, id, changes, samples)
+    });
+    let status = server.interrupt(Duration::from_secs(10));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "pamrc serve exits cleanly within 10 s of SIGINT: {status:?}"
+    );
+    runtime.block_on(async {
+        for (name, end) in [
+            ("WatchRigs", drain(&mut changes).await),
+            ("StreamSamples", drain(&mut samples).await),
+        ] {
+            if let Some(e) = end {
+                assert_eq!(e.code(), Code::Unavailable, "{name} ends with UNAVAILABLE: {e}");
+                assert!(e.message().contains("shutting down"), "{name}: {}", e.message());
+            }
+        }
+    });
+    drop(client);
+    let server = ServerProcess::start(&["--sim", "1", "--data-dir", &data_dir]);
+    runtime.block_on(async {
+        let client = Client::connect(&server.url(), "reader").await.unwrap();
+        let info = client.recording(&recording).await.unwrap();
+        assert_eq!(
+            info.status,
+            proto::RecordingStatus::Complete as i32,
+            "a recording stopped by SIGINT is closed, not interrupted"
+        );
+        assert!(info.rows > 0, "its rows were flushed");
+    });
+}
+
+/// Reads a stream to its end (within [`ITEM`]); the error that ended it, if any.
+async fn drain<T>(s: &mut tonic::Streaming<T>) -> Option<tonic::Status> {
+    loop {
+        match tokio::time::timeout(ITEM, s.next())
+            .await
+            .expect("the stream ends in time")
+        {
+            Some(Ok(_)) => {}
+            Some(Err(e)) => return Some(e),
+            None => return None,
+        }
+    }
+}
+
+#[test]
 fn bad_requests_get_the_right_code_and_message() {
     let server = ServerProcess::start(&["--sim", "2"]);
     rt().block_on(async {

@@ -93,6 +93,22 @@ impl ServerProcess {
         format!("http://{}", self.addr)
     }
 
+    /// SIGINT (what Ctrl-C sends), then waits up to `within` for the process to exit.
+    /// `None` if it is still running then.
+    pub fn interrupt(&mut self, within: std::time::Duration) -> Option<std::process::ExitStatus> {
+        let pid = self.child.id().to_string();
+        let sent = std::process::Command::new("kill").args(["-INT", &pid]).status();
+        assert!(sent.is_ok_and(|s| s.success()), "kill -INT {pid}");
+        let deadline = std::time::Instant::now() + within;
+        while std::time::Instant::now() < deadline {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                return Some(status);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        None
+    }
+
     /// SIGKILL, and wait for the process.
     pub fn kill(&mut self) {
         let _ = self.child.kill();
