@@ -95,6 +95,10 @@ impl ServerProcess {
 
     /// SIGINT (what Ctrl-C sends), then waits up to `within` for the process to exit.
     /// `None` if it is still running then.
+    #[expect(
+        clippy::disallowed_methods,
+        reason = "polls a child process from synchronous test code, bounded by the deadline"
+    )]
     pub fn interrupt(&mut self, within: std::time::Duration) -> Option<std::process::ExitStatus> {
         let pid = self.child.id().to_string();
         let sent = std::process::Command::new("kill").args(["-INT", &pid]).status();

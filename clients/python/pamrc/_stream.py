@@ -50,7 +50,8 @@ class Stream(Generic[T], Iterator[T]):
     raises right there.
 
     Errors of the call are raised as :class:`pamrc.errors.PamrcError` subclasses with the
-    server's message.
+    server's message; the client's own messages (timeouts) name the Python method that
+    opened the stream (``api``), the error's ``method`` the RPC.
     """
 
     def __init__(
@@ -60,10 +61,15 @@ class Stream(Generic[T], Iterator[T]):
         method: str,
         idle_timeout_s: Optional[float] = None,
         ready_timeout_s: Optional[float] = None,
+        api: str = "",
     ) -> None:
         self._call = call
         self._convert = convert
+        #: The RPC, e.g. ``/pamrc.v1.Rigs/StreamSamples``.
         self.method = method
+        #: The Python method that opened the stream, e.g. ``Client.stream_samples``
+        #: (the RPC if not given).
+        self.api = api or method
         self.idle_timeout_s = idle_timeout_s
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=BUFFER_MESSAGES)
         self._closed = threading.Event()
@@ -80,7 +86,9 @@ class Stream(Generic[T], Iterator[T]):
         after this returns is missed. A call the server refused raises here."""
         if not self._ready.wait(timeout_s):
             self.close()
-            raise DeadlineExceeded(f"{self.method}: the server did not accept the stream within {timeout_s} s")
+            raise DeadlineExceeded(
+                f"{self.api}: the server did not accept the stream within {timeout_s} s", method=self.method
+            )
         done = getattr(self._call, "done", None)
         if callable(done) and done():
             code = self._call.code()
@@ -143,7 +151,7 @@ class Stream(Generic[T], Iterator[T]):
                 return None
             self.close()
             raise DeadlineExceeded(
-                f"no message on {self.method} within {timeout_s} s (idle timeout); the stream was closed",
+                f"{self.api}: no message within {timeout_s} s (idle timeout, idle_timeout_s); the stream was closed",
                 method=self.method,
             ) from None
         if item is _END:

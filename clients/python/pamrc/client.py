@@ -268,6 +268,7 @@ class Client:
         convert: Callable[[Any], Optional[R]],
         timeout_s: Optional[float],
         idle_timeout_s: Optional[float],
+        api: str = "",
     ) -> Stream[R]:
         method = f"/pamrc.v1.{service}/{name}"
         self._count(method)
@@ -275,7 +276,7 @@ class Client:
             call = fn(request, timeout=timeout_s, metadata=self._metadata)
         except grpc.RpcError as e:
             raise error_from_rpc(e, method) from None
-        return Stream(call, convert, method, idle_timeout_s, ready_timeout_s=self.timeout_s)
+        return Stream(call, convert, method, idle_timeout_s, ready_timeout_s=self.timeout_s, api=api)
 
     def close(self) -> None:
         """Closes the channel (idempotent); open streams end."""
@@ -356,7 +357,14 @@ class Client:
             return ch
 
         return self._stream(
-            "Rigs", "WatchRigs", self._rigs.WatchRigs, pb.WatchRigsRequest(), convert, timeout_s, idle_timeout_s
+            "Rigs",
+            "WatchRigs",
+            self._rigs.WatchRigs,
+            pb.WatchRigsRequest(),
+            convert,
+            timeout_s,
+            idle_timeout_s,
+            api="Client.watch_rigs",
         )
 
     def stream_samples(
@@ -388,6 +396,7 @@ class Client:
             convert,
             timeout_s,
             idle_timeout_s,
+            api="Client.stream_samples",
         )
 
     def set_load(self, rig_id: str, load_n: float, *, timeout_s: Optional[float] = None) -> int:

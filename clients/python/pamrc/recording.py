@@ -65,6 +65,7 @@ class Recording:
             lambda m: m,
             total_t,
             idle,
+            api="Recording.chunks",
         )
         with stream:
             expected = 0

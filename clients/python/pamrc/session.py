@@ -6,6 +6,10 @@ Phases queue on the server and run one after the other; methods that queue a pha
 (:meth:`Session.washout`, :meth:`Session.collect`, :meth:`Session.drive`, ...) wait for
 it to end by default (``wait=False`` returns as soon as it is queued, e.g. to switch the
 mode or the load while it runs).
+
+A wait that runs past its ``timeout_s`` raises :class:`pamrc.errors.DeadlineExceeded`,
+but only the wait ends: the phases keep running on the server. The error says how to stop
+them (:meth:`Session.stop`) or to wait for them again.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ import numpy as np
 
 from pamrc._check import whole
 from pamrc._stream import Stream
-from pamrc.errors import NotFound, PamrcError
+from pamrc.errors import DeadlineExceeded, NotFound, PamrcError
 from pamrc.models import (
     Bifurcation,
     BifurcationKind,
@@ -100,15 +104,35 @@ class Session:
         self, phases: Union[Phase, List[Phase]], *, wait: bool = True, timeout_s: Optional[float] = None
     ) -> RunResult:
         """Queues phases (``Sessions.Run``); with ``wait``, returns when they have ended,
-        with their results."""
+        with their results.
+
+        With ``wait``, :class:`pamrc.errors.DeadlineExceeded` after ``timeout_s``
+        (default the client's ``wait_timeout_s``) ends the wait, not the phases: they keep
+        running on the server until they end or :meth:`stop` stops them."""
         ps = [phases] if isinstance(phases, Phase) else list(phases)
         req = pb.RunRequest(session_id=self.id, phases=phases_proto(ps), wait=bool(wait))
         c = self._client
         t = timeout_s if timeout_s is not None else (c.wait_timeout_s if wait else c.timeout_s)
-        resp = c._unary("Sessions", "Run", c._sessions.Run, req, t)
+        try:
+            resp = c._unary("Sessions", "Run", c._sessions.Run, req, t)
+        except DeadlineExceeded as e:
+            if not wait:
+                raise
+            raise self._still_running(e, t, "the phases") from None
         result = RunResult.from_proto(resp)
         self.info = result.session
         return result
+
+    def _still_running(self, e: DeadlineExceeded, timeout_s: float, what: str) -> DeadlineExceeded:
+        """The error of a wait that ran out: ``what`` goes on on the server."""
+        return DeadlineExceeded(
+            f"session {self.id}: {what} did not end within timeout_s = {timeout_s:g} s ({e.message}). Only the "
+            f"wait ended: {what} keep running on the server. Stop them with session.stop() (the session stays); "
+            "to wait for them, poll session.refresh() until its state is no longer RUNNING, or follow "
+            "session.steps(); pass a larger timeout_s (or wait=False) next time",
+            method=e.method,
+            code=e.code,
+        )
 
     def washout(
         self,
@@ -168,9 +192,11 @@ class Session:
         if r is not None:
             req.ridge.CopyFrom(r)
         c = self._client
-        resp = c._unary(
-            "Sessions", "Train", c._sessions.Train, req, c.wait_timeout_s if timeout_s is None else timeout_s
-        )
+        t = c.wait_timeout_s if timeout_s is None else timeout_s
+        try:
+            resp = c._unary("Sessions", "Train", c._sessions.Train, req, t)
+        except DeadlineExceeded as e:
+            raise self._still_running(e, t, "training and the phases queued before it") from None
         return TrainResult.from_proto(resp)
 
     def set_mode(self, closed: bool, *, timeout_s: Optional[float] = None) -> int:
@@ -361,6 +387,7 @@ class Session:
             lambda m: StepEvent.from_proto(m, rig_ids),
             timeout_s,
             idle_timeout_s,
+            api="Session.steps",
         )
 
     def run_protocol(
@@ -582,6 +609,7 @@ class ProtocolRun(Iterator[ProtocolEvent]):
             lambda m: m,
             timeout_s,
             idle_timeout_s,
+            api="ProtocolRun",
         )
 
     def _handle(self, m: pb.ProtocolEvent) -> Optional[ProtocolEvent]:
@@ -604,9 +632,24 @@ class ProtocolRun(Iterator[ProtocolEvent]):
     def __iter__(self) -> ProtocolRun:
         return self
 
+    def _next_message(self) -> Any:
+        try:
+            return next(self._stream)
+        except DeadlineExceeded as e:
+            sid = self.session.id if self.session is not None else "(not started yet)"
+            detail = e.message.removeprefix(f"{self._stream.api}: ")
+            raise DeadlineExceeded(
+                f"ProtocolRun: {detail}. Only the stream ended: the protocol keeps running on the server (session "
+                f"{sid}). "
+                "Stop it with run.close() or run.session.stop() (the session stays), or follow it with "
+                "run.session.steps() / run.session.refresh() (state RUNNING until it ends)",
+                method=e.method,
+                code=e.code,
+            ) from None
+
     def __next__(self) -> ProtocolEvent:
         while True:
-            m = next(self._stream)
+            m = self._next_message()
             ev = self._handle(m)
             if ev is not None:
                 return ev
@@ -615,7 +658,11 @@ class ProtocolRun(Iterator[ProtocolEvent]):
         """Consumes the rest of the stream and returns the results; streamed steps are
         gathered into a :class:`StepTable` (``keep_steps=False`` drops them)."""
         raw: List[pb.StepEvent] = []
-        for m in self._stream:
+        while True:
+            try:
+                m = self._next_message()
+            except StopIteration:
+                break
             if m.WhichOneof("event") == "step":
                 if keep_steps:
                     raw.append(m.step)
@@ -624,7 +671,10 @@ class ProtocolRun(Iterator[ProtocolEvent]):
         if self.finished is None:
             from pamrc.errors import ProtocolError
 
-            raise ProtocolError("RunProtocol ended without a 'finished' event", method="/pamrc.v1.Sessions/RunProtocol")
+            raise ProtocolError(
+                "ProtocolRun.wait: the protocol's stream ended without a 'finished' event",
+                method="/pamrc.v1.Sessions/RunProtocol",
+            )
         return ProtocolResult(
             session=self.finished,
             results=tuple(self.results),

@@ -51,3 +51,27 @@ def test_no_server_is_unavailable_within_the_timeout():
         assert ei.value.method == "/pamrc.v1.Rigs/ListRigs"
         with pytest.raises(pamrc.Unavailable):
             c.wait_ready(0.5)
+
+
+def test_the_clients_own_messages_name_python_methods_not_rpcs():
+    class EndedStream:
+        """A RunProtocol stream that ends without a 'finished' event."""
+
+        api = "ProtocolRun"
+
+        def __iter__(self):
+            return self
+
+        def __next__(self):
+            raise StopIteration
+
+        def close(self):
+            pass
+
+    with pamrc.Client(f"127.0.0.1:{free_port()}") as c:
+        c._stream = lambda *args, **kwargs: EndedStream()  # no server: the stream is faked
+        run = c.run_protocol([pamrc.Phase.washout(10, pamrc.Sine())], "sim-0")
+        with pytest.raises(pamrc.ProtocolError) as ei:
+            run.wait()
+    assert str(ei.value).startswith("ProtocolRun.wait: ") and "RunProtocol" not in str(ei.value)
+    assert ei.value.method == "/pamrc.v1.Sessions/RunProtocol"

@@ -220,8 +220,11 @@ def test_an_idle_stream_times_out_and_poll_does_not(client, rig_ids):
     with client.stream_samples([rig_ids[1]], idle_timeout_s=0.5) as stream:
         assert stream.poll(0.2) is None and not stream.closed
         t0 = time.monotonic()
-        with pytest.raises(pamrc.DeadlineExceeded, match="idle timeout"):
+        with pytest.raises(pamrc.DeadlineExceeded, match="idle timeout") as ei:
             next(stream)
+        # The client's own message names the Python method; the RPC is on .method.
+        assert str(ei.value).startswith("Client.stream_samples: ")
+        assert ei.value.method == "/pamrc.v1.Rigs/StreamSamples"
         assert time.monotonic() - t0 < 5.0
         assert stream.closed
 

@@ -453,3 +453,29 @@ def test_out_of_range_numbers_are_value_errors_sent_nowhere(client, rig_ids):
             client.bifurcation("rec", discard_steps=-1)
         assert dict(client.rpc_counts) == before  # refused before any call
         assert s.refresh().steps == 0
+
+
+def test_a_wait_past_its_timeout_says_the_phase_keeps_running(client, rig_ids):
+    with client.create_session(rig_ids[0]) as s:
+        with pytest.raises(pamrc.DeadlineExceeded) as ei:
+            s.drive(Sine(), 800_000, timeout_s=1.0)
+        msg = str(ei.value)
+        assert "keep running on the server" in msg and "session.stop()" in msg and s.id in msg
+        assert ei.value.method == "/pamrc.v1.Sessions/Run"
+        assert s.refresh().state is SessionState.RUNNING  # as the message says
+        assert s.stop().state is not SessionState.RUNNING
+
+
+def test_a_protocol_stream_past_its_deadline_says_the_protocol_keeps_running(client, rig_ids):
+    run = client.run_protocol([Phase.washout(800_000, SINE)], rigs=rig_ids[0], timeout_s=1.5)
+    try:
+        with pytest.raises(pamrc.DeadlineExceeded) as ei:
+            run.wait()
+        msg = str(ei.value)
+        assert msg.startswith("ProtocolRun: ") and "keeps running on the server" in msg and "run.close()" in msg
+        assert run.session is not None and run.session.id in msg
+        assert run.session.refresh().state is SessionState.RUNNING
+    finally:
+        run.close()  # stops the phases
+        if run.session is not None:
+            run.session.delete()
