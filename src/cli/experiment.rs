@@ -113,6 +113,18 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     if !experiments::NAMES.contains(&args.name.as_str()) {
         return Err(experiments::ExperimentError::Unknown(args.name).into());
     }
+    let in_process = args.server.is_none() && args.rig == "sim";
+    if args.params.is_some() && !in_process {
+        anyhow::bail!(
+            "--params sets the in-process twin's parameters; a rig over zenoh or a server's rig has its own (start it with --params instead)"
+        );
+    }
+    if !args.connect.is_empty() && !args.rig.starts_with("zenoh:") {
+        anyhow::bail!(
+            "--connect is for --rig zenoh:ID; with --rig {} it would be ignored",
+            args.rig
+        );
+    }
     let params = match &args.params {
         Some(path) => PamParams::from_json_file(path)?,
         None => PamParams::default(),

@@ -11,6 +11,19 @@ mod serve;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
+use std::time::Duration;
+
+/// Parses a duration given in seconds: a finite number above zero (clap value parser).
+fn parse_seconds(text: &str) -> Result<Duration, String> {
+    let s: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{text}' is not a number of seconds"))?;
+    if !(s.is_finite() && s > 0.0) {
+        return Err(format!("give a finite number of seconds above 0, not {text}"));
+    }
+    Duration::try_from_secs_f64(s).map_err(|_| format!("{text} seconds is too long a duration"))
+}
 
 /// Physical reservoir computing on pneumatic artificial muscles.
 #[derive(Debug, Parser)]

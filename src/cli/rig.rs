@@ -132,8 +132,8 @@ struct SimArgs {
     #[arg(long, default_value_t = 0)]
     clock_threads: usize,
     /// Stop after this many seconds (default: run until interrupted).
-    #[arg(long)]
-    duration_s: Option<f64>,
+    #[arg(long, value_parser = super::parse_seconds)]
+    duration_s: Option<Duration>,
 }
 
 /// Runs `pamrc rig ...`.
@@ -183,7 +183,7 @@ fn run_sim(args: SimArgs) -> anyhow::Result<()> {
         if ids.len() > 1 { ", ..." } else { "" },
         args.mode
     );
-    shutdown.wait(args.duration_s.map(Duration::from_secs_f64));
+    shutdown.wait(args.duration_s);
     let totals = agent.total_counters();
     agent.shutdown();
     let summary = serde_json::json!({

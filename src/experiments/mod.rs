@@ -74,6 +74,12 @@ pub trait RigSource: Sync {
 
     /// Short description for `results.json`, e.g. `sim` or `zenoh:rig-1`.
     fn describe(&self) -> String;
+
+    /// The twin parameters the runs use, when this process knows them (in-process twins),
+    /// for `results.json`.
+    fn params(&self) -> Option<&PamParams> {
+        None
+    }
 }
 
 /// In-process twins with the given parameters: a fresh twin per run, runs in parallel.
@@ -108,6 +114,10 @@ impl RigSource for TwinSource {
 
     fn describe(&self) -> String {
         "sim".into()
+    }
+
+    fn params(&self) -> Option<&PamParams> {
+        Some(&self.params)
     }
 }
 
@@ -358,6 +368,15 @@ pub fn run(name: &str, ctx: &Context<'_>, out: &Path) -> Result<Value, Experimen
         map.insert("experiment".into(), Value::from(name));
         map.insert("seed".into(), Value::from(ctx.seed));
         map.insert("rig".into(), Value::from(ctx.rigs.describe()));
+        if let Some(p) = ctx.rigs.params() {
+            map.insert(
+                "params".into(),
+                serde_json::to_value(p).map_err(|e| ExperimentError::Io {
+                    path: "results.json".into(),
+                    reason: format!("parameters as JSON: {e}"),
+                })?,
+            );
+        }
         map.insert("elapsed_s".into(), Value::from(started.elapsed().as_secs_f64()));
     }
     st.write(

@@ -197,10 +197,18 @@ impl PamParams {
             path: path.display().to_string(),
             reason: e.to_string(),
         })?;
-        let params: Self = serde_json::from_str(&text).map_err(|e| PamError::ParamsFile {
+        let file_error = |reason: String| PamError::ParamsFile {
             path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
+            reason,
+        };
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| file_error(e.to_string()))?;
+        if !value.is_object() {
+            // serde would read a JSON array positionally, field by field: not what anyone means.
+            return Err(file_error(
+                "expected a JSON object of parameter names and values, e.g. {\"tau_s\": 0.1}".into(),
+            ));
+        }
+        let params: Self = serde_json::from_value(value).map_err(|e| file_error(e.to_string()))?;
         params.check()?;
         Ok(params)
     }
@@ -287,6 +295,12 @@ impl PamParams {
         if self.subsamples == 0 {
             return bad("subsamples", "L must be at least 1");
         }
+        if self.dt_s > 1e-3 {
+            return bad(
+                "dt_s",
+                "must be at most 1e-3 s (RK4 stability limit is 1.3 ms, spec 1.8)",
+            );
+        }
         let per_sub = self.tau_s / (self.subsamples as f64 * self.dt_s);
         if per_sub < 1.0 || (per_sub - per_sub.round()).abs() > 1e-6 {
             return bad(
@@ -298,12 +312,6 @@ impl PamParams {
                 ),
             );
         }
-        if self.dt_s > 1e-3 {
-            return bad(
-                "dt_s",
-                "must be at most 1e-3 s (RK4 stability limit is 1.3 ms, spec 1.8)",
-            );
-        }
         if !(self.pressure_max_mpa.is_finite() && self.pressure_max_mpa > self.pressure_min_mpa) {
             return bad("pressure_max_mpa", "must be finite and above pressure_min_mpa");
         }
@@ -312,6 +320,24 @@ impl PamParams {
         }
         if self.initial_load_n < self.load_min_n || self.initial_load_n > self.load_max_n {
             return bad("initial_load_n", "must lie within [load_min_n, load_max_n]");
+        }
+        if self.initial_pressure_mpa < self.pressure_min_mpa || self.initial_pressure_mpa > self.pressure_max_mpa {
+            return bad(
+                "initial_pressure_mpa",
+                &format!(
+                    "must lie within [pressure_min_mpa, pressure_max_mpa] = [{}, {}], got {}",
+                    self.pressure_min_mpa, self.pressure_max_mpa, self.initial_pressure_mpa
+                ),
+            );
+        }
+        if self.braid_angle_rad >= std::f64::consts::FRAC_PI_2 {
+            return bad(
+                "braid_angle_rad",
+                &format!(
+                    "a braid angle is below π/2 rad (the paper's muscle: π/6), got {}",
+                    self.braid_angle_rad
+                ),
+            );
         }
         let r0 = self.outer_radius_mm(self.equilibrium_length_mm);
         if r0 <= self.inner_radius_mm {

@@ -44,6 +44,16 @@ fn bad_parameters_and_names_fail_with_one_line() {
             "unknown field `tau`",
         ),
         (
+            params_file(dir.path(), "p0.json", r#"{"initial_pressure_mpa": 5}"#),
+            "initial_pressure_mpa",
+        ),
+        (
+            params_file(dir.path(), "braid.json", r#"{"braid_angle_rad": 3}"#),
+            "braid_angle_rad",
+        ),
+        (params_file(dir.path(), "dt.json", r#"{"dt_s": 1.0}"#), "dt_s"),
+        (params_file(dir.path(), "array.json", "[]"), "expected a JSON object"),
+        (
             params_file(dir.path(), "garbage.json", "not json"),
             "cannot read parameters file",
         ),
@@ -62,6 +72,59 @@ fn bad_parameters_and_names_fail_with_one_line() {
         &["experiment", "no-such-thing", "--out", out],
         "unknown experiment `no-such-thing`",
     );
+    // Flags that would be ignored are refused.
+    let file = params_file(dir.path(), "ok.json", r#"{"tau_s": 0.1}"#);
+    assert_one_line_error(
+        &[
+            "experiment",
+            "bifurcation-open",
+            "--out",
+            out,
+            "--rig",
+            "zenoh:rig-1",
+            "--params",
+            &file,
+        ],
+        "--params sets the in-process twin",
+    );
+    assert_one_line_error(
+        &[
+            "experiment",
+            "bifurcation-open",
+            "--out",
+            out,
+            "--server",
+            "http://127.0.0.1:9",
+            "--params",
+            &file,
+        ],
+        "--params sets the in-process twin",
+    );
+    assert_one_line_error(
+        &[
+            "experiment",
+            "bifurcation-open",
+            "--out",
+            out,
+            "--connect",
+            "tcp/127.0.0.1:9",
+        ],
+        "--connect is for --rig zenoh:ID",
+    );
+    // Values clap checks: its error line, then its usual pointer to --help; no panic.
+    for bad in ["-1", "nan", "1e30", "abc"] {
+        let flag = format!("--duration-s={bad}");
+        let args = ["rig", "sim", "--listen", "tcp/127.0.0.1:0", flag.as_str()];
+        let out = run(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?} is a usage error");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let first = err.lines().next().unwrap_or_default();
+        assert!(
+            first.starts_with("error: invalid value") && first.contains("--duration-s") && first.contains("seconds"),
+            "{args:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
     // Nothing was written for the failed runs.
     assert!(!std::path::Path::new(out).join("results.json").exists());
 }

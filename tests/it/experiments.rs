@@ -11,6 +11,9 @@ fn bifurcation_open_splits_and_merges_near_the_paper() {
     assert!((150.0..=170.0).contains(&split), "split at {split} N (paper 160)");
     assert!((210.0..=230.0).contains(&merge), "merge at {merge} N (paper 220)");
     assert_eq!(r["loads_n"].as_array().unwrap().len(), 31);
+    // Provenance: the twin's parameters as run, in full.
+    assert_eq!(f64_at(&r, &["params", "tau_s"]), 0.1);
+    assert_eq!(r["params"]["valve"], "orifice", "{}", r["params"]);
     for f in [
         "bifurcation.png",
         "length_map.png",
