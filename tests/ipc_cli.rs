@@ -178,10 +178,21 @@ fn options_chi2_none_gaussian_range_and_one_d_input() {
     assert_eq!(v["threshold"], serde_json::json!({"method": "none"}));
     assert_eq!(v["n_bases"], 6 + 3 + 3);
 
-    // Gaussian with estimated mean and std: runs, thresholds, reports.
+    // Gaussian declared for this uniform input: refused, its fourth moment gives it away.
+    let out = run(&[&common[..], &["--distribution", "gaussian", "--out", &c.p("c")]].concat());
+    assert_one_line_error(&out, "not an i.i.d. sample of the declared Gaussian law");
+    // With the check off (mean and std estimated): runs, thresholds, reports.
     let out = run(&[
         &common[..],
-        &["--distribution", "gaussian", "--surrogates", "20", "--out", &c.p("c")],
+        &[
+            "--distribution",
+            "gaussian",
+            "--no-input-check",
+            "--surrogates",
+            "20",
+            "--out",
+            &c.p("c"),
+        ],
     ]
     .concat());
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

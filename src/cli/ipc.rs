@@ -52,6 +52,10 @@ pub struct IpcArgs {
     /// Scale every state variable to unit variance before the SVD.
     #[arg(long)]
     standardize: bool,
+    /// Skip the check that the input is an i.i.d. sample of the declared law (the
+    /// capacities of any other input are not meaningful).
+    #[arg(long)]
+    no_input_check: bool,
     /// Master seed of the surrogates.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -201,6 +205,7 @@ impl IpcArgs {
             washout: self.washout,
             standardize: self.standardize,
             seed: self.seed,
+            check_input: !self.no_input_check,
         })
     }
 }

@@ -62,6 +62,14 @@ pub const MAX_BASES: u128 = 5_000_000;
 /// (rounding of a rescaled input), no more.
 pub const RANGE_TOLERANCE: f64 = 1e-9;
 
+/// The input-law check: over the rows used, the sample means of P̃₁ … P̃₄ of ζ and of
+/// P̃₁(ζ_n)·P̃₁(ζ_{n−1}) are 0 under an i.i.d. input of the declared law, each with standard
+/// error 1/√T; any of them off by more than this many standard errors (plus
+/// [`INPUT_LAW_SLACK`]) means the input is not what was declared.
+pub const INPUT_LAW_TOLERANCE: f64 = 6.0;
+/// Absolute slack of the input-law check.
+pub const INPUT_LAW_SLACK: f64 = 0.02;
+
 /// Parses a maximum-delay map `DEGREE:DELAY,...`, e.g. `1:30,2:15,3:10,4:6,5:5`.
 pub fn parse_max_delays(s: &str) -> Result<BTreeMap<u32, u32>, String> {
     let mut map = BTreeMap::new();
@@ -187,6 +195,10 @@ pub struct IpcParams {
     pub standardize: bool,
     /// Master seed of the surrogates' streams.
     pub seed: u64,
+    /// Refuse an input whose law does not match [`Self::distribution`] or that is not
+    /// independent from step to step (see [`INPUT_LAW_TOLERANCE`]): the bases are then not
+    /// orthonormal and the capacities mean nothing (they can add up past the rank).
+    pub check_input: bool,
 }
 
 impl Default for IpcParams {
@@ -199,6 +211,7 @@ impl Default for IpcParams {
             washout: 0,
             standardize: false,
             seed: 0,
+            check_input: true,
         }
     }
 }
@@ -330,6 +343,18 @@ pub enum IpcError {
         index: usize,
         /// The value found.
         value: f64,
+    },
+    /// The input does not follow the declared law, or is not independent from step to step.
+    #[error("the input is not an i.i.d. sample of the declared {declared}: {what} is {value:.3} where such an input gives 0 ± {tolerance:.3}. IPC needs an i.i.d. input of the declared law (declare its real range or distribution; a sine or a closed loop's u_n will not do); `pamrc ipc --no-input-check` skips this check")]
+    InputLawMismatch {
+        /// The declared law, e.g. `uniform on [-1, 1]`.
+        declared: String,
+        /// Which statistic failed, e.g. `mean of P̃₁(ζ)`.
+        what: String,
+        /// Its value.
+        value: f64,
+        /// The allowed deviation.
+        tolerance: f64,
     },
     /// An input value lies outside the declared uniform range.
     #[error("input value {value} at sample {index} lies outside the declared uniform range [{low}, {high}]; declare the input's real range")]
@@ -614,6 +639,49 @@ fn ms(since: Instant) -> f64 {
 }
 
 /// Lengths, finiteness, range and sizes, in the order a user fixes them.
+/// The input-law check of [`INPUT_LAW_TOLERANCE`].
+fn check_input_law(input: &[f64], distribution: &InputDistribution) -> Result<(), IpcError> {
+    const DEGREES: usize = 4;
+    let family = distribution.family();
+    let t = input.len() as f64;
+    let mut sums = [0.0; DEGREES + 1];
+    let mut lag_sum = 0.0;
+    let mut p = [0.0; DEGREES + 1];
+    let mut previous_p1: Option<f64> = None;
+    for &u in input {
+        family.eval_all(distribution.zeta(u), &mut p);
+        for (s, v) in sums.iter_mut().zip(&p) {
+            *s += v;
+        }
+        if let Some(q) = previous_p1 {
+            lag_sum += p[1] * q;
+        }
+        previous_p1 = Some(p[1]);
+    }
+    let tolerance = INPUT_LAW_TOLERANCE / t.sqrt() + INPUT_LAW_SLACK;
+    let declared = match *distribution {
+        InputDistribution::Uniform { low, high } => format!("uniform law on [{low}, {high}]"),
+        InputDistribution::Gaussian { mean, std } => format!("Gaussian law N({mean}, {std}²)"),
+    };
+    let names = ["", "mean of P̃₁(ζ)", "mean of P̃₂(ζ)", "mean of P̃₃(ζ)", "mean of P̃₄(ζ)"];
+    let mut checks: Vec<(String, f64)> = (1..=DEGREES).map(|d| (names[d].to_string(), sums[d] / t)).collect();
+    checks.push((
+        "mean of P̃₁(ζ_n)·P̃₁(ζ_{n−1}) (lag-1 correlation)".to_string(),
+        lag_sum / (t - 1.0).max(1.0),
+    ));
+    for (what, value) in checks {
+        if value.abs() > tolerance {
+            return Err(IpcError::InputLawMismatch {
+                declared,
+                what,
+                value,
+                tolerance,
+            });
+        }
+    }
+    Ok(())
+}
+
 fn check_data(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Result<(), IpcError> {
     let (t, n) = states.shape();
     if t != input.len() {
@@ -656,6 +724,9 @@ fn check_data(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Res
             washout: params.washout,
             samples: t,
         });
+    }
+    if params.check_input {
+        check_input_law(&input[params.washout..], &params.distribution)?;
     }
     let samples = t - params.washout;
     if n >= samples {

@@ -416,6 +416,53 @@ fn errors_name_what_to_fix() {
 }
 
 #[test]
+fn inputs_of_another_law_are_refused() {
+    // Each of these gave totals far above the rank (258, 27, 435 of rank 20) before the check.
+    let t = 20_000;
+    let u = uniform_input(t, 5);
+    let x = esn(&u, 20, 5, 0.9, true);
+    let p = params(3, &[(1, 10), (2, 4), (3, 2)], ThresholdRule::None);
+    let mismatch = |input: &[f64], p: &IpcParams| match compute(x.as_ref(), input, p) {
+        Err(IpcError::InputLawMismatch { what, .. }) => what,
+        other => panic!("expected an input-law error, got {other:?}"),
+    };
+    // Declared U[-1, 1], but the input fills only [0, 1].
+    let shifted: Vec<f64> = u.iter().map(|v| 0.5 * v + 0.5).collect();
+    assert!(mismatch(&shifted, &p).contains("P̃₁"));
+    // Declared Gaussian (moments matched), but the input is uniform: the fourth moment is off.
+    let mut gaussian = p.clone();
+    gaussian.distribution = InputDistribution::Gaussian {
+        mean: 0.0,
+        std: (1.0f64 / 3.0).sqrt(),
+    };
+    assert!(mismatch(&u, &gaussian).contains("P̃₄"));
+    // A sine fills [-1, 1] but is neither uniform nor independent.
+    let sine: Vec<f64> = (0..t).map(|n| (n as f64 * 0.5236).sin()).collect();
+    mismatch(&sine, &p);
+    // A correlated input with the right marginal law fails on the lag-1 term alone.
+    let mut sorted_pairs = u.clone();
+    for pair in sorted_pairs.chunks_mut(2) {
+        if pair.len() == 2 {
+            pair[1] = pair[0];
+        }
+    }
+    assert!(mismatch(&sorted_pairs, &p).contains("lag-1"));
+    // The right input passes, and the check can be turned off.
+    assert!(compute(x.as_ref(), &u, &p).is_ok());
+    let mut unchecked = p.clone();
+    unchecked.check_input = false;
+    assert!(compute(x.as_ref(), &shifted, &unchecked).is_ok());
+    // i.i.d. Gaussian input under the Gaussian law passes.
+    let mut rng = noise::stream(9, "ipc/test/gauss");
+    let g: Vec<f64> = (0..t)
+        .map(|_| 2.0 + 0.5 * Distribution::<f64>::sample(&StandardNormal, &mut rng))
+        .collect();
+    let mut gp = p.clone();
+    gp.distribution = InputDistribution::Gaussian { mean: 2.0, std: 0.5 };
+    assert!(compute(esn(&g, 20, 5, 0.9, true).as_ref(), &g, &gp).is_ok());
+}
+
+#[test]
 fn standardising_keeps_the_span_and_the_capacities() {
     let t = 3000;
     let u = uniform_input(t, 81);
