@@ -437,7 +437,7 @@ fn inputs_of_another_law_are_refused() {
     };
     assert!(mismatch(&u, &gaussian).contains("P̃₄"));
     // A sine fills [-1, 1] but is neither uniform nor independent.
-    let sine: Vec<f64> = (0..t).map(|n| (n as f64 * 0.5236).sin()).collect();
+    let sine: Vec<f64> = (0..t).map(|n| (n as f64 * 0.7).sin()).collect();
     mismatch(&sine, &p);
     // A correlated input with the right marginal law fails on the lag-1 term alone.
     let mut sorted_pairs = u.clone();
