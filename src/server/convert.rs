@@ -5,7 +5,7 @@ use crate::proto::v1;
 use crate::reservoir::ridge::{Lambda, DEFAULT_LAMBDA};
 use crate::reservoir::Signal;
 use crate::rig::RigInfo;
-use crate::session::{LoadSchedule, PhaseKind, PhaseSpec, TargetSpec};
+use crate::session::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
 
 use super::error::{ApiError, ApiResult};
 
@@ -142,13 +142,11 @@ pub fn phase(p: &v1::Phase, index: usize, rigs: &[RigInfo]) -> ApiResult<(PhaseS
         };
         signals.push(values);
     }
-    let limits = rigs.iter().fold([f64::NEG_INFINITY, f64::INFINITY], |[a, b], r| {
-        [a.max(r.load_limits_n[0]), b.min(r.load_limits_n[1])]
-    });
+    let limits = RigLimits::of(rigs);
     let load = p
         .load
         .as_ref()
-        .map(|l| load_schedule(l, limits))
+        .map(|l| load_schedule(l, limits.load_n))
         .transpose()
         .map_err(|e| bad(format!("phase {label}: {e}")))?;
     let target = match p.target.as_ref().map(|t| v1::TargetKind::try_from(t.kind)) {
@@ -193,7 +191,7 @@ pub fn phase(p: &v1::Phase, index: usize, rigs: &[RigInfo]) -> ApiResult<(PhaseS
         target,
         label,
     };
-    spec.check(rigs.len(), limits)?;
+    spec.check(rigs.len(), &limits)?;
     Ok((spec, lambda))
 }
 

@@ -72,6 +72,21 @@ impl Entry {
             .map(|g| g.holder.as_str())
     }
 
+    /// Why `client` cannot have rig `id` while `holder` holds it, and what frees it.
+    fn held_by(&self, id: &str, holder: &str, now: Instant) -> ApiError {
+        let why = match (&self.session_id, &self.grant) {
+            (Some(session), _) => format!(
+                "rig {id} is used by session {session} of client `{holder}`; it stays held until that session is deleted (Sessions.DeleteSession, by `{holder}`)"
+            ),
+            (None, Some(g)) => format!(
+                "rig {id} is held by client `{holder}` for another {:.0} s unless renewed; wait for the grant to end or ask `{holder}` to release it",
+                g.expires.saturating_duration_since(now).as_secs_f64()
+            ),
+            (None, None) => format!("rig {id} is held by client `{holder}`"),
+        };
+        ApiError::PermissionDenied(why)
+    }
+
     fn state(&self, _id: &str, now: Instant) -> v1::RigState {
         v1::RigState {
             info: Some(v1::RigInfo::from(&self.descriptor)),
@@ -292,9 +307,7 @@ impl RigHub {
             }
             if let Some(h) = e.holder(now) {
                 if h != client {
-                    return Err(ApiError::PermissionDenied(format!(
-                        "rig {id} is held by {h}; wait for its grant to end or ask its holder to release it"
-                    )));
+                    return Err(e.held_by(id, h, now));
                 }
             }
             e.grant = Some(Grant {
@@ -381,9 +394,7 @@ impl RigHub {
         }
         match e.holder(now) {
             Some(h) if h == client => Ok(false),
-            Some(h) => Err(ApiError::PermissionDenied(format!(
-                "rig {id} is held by {h}; acquire it (Rigs.AcquireRig) once its holder releases it"
-            ))),
+            Some(h) => Err(e.held_by(id, h, now)),
             None => {
                 e.grant = Some(Grant {
                     holder: client.to_string(),

@@ -29,6 +29,8 @@ pub const ANONYMOUS: &str = "anonymous";
 pub const EXPORT_CHUNK: usize = 1 << 20;
 /// Events buffered per server stream.
 const STREAM_BUFFER: usize = 256;
+/// How long a stream's closing UNAVAILABLE may wait for room in its buffer at shutdown.
+const STREAM_FAREWELL: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// The client id of a request.
 pub fn client_of<T>(req: &Request<T>) -> Result<String, Status> {
@@ -85,7 +87,10 @@ fn forward<T: Clone + Send + 'static, U: Send + 'static>(
             let next = tokio::select! {
                 next = rx.recv() => next,
                 () = shutdown.cancelled() => {
-                    let _ = tx.try_send(Err(Status::unavailable("the server is shutting down")));
+                    // Behind the events already queued; a client that reads nothing more
+                    // does not hold the shutdown up.
+                    let farewell = tx.send(Err(Status::unavailable("the server is shutting down")));
+                    let _ = tokio::time::timeout(STREAM_FAREWELL, farewell).await;
                     break;
                 }
             };
@@ -345,9 +350,7 @@ impl sessions_server::Sessions for Api {
         let client = client_of(&req)?;
         let r = req.into_inner();
         let infos = self.sessions.rig_infos(&r.session_id)?;
-        let limits = infos.iter().fold([f64::NEG_INFINITY, f64::INFINITY], |[a, b], i| {
-            [a.max(i.load_limits_n[0]), b.min(i.load_limits_n[1])]
-        });
+        let limits = crate::session::RigLimits::of(&infos).load_n;
         let schedule = match r.load {
             Some(v1::set_session_load_request::Load::LoadN(l)) => convert::load_schedule(
                 &v1::LoadSchedule {

@@ -7,7 +7,7 @@
 
 use serde::Serialize;
 
-use super::phase::{LoadSchedule, PhaseKind, PhaseSpec, TargetSpec};
+use super::phase::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
 use super::SessionError;
 use crate::reservoir::ridge::Gram;
 use crate::reservoir::{clamp_command, Lambda, Multiplexer, Readout, RidgeData};
@@ -65,7 +65,7 @@ pub struct TrainReport {
 pub struct Engine {
     config: EngineConfig,
     muxes: Vec<Multiplexer>,
-    load_limits_n: [f64; 2],
+    limits: RigLimits,
     dim: usize,
     data: RidgeData,
     /// Gram of every collected row, for the training NMSE.
@@ -101,12 +101,16 @@ impl Engine {
             .collect::<Result<Vec<_>, _>>()?;
         let dim = muxes.iter().map(Multiplexer::dim).sum();
         let k = rigs.len();
-        let load_limits_n = rigs.iter().fold([f64::NEG_INFINITY, f64::INFINITY], |[a, b], r| {
-            [a.max(r.load_limits_n[0]), b.min(r.load_limits_n[1])]
-        });
+        let limits = RigLimits::of(rigs);
+        let [p_lo, p_hi] = limits.pressure_mpa;
+        if lo < p_lo || hi > p_hi {
+            return Err(SessionError::Invalid(format!(
+                "clamp range [{lo}, {hi}] MPa goes beyond the rigs' pressure limits [{p_lo}, {p_hi}] MPa; keep it within them"
+            )));
+        }
         Ok(Self {
             muxes,
-            load_limits_n,
+            limits,
             dim,
             data: RidgeData::new(dim, k),
             all_rows: Gram::new(dim, k),
@@ -154,7 +158,7 @@ impl Engine {
 
     /// Load limits common to every rig, N.
     pub fn load_limits_n(&self) -> [f64; 2] {
-        self.load_limits_n
+        self.limits.load_n
     }
 
     /// Sets the readout; its shape must match the state and the rigs.
@@ -187,7 +191,7 @@ impl Engine {
     /// Sets a load schedule from the next step; it replaces the running phase's schedule
     /// and holds until a phase with its own schedule starts.
     pub fn set_load(&mut self, schedule: LoadSchedule) -> Result<u64, SessionError> {
-        schedule.check(self.load_limits_n)?;
+        schedule.check(self.limits.load_n)?;
         self.load_override = Some((schedule, self.n));
         Ok(self.n)
     }
@@ -195,7 +199,7 @@ impl Engine {
     /// Call when a new phase starts: clears the mode override, and a phase with its own
     /// load schedule replaces a load override.
     pub fn begin_phase(&mut self, phase: &PhaseSpec) -> Result<(), SessionError> {
-        phase.check(self.outputs(), self.load_limits_n)?;
+        phase.check(self.outputs(), &self.limits)?;
         if phase.kind == PhaseKind::Closed && self.last_y_hat.is_none() {
             return Err(SessionError::Precondition(format!(
                 "phase {}: closed loop needs a trained readout and at least one step with it; collect, train and run an open or collect step first",

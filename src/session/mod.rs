@@ -12,7 +12,7 @@ pub mod engine;
 pub mod phase;
 
 pub use engine::{Engine, EngineConfig, StepOutcome, TrainReport};
-pub use phase::{LoadSchedule, PhaseKind, PhaseSpec, TargetSpec};
+pub use phase::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
 
 use thiserror::Error;
 

@@ -3,6 +3,28 @@
 use serde::{Deserialize, Serialize};
 
 use super::SessionError;
+use crate::rig::RigInfo;
+
+/// What every rig of a session accepts: the intersection of their load and pressure limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigLimits {
+    /// Load range, N.
+    pub load_n: [f64; 2],
+    /// Pressure command range, MPa.
+    pub pressure_mpa: [f64; 2],
+}
+
+impl RigLimits {
+    /// The limits every rig of `rigs` accepts.
+    pub fn of(rigs: &[RigInfo]) -> Self {
+        let meet = |[a, b]: [f64; 2], [c, d]: [f64; 2]| [a.max(c), b.min(d)];
+        let all = [f64::NEG_INFINITY, f64::INFINITY];
+        Self {
+            load_n: rigs.iter().fold(all, |acc, r| meet(acc, r.load_limits_n)),
+            pressure_mpa: rigs.iter().fold(all, |acc, r| meet(acc, r.pressure_limits_mpa)),
+        }
+    }
+}
 
 /// What a phase does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -163,15 +185,17 @@ impl PhaseSpec {
         s.get(self.offset + i as usize).copied()
     }
 
-    /// Checks the phase for `rigs` rigs with load limits `limits_n`.
-    pub fn check(&self, rigs: usize, limits_n: [f64; 2]) -> Result<(), SessionError> {
+    /// Checks the phase for `rigs` rigs with `limits`: its load schedule within the load
+    /// limits, its drive signals within the pressure limits (so that what a recording says
+    /// was commanded is what the rigs applied).
+    pub fn check(&self, rigs: usize, limits: &RigLimits) -> Result<(), SessionError> {
         let label = if self.label.is_empty() {
             format!("{:?}", self.kind).to_lowercase()
         } else {
             self.label.clone()
         };
         if let Some(l) = &self.load {
-            l.check(limits_n)?;
+            l.check(limits.load_n)?;
         }
         let needs_signal = matches!(self.kind, PhaseKind::Washout | PhaseKind::Collect | PhaseKind::Open);
         if self.kind != PhaseKind::Train && self.steps == 0 {
@@ -210,6 +234,13 @@ impl PhaseSpec {
                     "phase {label}: signal {k} value {i} is not finite ({v})"
                 )));
             }
+            let [lo, hi] = limits.pressure_mpa;
+            let used = s.iter().enumerate().skip(self.offset).take(self.steps as usize + extra);
+            if let Some((i, v)) = used.clone().find(|(_, &v)| v < lo || v > hi) {
+                return Err(SessionError::Invalid(format!(
+                    "phase {label}: signal {k} asks for {v} MPa at value {i}, outside the rigs' pressure limits [{lo}, {hi}] MPa; scale the signal into them"
+                )));
+            }
         }
         Ok(())
     }
@@ -218,6 +249,11 @@ impl PhaseSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const TEST_LIMITS: RigLimits = RigLimits {
+        load_n: [0.0, 400.0],
+        pressure_mpa: [0.0, 0.6],
+    };
 
     #[test]
     fn ramp_of_the_paper() {
@@ -239,20 +275,30 @@ mod tests {
     }
 
     #[test]
+    fn signals_beyond_the_pressure_limits_are_refused() {
+        let high = PhaseSpec::new(PhaseKind::Open, 3, "o").with_signal(vec![0.1, 5.0, 0.3], 0);
+        let e = high.check(1, &TEST_LIMITS).unwrap_err().to_string();
+        assert!(e.contains("5 MPa") && e.contains("[0, 0.6]"), "{e}");
+        // Values outside the steps the phase reads do not matter.
+        let unused = PhaseSpec::new(PhaseKind::Open, 2, "o").with_signal(vec![-1.0, 0.1, 0.2, 9.0], 1);
+        assert!(unused.check(1, &TEST_LIMITS).is_ok());
+    }
+
+    #[test]
     fn phases_are_checked() {
         let ok = PhaseSpec::new(PhaseKind::Collect, 3, "c").with_signal(vec![0.1, 0.2, 0.3, 0.4], 0);
-        assert!(ok.check(1, [0.0, 400.0]).is_ok());
+        assert!(ok.check(1, &TEST_LIMITS).is_ok());
         let short = PhaseSpec::new(PhaseKind::Collect, 4, "c").with_signal(vec![0.1, 0.2, 0.3, 0.4], 0);
         assert!(short
-            .check(1, [0.0, 400.0])
+            .check(1, &TEST_LIMITS)
             .unwrap_err()
             .to_string()
             .contains("needs 5"));
-        assert!(PhaseSpec::new(PhaseKind::Open, 3, "o").check(1, [0.0, 400.0]).is_err());
+        assert!(PhaseSpec::new(PhaseKind::Open, 3, "o").check(1, &TEST_LIMITS).is_err());
         assert!(PhaseSpec::new(PhaseKind::Closed, 0, "z")
-            .check(1, [0.0, 400.0])
+            .check(1, &TEST_LIMITS)
             .is_err());
         let nan = PhaseSpec::new(PhaseKind::Open, 1, "n").with_signal(vec![f64::NAN, 0.1], 0);
-        assert!(nan.check(1, [0.0, 400.0]).is_err());
+        assert!(nan.check(1, &TEST_LIMITS).is_err());
     }
 }

@@ -345,6 +345,9 @@ fn sigint_ends_streams_and_sessions_and_closes_the_recording() {
         let id = s.refresh().await.unwrap().recording_id;
         (client, id, changes, samples)
     });
+    // Keep reading both streams (as a live client does) while the server shuts down.
+    let changes = runtime.spawn(async move { drain(&mut changes).await });
+    let samples = runtime.spawn(async move { drain(&mut samples).await });
     let status = server.interrupt(Duration::from_secs(10));
     assert!(
         status.is_some_and(|s| s.success()),
@@ -352,13 +355,12 @@ fn sigint_ends_streams_and_sessions_and_closes_the_recording() {
     );
     runtime.block_on(async {
         for (name, end) in [
-            ("WatchRigs", drain(&mut changes).await),
-            ("StreamSamples", drain(&mut samples).await),
+            ("WatchRigs", changes.await.unwrap()),
+            ("StreamSamples", samples.await.unwrap()),
         ] {
-            if let Some(e) = end {
-                assert_eq!(e.code(), Code::Unavailable, "{name} ends with UNAVAILABLE: {e}");
-                assert!(e.message().contains("shutting down"), "{name}: {}", e.message());
-            }
+            let e = end.unwrap_or_else(|| panic!("{name} ended without telling why"));
+            assert_eq!(e.code(), Code::Unavailable, "{name} ends with UNAVAILABLE: {e}");
+            assert!(e.message().contains("shutting down"), "{name}: {}", e.message());
         }
     });
     drop(client);
@@ -405,9 +407,11 @@ fn bad_requests_get_the_right_code_and_message() {
         let cases: Vec<(&str, (Code, String), Code, &str)> = vec![
             ("unknown rig", code(a.create_session(SessionOptions::new(&["nope"])).await.map(|_| ())), Code::NotFound, "no rig `nope`"),
             ("no rigs", code(a.create_session(SessionOptions::new(&[])).await.map(|_| ())), Code::InvalidArgument, "rig_ids is empty"),
-            ("rig held by another", code(b.create_session(SessionOptions::new(&["sim-0"])).await.map(|_| ())), Code::PermissionDenied, "held by alice"),
+            ("rig held by another", code(b.create_session(SessionOptions::new(&["sim-0"])).await.map(|_| ())), Code::PermissionDenied, "used by session s1 of client `alice`; it stays held until that session is deleted"),
             ("unknown sensor", code(a.create_session(SessionOptions::new(&["sim-1"]).sensors(&["colour"])).await.map(|_| ())), Code::InvalidArgument, "no sensor `colour`"),
             ("bad clamp", code(a.create_session(SessionOptions::new(&["sim-1"]).clamp(0.5, 0.1)).await.map(|_| ())), Code::InvalidArgument, "clamp range"),
+            ("clamp beyond the rig", code(a.create_session(SessionOptions::new(&["sim-1"]).clamp(0.0, 5.0)).await.map(|_| ())), Code::InvalidArgument, "beyond the rigs' pressure limits [0, 0.6]"),
+            ("signal beyond the rig", code(s.run(vec![phase::washout(signal::constant(5.0), 10)], false).await.map(|_| ())), Code::InvalidArgument, "outside the rigs' pressure limits"),
             ("empty protocol", code(s.run(vec![], false).await.map(|_| ())), Code::InvalidArgument, "no phases"),
             ("non-finite signal", code(s.run(vec![phase::washout(nan, 10)], false).await.map(|_| ())), Code::InvalidArgument, "finite"),
             ("phase without signal", code(s.run(vec![proto::Phase { kind: proto::PhaseKind::Open as i32, steps: 5, ..Default::default() }], false).await.map(|_| ())), Code::InvalidArgument, "needs a signal"),
@@ -426,6 +430,12 @@ fn bad_requests_get_the_right_code_and_message() {
             ("step a rig in a session", code(a.step_rig("sim-0", 0.3, None).await.map(|_| ())), Code::FailedPrecondition, "used by session"),
             ("bad reset tau", code(a.reset_rig("sim-1", 1, Some(-0.1), None).await.map(|_| ())), Code::InvalidArgument, "tau_s"),
             ("bad grant ttl", code(a.acquire("sim-1", 5).await.map(|_| ())), Code::InvalidArgument, "ttl_ms"),
+            (
+                "IPC of a recording driven by a sine",
+                code(a.ipc(proto::IpcRequest { source: Some(proto::ipc_request::Source::States(proto::Matrix { rows: 400, cols: 2, values: (0..800).map(|i| f64::from(i).sin()).collect() })), input: (0..400).map(|i| (f64::from(i) * 0.7).sin()).collect(), ..Default::default() }).await.map(|_| ())),
+                Code::InvalidArgument,
+                "not an i.i.d. sample of the declared uniform law",
+            ),
             ("unknown recording", code(a.recording("r-none").await.map(|_| ())), Code::NotFound, "no recording"),
             ("recording id with a path", code(a.recording("../x").await.map(|_| ())), Code::InvalidArgument, "not a recording id"),
             (

@@ -253,7 +253,8 @@ class RigState:
     info: RigInfo
     #: Liveliness token present.
     online: bool
-    #: External load in effect (last seen).
+    #: External load in effect, N, as of the last step the server saw; NaN until the
+    #: server has seen a step of this rig.
     load_n: float
     #: Client holding the grant; empty if free.
     holder: str
