@@ -489,21 +489,24 @@ fn figures(
         let mut panels = Vec::new();
         for (variant, pre, y) in robust {
             let n_pre = pre.len();
-            let mut ts: Vec<(f64, f64)> = pre
+            let forced: Vec<(f64, f64)> = pre
                 .iter()
                 .enumerate()
                 .skip(n_pre.saturating_sub(100))
                 .map(|(i, &u)| (i as f64 * tau, u))
                 .collect();
-            ts.extend(
-                y.iter()
-                    .take(300)
-                    .enumerate()
-                    .map(|(i, &v)| ((n_pre + i + 1) as f64 * tau, v)),
-            );
+            // The readout's raw output: the next command is this clamped (Eq. 6), so it may
+            // leave the pressure range for a step while the loop recovers.
+            let closed: Vec<(f64, f64)> = y
+                .iter()
+                .take(300)
+                .enumerate()
+                .map(|(i, &v)| ((n_pre + i + 1) as f64 * tau, v))
+                .collect();
             panels.push(
-                Panel::new(&format!("{variant} input, then closed loop"), "t (s)", "pressure (MPa)")
-                    .with(Series::line("", ts, 0)),
+                Panel::new(&format!("{variant} input, then closed loop"), "t (s)", "MPa")
+                    .with(Series::line("forced input u_n", forced, 0))
+                    .with(Series::line("readout output y_n (u_n+1 = y_n clamped)", closed, 1)),
             );
             panels.push(
                 Panel::new(&format!("{variant}: closed-loop attractor"), "y_n (MPa)", "y_n+3 (MPa)")

@@ -206,21 +206,44 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
             }
         }};
     }
+    // plotters labels a log axis at powers of ten only, so an axis spanning less than a
+    // decade would carry no label at all: give it 1-2-5 (or 1..9) ticks.
+    let log_x = || (x0..x1).log_scale().with_key_points(log_ticks(x0, x1));
+    let log_y = || (y0..y1).log_scale().with_key_points(log_ticks(y0, y1));
     match (panel.log_x, panel.log_y) {
         (false, false) => draw!(builder.build_cartesian_2d(x0..x1, y0..y1).map_err(plot_err)?),
-        (false, true) => draw!(builder
-            .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
-            .map_err(plot_err)?),
-        (true, false) => draw!(builder
-            .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
-            .map_err(plot_err)?),
-        (true, true) => {
-            draw!(builder
-                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
-                .map_err(plot_err)?)
-        }
+        (false, true) => draw!(builder.build_cartesian_2d(x0..x1, log_y()).map_err(plot_err)?),
+        (true, false) => draw!(builder.build_cartesian_2d(log_x(), y0..y1).map_err(plot_err)?),
+        (true, true) => draw!(builder.build_cartesian_2d(log_x(), log_y()).map_err(plot_err)?),
     }
     Ok(())
+}
+
+/// Tick values m·10^k in [lo, hi] (lo > 0) with m in {1, 2, 5}, or every m in 1..=9 when
+/// that gives fewer than three; the ends themselves when even that gives fewer than two.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    if !(lo > 0.0 && hi > lo && hi.is_finite()) {
+        return Vec::new();
+    }
+    let decades = lo.log10().floor() as i32..=hi.log10().ceil() as i32;
+    let with = |mantissas: &[u32]| -> Vec<f64> {
+        decades
+            .clone()
+            .flat_map(|k| mantissas.iter().map(move |m| format!("{m}e{k}")))
+            .filter_map(|t| t.parse::<f64>().ok())
+            .filter(|v| (lo..=hi).contains(v))
+            .collect()
+    };
+    let ticks = with(&[1, 2, 5]);
+    if ticks.len() >= 3 {
+        return ticks;
+    }
+    let ticks = with(&[1, 2, 3, 4, 5, 6, 7, 8, 9]);
+    if ticks.len() >= 2 {
+        ticks
+    } else {
+        vec![lo, hi]
+    }
 }
 
 /// Renders `panels` on a grid of `cols` columns into a PNG at `path`; each panel is
@@ -421,6 +444,19 @@ pub fn heatmap(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn log_axes_within_a_decade_get_ticks() {
+        // The length-emulation NMSE axis: 0.02 .. 0.06 had no label at all.
+        assert_eq!(log_ticks(0.018, 0.062), vec![0.02, 0.03, 0.04, 0.05, 0.06]);
+        assert_eq!(log_ticks(0.05, 0.3), vec![0.05, 0.1, 0.2]);
+        assert_eq!(
+            log_ticks(100.0, 10_000.0),
+            vec![100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0, 10_000.0]
+        );
+        assert_eq!(log_ticks(1.01, 1.05), vec![1.01, 1.05]);
+        assert!(log_ticks(0.0, 1.0).is_empty());
+    }
 
     #[test]
     fn renders_a_png_with_the_bundled_font() {

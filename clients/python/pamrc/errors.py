@@ -212,6 +212,10 @@ def error_class(code: grpc.StatusCode) -> Type[PamrcError]:
     return _BY_CODE.get(code, PamrcError)
 
 
+#: What a tonic server answers (as CANCELLED) when a request's deadline passes there.
+TONIC_TIMEOUT_DETAILS = "Timeout expired"
+
+
 def error_from_rpc(err: grpc.RpcError, method: str = "") -> PamrcError:
     """Converts a ``grpc.RpcError`` (as raised by a stub or a stream) into the matching
     :class:`PamrcError`, keeping the server's message."""
@@ -220,6 +224,10 @@ def error_from_rpc(err: grpc.RpcError, method: str = "") -> PamrcError:
     code = code_fn() if callable(code_fn) else grpc.StatusCode.UNKNOWN
     details = details_fn() if callable(details_fn) else None
     message = details if details else str(err)
+    if code == grpc.StatusCode.CANCELLED and details == TONIC_TIMEOUT_DETAILS:
+        # The deadline passed and the server (tonic) noticed first: it reports that as
+        # CANCELLED, where the client's own clock says DEADLINE_EXCEEDED. Same event.
+        code = grpc.StatusCode.DEADLINE_EXCEEDED
     cls = error_class(code)
     out = cls(message, method=method, code=code)
     return out

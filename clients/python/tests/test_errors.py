@@ -36,6 +36,25 @@ def test_message_is_kept_verbatim():
     assert "StepRig" in repr(e)
 
 
+class _FakeRpcError(grpc.RpcError):
+    def __init__(self, code: grpc.StatusCode, details: str) -> None:
+        self._code, self._details = code, details
+
+    def code(self) -> grpc.StatusCode:
+        return self._code
+
+    def details(self) -> str:
+        return self._details
+
+
+def test_a_deadline_the_server_noticed_first_is_still_a_deadline():
+    # tonic answers CANCELLED "Timeout expired" when the deadline passes on its side first.
+    e = errors.error_from_rpc(_FakeRpcError(grpc.StatusCode.CANCELLED, "Timeout expired"), "/m")
+    assert isinstance(e, errors.DeadlineExceeded) and e.code is grpc.StatusCode.DEADLINE_EXCEEDED
+    other = errors.error_from_rpc(_FakeRpcError(grpc.StatusCode.CANCELLED, "client went away"), "/m")
+    assert type(other) is errors.Cancelled
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
