@@ -635,8 +635,9 @@ impl Actor {
                     },
                 );
                 self.error.clear();
-                let _ = reply.send(Ok(self.engine.steps()));
+                // Info first: the caller reads it as soon as it hears back.
                 self.publish_info();
+                let _ = reply.send(Ok(self.engine.steps()));
             }
             Command::SetMode { closed, reply } => {
                 let r = if self
