@@ -45,6 +45,16 @@ pub enum NetError {
     Serve(#[from] super::core::ServeError),
 }
 
+/// Zenoh's error text without the source location it appends (" at /…/file.rs:388."),
+/// which tells a user nothing.
+pub fn zenoh_reason(e: &impl std::fmt::Display) -> String {
+    let text = e.to_string();
+    match text.rfind(" at /") {
+        Some(i) if text[i..].contains(".rs:") => text[..i].trim_end_matches('.').to_string(),
+        _ => text,
+    }
+}
+
 /// Role of a zenoh node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum ZenohMode {
@@ -107,7 +117,7 @@ fn json_list(items: &[String]) -> Result<String, NetError> {
 fn insert(config: &mut Config, key: &str, value: &str) -> Result<(), NetError> {
     config
         .insert_json5(key, value)
-        .map_err(|e| NetError::Config(format!("{key} = {value}: {e}")))
+        .map_err(|e| NetError::Config(format!("{key} = {value}: {}", zenoh_reason(&e))))
 }
 
 impl ZenohOptions {
@@ -173,12 +183,17 @@ impl ZenohOptions {
 
 /// Opens a session with `config` (blocking).
 pub fn open(config: Config) -> Result<Session, NetError> {
-    zenoh::open(config).wait().map_err(|e| NetError::Open(e.to_string()))
+    zenoh::open(config).wait().map_err(|e| {
+        NetError::Open(format!(
+            "{} (is a rig, server or router listening at the endpoint to connect to?)",
+            zenoh_reason(&e)
+        ))
+    })
 }
 
 /// Reads a zenoh JSON5 configuration file (e.g. `deploy/zenoh-lab-router.json5`).
 pub fn config_from_file(path: &Path) -> Result<Config, NetError> {
-    Config::from_file(path).map_err(|e| NetError::Config(format!("{}: {e}", path.display())))
+    Config::from_file(path).map_err(|e| NetError::Config(format!("{}: {}", path.display(), zenoh_reason(&e))))
 }
 
 #[cfg(test)]
@@ -204,5 +219,10 @@ mod tests {
     fn a_bad_endpoint_is_a_config_error() {
         let o = ZenohOptions::listen("not an endpoint");
         assert!(matches!(o.config(), Err(NetError::Config(_))));
+        assert_eq!(
+            zenoh_reason(&"Unable to connect. Timeout! at /root/.cargo/registry/src/x/zenoh-1.10.2/src/net/runtime/orchestrator.rs:388."),
+            "Unable to connect. Timeout!"
+        );
+        assert_eq!(zenoh_reason(&"plain reason"), "plain reason");
     }
 }
