@@ -638,7 +638,6 @@ fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
 
-/// Lengths, finiteness, range and sizes, in the order a user fixes them.
 /// The input-law check of [`INPUT_LAW_TOLERANCE`].
 fn check_input_law(input: &[f64], distribution: &InputDistribution) -> Result<(), IpcError> {
     const DEGREES: usize = 4;
@@ -682,6 +681,7 @@ fn check_input_law(input: &[f64], distribution: &InputDistribution) -> Result<()
     Ok(())
 }
 
+/// Lengths, finiteness, range and sizes, in the order a user fixes them.
 fn check_data(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Result<(), IpcError> {
     let (t, n) = states.shape();
     if t != input.len() {

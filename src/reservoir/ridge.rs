@@ -71,8 +71,6 @@ pub struct Gram {
     /// Pending rows, each a contiguous run of D+1+K values (a column-major (D+1+K) x rows
     /// matrix).
     chunk: Vec<f64>,
-    /// Rows the chunk holds when full.
-    chunk_capacity: usize,
     rows_in_chunk: usize,
     count: u64,
 }
@@ -89,7 +87,6 @@ impl Gram {
             shifted: false,
             gram: Mat::zeros(p, p),
             chunk: vec![0.0; p * chunk_rows(p)],
-            chunk_capacity: chunk_rows(p),
             rows_in_chunk: 0,
             count: 0,
         }
@@ -126,7 +123,7 @@ impl Gram {
         }
         // Row r of the data is the contiguous column r of the pending matrix.
         let d = self.dim;
-        let p = d + 1 + self.outputs;
+        let p = self.width();
         let start = self.rows_in_chunk * p;
         let col = &mut self.chunk[start..start + p];
         for ((dst, &v), &s) in col[..d].iter_mut().zip(x).zip(&self.shift_x) {
@@ -138,9 +135,14 @@ impl Gram {
         }
         self.rows_in_chunk += 1;
         self.count += 1;
-        if self.rows_in_chunk == self.chunk_capacity {
+        if start + p == self.chunk.len() {
             self.flush();
         }
+    }
+
+    /// Values per pending row: D features, the bias 1, K outputs.
+    fn width(&self) -> usize {
+        self.dim + 1 + self.outputs
     }
 
     /// Folds the pending rows into the Gram matrix: G += CCᵀ with C the transposed chunk
@@ -149,7 +151,7 @@ impl Gram {
         if self.rows_in_chunk == 0 {
             return;
         }
-        let p = self.dim + 1 + self.outputs;
+        let p = self.width();
         let cols = MatRef::from_column_major_slice(&self.chunk[..p * self.rows_in_chunk], p, self.rows_in_chunk);
         if p <= PANEL_MAX_WIDTH {
             // Narrow designs: a generic triangular update computes whole 24 x 8 register

@@ -146,6 +146,14 @@ impl std::fmt::Debug for RemoteRig {
     }
 }
 
+/// No answer from `rig` within `timeout`.
+fn timed_out(rig: &str, timeout: Duration) -> RigError {
+    RigError::Timeout {
+        rig: rig.to_string(),
+        timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
+    }
+}
+
 fn transport(rig: &str, reason: impl std::fmt::Display) -> RigError {
     RigError::Transport {
         rig: rig.to_string(),
@@ -168,14 +176,10 @@ fn query<M: Message + Default>(
         .timeout(timeout)
         .wait()
         .map_err(|e| transport(rig, format!("query {key}: {e}")))?;
-    let timeout_err = || RigError::Timeout {
-        rig: rig.to_string(),
-        timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
-    };
     // The query itself ends after `timeout`; the extra margin only covers scheduling.
     let reply = match replies.recv_timeout(timeout + Duration::from_millis(100)) {
         Ok(Some(reply)) => reply,
-        Ok(None) => return Err(timeout_err()),
+        Ok(None) => return Err(timed_out(rig, timeout)),
         // The query finished with no reply at all: nobody serves `key` (any more).
         Err(_) => return Err(transport(rig, format!("no reply to {key}: is the rig still there?"))),
     };
@@ -476,10 +480,9 @@ impl RemoteRig {
                     return Ok(s);
                 }
             }
-            inbox = mailbox.wait_until(inbox, deadline).ok_or_else(|| RigError::Timeout {
-                rig: self.topics.rig().to_string(),
-                timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
-            })?;
+            inbox = mailbox
+                .wait_until(inbox, deadline)
+                .ok_or_else(|| timed_out(self.topics.rig(), timeout))?;
         }
     }
 
@@ -561,10 +564,9 @@ impl RemoteRig {
                     return Ok(s);
                 }
             }
-            inbox = mailbox.wait_until(inbox, deadline).ok_or_else(|| RigError::Timeout {
-                rig: self.topics.rig().to_string(),
-                timeout_ms: u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX),
-            })?;
+            inbox = mailbox
+                .wait_until(inbox, deadline)
+                .ok_or_else(|| timed_out(self.topics.rig(), timeout))?;
         }
     }
 

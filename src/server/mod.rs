@@ -207,8 +207,14 @@ impl Server {
                 Ok(())
             }
         };
-        if let Err(e) = stopping.await {
-            tracing::warn!("stopping the sessions: {e}");
+        if shutdown.is_cancelled() {
+            if let Err(e) = stopping.await {
+                tracing::warn!("stopping the sessions: {e}");
+            }
+        } else {
+            // The server ended by itself (a transport error): nothing will cancel the
+            // token, so the waiting task goes; the sessions stop below.
+            stopping.abort();
         }
         let sessions = api.sessions.clone();
         let rigs = api.rigs.clone();

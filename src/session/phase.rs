@@ -235,8 +235,8 @@ impl PhaseSpec {
                 )));
             }
             let [lo, hi] = limits.pressure_mpa;
-            let used = s.iter().enumerate().skip(self.offset).take(self.steps as usize + extra);
-            if let Some((i, v)) = used.clone().find(|(_, &v)| v < lo || v > hi) {
+            let mut used = s.iter().enumerate().skip(self.offset).take(self.steps as usize + extra);
+            if let Some((i, v)) = used.find(|(_, &v)| v < lo || v > hi) {
                 return Err(SessionError::Invalid(format!(
                     "phase {label}: signal {k} asks for {v} MPa at value {i}, outside the rigs' pressure limits [{lo}, {hi}] MPa; scale the signal into them"
                 )));
