@@ -7,9 +7,9 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use faer::Mat;
-use pamrc::ipc::{compute, IpcParams, ThresholdRule};
-use pamrc::pam::noise;
-use pamrc::reservoir::esn::Esn;
+use pamrc_core::ipc::{compute, IpcParams, ThresholdRule};
+use pamrc_core::pam::noise;
+use pamrc_core::reservoir::esn::Esn;
 use rand::Rng;
 
 /// The project's ESN baseline (spectral radius 1, coupling 0.9) of `n` units driven by

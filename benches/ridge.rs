@@ -1,8 +1,8 @@
 //! Ridge fit of a 40,000 x 21 design (20 features + bias), issue target <= 1 ms.
 #![allow(clippy::unwrap_used, missing_docs)]
 use criterion::{criterion_group, criterion_main, Criterion};
-use pamrc::pam::noise;
-use pamrc::reservoir::{Lambda, RidgeData};
+use pamrc_core::pam::noise;
+use pamrc_core::reservoir::{Lambda, RidgeData};
 use rand::Rng;
 
 fn ridge(c: &mut Criterion) {

@@ -2,8 +2,8 @@
 //! dt = 1e-4, noise on).
 #![allow(clippy::unwrap_used, missing_docs)]
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use pamrc::pam::{PamParams, PamTwin, SENSOR_COUNT};
-use pamrc::rig::{Rig, StepCommand};
+use pamrc_core::pam::{PamParams, PamTwin, SENSOR_COUNT};
+use pamrc_rig::{Rig, StepCommand};
 
 fn twin_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("twin");

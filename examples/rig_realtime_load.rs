@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use pamrc::rig::{RemoteOptions, RemoteRig, RigError, RigWatcher, StepCommand, ZenohOptions};
+use pamrc_rig::{RemoteOptions, RemoteRig, RigError, RigWatcher, StepCommand, ZenohOptions};
 
 const WARMUP_STEPS: u64 = 3;
 

@@ -16,10 +16,10 @@ use std::io::Read;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use pamrc::pam::PamTwin;
-use pamrc::proto::{command_to_proto, v1};
-use pamrc::rig::{AgentOptions, RemoteOptions, RemoteRig, Rig, RigAgent, RigError, RigInfo, RigReset, RigWatcher};
-use pamrc::rig::{StepCommand, StepSamples, ZenohOptions};
+use pamrc_core::pam::PamTwin;
+use pamrc_rig::wire::{command_to_proto, samples_to_proto};
+use pamrc_rig::{AgentOptions, RemoteOptions, RemoteRig, Rig, RigAgent, RigError, RigInfo, RigReset, RigWatcher};
+use pamrc_rig::{StepCommand, StepSamples, ZenohOptions};
 use prost::Message;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
@@ -52,7 +52,7 @@ impl Rig for FixedRig {
 }
 
 fn twin_samples() -> (PamTwin, StepSamples) {
-    let twin = PamTwin::new("bench-twin", pamrc::pam::PamParams::default(), 1).unwrap();
+    let twin = PamTwin::new("bench-twin", pamrc_core::pam::PamParams::default(), 1).unwrap();
     let s = twin.clone().step(&StepCommand::pressure(0.35)).unwrap();
     (twin, s)
 }
@@ -75,7 +75,7 @@ fn serve(listen: &str) {
         .wait()
         .unwrap();
     let (_, s) = twin_samples();
-    let reply = v1::StepSamples::from(&s).encode_to_vec();
+    let reply = samples_to_proto(&s).encode_to_vec();
     let _ping = session
         .declare_subscriber(PING)
         .callback(move |_| pong.put(reply.clone()).wait().unwrap())
@@ -237,7 +237,7 @@ fn main() {
     let (mut twin, s) = twin_samples();
     let sizes = (
         command_to_proto(123_456, 1, &StepCommand::pressure(0.35)).encoded_len(),
-        v1::StepSamples::from(&s).encoded_len(),
+        samples_to_proto(&s).encoded_len(),
     );
     let (twin_us, _) = timed(steps, || {
         twin.step(&StepCommand::pressure(0.35)).unwrap();

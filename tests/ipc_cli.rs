@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use npyz::WriterBuilder;
-use pamrc::pam::noise;
+use pamrc_core::pam::noise;
 use rand::Rng;
 
 /// Writes `data` (stored in `order`) with `shape` as a float64 .npy file.

@@ -7,13 +7,24 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/pamrc-target}"
 export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
 
-step() { printf '\n==> %s\n' "$*"; }
+started=$SECONDS
+step() { printf '\n==> [%dm%02ds] %s\n' $(((SECONDS - started) / 60)) $(((SECONDS - started) % 60)) "$*"; }
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
-step "cargo clippy (all targets, warnings are errors)"
-cargo clippy --workspace --all-targets --release -- -D warnings
+# Clippy runs as the compiler of the workspace's own crates while their tests build (what
+# `cargo clippy` does under `cargo check`, here with code generation), so the dependencies are
+# neither checked a second time nor rebuilt: they come from `cargo build --release`'s
+# artifacts (tests/layering.rs keeps the features of the two builds aligned). Every target
+# (libs, bins, tests, examples, benches) is linted with warnings as errors.
+if clippy_driver=$(rustup which clippy-driver 2>/dev/null || command -v clippy-driver); then
+  export RUSTC_WORKSPACE_WRAPPER="$clippy_driver"
+  export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+else
+  echo "clippy-driver not found: install it with 'rustup component add clippy'" >&2
+  exit 1
+fi
 
 # The Python package goes in before `cargo test`: tests/rig_zenoh drives its rig-agent
 # template as a real process.
@@ -22,6 +33,9 @@ if [ -d clients/python ] && [ -f clients/python/pyproject.toml ]; then
   python3 -m pip install --quiet --upgrade pip >/dev/null 2>&1 || true
   python3 -m pip install --quiet -e "clients/python[test]"
 fi
+
+step "build every target with clippy (warnings are errors)"
+cargo test --workspace --release --all-targets --no-run
 
 step "cargo test (release)"
 cargo test --workspace --release

@@ -1,5 +1,6 @@
-//! Compiles every `.proto` under `proto/` with protox (pure Rust, no system `protoc`) and
-//! generates prost messages plus tonic clients and servers for any services they declare.
+//! Compiles every `.proto` under the workspace's `proto/` with protox (pure Rust, no system
+//! `protoc`) and generates prost messages, plus tonic clients and servers for the services
+//! they declare when the `grpc` feature is on.
 //! Writes the encoded `FileDescriptorSet` to `$OUT_DIR/pamrc_descriptor.bin` for gRPC
 //! reflection.
 
@@ -20,7 +21,7 @@ fn protos_under(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let root = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR")?).join("proto");
+    let root = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR")?).join("../../proto");
     println!("cargo:rerun-if-changed={}", root.display());
     let mut files = Vec::new();
     protos_under(&root, &mut files)?;
@@ -39,9 +40,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         out_dir.join("pamrc_descriptor.bin"),
         compiler.encode_file_descriptor_set(),
     )?;
+    let grpc = std::env::var_os("CARGO_FEATURE_GRPC").is_some();
     tonic_prost_build::configure()
-        .build_client(true)
-        .build_server(true)
+        .build_client(grpc)
+        .build_server(grpc)
         .compile_fds(compiler.file_descriptor_set())?;
     Ok(())
 }

@@ -5,12 +5,12 @@
 use std::path::PathBuf;
 use std::sync::Mutex;
 
+use super::remote::{ServerRig, ServerTarget};
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressStyle};
-use pamrc::experiments::remote::ServerRig;
-use pamrc::experiments::{self, Context, Progress, RigSource, ServerTarget, SharedRig, TwinSource};
-use pamrc::pam::PamParams;
-use pamrc::rig::{RemoteOptions, RemoteRig, ZenohMode, ZenohOptions};
+use pamrc_core::pam::PamParams;
+use pamrc_experiments::{self as experiments, ClosedLoopRunner, Context, Progress, RigSource, SharedRig, TwinSource};
+use pamrc_rig::{RemoteOptions, RemoteRig, ZenohMode, ZenohOptions};
 
 /// Arguments of `pamrc experiment`.
 #[derive(Debug, clap::Args)]
@@ -152,7 +152,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         seed: args.seed,
         rigs: source.as_ref(),
         progress: &bars,
-        server: target.as_ref(),
+        server: target.as_ref().map(|t| t as &dyn ClosedLoopRunner),
     };
     let started = std::time::Instant::now();
     experiments::run(&args.name, &ctx, &args.out).with_context(|| format!("experiment {}", args.name))?;

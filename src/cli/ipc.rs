@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use faer::MatRef;
-use pamrc::ipc::{self, InputDistribution, IpcParams, ThresholdRule};
+use pamrc_core::ipc::{self, InputDistribution, IpcParams, ThresholdRule};
 
 /// Arguments of `pamrc ipc`.
 #[derive(Debug, clap::Args)]
@@ -91,7 +91,7 @@ struct Range {
 }
 
 fn parse_delays(s: &str) -> Result<DelayMap, String> {
-    pamrc::ipc::parse_max_delays(s).map(DelayMap)
+    pamrc_core::ipc::parse_max_delays(s).map(DelayMap)
 }
 
 fn parse_range(s: &str) -> Result<Range, String> {
@@ -172,7 +172,7 @@ impl IpcArgs {
                     bail!("--input-range applies to --distribution uniform; for a gaussian input give --input-mean and --input-std");
                 }
                 let used = input.get(self.washout..).unwrap_or(&[]);
-                let (mean_est, std_est) = pamrc::reservoir::metrics::mean_std(used);
+                let (mean_est, std_est) = pamrc_core::reservoir::metrics::mean_std(used);
                 let mean = self.input_mean.unwrap_or(mean_est);
                 let std = match self.input_std {
                     Some(s) => s,

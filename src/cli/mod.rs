@@ -5,6 +5,7 @@ mod demo;
 mod experiment;
 mod ipc;
 mod params;
+mod remote;
 mod rig;
 mod router;
 mod serve;

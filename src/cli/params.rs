@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use pamrc::pam::PamParams;
+use pamrc_core::pam::PamParams;
 
 /// Arguments of `pamrc params`.
 #[derive(Debug, clap::Args)]

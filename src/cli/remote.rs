@@ -14,11 +14,11 @@ use pamrc_client::{phase, proto as cproto, signal, Client, SessionOptions};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use tokio_stream::StreamExt;
 
-use super::bifurcation_closed::{self, Protocol, WINDOW};
-use super::protocol::ClosedLoopSettings;
-use super::{Context, ExperimentError, Outcome, Progress, Staging};
-use crate::proto::v1;
-use crate::rig::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples};
+use pamrc_experiments::bifurcation_closed::{self, Protocol, WINDOW};
+use pamrc_experiments::protocol::ClosedLoopSettings;
+use pamrc_experiments::{ClosedLoopRunner, Context, ExperimentError, Outcome, Progress, Staging};
+use pamrc_proto::v1;
+use pamrc_rig::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples};
 
 /// Deadline of one protocol event (the longest phase step gap).
 pub const EVENT_TIMEOUT: Duration = Duration::from_secs(60);
@@ -155,6 +155,21 @@ pub async fn run_closed_protocol(
     })
 }
 
+/// A `pamrc serve` server to run through: closed-loop protocols run server-side on `rig`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServerTarget {
+    /// gRPC address, e.g. `http://127.0.0.1:50051`.
+    pub addr: String,
+    /// Rig id on the server.
+    pub rig: String,
+}
+
+impl ClosedLoopRunner for ServerTarget {
+    fn run_closed(&self, p: Protocol, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
+        closed_through_server(&self.addr, &self.rig, p, ctx, st)
+    }
+}
+
 /// Runs closed-loop protocol `p` through the server and analyses it into `st`.
 pub fn closed_through_server(
     addr: &str,
@@ -206,7 +221,7 @@ fn info_of(info: cproto::RigInfo) -> Result<RigInfo, String> {
     // The two generated crates share one schema: move the message across by its bytes.
     let bytes = prost::Message::encode_to_vec(&info);
     let m: v1::RigInfo = prost::Message::decode(bytes.as_slice()).map_err(|e| e.to_string())?;
-    crate::proto::RigDescriptor::try_from(m)
+    pamrc_rig::RigDescriptor::try_from(m)
         .map(|d| d.info)
         .map_err(|e| e.to_string())
 }
@@ -252,7 +267,7 @@ impl Rig for ServerRig {
             .map_err(|e| server_rig_err(&self.id, e))?;
         let bytes = prost::Message::encode_to_vec(&s);
         let m: v1::StepSamples = prost::Message::decode(bytes.as_slice()).map_err(|e| server_rig_err(&self.id, e))?;
-        StepSamples::try_from(m).map_err(|e| server_rig_err(&self.id, e))
+        pamrc_rig::wire::samples_from_proto(m).map_err(|e| server_rig_err(&self.id, e))
     }
 
     fn reset(&mut self, reset: &RigReset) -> Result<(), RigError> {

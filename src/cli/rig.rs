@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use pamrc::pam::{PamParams, PamTwin};
-use pamrc::rig::{AgentOptions, Rig, RigAgent, SafetyConfig, TimingMode, ZenohMode, ZenohOptions};
+use pamrc_core::pam::{PamParams, PamTwin};
+use pamrc_rig::{AgentOptions, Rig, RigAgent, SafetyConfig, TimingMode, ZenohMode, ZenohOptions};
 
 /// Arguments of `pamrc rig`.
 #[derive(Debug, clap::Args)]
@@ -73,7 +73,7 @@ impl ZenohArgs {
             ..ZenohOptions::default()
         };
         let mut config = match &self.zenoh_config {
-            Some(path) => pamrc::rig::session::config_from_file(path)?,
+            Some(path) => pamrc_rig::session::config_from_file(path)?,
             None => zenoh::Config::default(),
         };
         if self.zenoh_config.is_some() && self.listen.is_empty() && self.connect.is_empty() {
@@ -84,7 +84,7 @@ impl ZenohArgs {
         } else {
             options.apply(&mut config)?;
         }
-        Ok(pamrc::rig::session::open(config)?)
+        Ok(pamrc_rig::session::open(config)?)
     }
 }
 
@@ -114,7 +114,7 @@ struct SimArgs {
     #[arg(long)]
     params: Option<PathBuf>,
     /// Realtime watchdog: steps without a fresh command before the safe pressure (0 = off).
-    #[arg(long, default_value_t = pamrc::rig::core::DEFAULT_WATCHDOG_STEPS)]
+    #[arg(long, default_value_t = pamrc_rig::core::DEFAULT_WATCHDOG_STEPS)]
     watchdog_steps: u32,
     /// Pressure the watchdog drops to, MPa (default: the rig's u_min).
     #[arg(long)]
@@ -123,7 +123,7 @@ struct SimArgs {
     #[arg(long)]
     count: Option<usize>,
     /// Key prefix.
-    #[arg(long, default_value = pamrc::rig::topics::DEFAULT_PREFIX)]
+    #[arg(long, default_value = pamrc_rig::topics::DEFAULT_PREFIX)]
     prefix: String,
     /// Period of the status heartbeat, ms.
     #[arg(long, default_value_t = 1000)]

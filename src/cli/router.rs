@@ -2,7 +2,7 @@
 //! agents and controllers on several hosts, or two sites router to router.
 
 use super::rig::{Shutdown, ZenohArgs};
-use pamrc::rig::ZenohMode;
+use pamrc_rig::ZenohMode;
 
 /// Arguments of `pamrc router`.
 #[derive(Debug, clap::Args)]

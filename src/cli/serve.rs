@@ -5,9 +5,9 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use pamrc::pam::PamParams;
-use pamrc::rig::{TimingMode, ZenohMode, ZenohOptions};
-use pamrc::server::{self, ServerConfig};
+use pamrc_core::pam::PamParams;
+use pamrc_rig::{TimingMode, ZenohMode, ZenohOptions};
+use pamrc_server::{self as server, ServerConfig};
 use tokio_util::sync::CancellationToken;
 
 /// Arguments of `pamrc serve`.
@@ -35,7 +35,7 @@ pub struct ServeArgs {
     #[arg(long = "zenoh-connect", value_name = "ENDPOINT")]
     zenoh_connect: Vec<String>,
     /// Key prefix of the rig protocol.
-    #[arg(long, default_value = pamrc::rig::topics::DEFAULT_PREFIX)]
+    #[arg(long, default_value = pamrc_rig::topics::DEFAULT_PREFIX)]
     prefix: String,
     /// Data directory (recordings).
     #[arg(long, default_value = "pamrc-data")]

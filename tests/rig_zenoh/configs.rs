@@ -8,7 +8,7 @@ fn deploy_zenoh_configs_parse_with_zenoh() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         if name.starts_with("zenoh-") && name.ends_with(".json5") {
-            let config = pamrc::rig::session::config_from_file(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let config = pamrc_rig::session::config_from_file(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
             let mode = config.get_json("mode").unwrap();
             assert!(mode.contains("router"), "{name}: mode {mode}");
             assert_eq!(

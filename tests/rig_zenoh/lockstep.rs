@@ -2,8 +2,8 @@
 
 use std::time::Duration;
 
-use pamrc::pam::PamTwin;
-use pamrc::rig::{RemoteOptions, RemoteRig, Rig, RigReset, StepCommand, ZenohMode, ZenohOptions};
+use pamrc_core::pam::PamTwin;
+use pamrc_rig::{RemoteOptions, RemoteRig, Rig, RigReset, StepCommand, ZenohMode, ZenohOptions};
 
 use crate::util::{bits, endpoint, free_port, listening_controller, pamrc, rig_sim, wait_alive, ChildGuard};
 
@@ -39,7 +39,7 @@ fn compare(remote: &mut RemoteRig, local: &mut PamTwin, steps: usize, offset: us
 fn run_comparison(session: &zenoh::Session, id: &str, seed: u64, steps: usize, after_reset: usize) {
     wait_alive(session, &[id]);
     let mut remote = RemoteRig::connect(session, id, &RemoteOptions::default()).unwrap();
-    let mut local = PamTwin::new(id, pamrc::pam::PamParams::default(), seed).unwrap();
+    let mut local = PamTwin::new(id, pamrc_core::pam::PamParams::default(), seed).unwrap();
     assert_eq!(remote.info(), local.info(), "info over zenoh equals the twin's");
     compare(&mut remote, &mut local, steps, 0);
     let clamped = (0..steps)
@@ -97,11 +97,11 @@ fn count_serves_independent_twins_seeded_in_order() {
     let (session, ep) = listening_controller();
     let _rig = rig_sim(&ep, &["--id", "many", "--count", "3", "--seed", "5"]);
     wait_alive(&session, &["many-0", "many-1", "many-2"]);
-    let ids = pamrc::rig::list_rigs(&session, "pamrc", Duration::from_secs(1)).unwrap();
+    let ids = pamrc_rig::list_rigs(&session, "pamrc", Duration::from_secs(1)).unwrap();
     assert_eq!(ids, vec!["many-0", "many-1", "many-2"]);
     for (i, id) in ids.iter().enumerate() {
         let mut remote = RemoteRig::connect(&session, id, &RemoteOptions::default()).unwrap();
-        let mut local = PamTwin::new(id, pamrc::pam::PamParams::default(), 5 + i as u64).unwrap();
+        let mut local = PamTwin::new(id, pamrc_core::pam::PamParams::default(), 5 + i as u64).unwrap();
         compare(&mut remote, &mut local, 20, 0);
     }
 }

@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use pamrc::rig::{RemoteOptions, RemoteRig, Rig, RigError, RigPresence, RigWatcher, StepCommand};
+use pamrc_rig::{RemoteOptions, RemoteRig, Rig, RigError, RigPresence, RigWatcher, StepCommand};
 
 use crate::util::{listening_controller, rig_sim, wait_alive};
 
@@ -76,7 +76,7 @@ fn discovery_lists_rigs_and_watches_them_come_and_go() {
     let mut rigs = rig_sim(&ep, &["--id", "seen", "--count", "2"]);
     let ids = vec!["seen-0".to_string(), "seen-1".to_string()];
     assert!(watcher.wait_for(&ids, crate::util::APPEAR_TIMEOUT).is_empty());
-    let listed = pamrc::rig::list_rigs(&session, "pamrc", Duration::from_secs(1)).unwrap();
+    let listed = pamrc_rig::list_rigs(&session, "pamrc", Duration::from_secs(1)).unwrap();
     assert_eq!(listed, ids);
     let summary = rigs.terminate();
     assert!(summary.contains("\"rigs\":2"), "{summary}");
@@ -91,7 +91,7 @@ fn discovery_lists_rigs_and_watches_them_come_and_go() {
     }
     gone.sort();
     assert_eq!(gone, ids);
-    assert!(pamrc::rig::list_rigs(&session, "pamrc", Duration::from_millis(300))
+    assert!(pamrc_rig::list_rigs(&session, "pamrc", Duration::from_millis(300))
         .unwrap()
         .is_empty());
 }

@@ -5,7 +5,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use pamrc::rig::{RemoteOptions, RemoteRig, Rig, RigKind, StepCommand, TimingMode};
+use pamrc_rig::{RemoteOptions, RemoteRig, Rig, RigKind, StepCommand, TimingMode};
 
 use crate::util::{listening_controller, wait_alive, ChildGuard};
 
@@ -98,7 +98,7 @@ fn python_template_agent_lockstep_is_discovered_leased_and_driven() {
     assert_eq!(remote.info().timing, TimingMode::Lockstep);
     drive(&mut remote, 100, 0);
     // A hardware template refuses resets by default.
-    let err = remote.reset(&pamrc::rig::RigReset::seed(1)).unwrap_err();
+    let err = remote.reset(&pamrc_rig::RigReset::seed(1)).unwrap_err();
     assert!(err.to_string().contains("does not support"), "{err}");
 }
 

@@ -2,9 +2,9 @@
 
 use std::time::{Duration, Instant};
 
-use pamrc::proto::{self, v1};
-use pamrc::rig::topics::RigTopics;
-use pamrc::rig::{RemoteOptions, RemoteRig, Rig, StepCommand};
+use pamrc_proto::{self as proto, v1};
+use pamrc_rig::topics::RigTopics;
+use pamrc_rig::{RemoteOptions, RemoteRig, Rig, StepCommand};
 use zenoh::Wait;
 
 use crate::util::{listening_controller, rig_sim, wait_alive};

@@ -3,10 +3,10 @@
 
 use std::time::{Duration, Instant};
 
-use pamrc::pam::PamTwin;
-use pamrc::proto::{self, v1};
-use pamrc::rig::topics::RigTopics;
-use pamrc::rig::{RemoteOptions, RemoteRig, Rig, RigError, StepCommand};
+use pamrc_core::pam::PamTwin;
+use pamrc_proto::{self as proto, v1};
+use pamrc_rig::topics::RigTopics;
+use pamrc_rig::{RemoteOptions, RemoteRig, Rig, RigError, StepCommand};
 use prost::Message;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
@@ -123,7 +123,7 @@ fn commands_without_the_lease_change_nothing() {
         "pamrc rig sim",
         pamrc(&["rig", "sim", "--id", "lease-0", "--seed", "11", "--listen", &rig_ep]),
     );
-    let session = pamrc::rig::ZenohOptions::connect(&rig_ep).open().unwrap();
+    let session = pamrc_rig::ZenohOptions::connect(&rig_ep).open().unwrap();
     wait_alive(&session, &["lease-0"]);
     let t = RigTopics::new("pamrc", "lease-0").unwrap();
     let status = status_subscriber(&session, &t);
@@ -137,7 +137,7 @@ fn commands_without_the_lease_change_nothing() {
         );
     }
     // An intruder on another session sends commands for the next step with wrong leases.
-    let intruder = pamrc::rig::ZenohOptions::connect(&rig_ep).open().unwrap();
+    let intruder = pamrc_rig::ZenohOptions::connect(&rig_ep).open().unwrap();
     let samples = intruder.declare_subscriber(t.samples()).wait().unwrap();
     for lease_id in [0, 1, remote.lease_id() ^ 0x5a5a] {
         put_command(
@@ -182,11 +182,11 @@ fn two_controllers_cannot_hold_one_lease() {
         "pamrc rig sim",
         pamrc(&["rig", "sim", "--id", "excl-0", "--listen", &rig_ep]),
     );
-    let session = pamrc::rig::ZenohOptions::connect(&rig_ep).open().unwrap();
+    let session = pamrc_rig::ZenohOptions::connect(&rig_ep).open().unwrap();
     wait_alive(&session, &["excl-0"]);
     let a = RemoteRig::connect(&session, "excl-0", &RemoteOptions::default()).unwrap();
     // A second controller, in its own session, is refused while A holds the lease.
-    let b_session = pamrc::rig::ZenohOptions::connect(&rig_ep).open().unwrap();
+    let b_session = pamrc_rig::ZenohOptions::connect(&rig_ep).open().unwrap();
     let opts = RemoteOptions {
         holder: "controller-b".into(),
         ..RemoteOptions::default()

@@ -7,7 +7,7 @@ use std::net::TcpListener;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use pamrc::rig::{RigWatcher, ZenohOptions};
+use pamrc_rig::{RigWatcher, ZenohOptions};
 
 /// How long a test waits for a child process to appear on the network.
 pub const APPEAR_TIMEOUT: Duration = Duration::from_secs(20);

@@ -1,5 +1,5 @@
 """Client-side helpers for closed-loop bifurcation diagrams, with the same rules as the Rust
-side (``src/reservoir/metrics.rs``, ``src/experiments/bifurcation_closed.rs``), so a
+side (``crates/pamrc-core/src/reservoir/metrics.rs``, ``crates/pamrc-experiments/src/bifurcation_closed.rs``), so a
 diagram computed here from streamed steps matches the server's and the experiment's.
 
 The server computes the same diagram from a recording with

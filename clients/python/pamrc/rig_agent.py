@@ -208,7 +208,7 @@ class Pending:
 
 
 class Topics:
-    """The rig's keys (as in ``src/rig/topics.rs``)."""
+    """The rig's keys (as in ``crates/pamrc-rig/src/topics.rs``)."""
 
     def __init__(self, prefix: str, rig: str) -> None:
         if not rig or any(c in rig for c in "/*$#? "):

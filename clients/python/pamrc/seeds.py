@@ -2,9 +2,9 @@
 seed a ``pamrc experiment`` run uses, and the two give the same numbers.
 
 ``pamrc experiment NAME --seed S`` resets the rig of run ``NAME`` to
-``stream_seed(S, "run/NAME")`` (``src/experiments/mod.rs``, ``Context::run_seed``), where
+``stream_seed(S, "run/NAME")`` (``crates/pamrc-experiments/src/lib.rs``, ``Context::run_seed``), where
 ``stream_seed(seed, name) = splitmix64(seed ^ splitmix64(fnv1a(name)))``
-(``src/pam/noise.rs``).
+(``crates/pamrc-core/src/pam/noise.rs``).
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ def test_local_extrema_hand_worked():
 
 
 def test_a_plateau_counts_once():
-    # Held at the clamp for three steps: one maximum, as src/reservoir/metrics.rs.
+    # Held at the clamp for three steps: one maximum, as crates/pamrc-core/src/reservoir/metrics.rs.
     mx, mn = local_extrema([0.1, 0.5, 0.5, 0.5, 0.2, 0.2, 0.4])
     assert mx.tolist() == [0.5] and mn.tolist() == [0.2]
 

@@ -97,7 +97,7 @@ def test_drive_arguments_normalise_to_signals():
 
 
 def test_load_schedule_follows_the_servers_rule():
-    # Same numbers as the Rust unit test `ramp_of_the_paper` (src/session/phase.rs).
+    # Same numbers as the Rust unit test `ramp_of_the_paper` (crates/pamrc-core/src/session/phase.rs).
     s = LoadSchedule.ramp(100, 250, 5, every_steps=2000)
     assert s.load_at(0) == 100 and s.load_at(1999) == 100 and s.load_at(2000) == 105
     assert s.load_at(61_999) == 250 and s.load_at(1_000_000) == 250

@@ -25,11 +25,9 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Channel, Endpoint};
 use tonic::{Request, Status, Streaming};
 
-/// The generated messages and clients of package `pamrc.v1`.
-#[allow(missing_docs, clippy::all, clippy::pedantic)]
-pub mod proto {
-    tonic::include_proto!("pamrc.v1");
-}
+/// The generated messages and clients of package `pamrc.v1` (the workspace's one build of
+/// `proto/`, crate `pamrc-proto`).
+pub use pamrc_proto::v1 as proto;
 
 use proto::{
     analysis_client::AnalysisClient, readouts_client::ReadoutsClient, recordings_client::RecordingsClient,

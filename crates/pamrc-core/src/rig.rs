@@ -1,32 +1,10 @@
 //! Rigs: the [`Rig`] trait every muscle implements (the in-process twin, a rig over zenoh,
-//! hardware), and the types that cross it. This file knows nothing of networks; the zenoh
-//! rig protocol lives in the submodules (no gRPC here):
-//!
-//! - [`topics`]: every key expression, with its payload type.
-//! - [`session`]: zenoh configuration helpers (explicit endpoints, scouting off).
-//! - [`lease`]: the control lease rules.
-//! - [`core`]: one served rig's protocol state: lease, safety rules, step bookkeeping.
-//! - [`agent`]: [`agent::RigAgent`] serves local rigs over zenoh (lockstep or realtime).
-//! - [`remote`]: [`remote::RemoteRig`] drives a rig over zenoh behind the [`Rig`] trait.
-//! - [`discovery`]: list rigs alive, watch them appear and vanish.
+//! hardware), and the types that cross it. This module knows nothing of networks; the zenoh
+//! rig protocol is the `pamrc-rig` crate, which re-exports everything here.
 //!
 //! Step semantics (paper Eq. 1-3, design brief): step `n` holds pressure `u_n` for `tau`; the
 //! rig reads all M sensors at `t_n + k·tau/L`, `k = 0..L-1`, the first read just before `u_n`
 //! takes effect.
-
-pub mod agent;
-pub mod core;
-pub mod discovery;
-pub mod lease;
-pub mod remote;
-pub mod session;
-pub mod topics;
-
-pub use agent::{AgentOptions, RigAgent};
-pub use core::SafetyConfig;
-pub use discovery::{list_rigs, RigPresence, RigWatcher};
-pub use remote::{RemoteOptions, RemoteRig};
-pub use session::{NetError, ZenohMode, ZenohOptions};
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;

@@ -3,16 +3,16 @@
 //! the PRC readouts.
 //!
 //! Everything streams: an ESN's states are never stored, only the Gram matrices of the fit,
-//! validation and evaluation blocks ([`crate::reservoir::ridge`]), so a 600-node ESN over
+//! validation and evaluation blocks ([`pamrc_core::reservoir::ridge`]), so a 600-node ESN over
 //! 50,000 steps needs O(N²) memory per coupling.
 
 use rayon::prelude::*;
 use serde::Serialize;
 
 use super::ExperimentError;
-use crate::pam::noise;
-use crate::reservoir::esn::Esn;
-use crate::reservoir::ridge::{Gram, Lambda, Readout, RidgeData};
+use pamrc_core::pam::noise;
+use pamrc_core::reservoir::esn::Esn;
+use pamrc_core::reservoir::ridge::{Gram, Lambda, Readout, RidgeData};
 
 /// Washout / training / evaluation block lengths of a run (in that order).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -321,7 +321,7 @@ fn argmin(v: &[f64]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reservoir::esn::coupling_grid;
+    use pamrc_core::reservoir::esn::coupling_grid;
     use rand::Rng;
 
     #[test]

@@ -14,10 +14,10 @@ use super::embed::closed_loop;
 use super::output::{fmt, Comparison};
 use super::plot::{self, Panel, Series};
 use super::protocol::{self, ClosedLoopSettings, ForcedBlock};
-use super::regime::{classify_map, classify_oscillation};
 use super::{Context, ExperimentError, Outcome, Staging};
-use crate::reservoir::metrics::{delay_coordinates, local_extrema, welch};
-use crate::reservoir::{Drive, RidgeData, Signal};
+use pamrc_core::reservoir::metrics::{delay_coordinates, local_extrema, welch};
+use pamrc_core::reservoir::regime::{classify_map, classify_oscillation};
+use pamrc_core::reservoir::{Drive, RidgeData, Signal};
 
 /// Steps per load window [P].
 pub const WINDOW: usize = 2000;

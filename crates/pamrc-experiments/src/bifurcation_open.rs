@@ -12,8 +12,8 @@ use super::output::{fmt, Comparison};
 use super::plot::{self, Panel, Series};
 use super::protocol::{self, ALL_SENSORS};
 use super::{Context, ExperimentError, Outcome, Staging};
-use crate::reservoir::metrics::{local_minima, MinimaSettings};
-use crate::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, PAPER_CLAMP_MPA};
+use pamrc_core::reservoir::metrics::{local_minima, MinimaSettings};
+use pamrc_core::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, PAPER_CLAMP_MPA};
 
 /// Settings of the sweep.
 #[derive(Debug, Clone, PartialEq)]

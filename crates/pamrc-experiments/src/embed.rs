@@ -9,10 +9,10 @@ use super::output::{fmt, Comparison};
 use super::plot::{self, Panel, Series};
 use super::protocol::{self, ClosedLoopSettings};
 use super::{Context, ExperimentError, Outcome, Staging};
-use crate::pam::noise;
-use crate::reservoir::metrics::{delay_coordinates, distinct_values, welch, Spectrum};
-use crate::reservoir::{Drive, ReservoirLoop, Signal, SignalSeries, Trained};
-use crate::rig::Rig;
+use pamrc_core::pam::noise;
+use pamrc_core::reservoir::metrics::{delay_coordinates, distinct_values, welch, Spectrum};
+use pamrc_core::reservoir::{Drive, ReservoirLoop, Signal, SignalSeries, Trained};
+use pamrc_core::rig::Rig;
 use rand::Rng;
 
 /// Which attractor.
@@ -210,7 +210,7 @@ pub fn run(ctx: &Context<'_>, st: &Staging, target: Target) -> Result<Outcome, E
     let target_closed = &run.series.pressure_mpa[closed_start..closed_start + settings.closed];
     // One-step error under teacher forcing: ŷ_n against p*_{n+1}.
     let forced_start = settings.wash + settings.train;
-    let forced_nmse = crate::reservoir::metrics::nmse(
+    let forced_nmse = pamrc_core::reservoir::metrics::nmse(
         &run.forced_y_hat,
         &run.series.pressure_mpa[forced_start + 1..forced_start + 1 + settings.forced],
     );

@@ -7,7 +7,7 @@ use super::ipc_table::{capacities, record, MAX_DEGREE, SAMPLES, WASH};
 use super::output::{fmt, Comparison};
 use super::plot::{self, Bars};
 use super::{Context, ExperimentError, Outcome, Staging};
-use crate::ipc::IpcReport;
+use pamrc_core::ipc::IpcReport;
 
 /// Loads of Fig. 4, N.
 pub fn loads() -> Vec<f64> {

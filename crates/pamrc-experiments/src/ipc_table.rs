@@ -11,8 +11,8 @@ use super::output::{fmt, Comparison};
 use super::plot::{self, Bars};
 use super::protocol::{self, ALL_SENSORS};
 use super::{Context, ExperimentError, Outcome, Staging};
-use crate::ipc::{self, InputDistribution, IpcParams, IpcReport};
-use crate::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, PAPER_CLAMP_MPA};
+use pamrc_core::ipc::{self, InputDistribution, IpcParams, IpcReport};
+use pamrc_core::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, PAPER_CLAMP_MPA};
 
 /// Washout steps [A].
 pub const WASH: usize = 1000;

@@ -11,11 +11,11 @@ use super::output::{fmt, Comparison};
 use super::plot::{self, Panel, Series};
 use super::protocol;
 use super::{Context, ExperimentError, Outcome, Staging};
-use crate::pam::PamParams;
-use crate::reservoir::esn::coupling_grid;
-use crate::reservoir::metrics::nmse;
-use crate::reservoir::physical::{match_training_mean, PhysicalModel};
-use crate::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, PAPER_CLAMP_MPA};
+use pamrc_core::pam::PamParams;
+use pamrc_core::reservoir::esn::coupling_grid;
+use pamrc_core::reservoir::metrics::nmse;
+use pamrc_core::reservoir::physical::{match_training_mean, PhysicalModel};
+use pamrc_core::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, PAPER_CLAMP_MPA};
 
 /// Settings of the experiment.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,6 +1,17 @@
+//! # pamrc-experiments
+//!
 //! The paper's experiments as protocols over a [`Rig`]: each writes `results.json`, PNG
 //! figures and a `summary.md` (measured beside the paper) into its output directory,
-//! atomically ([`output::Staging`]).
+//! atomically ([`output::Staging`]). No networking: a run through a `pamrc serve` server
+//! comes in as a [`ClosedLoopRunner`] (the `pamrc` binary has one over the gRPC client).
+//!
+//! # Layout
+//!
+//! - [`bifurcation_open`], [`length_emulation`], [`narma2`], [`embed`],
+//!   [`bifurcation_closed`], [`ipc_table`], [`ipc_load`]: one module per experiment.
+//! - [`protocol`]: stepping, teacher-forced collection and training, the paper's
+//!   closed-loop settings; [`baselines`]: ESN and physical-model comparisons.
+//! - [`output`]: staging directories, `summary.md` rows; [`plot`]: the figures (plotters).
 //!
 //! **Architecture invariant:** an experiment sees rigs only through [`RigSource`]: the
 //! in-process twin, a twin over zenoh and hardware differ only in the source behind it.
@@ -18,8 +29,6 @@ pub mod narma2;
 pub mod output;
 pub mod plot;
 pub mod protocol;
-pub mod regime;
-pub mod remote;
 
 use std::path::Path;
 use std::sync::Mutex;
@@ -27,10 +36,10 @@ use std::sync::Mutex;
 use serde_json::Value;
 use thiserror::Error;
 
-use crate::pam::{noise, PamError, PamParams, PamTwin};
-use crate::reservoir::ReservoirError;
-use crate::rig::{Rig, RigError, RigReset};
 pub use output::{Comparison, Staging};
+use pamrc_core::pam::{noise, PamError, PamParams, PamTwin};
+use pamrc_core::reservoir::ReservoirError;
+use pamrc_core::rig::{Rig, RigError, RigReset};
 
 /// Errors of an experiment.
 #[derive(Debug, Error)]
@@ -167,14 +176,14 @@ impl<R: Rig> Drop for Lent<'_, R> {
 }
 
 impl<R: Rig> Rig for Lent<'_, R> {
-    fn info(&self) -> &crate::rig::RigInfo {
+    fn info(&self) -> &pamrc_core::rig::RigInfo {
         // Present from creation until drop.
         match &self.rig {
             Some(r) => r.info(),
             None => unreachable!("a lent rig is present until it is dropped"),
         }
     }
-    fn step(&mut self, command: &crate::rig::StepCommand) -> Result<crate::rig::StepSamples, RigError> {
+    fn step(&mut self, command: &pamrc_core::rig::StepCommand) -> Result<pamrc_core::rig::StepSamples, RigError> {
         self.get()?.step(command)
     }
     fn reset(&mut self, reset: &RigReset) -> Result<(), RigError> {
@@ -228,13 +237,17 @@ impl Progress for NoProgress {
     fn finish(&self) {}
 }
 
-/// A `pamrc serve` server to run through: closed-loop protocols run server-side on `rig`.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ServerTarget {
-    /// gRPC address, e.g. `http://127.0.0.1:50051`.
-    pub addr: String,
-    /// Rig id on the server.
-    pub rig: String,
+/// Runs the closed-loop protocols (A–D) somewhere other than this process, e.g. server-side
+/// through a `pamrc serve` server, and analyses them into `st` as
+/// [`bifurcation_closed::analyse`] does.
+pub trait ClosedLoopRunner: Sync {
+    /// Runs protocol `p` with the context's seed and writes its outputs into `st`.
+    fn run_closed(
+        &self,
+        p: bifurcation_closed::Protocol,
+        ctx: &Context<'_>,
+        st: &Staging,
+    ) -> Result<Outcome, ExperimentError>;
 }
 
 /// Everything an experiment needs besides its own settings.
@@ -245,9 +258,9 @@ pub struct Context<'a> {
     pub rigs: &'a dyn RigSource,
     /// Progress sink.
     pub progress: &'a dyn Progress,
-    /// Run through this server (closed-loop protocols server-side); `rigs` then steps the
-    /// server's rig.
-    pub server: Option<&'a ServerTarget>,
+    /// Run the closed-loop protocols here instead of in process (e.g. server-side); `rigs`
+    /// then steps the same server's rig.
+    pub server: Option<&'a dyn ClosedLoopRunner>,
 }
 
 impl Context<'_> {
@@ -330,7 +343,7 @@ fn title(name: &str) -> &'static str {
 
 fn closed(ctx: &Context<'_>, st: &Staging, p: bifurcation_closed::Protocol) -> Result<Outcome, ExperimentError> {
     match ctx.server {
-        Some(s) => remote::closed_through_server(&s.addr, &s.rig, p, ctx, st),
+        Some(runner) => runner.run_closed(p, ctx, st),
         None => bifurcation_closed::run(ctx, st, p),
     }
 }

@@ -9,9 +9,9 @@ use super::output::{fmt, Comparison};
 use super::plot::{self, Panel, Series};
 use super::protocol::{self, ALL_SENSORS};
 use super::{Context, ExperimentError, Outcome, Staging};
-use crate::reservoir::esn::coupling_grid;
-use crate::reservoir::signals::narma2_target;
-use crate::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, PAPER_CLAMP_MPA};
+use pamrc_core::reservoir::esn::coupling_grid;
+use pamrc_core::reservoir::signals::narma2_target;
+use pamrc_core::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, PAPER_CLAMP_MPA};
 
 /// Block sizes [A].
 pub const SPLIT: Split = Split {

@@ -11,7 +11,7 @@ use plotters::style::FontStyle;
 
 use super::ExperimentError;
 
-static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 
 /// Palette (colour-blind friendly, Okabe–Ito).
 pub const PALETTE: [RGBColor; 8] = [

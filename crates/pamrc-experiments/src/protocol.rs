@@ -2,9 +2,11 @@
 //! teacher-forced collection and training (spec 2), and the closed-loop settings of the
 //! paper.
 
-use crate::reservoir::ridge::DEFAULT_LAMBDA;
-use crate::reservoir::{Drive, Lambda, Multiplexer, ReservoirLoop, RidgeData, StepRecord, Trained, PAPER_CLAMP_MPA};
-use crate::rig::Rig;
+use pamrc_core::reservoir::ridge::DEFAULT_LAMBDA;
+use pamrc_core::reservoir::{
+    Drive, Lambda, Multiplexer, ReservoirLoop, RidgeData, StepRecord, Trained, PAPER_CLAMP_MPA,
+};
+use pamrc_core::rig::Rig;
 
 use super::{ExperimentError, Progress};
 

@@ -25,7 +25,8 @@ use super::core::{Outputs, RigCore, SafetyConfig};
 use super::session::NetError;
 use super::topics::{RigTopics, DEFAULT_PREFIX};
 use super::{Rig, RigKind, TimingMode};
-use crate::proto::{self, v1};
+use crate::wire as proto;
+use pamrc_proto::v1;
 
 /// How often the housekeeping thread expires leases.
 pub const HOUSEKEEPING_PERIOD: Duration = Duration::from_millis(50);

@@ -12,8 +12,9 @@ use std::time::Instant;
 
 use super::lease::{LeaseChange, LeaseRefusal, LeaseTable};
 use super::{Rig, RigError, RigInfo, RigReset, StepCommand, TimingMode};
-use crate::pam::PamTwin;
-use crate::proto::{v1, RigDescriptor};
+use crate::wire::{self, RigDescriptor};
+use pamrc_core::pam::PamTwin;
+use pamrc_proto::v1;
 
 /// Safety settings of an agent.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -209,7 +210,7 @@ impl RigCore {
             out.status.push(status);
             return out;
         }
-        let (pressure_mpa, clamped) = match PamTwin::validate_command(self.info(), &StepCommand::from(cmd)) {
+        let (pressure_mpa, clamped) = match PamTwin::validate_command(self.info(), &wire::command_from_proto(cmd)) {
             Ok(v) => v,
             Err(reason) => {
                 self.counters.rejected += 1;
@@ -333,7 +334,7 @@ impl RigCore {
         };
         match self.rig.step(&command) {
             Ok(samples) => {
-                let mut m = v1::StepSamples::from(&samples);
+                let mut m = wire::samples_to_proto(&samples);
                 m.seq = p.seq;
                 m.clamped |= p.clamped;
                 m.late |= late;
@@ -455,7 +456,7 @@ impl RigCore {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pam::PamTwin;
+    use pamrc_core::pam::PamTwin;
     use std::time::Duration;
 
     fn core(timing: TimingMode, watchdog_steps: u32) -> RigCore {

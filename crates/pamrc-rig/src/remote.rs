@@ -23,7 +23,8 @@ use zenoh::{Session, Wait};
 use super::lease::DEFAULT_TTL_MS;
 use super::topics::{RigTopics, DEFAULT_PREFIX};
 use super::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples, TimingMode};
-use crate::proto::{self, v1, RigDescriptor};
+use crate::wire::{self as proto, RigDescriptor};
+use pamrc_proto::v1;
 
 /// Samples (and rejections) kept for a controller that is not reading (oldest dropped
 /// first).
@@ -265,7 +266,7 @@ impl RemoteRig {
                     }
                 };
                 let epoch = msg.epoch;
-                let s = match StepSamples::try_from(msg) {
+                let s = match proto::samples_from_proto(msg) {
                     Ok(s) => s,
                     Err(e) => {
                         tracing::warn!(rig = rig_id, "dropping samples: {e}");

@@ -19,7 +19,7 @@ pub const CONNECT_RETRY_INIT_MS: u64 = 50;
 /// Longest retry period of a connect endpoint, ms.
 pub const CONNECT_RETRY_MAX_MS: u64 = 1_000;
 
-/// Errors of the zenoh layer of [`crate::rig`].
+/// Errors of the zenoh layer of [`crate`].
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum NetError {
@@ -56,7 +56,8 @@ pub fn zenoh_reason(e: &impl std::fmt::Display) -> String {
 }
 
 /// Role of a zenoh node.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum ZenohMode {
     /// Peer: talks to other peers directly and to routers (rigs and controllers on a host).
     #[default]

@@ -1,5 +1,5 @@
 //! Every zenoh key expression of the rig protocol, built here and nowhere else. The payload
-//! of each key is a message of `proto/pamrc/v1/rig.proto` (see [`crate::proto::v1`]).
+//! of each key is a message of `proto/pamrc/v1/rig.proto` (see [`pamrc_proto::v1`]).
 //!
 //! | key | who | payload |
 //! |---|---|---|

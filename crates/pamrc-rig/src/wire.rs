@@ -1,62 +1,11 @@
-//! Generated protobuf code of `proto/` (package `pamrc.v1`) and the validated conversions
-//! between its messages and the [`crate::rig`] domain types. Conversions happen at the edge:
-//! a missing or bad field becomes a [`ProtoError`] that names the field and what to fix.
+//! Validated conversions between the rig protocol's protobuf messages
+//! ([`pamrc_proto::v1`]) and the domain types of [`pamrc_core::rig`]. Conversions happen at
+//! the edge: a missing or bad field becomes a [`ProtoError`] that names the field and what
+//! to fix.
 
-use prost::Message;
-use thiserror::Error;
-
-use crate::rig::{RigInfo, RigKind, SensorInfo, StepCommand, StepFlags, StepSamples, TimingMode};
-
-/// Messages (and, when `proto/` declares any, gRPC services) of package `pamrc.v1`.
-#[allow(missing_docs, clippy::all, clippy::pedantic)]
-pub mod v1 {
-    tonic::include_proto!("pamrc.v1");
-}
-
-/// Encoded `FileDescriptorSet` of every file under `proto/`, for gRPC reflection.
-pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/pamrc_descriptor.bin"));
-
-/// Errors of decoding or validating a protobuf message.
-#[derive(Debug, Error, Clone, PartialEq)]
-#[non_exhaustive]
-pub enum ProtoError {
-    /// The bytes are not a valid encoding of the message.
-    #[error("cannot decode {message}: {reason}")]
-    Decode {
-        /// Message type.
-        message: &'static str,
-        /// Decoder's reason.
-        reason: String,
-    },
-    /// A required field is missing or zero.
-    #[error("{message}.{field} is missing: {hint}")]
-    Missing {
-        /// Message type.
-        message: &'static str,
-        /// Field name.
-        field: &'static str,
-        /// What to send.
-        hint: &'static str,
-    },
-    /// A field has a value outside its domain.
-    #[error("{message}.{field} is invalid: {reason}")]
-    Invalid {
-        /// Message type.
-        message: &'static str,
-        /// Field name.
-        field: &'static str,
-        /// What was wrong and what is allowed.
-        reason: String,
-    },
-}
-
-/// Decodes `bytes` as message `M`.
-pub fn decode<M: Message + Default>(message: &'static str, bytes: &[u8]) -> Result<M, ProtoError> {
-    M::decode(bytes).map_err(|e| ProtoError::Decode {
-        message,
-        reason: e.to_string(),
-    })
-}
+use pamrc_core::rig::{RigInfo, RigKind, SensorInfo, StepCommand, StepFlags, StepSamples, TimingMode};
+use pamrc_proto::v1;
+pub use pamrc_proto::{decode, ProtoError};
 
 fn invalid(message: &'static str, field: &'static str, reason: String) -> ProtoError {
     ProtoError::Invalid { message, field, reason }
@@ -84,21 +33,19 @@ pub struct RigDescriptor {
     pub reset_supported: bool,
 }
 
-impl From<RigKind> for v1::RigKind {
-    fn from(k: RigKind) -> Self {
-        match k {
-            RigKind::Simulated => v1::RigKind::Simulated,
-            RigKind::Hardware => v1::RigKind::Hardware,
-        }
+/// The wire form of a rig kind.
+pub fn kind_to_proto(k: RigKind) -> v1::RigKind {
+    match k {
+        RigKind::Simulated => v1::RigKind::Simulated,
+        RigKind::Hardware => v1::RigKind::Hardware,
     }
 }
 
-impl From<TimingMode> for v1::TimingMode {
-    fn from(t: TimingMode) -> Self {
-        match t {
-            TimingMode::Lockstep => v1::TimingMode::Lockstep,
-            TimingMode::Realtime => v1::TimingMode::Realtime,
-        }
+/// The wire form of a timing mode.
+pub fn timing_to_proto(t: TimingMode) -> v1::TimingMode {
+    match t {
+        TimingMode::Lockstep => v1::TimingMode::Lockstep,
+        TimingMode::Realtime => v1::TimingMode::Realtime,
     }
 }
 
@@ -107,7 +54,7 @@ impl From<&RigDescriptor> for v1::RigInfo {
         let i = &d.info;
         v1::RigInfo {
             id: i.id.clone(),
-            kind: v1::RigKind::from(i.kind) as i32,
+            kind: kind_to_proto(i.kind) as i32,
             sensors: i
                 .sensors
                 .iter()
@@ -122,7 +69,7 @@ impl From<&RigDescriptor> for v1::RigInfo {
             pressure_max_mpa: i.pressure_limits_mpa[1],
             load_min_n: i.load_limits_n[0],
             load_max_n: i.load_limits_n[1],
-            timing: v1::TimingMode::from(i.timing) as i32,
+            timing: timing_to_proto(i.timing) as i32,
             safe_pressure_mpa: d.safe_pressure_mpa,
             watchdog_steps: d.watchdog_steps,
             protocol_version: v1::RigProtocolVersion::RigProtocolVersion1 as i32,
@@ -250,81 +197,77 @@ pub fn command_to_proto(seq: u64, lease_id: u64, command: &StepCommand) -> v1::C
     }
 }
 
-impl From<&v1::Command> for StepCommand {
-    /// Carries the values as sent: range checks and clamping are the rig's safety layer
-    /// (`PamTwin::validate_command`), which must see non-finite values to reject them.
-    fn from(m: &v1::Command) -> Self {
-        StepCommand {
-            pressure_mpa: m.pressure_mpa,
-            load_n: m.load_n,
-        }
+/// The step command of a wire command. Carries the values as sent: range checks and
+/// clamping are the rig's safety layer (`PamTwin::validate_command`), which must see
+/// non-finite values to reject them.
+pub fn command_from_proto(m: &v1::Command) -> StepCommand {
+    StepCommand {
+        pressure_mpa: m.pressure_mpa,
+        load_n: m.load_n,
     }
 }
 
-impl From<&StepSamples> for v1::StepSamples {
-    fn from(s: &StepSamples) -> Self {
-        v1::StepSamples {
-            seq: s.seq,
-            t_s: s.t_s,
-            applied_pressure_mpa: s.applied_pressure_mpa,
-            load_n: s.load_n,
-            sensors: u32::try_from(s.sensors).unwrap_or(u32::MAX),
-            subsamples: u32::try_from(s.subsamples()).unwrap_or(u32::MAX),
-            values: s.values.clone(),
-            clamped: s.flags.clamped,
-            late: s.flags.late,
-            epoch: 0,
-        }
+/// The wire form of a step's samples.
+pub fn samples_to_proto(s: &StepSamples) -> v1::StepSamples {
+    v1::StepSamples {
+        seq: s.seq,
+        t_s: s.t_s,
+        applied_pressure_mpa: s.applied_pressure_mpa,
+        load_n: s.load_n,
+        sensors: u32::try_from(s.sensors).unwrap_or(u32::MAX),
+        subsamples: u32::try_from(s.subsamples()).unwrap_or(u32::MAX),
+        values: s.values.clone(),
+        clamped: s.flags.clamped,
+        late: s.flags.late,
+        epoch: 0,
     }
 }
 
-impl TryFrom<v1::StepSamples> for StepSamples {
-    type Error = ProtoError;
-
-    /// Checks the shape (`len(values) == L * M`, M >= 1). Sensor values are passed through
-    /// bit for bit; a NaN reading is data, not a protocol error.
-    fn try_from(m: v1::StepSamples) -> Result<Self, ProtoError> {
-        const MSG: &str = "StepSamples";
-        if m.sensors == 0 {
-            return Err(ProtoError::Missing {
-                message: MSG,
-                field: "sensors",
-                hint: "send M, the number of sensor channels",
-            });
-        }
-        let expected = u64::from(m.sensors) * u64::from(m.subsamples);
-        if m.values.len() as u64 != expected {
-            return Err(invalid(
-                MSG,
-                "values",
-                format!(
-                    "must hold subsamples x sensors = {} x {} = {expected} readings, got {}",
-                    m.subsamples,
-                    m.sensors,
-                    m.values.len()
-                ),
-            ));
-        }
-        Ok(StepSamples {
-            seq: m.seq,
-            t_s: m.t_s,
-            applied_pressure_mpa: m.applied_pressure_mpa,
-            load_n: m.load_n,
-            sensors: m.sensors as usize,
-            values: m.values,
-            flags: StepFlags {
-                clamped: m.clamped,
-                late: m.late,
-            },
-        })
+/// A step's samples from the wire. Checks the shape (`len(values) == L * M`, M >= 1).
+/// Sensor values are passed through bit for bit; a NaN reading is data, not a protocol error.
+pub fn samples_from_proto(m: v1::StepSamples) -> Result<StepSamples, ProtoError> {
+    const MSG: &str = "StepSamples";
+    if m.sensors == 0 {
+        return Err(ProtoError::Missing {
+            message: MSG,
+            field: "sensors",
+            hint: "send M, the number of sensor channels",
+        });
     }
+    let expected = u64::from(m.sensors) * u64::from(m.subsamples);
+    if m.values.len() as u64 != expected {
+        return Err(invalid(
+            MSG,
+            "values",
+            format!(
+                "must hold subsamples x sensors = {} x {} = {expected} readings, got {}",
+                m.subsamples,
+                m.sensors,
+                m.values.len()
+            ),
+        ));
+    }
+    Ok(StepSamples {
+        seq: m.seq,
+        t_s: m.t_s,
+        applied_pressure_mpa: m.applied_pressure_mpa,
+        load_n: m.load_n,
+        sensors: m.sensors as usize,
+        values: m.values,
+        flags: StepFlags {
+            clamped: m.clamped,
+            late: m.late,
+        },
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pam::PamTwin;
-    use crate::rig::Rig;
+    use crate::Rig;
+    use pamrc_core::pam::PamTwin;
+    use pamrc_proto::FILE_DESCRIPTOR_SET;
+    use prost::Message;
 
     fn descriptor() -> RigDescriptor {
         RigDescriptor {
@@ -428,9 +371,8 @@ mod tests {
     fn samples_round_trip_bit_for_bit_and_shape_is_checked() {
         let mut twin = PamTwin::with_defaults(3);
         let s = twin.step(&StepCommand::pressure(0.7)).unwrap();
-        let m = v1::StepSamples::from(&s);
-        let back =
-            StepSamples::try_from(decode::<v1::StepSamples>("StepSamples", &m.encode_to_vec()).unwrap()).unwrap();
+        let m = samples_to_proto(&s);
+        let back = samples_from_proto(decode::<v1::StepSamples>("StepSamples", &m.encode_to_vec()).unwrap()).unwrap();
         assert_eq!(
             back.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
             s.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
@@ -440,9 +382,9 @@ mod tests {
             values: vec![1.0; 3],
             ..m.clone()
         };
-        assert!(StepSamples::try_from(short).is_err());
+        assert!(samples_from_proto(short).is_err());
         let no_m = v1::StepSamples { sensors: 0, ..m };
-        assert!(StepSamples::try_from(no_m).is_err());
+        assert!(samples_from_proto(no_m).is_err());
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! Analysis of recordings and uploaded data: IPC (the [`crate::ipc`] engine) and
+//! Analysis of recordings and uploaded data: IPC (the [`pamrc_core::ipc`] engine) and
 //! bifurcation diagrams per load (spec 1.9 minima, closed-loop extrema and values).
 
 use arrow_array::{Array, Float64Array, RecordBatch};
@@ -7,10 +7,10 @@ use faer::Mat;
 use super::error::{ApiError, ApiResult};
 use super::recording::{Manifest, RecordingStore};
 use super::sessions::SessionHub;
-use crate::experiments::regime::{classify_map, classify_oscillation};
-use crate::ipc::{self, InputDistribution, IpcParams, ThresholdRule};
-use crate::proto::v1;
-use crate::reservoir::metrics::{local_extrema, local_minima, welch, MinimaSettings};
+use pamrc_core::ipc::{self, InputDistribution, IpcParams, ThresholdRule};
+use pamrc_core::reservoir::metrics::{local_extrema, local_minima, welch, MinimaSettings};
+use pamrc_core::reservoir::regime::{classify_map, classify_oscillation};
+use pamrc_proto::v1;
 
 /// Largest uploaded state matrix, values.
 pub const MAX_UPLOAD: usize = 50_000_000;

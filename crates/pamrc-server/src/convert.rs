@@ -1,11 +1,11 @@
 //! Validated conversions from the API's protobuf messages to domain types, at the edge:
 //! a missing or bad field becomes `INVALID_ARGUMENT` with a message saying what to fix.
 
-use crate::proto::v1;
-use crate::reservoir::ridge::{Lambda, DEFAULT_LAMBDA};
-use crate::reservoir::Signal;
-use crate::rig::RigInfo;
-use crate::session::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
+use pamrc_core::reservoir::ridge::{Lambda, DEFAULT_LAMBDA};
+use pamrc_core::reservoir::Signal;
+use pamrc_core::session::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
+use pamrc_proto::v1;
+use pamrc_rig::RigInfo;
 
 use super::error::{ApiError, ApiResult};
 
@@ -198,8 +198,8 @@ pub fn phase(p: &v1::Phase, index: usize, rigs: &[RigInfo]) -> ApiResult<(PhaseS
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pam::PamTwin;
-    use crate::rig::Rig;
+    use pamrc_core::pam::PamTwin;
+    use pamrc_rig::Rig;
 
     fn sine() -> v1::Signal {
         v1::Signal {

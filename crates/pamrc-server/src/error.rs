@@ -3,11 +3,11 @@
 use thiserror::Error;
 use tonic::Status;
 
-use crate::ipc::IpcError;
-use crate::proto::ProtoError;
-use crate::reservoir::ReservoirError;
-use crate::rig::{NetError, RigError};
-use crate::session::SessionError;
+use pamrc_core::ipc::IpcError;
+use pamrc_core::reservoir::ReservoirError;
+use pamrc_core::session::SessionError;
+use pamrc_proto::ProtoError;
+use pamrc_rig::{NetError, RigError};
 
 /// An API error; the message says what to fix.
 #[derive(Debug, Error, Clone, PartialEq)]
@@ -54,6 +54,8 @@ impl From<RigError> for ApiError {
             RigError::Rejected { .. } => ApiError::InvalidArgument(m),
             RigError::Unsupported { .. } | RigError::Lease { .. } => ApiError::FailedPrecondition(m),
             RigError::Lost(_) | RigError::Timeout { .. } | RigError::Transport { .. } => ApiError::Unavailable(m),
+            // A variant added to pamrc-core later: an internal error until mapped here.
+            _ => ApiError::Internal(m),
         }
     }
 }
@@ -67,6 +69,7 @@ impl From<ReservoirError> for ApiError {
             | ReservoirError::InvalidReadout(_) => ApiError::InvalidArgument(m),
             ReservoirError::Training(_) | ReservoirError::Precondition(_) => ApiError::FailedPrecondition(m),
             ReservoirError::Rig(r) => r.into(),
+            _ => ApiError::Internal(m),
         }
     }
 }
@@ -78,6 +81,7 @@ impl From<SessionError> for ApiError {
             SessionError::Precondition(m) => ApiError::FailedPrecondition(m),
             SessionError::Reservoir(r) => r.into(),
             SessionError::Rig(r) => r.into(),
+            other => ApiError::Internal(other.to_string()),
         }
     }
 }

@@ -1,7 +1,11 @@
+//! # pamrc-server
+//!
 //! `pamrc serve`: the gRPC service (tonic) over every rig the server sees on zenoh.
 //!
+//! # Layout
+//!
 //! - [`rigs`]: discovery, live status, telemetry fan-out, control grants, leased handles.
-//! - [`sessions`]: one owner thread per session running a [`crate::session::Engine`].
+//! - [`sessions`]: one owner thread per session running a [`pamrc_core::session::Engine`].
 //! - [`recording`]: Parquet parts + manifest per recording; crash-safe.
 //! - [`analysis`]: IPC and bifurcation diagrams of recordings.
 //! - [`services`]: the tonic services (Rigs, Sessions, Readouts, Analysis, Recordings).
@@ -27,10 +31,10 @@ use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
 use tokio_util::sync::CancellationToken;
 
-use crate::pam::{PamParams, PamTwin};
-use crate::proto::v1;
-use crate::rig::{topics::DEFAULT_PREFIX, AgentOptions, Rig, RigAgent, TimingMode, ZenohOptions};
 pub use error::{ApiError, ApiResult};
+use pamrc_core::pam::{PamParams, PamTwin};
+use pamrc_proto::v1;
+use pamrc_rig::{topics::DEFAULT_PREFIX, AgentOptions, Rig, RigAgent, TimingMode, ZenohOptions};
 
 /// How long the server waits for its embedded rigs to appear.
 pub const EMBEDDED_RIGS_TIMEOUT: Duration = Duration::from_secs(10);
@@ -103,7 +107,7 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
     } else {
         None
     };
-    let holder = format!("pamrc-serve@{}", crate::rig::remote::default_holder());
+    let holder = format!("pamrc-serve@{}", pamrc_rig::remote::default_holder());
     let rigs = rigs::RigHub::start(session, &config.prefix, &holder)?;
     if let Some(a) = &agent {
         let missing = rigs.wait_for(&a.ids(), EMBEDDED_RIGS_TIMEOUT);
@@ -168,7 +172,7 @@ impl Server {
             .set_serving::<v1::recordings_server::RecordingsServer<services::Api>>()
             .await;
         let reflection = tonic_reflection::server::Builder::configure()
-            .register_encoded_file_descriptor_set(crate::proto::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(pamrc_proto::FILE_DESCRIPTOR_SET)
             .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
             .build_v1()
             .map_err(|e| ApiError::Internal(format!("reflection: {e}")))?;

@@ -28,7 +28,7 @@ use parquet::arrow::ArrowWriter;
 use serde::{Deserialize, Serialize};
 
 use super::error::{ApiError, ApiResult};
-use crate::proto::v1;
+use pamrc_proto::v1;
 
 /// Rows are flushed to a new part at least this often.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);

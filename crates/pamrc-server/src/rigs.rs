@@ -15,10 +15,11 @@ use zenoh::pubsub::Subscriber;
 use zenoh::{Session, Wait};
 
 use super::error::{ApiError, ApiResult};
-use crate::proto::{self, v1, RigDescriptor};
-use crate::rig::remote::fetch_descriptor;
-use crate::rig::topics::RigTopics;
-use crate::rig::{RemoteOptions, RemoteRig, Rig, RigInfo, RigPresence, RigReset, RigWatcher, StepCommand, StepSamples};
+use pamrc_proto::v1;
+use pamrc_rig::remote::fetch_descriptor;
+use pamrc_rig::topics::RigTopics;
+use pamrc_rig::wire::{self as proto, RigDescriptor};
+use pamrc_rig::{RemoteOptions, RemoteRig, Rig, RigInfo, RigPresence, RigReset, RigWatcher, StepCommand, StepSamples};
 
 /// Samples kept per rig for telemetry subscribers that fall behind (older ones are skipped).
 pub const SAMPLES_BUFFER: usize = 1024;

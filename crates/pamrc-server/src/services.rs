@@ -16,10 +16,10 @@ use super::error::{ApiError, ApiResult};
 use super::recording::RecordingStore;
 use super::rigs::RigHub;
 use super::sessions::{SessionHub, SessionRequest};
-use crate::proto::v1::{self, analysis_server, readouts_server, recordings_server, rigs_server, sessions_server};
-use crate::reservoir::Readout;
-use crate::rig::{RigReset, StepCommand};
-use crate::session::{LoadSchedule, PhaseKind, PhaseSpec};
+use pamrc_core::reservoir::Readout;
+use pamrc_core::session::{LoadSchedule, PhaseKind, PhaseSpec};
+use pamrc_proto::v1::{self, analysis_server, readouts_server, recordings_server, rigs_server, sessions_server};
+use pamrc_rig::{RigReset, StepCommand};
 
 /// Metadata entry naming the client.
 pub const CLIENT_HEADER: &str = "x-pamrc-client";
@@ -258,7 +258,7 @@ impl rigs_server::Rigs for Api {
         })
         .await?;
         Ok(Response::new(v1::StepRigResponse {
-            samples: Some(v1::StepSamples::from(&s)),
+            samples: Some(pamrc_rig::wire::samples_to_proto(&s)),
         }))
     }
 }
@@ -268,7 +268,7 @@ impl Api {
         &self,
         session: &str,
         phases: &[v1::Phase],
-    ) -> ApiResult<Vec<(PhaseSpec, Option<crate::reservoir::Lambda>)>> {
+    ) -> ApiResult<Vec<(PhaseSpec, Option<pamrc_core::reservoir::Lambda>)>> {
         let infos = self.sessions.rig_infos(session)?;
         phases
             .iter()
@@ -350,7 +350,7 @@ impl sessions_server::Sessions for Api {
         let client = client_of(&req)?;
         let r = req.into_inner();
         let infos = self.sessions.rig_infos(&r.session_id)?;
-        let limits = crate::session::RigLimits::of(&infos).load_n;
+        let limits = pamrc_core::session::RigLimits::of(&infos).load_n;
         let schedule = match r.load {
             Some(v1::set_session_load_request::Load::LoadN(l)) => convert::load_schedule(
                 &v1::LoadSchedule {

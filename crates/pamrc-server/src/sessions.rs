@@ -15,12 +15,12 @@ use tokio::sync::{broadcast, oneshot, watch};
 use super::error::{ApiError, ApiResult};
 use super::recording::{Layout, Recorder, RecordingStore, Row};
 use super::rigs::{RigHub, SessionRigs};
-use crate::pam::noise;
-use crate::proto::v1;
-use crate::reservoir::metrics::nmse;
-use crate::reservoir::{Lambda, Readout, PAPER_CLAMP_MPA};
-use crate::rig::{Rig, RigInfo, RigReset};
-use crate::session::{Engine, EngineConfig, LoadSchedule, PhaseKind, PhaseSpec, StepOutcome, TrainReport};
+use pamrc_core::pam::noise;
+use pamrc_core::reservoir::metrics::nmse;
+use pamrc_core::reservoir::{Lambda, Readout, PAPER_CLAMP_MPA};
+use pamrc_core::session::{Engine, EngineConfig, LoadSchedule, PhaseKind, PhaseSpec, StepOutcome, TrainReport};
+use pamrc_proto::v1;
+use pamrc_rig::{Rig, RigInfo, RigReset};
 
 /// Step events kept for observers that read slowly.
 pub const STEP_BUFFER: usize = 4096;
@@ -769,7 +769,7 @@ impl Actor {
                 target: out.target.clone(),
                 load_n: out.load_n.clone(),
                 state: out.state.clone(),
-                samples: out.samples.iter().map(v1::StepSamples::from).collect(),
+                samples: out.samples.iter().map(pamrc_rig::wire::samples_to_proto).collect(),
                 skipped: 0,
             };
             if let Some(RunState {

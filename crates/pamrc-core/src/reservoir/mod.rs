@@ -10,6 +10,7 @@ pub mod esn;
 pub mod metrics;
 pub mod multiplex;
 pub mod physical;
+pub mod regime;
 pub mod ridge;
 pub mod signals;
 
