@@ -4,7 +4,8 @@
 # This is the README's test command; .ci/run calls it on a fresh clone.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/pamrc-target}"
+# The target directory is cargo's own choice (./target unless CARGO_TARGET_DIR says
+# otherwise), the same one `cargo run --release -- demo` used, so the tests reuse its build.
 export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
 
 started=$SECONDS
