@@ -39,6 +39,12 @@ pub struct ExperimentArgs {
     /// The server's rig to use with `--server`.
     #[arg(long, default_value = "sim-0")]
     server_rig: String,
+    /// API key for `--server` (default: the PAMRC_API_KEY environment variable).
+    #[arg(long, value_name = "KEY")]
+    api_key: Option<String>,
+    /// CA certificate (PEM) of a TLS `--server` (default: the file PAMRC_CA_CERT names).
+    #[arg(long, value_name = "PEM")]
+    ca_cert: Option<PathBuf>,
 }
 
 /// How long `--rig zenoh:ID` waits for the rig to answer.
@@ -130,13 +136,22 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         None => PamParams::default(),
     };
     let bars = Bars { bar: Mutex::new(None) };
+    if args.server.is_none() && (args.api_key.is_some() || args.ca_cert.is_some()) {
+        anyhow::bail!("--api-key and --ca-cert are for --server ADDR");
+    }
+    let ca_pem = match &args.ca_cert {
+        Some(p) => Some(std::fs::read(p).with_context(|| format!("--ca-cert {}", p.display()))?),
+        None => None,
+    };
     let target = args.server.as_ref().map(|addr| ServerTarget {
         addr: addr.clone(),
         rig: args.server_rig.clone(),
+        api_key: args.api_key.clone(),
+        ca_pem: ca_pem.clone(),
     });
     let source: Box<dyn RigSource> = match (&target, args.rig.as_str()) {
         (Some(t), "sim") => {
-            let rig = ServerRig::connect(&t.addr, &t.rig, "pamrc-experiment")?;
+            let rig = ServerRig::connect_with(t.config(), &t.rig)?;
             Box::new(SharedRig::new(rig, &format!("server:{}/{}", t.addr, t.rig)))
         }
         (Some(_), other) => {

@@ -1,9 +1,11 @@
 //! Subcommands of the `pamrc` binary. Each submodule owns one subcommand's arguments and
 //! its `run`; errors surface as one line on stderr and a non-zero exit code.
 
+mod audit;
 mod demo;
 mod experiment;
 mod ipc;
+mod keys;
 mod params;
 mod remote;
 mod rig;
@@ -50,6 +52,10 @@ enum Command {
     Rig(rig::RigArgs),
     /// A zenoh router linking rigs and controllers across hosts and sites.
     Router(router::RouterArgs),
+    /// API keys of a server's data directory: add (prints the key once), list, revoke.
+    Keys(keys::KeysArgs),
+    /// The audit log of a server's data directory: every mutating call.
+    Audit(audit::AuditArgs),
 }
 
 /// Entry point of the binary.
@@ -64,6 +70,8 @@ pub fn main() -> ExitCode {
         Command::Serve(args) => serve::run(args),
         Command::Rig(args) => rig::run(args),
         Command::Router(args) => router::run(args),
+        Command::Keys(args) => keys::run(args),
+        Command::Audit(args) => audit::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

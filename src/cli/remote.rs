@@ -10,7 +10,7 @@
 use std::time::Duration;
 
 use arrow_array::{Array, Float64Array, StringArray};
-use pamrc_client::{phase, proto as cproto, signal, Client, SessionOptions};
+use pamrc_client::{phase, proto as cproto, signal, Client, ClientConfig, SessionOptions};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use tokio_stream::StreamExt;
 
@@ -156,17 +156,42 @@ pub async fn run_closed_protocol(
 }
 
 /// A `pamrc serve` server to run through: closed-loop protocols run server-side on `rig`.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Clone, PartialEq, Eq)]
 pub struct ServerTarget {
     /// gRPC address, e.g. `http://127.0.0.1:50051`.
     pub addr: String,
     /// Rig id on the server.
     pub rig: String,
+    /// API key (none: `PAMRC_API_KEY`).
+    pub api_key: Option<String>,
+    /// CA certificate of a TLS server (none: `PAMRC_CA_CERT`).
+    pub ca_pem: Option<Vec<u8>>,
+}
+
+impl std::fmt::Debug for ServerTarget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ServerTarget")
+            .field("addr", &self.addr)
+            .field("rig", &self.rig)
+            .field("api_key", &self.api_key.as_ref().map(|_| "(set)"))
+            .field("tls", &self.ca_pem.is_some())
+            .finish()
+    }
+}
+
+impl ServerTarget {
+    /// The client configuration of this target.
+    pub fn config(&self) -> ClientConfig {
+        let mut c = ClientConfig::new(&self.addr).client_id("pamrc-experiment");
+        c.api_key = self.api_key.clone();
+        c.ca_pem = self.ca_pem.clone();
+        c
+    }
 }
 
 impl ClosedLoopRunner for ServerTarget {
     fn run_closed(&self, p: Protocol, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
-        closed_through_server(&self.addr, &self.rig, p, ctx, st)
+        closed_through_server_with(self.config(), &self.rig, p, ctx, st)
     }
 }
 
@@ -178,12 +203,23 @@ pub fn closed_through_server(
     ctx: &Context<'_>,
     st: &Staging,
 ) -> Result<Outcome, ExperimentError> {
+    closed_through_server_with(ClientConfig::new(addr).client_id("pamrc-experiment"), rig, p, ctx, st)
+}
+
+/// [`closed_through_server`] with a client configuration (API key, TLS).
+pub fn closed_through_server_with(
+    config: ClientConfig,
+    rig: &str,
+    p: Protocol,
+    ctx: &Context<'_>,
+    st: &Staging,
+) -> Result<Outcome, ExperimentError> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .map_err(remote_err)?;
     let run = rt.block_on(async {
-        let client = Client::connect(addr, "pamrc-experiment").await.map_err(remote_err)?;
+        let client = Client::connect_with(config).await.map_err(remote_err)?;
         run_closed_protocol(&client, rig, p, ctx, ctx.progress).await
     })?;
     st.write("recording.parquet", &run.parquet)?;
@@ -229,12 +265,17 @@ fn info_of(info: cproto::RigInfo) -> Result<RigInfo, String> {
 impl ServerRig {
     /// Acquires rig `id` on the server at `addr` as `client_id`.
     pub fn connect(addr: &str, id: &str, client_id: &str) -> Result<Self, RigError> {
+        Self::connect_with(ClientConfig::new(addr).client_id(client_id), id)
+    }
+
+    /// Acquires rig `id` on the server of `config` (API key, TLS).
+    pub fn connect_with(config: ClientConfig, id: &str) -> Result<Self, RigError> {
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
             .map_err(|e| server_rig_err(id, e))?;
         let (client, info) = rt.block_on(async {
-            let client = Client::connect(addr, client_id)
+            let client = Client::connect_with(config)
                 .await
                 .map_err(|e| server_rig_err(id, e))?;
             client.acquire(id, 600_000).await.map_err(|e| server_rig_err(id, e))?;

@@ -37,9 +37,23 @@ pub struct ServeArgs {
     /// Key prefix of the rig protocol.
     #[arg(long, default_value = pamrc_rig::topics::DEFAULT_PREFIX)]
     prefix: String,
-    /// Data directory (recordings).
+    /// Data directory (recordings, and the state store: API keys, audit log).
     #[arg(long, default_value = "pamrc-data")]
     data_dir: PathBuf,
+    /// Serve a non-loopback address without API keys: every caller is an admin. Only for
+    /// closed networks; prefer `pamrc keys add`.
+    #[arg(long)]
+    insecure_no_auth: bool,
+    /// TLS certificate chain of the gRPC listener (PEM); needs --tls-key.
+    #[arg(long, value_name = "PEM", requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// TLS private key of the gRPC listener (PEM); needs --tls-cert.
+    #[arg(long, value_name = "PEM", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+    /// CA of client certificates (PEM): mutual TLS, clients without a certificate it signed
+    /// are refused. Needs --tls-cert.
+    #[arg(long, value_name = "PEM", requires = "tls_cert")]
+    tls_client_ca: Option<PathBuf>,
 }
 
 /// Timing of embedded rigs.
@@ -55,7 +69,15 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
         Some(p) => PamParams::from_json_file(p)?,
         None => PamParams::default(),
     };
+    let tls = match (&args.tls_cert, &args.tls_key) {
+        (Some(cert), Some(key)) => Some(server::tls::TlsFiles::load(cert, key, args.tls_client_ca.as_deref())?),
+        _ => None,
+    };
     Ok(ServerConfig {
+        auth: server::auth::AuthOptions {
+            insecure_no_auth: args.insecure_no_auth,
+        },
+        tls,
         data_dir: args.data_dir.clone(),
         zenoh: ZenohOptions {
             mode: ZenohMode::Peer,
@@ -105,22 +127,30 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let config = config(&args)?;
     let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     rt.block_on(async move {
+        let shutdown = CancellationToken::new();
+        cancel_on_signals(shutdown.clone());
+        let server = server::Server::start(config).await?;
+        // Before binding: an exposed address without keys is refused without ever opening it.
+        server.check_listener(args.grpc)?;
         let listener = tokio::net::TcpListener::bind(args.grpc)
             .await
             .with_context(|| format!("cannot listen on {}", args.grpc))?;
         let addr = listener.local_addr()?;
-        let shutdown = CancellationToken::new();
-        cancel_on_signals(shutdown.clone());
-        let server = server::Server::start(config).await?;
         let rigs = server.rig_ids();
+        let mode = match server.auth_mode() {
+            server::auth::AuthMode::Keys => "API keys",
+            server::auth::AuthMode::SingleUser => "single-user: no keys, every local caller is an admin",
+            server::auth::AuthMode::Insecure => "INSECURE: no keys, every caller is an admin (--insecure-no-auth)",
+        };
         // Printed when the server is ready: tests and scripts wait for this line.
         super::print_stdout(&format!(
-            "pamrc serve listening on {addr} (rigs: {})",
+            "pamrc serve listening on {addr} (rigs: {}; auth: {mode}; {})",
             if rigs.is_empty() {
                 "none yet".into()
             } else {
                 rigs.join(", ")
-            }
+            },
+            if args.tls_cert.is_some() { "TLS" } else { "plaintext" }
         ))?;
         server.serve(listener, shutdown).await?;
         anyhow::Ok(())

@@ -96,6 +96,12 @@ _EXPORTS: Dict[str, str] = {
     "LoadBranch": "pamrc.models",
     "Bifurcation": "pamrc.models",
     "RecordingInfo": "pamrc.models",
+    "Role": "pamrc.models",
+    "AuthMode": "pamrc.models",
+    "Visibility": "pamrc.models",
+    "WhoAmI": "pamrc.models",
+    "KeyInfo": "pamrc.models",
+    "AuditEntry": "pamrc.models",
     # recordings
     "Recording": "pamrc.recording",
     # errors
@@ -111,6 +117,7 @@ _EXPORTS: Dict[str, str] = {
     "Cancelled": "pamrc.errors",
     "Internal": "pamrc.errors",
     "Unimplemented": "pamrc.errors",
+    "Unauthenticated": "pamrc.errors",
     "ProtocolError": "pamrc.errors",
     # local server
     "LocalServer": "pamrc.local",
@@ -120,6 +127,8 @@ _EXPORTS: Dict[str, str] = {
 # Literal, so type checkers see the re-exports; tests check it equals sorted(_EXPORTS).
 __all__ = [
     "AlreadyExists",
+    "AuditEntry",
+    "AuthMode",
     "Bifurcation",
     "BifurcationKind",
     "Cancelled",
@@ -133,11 +142,11 @@ __all__ = [
     "Internal",
     "InvalidArgument",
     "IpcResult",
+    "KeyInfo",
     "LoadBranch",
     "LoadSchedule",
     "LocalServer",
     "Logistic",
-    "Narma2",
     "NotFound",
     "PamrcError",
     "PermissionDenied",
@@ -161,6 +170,7 @@ __all__ = [
     "RigInfo",
     "RigKind",
     "RigState",
+    "Role",
     "Rossler",
     "RunResult",
     "Samples",
@@ -179,9 +189,12 @@ __all__ = [
     "TargetKind",
     "TimingMode",
     "TrainResult",
+    "Unauthenticated",
     "Unavailable",
     "Uniform",
     "Unimplemented",
+    "Visibility",
+    "WhoAmI",
     "find_pamrc_binary",
 ]
 
@@ -220,15 +233,19 @@ if TYPE_CHECKING:
         PermissionDenied,
         ProtocolError,
         ResourceExhausted,
+        Unauthenticated,
         Unavailable,
         Unimplemented,
     )
     from pamrc.local import LocalServer, find_pamrc_binary
     from pamrc.models import (
+        AuditEntry,
+        AuthMode,
         Bifurcation,
         BifurcationKind,
         Finished,
         IpcResult,
+        KeyInfo,
         LoadBranch,
         PhaseDone,
         PhaseKind,
@@ -243,6 +260,7 @@ if TYPE_CHECKING:
         RigInfo,
         RigKind,
         RigState,
+        Role,
         RunResult,
         Samples,
         Sensor,
@@ -253,6 +271,8 @@ if TYPE_CHECKING:
         TargetKind,
         TimingMode,
         TrainResult,
+        Visibility,
+        WhoAmI,
     )
     from pamrc.phases import LoadSchedule, Phase, Ridge, Target
     from pamrc.recording import Recording

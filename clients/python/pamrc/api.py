@@ -1,5 +1,5 @@
-"""Which high-level method calls which RPC: every method of the five pamrc services
-(``proto/pamrc/v1/service.proto``) and the standard health check, with the public Python
+"""Which high-level method calls which RPC: every method of the six pamrc services
+(``proto/pamrc/v1/service.proto``, ``admin.proto``) and the standard health check, with the public Python
 callables that reach it.
 
 ``tests/test_api_coverage.py`` checks this table against the protobuf descriptors (no RPC
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Dict, List, Tuple
 
-__all__ = ["RPC_API", "SERVICES", "service_methods"]
+__all__ = ["RPC_API", "SERVICES", "ADMIN_SERVICES", "service_methods"]
 
 #: The pamrc services of ``service.proto``.
 SERVICES: Tuple[str, ...] = (
@@ -21,6 +21,8 @@ SERVICES: Tuple[str, ...] = (
     "pamrc.v1.Analysis",
     "pamrc.v1.Recordings",
 )
+#: The pamrc services of ``admin.proto``.
+ADMIN_SERVICES: Tuple[str, ...] = ("pamrc.v1.Admin",)
 
 #: Full RPC name -> the public callables that send it (``Class.method``, classes of
 #: package ``pamrc``).
@@ -57,6 +59,7 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
     # Readouts
     "/pamrc.v1.Readouts/GetReadout": ("Client.readout", "Session.readout"),
     "/pamrc.v1.Readouts/PutReadout": ("Client.put_readout", "Session.put_readout"),
+    "/pamrc.v1.Readouts/SetReadoutVisibility": ("Client.set_readout_visibility", "Session.set_readout_visibility"),
     # Analysis
     "/pamrc.v1.Analysis/ComputeIpc": ("Client.ipc", "Session.ipc", "Recording.ipc"),
     "/pamrc.v1.Analysis/Bifurcation": ("Client.bifurcation", "Session.bifurcation", "Recording.bifurcation"),
@@ -70,6 +73,13 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
         "Recording.to_arrow",
         "Recording.to_pandas",
     ),
+    "/pamrc.v1.Recordings/SetRecordingVisibility": ("Client.set_recording_visibility", "Recording.set_visibility"),
+    # Admin
+    "/pamrc.v1.Admin/WhoAmI": ("Client.whoami",),
+    "/pamrc.v1.Admin/CreateKey": ("Client.create_key",),
+    "/pamrc.v1.Admin/ListKeys": ("Client.keys",),
+    "/pamrc.v1.Admin/RevokeKey": ("Client.revoke_key",),
+    "/pamrc.v1.Admin/ListAudit": ("Client.audit",),
     # Standard services
     "/grpc.health.v1.Health/Check": ("Client.health",),
 }
@@ -78,10 +88,11 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
 def service_methods() -> List[str]:
     """Every RPC of the pamrc services, from the protobuf descriptors, as
     ``/package.Service/Method``."""
-    from pamrc.v1 import service_pb2
+    from pamrc.v1 import admin_pb2, service_pb2
 
     out = []
-    for svc in service_pb2.DESCRIPTOR.services_by_name.values():
-        for m in svc.methods:
-            out.append(f"/{svc.full_name}/{m.name}")
+    for file in (service_pb2.DESCRIPTOR, admin_pb2.DESCRIPTOR):
+        for svc in file.services_by_name.values():
+            for m in svc.methods:
+                out.append(f"/{svc.full_name}/{m.name}")
     return out

@@ -12,9 +12,12 @@
             s.collect(pamrc.Sine(), 4000, offset=1000)
             print(s.train(1e-4).train_nmse)
 
-Identity: every call carries the ``x-pamrc-client`` metadata entry (``client_id``). A rig
-can be commanded only by the client that holds its grant, a session only by the client
-that created it.
+Identity: on a shared server, the API key (``api_key=``, or ``PAMRC_API_KEY``), sent as
+``authorization: Bearer <key>``; its principal owns what it creates. A TLS server needs its
+CA (``root_certificates=``, or the file ``PAMRC_CA_CERT`` names). A local server without
+keys (single-user mode) names callers by the ``x-pamrc-client`` metadata entry
+(``client_id``). A rig can be commanded only by the principal that holds its grant, a
+session only by the one that created it (or an admin).
 
 Timeouts: every unary call has a deadline (``timeout_s``, default 30 s; calls that wait for
 phases to finish use ``wait_timeout_s``, default 1 h); every method takes ``timeout_s=`` to
@@ -25,6 +28,7 @@ override it. Streams take ``idle_timeout_s`` (the longest wait for the next mess
 from __future__ import annotations
 
 import getpass
+import os
 import socket
 import threading
 from collections import Counter
@@ -51,20 +55,27 @@ import numpy.typing as npt
 
 from pamrc._check import U32_MAX, whole, within
 from pamrc._stream import Stream
-from pamrc.errors import error_from_rpc
+from pamrc.errors import PamrcError, error_from_rpc
 from pamrc.models import (
+    AuditEntry,
     Bifurcation,
     BifurcationKind,
     IpcResult,
+    KeyInfo,
     Readout,
     RecordingInfo,
     RigChange,
     RigInfo,
     RigState,
     Samples,
+    Role,
     SessionInfo,
+    Visibility,
+    WhoAmI,
 )
 from pamrc.phases import Phase, RidgeLike, phases_proto, ridge_proto
+from pamrc.v1 import admin_pb2 as apb
+from pamrc.v1 import admin_pb2_grpc as apb_grpc
 from pamrc.v1 import service_pb2 as pb
 from pamrc.v1 import service_pb2_grpc as pb_grpc
 
@@ -72,12 +83,25 @@ if TYPE_CHECKING:
     from pamrc.recording import Recording
     from pamrc.session import ProtocolRun, Session
 
-__all__ = ["Client", "Grant", "DEFAULT_TARGET", "CLIENT_METADATA_KEY", "default_client_id"]
+__all__ = [
+    "Client",
+    "Grant",
+    "DEFAULT_TARGET",
+    "CLIENT_METADATA_KEY",
+    "API_KEY_ENV",
+    "CA_CERT_ENV",
+    "default_client_id",
+]
 
 #: Where ``pamrc serve`` listens by default.
 DEFAULT_TARGET = "127.0.0.1:50051"
-#: The metadata entry that names the caller.
+#: The metadata entry that names the caller (a display label on a server with keys).
 CLIENT_METADATA_KEY = "x-pamrc-client"
+#: The environment variable with the API key, read when ``api_key`` is not given.
+API_KEY_ENV = "PAMRC_API_KEY"
+#: The environment variable naming the CA certificate file (PEM) of a TLS server, read when
+#: ``root_certificates`` is not given (for ``https://`` targets and bare ``HOST:PORT``).
+CA_CERT_ENV = "PAMRC_CA_CERT"
 #: Default deadline of a unary call, s.
 DEFAULT_TIMEOUT_S = 30.0
 #: Default deadline of a call that waits for phases to end (Run with wait, RunProtocol), s.
@@ -170,6 +194,78 @@ def _channel_target(
     return host, credentials if credentials is not None else grpc.ssl_channel_credentials()
 
 
+PemLike = Union[bytes, str, "os.PathLike[str]"]
+
+
+def _pem(value: PemLike, what: str) -> bytes:
+    """PEM bytes, or the bytes of the file a path names."""
+    if isinstance(value, bytes):
+        return value
+    path = os.fspath(value)
+    try:
+        with open(path, "rb") as f:
+            return f.read()
+    except OSError as e:
+        raise ValueError(f"{what} {path!r}: cannot read the PEM file: {e}") from None
+
+
+def _tls_credentials(
+    target: str,
+    credentials: Optional[grpc.ChannelCredentials],
+    root_certificates: Optional[PemLike],
+    private_key: Optional[PemLike],
+    certificate_chain: Optional[PemLike],
+) -> Optional[grpc.ChannelCredentials]:
+    """The TLS credentials of a client: given ones, or built from ``root_certificates``
+    (else the file of ``PAMRC_CA_CERT``, unless the target is ``http://``)."""
+    explicit = root_certificates is not None or private_key is not None or certificate_chain is not None
+    if credentials is not None:
+        if explicit:
+            raise ValueError("give either credentials or root_certificates/private_key/certificate_chain, not both")
+        return credentials
+    plaintext = target.lower().startswith("http://")
+    if plaintext:
+        if explicit:
+            raise ValueError(
+                f"target {target!r} is plaintext (http://) but TLS certificates were given; use https://"
+            )
+        return None
+    roots: Optional[bytes] = None
+    if root_certificates is not None:
+        roots = _pem(root_certificates, "root_certificates")
+    elif os.environ.get(CA_CERT_ENV, "").strip():
+        roots = _pem(os.environ[CA_CERT_ENV].strip(), CA_CERT_ENV)
+    if roots is None and not explicit:
+        return None
+    return grpc.ssl_channel_credentials(
+        root_certificates=roots,
+        private_key=_pem(private_key, "private_key") if private_key is not None else None,
+        certificate_chain=_pem(certificate_chain, "certificate_chain") if certificate_chain is not None else None,
+    )
+
+
+def _transport_hint(message: str, tls: bool) -> str:
+    """What a connection failure's message means, when it is about TLS."""
+    m = message.lower()
+    if tls:
+        if "certificate_verify_failed" in m or "certificate verify failed" in m:
+            return (
+                "the server's certificate is not signed by the CA given (root_certificates / PAMRC_CA_CERT), "
+                "or does not name this address"
+            )
+        if "certificate_required" in m or ("alert" in m and "certificate" in m):
+            return "the server requires a client certificate (mutual TLS): pass private_key= and certificate_chain="
+        if "wrong_version_number" in m or "wrong version number" in m or "handshake" in m:
+            return "the TLS handshake failed: if the server is plaintext, connect with http://HOST:PORT"
+        return ""
+    if any(x in m for x in ("socket closed", "connection reset", "end of tcp stream", "http1", "ssl", "tls")):
+        return (
+            "the server closed the plaintext connection: it probably requires TLS; pass root_certificates= "
+            "(or set PAMRC_CA_CERT) and connect to https://HOST:PORT"
+        )
+    return ""
+
+
 def _max_delay(max_delay: Union[str, Mapping[int, int], None]) -> str:
     if max_delay is None:
         return ""
@@ -195,8 +291,16 @@ class Client:
             Rust CLI's form) is the same. ``https://host:port`` connects over TLS (with
             ``credentials``, default the system's root certificates), e.g. through a
             TLS-terminating proxy: ``pamrc serve`` itself speaks plaintext.
-        client_id: who this client is (sent as ``x-pamrc-client``); default
-            :func:`default_client_id`.
+        client_id: a display label (sent as ``x-pamrc-client``); on a local server without
+            keys also the caller's name; default :func:`default_client_id`.
+        api_key: the API key of a shared server (``pamrc_<id>_<secret>``); default the
+            ``PAMRC_API_KEY`` environment variable, if set.
+        root_certificates: the CA certificate (PEM bytes, or a path to the file) that signed
+            a TLS server's certificate; default the file ``PAMRC_CA_CERT`` names, if set
+            (not for ``http://`` targets). Given (or from the environment), the connection
+            is TLS.
+        private_key, certificate_chain: a client certificate (PEM bytes or paths) for a
+            server with mutual TLS.
         timeout_s: deadline of every unary call, s.
         wait_timeout_s: deadline of calls that wait for phases to end, s.
         credentials: TLS channel credentials (``None``: plaintext, unless ``https://``).
@@ -214,10 +318,19 @@ class Client:
         wait_timeout_s: float = DEFAULT_WAIT_TIMEOUT_S,
         credentials: Optional[grpc.ChannelCredentials] = None,
         options: Optional[Seq[Tuple[str, Any]]] = None,
+        api_key: Optional[str] = None,
+        root_certificates: Optional[PemLike] = None,
+        private_key: Optional[PemLike] = None,
+        certificate_chain: Optional[PemLike] = None,
     ) -> None:
         #: The target as given.
         self.target = target
+        credentials = _tls_credentials(target, credentials, root_certificates, private_key, certificate_chain)
         channel_target, credentials = _channel_target(target, credentials)
+        #: Whether the channel is TLS.
+        self.tls = credentials is not None
+        key = api_key if api_key is not None else os.environ.get(API_KEY_ENV, "")
+        key = key.strip()
         self.client_id = client_id if client_id is not None else default_client_id()
         self.timeout_s = float(timeout_s)
         self.wait_timeout_s = float(wait_timeout_s)
@@ -230,7 +343,11 @@ class Client:
             self._channel = grpc.insecure_channel(channel_target, options=opts)
         else:
             self._channel = grpc.secure_channel(channel_target, credentials, options=opts)
-        self._metadata = ((CLIENT_METADATA_KEY, self.client_id),)
+        metadata: List[Tuple[str, str]] = [(CLIENT_METADATA_KEY, self.client_id)]
+        if key:
+            metadata.append(("authorization", f"Bearer {key}"))
+        self._metadata = tuple(metadata)
+        self._admin = apb_grpc.AdminStub(self._channel)
         self._rigs = pb_grpc.RigsStub(self._channel)
         self._sessions = pb_grpc.SessionsStub(self._channel)
         self._readouts = pb_grpc.ReadoutsStub(self._channel)
@@ -257,7 +374,16 @@ class Client:
         try:
             return fn(request, timeout=self.timeout_s if timeout_s is None else timeout_s, metadata=self._metadata)
         except grpc.RpcError as e:
-            raise error_from_rpc(e, method) from None
+            raise self._error(e, method) from None
+
+    def _error(self, e: grpc.RpcError, method: str) -> PamrcError:
+        """The exception of a failed call, with a hint when the failure is about TLS."""
+        err = error_from_rpc(e, method)
+        if err.code == grpc.StatusCode.UNAVAILABLE:
+            hint = _transport_hint(err.message, self.tls)
+            if hint:
+                err = type(err)(f"{err.message} ({hint})", method=method, code=err.code)
+        return err
 
     def _stream(
         self,
@@ -275,7 +401,7 @@ class Client:
         try:
             call = fn(request, timeout=timeout_s, metadata=self._metadata)
         except grpc.RpcError as e:
-            raise error_from_rpc(e, method) from None
+            raise self._error(e, method) from None
         return Stream(call, convert, method, idle_timeout_s, ready_timeout_s=self.timeout_s, api=api)
 
     def close(self) -> None:
@@ -430,9 +556,12 @@ class Client:
         )
         return Grant(self, resp)
 
-    def release(self, rig_id: str, *, timeout_s: Optional[float] = None) -> None:
-        """Gives a rig's grant back (``Rigs.ReleaseRig``)."""
-        self._unary("Rigs", "ReleaseRig", self._rigs.ReleaseRig, pb.ReleaseRigRequest(rig_id=rig_id), timeout_s)
+    def release(self, rig_id: str, *, reason: str = "", timeout_s: Optional[float] = None) -> None:
+        """Gives a rig's grant back (``Rigs.ReleaseRig``). An admin may release another
+        principal's grant (a force-release): ``reason`` is shown to the rig's watchers."""
+        self._unary(
+            "Rigs", "ReleaseRig", self._rigs.ReleaseRig, pb.ReleaseRigRequest(rig_id=rig_id, reason=reason), timeout_s
+        )
         self._acquired.discard(rig_id)
 
     def reset_rig(
@@ -746,6 +875,103 @@ class Client:
         from pamrc.recording import Recording
 
         return Recording(self, recording_id)
+
+    def set_recording_visibility(
+        self, recording_id: str, visibility: Union[str, Visibility], *, timeout_s: Optional[float] = None
+    ) -> RecordingInfo:
+        """Shares a recording with the lab (``"lab"``) or makes it private again
+        (``"private"``); its owner or an admin (``Recordings.SetRecordingVisibility``)."""
+        req = pb.SetRecordingVisibilityRequest(recording_id=recording_id, visibility=int(_visibility(visibility)))
+        resp = self._unary(
+            "Recordings", "SetRecordingVisibility", self._recordings.SetRecordingVisibility, req, timeout_s
+        )
+        return RecordingInfo.from_proto(resp)
+
+    def set_readout_visibility(
+        self, session_id: str, visibility: Union[str, Visibility], *, timeout_s: Optional[float] = None
+    ) -> Visibility:
+        """Shares a session's readout with the lab or makes it private again
+        (``Readouts.SetReadoutVisibility``)."""
+        req = pb.SetReadoutVisibilityRequest(session_id=session_id, visibility=int(_visibility(visibility)))
+        resp = self._unary("Readouts", "SetReadoutVisibility", self._readouts.SetReadoutVisibility, req, timeout_s)
+        return Visibility(resp.visibility)
+
+    # -- access -----------------------------------------------------------------------
+
+    def whoami(self, *, timeout_s: Optional[float] = None) -> WhoAmI:
+        """Who this client is to the server: principal, role, scopes, the server's mode
+        (``Admin.WhoAmI``). Shows :attr:`pamrc.WhoAmI.warning` if the server is insecure."""
+        resp = self._unary("Admin", "WhoAmI", self._admin.WhoAmI, apb.WhoAmIRequest(), timeout_s)
+        return WhoAmI.from_proto(resp)
+
+    def create_key(
+        self,
+        name: str,
+        role: Union[str, Role],
+        *,
+        expires_in_s: Optional[float] = None,
+        timeout_s: Optional[float] = None,
+    ) -> Tuple[KeyInfo, str]:
+        """Creates an API key for principal ``name`` (admin; ``Admin.CreateKey``); returns
+        the key's info and the key itself, which the server never shows again."""
+        r = _role(role)
+        expires = 0 if expires_in_s is None else max(1, int(round(within("expires_in_s", expires_in_s, 1, 1e11, "s"))))
+        req = apb.CreateKeyRequest(name=name, role=int(r), expires_in_s=expires)
+        resp = self._unary("Admin", "CreateKey", self._admin.CreateKey, req, timeout_s)
+        return KeyInfo.from_proto(resp.key), resp.secret
+
+    def keys(self, *, timeout_s: Optional[float] = None) -> List[KeyInfo]:
+        """Every API key, never a secret (admin; ``Admin.ListKeys``)."""
+        resp = self._unary("Admin", "ListKeys", self._admin.ListKeys, apb.ListKeysRequest(), timeout_s)
+        return [KeyInfo.from_proto(k) for k in resp.keys]
+
+    def revoke_key(self, key: str, *, timeout_s: Optional[float] = None) -> List[KeyInfo]:
+        """Revokes the key with id ``key``, or every live key of the principal named ``key``
+        (admin; ``Admin.RevokeKey``); their open streams end within a second."""
+        resp = self._unary("Admin", "RevokeKey", self._admin.RevokeKey, apb.RevokeKeyRequest(key=key), timeout_s)
+        return [KeyInfo.from_proto(k) for k in resp.revoked]
+
+    def audit(
+        self,
+        *,
+        principal: str = "",
+        since_unix_s: float = 0.0,
+        until_unix_s: float = 0.0,
+        target: str = "",
+        method: str = "",
+        limit: int = 0,
+        timeout_s: Optional[float] = None,
+    ) -> List[AuditEntry]:
+        """The audit log, oldest first: every mutating call, filtered (admin;
+        ``Admin.ListAudit``)."""
+        req = apb.ListAuditRequest(
+            principal=principal,
+            since_unix_s=float(since_unix_s),
+            until_unix_s=float(until_unix_s),
+            target=target,
+            method=method,
+            limit=whole("limit", limit, 0, 10_000),
+        )
+        resp = self._unary("Admin", "ListAudit", self._admin.ListAudit, req, timeout_s)
+        return [AuditEntry.from_proto(e) for e in resp.entries]
+
+
+def _visibility(v: Union[str, Visibility]) -> Visibility:
+    if isinstance(v, str):
+        try:
+            return Visibility[v.upper()]
+        except KeyError:
+            raise ValueError(f"visibility must be 'private' or 'lab', got {v!r}") from None
+    return Visibility(v)
+
+
+def _role(r: Union[str, Role]) -> Role:
+    if isinstance(r, str):
+        try:
+            return Role[r.upper()]
+        except KeyError:
+            raise ValueError(f"role must be 'observer', 'operator' or 'admin', got {r!r}") from None
+    return Role(r)
 
 
 def session_request(

@@ -15,7 +15,11 @@ exception                   when the server uses it
 :class:`FailedPrecondition` no readout yet, rig used by a session, nothing running
 :class:`Unavailable`        rig lost, server unreachable
 :class:`DeadlineExceeded`   a call or a stream ran past its timeout
-:class:`PermissionDenied`   a rig or session another client holds
+:class:`PermissionDenied`   a rig, session or result of another principal, or a call
+                            above the key's role (then :attr:`PermissionDenied.needed_role`
+                            and :attr:`PermissionDenied.held_role` name both)
+:class:`Unauthenticated`    no API key, or an unknown, expired or revoked one (the message
+                            says how to get a key)
 ==========================  =============================================================
 """
 
@@ -117,9 +121,27 @@ class AlreadyExists(PamrcError):
 
 
 class PermissionDenied(PamrcError):
-    """The caller may not do this (e.g. command a session another client owns)."""
+    """The caller may not do this: command a session another principal owns, read a result
+    it did not share, or call a method above its key's role. For a role, the message names
+    the role needed and the one held, and so do :attr:`needed_role` and :attr:`held_role`
+    (empty for the other refusals)."""
 
     code = grpc.StatusCode.PERMISSION_DENIED
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        method: str = "",
+        code: Optional[grpc.StatusCode] = None,
+        needed_role: str = "",
+        held_role: str = "",
+    ) -> None:
+        super().__init__(message, method=method, code=code)
+        #: The role the method needs (``observer``, ``operator``, ``admin``), if that was why.
+        self.needed_role = needed_role
+        #: The role the caller's key holds, if that was why.
+        self.held_role = held_role
 
 
 class ResourceExhausted(PamrcError):
@@ -172,7 +194,9 @@ class DataLoss(PamrcError):
 
 
 class Unauthenticated(PamrcError):
-    """The request lacks valid credentials."""
+    """The call carried no valid API key (none, unknown, expired or revoked); the message
+    says how to get one (``pamrc keys add``) and how to pass it (``api_key=`` or
+    ``PAMRC_API_KEY``)."""
 
     code = grpc.StatusCode.UNAUTHENTICATED
 
@@ -229,5 +253,34 @@ def error_from_rpc(err: grpc.RpcError, method: str = "") -> PamrcError:
         # CANCELLED, where the client's own clock says DEADLINE_EXCEEDED. Same event.
         code = grpc.StatusCode.DEADLINE_EXCEEDED
     cls = error_class(code)
+    if cls is PermissionDenied:
+        roles = _trailing(err)
+        return PermissionDenied(
+            message,
+            method=method,
+            code=code,
+            needed_role=roles.get(ROLE_NEEDED_METADATA, ""),
+            held_role=roles.get(ROLE_HELD_METADATA, ""),
+        )
     out = cls(message, method=method, code=code)
+    return out
+
+
+#: Trailing metadata of a PERMISSION_DENIED for a role: the role needed, and the one held.
+ROLE_NEEDED_METADATA = "pamrc-role-needed"
+ROLE_HELD_METADATA = "pamrc-role-held"
+
+
+def _trailing(err: grpc.RpcError) -> Dict[str, str]:
+    fn = getattr(err, "trailing_metadata", None)
+    try:
+        md = fn() if callable(fn) else None
+    except Exception:  # noqa: BLE001 - a call object without metadata
+        md = None
+    out: Dict[str, str] = {}
+    for item in md or ():
+        key, value = item[0], item[1]
+        if isinstance(value, bytes):
+            value = value.decode("utf-8", "replace")
+        out[str(key)] = str(value)
     return out

@@ -16,7 +16,7 @@ from typing import Any, Dict, List, Optional, Tuple, Type, TypeVar, Union
 import numpy as np
 import numpy.typing as npt
 
-from pamrc.v1 import rig_pb2
+from pamrc.v1 import admin_pb2, rig_pb2
 from pamrc.v1 import service_pb2 as pb
 
 __all__ = [
@@ -49,6 +49,12 @@ __all__ = [
     "LoadBranch",
     "Bifurcation",
     "RecordingInfo",
+    "Role",
+    "AuthMode",
+    "Visibility",
+    "WhoAmI",
+    "KeyInfo",
+    "AuditEntry",
 ]
 
 #: A float64 numpy array.
@@ -178,6 +184,145 @@ class RecordingStatus(_NamedIntEnum):
     INTERRUPTED = 3
 
 
+class Role(_NamedIntEnum):
+    """What a principal may do (``pamrc.v1.Role``); each includes the ones below it."""
+
+    UNSPECIFIED = 0
+    #: List, watch, stream, get, describe, export, analyse recordings.
+    OBSERVER = 1
+    #: Also its own sessions, grants and readouts.
+    OPERATOR = 2
+    #: Also anyone's sessions and grants, keys, the audit log.
+    ADMIN = 3
+
+
+class AuthMode(_NamedIntEnum):
+    """How a server authenticates (``pamrc.v1.AuthMode``)."""
+
+    UNSPECIFIED = 0
+    #: API keys are required.
+    KEYS = 1
+    #: No keys, loopback: every local caller is an admin.
+    SINGLE_USER = 2
+    #: No keys, exposed with ``--insecure-no-auth``: every caller is an admin.
+    INSECURE = 3
+
+
+class Visibility(_NamedIntEnum):
+    """Who may see a recording or readout besides its owner and the admins
+    (``pamrc.v1.Visibility``)."""
+
+    UNSPECIFIED = 0
+    PRIVATE = 1
+    #: Every principal of the server.
+    LAB = 2
+
+
+# ----------------------------------------------------------------------------------------
+# Access
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WhoAmI:
+    """Who the caller is to the server (``pamrc.v1.WhoAmIResponse``)."""
+
+    #: The principal: owner of its sessions, grants and results.
+    principal: str
+    role: Role
+    scopes: Tuple[str, ...]
+    mode: AuthMode
+    #: The key of the call (empty without one).
+    key_id: str
+    #: When the key expires, Unix s (0: never).
+    key_expires_unix_s: int
+    #: A warning to show the user (insecure mode), or empty.
+    warning: str
+    #: Whether the connection is TLS.
+    tls: bool
+
+    @classmethod
+    def from_proto(cls, m: admin_pb2.WhoAmIResponse) -> WhoAmI:
+        """From ``pamrc.v1.WhoAmIResponse``."""
+        return cls(
+            principal=m.principal,
+            role=_enum(Role, m.role),
+            scopes=tuple(m.scopes),
+            mode=_enum(AuthMode, m.mode),
+            key_id=m.key_id,
+            key_expires_unix_s=m.key_expires_unix_s,
+            warning=m.warning,
+            tls=m.tls,
+        )
+
+
+@dataclass(frozen=True)
+class KeyInfo:
+    """An API key as the server lists it, never its secret (``pamrc.v1.KeyInfo``)."""
+
+    #: The public id (the 8 characters after ``pamrc_``).
+    id: str
+    #: The principal it authenticates.
+    name: str
+    role: Role
+    created_unix_s: int
+    #: 0: never.
+    expires_unix_s: int
+    #: 0: never used.
+    last_used_unix_s: int
+    #: 0: not revoked.
+    revoked_unix_s: int
+
+    @classmethod
+    def from_proto(cls, m: admin_pb2.KeyInfo) -> KeyInfo:
+        """From ``pamrc.v1.KeyInfo``."""
+        return cls(
+            id=m.id,
+            name=m.name,
+            role=_enum(Role, m.role),
+            created_unix_s=m.created_unix_s,
+            expires_unix_s=m.expires_unix_s,
+            last_used_unix_s=m.last_used_unix_s,
+            revoked_unix_s=m.revoked_unix_s,
+        )
+
+
+@dataclass(frozen=True)
+class AuditEntry:
+    """A mutating call in the audit log (``pamrc.v1.AuditEntry``); a burst of identical
+    calls is one entry with a ``count``."""
+
+    id: int
+    time_unix_s: float
+    last_unix_s: float
+    count: int
+    #: Who called (``-``: unauthenticated).
+    principal: str
+    key_id: str
+    #: Full method, e.g. ``/pamrc.v1.Sessions/StopSession``.
+    method: str
+    targets: Tuple[str, ...]
+    #: gRPC status code (0 = OK) and its name.
+    code: int
+    code_name: str
+
+    @classmethod
+    def from_proto(cls, m: admin_pb2.AuditEntry) -> AuditEntry:
+        """From ``pamrc.v1.AuditEntry``."""
+        return cls(
+            id=m.id,
+            time_unix_s=m.time_unix_s,
+            last_unix_s=m.last_unix_s,
+            count=m.count,
+            principal=m.principal,
+            key_id=m.key_id,
+            method=m.method,
+            targets=tuple(m.targets),
+            code=m.code,
+            code_name=m.code_name,
+        )
+
+
 # ----------------------------------------------------------------------------------------
 # Rigs
 # ----------------------------------------------------------------------------------------
@@ -287,11 +432,13 @@ class RigChange:
 
     kind: RigChangeKind
     rig: RigState
+    #: Why, when it is not the holder's own doing (an admin's force-release names the admin).
+    reason: str = ""
 
     @classmethod
     def from_proto(cls, m: pb.RigChange) -> RigChange:
         """From ``pamrc.v1.RigChange``."""
-        return cls(kind=_enum(RigChangeKind, m.kind), rig=RigState.from_proto(m.rig))
+        return cls(kind=_enum(RigChangeKind, m.kind), rig=RigState.from_proto(m.rig), reason=m.reason)
 
 
 @dataclass(frozen=True, eq=False)
@@ -605,6 +752,9 @@ class Readout:
     outputs: int
     lambda_: float
     document: Dict[str, Any] = field(default_factory=dict)
+    #: The principal that owns it (the session's owner).
+    owner: str = ""
+    visibility: Visibility = Visibility.PRIVATE
 
     def _find(self, key: str) -> Any:
         """``key`` at the top of the document or in a nested ``readout`` object."""
@@ -644,6 +794,8 @@ class Readout:
             outputs=m.outputs,
             lambda_=getattr(m, "lambda"),
             document=doc if isinstance(doc, dict) else {"value": doc},
+            owner=m.owner,
+            visibility=_enum(Visibility, m.visibility),
         )
 
 
@@ -767,8 +919,11 @@ class RecordingInfo:
     columns: Tuple[str, ...]
     #: The manifest JSON, parsed (session settings, rigs, sensors, timestamps).
     manifest: Dict[str, Any]
-    #: Directory of the recording on the server.
+    #: Always empty: the server does not show its file paths (export the recording).
     path: str
+    #: The principal that recorded it (empty: recorded before keys existed).
+    owner: str = ""
+    visibility: Visibility = Visibility.PRIVATE
 
     @classmethod
     def from_proto(cls, m: pb.RecordingInfo) -> RecordingInfo:
@@ -785,6 +940,8 @@ class RecordingInfo:
             columns=tuple(m.columns),
             manifest=manifest if isinstance(manifest, dict) else {"value": manifest},
             path=m.path,
+            owner=m.owner,
+            visibility=_enum(Visibility, m.visibility),
         )
 
 

@@ -15,7 +15,7 @@ import os
 from typing import TYPE_CHECKING, Any, Iterator, Optional, Union
 
 from pamrc.errors import ProtocolError
-from pamrc.models import IpcResult, RecordingInfo
+from pamrc.models import IpcResult, RecordingInfo, Visibility
 from pamrc.v1 import service_pb2 as pb
 
 if TYPE_CHECKING:
@@ -49,6 +49,11 @@ class Recording:
             timeout_s,
         )
         return RecordingInfo.from_proto(resp)
+
+    def set_visibility(self, visibility: Union[str, Visibility], *, timeout_s: Optional[float] = None) -> RecordingInfo:
+        """Shares the recording with the lab (``"lab"``) or makes it private
+        (``Recordings.SetRecordingVisibility``)."""
+        return self._client.set_recording_visibility(self.id, visibility, timeout_s=timeout_s)
 
     def chunks(self, *, idle_timeout_s: Optional[float] = None, timeout_s: Optional[float] = None) -> Iterator[bytes]:
         """The Parquet file's bytes in the server's chunks, checked to be contiguous and

@@ -23,6 +23,7 @@ from pamrc._check import whole
 from pamrc._stream import Stream
 from pamrc.errors import DeadlineExceeded, NotFound, PamrcError
 from pamrc.models import (
+    Visibility,
     Bifurcation,
     BifurcationKind,
     Finished,
@@ -325,17 +326,17 @@ class Session:
         resp = c._unary("Sessions", "SetSessionLoad", c._sessions.SetSessionLoad, req, timeout_s)
         return int(resp.from_step)
 
-    def stop(self, *, timeout_s: Optional[float] = None) -> SessionInfo:
+    def stop(self, *, reason: str = "", timeout_s: Optional[float] = None) -> SessionInfo:
         """Stops the running phase and drops the queue; the session stays
-        (``Sessions.StopSession``)."""
+        (``Sessions.StopSession``). An admin stopping another principal's session gives its
+        owner ``reason`` (the owner's open streams end with it)."""
         c = self._client
-        resp = c._unary(
-            "Sessions", "StopSession", c._sessions.StopSession, pb.StopSessionRequest(session_id=self.id), timeout_s
-        )
+        req = pb.StopSessionRequest(session_id=self.id, reason=reason)
+        resp = c._unary("Sessions", "StopSession", c._sessions.StopSession, req, timeout_s)
         self.info = SessionInfo.from_proto(resp)
         return self.info
 
-    def delete(self, *, timeout_s: Optional[float] = None) -> None:
+    def delete(self, *, reason: str = "", timeout_s: Optional[float] = None) -> None:
         """Stops and removes the session, releasing its rigs; its recording is finished
         (``Sessions.DeleteSession``).
 
@@ -350,7 +351,7 @@ class Session:
             "Sessions",
             "DeleteSession",
             c._sessions.DeleteSession,
-            pb.DeleteSessionRequest(session_id=self.id),
+            pb.DeleteSessionRequest(session_id=self.id, reason=reason),
             timeout_s,
         )
         for rig in self.rig_ids:
@@ -414,6 +415,13 @@ class Session:
     def readout(self, *, timeout_s: Optional[float] = None) -> Readout:
         """The trained readout (``Readouts.GetReadout``)."""
         return self._client.readout(self.id, timeout_s=timeout_s)
+
+    def set_readout_visibility(
+        self, visibility: Union[str, Visibility], *, timeout_s: Optional[float] = None
+    ) -> Visibility:
+        """Shares the readout with the lab (``"lab"``) or makes it private
+        (``Readouts.SetReadoutVisibility``); returns the :class:`pamrc.Visibility`."""
+        return self._client.set_readout_visibility(self.id, visibility, timeout_s=timeout_s)
 
     def put_readout(
         self, readout: Union[Readout, str, Mapping[str, Any]], *, timeout_s: Optional[float] = None

@@ -1,4 +1,4 @@
-"""Every RPC of the five pamrc services is reachable from the high-level API.
+"""Every RPC of the six pamrc services is reachable from the high-level API.
 
 1. The table ``pamrc.api.RPC_API`` lists every method of the protobuf descriptors (and no
    other), and every callable it names exists, is public and documented, and names its RPC
@@ -18,6 +18,9 @@ import pamrc
 from pamrc.api import RPC_API, SERVICES, service_methods
 
 HEALTH = "/grpc.health.v1.Health/Check"
+#: Sent by tests/test_access.py against a server with keys: creating a key here would end
+#: the shared server's single-user mode for every later test.
+KEYED_ONLY = {"/pamrc.v1.Admin/CreateKey", "/pamrc.v1.Admin/RevokeKey"}
 
 
 def resolve(name: str):
@@ -26,11 +29,13 @@ def resolve(name: str):
     return getattr(cls, attr)
 
 
-def test_descriptors_have_the_five_services():
-    from pamrc.v1 import service_pb2
+def test_descriptors_have_the_six_services():
+    from pamrc.api import ADMIN_SERVICES
+    from pamrc.v1 import admin_pb2, service_pb2
 
     assert sorted(s.full_name for s in service_pb2.DESCRIPTOR.services_by_name.values()) == sorted(SERVICES)
-    assert len(service_methods()) == 9 + 11 + 2 + 2 + 3
+    assert sorted(s.full_name for s in admin_pb2.DESCRIPTOR.services_by_name.values()) == sorted(ADMIN_SERVICES)
+    assert len(service_methods()) == 9 + 11 + 3 + 2 + 4 + 5
 
 
 def test_the_table_lists_exactly_the_rpcs_of_the_descriptors():
@@ -88,6 +93,7 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
         check("/pamrc.v1.Sessions/StopSession", sess.stop)
     doc = check("/pamrc.v1.Readouts/GetReadout", sess.readout)
     check("/pamrc.v1.Readouts/PutReadout", sess.put_readout, doc)
+    assert check("/pamrc.v1.Readouts/SetReadoutVisibility", sess.set_readout_visibility, "lab") is pamrc.Visibility.LAB
     run = check(
         "/pamrc.v1.Sessions/RunProtocol", sess.run_protocol, [pamrc.Phase.closed(50)], idle_timeout_s=STREAM_IDLE_S
     )
@@ -98,6 +104,7 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
     check("/pamrc.v1.Recordings/ListRecordings", client.recordings)
     rec = client.recording(rid)
     check("/pamrc.v1.Recordings/DescribeRecording", rec.info)
+    assert check("/pamrc.v1.Recordings/SetRecordingVisibility", rec.set_visibility, "lab").visibility.name == "LAB"
     df = check("/pamrc.v1.Recordings/ExportRecording", rec.to_pandas)
     assert len(df) > 500
     check(
@@ -111,6 +118,11 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
     )
     check("/pamrc.v1.Analysis/Bifurcation", rec.bifurcation, "extrema")
     check(HEALTH, client.health)
+    # Admin (the test client is an admin of the single-user server)
+    me = check("/pamrc.v1.Admin/WhoAmI", client.whoami)
+    assert (me.principal, me.role, me.mode) == ("pytest-main", pamrc.Role.ADMIN, pamrc.AuthMode.SINGLE_USER)
+    assert check("/pamrc.v1.Admin/ListKeys", client.keys) == []
+    assert any(e.method == "/pamrc.v1.Sessions/DeleteSession" for e in check("/pamrc.v1.Admin/ListAudit", client.audit))
 
-    assert set(calls) == set(RPC_API)
+    assert set(calls) | KEYED_ONLY == set(RPC_API)
     assert set(client.rpc_counts) >= set(service_methods())

@@ -35,6 +35,18 @@ impl Client {
         Ok(Self { rt, inner })
     }
 
+    /// Connects with `config` (API key, TLS).
+    pub fn connect_with(config: crate::ClientConfig) -> Result<Self> {
+        let rt = runtime()?;
+        let inner = rt.block_on(crate::Client::connect_with(config))?;
+        Ok(Self { rt, inner })
+    }
+
+    /// Who this client is to the server (Admin.WhoAmI).
+    pub fn who_am_i(&self) -> Result<proto::WhoAmIResponse> {
+        self.rt.block_on(self.inner.who_am_i())
+    }
+
     /// The async client.
     pub fn inner(&self) -> &crate::Client {
         &self.inner

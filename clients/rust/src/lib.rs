@@ -6,8 +6,16 @@
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), pamrc_client::Error> {
-//! use pamrc_client::{phase, signal, Client, SessionOptions};
+//! use pamrc_client::{phase, signal, Client, ClientConfig, SessionOptions};
+//! // A local single-user server: no key needed.
 //! let client = Client::connect("http://127.0.0.1:50051", "me").await?;
+//! // A shared server over TLS, with a key (or PAMRC_API_KEY / PAMRC_CA_CERT).
+//! let shared = Client::connect_with(
+//!     ClientConfig::new("https://rig.lab.example:50051")
+//!         .api_key("pamrc_ab12cd34_...")
+//!         .ca_pem(std::fs::read("lab-ca.pem").unwrap()),
+//! )
+//! .await?;
 //! let session = client.create_session(SessionOptions::new(&["sim-0"])).await?;
 //! session.run(vec![phase::collect(signal::sine(0.2, 0.3, 1.2), 2000)], true).await?;
 //! let fit = session.train().await?;
@@ -16,6 +24,9 @@
 //! ```
 
 pub mod blocking;
+mod config;
+
+pub use config::{ClientConfig, API_KEY_ENV, CA_CERT_ENV};
 
 use std::time::Duration;
 
@@ -30,12 +41,19 @@ use tonic::{Request, Status, Streaming};
 pub use pamrc_proto::v1 as proto;
 
 use proto::{
-    analysis_client::AnalysisClient, readouts_client::ReadoutsClient, recordings_client::RecordingsClient,
+    admin_client::AdminClient, analysis_client::AnalysisClient, readouts_client::ReadoutsClient, recordings_client::RecordingsClient,
     rigs_client::RigsClient, sessions_client::SessionsClient,
 };
 
-/// Metadata entry that names the client.
+/// Metadata entry that names the client (a display label; a server with keys identifies the
+/// caller by its key).
 pub const CLIENT_HEADER: &str = "x-pamrc-client";
+/// Metadata entry of the API key.
+pub const AUTHORIZATION_HEADER: &str = "authorization";
+/// Trailing metadata of a PERMISSION_DENIED for a role: the role needed.
+pub const ROLE_NEEDED_HEADER: &str = "pamrc-role-needed";
+/// Trailing metadata of a PERMISSION_DENIED for a role: the role held.
+pub const ROLE_HELD_HEADER: &str = "pamrc-role-held";
 /// Deadline of ordinary calls.
 pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(30);
 /// Deadline of calls that wait for phases to run (`Run { wait }`, `Train`).
@@ -55,7 +73,32 @@ pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
 pub enum Error {
     /// The server answered with an error status; the message is the server's.
     #[error("{}: {}", .0.code(), .0.message())]
-    Status(#[from] Status),
+    Status(Status),
+    /// The server wants a valid API key (missing, unknown, expired or revoked); the message
+    /// says how to get one.
+    #[error("unauthenticated: {message}")]
+    Unauthenticated {
+        /// The server's message.
+        message: String,
+    },
+    /// The caller's role is below the method's (the message names both).
+    #[error("permission denied: {message}")]
+    PermissionDenied {
+        /// The server's message.
+        message: String,
+        /// The role the method needs.
+        needed: String,
+        /// The role the caller's key holds.
+        held: String,
+    },
+    /// TLS failed: the server's certificate is not trusted, or it refused ours.
+    #[error("TLS with {addr} failed: {reason}")]
+    Tls {
+        /// Address.
+        addr: String,
+        /// Why, and what to fix.
+        reason: String,
+    },
     /// The connection could not be made.
     #[error("cannot connect to {addr}: {reason}")]
     Connect {
@@ -69,16 +112,59 @@ pub enum Error {
     Invalid(String),
 }
 
+impl From<Status> for Error {
+    fn from(s: Status) -> Self {
+        match s.code() {
+            tonic::Code::Unauthenticated => Error::Unauthenticated {
+                message: s.message().to_string(),
+            },
+            tonic::Code::PermissionDenied if s.metadata().get(ROLE_NEEDED_HEADER).is_some() => {
+                let get = |k: &str| {
+                    s.metadata()
+                        .get(k)
+                        .and_then(|v| v.to_str().ok())
+                        .unwrap_or_default()
+                        .to_string()
+                };
+                Error::PermissionDenied {
+                    message: s.message().to_string(),
+                    needed: get(ROLE_NEEDED_HEADER),
+                    held: get(ROLE_HELD_HEADER),
+                }
+            }
+            _ => Error::Status(s),
+        }
+    }
+}
+
+impl Error {
+    /// The gRPC code of an error the server sent.
+    pub fn code(&self) -> Option<tonic::Code> {
+        match self {
+            Error::Status(s) => Some(s.code()),
+            Error::Unauthenticated { .. } => Some(tonic::Code::Unauthenticated),
+            Error::PermissionDenied { .. } => Some(tonic::Code::PermissionDenied),
+            _ => None,
+        }
+    }
+}
+
 /// Result of the client.
 pub type Result<T> = std::result::Result<T, Error>;
 
-/// Adds the client id to every request.
+/// Adds the client id and the API key to every request.
 #[derive(Debug, Clone)]
-pub struct Identify(MetadataValue<tonic::metadata::Ascii>);
+pub struct Identify {
+    client: MetadataValue<tonic::metadata::Ascii>,
+    key: Option<MetadataValue<tonic::metadata::Ascii>>,
+}
 
 impl tonic::service::Interceptor for Identify {
     fn call(&mut self, mut req: Request<()>) -> std::result::Result<Request<()>, Status> {
-        req.metadata_mut().insert(CLIENT_HEADER, self.0.clone());
+        req.metadata_mut().insert(CLIENT_HEADER, self.client.clone());
+        if let Some(k) = &self.key {
+            req.metadata_mut().insert(AUTHORIZATION_HEADER, k.clone());
+        }
         Ok(req)
     }
 }
@@ -93,6 +179,7 @@ pub struct Client {
     readouts: ReadoutsClient<Svc>,
     analysis: AnalysisClient<Svc>,
     recordings: RecordingsClient<Svc>,
+    admin: AdminClient<Svc>,
     timeout: Duration,
     wait_timeout: Duration,
 }
@@ -159,14 +246,19 @@ impl SessionOptions {
 }
 
 impl Client {
-    /// Connects to `addr` (e.g. `http://127.0.0.1:50051`) as `client_id`.
+    /// Connects to `addr` (e.g. `http://127.0.0.1:50051`) as `client_id`, with the API key
+    /// and CA of `PAMRC_API_KEY` / `PAMRC_CA_CERT` if they are set ([`ClientConfig`]).
     pub async fn connect(addr: &str, client_id: &str) -> Result<Self> {
-        let url = if addr.contains("://") {
-            addr.to_string()
-        } else {
-            format!("http://{addr}")
-        };
-        let endpoint = Endpoint::from_shared(url.clone())
+        Self::connect_with(ClientConfig::new(addr).client_id(client_id)).await
+    }
+
+    /// Connects with `config` (API key, TLS). Checks the connection with one call
+    /// (`Admin.WhoAmI`), so that a plaintext client of a TLS server, or a server whose
+    /// certificate the CA did not sign, fails here with a message that says so.
+    pub async fn connect_with(config: ClientConfig) -> Result<Self> {
+        let resolved = config.resolve()?;
+        let url = resolved.url.clone();
+        let mut endpoint = Endpoint::from_shared(url.clone())
             .map_err(|e| Error::Connect {
                 addr: url.clone(),
                 reason: e.to_string(),
@@ -178,29 +270,55 @@ impl Client {
             .initial_stream_window_size(STREAM_WINDOW_BYTES)
             .initial_connection_window_size(CONNECTION_WINDOW_BYTES)
             .http2_adaptive_window(false);
+        if let Some(tls) = resolved.tls.clone() {
+            endpoint = endpoint.tls_config(tls).map_err(|e| Error::Tls {
+                addr: url.clone(),
+                reason: config::chain(&e),
+            })?;
+        }
         let channel = tokio::time::timeout(CONNECT_TIMEOUT, endpoint.connect())
             .await
             .map_err(|_| Error::Connect {
                 addr: url.clone(),
                 reason: format!("no answer within {CONNECT_TIMEOUT:?}"),
             })?
-            .map_err(|e| Error::Connect {
-                addr: url.clone(),
-                reason: e.to_string(),
-            })?;
-        let id = MetadataValue::try_from(client_id)
-            .map_err(|_| Error::Invalid(format!("client id `{client_id}` must be ASCII")))?;
-        let ident = Identify(id);
+            .map_err(|e| config::connect_error(&resolved, &e))?;
+        let id = MetadataValue::try_from(resolved.client_id.as_str())
+            .map_err(|_| Error::Invalid(format!("client id `{}` must be ASCII", resolved.client_id)))?;
+        let key = match &resolved.api_key {
+            Some(k) => {
+                let mut v = MetadataValue::try_from(format!("Bearer {k}"))
+                    .map_err(|_| Error::Invalid("the API key must be ASCII text".into()))?;
+                v.set_sensitive(true);
+                Some(v)
+            }
+            None => None,
+        };
+        let ident = Identify { client: id, key };
         let svc = InterceptedService::new(channel, ident);
-        Ok(Self {
+        let client = Self {
             rigs: RigsClient::new(svc.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES),
             sessions: SessionsClient::new(svc.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES),
             readouts: ReadoutsClient::new(svc.clone()),
             analysis: AnalysisClient::new(svc.clone()).max_encoding_message_size(MAX_MESSAGE_BYTES),
-            recordings: RecordingsClient::new(svc).max_decoding_message_size(MAX_MESSAGE_BYTES),
-            timeout: DEFAULT_TIMEOUT,
-            wait_timeout: DEFAULT_WAIT_TIMEOUT,
-        })
+            recordings: RecordingsClient::new(svc.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES),
+            admin: AdminClient::new(svc),
+            timeout: config.timeout,
+            wait_timeout: config.wait_timeout,
+        };
+        // One call proves the transport: any answer of the server (even UNAUTHENTICATED or
+        // UNIMPLEMENTED from an older server) will do; a broken handshake will not.
+        match client
+            .admin
+            .clone()
+            .who_am_i(req(proto::WhoAmIRequest {}, CONNECT_TIMEOUT))
+            .await
+        {
+            Ok(_) => {}
+            Err(s) if std::error::Error::source(&s).is_none() => {}
+            Err(s) => return Err(config::transport_error(&resolved, &s).await),
+        }
+        Ok(client)
     }
 
     /// Deadlines of ordinary calls and of waiting calls.
@@ -275,7 +393,13 @@ impl Client {
     pub async fn release(&self, rig: &str) -> Result<()> {
         self.rigs
             .clone()
-            .release_rig(req(proto::ReleaseRigRequest { rig_id: rig.into() }, self.timeout))
+            .release_rig(req(
+                proto::ReleaseRigRequest {
+                    rig_id: rig.into(),
+                    reason: String::new(),
+                },
+                self.timeout,
+            ))
             .await?;
         Ok(())
     }
@@ -453,6 +577,88 @@ impl Client {
             .into_inner())
     }
 
+    /// Who this client is to the server (Admin.WhoAmI): principal, role, scopes, mode.
+    pub async fn who_am_i(&self) -> Result<proto::WhoAmIResponse> {
+        Ok(self
+            .admin
+            .clone()
+            .who_am_i(req(proto::WhoAmIRequest {}, self.timeout))
+            .await?
+            .into_inner())
+    }
+
+    /// Creates an API key (Admin.CreateKey, admin); the reply's `secret` is shown once.
+    pub async fn create_key(&self, name: &str, role: proto::Role, expires_in: Option<Duration>) -> Result<proto::CreateKeyResponse> {
+        let r = proto::CreateKeyRequest {
+            name: name.into(),
+            role: role as i32,
+            expires_in_s: expires_in.map_or(0, |d| d.as_secs().max(1)),
+        };
+        Ok(self.admin.clone().create_key(req(r, self.timeout)).await?.into_inner())
+    }
+
+    /// Every API key (Admin.ListKeys, admin).
+    pub async fn keys(&self) -> Result<Vec<proto::KeyInfo>> {
+        Ok(self
+            .admin
+            .clone()
+            .list_keys(req(proto::ListKeysRequest {}, self.timeout))
+            .await?
+            .into_inner()
+            .keys)
+    }
+
+    /// Revokes a key by id, or every live key of a principal by name (Admin.RevokeKey, admin).
+    pub async fn revoke_key(&self, key: &str) -> Result<Vec<proto::KeyInfo>> {
+        Ok(self
+            .admin
+            .clone()
+            .revoke_key(req(proto::RevokeKeyRequest { key: key.into() }, self.timeout))
+            .await?
+            .into_inner()
+            .revoked)
+    }
+
+    /// The audit log (Admin.ListAudit, admin).
+    pub async fn audit(&self, filter: proto::ListAuditRequest) -> Result<Vec<proto::AuditEntry>> {
+        Ok(self
+            .admin
+            .clone()
+            .list_audit(req(filter, self.timeout))
+            .await?
+            .into_inner()
+            .entries)
+    }
+
+    /// Shares recording `id` with the lab, or makes it private (Recordings.SetRecordingVisibility).
+    pub async fn set_recording_visibility(&self, id: &str, visibility: proto::Visibility) -> Result<proto::RecordingInfo> {
+        let r = proto::SetRecordingVisibilityRequest {
+            recording_id: id.into(),
+            visibility: visibility as i32,
+        };
+        Ok(self
+            .recordings
+            .clone()
+            .set_recording_visibility(req(r, self.timeout))
+            .await?
+            .into_inner())
+    }
+
+    /// Force-releases (as an admin) or releases the grant of `rig`, telling watchers `reason`.
+    pub async fn release_with_reason(&self, rig: &str, reason: &str) -> Result<()> {
+        self.rigs
+            .clone()
+            .release_rig(req(
+                proto::ReleaseRigRequest {
+                    rig_id: rig.into(),
+                    reason: reason.into(),
+                },
+                self.timeout,
+            ))
+            .await?;
+        Ok(())
+    }
+
     /// Bifurcation diagram of a recording.
     pub async fn bifurcation(&self, request: proto::BifurcationRequest) -> Result<proto::BifurcationResponse> {
         Ok(self
@@ -606,6 +812,23 @@ impl Session {
             .into_inner())
     }
 
+    /// Shares the readout with the lab, or makes it private (Readouts.SetReadoutVisibility).
+    pub async fn set_readout_visibility(&self, visibility: proto::Visibility) -> Result<proto::Visibility> {
+        let r = proto::SetReadoutVisibilityRequest {
+            session_id: self.id.clone(),
+            visibility: visibility as i32,
+        };
+        let v = self
+            .client
+            .readouts
+            .clone()
+            .set_readout_visibility(req(r, self.client.timeout))
+            .await?
+            .into_inner()
+            .visibility;
+        Ok(proto::Visibility::try_from(v).unwrap_or(proto::Visibility::Private))
+    }
+
     /// Replaces the readout with a document from [`Session::readout`].
     pub async fn put_readout(&self, json: &str) -> Result<proto::ReadoutDocument> {
         let r = proto::PutReadoutRequest {
@@ -623,8 +846,15 @@ impl Session {
 
     /// Stops the running phase and the queue.
     pub async fn stop(&self) -> Result<proto::SessionInfo> {
+        self.stop_with_reason("").await
+    }
+
+    /// Stops the running phase and the queue; an admin stopping another's session gives
+    /// the owner `reason`.
+    pub async fn stop_with_reason(&self, reason: &str) -> Result<proto::SessionInfo> {
         let r = proto::StopSessionRequest {
             session_id: self.id.clone(),
+            reason: reason.into(),
         };
         Ok(self
             .client
@@ -637,8 +867,14 @@ impl Session {
 
     /// Deletes the session (its recording is finished, its rigs released).
     pub async fn delete(self) -> Result<()> {
+        self.delete_with_reason("").await
+    }
+
+    /// Deletes the session; an admin deleting another's session gives the owner `reason`.
+    pub async fn delete_with_reason(self, reason: &str) -> Result<()> {
         let r = proto::DeleteSessionRequest {
             session_id: self.id.clone(),
+            reason: reason.into(),
         };
         self.client
             .sessions

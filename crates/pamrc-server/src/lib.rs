@@ -9,22 +9,43 @@
 //! - [`recording`]: Parquet parts + manifest per recording; crash-safe.
 //! - [`analysis`]: IPC and bifurcation diagrams of recordings.
 //! - [`services`]: the tonic services (Rigs, Sessions, Readouts, Analysis, Recordings).
+//! - [`admin`]: the Admin service (WhoAmI, API keys, the audit log).
+//! - [`auth`]: principals, roles, API keys, the tower layer that authenticates, authorizes
+//!   and audits every call.
+//! - [`acting`]: on whose behalf a handler acts (itself, or an admin for an owner).
+//! - [`access`]: who may see which recording and readout (`private | lab`).
+//! - [`takeover`]: an admin's stop or delete of another's session ends that session's
+//!   streams with a status naming the admin.
+//! - [`store`]: the state store (SQLite in the data directory: keys, audit log,
+//!   visibility; migrations), the only module with SQL.
+//! - [`tls`]: the gRPC listener's TLS (rustls, ring), optionally mutual.
 //! - [`convert`]: validated proto → domain conversions at the edge.
 //! - [`error`]: the one mapping of errors to gRPC status codes.
 //!
 //! **Architecture invariant:** closed loop runs here, next to the rigs: clients start and
 //! steer it, they are never in the loop. **Architecture invariant:** no request panics the
-//! server; every request is validated at the edge.
+//! server; every request is validated at the edge. **Architecture invariant:** identity is
+//! the principal the auth layer put in the request (from an API key); no handler reads an
+//! identity header.
 
+pub mod access;
+pub mod acting;
+pub mod admin;
 pub mod analysis;
+pub mod auth;
 pub mod convert;
 pub mod error;
 pub mod recording;
 pub mod rigs;
 pub mod services;
 pub mod sessions;
+pub mod store;
+pub mod takeover;
+pub mod tls;
 
+use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::net::TcpListener;
@@ -63,6 +84,10 @@ pub struct ServerConfig {
     pub sim_seed: u64,
     /// Their timing.
     pub sim_timing: TimingMode,
+    /// Authentication options (`--insecure-no-auth`).
+    pub auth: auth::AuthOptions,
+    /// TLS of the gRPC listener (none: plaintext).
+    pub tls: Option<tls::TlsFiles>,
 }
 
 impl Default for ServerConfig {
@@ -75,6 +100,8 @@ impl Default for ServerConfig {
             sim_params: PamParams::default(),
             sim_seed: 0,
             sim_timing: TimingMode::Lockstep,
+            auth: auth::AuthOptions::default(),
+            tls: None,
         }
     }
 }
@@ -82,6 +109,7 @@ impl Default for ServerConfig {
 /// The parts of a running server.
 struct Parts {
     api: services::Api,
+    tls: Option<tls::TlsFiles>,
     _agent: Option<RigAgent>,
 }
 
@@ -119,13 +147,22 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
     }
     let store = recording::RecordingStore::open(&config.data_dir)?;
     let sessions = sessions::SessionHub::new(rigs.clone(), store.clone());
+    let state = store::Store::open(&config.data_dir)?;
+    let keys = state.keys()?;
+    let visibility = state.recording_visibilities()?;
+    let state = store::StoreHandle::spawn(state)?;
+    let auth = auth::Auth::load(state.clone(), keys, config.auth);
     Ok(Parts {
         api: services::Api {
             rigs,
             sessions,
             store,
             shutdown: CancellationToken::new(),
+            auth,
+            access: access::Access::new(state, visibility),
+            takeovers: Arc::new(takeover::Takeovers::default()),
         },
+        tls: config.tls.clone(),
         _agent: agent,
     })
 }
@@ -150,11 +187,28 @@ impl Server {
         self.parts.api.rigs.ids()
     }
 
+    /// Checks that the server may listen on `addr`: a non-loopback address needs API keys
+    /// (or `--insecure-no-auth`). [`Server::serve`] checks it too; call it first to refuse
+    /// before announcing the address.
+    pub fn check_listener(&self, addr: SocketAddr) -> ApiResult<()> {
+        self.parts.api.auth.check_exposure(addr, self.parts.tls.is_some())
+    }
+
+    /// How the server authenticates now.
+    pub fn auth_mode(&self) -> auth::AuthMode {
+        self.parts.api.auth.mode()
+    }
+
     /// Serves the API on `listener` until `shutdown` is cancelled; then stops every
     /// session (finishing recordings) and releases the rigs.
     pub async fn serve(self, listener: TcpListener, shutdown: CancellationToken) -> ApiResult<()> {
+        let addr = listener
+            .local_addr()
+            .map_err(|e| ApiError::Internal(format!("the listener has no address: {e}")))?;
+        self.check_listener(addr)?;
         let parts = self.parts;
         let api = parts.api.clone();
+        api.auth.spawn_refresh(shutdown.clone());
         let (health_reporter, health) = tonic_health::server::health_reporter();
         health_reporter
             .set_serving::<v1::sessions_server::SessionsServer<services::Api>>()
@@ -171,10 +225,19 @@ impl Server {
         health_reporter
             .set_serving::<v1::recordings_server::RecordingsServer<services::Api>>()
             .await;
+        health_reporter
+            .set_serving::<v1::admin_server::AdminServer<services::Api>>()
+            .await;
         let reflection = tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(pamrc_proto::FILE_DESCRIPTOR_SET)
             .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
             .build_v1()
+            .map_err(|e| ApiError::Internal(format!("reflection: {e}")))?;
+        // v1alpha beside v1: Python's grpcio-reflection and older grpcurl speak only it.
+        let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(pamrc_proto::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+            .build_v1alpha()
             .map_err(|e| ApiError::Internal(format!("reflection: {e}")))?;
         // On shutdown, end the telemetry streams and stop every session (which finishes its
         // recording) at once, so that the graceful drain of the gRPC connections below does
@@ -189,10 +252,19 @@ impl Server {
             })
         };
         let max = MAX_MESSAGE_BYTES;
-        let serving = tonic::transport::Server::builder()
+        let mut builder = tonic::transport::Server::builder();
+        if let Some(files) = &parts.tls {
+            builder = builder
+                .tls_config(files.server_config())
+                .map_err(|e| ApiError::InvalidArgument(format!("TLS: {e}")))?;
+        }
+        let serving = builder
             .http2_keepalive_interval(Some(KEEPALIVE))
+            .layer(auth::AuthLayer::new(api.auth.clone()))
             .add_service(health)
             .add_service(reflection)
+            .add_service(reflection_v1alpha)
+            .add_service(v1::admin_server::AdminServer::new(api.clone()))
             .add_service(v1::rigs_server::RigsServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::sessions_server::SessionsServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::readouts_server::ReadoutsServer::new(api.clone()).max_decoding_message_size(max))
@@ -229,6 +301,9 @@ impl Server {
         })
         .await
         .map_err(|e| ApiError::Internal(format!("shutdown failed: {e}")))?;
+        if let Err(e) = api.auth.store().flush().await {
+            tracing::warn!("flushing the audit log: {e}");
+        }
         result.map_err(|e| ApiError::Internal(format!("gRPC server: {e}")))
     }
 }

@@ -152,6 +152,9 @@ pub struct Manifest {
     pub columns: Vec<String>,
     /// The session's settings (sensors, clamp, ridge, τ, ...).
     pub session: serde_json::Value,
+    /// The principal that recorded it (empty in recordings made before keys existed).
+    #[serde(default)]
+    pub owner: String,
 }
 
 fn unix_now() -> f64 {
@@ -161,7 +164,22 @@ fn unix_now() -> f64 {
 }
 
 fn io(path: &Path, e: impl std::fmt::Display) -> ApiError {
-    ApiError::Internal(format!("recording file {}: {e}", path.display()))
+    ApiError::Internal(format!("recording file {}: {e}", shown(path)))
+}
+
+/// `path` as a client may see it: from the `recordings` directory on, never the server's
+/// absolute path.
+fn shown(path: &Path) -> String {
+    let parts: Vec<_> = path.components().collect();
+    let from = parts
+        .iter()
+        .rposition(|c| c.as_os_str() == "recordings")
+        .unwrap_or(parts.len().saturating_sub(1));
+    parts[from..]
+        .iter()
+        .map(|c| c.as_os_str().to_string_lossy())
+        .collect::<Vec<_>>()
+        .join("/")
 }
 
 fn fsync_dir(dir: &Path) -> ApiResult<()> {
@@ -278,7 +296,10 @@ impl RecordingStore {
             rows: m.rows,
             columns: m.columns.clone(),
             manifest_json: serde_json::to_string(m).map_err(|e| ApiError::Internal(e.to_string()))?,
-            path: self.parts_dir(&m.recording_id)?.display().to_string(),
+            // Responses never show server paths.
+            path: String::new(),
+            owner: m.owner.clone(),
+            visibility: v1::Visibility::Private as i32,
         })
     }
 
@@ -344,6 +365,7 @@ impl RecordingStore {
             updated_unix_s: now,
             columns: layout.columns(),
             layout,
+            owner: settings.get("owner").and_then(|o| o.as_str()).unwrap_or_default().to_string(),
             session: settings,
         };
         self.write_manifest(&manifest)?;
@@ -566,5 +588,7 @@ mod tests {
         assert_eq!(info.rows, 10);
         assert!(store.describe("nope").is_err());
         assert!(store.describe("../etc").is_err());
+        assert!(info.path.is_empty(), "no server path in a response");
+        assert_eq!(shown(Path::new("/srv/data/recordings/s1-2/parts/p")), "recordings/s1-2/parts/p");
     }
 }

@@ -157,10 +157,15 @@ impl RigHub {
     }
 
     fn announce(&self, kind: v1::RigChangeKind, state: v1::RigState) {
+        self.announce_why(kind, state, String::new());
+    }
+
+    fn announce_why(&self, kind: v1::RigChangeKind, state: v1::RigState, reason: String) {
         // No watcher is not an error.
         let _ = self.changes.send(v1::RigChange {
             kind: kind as i32,
             rig: Some(state),
+            reason,
         });
     }
 
@@ -360,6 +365,11 @@ impl RigHub {
     /// Ends `client`'s grant of rig `id` (and the server's lease on the rig, unless a
     /// session uses it).
     pub fn release(&self, id: &str, client: &str) -> ApiResult<()> {
+        self.release_why(id, client, String::new())
+    }
+
+    /// [`RigHub::release`], with the reason watchers are told (an admin's force-release).
+    pub fn release_why(&self, id: &str, client: &str, reason: String) -> ApiResult<()> {
         let now = Instant::now();
         let (state, controller) = {
             let mut rigs = self.lock();
@@ -382,7 +392,7 @@ impl RigHub {
             (e.state(id, now), e.controller.take())
         };
         drop(controller);
-        self.announce(v1::RigChangeKind::Released, state);
+        self.announce_why(v1::RigChangeKind::Released, state, reason);
         Ok(())
     }
 
@@ -560,6 +570,12 @@ impl RigHub {
         }
         e.pending_load = Some(load_n);
         Ok(None)
+    }
+
+    /// The holder of rig `id`'s grant, if it is live.
+    pub fn holder(&self, id: &str) -> Option<String> {
+        let now = Instant::now();
+        self.lock().get(id).and_then(|e| e.holder(now).map(str::to_string))
     }
 
     /// Steps the server has seen on rig `id`'s samples.

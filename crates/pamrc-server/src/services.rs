@@ -10,18 +10,22 @@ use tokio_stream::Stream;
 use tokio_util::sync::CancellationToken;
 use tonic::{Request, Response, Status};
 
+use super::access::{self, Access, Visibility};
 use super::analysis;
+use super::auth::{self, AuditNote, Auth};
 use super::convert;
 use super::error::{ApiError, ApiResult};
 use super::recording::RecordingStore;
 use super::rigs::RigHub;
 use super::sessions::{SessionHub, SessionRequest};
+use super::takeover::{self, EndOnTakeover, Takeovers};
 use pamrc_core::reservoir::Readout;
 use pamrc_core::session::{LoadSchedule, PhaseKind, PhaseSpec};
 use pamrc_proto::v1::{self, analysis_server, readouts_server, recordings_server, rigs_server, sessions_server};
 use pamrc_rig::{RigReset, StepCommand};
 
-/// Metadata entry naming the client.
+/// Metadata entry naming the client: a display label; it decides ownership only on a server
+/// without keys (single-user mode), see [`auth`].
 pub const CLIENT_HEADER: &str = "x-pamrc-client";
 /// Client id when the header is absent.
 pub const ANONYMOUS: &str = "anonymous";
@@ -32,7 +36,7 @@ const STREAM_BUFFER: usize = 256;
 /// How long a stream's closing UNAVAILABLE may wait for room in its buffer at shutdown.
 const STREAM_FAREWELL: std::time::Duration = std::time::Duration::from_secs(1);
 
-/// The client id of a request.
+/// The display label of a request (`x-pamrc-client`); identity is [`auth::principal`].
 pub fn client_of<T>(req: &Request<T>) -> Result<String, Status> {
     match req.metadata().get(CLIENT_HEADER) {
         None => Ok(ANONYMOUS.to_string()),
@@ -70,6 +74,12 @@ pub struct Api {
     pub store: RecordingStore,
     /// Cancelled when the server begins to shut down: every telemetry stream then ends.
     pub shutdown: CancellationToken,
+    /// Keys and modes.
+    pub auth: Arc<Auth>,
+    /// Who may see which recording and readout.
+    pub access: Arc<Access>,
+    /// Admin takeovers of sessions, announced to their streams.
+    pub takeovers: Arc<Takeovers>,
 }
 
 /// Forwards a broadcast receiver into a bounded channel until either side ends or the
@@ -125,6 +135,7 @@ impl rigs_server::Rigs for Api {
             let _ = tx.try_send(Ok(v1::RigChange {
                 kind: v1::RigChangeKind::Present as i32,
                 rig: Some(rig),
+                reason: String::new(),
             }));
         }
         forward(changes, tx, self.shutdown.clone(), |c, _| Some(c));
@@ -162,7 +173,8 @@ impl rigs_server::Rigs for Api {
     }
 
     async fn set_load(&self, req: Request<v1::SetLoadRequest>) -> Result<Response<v1::SetLoadResponse>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().rig_id]);
+        let client = self.acting_on_grant(&req, &req.get_ref().rig_id)?.name;
         let r = req.into_inner();
         match self.rigs.set_load(&r.rig_id, &client, r.load_n)? {
             Some(session) => {
@@ -179,13 +191,15 @@ impl rigs_server::Rigs for Api {
     }
 
     async fn acquire_rig(&self, req: Request<v1::AcquireRigRequest>) -> Result<Response<v1::RigGrant>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().rig_id]);
+        let client = self.acting_as_self(&req)?.name;
         let r = req.into_inner();
         Ok(Response::new(self.rigs.acquire(&r.rig_id, &client, r.ttl_ms)?))
     }
 
     async fn renew_rig(&self, req: Request<v1::RenewRigRequest>) -> Result<Response<v1::RigGrant>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().rig_id]);
+        let client = self.acting_on_grant(&req, &req.get_ref().rig_id)?.name;
         let r = req.into_inner();
         Ok(Response::new(self.rigs.renew(&r.rig_id, &client, r.ttl_ms)?))
     }
@@ -194,15 +208,27 @@ impl rigs_server::Rigs for Api {
         &self,
         req: Request<v1::ReleaseRigRequest>,
     ) -> Result<Response<v1::ReleaseRigResponse>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().rig_id]);
+        let acting = self.acting_on_grant(&req, &req.get_ref().rig_id)?;
         let r = req.into_inner();
+        let reason = match &acting.takeover_of {
+            Some(holder) => format!(
+                "the grant of rig {} held by `{holder}` was force-released by admin `{}` ({})",
+                r.rig_id,
+                acting.principal.name(),
+                if r.reason.is_empty() { "no reason given".to_string() } else { format!("reason: {}", r.reason) }
+            ),
+            None => String::new(),
+        };
         let rigs = self.rigs.clone();
-        blocking(move || rigs.release(&r.rig_id, &client)).await?;
+        let client = acting.name;
+        blocking(move || rigs.release_why(&r.rig_id, &client, reason)).await?;
         Ok(Response::new(v1::ReleaseRigResponse {}))
     }
 
     async fn reset_rig(&self, req: Request<v1::ResetRigRequest>) -> Result<Response<v1::ResetRigResponse>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().rig_id]);
+        let client = self.acting_as_self(&req)?.name;
         let r = req.into_inner();
         for (name, v) in [("tau_s", r.tau_s), ("load_n", r.load_n)] {
             if let Some(v) = v {
@@ -232,7 +258,8 @@ impl rigs_server::Rigs for Api {
     }
 
     async fn step_rig(&self, req: Request<v1::StepRigRequest>) -> Result<Response<v1::StepRigResponse>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().rig_id]);
+        let client = self.acting_as_self(&req)?.name;
         let r = req.into_inner();
         if !r.pressure_mpa.is_finite() {
             return Err(Status::invalid_argument(format!(
@@ -278,9 +305,17 @@ impl Api {
     }
 
     async fn create(&self, client: String, r: &v1::CreateSessionRequest) -> Result<v1::SessionInfo, Status> {
+        let visibility = Visibility::from_proto(r.visibility)?;
         let req = SessionRequest::from_proto(r)?;
         let sessions = self.sessions.clone();
-        blocking(move || sessions.create(&client, req)).await
+        let info = blocking(move || sessions.create(&client, req)).await?;
+        self.access.set_readout(&info.session_id, visibility);
+        if !info.recording_id.is_empty() && visibility != Visibility::Private {
+            self.access
+                .set_recording(&info.recording_id, visibility, &info.owner)
+                .await?;
+        }
+        Ok(info)
     }
 }
 
@@ -290,8 +325,12 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::CreateSessionRequest>,
     ) -> Result<Response<v1::SessionInfo>, Status> {
-        let client = client_of(&req)?;
-        Ok(Response::new(self.create(client, req.get_ref()).await?))
+        let note = AuditNote::of(&req);
+        note.add(&req.get_ref().rig_ids);
+        let client = self.acting_as_self(&req)?.name;
+        let info = self.create(client, req.get_ref()).await?;
+        note.add([&info.session_id, &info.recording_id]);
+        Ok(Response::new(info))
     }
 
     async fn get_session(&self, req: Request<v1::GetSessionRequest>) -> Result<Response<v1::SessionInfo>, Status> {
@@ -308,7 +347,8 @@ impl sessions_server::Sessions for Api {
     }
 
     async fn run(&self, req: Request<v1::RunRequest>) -> Result<Response<v1::RunResponse>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().session_id]);
+        let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         let r = req.into_inner();
         let phases = self.phases(&r.session_id, &r.phases)?;
         let (first, results) = self.sessions.run(&r.session_id, &client, phases, r.wait).await?;
@@ -320,7 +360,8 @@ impl sessions_server::Sessions for Api {
     }
 
     async fn train(&self, req: Request<v1::TrainRequest>) -> Result<Response<v1::TrainResponse>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().session_id]);
+        let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         let r = req.into_inner();
         let lambda = r.ridge.as_ref().map(|x| convert::ridge(Some(x))).transpose()?;
         let phase = PhaseSpec::new(PhaseKind::Train, 0, "train");
@@ -336,7 +377,8 @@ impl sessions_server::Sessions for Api {
     }
 
     async fn set_mode(&self, req: Request<v1::SetModeRequest>) -> Result<Response<v1::SetModeResponse>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().session_id]);
+        let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         let r = req.into_inner();
         Ok(Response::new(v1::SetModeResponse {
             from_step: self.sessions.set_mode(&r.session_id, &client, r.closed).await?,
@@ -347,7 +389,8 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::SetSessionLoadRequest>,
     ) -> Result<Response<v1::SetSessionLoadResponse>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().session_id]);
+        let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         let r = req.into_inner();
         let infos = self.sessions.rig_infos(&r.session_id)?;
         let limits = pamrc_core::session::RigLimits::of(&infos).load_n;
@@ -367,7 +410,7 @@ impl sessions_server::Sessions for Api {
         }))
     }
 
-    type StreamStepsStream = ReceiverStream<Result<v1::StepEvent, Status>>;
+    type StreamStepsStream = BoxStream<v1::StepEvent>;
 
     async fn stream_steps(
         &self,
@@ -375,6 +418,7 @@ impl sessions_server::Sessions for Api {
     ) -> Result<Response<Self::StreamStepsStream>, Status> {
         let r = req.into_inner();
         let sub = self.sessions.subscribe(&r.session_id)?;
+        let takeover = self.takeovers.watch(&r.session_id);
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
         forward(sub, tx, self.shutdown.clone(), move |e: Arc<v1::StepEvent>, skipped| {
             let mut e = (*e).clone();
@@ -387,7 +431,7 @@ impl sessions_server::Sessions for Api {
             e.skipped = skipped;
             Some(e)
         });
-        Ok(Response::new(ReceiverStream::new(rx)))
+        Ok(Response::new(Box::pin(EndOnTakeover::new(ReceiverStream::new(rx), takeover))))
     }
 
     type RunProtocolStream = BoxStream<v1::ProtocolEvent>;
@@ -396,7 +440,9 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::RunProtocolRequest>,
     ) -> Result<Response<Self::RunProtocolStream>, Status> {
-        let client = client_of(&req)?;
+        let note = AuditNote::of(&req);
+        note.add([&req.get_ref().session_id]);
+        let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         let r = req.into_inner();
         if r.phases.is_empty() {
             return Err(Status::invalid_argument("the protocol has no phases: add at least one"));
@@ -410,6 +456,7 @@ impl sessions_server::Sessions for Api {
         } else {
             r.session_id.clone()
         };
+        note.add([&session]);
         let phases = match self.phases(&session, &r.phases) {
             Ok(p) => p,
             Err(e) => {
@@ -422,16 +469,20 @@ impl sessions_server::Sessions for Api {
             }
         };
         let (tx, rx) = mpsc::channel(super::sessions::PROTOCOL_BUFFER);
+        let takeover = self.takeovers.watch(&session);
         self.sessions
             .run_protocol(&session, &client, phases, tx, r.stream_steps, r.include_state)
             .await?;
         let stream = ReceiverStream::new(rx);
         let mapped = tokio_stream::StreamExt::map(stream, |e| e.map_err(Status::from));
-        Ok(Response::new(Box::pin(mapped)))
+        Ok(Response::new(Box::pin(EndOnTakeover::new(mapped, takeover))))
     }
 
     async fn stop_session(&self, req: Request<v1::StopSessionRequest>) -> Result<Response<v1::SessionInfo>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().session_id]);
+        let acting = self.acting_on_session(&req, &req.get_ref().session_id)?;
+        self.announce_takeover(&acting, &req.get_ref().session_id, "stopped", &req.get_ref().reason);
+        let client = acting.name;
         Ok(Response::new(
             self.sessions.stop(&req.get_ref().session_id, &client).await?,
         ))
@@ -441,10 +492,16 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::DeleteSessionRequest>,
     ) -> Result<Response<v1::DeleteSessionResponse>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().session_id]);
+        let acting = self.acting_on_session(&req, &req.get_ref().session_id)?;
+        self.announce_takeover(&acting, &req.get_ref().session_id, "deleted", &req.get_ref().reason);
+        let client = acting.name;
         let id = req.into_inner().session_id;
         let sessions = self.sessions.clone();
+        let deleted = id.clone();
         blocking(move || sessions.delete(&id, &client)).await?;
+        self.takeovers.forget(&deleted);
+        self.access.forget_session(&deleted);
         Ok(Response::new(v1::DeleteSessionResponse {}))
     }
 }
@@ -453,6 +510,9 @@ impl sessions_server::Sessions for Api {
 #[derive(serde::Serialize, serde::Deserialize)]
 struct ReadoutDoc {
     format: String,
+    /// The principal that owns the readout (the session's owner).
+    #[serde(default)]
+    owner: String,
     readout: Readout,
     rigs: Vec<String>,
     sensors: Vec<String>,
@@ -466,14 +526,20 @@ const READOUT_FORMAT: &str = "pamrc.readout.v1";
 #[tonic::async_trait]
 impl readouts_server::Readouts for Api {
     async fn get_readout(&self, req: Request<v1::GetReadoutRequest>) -> Result<Response<v1::ReadoutDocument>, Status> {
+        let p = auth::principal(&req)?;
         let id = req.into_inner().session_id;
         let info = self.sessions.info(&id)?;
+        let visibility = self.access.readout(&id);
+        if !access::may_see(&p, &info.owner, visibility) {
+            return Err(access::private_to(&format!("the readout of session {id}"), &info.owner, &p).into());
+        }
         let infos = self.sessions.rig_infos(&id)?;
         let readout = self.sessions.readout(&id).await?.ok_or_else(|| {
             Status::failed_precondition(format!("session {id} has no readout yet: collect and train first"))
         })?;
         let doc = ReadoutDoc {
             format: READOUT_FORMAT.into(),
+            owner: info.owner.clone(),
             rigs: info.rig_ids.clone(),
             sensors: info.sensors.clone(),
             subsamples: infos.first().map_or(0, |i| i.subsamples),
@@ -486,11 +552,17 @@ impl readouts_server::Readouts for Api {
             state_dim: readout.dim as u32,
             outputs: readout.outputs as u32,
             lambda: readout.lambda,
+            owner: info.owner,
+            visibility: visibility.to_proto() as i32,
         }))
     }
 
     async fn put_readout(&self, req: Request<v1::PutReadoutRequest>) -> Result<Response<v1::ReadoutDocument>, Status> {
-        let client = client_of(&req)?;
+        auth::layer::note(&req, [&req.get_ref().session_id]);
+        let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
+        // Ownership before the document is parsed: someone else's session is refused as
+        // such, whatever the document holds.
+        self.check_owner(&req.get_ref().session_id, &client)?;
         let r = req.into_inner();
         let doc: ReadoutDoc = serde_json::from_str(&r.json).map_err(|e| {
             Status::invalid_argument(format!(
@@ -523,6 +595,23 @@ impl readouts_server::Readouts for Api {
             state_dim: ro.dim as u32,
             outputs: ro.outputs as u32,
             lambda: ro.lambda,
+            owner: info.owner,
+            visibility: self.access.readout(&r.session_id).to_proto() as i32,
+        }))
+    }
+
+    async fn set_readout_visibility(
+        &self,
+        req: Request<v1::SetReadoutVisibilityRequest>,
+    ) -> Result<Response<v1::SetReadoutVisibilityResponse>, Status> {
+        auth::layer::note(&req, [&req.get_ref().session_id]);
+        let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
+        let r = req.into_inner();
+        let v = Visibility::from_proto(r.visibility)?;
+        self.check_owner(&r.session_id, &client)?;
+        self.access.set_readout(&r.session_id, v);
+        Ok(Response::new(v1::SetReadoutVisibilityResponse {
+            visibility: v.to_proto() as i32,
         }))
     }
 }
@@ -530,6 +619,9 @@ impl readouts_server::Readouts for Api {
 #[tonic::async_trait]
 impl analysis_server::Analysis for Api {
     async fn compute_ipc(&self, req: Request<v1::IpcRequest>) -> Result<Response<v1::IpcResponse>, Status> {
+        if let Some(v1::ipc_request::Source::RecordingId(id)) = &req.get_ref().source {
+            self.readable_recording(&req, id).await?;
+        }
         let r = req.into_inner();
         let store = self.store.clone();
         let sessions = self.sessions.clone();
@@ -542,6 +634,7 @@ impl analysis_server::Analysis for Api {
         &self,
         req: Request<v1::BifurcationRequest>,
     ) -> Result<Response<v1::BifurcationResponse>, Status> {
+        self.readable_recording(&req, &req.get_ref().recording_id).await?;
         let r = req.into_inner();
         let store = self.store.clone();
         Ok(Response::new(
@@ -554,21 +647,21 @@ impl analysis_server::Analysis for Api {
 impl recordings_server::Recordings for Api {
     async fn list_recordings(
         &self,
-        _req: Request<v1::ListRecordingsRequest>,
+        req: Request<v1::ListRecordingsRequest>,
     ) -> Result<Response<v1::ListRecordingsResponse>, Status> {
+        let p = auth::principal(&req)?;
         let store = self.store.clone();
-        Ok(Response::new(v1::ListRecordingsResponse {
-            recordings: blocking(move || store.list()).await?,
-        }))
+        let mut recordings = blocking(move || store.list()).await?;
+        recordings.retain_mut(|info| self.access.check_recording(&p, info).is_ok());
+        Ok(Response::new(v1::ListRecordingsResponse { recordings }))
     }
 
     async fn describe_recording(
         &self,
         req: Request<v1::DescribeRecordingRequest>,
     ) -> Result<Response<v1::RecordingInfo>, Status> {
-        let store = self.store.clone();
-        let id = req.into_inner().recording_id;
-        Ok(Response::new(blocking(move || store.describe(&id)).await?))
+        let id = req.get_ref().recording_id.clone();
+        Ok(Response::new(self.readable_recording(&req, &id).await?))
     }
 
     type ExportRecordingStream = ReceiverStream<Result<v1::RecordingChunk, Status>>;
@@ -577,6 +670,7 @@ impl recordings_server::Recordings for Api {
         &self,
         req: Request<v1::ExportRecordingRequest>,
     ) -> Result<Response<Self::ExportRecordingStream>, Status> {
+        self.readable_recording(&req, &req.get_ref().recording_id).await?;
         let store = self.store.clone();
         let id = req.into_inner().recording_id;
         let bytes = blocking(move || store.export(&id)).await?;
@@ -595,5 +689,63 @@ impl recordings_server::Recordings for Api {
             }
         });
         Ok(Response::new(ReceiverStream::new(rx)))
+    }
+
+    async fn set_recording_visibility(
+        &self,
+        req: Request<v1::SetRecordingVisibilityRequest>,
+    ) -> Result<Response<v1::RecordingInfo>, Status> {
+        auth::layer::note(&req, [&req.get_ref().recording_id]);
+        let p = auth::principal(&req)?;
+        let r = req.into_inner();
+        let v = Visibility::from_proto(r.visibility)?;
+        let store = self.store.clone();
+        let id = r.recording_id.clone();
+        let mut info = blocking(move || store.describe(&id)).await?;
+        let mine = info.owner == p.name() || (info.owner.is_empty() && p.sees_everything());
+        if !mine && !p.overrides_owners() {
+            return Err(ApiError::PermissionDenied(format!(
+                "recording {} belongs to `{}`, not {}: only its owner (or an admin) shares it",
+                r.recording_id,
+                info.owner,
+                p.describe()
+            ))
+            .into());
+        }
+        self.access.set_recording(&r.recording_id, v, p.name()).await?;
+        info.visibility = v.to_proto() as i32;
+        Ok(Response::new(info))
+    }
+}
+
+impl Api {
+    /// Recording `id`, if `req`'s principal may read it.
+    async fn readable_recording<T>(&self, req: &Request<T>, id: &str) -> Result<v1::RecordingInfo, Status> {
+        let p = auth::principal(req)?;
+        let store = self.store.clone();
+        let rid = id.to_string();
+        let mut info = blocking(move || store.describe(&rid)).await?;
+        self.access.check_recording(&p, &mut info)?;
+        Ok(info)
+    }
+
+    /// PERMISSION_DENIED unless session `id` is `client`'s (NOT_FOUND if there is none).
+    fn check_owner(&self, id: &str, client: &str) -> Result<(), Status> {
+        let owner = self.sessions.info(id)?.owner;
+        if owner != client {
+            return Err(Status::permission_denied(format!(
+                "session {id} belongs to {owner}, not {client}"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Tells the streams of session `id` that an admin took it over (no-op otherwise).
+    fn announce_takeover(&self, acting: &super::acting::Acting, id: &str, action: &str, reason: &str) {
+        if let Some(owner) = &acting.takeover_of {
+            let m = takeover::message(id, owner, acting.principal.name(), action, reason);
+            tracing::warn!("{m}");
+            self.takeovers.announce(id, m);
+        }
     }
 }

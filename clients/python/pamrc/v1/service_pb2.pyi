@@ -32,6 +32,12 @@ class TargetKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     TARGET_KIND_NEXT_INPUT: _ClassVar[TargetKind]
     TARGET_KIND_SENSOR: _ClassVar[TargetKind]
 
+class Visibility(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    VISIBILITY_UNSPECIFIED: _ClassVar[Visibility]
+    VISIBILITY_PRIVATE: _ClassVar[Visibility]
+    VISIBILITY_LAB: _ClassVar[Visibility]
+
 class SessionStateKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
     SESSION_STATE_KIND_UNSPECIFIED: _ClassVar[SessionStateKind]
@@ -68,6 +74,9 @@ PHASE_KIND_CLOSED: PhaseKind
 TARGET_KIND_UNSPECIFIED: TargetKind
 TARGET_KIND_NEXT_INPUT: TargetKind
 TARGET_KIND_SENSOR: TargetKind
+VISIBILITY_UNSPECIFIED: Visibility
+VISIBILITY_PRIVATE: Visibility
+VISIBILITY_LAB: Visibility
 SESSION_STATE_KIND_UNSPECIFIED: SessionStateKind
 SESSION_STATE_KIND_IDLE: SessionStateKind
 SESSION_STATE_KIND_RUNNING: SessionStateKind
@@ -113,12 +122,14 @@ class WatchRigsRequest(_message.Message):
     def __init__(self) -> None: ...
 
 class RigChange(_message.Message):
-    __slots__ = ("kind", "rig")
+    __slots__ = ("kind", "rig", "reason")
     KIND_FIELD_NUMBER: _ClassVar[int]
     RIG_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
     kind: RigChangeKind
     rig: RigState
-    def __init__(self, kind: _Optional[_Union[RigChangeKind, str]] = ..., rig: _Optional[_Union[RigState, _Mapping]] = ...) -> None: ...
+    reason: str
+    def __init__(self, kind: _Optional[_Union[RigChangeKind, str]] = ..., rig: _Optional[_Union[RigState, _Mapping]] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class StreamSamplesRequest(_message.Message):
     __slots__ = ("rig_ids",)
@@ -177,10 +188,12 @@ class RenewRigRequest(_message.Message):
     def __init__(self, rig_id: _Optional[str] = ..., ttl_ms: _Optional[int] = ...) -> None: ...
 
 class ReleaseRigRequest(_message.Message):
-    __slots__ = ("rig_id",)
+    __slots__ = ("rig_id", "reason")
     RIG_ID_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
     rig_id: str
-    def __init__(self, rig_id: _Optional[str] = ...) -> None: ...
+    reason: str
+    def __init__(self, rig_id: _Optional[str] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class ReleaseRigResponse(_message.Message):
     __slots__ = ()
@@ -356,7 +369,7 @@ class RidgeSettings(_message.Message):
     def __init__(self, lambda_grid: _Optional[_Iterable[float]] = ..., **kwargs) -> None: ...
 
 class CreateSessionRequest(_message.Message):
-    __slots__ = ("rig_ids", "sensors", "clamp_min_mpa", "clamp_max_mpa", "ridge", "record", "reset_seed", "tau_s", "load_n")
+    __slots__ = ("rig_ids", "sensors", "clamp_min_mpa", "clamp_max_mpa", "ridge", "record", "reset_seed", "tau_s", "load_n", "visibility")
     RIG_IDS_FIELD_NUMBER: _ClassVar[int]
     SENSORS_FIELD_NUMBER: _ClassVar[int]
     CLAMP_MIN_MPA_FIELD_NUMBER: _ClassVar[int]
@@ -366,6 +379,7 @@ class CreateSessionRequest(_message.Message):
     RESET_SEED_FIELD_NUMBER: _ClassVar[int]
     TAU_S_FIELD_NUMBER: _ClassVar[int]
     LOAD_N_FIELD_NUMBER: _ClassVar[int]
+    VISIBILITY_FIELD_NUMBER: _ClassVar[int]
     rig_ids: _containers.RepeatedScalarFieldContainer[str]
     sensors: _containers.RepeatedScalarFieldContainer[str]
     clamp_min_mpa: float
@@ -375,7 +389,8 @@ class CreateSessionRequest(_message.Message):
     reset_seed: int
     tau_s: float
     load_n: float
-    def __init__(self, rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., record: _Optional[bool] = ..., reset_seed: _Optional[int] = ..., tau_s: _Optional[float] = ..., load_n: _Optional[float] = ...) -> None: ...
+    visibility: Visibility
+    def __init__(self, rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., record: _Optional[bool] = ..., reset_seed: _Optional[int] = ..., tau_s: _Optional[float] = ..., load_n: _Optional[float] = ..., visibility: _Optional[_Union[Visibility, str]] = ...) -> None: ...
 
 class SessionInfo(_message.Message):
     __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa")
@@ -593,20 +608,38 @@ class ProtocolEvent(_message.Message):
     def __init__(self, started: _Optional[_Union[SessionInfo, _Mapping]] = ..., progress: _Optional[_Union[Progress, _Mapping]] = ..., phase_done: _Optional[_Union[PhaseResult, _Mapping]] = ..., step: _Optional[_Union[StepEvent, _Mapping]] = ..., finished: _Optional[_Union[SessionInfo, _Mapping]] = ...) -> None: ...
 
 class StopSessionRequest(_message.Message):
-    __slots__ = ("session_id",)
+    __slots__ = ("session_id", "reason")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
     session_id: str
-    def __init__(self, session_id: _Optional[str] = ...) -> None: ...
+    reason: str
+    def __init__(self, session_id: _Optional[str] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class DeleteSessionRequest(_message.Message):
-    __slots__ = ("session_id",)
+    __slots__ = ("session_id", "reason")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
     session_id: str
-    def __init__(self, session_id: _Optional[str] = ...) -> None: ...
+    reason: str
+    def __init__(self, session_id: _Optional[str] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class DeleteSessionResponse(_message.Message):
     __slots__ = ()
     def __init__(self) -> None: ...
+
+class SetReadoutVisibilityRequest(_message.Message):
+    __slots__ = ("session_id", "visibility")
+    SESSION_ID_FIELD_NUMBER: _ClassVar[int]
+    VISIBILITY_FIELD_NUMBER: _ClassVar[int]
+    session_id: str
+    visibility: Visibility
+    def __init__(self, session_id: _Optional[str] = ..., visibility: _Optional[_Union[Visibility, str]] = ...) -> None: ...
+
+class SetReadoutVisibilityResponse(_message.Message):
+    __slots__ = ("visibility",)
+    VISIBILITY_FIELD_NUMBER: _ClassVar[int]
+    visibility: Visibility
+    def __init__(self, visibility: _Optional[_Union[Visibility, str]] = ...) -> None: ...
 
 class GetReadoutRequest(_message.Message):
     __slots__ = ("session_id",)
@@ -623,15 +656,19 @@ class PutReadoutRequest(_message.Message):
     def __init__(self, session_id: _Optional[str] = ..., json: _Optional[str] = ...) -> None: ...
 
 class ReadoutDocument(_message.Message):
-    __slots__ = ("json", "state_dim", "outputs")
+    __slots__ = ("json", "state_dim", "outputs", "owner", "visibility")
     JSON_FIELD_NUMBER: _ClassVar[int]
     STATE_DIM_FIELD_NUMBER: _ClassVar[int]
     OUTPUTS_FIELD_NUMBER: _ClassVar[int]
     LAMBDA_FIELD_NUMBER: _ClassVar[int]
+    OWNER_FIELD_NUMBER: _ClassVar[int]
+    VISIBILITY_FIELD_NUMBER: _ClassVar[int]
     json: str
     state_dim: int
     outputs: int
-    def __init__(self, json: _Optional[str] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., **kwargs) -> None: ...
+    owner: str
+    visibility: Visibility
+    def __init__(self, json: _Optional[str] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., owner: _Optional[str] = ..., visibility: _Optional[_Union[Visibility, str]] = ..., **kwargs) -> None: ...
 
 class Matrix(_message.Message):
     __slots__ = ("rows", "cols", "values")
@@ -713,6 +750,14 @@ class BifurcationResponse(_message.Message):
     loads: _containers.RepeatedCompositeFieldContainer[LoadBranches]
     def __init__(self, loads: _Optional[_Iterable[_Union[LoadBranches, _Mapping]]] = ...) -> None: ...
 
+class SetRecordingVisibilityRequest(_message.Message):
+    __slots__ = ("recording_id", "visibility")
+    RECORDING_ID_FIELD_NUMBER: _ClassVar[int]
+    VISIBILITY_FIELD_NUMBER: _ClassVar[int]
+    recording_id: str
+    visibility: Visibility
+    def __init__(self, recording_id: _Optional[str] = ..., visibility: _Optional[_Union[Visibility, str]] = ...) -> None: ...
+
 class ListRecordingsRequest(_message.Message):
     __slots__ = ()
     def __init__(self) -> None: ...
@@ -730,7 +775,7 @@ class DescribeRecordingRequest(_message.Message):
     def __init__(self, recording_id: _Optional[str] = ...) -> None: ...
 
 class RecordingInfo(_message.Message):
-    __slots__ = ("recording_id", "session_id", "status", "rows", "columns", "manifest_json", "path")
+    __slots__ = ("recording_id", "session_id", "status", "rows", "columns", "manifest_json", "path", "owner", "visibility")
     RECORDING_ID_FIELD_NUMBER: _ClassVar[int]
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     STATUS_FIELD_NUMBER: _ClassVar[int]
@@ -738,6 +783,8 @@ class RecordingInfo(_message.Message):
     COLUMNS_FIELD_NUMBER: _ClassVar[int]
     MANIFEST_JSON_FIELD_NUMBER: _ClassVar[int]
     PATH_FIELD_NUMBER: _ClassVar[int]
+    OWNER_FIELD_NUMBER: _ClassVar[int]
+    VISIBILITY_FIELD_NUMBER: _ClassVar[int]
     recording_id: str
     session_id: str
     status: RecordingStatus
@@ -745,7 +792,9 @@ class RecordingInfo(_message.Message):
     columns: _containers.RepeatedScalarFieldContainer[str]
     manifest_json: str
     path: str
-    def __init__(self, recording_id: _Optional[str] = ..., session_id: _Optional[str] = ..., status: _Optional[_Union[RecordingStatus, str]] = ..., rows: _Optional[int] = ..., columns: _Optional[_Iterable[str]] = ..., manifest_json: _Optional[str] = ..., path: _Optional[str] = ...) -> None: ...
+    owner: str
+    visibility: Visibility
+    def __init__(self, recording_id: _Optional[str] = ..., session_id: _Optional[str] = ..., status: _Optional[_Union[RecordingStatus, str]] = ..., rows: _Optional[int] = ..., columns: _Optional[_Iterable[str]] = ..., manifest_json: _Optional[str] = ..., path: _Optional[str] = ..., owner: _Optional[str] = ..., visibility: _Optional[_Union[Visibility, str]] = ...) -> None: ...
 
 class ExportRecordingRequest(_message.Message):
     __slots__ = ("recording_id",)

@@ -1006,6 +1006,11 @@ class ReadoutsStub:
                 request_serializer=pamrc_dot_v1_dot_service__pb2.PutReadoutRequest.SerializeToString,
                 response_deserializer=pamrc_dot_v1_dot_service__pb2.ReadoutDocument.FromString,
                 _registered_method=True)
+        self.SetReadoutVisibility = channel.unary_unary(
+                '/pamrc.v1.Readouts/SetReadoutVisibility',
+                request_serializer=pamrc_dot_v1_dot_service__pb2.SetReadoutVisibilityRequest.SerializeToString,
+                response_deserializer=pamrc_dot_v1_dot_service__pb2.SetReadoutVisibilityResponse.FromString,
+                _registered_method=True)
 
 
 class ReadoutsServicer:
@@ -1016,13 +1021,22 @@ class ReadoutsServicer:
     """
 
     def GetReadout(self, request, context):
-        """Missing associated documentation comment in .proto file."""
+        """The owner's, a shared one, or any as an admin. observer.
+        """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
     def PutReadout(self, request, context):
-        """Missing associated documentation comment in .proto file."""
+        """The session's owner (or an admin); checked before the document is parsed. operator.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def SetReadoutVisibility(self, request, context):
+        """Shares the session's readout with the lab, or makes it private again. operator.
+        """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
@@ -1039,6 +1053,11 @@ def add_ReadoutsServicer_to_server(servicer, server):
                     servicer.PutReadout,
                     request_deserializer=pamrc_dot_v1_dot_service__pb2.PutReadoutRequest.FromString,
                     response_serializer=pamrc_dot_v1_dot_service__pb2.ReadoutDocument.SerializeToString,
+            ),
+            'SetReadoutVisibility': grpc.unary_unary_rpc_method_handler(
+                    servicer.SetReadoutVisibility,
+                    request_deserializer=pamrc_dot_v1_dot_service__pb2.SetReadoutVisibilityRequest.FromString,
+                    response_serializer=pamrc_dot_v1_dot_service__pb2.SetReadoutVisibilityResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -1099,6 +1118,33 @@ class Readouts:
             '/pamrc.v1.Readouts/PutReadout',
             pamrc_dot_v1_dot_service__pb2.PutReadoutRequest.SerializeToString,
             pamrc_dot_v1_dot_service__pb2.ReadoutDocument.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def SetReadoutVisibility(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/pamrc.v1.Readouts/SetReadoutVisibility',
+            pamrc_dot_v1_dot_service__pb2.SetReadoutVisibilityRequest.SerializeToString,
+            pamrc_dot_v1_dot_service__pb2.SetReadoutVisibilityResponse.FromString,
             options,
             channel_credentials,
             insecure,
@@ -1267,6 +1313,11 @@ class RecordingsStub:
                 request_serializer=pamrc_dot_v1_dot_service__pb2.ExportRecordingRequest.SerializeToString,
                 response_deserializer=pamrc_dot_v1_dot_service__pb2.RecordingChunk.FromString,
                 _registered_method=True)
+        self.SetRecordingVisibility = channel.unary_unary(
+                '/pamrc.v1.Recordings/SetRecordingVisibility',
+                request_serializer=pamrc_dot_v1_dot_service__pb2.SetRecordingVisibilityRequest.SerializeToString,
+                response_deserializer=pamrc_dot_v1_dot_service__pb2.RecordingInfo.FromString,
+                _registered_method=True)
 
 
 class RecordingsServicer:
@@ -1277,7 +1328,8 @@ class RecordingsServicer:
     """
 
     def ListRecordings(self, request, context):
-        """Missing associated documentation comment in .proto file."""
+        """The caller's recordings, those shared with the lab, and (admins) all. observer.
+        """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
@@ -1290,6 +1342,14 @@ class RecordingsServicer:
 
     def ExportRecording(self, request, context):
         """The recording as one Parquet file, streamed in chunks.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def SetRecordingVisibility(self, request, context):
+        """Shares a recording with the lab, or makes it private again (its owner, or an admin).
+        operator.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -1312,6 +1372,11 @@ def add_RecordingsServicer_to_server(servicer, server):
                     servicer.ExportRecording,
                     request_deserializer=pamrc_dot_v1_dot_service__pb2.ExportRecordingRequest.FromString,
                     response_serializer=pamrc_dot_v1_dot_service__pb2.RecordingChunk.SerializeToString,
+            ),
+            'SetRecordingVisibility': grpc.unary_unary_rpc_method_handler(
+                    servicer.SetRecordingVisibility,
+                    request_deserializer=pamrc_dot_v1_dot_service__pb2.SetRecordingVisibilityRequest.FromString,
+                    response_serializer=pamrc_dot_v1_dot_service__pb2.RecordingInfo.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -1399,6 +1464,33 @@ class Recordings:
             '/pamrc.v1.Recordings/ExportRecording',
             pamrc_dot_v1_dot_service__pb2.ExportRecordingRequest.SerializeToString,
             pamrc_dot_v1_dot_service__pb2.RecordingChunk.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def SetRecordingVisibility(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/pamrc.v1.Recordings/SetRecordingVisibility',
+            pamrc_dot_v1_dot_service__pb2.SetRecordingVisibilityRequest.SerializeToString,
+            pamrc_dot_v1_dot_service__pb2.RecordingInfo.FromString,
             options,
             channel_credentials,
             insecure,
