@@ -151,7 +151,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     });
     let source: Box<dyn RigSource> = match (&target, args.rig.as_str()) {
         (Some(t), "sim") => {
-            let rig = ServerRig::connect_with(t.config(), &t.rig)?;
+            let rig = ServerRig::connect(t.config(), &t.rig)?;
             Box::new(SharedRig::new(rig, &format!("server:{}/{}", t.addr, t.rig)))
         }
         (Some(_), other) => {

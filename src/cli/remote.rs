@@ -191,23 +191,13 @@ impl ServerTarget {
 
 impl ClosedLoopRunner for ServerTarget {
     fn run_closed(&self, p: Protocol, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
-        closed_through_server_with(self.config(), &self.rig, p, ctx, st)
+        closed_through_server(self.config(), &self.rig, p, ctx, st)
     }
 }
 
-/// Runs closed-loop protocol `p` through the server and analyses it into `st`.
+/// Runs closed-loop protocol `p` through the server of `config` (address, API key, TLS)
+/// and analyses it into `st`.
 pub fn closed_through_server(
-    addr: &str,
-    rig: &str,
-    p: Protocol,
-    ctx: &Context<'_>,
-    st: &Staging,
-) -> Result<Outcome, ExperimentError> {
-    closed_through_server_with(ClientConfig::new(addr).client_id("pamrc-experiment"), rig, p, ctx, st)
-}
-
-/// [`closed_through_server`] with a client configuration (API key, TLS).
-pub fn closed_through_server_with(
     config: ClientConfig,
     rig: &str,
     p: Protocol,
@@ -263,21 +253,14 @@ fn info_of(info: cproto::RigInfo) -> Result<RigInfo, String> {
 }
 
 impl ServerRig {
-    /// Acquires rig `id` on the server at `addr` as `client_id`.
-    pub fn connect(addr: &str, id: &str, client_id: &str) -> Result<Self, RigError> {
-        Self::connect_with(ClientConfig::new(addr).client_id(client_id), id)
-    }
-
     /// Acquires rig `id` on the server of `config` (API key, TLS).
-    pub fn connect_with(config: ClientConfig, id: &str) -> Result<Self, RigError> {
+    pub fn connect(config: ClientConfig, id: &str) -> Result<Self, RigError> {
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
             .map_err(|e| server_rig_err(id, e))?;
         let (client, info) = rt.block_on(async {
-            let client = Client::connect_with(config)
-                .await
-                .map_err(|e| server_rig_err(id, e))?;
+            let client = Client::connect_with(config).await.map_err(|e| server_rig_err(id, e))?;
             client.acquire(id, 600_000).await.map_err(|e| server_rig_err(id, e))?;
             let rigs = client.rigs().await.map_err(|e| server_rig_err(id, e))?;
             let state = rigs

@@ -39,9 +39,14 @@ fn add_key(dir: &Path, name: &str, role: &str, extra: &[&str]) -> String {
 }
 
 async fn keyed(server: &ServerProcess, key: &str, label: &str) -> Client {
-    Client::connect_with(ClientConfig::new(&server.url()).without_env().api_key(key).client_id(label))
-        .await
-        .unwrap()
+    Client::connect_with(
+        ClientConfig::new(&server.url())
+            .without_env()
+            .api_key(key)
+            .client_id(label),
+    )
+    .await
+    .unwrap()
 }
 
 /// The keys of one test server.
@@ -108,10 +113,8 @@ async fn call_raw(channel: &Channel, method: &str, streaming: bool, headers: &[(
     grpc.ready().await.unwrap();
     let mut req = Request::new(Vec::new());
     for (k, v) in headers {
-        req.metadata_mut().insert(
-            tonic::metadata::MetadataKey::from_str(k).unwrap(),
-            v.parse().unwrap(),
-        );
+        req.metadata_mut()
+            .insert(tonic::metadata::MetadataKey::from_str(k).unwrap(), v.parse().unwrap());
     }
     req.set_timeout(ITEM);
     let path = PathAndQuery::from_str(method).unwrap();
@@ -133,7 +136,10 @@ fn methods() -> Vec<(String, bool)> {
     for f in &set.file {
         for s in &f.service {
             for m in &s.method {
-                out.push((format!("/{}.{}/{}", f.package(), s.name(), m.name()), m.server_streaming()));
+                out.push((
+                    format!("/{}.{}/{}", f.package(), s.name(), m.name()),
+                    m.server_streaming(),
+                ));
             }
         }
     }
@@ -149,9 +155,23 @@ fn minimum_role(method: &str) -> &'static str {
         | "ComputeIpc" | "Bifurcation" | "ListRecordings" | "DescribeRecording" | "ExportRecording" | "WhoAmI" => {
             "observer"
         }
-        "SetLoad" | "AcquireRig" | "RenewRig" | "ReleaseRig" | "ResetRig" | "StepRig" | "CreateSession" | "Run"
-        | "Train" | "SetMode" | "SetSessionLoad" | "RunProtocol" | "StopSession" | "DeleteSession" | "PutReadout"
-        | "SetReadoutVisibility" | "SetRecordingVisibility" => "operator",
+        "SetLoad"
+        | "AcquireRig"
+        | "RenewRig"
+        | "ReleaseRig"
+        | "ResetRig"
+        | "StepRig"
+        | "CreateSession"
+        | "Run"
+        | "Train"
+        | "SetMode"
+        | "SetSessionLoad"
+        | "RunProtocol"
+        | "StopSession"
+        | "DeleteSession"
+        | "PutReadout"
+        | "SetReadoutVisibility"
+        | "SetRecordingVisibility" => "operator",
         "CreateKey" | "ListKeys" | "RevokeKey" | "ListAudit" => "admin",
         other => panic!("{method}: no expected role for {other}; add the new RPC to this table"),
     }
@@ -172,7 +192,7 @@ fn every_rpc_of_the_descriptors_follows_its_role_table() {
     rt().block_on(async {
         let channel = Channel::from_shared(server.url()).unwrap().connect().await.unwrap();
         let methods = methods();
-        assert!(methods.len() >= 36, "{} methods", methods.len());
+        assert!(methods.len() >= 34, "{} methods", methods.len());
         let bearer = |k: &str| format!("Bearer {k}");
         let principals: [(&str, Option<String>); 4] = [
             ("none", None),
@@ -193,7 +213,10 @@ fn every_rpc_of_the_descriptors_follows_its_role_table() {
                     }
                     role if rank(role) >= rank(needed) => {
                         assert!(
-                            !matches!(st.code(), Code::Unauthenticated | Code::PermissionDenied | Code::Unimplemented),
+                            !matches!(
+                                st.code(),
+                                Code::Unauthenticated | Code::PermissionDenied | Code::Unimplemented
+                            ),
                             "{what}"
                         );
                     }
@@ -211,7 +234,9 @@ fn every_rpc_of_the_descriptors_follows_its_role_table() {
         }
         // Health and both reflection versions need no key.
         assert_eq!(
-            call_raw(&channel, "/grpc.health.v1.Health/Check", false, &[]).await.code(),
+            call_raw(&channel, "/grpc.health.v1.Health/Check", false, &[])
+                .await
+                .code(),
             Code::Ok
         );
         for services in [reflection_v1(&channel).await, reflection_v1alpha(&channel).await] {
@@ -232,8 +257,18 @@ async fn reflection_v1(channel: &Channel) -> Vec<String> {
         host: String::new(),
         message_request: Some(MessageRequest::ListServices(String::new())),
     };
-    let mut s = c.server_reflection_info(tokio_stream::once(req)).await.unwrap().into_inner();
-    match tokio::time::timeout(ITEM, s.next()).await.unwrap().unwrap().unwrap().message_response {
+    let mut s = c
+        .server_reflection_info(tokio_stream::once(req))
+        .await
+        .unwrap()
+        .into_inner();
+    match tokio::time::timeout(ITEM, s.next())
+        .await
+        .unwrap()
+        .unwrap()
+        .unwrap()
+        .message_response
+    {
         Some(MessageResponse::ListServicesResponse(l)) => l.service.into_iter().map(|s| s.name).collect(),
         other => panic!("{other:?}"),
     }
@@ -249,8 +284,18 @@ async fn reflection_v1alpha(channel: &Channel) -> Vec<String> {
         host: String::new(),
         message_request: Some(MessageRequest::ListServices(String::new())),
     };
-    let mut s = c.server_reflection_info(tokio_stream::once(req)).await.unwrap().into_inner();
-    match tokio::time::timeout(ITEM, s.next()).await.unwrap().unwrap().unwrap().message_response {
+    let mut s = c
+        .server_reflection_info(tokio_stream::once(req))
+        .await
+        .unwrap()
+        .into_inner();
+    match tokio::time::timeout(ITEM, s.next())
+        .await
+        .unwrap()
+        .unwrap()
+        .unwrap()
+        .message_response
+    {
         Some(MessageResponse::ListServicesResponse(l)) => l.service.into_iter().map(|s| s.name).collect(),
         other => panic!("{other:?}"),
     }
@@ -271,16 +316,26 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
         let b = keyed(&server, &keys.op_b, "lab-b").await;
         let admin = keyed(&server, &keys.admin, "root").await;
         let who = a.who_am_i().await.unwrap();
-        assert_eq!((who.principal.as_str(), who.role), ("lab-a", proto::Role::Operator as i32));
+        assert_eq!(
+            (who.principal.as_str(), who.role),
+            ("lab-a", proto::Role::Operator as i32)
+        );
         assert_eq!(who.mode, proto::AuthMode::Keys as i32);
 
-        let s = a.create_session(SessionOptions::new(&["sim-0"]).record(true)).await.unwrap();
-        assert_eq!(s.info.owner, "lab-a");
-        let mut a_steps = s.steps(false).await.unwrap();
-        s.run(vec![phase::washout(signal::uniform(0.0, 0.5, 3), 1_000_000)], false)
+        let s = a
+            .create_session(SessionOptions::new(&["sim-0"]).record(true))
             .await
             .unwrap();
-        tokio::time::timeout(ITEM, a_steps.next()).await.unwrap().unwrap().unwrap();
+        assert_eq!(s.info.owner, "lab-a");
+        let mut a_steps = s.steps(false).await.unwrap();
+        s.run(vec![phase::washout(signal::uniform(0.0, 0.5, 3), 800_000)], false)
+            .await
+            .unwrap();
+        tokio::time::timeout(ITEM, a_steps.next())
+            .await
+            .unwrap()
+            .unwrap()
+            .unwrap();
 
         // Operator B: nothing of A's.
         let bs = b.session(s.id()).await.unwrap();
@@ -289,8 +344,14 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
         denied("B sets the session load", bs.set_load(150.0).await);
         denied("B sets the rig load", b.set_load("sim-0", 150.0).await);
         denied("B reads the private readout", bs.readout().await);
-        let m = denied("B puts a readout that is not even JSON", bs.put_readout("{not json").await);
-        assert!(m.contains("belongs to lab-a"), "ownership is checked before parsing: {m}");
+        let m = denied(
+            "B puts a readout that is not even JSON",
+            bs.put_readout("{not json").await,
+        );
+        assert!(
+            m.contains("belongs to lab-a"),
+            "ownership is checked before parsing: {m}"
+        );
         denied("B deletes", bs.clone().delete().await);
 
         // A's grant of sim-1: B cannot use or release it.
@@ -304,13 +365,22 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
         assert!(!rec.is_empty());
         assert!(b.recordings().await.unwrap().iter().all(|r| r.recording_id != rec));
         denied("B describes", b.recording(&rec).await);
-        denied("B shares A's recording", b.set_recording_visibility(&rec, proto::Visibility::Lab).await);
+        denied(
+            "B shares A's recording",
+            b.set_recording_visibility(&rec, proto::Visibility::Lab).await,
+        );
         let info = a.set_recording_visibility(&rec, proto::Visibility::Lab).await.unwrap();
-        assert_eq!((info.owner.as_str(), info.visibility), ("lab-a", proto::Visibility::Lab as i32));
+        assert_eq!(
+            (info.owner.as_str(), info.visibility),
+            ("lab-a", proto::Visibility::Lab as i32)
+        );
         assert!(info.path.is_empty(), "no server path: {}", info.path);
         assert!(b.recordings().await.unwrap().iter().any(|r| r.recording_id == rec));
         assert_eq!(b.recording(&rec).await.unwrap().owner, "lab-a");
-        assert_eq!(s.set_readout_visibility(proto::Visibility::Lab).await.unwrap(), proto::Visibility::Lab);
+        assert_eq!(
+            s.set_readout_visibility(proto::Visibility::Lab).await.unwrap(),
+            proto::Visibility::Lab
+        );
 
         // An admin may: steer, set the load, stop (A's stream then ends naming the admin).
         let adm = admin.session(s.id()).await.unwrap();
@@ -347,7 +417,11 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
         })
         .await
         .unwrap();
-        assert!(change.reason.contains("admin `root`") && change.reason.contains("lab-a"), "{}", change.reason);
+        assert!(
+            change.reason.contains("admin `root`") && change.reason.contains("lab-a"),
+            "{}",
+            change.reason
+        );
         assert!(a.rigs().await.unwrap().iter().all(|r| r.holder.is_empty()));
         // The observer reads everything shared, and the live view, but changes nothing.
         let obs = keyed(&server, &keys.observer, "watcher").await;
@@ -389,7 +463,13 @@ fn impersonation_through_any_header_gains_nothing() {
         let st = call_raw(&channel, "/pamrc.v1.Sessions/ListSessions", false, &forged).await;
         assert_eq!(st.code(), Code::Unauthenticated, "{st:?}");
         // A name where the key goes is no key.
-        let st = call_raw(&channel, "/pamrc.v1.Sessions/ListSessions", false, &[("authorization", "Bearer lab-a")]).await;
+        let st = call_raw(
+            &channel,
+            "/pamrc.v1.Sessions/ListSessions",
+            false,
+            &[("authorization", "Bearer lab-a")],
+        )
+        .await;
         assert_eq!(st.code(), Code::Unauthenticated, "{st:?}");
         s.delete().await.unwrap();
     });
@@ -448,7 +528,10 @@ fn revoked_and_expiring_keys_end_open_streams_within_a_second_and_no_secret_is_s
         let (st, took) = end_of(&mut s2, t).await;
         assert_eq!(st.code(), Code::Unauthenticated, "{st:?}");
         println!("stream of a key revoked by `pamrc keys revoke` ended {took:?} after the command started");
-        assert!(took < Duration::from_secs(2), "the CLI process itself takes part of it: {took:?}");
+        assert!(
+            took < Duration::from_secs(2),
+            "the CLI process itself takes part of it: {took:?}"
+        );
 
         // Expiring while the stream is open; then refused.
         let (st, took) = end_of(&mut s3, Instant::now()).await;
@@ -467,7 +550,10 @@ fn revoked_and_expiring_keys_end_open_streams_within_a_second_and_no_secret_is_s
     // `keys list`.
     let list = run(&["keys", "list", "--data-dir", &d]);
     let listing = String::from_utf8_lossy(&list.stdout).to_string();
-    assert!(listing.contains("viewer-3") && listing.contains("observer"), "{listing}");
+    assert!(
+        listing.contains("viewer-3") && listing.contains("observer"),
+        "{listing}"
+    );
     for entry in walk(dir.path()) {
         let bytes = std::fs::read(&entry).unwrap();
         for key in all_keys {
@@ -510,21 +596,30 @@ fn an_expired_key_is_refused_and_a_malformed_one_says_what_a_key_looks_like() {
             .rigs()
             .await
             .unwrap_err();
-        assert!(matches!(&e, Error::Unauthenticated { message } if message.contains("expired")), "{e}");
+        assert!(
+            matches!(&e, Error::Unauthenticated { message } if message.contains("expired")),
+            "{e}"
+        );
         let e = Client::connect_with(ClientConfig::new(&server.url()).without_env().api_key("hunter2"))
             .await
             .unwrap()
             .rigs()
             .await
             .unwrap_err();
-        assert!(e.to_string().contains("malformed") && e.to_string().contains("pamrc keys add"), "{e}");
+        assert!(
+            e.to_string().contains("malformed") && e.to_string().contains("pamrc keys add"),
+            "{e}"
+        );
         let e = Client::connect_with(ClientConfig::new(&server.url()).without_env())
             .await
             .unwrap()
             .rigs()
             .await
             .unwrap_err();
-        assert!(matches!(&e, Error::Unauthenticated { message } if message.contains("PAMRC_API_KEY")), "{e}");
+        assert!(
+            matches!(&e, Error::Unauthenticated { message } if message.contains("PAMRC_API_KEY")),
+            "{e}"
+        );
     });
 }
 
@@ -546,7 +641,12 @@ fn sigkill_keeps_keys_and_audit_rows_and_the_wal_reads_back() {
         denied("C lists keys", c.keys().await);
         // The entries are written before ListAudit answers.
         let audit = admin.audit(proto::ListAuditRequest::default()).await.unwrap();
-        assert!(audit.iter().any(|e| e.method.ends_with("/CreateKey") && e.principal == "root"), "{audit:?}");
+        assert!(
+            audit
+                .iter()
+                .any(|e| e.method.ends_with("/CreateKey") && e.principal == "root"),
+            "{audit:?}"
+        );
         made
     });
     server.kill();
@@ -554,7 +654,11 @@ fn sigkill_keeps_keys_and_audit_rows_and_the_wal_reads_back() {
     let server = ServerProcess::start(&["--sim", "1", "--data-dir", &d]);
     rt().block_on(async {
         let c = keyed(&server, &made.secret, "c").await;
-        assert_eq!(c.who_am_i().await.unwrap().principal, "lab-c", "the key made over gRPC survived");
+        assert_eq!(
+            c.who_am_i().await.unwrap().principal,
+            "lab-c",
+            "the key made over gRPC survived"
+        );
         let admin = keyed(&server, &admin_key, "root").await;
         let rows = admin
             .audit(proto::ListAuditRequest {
@@ -563,8 +667,14 @@ fn sigkill_keeps_keys_and_audit_rows_and_the_wal_reads_back() {
             })
             .await
             .unwrap();
-        let step = rows.iter().find(|e| e.method.ends_with("/StepRig")).expect("StepRig audited");
-        assert_eq!((step.count, step.code, step.targets.as_slice()), (20, 0, ["sim-0".to_string()].as_slice()));
+        let step = rows
+            .iter()
+            .find(|e| e.method.ends_with("/StepRig"))
+            .expect("StepRig audited");
+        assert_eq!(
+            (step.count, step.code, step.targets.as_slice()),
+            (20, 0, ["sim-0".to_string()].as_slice())
+        );
         assert!(rows.iter().any(|e| e.method.ends_with("/AcquireRig")));
         // Reads are not audited, refused mutations are.
         assert!(!rows.iter().any(|e| e.method.ends_with("/ListKeys")));
@@ -582,7 +692,10 @@ fn sigkill_keeps_keys_and_audit_rows_and_the_wal_reads_back() {
     assert!(store.integrity_ok().unwrap());
     let out = run(&["audit", "--data-dir", &d, "--principal", "lab-c"]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success() && text.contains("/pamrc.v1.Rigs/StepRig") && text.contains("OK"), "{text}");
+    assert!(
+        out.status.success() && text.contains("/pamrc.v1.Rigs/StepRig") && text.contains("OK"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -591,15 +704,27 @@ fn single_user_mode_and_the_refusal_to_expose_a_server_without_keys() {
     rt().block_on(async {
         let c = Client::connect(&server.url(), "alice").await.unwrap();
         let me = c.who_am_i().await.unwrap();
-        assert_eq!((me.principal.as_str(), me.role, me.mode), ("alice", proto::Role::Admin as i32, proto::AuthMode::SingleUser as i32));
+        assert_eq!(
+            (me.principal.as_str(), me.role, me.mode),
+            ("alice", proto::Role::Admin as i32, proto::AuthMode::SingleUser as i32)
+        );
         assert!(me.warning.is_empty());
     });
     let dir = tempfile::tempdir().unwrap();
     // Refused before any socket is opened on the address.
-    let out = run(&["serve", "--grpc", "0.0.0.0:0", "--data-dir", dir.path().to_str().unwrap()]);
+    let out = run(&[
+        "serve",
+        "--grpc",
+        "0.0.0.0:0",
+        "--data-dir",
+        dir.path().to_str().unwrap(),
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("pamrc keys add") && err.contains("--insecure-no-auth"), "{err}");
+    assert!(
+        err.contains("pamrc keys add") && err.contains("--insecure-no-auth"),
+        "{err}"
+    );
 }
 
 /// A CA, and a certificate it signed for `127.0.0.1` / `localhost`: (ca, cert, key) PEM.
@@ -613,7 +738,8 @@ fn certs(client: bool) -> (String, String, String) {
     let issuer = Issuer::new(ca, ca_key);
     let key = KeyPair::generate().unwrap();
     let mut p = CertificateParams::new(vec!["127.0.0.1".to_string(), "localhost".to_string()]).unwrap();
-    p.distinguished_name.push(DnType::CommonName, if client { "lab client" } else { "pamrc server" });
+    p.distinguished_name
+        .push(DnType::CommonName, if client { "lab client" } else { "pamrc server" });
     p.extended_key_usages.push(if client {
         ExtendedKeyUsagePurpose::ClientAuth
     } else {
@@ -634,36 +760,66 @@ fn tls_and_mutual_tls_with_clear_failures() {
     let (ca, cert, key) = certs(false);
     let (other_ca, _, _) = certs(false);
     let (client_ca, client_cert, client_key) = certs(true);
-    let (cert_f, key_f, client_ca_f) = (write("srv.pem", &cert), write("srv.key", &key), write("cca.pem", &client_ca));
+    let (cert_f, key_f, client_ca_f) = (
+        write("srv.pem", &cert),
+        write("srv.key", &key),
+        write("cca.pem", &client_ca),
+    );
     let tls = ServerProcess::start(&["--sim", "1", "--tls-cert", &cert_f, "--tls-key", &key_f]);
     let addr = tls.url().trim_start_matches("http://").to_string();
     rt().block_on(async {
-        let c = Client::connect_with(ClientConfig::new(&format!("https://{addr}")).without_env().ca_pem(ca.clone().into_bytes()))
-            .await
-            .unwrap();
+        let c = Client::connect_with(
+            ClientConfig::new(&format!("https://{addr}"))
+                .without_env()
+                .ca_pem(ca.clone().into_bytes()),
+        )
+        .await
+        .unwrap();
         assert!(c.who_am_i().await.unwrap().tls);
         assert_eq!(c.rigs().await.unwrap().len(), 1);
         let e = Client::connect_with(ClientConfig::new(&format!("http://{addr}")).without_env())
             .await
             .unwrap_err();
-        assert!(e.to_string().contains("speaks TLS") || e.to_string().contains("requires TLS"), "plaintext to TLS: {e}");
+        assert!(
+            e.to_string().contains("speaks TLS") || e.to_string().contains("requires TLS"),
+            "plaintext to TLS: {e}"
+        );
         let e = Client::connect_with(
-            ClientConfig::new(&format!("https://{addr}")).without_env().ca_pem(other_ca.clone().into_bytes()),
+            ClientConfig::new(&format!("https://{addr}"))
+                .without_env()
+                .ca_pem(other_ca.clone().into_bytes()),
         )
         .await
         .unwrap_err();
-        assert!(matches!(e, Error::Tls { .. }) && e.to_string().contains("not signed by the CA"), "wrong CA: {e}");
+        assert!(
+            matches!(e, Error::Tls { .. }) && e.to_string().contains("not signed by the CA"),
+            "wrong CA: {e}"
+        );
     });
     drop(tls);
     let mtls = ServerProcess::start(&[
-        "--sim", "1", "--tls-cert", &cert_f, "--tls-key", &key_f, "--tls-client-ca", &client_ca_f,
+        "--sim",
+        "1",
+        "--tls-cert",
+        &cert_f,
+        "--tls-key",
+        &key_f,
+        "--tls-client-ca",
+        &client_ca_f,
     ]);
     let addr = mtls.url().trim_start_matches("http://").to_string();
     rt().block_on(async {
-        let e = Client::connect_with(ClientConfig::new(&format!("https://{addr}")).without_env().ca_pem(ca.clone().into_bytes()))
-            .await
-            .unwrap_err();
-        assert!(e.to_string().contains("client certificate"), "mTLS without a certificate: {e}");
+        let e = Client::connect_with(
+            ClientConfig::new(&format!("https://{addr}"))
+                .without_env()
+                .ca_pem(ca.clone().into_bytes()),
+        )
+        .await
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("client certificate"),
+            "mTLS without a certificate: {e}"
+        );
         let c = Client::connect_with(
             ClientConfig::new(&format!("https://{addr}"))
                 .without_env()

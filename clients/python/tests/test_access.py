@@ -95,7 +95,7 @@ def test_another_operators_session_is_theirs_an_admin_takes_over_and_results_sta
         s = a.create_session("sim-0", record=True)
         assert s.info.owner == "lab-a"
         steps = s.steps(idle_timeout_s=STREAM_IDLE_S)
-        s.washout(pamrc.Uniform(0.0, 0.5, seed=3), 1_000_000, wait=False)
+        s.washout(pamrc.Uniform(0.0, 0.5, seed=3), 800_000, wait=False)
         next(iter(steps))
         theirs = b.session(s.id)
         for attempt in (theirs.stop, lambda: theirs.set_load(150.0), lambda: theirs.put_readout("{not json")):

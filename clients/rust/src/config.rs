@@ -125,7 +125,11 @@ impl ClientConfig {
                 .flatten()
                 .filter(|v| !v.trim().is_empty())
         };
-        let api_key = self.api_key.clone().or_else(|| env(API_KEY_ENV)).map(|k| k.trim().to_string());
+        let api_key = self
+            .api_key
+            .clone()
+            .or_else(|| env(API_KEY_ENV))
+            .map(|k| k.trim().to_string());
         let (scheme, rest) = match self.addr.split_once("://") {
             Some((s, r)) => (Some(s.to_ascii_lowercase()), r.to_string()),
             None => (None, self.addr.clone()),
@@ -307,7 +311,11 @@ mod tests {
             .unwrap();
         assert_eq!(r.url, "https://127.0.0.1:1");
         assert_eq!(r.api_key.as_deref(), Some("pamrc_x"));
-        let e = ClientConfig::new("http://h:1").without_env().ca_pem(vec![]).resolve().unwrap_err();
+        let e = ClientConfig::new("http://h:1")
+            .without_env()
+            .ca_pem(vec![])
+            .resolve()
+            .unwrap_err();
         assert!(e.to_string().contains("use https://h:1"), "{e}");
         let e = ClientConfig::new("https://h:1").without_env().resolve().unwrap_err();
         assert!(e.to_string().contains("no CA certificate"), "{e}");

@@ -41,8 +41,8 @@ use tonic::{Request, Status, Streaming};
 pub use pamrc_proto::v1 as proto;
 
 use proto::{
-    admin_client::AdminClient, analysis_client::AnalysisClient, readouts_client::ReadoutsClient, recordings_client::RecordingsClient,
-    rigs_client::RigsClient, sessions_client::SessionsClient,
+    admin_client::AdminClient, analysis_client::AnalysisClient, readouts_client::ReadoutsClient,
+    recordings_client::RecordingsClient, rigs_client::RigsClient, sessions_client::SessionsClient,
 };
 
 /// Metadata entry that names the client (a display label; a server with keys identifies the
@@ -588,7 +588,12 @@ impl Client {
     }
 
     /// Creates an API key (Admin.CreateKey, admin); the reply's `secret` is shown once.
-    pub async fn create_key(&self, name: &str, role: proto::Role, expires_in: Option<Duration>) -> Result<proto::CreateKeyResponse> {
+    pub async fn create_key(
+        &self,
+        name: &str,
+        role: proto::Role,
+        expires_in: Option<Duration>,
+    ) -> Result<proto::CreateKeyResponse> {
         let r = proto::CreateKeyRequest {
             name: name.into(),
             role: role as i32,
@@ -631,7 +636,11 @@ impl Client {
     }
 
     /// Shares recording `id` with the lab, or makes it private (Recordings.SetRecordingVisibility).
-    pub async fn set_recording_visibility(&self, id: &str, visibility: proto::Visibility) -> Result<proto::RecordingInfo> {
+    pub async fn set_recording_visibility(
+        &self,
+        id: &str,
+        visibility: proto::Visibility,
+    ) -> Result<proto::RecordingInfo> {
         let r = proto::SetRecordingVisibilityRequest {
             recording_id: id.into(),
             visibility: visibility as i32,

@@ -41,7 +41,9 @@ fn audit_entry(r: &AuditRow) -> v1::AuditEntry {
 
 fn unix_ms(name: &str, s: f64) -> Result<Option<i64>, Status> {
     if !s.is_finite() || s < 0.0 {
-        return Err(Status::invalid_argument(format!("{name} must be a finite number of Unix seconds >= 0, got {s}")));
+        return Err(Status::invalid_argument(format!(
+            "{name} must be a finite number of Unix seconds >= 0, got {s}"
+        )));
     }
     Ok((s > 0.0).then(|| (s * 1e3) as i64))
 }
@@ -78,9 +80,8 @@ impl admin_server::Admin for Api {
     async fn create_key(&self, req: Request<v1::CreateKeyRequest>) -> Result<Response<v1::CreateKeyResponse>, Status> {
         let note = auth::AuditNote::of(&req);
         let r = req.into_inner();
-        let role = Role::from_proto(r.role).ok_or_else(|| {
-            Status::invalid_argument("role must be ROLE_OBSERVER, ROLE_OPERATOR or ROLE_ADMIN")
-        })?;
+        let role = Role::from_proto(r.role)
+            .ok_or_else(|| Status::invalid_argument("role must be ROLE_OBSERVER, ROLE_OPERATOR or ROLE_ADMIN"))?;
         let expires = (r.expires_in_s > 0).then(|| Duration::from_secs(r.expires_in_s));
         let (record, secret) = self.auth.create_key(&r.name, role, expires).await?;
         note.add([&record.id, &record.name]);
@@ -123,7 +124,12 @@ impl admin_server::Admin for Api {
             limit: r.limit,
         };
         // Everything queued before this call is written first.
-        let rows = self.auth.store().call(move |s| s.audit(&filter)).await.map_err(super::ApiError::from)?;
+        let rows = self
+            .auth
+            .store()
+            .call(move |s| s.audit(&filter))
+            .await
+            .map_err(super::ApiError::from)?;
         Ok(Response::new(v1::ListAuditResponse {
             entries: rows.iter().map(audit_entry).collect(),
         }))

@@ -365,7 +365,11 @@ impl RecordingStore {
             updated_unix_s: now,
             columns: layout.columns(),
             layout,
-            owner: settings.get("owner").and_then(|o| o.as_str()).unwrap_or_default().to_string(),
+            owner: settings
+                .get("owner")
+                .and_then(|o| o.as_str())
+                .unwrap_or_default()
+                .to_string(),
             session: settings,
         };
         self.write_manifest(&manifest)?;
@@ -589,6 +593,9 @@ mod tests {
         assert!(store.describe("nope").is_err());
         assert!(store.describe("../etc").is_err());
         assert!(info.path.is_empty(), "no server path in a response");
-        assert_eq!(shown(Path::new("/srv/data/recordings/s1-2/parts/p")), "recordings/s1-2/parts/p");
+        assert_eq!(
+            shown(Path::new("/srv/data/recordings/s1-2/parts/p")),
+            "recordings/s1-2/parts/p"
+        );
     }
 }

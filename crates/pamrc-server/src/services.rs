@@ -216,7 +216,11 @@ impl rigs_server::Rigs for Api {
                 "the grant of rig {} held by `{holder}` was force-released by admin `{}` ({})",
                 r.rig_id,
                 acting.principal.name(),
-                if r.reason.is_empty() { "no reason given".to_string() } else { format!("reason: {}", r.reason) }
+                if r.reason.is_empty() {
+                    "no reason given".to_string()
+                } else {
+                    format!("reason: {}", r.reason)
+                }
             ),
             None => String::new(),
         };
@@ -431,7 +435,10 @@ impl sessions_server::Sessions for Api {
             e.skipped = skipped;
             Some(e)
         });
-        Ok(Response::new(Box::pin(EndOnTakeover::new(ReceiverStream::new(rx), takeover))))
+        Ok(Response::new(Box::pin(EndOnTakeover::new(
+            ReceiverStream::new(rx),
+            takeover,
+        ))))
     }
 
     type RunProtocolStream = BoxStream<v1::ProtocolEvent>;

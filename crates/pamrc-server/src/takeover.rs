@@ -33,7 +33,12 @@ impl Takeovers {
 
     /// Ends the streams of `session` with `message`.
     pub fn announce(&self, session: &str, message: String) {
-        if let Some(tx) = self.sessions.lock().unwrap_or_else(PoisonError::into_inner).get(session) {
+        if let Some(tx) = self
+            .sessions
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(session)
+        {
             tx.send_replace(Some(message));
         }
     }
@@ -80,7 +85,11 @@ impl<S> EndOnTakeover<S> {
                 }
             }
         });
-        Self { inner, end, done: false }
+        Self {
+            inner,
+            end,
+            done: false,
+        }
     }
 }
 

@@ -30,8 +30,8 @@ impl std::fmt::Debug for TlsFiles {
 }
 
 fn read(flag: &str, path: &Path, marker: &str) -> ApiResult<Vec<u8>> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| ApiError::InvalidArgument(format!("{flag} {}: {e}", path.display())))?;
+    let bytes =
+        std::fs::read(path).map_err(|e| ApiError::InvalidArgument(format!("{flag} {}: {e}", path.display())))?;
     let text = String::from_utf8_lossy(&bytes);
     if !text.contains("-----BEGIN ") || !text.contains(marker) {
         return Err(ApiError::InvalidArgument(format!(

@@ -111,7 +111,12 @@ pub fn check_name(name: &str) -> StoreResult<()> {
 /// Creates a key for `name` with `role`, valid for `expires_in` (none: forever): draws the
 /// secret, stores its hash, and returns the record and the key (the only time it exists
 /// outside the caller's hands).
-pub fn create_key(store: &mut Store, name: &str, role: Role, expires_in: Option<Duration>) -> StoreResult<(KeyRecord, String)> {
+pub fn create_key(
+    store: &mut Store,
+    name: &str,
+    role: Role,
+    expires_in: Option<Duration>,
+) -> StoreResult<(KeyRecord, String)> {
     check_name(name)?;
     let now = unix_now_s();
     let expires_unix_s = match expires_in {
@@ -344,13 +349,19 @@ mod tests {
         let cache = KeyCache::new();
         cache.replace(s.keys().unwrap());
         let p = cache.check(&key, unix_now_s()).unwrap();
-        assert_eq!((p.name(), p.role(), p.key_id()), ("alice", Role::Operator, Some(rec.id.as_str())));
+        assert_eq!(
+            (p.name(), p.role(), p.key_id()),
+            ("alice", Role::Operator, Some(rec.id.as_str()))
+        );
         // a wrong secret with the right id, an unknown id, garbage
         let mut wrong = key.clone();
         wrong.pop();
         wrong.push(if key.ends_with('0') { '1' } else { '0' });
         assert!(matches!(cache.check(&wrong, 0), Err(KeyRefusal::Unknown { .. })));
-        assert!(matches!(cache.check(&key.replace(&rec.id, "zzzzzzzz"), 0), Err(KeyRefusal::Unknown { .. })));
+        assert!(matches!(
+            cache.check(&key.replace(&rec.id, "zzzzzzzz"), 0),
+            Err(KeyRefusal::Unknown { .. })
+        ));
         assert_eq!(cache.check("hello", 0), Err(KeyRefusal::Malformed));
         assert!(check_name("a b").is_err() && check_name("").is_err() && check_name("lab-a@host.x").is_ok());
     }

@@ -348,14 +348,19 @@ impl<B: Body<Data = Bytes>> Body for AuthBody<B> {
     }
 
     fn size_hint(&self) -> SizeHint {
-        self.inner.as_ref().map_or_else(|| SizeHint::with_exact(0), |b| b.size_hint())
+        self.inner
+            .as_ref()
+            .map_or_else(|| SizeHint::with_exact(0), |b| b.size_hint())
     }
 }
 
 fn trailers(status: &Status) -> HeaderMap {
     let mut h = HeaderMap::new();
     if status.add_header(&mut h).is_err() {
-        h.insert(Status::GRPC_STATUS, http::HeaderValue::from(Code::Unauthenticated as i32));
+        h.insert(
+            Status::GRPC_STATUS,
+            http::HeaderValue::from(Code::Unauthenticated as i32),
+        );
     }
     h
 }

@@ -337,7 +337,9 @@ pub struct Auth {
 
 impl std::fmt::Debug for Auth {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Auth").field("mode", &self.mode()).finish_non_exhaustive()
+        f.debug_struct("Auth")
+            .field("mode", &self.mode())
+            .finish_non_exhaustive()
     }
 }
 
@@ -346,7 +348,9 @@ impl From<StoreError> for ApiError {
         match e {
             StoreError::Invalid(m) => ApiError::InvalidArgument(m),
             StoreError::NotFound(m) => ApiError::NotFound(m),
-            StoreError::Closed => ApiError::Unavailable("the state store is closed: the server is shutting down".into()),
+            StoreError::Closed => {
+                ApiError::Unavailable("the state store is closed: the server is shutting down".into())
+            }
             other => ApiError::Internal(other.to_string()),
         }
     }
@@ -434,7 +438,10 @@ impl Auth {
                     )));
                 };
                 let text = value.to_str().map_err(|_| {
-                    Status::unauthenticated(format!("the authorization metadata is not ASCII text: {}", how_to_get_a_key()))
+                    Status::unauthenticated(format!(
+                        "the authorization metadata is not ASCII text: {}",
+                        how_to_get_a_key()
+                    ))
                 })?;
                 let key = text
                     .strip_prefix("Bearer ")
@@ -483,7 +490,12 @@ impl Auth {
 
     /// Creates a key for `name` with `role`, valid for `expires_in` (none: forever);
     /// returns its record and the secret (shown once).
-    pub async fn create_key(&self, name: &str, role: Role, expires_in: Option<Duration>) -> ApiResult<(KeyRecord, String)> {
+    pub async fn create_key(
+        &self,
+        name: &str,
+        role: Role,
+        expires_in: Option<Duration>,
+    ) -> ApiResult<(KeyRecord, String)> {
         let name = name.to_string();
         let made = self
             .store

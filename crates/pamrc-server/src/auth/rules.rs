@@ -145,11 +145,22 @@ mod tests {
         ruled.sort();
         assert_eq!(methods, ruled, "every RPC needs exactly one rule in auth::rules::RULES");
         for r in RULES {
-            assert!(r.role.has(r.scope), "{}: role {} lacks scope {}", r.method, r.role, r.scope);
+            assert!(
+                r.role.has(r.scope),
+                "{}: role {} lacks scope {}",
+                r.method,
+                r.role,
+                r.scope
+            );
             for lower in Role::ALL.into_iter().filter(|x| *x < r.role) {
                 assert!(!lower.has(r.scope), "{}: {lower} has {}", r.method, r.scope);
             }
-            assert_eq!(r.mutates || r.role == Role::Admin, r.role >= Role::Operator, "{}", r.method);
+            assert_eq!(
+                r.mutates || r.role == Role::Admin,
+                r.role >= Role::Operator,
+                "{}",
+                r.method
+            );
         }
         assert_eq!(short_name("/pamrc.v1.Rigs/SetLoad"), "Rigs.SetLoad");
         assert!(is_open("/grpc.health.v1.Health/Check") && !is_open("/pamrc.v1.Rigs/ListRigs"));

@@ -186,7 +186,9 @@ mod tests {
     fn bursts_coalesce_and_filters_select() {
         let dir = tempfile::tempdir().unwrap();
         let mut s = Store::open(dir.path()).unwrap();
-        let mut batch: Vec<AuditEntry> = (0..100).map(|i| call(1000 + i * 10, "alice", "StepRig", "sim-0", 0)).collect();
+        let mut batch: Vec<AuditEntry> = (0..100)
+            .map(|i| call(1000 + i * 10, "alice", "StepRig", "sim-0", 0))
+            .collect();
         // bob's calls in between do not split alice's burst
         batch.insert(50, call(1500, "bob", "StepRig", "sim-1", 0));
         s.append_audit(&batch).unwrap();
@@ -200,7 +202,10 @@ mod tests {
         .unwrap();
         let all = s.audit(&AuditFilter::default()).unwrap();
         assert_eq!(all.len(), 6, "{all:#?}");
-        assert_eq!((all[0].count, all[0].entry.time_unix_ms, all[0].last_unix_ms), (100, 1000, 1990));
+        assert_eq!(
+            (all[0].count, all[0].entry.time_unix_ms, all[0].last_unix_ms),
+            (100, 1000, 1990)
+        );
         assert_eq!(all.iter().map(|r| r.count).sum::<u64>(), 105);
 
         let f = |p: Option<&str>, t: Option<&str>, m: Option<&str>, since: Option<i64>| AuditFilter {
@@ -220,6 +225,9 @@ mod tests {
                 ..Default::default()
             })
             .unwrap();
-        assert_eq!(last.iter().map(|r| r.entry.time_unix_ms).collect::<Vec<_>>(), [5001, 5002]);
+        assert_eq!(
+            last.iter().map(|r| r.entry.time_unix_ms).collect::<Vec<_>>(),
+            [5001, 5002]
+        );
     }
 }

@@ -122,7 +122,9 @@ impl Store {
         }
         let live: Vec<&KeyRecord> = matched.into_iter().filter(|k| k.revoked_unix_s.is_none()).collect();
         if live.is_empty() {
-            return Err(StoreError::Invalid(format!("every key matching `{which}` is revoked already")));
+            return Err(StoreError::Invalid(format!(
+                "every key matching `{which}` is revoked already"
+            )));
         }
         let file = self.file.clone();
         let tx = self.conn.transaction().map_err(|e| super::sqlite(&file, e))?;
@@ -182,7 +184,10 @@ mod tests {
         s.insert_key(&key("aaaaaaaa", "alice", Role::Operator)).unwrap();
         s.insert_key(&key("bbbbbbbb", "alice", Role::Observer)).unwrap();
         s.insert_key(&key("cccccccc", "bob", Role::Admin)).unwrap();
-        assert!(matches!(s.insert_key(&key("cccccccc", "eve", Role::Admin)), Err(StoreError::Invalid(_))));
+        assert!(matches!(
+            s.insert_key(&key("cccccccc", "eve", Role::Admin)),
+            Err(StoreError::Invalid(_))
+        ));
         assert!(s.has_keys().unwrap());
         assert_eq!(s.keys().unwrap().len(), 3);
 

@@ -144,7 +144,8 @@ impl Store {
     /// Opens (creating it and the directory if needed) the store of `data_dir` and brings
     /// its schema up to date.
     pub fn open(data_dir: &Path) -> StoreResult<Self> {
-        std::fs::create_dir_all(data_dir).map_err(|e| StoreError::Invalid(format!("cannot create the data directory: {e}")))?;
+        std::fs::create_dir_all(data_dir)
+            .map_err(|e| StoreError::Invalid(format!("cannot create the data directory: {e}")))?;
         let conn = Connection::open(path_in(data_dir)).map_err(|e| sqlite(FILE_NAME, e))?;
         let mut store = Self {
             conn,

@@ -49,7 +49,8 @@ mod tests {
         let mut s = Store::open(dir.path()).unwrap();
         assert!(s.recording_visibilities().unwrap().is_empty());
         s.set_recording_visibility("s1-1", Visibility::Lab, "alice", 1).unwrap();
-        s.set_recording_visibility("s1-1", Visibility::Private, "alice", 2).unwrap();
+        s.set_recording_visibility("s1-1", Visibility::Private, "alice", 2)
+            .unwrap();
         s.set_recording_visibility("s2-1", Visibility::Lab, "bob", 3).unwrap();
         let v = s.recording_visibilities().unwrap();
         assert_eq!(v.get("s1-1"), Some(&Visibility::Private));
