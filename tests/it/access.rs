@@ -587,9 +587,10 @@ fn an_expired_key_is_refused_and_a_malformed_one_says_what_a_key_looks_like() {
     let dir = tempfile::tempdir().unwrap();
     let _admin = add_key(dir.path(), "root", "admin", &[]);
     let short = add_key(dir.path(), "brief", "operator", &["--expires-in", "1s"]);
-    std::thread::sleep(Duration::from_millis(1100));
     let server = ServerProcess::start(&["--sim", "1", "--data-dir", dir.path().to_str().unwrap()]);
     rt().block_on(async {
+        // Past the key's one second of life (expiry is checked in whole seconds).
+        tokio::time::sleep(Duration::from_millis(1100)).await;
         let e = Client::connect_with(ClientConfig::new(&server.url()).without_env().api_key(&short))
             .await
             .unwrap()
@@ -830,4 +831,38 @@ fn tls_and_mutual_tls_with_clear_failures() {
         .unwrap();
         assert!(c.who_am_i().await.unwrap().tls);
     });
+}
+
+#[test]
+fn the_cli_server_runs_send_the_key_from_the_flag_or_the_environment() {
+    let dir = tempfile::tempdir().unwrap();
+    let observer = add_key(dir.path(), "watcher", "observer", &[]);
+    let server = ServerProcess::start(&["--sim", "1", "--data-dir", dir.path().to_str().unwrap()]);
+    let out_dir = dir.path().join("out");
+    let experiment = |extra: &[&str], env_key: Option<&str>| {
+        let mut cmd = super::util::pamrc();
+        cmd.args(["experiment", "bifurcation-closed-a", "--server", &server.url(), "--out"])
+            .arg(&out_dir)
+            .args(extra)
+            .env_remove("PAMRC_API_KEY");
+        if let Some(k) = env_key {
+            cmd.env("PAMRC_API_KEY", k);
+        }
+        let out = cmd.output().unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    // No key: told how to get one. An observer's key, by flag or by variable: it reaches
+    // the server, which refuses the protocol for the role and names both roles.
+    let none = experiment(&[], None);
+    assert!(none.contains("pamrc keys add"), "{none}");
+    for err in [
+        experiment(&["--api-key", &observer], None),
+        experiment(&[], Some(&observer)),
+    ] {
+        assert!(
+            err.contains("needs role operator") && err.contains("holds role observer"),
+            "{err}"
+        );
+    }
 }

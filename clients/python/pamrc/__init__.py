@@ -147,6 +147,7 @@ __all__ = [
     "LoadSchedule",
     "LocalServer",
     "Logistic",
+    "Narma2",
     "NotFound",
     "PamrcError",
     "PermissionDenied",

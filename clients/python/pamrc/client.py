@@ -67,8 +67,8 @@ from pamrc.models import (
     RigChange,
     RigInfo,
     RigState,
-    Samples,
     Role,
+    Samples,
     SessionInfo,
     Visibility,
     WhoAmI,
@@ -226,9 +226,7 @@ def _tls_credentials(
     plaintext = target.lower().startswith("http://")
     if plaintext:
         if explicit:
-            raise ValueError(
-                f"target {target!r} is plaintext (http://) but TLS certificates were given; use https://"
-            )
+            raise ValueError(f"target {target!r} is plaintext (http://) but TLS certificates were given; use https://")
         return None
     roots: Optional[bytes] = None
     if root_certificates is not None:
@@ -881,7 +879,8 @@ class Client:
     ) -> RecordingInfo:
         """Shares a recording with the lab (``"lab"``) or makes it private again
         (``"private"``); its owner or an admin (``Recordings.SetRecordingVisibility``)."""
-        req = pb.SetRecordingVisibilityRequest(recording_id=recording_id, visibility=int(_visibility(visibility)))
+        v = f"VISIBILITY_{_visibility(visibility).name}"
+        req = pb.SetRecordingVisibilityRequest(recording_id=recording_id, visibility=v)
         resp = self._unary(
             "Recordings", "SetRecordingVisibility", self._recordings.SetRecordingVisibility, req, timeout_s
         )
@@ -892,7 +891,8 @@ class Client:
     ) -> Visibility:
         """Shares a session's readout with the lab or makes it private again
         (``Readouts.SetReadoutVisibility``)."""
-        req = pb.SetReadoutVisibilityRequest(session_id=session_id, visibility=int(_visibility(visibility)))
+        v = f"VISIBILITY_{_visibility(visibility).name}"
+        req = pb.SetReadoutVisibilityRequest(session_id=session_id, visibility=v)
         resp = self._unary("Readouts", "SetReadoutVisibility", self._readouts.SetReadoutVisibility, req, timeout_s)
         return Visibility(resp.visibility)
 
@@ -916,7 +916,7 @@ class Client:
         the key's info and the key itself, which the server never shows again."""
         r = _role(role)
         expires = 0 if expires_in_s is None else max(1, int(round(within("expires_in_s", expires_in_s, 1, 1e11, "s"))))
-        req = apb.CreateKeyRequest(name=name, role=int(r), expires_in_s=expires)
+        req = apb.CreateKeyRequest(name=name, role=f"ROLE_{r.name}", expires_in_s=expires)
         resp = self._unary("Admin", "CreateKey", self._admin.CreateKey, req, timeout_s)
         return KeyInfo.from_proto(resp.key), resp.secret
 

@@ -23,7 +23,6 @@ from pamrc._check import whole
 from pamrc._stream import Stream
 from pamrc.errors import DeadlineExceeded, NotFound, PamrcError
 from pamrc.models import (
-    Visibility,
     Bifurcation,
     BifurcationKind,
     Finished,
@@ -40,6 +39,7 @@ from pamrc.models import (
     Started,
     StepEvent,
     TrainResult,
+    Visibility,
     protocol_event_from_proto,
 )
 from pamrc.phases import LoadSchedule, Phase, RidgeLike, SignalLike, Target, check_ramp, phases_proto, ridge_proto

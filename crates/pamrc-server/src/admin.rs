@@ -45,7 +45,7 @@ fn unix_ms(name: &str, s: f64) -> Result<Option<i64>, Status> {
             "{name} must be a finite number of Unix seconds >= 0, got {s}"
         )));
     }
-    Ok((s > 0.0).then(|| (s * 1e3) as i64))
+    Ok((s > 0.0).then_some((s * 1e3) as i64))
 }
 
 /// Uppercase words of a code, as gRPC names them (`PERMISSION_DENIED`).

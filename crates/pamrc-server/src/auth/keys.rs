@@ -376,7 +376,7 @@ mod tests {
         let now = unix_now_s();
         assert!(cache.check(&key, now).is_ok());
         assert!(matches!(cache.check(&key, now + 61), Err(KeyRefusal::Expired { .. })));
-        let mut rx = cache.subscribe();
+        let rx = cache.subscribe();
         s.revoke_keys("bob", now).unwrap();
         cache.replace(s.keys().unwrap());
         assert!(rx.has_changed().unwrap());

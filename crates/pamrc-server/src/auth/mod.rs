@@ -561,3 +561,71 @@ impl Auth {
         });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::Store;
+
+    fn auth(dir: &std::path::Path, options: AuthOptions, keys: Vec<KeyRecord>) -> Arc<Auth> {
+        let store = StoreHandle::spawn(Store::open(dir).unwrap()).unwrap();
+        Auth::load(store, keys, options)
+    }
+
+    fn headers(pairs: &[(&'static str, &str)]) -> HeaderMap {
+        let mut h = HeaderMap::new();
+        for (k, v) in pairs {
+            h.insert(*k, v.parse().unwrap());
+        }
+        h
+    }
+
+    #[test]
+    fn an_exposed_server_without_keys_is_refused_unless_insecure_and_then_warns() {
+        let dir = tempfile::tempdir().unwrap();
+        let exposed: SocketAddr = "0.0.0.0:50051".parse().unwrap();
+        let loopback: SocketAddr = "127.0.0.1:50051".parse().unwrap();
+
+        let a = auth(dir.path(), AuthOptions::default(), Vec::new());
+        let e = a.check_exposure(exposed, false).unwrap_err();
+        assert!(
+            e.to_string().contains("pamrc keys add") && e.to_string().contains("--insecure-no-auth"),
+            "{e}"
+        );
+        a.check_exposure(loopback, false).unwrap();
+        assert_eq!(a.mode(), AuthMode::SingleUser);
+        assert!(a.warning().is_none());
+        let p = a.authenticate(&headers(&[(CLIENT_HEADER, "alice")])).unwrap();
+        assert_eq!((p.name(), p.role(), p.via()), ("alice", Role::Admin, Via::SingleUser));
+        assert!(!p.overrides_owners() && p.sees_everything());
+        assert_eq!(a.authenticate(&HeaderMap::new()).unwrap().name(), ANONYMOUS);
+
+        let dir = tempfile::tempdir().unwrap();
+        let insecure = auth(dir.path(), AuthOptions { insecure_no_auth: true }, Vec::new());
+        insecure.check_exposure(exposed, false).unwrap();
+        assert_eq!(insecure.mode(), AuthMode::Insecure);
+        assert!(insecure.warning().is_some_and(|w| w.contains("INSECURE")));
+        assert_eq!(insecure.authenticate(&HeaderMap::new()).unwrap().via(), Via::Insecure);
+    }
+
+    #[test]
+    fn with_keys_every_call_needs_one_and_headers_name_nobody() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = Store::open(dir.path()).unwrap();
+        let (_, key) = keys::create_key(&mut s, "lab-a", Role::Operator, None).unwrap();
+        let a = auth(dir.path(), AuthOptions::default(), s.keys().unwrap());
+        a.check_exposure("0.0.0.0:1".parse().unwrap(), true).unwrap();
+        assert_eq!(a.mode(), AuthMode::Keys);
+        assert!(a.tls());
+        let none = a.authenticate(&headers(&[(CLIENT_HEADER, "root")])).unwrap_err();
+        assert_eq!(none.code(), tonic::Code::Unauthenticated);
+        assert!(none.message().contains("pamrc keys add"), "{}", none.message());
+        let bearer = format!("Bearer {key}");
+        let p = a
+            .authenticate(&headers(&[(AUTHORIZATION, &bearer), (CLIENT_HEADER, "root")]))
+            .unwrap();
+        assert_eq!((p.name(), p.role(), p.via()), ("lab-a", Role::Operator, Via::Key));
+        let basic = a.authenticate(&headers(&[(AUTHORIZATION, "Basic abc")])).unwrap_err();
+        assert!(basic.message().contains("Bearer"), "{}", basic.message());
+    }
+}
