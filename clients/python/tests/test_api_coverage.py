@@ -125,4 +125,5 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
     assert any(e.method == "/pamrc.v1.Sessions/DeleteSession" for e in check("/pamrc.v1.Admin/ListAudit", client.audit))
 
     assert set(calls) | KEYED_ONLY == set(RPC_API)
-    assert set(client.rpc_counts) >= set(service_methods())
+    # CreateKey and RevokeKey need a keyed server: test_access.py sends them.
+    assert set(client.rpc_counts) | KEYED_ONLY >= set(service_methods())
