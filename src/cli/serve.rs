@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use pamrc_core::pam::PamParams;
 use pamrc_rig::{TimingMode, ZenohMode, ZenohOptions};
-use pamrc_server::{self as server, ServerConfig};
+use pamrc_server::limits::{self as lim, Limits};
+use pamrc_server::{self as server, Retention, ServerConfig};
 use tokio_util::sync::CancellationToken;
 
 /// Arguments of `pamrc serve`.
@@ -40,6 +41,141 @@ pub struct ServeArgs {
     /// Data directory (recordings).
     #[arg(long, default_value = "pamrc-data")]
     data_dir: PathBuf,
+    /// Retention: delete finished recordings older than this many hours (0 = keep).
+    #[arg(long, default_value_t = 0.0, value_name = "HOURS")]
+    retention_max_age_h: f64,
+    /// Retention: delete the oldest finished recordings while all of them take more than
+    /// this many bytes (0 = no limit).
+    #[arg(long, default_value_t = 0, value_name = "BYTES")]
+    retention_max_bytes: u64,
+    #[command(flatten)]
+    limits: LimitArgs,
+}
+
+/// The cost limits of requests (pamrc_server::limits has the reason of each default).
+#[derive(Debug, clap::Args)]
+#[command(next_help_heading = "Request limits")]
+pub struct LimitArgs {
+    /// Steps of one phase.
+    #[arg(long, default_value_t = lim::MAX_PHASE_STEPS)]
+    max_phase_steps: u64,
+    /// Steps of one Run/RunProtocol request, all phases together.
+    #[arg(long, default_value_t = lim::MAX_REQUEST_STEPS)]
+    max_request_steps: u64,
+    /// Phases of one request.
+    #[arg(long, default_value_t = lim::MAX_PHASES)]
+    max_phases: usize,
+    /// Steps queued in one session at once (running and queued).
+    #[arg(long, default_value_t = lim::MAX_QUEUED_STEPS)]
+    max_queued_steps: u64,
+    /// Longest tau of a rig reset, s (a simulated step integrates tau/dt sub-steps).
+    #[arg(long, default_value_t = lim::MAX_TAU_S)]
+    max_tau_s: f64,
+    /// Largest Rössler sample interval, time units.
+    #[arg(long, default_value_t = lim::MAX_ROSSLER_SAMPLE_INTERVAL)]
+    max_rossler_sample_interval: f64,
+    /// Signal values generated or sent in one request.
+    #[arg(long, default_value_t = lim::MAX_SIGNAL_VALUES)]
+    max_signal_values: u64,
+    /// Iterations to generate the signals of one request (values, Rössler RK4 steps).
+    #[arg(long, default_value_t = lim::MAX_SIGNAL_WORK)]
+    max_signal_work: u64,
+    /// IPC work of one request, multiply-adds (T x N x (N + bases + surrogates x patterns)).
+    #[arg(long, default_value_t = lim::MAX_IPC_WORK)]
+    max_ipc_work: u64,
+    /// Surrogates per degree pattern of one IPC request.
+    #[arg(long, default_value_t = lim::MAX_IPC_SURROGATES)]
+    max_ipc_surrogates: u64,
+    /// Values of one state matrix or input (uploaded, or read from a recording for IPC).
+    #[arg(long, default_value_t = lim::MAX_UPLOAD_VALUES)]
+    max_upload_values: u64,
+    /// Rows of a recording one analysis request may read.
+    #[arg(long, default_value_t = lim::MAX_ANALYSIS_ROWS)]
+    max_analysis_rows: u64,
+    /// Values one analysis reply may carry.
+    #[arg(long, default_value_t = lim::MAX_ANALYSIS_VALUES)]
+    max_analysis_values: u64,
+    /// Length of an id (session, rig, recording, sensor), characters.
+    #[arg(long, default_value_t = lim::MAX_ID_LEN)]
+    max_id_len: usize,
+    /// Length of a label or other text field, characters.
+    #[arg(long, default_value_t = lim::MAX_LABEL_LEN)]
+    max_label_len: usize,
+    /// Rigs of one session.
+    #[arg(long, default_value_t = lim::MAX_RIGS_PER_SESSION)]
+    max_rigs_per_session: usize,
+    /// State dimension of a session (sensors x L x rigs).
+    #[arg(long, default_value_t = lim::MAX_STATE_DIM)]
+    max_state_dim: usize,
+    /// Sessions of the server.
+    #[arg(long, default_value_t = lim::MAX_SESSIONS)]
+    max_sessions: usize,
+    /// Message size of control calls, bytes.
+    #[arg(long, default_value_t = lim::MAX_CONTROL_MESSAGE_BYTES)]
+    max_control_message_bytes: usize,
+    /// Message size of Run/RunProtocol, bytes.
+    #[arg(long, default_value_t = lim::MAX_RUN_MESSAGE_BYTES)]
+    max_run_message_bytes: usize,
+    /// Message size of ComputeIpc (uploads), bytes.
+    #[arg(long, default_value_t = lim::MAX_UPLOAD_MESSAGE_BYTES)]
+    max_upload_message_bytes: usize,
+    /// Message size of PutReadout, bytes.
+    #[arg(long, default_value_t = lim::MAX_READOUT_MESSAGE_BYTES)]
+    max_readout_message_bytes: usize,
+    /// Requests per second of one caller (token bucket rate).
+    #[arg(long, default_value_t = lim::RATE_PER_S)]
+    rate_per_s: f64,
+    /// Requests of one caller in a burst (token bucket size).
+    #[arg(long, default_value_t = lim::RATE_BURST)]
+    rate_burst: f64,
+    /// Threads of the pool for long work (0 = one per core).
+    #[arg(long, default_value_t = lim::JOB_THREADS)]
+    job_threads: usize,
+    /// Long jobs (running or waiting) of one caller.
+    #[arg(long, default_value_t = lim::MAX_JOBS_PER_CALLER)]
+    max_jobs_per_caller: usize,
+    /// Long jobs (running or waiting) of the server.
+    #[arg(long, default_value_t = lim::MAX_QUEUED_JOBS)]
+    max_queued_jobs: usize,
+    /// Open server streams of one caller.
+    #[arg(long, default_value_t = lim::MAX_STREAMS_PER_CALLER)]
+    max_streams_per_caller: usize,
+}
+
+impl LimitArgs {
+    /// The limits these flags give.
+    fn limits(&self) -> Limits {
+        Limits {
+            max_phase_steps: self.max_phase_steps,
+            max_request_steps: self.max_request_steps,
+            max_phases: self.max_phases,
+            max_queued_steps: self.max_queued_steps,
+            max_tau_s: self.max_tau_s,
+            max_rossler_sample_interval: self.max_rossler_sample_interval,
+            max_signal_values: self.max_signal_values,
+            max_signal_work: self.max_signal_work,
+            max_ipc_work: self.max_ipc_work,
+            max_ipc_surrogates: self.max_ipc_surrogates,
+            max_upload_values: self.max_upload_values,
+            max_analysis_rows: self.max_analysis_rows,
+            max_analysis_values: self.max_analysis_values,
+            max_id_len: self.max_id_len,
+            max_label_len: self.max_label_len,
+            max_rigs_per_session: self.max_rigs_per_session,
+            max_state_dim: self.max_state_dim,
+            max_sessions: self.max_sessions,
+            max_control_message_bytes: self.max_control_message_bytes,
+            max_run_message_bytes: self.max_run_message_bytes,
+            max_upload_message_bytes: self.max_upload_message_bytes,
+            max_readout_message_bytes: self.max_readout_message_bytes,
+            rate_per_s: self.rate_per_s,
+            rate_burst: self.rate_burst,
+            job_threads: self.job_threads,
+            max_jobs_per_caller: self.max_jobs_per_caller,
+            max_queued_jobs: self.max_queued_jobs,
+            max_streams_per_caller: self.max_streams_per_caller,
+        }
+    }
 }
 
 /// Timing of embedded rigs.
@@ -54,6 +190,16 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
     let sim_params = match &args.params {
         Some(p) => PamParams::from_json_file(p)?,
         None => PamParams::default(),
+    };
+    let limits = args.limits.limits();
+    limits.check().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let hours = args.retention_max_age_h;
+    if !(hours.is_finite() && hours >= 0.0) {
+        anyhow::bail!("--retention-max-age-h must be a finite number of hours >= 0, got {hours}");
+    }
+    let retention = Retention {
+        max_age: (hours > 0.0).then(|| std::time::Duration::from_secs_f64(hours * 3600.0)),
+        max_bytes: (args.retention_max_bytes > 0).then_some(args.retention_max_bytes),
     };
     Ok(ServerConfig {
         data_dir: args.data_dir.clone(),
@@ -71,6 +217,8 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
             SimMode::Lockstep => TimingMode::Lockstep,
             SimMode::Realtime => TimingMode::Realtime,
         },
+        limits,
+        retention,
     })
 }
 
@@ -124,5 +272,11 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         ))?;
         server.serve(listener, shutdown).await?;
         anyhow::Ok(())
-    })
+    })?;
+    // Work still on a blocking thread (a rig that does not answer) must not hold the exit.
+    rt.shutdown_timeout(RUNTIME_SHUTDOWN);
+    Ok(())
 }
+
+/// How long the runtime waits for blocking threads at exit.
+const RUNTIME_SHUTDOWN: std::time::Duration = std::time::Duration::from_millis(250);

@@ -63,6 +63,7 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
     # Recordings
     "/pamrc.v1.Recordings/ListRecordings": ("Client.recordings",),
     "/pamrc.v1.Recordings/DescribeRecording": ("Recording.info",),
+    "/pamrc.v1.Recordings/DeleteRecording": ("Recording.delete",),
     "/pamrc.v1.Recordings/ExportRecording": (
         "Recording.chunks",
         "Recording.to_bytes",

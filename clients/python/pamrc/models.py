@@ -769,6 +769,12 @@ class RecordingInfo:
     manifest: Dict[str, Any]
     #: Directory of the recording on the server.
     path: str
+    #: Why the recording is interrupted (empty otherwise).
+    reason: str = ""
+    #: The client that recorded it.
+    owner: str = ""
+    #: Bytes on disk.
+    size_bytes: int = 0
 
     @classmethod
     def from_proto(cls, m: pb.RecordingInfo) -> RecordingInfo:
@@ -785,6 +791,9 @@ class RecordingInfo:
             columns=tuple(m.columns),
             manifest=manifest if isinstance(manifest, dict) else {"value": manifest},
             path=m.path,
+            reason=m.reason,
+            owner=m.owner,
+            size_bytes=m.bytes,
         )
 
 

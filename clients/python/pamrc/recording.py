@@ -50,6 +50,18 @@ class Recording:
         )
         return RecordingInfo.from_proto(resp)
 
+    def delete(self, *, timeout_s: Optional[float] = None) -> None:
+        """Deletes the recording on the server: its owner (or an admin) only, and not while
+        its session still writes it (``Recordings.DeleteRecording``)."""
+        c = self._client
+        c._unary(
+            "Recordings",
+            "DeleteRecording",
+            c._recordings.DeleteRecording,
+            pb.DeleteRecordingRequest(recording_id=self.id),
+            timeout_s,
+        )
+
     def chunks(self, *, idle_timeout_s: Optional[float] = None, timeout_s: Optional[float] = None) -> Iterator[bytes]:
         """The Parquet file's bytes in the server's chunks, checked to be contiguous and
         to add up to the announced total (``Recordings.ExportRecording``). Raises

@@ -30,7 +30,7 @@ def test_descriptors_have_the_five_services():
     from pamrc.v1 import service_pb2
 
     assert sorted(s.full_name for s in service_pb2.DESCRIPTOR.services_by_name.values()) == sorted(SERVICES)
-    assert len(service_methods()) == 9 + 11 + 2 + 2 + 3
+    assert len(service_methods()) == 9 + 11 + 2 + 2 + 4
 
 
 def test_the_table_lists_exactly_the_rpcs_of_the_descriptors():
@@ -110,6 +110,7 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
         threshold="none",
     )
     check("/pamrc.v1.Analysis/Bifurcation", rec.bifurcation, "extrema")
+    check("/pamrc.v1.Recordings/DeleteRecording", rec.delete)
     check(HEALTH, client.health)
 
     assert set(calls) == set(RPC_API)

@@ -443,6 +443,15 @@ impl Client {
         Ok(out)
     }
 
+    /// Deletes a finished recording (its owner, or an admin).
+    pub async fn delete_recording(&self, id: &str) -> Result<()> {
+        let r = proto::DeleteRecordingRequest {
+            recording_id: id.into(),
+        };
+        self.recordings.clone().delete_recording(req(r, self.timeout)).await?;
+        Ok(())
+    }
+
     /// IPC (Analysis.ComputeIpc); the reply carries the `results.json` document.
     pub async fn ipc(&self, request: proto::IpcRequest) -> Result<proto::IpcResponse> {
         Ok(self

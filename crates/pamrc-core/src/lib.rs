@@ -7,6 +7,7 @@
 //!
 //! # Layout
 //!
+//! - [`cancel`]: cooperative cancellation flags polled by long computations (IPC, training).
 //! - [`pam`]: the muscle model, its sensors and the digital twin ([`pam::PamTwin`]).
 //! - [`rig`]: the [`rig::Rig`] trait and the types that cross it (`RigInfo`, `StepCommand`,
 //!   `StepSamples`, `RigReset`, `RigError`). The zenoh protocol is the `pamrc-rig` crate.
@@ -20,6 +21,7 @@
 //! **Architecture invariant:** this crate knows nothing of networks, async runtimes, gRPC,
 //! zenoh or columnar files; `tests/layering.rs` at the workspace root fails if its dependency
 //! closure gains one.
+pub mod cancel;
 pub mod ipc;
 pub mod pam;
 pub mod reservoir;

@@ -206,7 +206,7 @@ impl RigAgent {
         let info = session
             .declare_queryable(topics.info())
             .callback(move |query| {
-                let msg = v1::RigInfo::from(s.core().descriptor());
+                let msg = s.core().info_message(Instant::now());
                 reply(&query, msg.encode_to_vec());
             })
             .wait()

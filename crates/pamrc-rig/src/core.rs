@@ -135,6 +135,17 @@ impl RigCore {
         &self.descriptor
     }
 
+    /// The `info` reply now: the descriptor and the lease (holder, time left), so that every
+    /// controller on the network sees who commands the rig.
+    pub fn info_message(&self, now: Instant) -> v1::RigInfo {
+        let mut m = v1::RigInfo::from(&self.descriptor);
+        if let Some(l) = self.lease.current(now) {
+            m.lease_holder = l.holder.clone();
+            m.lease_remaining_ms = self.lease.remaining_ms(now);
+        }
+        m
+    }
+
     /// The rig's info.
     pub fn info(&self) -> &RigInfo {
         &self.descriptor.info
@@ -411,7 +422,7 @@ impl RigCore {
         let reply = |core: &Self, outcome: v1::ResetOutcome, reason: String| v1::ResetReply {
             outcome: outcome as i32,
             reason,
-            info: Some(v1::RigInfo::from(&core.descriptor)),
+            info: Some(core.info_message(now)),
             next_seq: core.next_seq,
             epoch: core.epoch,
         };

@@ -203,13 +203,37 @@ pub fn fetch_descriptor(
     id: &str,
     timeout: Duration,
 ) -> Result<RigDescriptor, RigError> {
+    fetch_info(session, prefix, id, timeout).map(|(d, _)| d)
+}
+
+/// The lease of a rig as its `info` reply reports it: who holds it now (empty: free) and
+/// for how long.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct LeaseState {
+    /// The controller holding the lease; empty if free.
+    pub holder: String,
+    /// Time left on the lease, ms.
+    pub remaining_ms: u32,
+}
+
+/// Queries rig `id`'s info: its descriptor and its lease now.
+pub fn fetch_info(
+    session: &Session,
+    prefix: &str,
+    id: &str,
+    timeout: Duration,
+) -> Result<(RigDescriptor, LeaseState), RigError> {
     let topics = RigTopics::new(prefix, id).map_err(|e| transport(id, e))?;
     let msg: v1::RigInfo = query(session, &topics.info(), Vec::new(), timeout, id, "RigInfo")?;
+    let lease = LeaseState {
+        holder: msg.lease_holder.clone(),
+        remaining_ms: msg.lease_remaining_ms,
+    };
     let d = RigDescriptor::try_from(msg).map_err(|e| transport(id, e))?;
     if d.info.id != id {
         return Err(transport(id, format!("rig answered as {}", d.info.id)));
     }
-    Ok(d)
+    Ok((d, lease))
 }
 
 impl RemoteRig {

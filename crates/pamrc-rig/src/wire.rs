@@ -74,6 +74,8 @@ impl From<&RigDescriptor> for v1::RigInfo {
             watchdog_steps: d.watchdog_steps,
             protocol_version: v1::RigProtocolVersion::RigProtocolVersion1 as i32,
             reset_supported: d.reset_supported,
+            lease_holder: String::new(),
+            lease_remaining_ms: 0,
         }
     }
 }

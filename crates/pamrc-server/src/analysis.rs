@@ -1,115 +1,42 @@
 //! Analysis of recordings and uploaded data: IPC (the [`pamrc_core::ipc`] engine) and
 //! bifurcation diagrams per load (spec 1.9 minima, closed-loop extrema and values).
+//!
+//! Bounded before it starts: the IPC work (`IpcParams::work`) and the size of the state
+//! matrix, the rows of a recording, the values of a reply ([`Limits`]). Recordings are
+//! streamed ([`RecordingStore::scan`], the needed columns only): a bifurcation diagram
+//! keeps one window of constant load at a time, at most [`WINDOW_ROWS`] rows of it, so its
+//! memory does not grow with the recording. Both poll a [`Cancel`] flag.
 
-use arrow_array::{Array, Float64Array, RecordBatch};
+use std::collections::VecDeque;
+
+use arrow_array::{Array, BooleanArray, Float64Array, RecordBatch};
 use faer::Mat;
 
 use super::error::{ApiError, ApiResult};
+use super::limits::{clip, over, Limits};
 use super::recording::{Manifest, RecordingStore};
 use super::sessions::SessionHub;
+use pamrc_core::cancel::Cancel;
 use pamrc_core::ipc::{self, InputDistribution, IpcParams, ThresholdRule};
 use pamrc_core::reservoir::metrics::{local_extrema, local_minima, welch, MinimaSettings};
 use pamrc_core::reservoir::regime::{classify_map, classify_oscillation};
 use pamrc_proto::v1;
 
-/// Largest uploaded state matrix, values.
+/// Largest uploaded state matrix, values (the server's own limit, `max_upload_values`, is
+/// lower by default).
 pub const MAX_UPLOAD: usize = 50_000_000;
+/// Rows of one window of constant load a bifurcation diagram analyses: its last rows after
+/// the discarded transient (200,000 steps are 5.5 hours at τ = 0.1 s; the paper's windows
+/// are 2000 steps).
+pub const WINDOW_ROWS: usize = 200_000;
 
-fn column(m: &Manifest, batches: &[RecordBatch], name: &str) -> ApiResult<Vec<f64>> {
-    let idx = m
-        .columns
-        .iter()
-        .position(|c| c == name)
-        .ok_or_else(|| ApiError::InvalidArgument(format!("recording {} has no column `{name}`", m.recording_id)))?;
-    let mut out = Vec::new();
-    for b in batches {
-        let col = b.column(idx).as_any().downcast_ref::<Float64Array>().ok_or_else(|| {
-            ApiError::Internal(format!("column {name} of recording {} is not float64", m.recording_id))
-        })?;
-        out.extend((0..col.len()).map(|i| if col.is_null(i) { f64::NAN } else { col.value(i) }));
-    }
-    Ok(out)
-}
-
-/// Whether each row ran closed loop.
-fn closed_rows(m: &Manifest, batches: &[RecordBatch]) -> ApiResult<Vec<bool>> {
-    let idx = m
-        .columns
-        .iter()
-        .position(|c| c == "closed")
-        .ok_or_else(|| ApiError::Internal("no closed column".into()))?;
-    let mut out = Vec::new();
-    for b in batches {
-        let col = b
-            .column(idx)
-            .as_any()
-            .downcast_ref::<arrow_array::BooleanArray>()
-            .ok_or_else(|| ApiError::Internal("closed column is not boolean".into()))?;
-        out.extend((0..col.len()).map(|i| col.value(i)));
-    }
-    Ok(out)
-}
-
-/// The session's state x_n of every recorded row (its sensors x L per rig, in order).
-fn states(m: &Manifest, batches: &[RecordBatch]) -> ApiResult<(Mat<f64>, Vec<f64>)> {
-    let sensors: Vec<String> = m
-        .session
-        .get("sensors")
-        .and_then(|v| serde_json::from_value(v.clone()).ok())
-        .unwrap_or_default();
-    let mut cols = Vec::new();
-    for (r, rig) in m.layout.rigs.iter().enumerate() {
-        for k in 0..m.layout.subsamples[r] {
-            for s in &sensors {
-                cols.push(column(m, batches, &format!("{rig}.{s}[{k}]"))?);
-            }
-        }
-    }
-    let u = column(m, batches, "u_mpa[0]")?;
-    let t = u.len();
-    if t == 0 {
-        return Err(ApiError::FailedPrecondition(format!(
-            "recording {} has no flushed rows yet (rows are flushed every second); try again shortly",
-            m.recording_id
-        )));
-    }
-    Ok((Mat::from_fn(t, cols.len(), |i, j| cols[j][i]), u))
-}
-
-/// `Analysis.ComputeIpc`.
+/// `Analysis.ComputeIpc` with the default limits.
 pub fn ipc(store: &RecordingStore, _sessions: &SessionHub, r: &v1::IpcRequest) -> ApiResult<v1::IpcResponse> {
-    let (x, recorded_u) = match &r.source {
-        Some(v1::ipc_request::Source::RecordingId(id)) => {
-            let (m, batches) = store.read(id)?;
-            states(&m, &batches)?
-        }
-        Some(v1::ipc_request::Source::States(s)) => {
-            let (rows, cols) = (s.rows as usize, s.cols as usize);
-            if rows * cols != s.values.len() || rows == 0 || cols == 0 {
-                return Err(ApiError::InvalidArgument(format!(
-                    "states: {} values do not make a {rows} x {cols} matrix",
-                    s.values.len()
-                )));
-            }
-            if s.values.len() > MAX_UPLOAD {
-                return Err(ApiError::InvalidArgument(format!(
-                    "states: at most {MAX_UPLOAD} values per request"
-                )));
-            }
-            (Mat::from_fn(rows, cols, |i, j| s.values[i * cols + j]), Vec::new())
-        }
-        None => return Err(ApiError::InvalidArgument("give recording_id or states".into())),
-    };
-    let input = if r.input.is_empty() {
-        recorded_u
-    } else {
-        r.input.clone()
-    };
-    if input.is_empty() {
-        return Err(ApiError::InvalidArgument(
-            "input is empty: uploaded states need their input u_n".into(),
-        ));
-    }
+    ipc_bounded(store, &Limits::default(), r, &Cancel::never())
+}
+
+/// The IPC parameters of a request, but the input law (which may depend on the input).
+fn ipc_params(r: &v1::IpcRequest) -> ApiResult<IpcParams> {
     let mut p = IpcParams {
         washout: r.washout as usize,
         seed: r.seed,
@@ -121,7 +48,32 @@ pub fn ipc(store: &RecordingStore, _sessions: &SessionHub, r: &v1::IpcRequest) -
     if !r.max_delay.is_empty() {
         p.max_delays = ipc::parse_max_delays(&r.max_delay).map_err(ApiError::InvalidArgument)?;
     }
-    p.distribution = match r.distribution.as_str() {
+    p.threshold = match r.threshold.as_str() {
+        "" | "surrogate" => ThresholdRule::Surrogate {
+            surrogates: if r.surrogates == 0 {
+                ipc::DEFAULT_SURROGATES
+            } else {
+                r.surrogates as usize
+            },
+            factor: ipc::DEFAULT_SURROGATE_FACTOR,
+        },
+        "chi2" => ThresholdRule::chi_squared(),
+        "none" => ThresholdRule::None,
+        other => {
+            return Err(ApiError::InvalidArgument(format!(
+                "threshold `{}`: use surrogate, chi2 or none",
+                clip(other)
+            )))
+        }
+    };
+    // The counts and the delays first: the work bound below needs them.
+    p.check()?;
+    Ok(p)
+}
+
+/// The input law of a request for `input`.
+fn ipc_distribution(r: &v1::IpcRequest, input: &[f64]) -> ApiResult<InputDistribution> {
+    Ok(match r.distribution.as_str() {
         "" | "uniform" => {
             if r.input_low == 0.0 && r.input_high == 0.0 {
                 InputDistribution::Uniform { low: -1.0, high: 1.0 }
@@ -140,28 +92,139 @@ pub fn ipc(store: &RecordingStore, _sessions: &SessionHub, r: &v1::IpcRequest) -
         }
         other => {
             return Err(ApiError::InvalidArgument(format!(
-                "distribution `{other}`: use uniform or gaussian"
+                "distribution `{}`: use uniform or gaussian",
+                clip(other)
             )))
         }
-    };
-    p.threshold = match r.threshold.as_str() {
-        "" | "surrogate" => ThresholdRule::Surrogate {
-            surrogates: if r.surrogates == 0 {
-                ipc::DEFAULT_SURROGATES
-            } else {
-                r.surrogates as usize
-            },
-            factor: ipc::DEFAULT_SURROGATE_FACTOR,
-        },
-        "chi2" => ThresholdRule::chi_squared(),
-        "none" => ThresholdRule::None,
-        other => {
-            return Err(ApiError::InvalidArgument(format!(
-                "threshold `{other}`: use surrogate, chi2 or none"
-            )))
+    })
+}
+
+/// Refuses IPC on `rows` x `cols` states that would exceed the limits.
+fn check_ipc_size(p: &IpcParams, rows: u64, cols: u64, limits: &Limits) -> ApiResult<()> {
+    let values = rows.saturating_mul(cols);
+    if values > limits.max_upload_values {
+        return Err(over(
+            &format!("states of {rows} x {cols}: values"),
+            values,
+            "max_upload_values",
+            limits.max_upload_values,
+        ));
+    }
+    let work = p.work(rows as usize, cols as usize);
+    if work > u128::from(limits.max_ipc_work) {
+        return Err(over(
+            &format!(
+                "IPC work of {rows} x {cols} states, {} bases, this threshold (multiply-adds)",
+                p.basis_count()
+            ),
+            work,
+            "max_ipc_work",
+            limits.max_ipc_work,
+        ));
+    }
+    Ok(())
+}
+
+/// The state columns of a recording (its sensors x L per rig, in order) and its input.
+fn state_columns(m: &Manifest) -> Vec<String> {
+    let sensors: Vec<String> = m
+        .session
+        .get("sensors")
+        .and_then(|v| serde_json::from_value(v.clone()).ok())
+        .unwrap_or_default();
+    let mut cols = Vec::new();
+    for (r, rig) in m.layout.rigs.iter().enumerate() {
+        for k in 0..m.layout.subsamples.get(r).copied().unwrap_or(0) {
+            for s in &sensors {
+                cols.push(format!("{rig}.{s}[{k}]"));
+            }
         }
+    }
+    cols
+}
+
+fn f64_values(b: &RecordBatch, i: usize, m: &Manifest, out: &mut Vec<f64>) -> ApiResult<()> {
+    let col = b
+        .column(i)
+        .as_any()
+        .downcast_ref::<Float64Array>()
+        .ok_or_else(|| ApiError::Internal(format!("a column of recording {} is not float64", m.recording_id)))?;
+    out.extend((0..col.len()).map(|j| if col.is_null(j) { f64::NAN } else { col.value(j) }));
+    Ok(())
+}
+
+/// `Analysis.ComputeIpc` within `limits`, stopping when `cancel` is set.
+pub fn ipc_bounded(
+    store: &RecordingStore,
+    limits: &Limits,
+    r: &v1::IpcRequest,
+    cancel: &Cancel,
+) -> ApiResult<v1::IpcResponse> {
+    let mut p = ipc_params(r)?;
+    let (x, recorded_u) = match &r.source {
+        Some(v1::ipc_request::Source::RecordingId(id)) => {
+            let m = store.manifest_of(id)?;
+            let names = state_columns(&m);
+            let n = names.len() as u64;
+            check_ipc_size(&p, m.rows, n, limits)?;
+            let mut wanted = names.clone();
+            wanted.push("u_mpa[0]".into());
+            let mut cols: Vec<Vec<f64>> = vec![Vec::new(); wanted.len()];
+            store.scan(id, &wanted, cancel, |b| {
+                for (i, c) in cols.iter_mut().enumerate() {
+                    f64_values(b, i, &m, c)?;
+                }
+                let rows = cols[0].len() as u64;
+                if rows.saturating_mul(n) > limits.max_upload_values {
+                    return Err(over(
+                        "states: values",
+                        rows * n,
+                        "max_upload_values",
+                        limits.max_upload_values,
+                    ));
+                }
+                Ok(())
+            })?;
+            let u = cols.pop().unwrap_or_default();
+            let t = u.len();
+            if t == 0 {
+                return Err(ApiError::FailedPrecondition(format!(
+                    "recording {} has no flushed rows yet (rows are flushed every second); try again shortly",
+                    m.recording_id
+                )));
+            }
+            (Mat::from_fn(t, cols.len(), |i, j| cols[j][i]), u)
+        }
+        Some(v1::ipc_request::Source::States(s)) => {
+            let (rows, cols) = (s.rows as usize, s.cols as usize);
+            if rows.checked_mul(cols) != Some(s.values.len()) || rows == 0 || cols == 0 {
+                return Err(ApiError::InvalidArgument(format!(
+                    "states: {} values do not make a {rows} x {cols} matrix",
+                    s.values.len()
+                )));
+            }
+            if s.values.len() > MAX_UPLOAD {
+                return Err(ApiError::InvalidArgument(format!(
+                    "states: at most {MAX_UPLOAD} values per request"
+                )));
+            }
+            check_ipc_size(&p, rows as u64, cols as u64, limits)?;
+            (Mat::from_fn(rows, cols, |i, j| s.values[i * cols + j]), Vec::new())
+        }
+        None => return Err(ApiError::InvalidArgument("give recording_id or states".into())),
     };
-    let report = ipc::compute(x.as_ref(), &input, &p)?;
+    let input = if r.input.is_empty() {
+        recorded_u
+    } else {
+        r.input.clone()
+    };
+    if input.is_empty() {
+        return Err(ApiError::InvalidArgument(
+            "input is empty: uploaded states need their input u_n".into(),
+        ));
+    }
+    p.distribution = ipc_distribution(r, &input)?;
+    let report = ipc::compute_cancellable(x.as_ref(), &input, &p, cancel)?;
     let json = serde_json::to_string(&report).map_err(|e| ApiError::Internal(e.to_string()))?;
     Ok(v1::IpcResponse {
         json,
@@ -170,22 +233,43 @@ pub fn ipc(store: &RecordingStore, _sessions: &SessionHub, r: &v1::IpcRequest) -
     })
 }
 
-/// `Analysis.Bifurcation`: rows grouped by the load of rig 0, the first `discard_steps`
-/// after each change dropped.
+/// `Analysis.Bifurcation` with the default limits.
 pub fn bifurcation(store: &RecordingStore, r: &v1::BifurcationRequest) -> ApiResult<v1::BifurcationResponse> {
-    let (m, batches) = store.read(&r.recording_id)?;
+    bifurcation_bounded(store, &Limits::default(), r, &Cancel::never())
+}
+
+/// The last rows of the current window of constant load.
+struct Window {
+    load_n: f64,
+    /// Rows seen in the window.
+    rows: usize,
+    /// u_n of the last rows kept.
+    u: VecDeque<f64>,
+    /// MINIMA: the sensor's L sub-samples of the last rows kept, row-major.
+    series: VecDeque<f64>,
+}
+
+/// `Analysis.Bifurcation` within `limits`: rows grouped by the load of rig 0, the first
+/// `discard_steps` after each change dropped; streamed, stopping when `cancel` is set.
+pub fn bifurcation_bounded(
+    store: &RecordingStore,
+    limits: &Limits,
+    r: &v1::BifurcationRequest,
+    cancel: &Cancel,
+) -> ApiResult<v1::BifurcationResponse> {
+    let m = store.manifest_of(&r.recording_id)?;
     let kind = v1::BifurcationKind::try_from(r.kind).unwrap_or(v1::BifurcationKind::Unspecified);
-    // Closed-loop diagrams look at the closed-loop rows only (not the training before them).
-    // (A recording without closed-loop rows is analysed whole.)
-    let closed = closed_rows(&m, &batches)?;
-    let closed_only =
-        matches!(kind, v1::BifurcationKind::Extrema | v1::BifurcationKind::Values) && closed.iter().any(|c| *c);
-    let keep = |i: usize| !closed_only || closed[i];
-    let load_all = column(&m, &batches, "load_n[0]")?;
-    let u_all = column(&m, &batches, "u_mpa[0]")?;
-    let rows: Vec<usize> = (0..load_all.len()).filter(|&i| keep(i)).collect();
-    let load: Vec<f64> = rows.iter().map(|&i| load_all[i]).collect();
-    let u: Vec<f64> = rows.iter().map(|&i| u_all[i]).collect();
+    if kind == v1::BifurcationKind::Unspecified {
+        return Err(ApiError::InvalidArgument("kind: use MINIMA, EXTREMA or VALUES".into()));
+    }
+    if m.rows > limits.max_analysis_rows {
+        return Err(over(
+            &format!("rows of recording {}", m.recording_id),
+            m.rows,
+            "max_analysis_rows",
+            limits.max_analysis_rows,
+        ));
+    }
     let tau = m
         .session
         .get("rigs")
@@ -193,62 +277,153 @@ pub fn bifurcation(store: &RecordingStore, r: &v1::BifurcationRequest) -> ApiRes
         .and_then(|v| v.get("tau_s"))
         .and_then(serde_json::Value::as_f64)
         .unwrap_or(0.1);
-    // Windows of constant load.
-    let mut windows: Vec<(f64, usize, usize)> = Vec::new();
-    for (i, &f) in load.iter().enumerate() {
-        match windows.last_mut() {
-            Some((g, _, end)) if *g == f => *end = i + 1,
-            _ => windows.push((f, i, i + 1)),
-        }
+    // Closed-loop diagrams look at the closed-loop rows only (not the training before them).
+    // (A recording without closed-loop rows is analysed whole.) A first pass over the
+    // `closed` column says which.
+    let mut any_closed = false;
+    store.scan(&r.recording_id, &["closed".to_string()], cancel, |b| {
+        let col = b
+            .column(0)
+            .as_any()
+            .downcast_ref::<BooleanArray>()
+            .ok_or_else(|| ApiError::Internal("closed column is not boolean".into()))?;
+        any_closed |= col.true_count() > 0;
+        Ok(())
+    })?;
+    let closed_only = matches!(kind, v1::BifurcationKind::Extrema | v1::BifurcationKind::Values) && any_closed;
+    let sensor = if r.sensor.is_empty() {
+        "resistance"
+    } else {
+        r.sensor.as_str()
+    };
+    let rig = m.layout.rigs.first().cloned().unwrap_or_default();
+    let l = m.layout.subsamples.first().copied().unwrap_or(0);
+    let mut wanted = vec!["closed".to_string(), "load_n[0]".to_string(), "u_mpa[0]".to_string()];
+    if kind == v1::BifurcationKind::Minima {
+        wanted.extend((0..l).map(|k| format!("{rig}.{sensor}[{k}]")));
     }
+    let last = if r.last_steps == 0 { 500 } else { r.last_steps as usize };
+    let keep_rows = match kind {
+        v1::BifurcationKind::Values => last.min(WINDOW_ROWS),
+        _ => WINDOW_ROWS,
+    };
     let discard = r.discard_steps as usize;
     let mut loads = Vec::new();
-    for (f, start, end) in windows {
-        let s = (start + discard).min(end);
-        if end - s < 3 {
-            continue;
+    let mut values_out: u64 = 0;
+    let mut window: Option<Window> = None;
+    let mut finish = |w: Window, loads: &mut Vec<v1::LoadBranches>| -> ApiResult<()> {
+        let entry = window_branches(kind, r, &w, discard, last, tau, l)?;
+        if let Some(e) = entry {
+            values_out += e.values.len() as u64;
+            if values_out > limits.max_analysis_values {
+                return Err(over(
+                    "values of the reply",
+                    values_out,
+                    "max_analysis_values",
+                    limits.max_analysis_values,
+                ));
+            }
+            loads.push(e);
         }
-        let mut entry = v1::LoadBranches {
-            load_n: f,
-            ..Default::default()
-        };
-        match kind {
-            v1::BifurcationKind::Minima => {
-                let sensor = if r.sensor.is_empty() {
-                    "resistance"
-                } else {
-                    r.sensor.as_str()
-                };
-                let rig = &m.layout.rigs[0];
-                let l = m.layout.subsamples[0];
-                let cols: Vec<Vec<f64>> = (0..l)
-                    .map(|k| column(&m, &batches, &format!("{rig}.{sensor}[{k}]")))
-                    .collect::<Result<_, _>>()?;
-                let rows = &rows;
-                let series: Vec<f64> = (s..end).flat_map(|n| cols.iter().map(move |c| c[rows[n]])).collect();
-                entry.values = local_minima(&series, &MinimaSettings::default())
-                    .iter()
-                    .map(|x| x.value)
-                    .collect();
+        Ok(())
+    };
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); wanted.len()];
+    store.scan(&r.recording_id, &wanted, cancel, |b| {
+        let closed = b
+            .column(0)
+            .as_any()
+            .downcast_ref::<BooleanArray>()
+            .ok_or_else(|| ApiError::Internal("closed column is not boolean".into()))?;
+        for (i, c) in cols.iter_mut().enumerate().skip(1) {
+            c.clear();
+            f64_values(b, i, &m, c)?;
+        }
+        for row in 0..b.num_rows() {
+            if closed_only && !closed.value(row) {
+                continue;
             }
-            v1::BifurcationKind::Extrema => {
-                let w = &u[s..end];
-                let (mx, mn) = local_extrema(w);
-                entry.values = mx.into_iter().chain(mn).collect();
-                entry.regime = classify_oscillation(w).to_string();
-                entry.dominant_period_s = welch(w, tau).dominant_period_s();
+            let f = cols[1][row];
+            let same = window.as_ref().is_some_and(|w| w.load_n == f);
+            if !same {
+                if let Some(w) = window.take() {
+                    finish(w, &mut loads)?;
+                }
+                window = Some(Window {
+                    load_n: f,
+                    rows: 0,
+                    u: VecDeque::new(),
+                    series: VecDeque::new(),
+                });
             }
-            v1::BifurcationKind::Values => {
-                let last = if r.last_steps == 0 { 500 } else { r.last_steps as usize };
-                let w = &u[end.saturating_sub(last).max(s)..end];
-                entry.values = w.to_vec();
-                entry.regime = classify_map(w).to_string();
-            }
-            v1::BifurcationKind::Unspecified => {
-                return Err(ApiError::InvalidArgument("kind: use MINIMA, EXTREMA or VALUES".into()));
+            if let Some(w) = window.as_mut() {
+                w.rows += 1;
+                w.u.push_back(cols[2][row]);
+                if w.u.len() > keep_rows {
+                    w.u.pop_front();
+                }
+                if kind == v1::BifurcationKind::Minima {
+                    w.series.extend(cols[3..].iter().map(|c| c[row]));
+                    while w.series.len() > keep_rows * l {
+                        w.series.pop_front();
+                    }
+                }
             }
         }
-        loads.push(entry);
+        Ok(())
+    })?;
+    if let Some(w) = window.take() {
+        finish(w, &mut loads)?;
     }
     Ok(v1::BifurcationResponse { loads })
+}
+
+/// The branches of one window of constant load (None when fewer than 3 rows remain after
+/// the discarded transient).
+fn window_branches(
+    kind: v1::BifurcationKind,
+    _r: &v1::BifurcationRequest,
+    w: &Window,
+    discard: usize,
+    last: usize,
+    tau: f64,
+    l: usize,
+) -> ApiResult<Option<v1::LoadBranches>> {
+    let (start, end) = (discard.min(w.rows), w.rows);
+    if end - start < 3 {
+        return Ok(None);
+    }
+    // The rows kept are the window's last `w.u.len()`: of those, the ones after the discard.
+    let kept = w.u.len().min(end - start);
+    let mut u: Vec<f64> = w.u.iter().copied().collect();
+    let u = u.split_off(u.len() - kept);
+    let mut entry = v1::LoadBranches {
+        load_n: w.load_n,
+        ..Default::default()
+    };
+    match kind {
+        v1::BifurcationKind::Minima => {
+            let series: Vec<f64> = w.series.iter().copied().collect();
+            let series = &series[series.len() - kept * l..];
+            entry.values = local_minima(series, &MinimaSettings::default())
+                .iter()
+                .map(|x| x.value)
+                .collect();
+        }
+        v1::BifurcationKind::Extrema => {
+            let w = &u[..];
+            let (mx, mn) = local_extrema(w);
+            entry.values = mx.into_iter().chain(mn).collect();
+            entry.regime = classify_oscillation(w).to_string();
+            entry.dominant_period_s = welch(w, tau).dominant_period_s();
+        }
+        v1::BifurcationKind::Values => {
+            let w = &u[u.len().saturating_sub(last)..];
+            entry.values = w.to_vec();
+            entry.regime = classify_map(w).to_string();
+        }
+        v1::BifurcationKind::Unspecified => {
+            return Err(ApiError::InvalidArgument("kind: use MINIMA, EXTREMA or VALUES".into()));
+        }
+    }
+    Ok(Some(entry))
 }

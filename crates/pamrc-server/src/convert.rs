@@ -190,6 +190,7 @@ pub fn phase(p: &v1::Phase, index: usize, rigs: &[RigInfo]) -> ApiResult<(PhaseS
         load,
         target,
         label,
+        new_training_set: p.new_training_set,
     };
     spec.check(rigs.len(), &limits)?;
     Ok((spec, lambda))

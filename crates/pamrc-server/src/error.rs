@@ -32,17 +32,44 @@ pub enum ApiError {
     /// A server-side failure (disk, thread).
     #[error("{0}")]
     Internal(String),
+    /// A limit of the server was reached (request rate, jobs, queued steps, message size,
+    /// disk space); the message names the limit and what to do.
+    #[error("{0}")]
+    ResourceExhausted(String),
+    /// The work was cancelled (its caller left, its deadline passed, or the server stops).
+    #[error("{0}")]
+    Cancelled(String),
+}
+
+/// Longest status message sent, bytes: the message travels in an HTTP/2 header, and
+/// clients refuse headers past a few KiB (a 20,000-character message once turned NOT_FOUND
+/// into RESOURCE_EXHAUSTED "metadata size exceeds hard limit"). Messages quote at most
+/// [`crate::limits::ECHO_CHARS`] characters of client input; this is the backstop.
+pub const MAX_STATUS_MESSAGE_BYTES: usize = 2048;
+
+fn bounded(mut m: String) -> String {
+    if m.len() > MAX_STATUS_MESSAGE_BYTES {
+        let mut cut = MAX_STATUS_MESSAGE_BYTES - 3;
+        while !m.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        m.truncate(cut);
+        m.push('…');
+    }
+    m
 }
 
 impl From<ApiError> for Status {
     fn from(e: ApiError) -> Self {
         match e {
-            ApiError::InvalidArgument(m) => Status::invalid_argument(m),
-            ApiError::NotFound(m) => Status::not_found(m),
-            ApiError::FailedPrecondition(m) => Status::failed_precondition(m),
-            ApiError::PermissionDenied(m) => Status::permission_denied(m),
-            ApiError::Unavailable(m) => Status::unavailable(m),
-            ApiError::Internal(m) => Status::internal(m),
+            ApiError::InvalidArgument(m) => Status::invalid_argument(bounded(m)),
+            ApiError::NotFound(m) => Status::not_found(bounded(m)),
+            ApiError::FailedPrecondition(m) => Status::failed_precondition(bounded(m)),
+            ApiError::PermissionDenied(m) => Status::permission_denied(bounded(m)),
+            ApiError::Unavailable(m) => Status::unavailable(bounded(m)),
+            ApiError::Internal(m) => Status::internal(bounded(m)),
+            ApiError::ResourceExhausted(m) => Status::resource_exhausted(bounded(m)),
+            ApiError::Cancelled(m) => Status::cancelled(bounded(m)),
         }
     }
 }
@@ -96,6 +123,7 @@ impl From<IpcError> for ApiError {
     fn from(e: IpcError) -> Self {
         match e {
             IpcError::Svd(_) => ApiError::Internal(e.to_string()),
+            IpcError::Cancelled => ApiError::Cancelled(e.to_string()),
             other => ApiError::InvalidArgument(other.to_string()),
         }
     }
@@ -104,6 +132,19 @@ impl From<IpcError> for ApiError {
 impl From<NetError> for ApiError {
     fn from(e: NetError) -> Self {
         ApiError::Unavailable(e.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_messages_are_cut_at_a_char_boundary() {
+        let s: Status = ApiError::NotFound(format!("no session `{}`", "ü".repeat(20_000))).into();
+        assert_eq!(s.code(), tonic::Code::NotFound);
+        assert!(s.message().len() <= MAX_STATUS_MESSAGE_BYTES);
+        assert!(s.message().ends_with('…'));
     }
 }
 

@@ -6,25 +6,45 @@
 //!
 //! - [`rigs`]: discovery, live status, telemetry fan-out, control grants, leased handles.
 //! - [`sessions`]: one owner thread per session running a [`pamrc_core::session::Engine`].
-//! - [`recording`]: Parquet parts + manifest per recording; crash-safe.
-//! - [`analysis`]: IPC and bifurcation diagrams of recordings.
+//! - [`recording`]: Parquet parts + manifest per recording; crash-safe, streamed reads,
+//!   deletion and retention.
+//! - [`analysis`]: IPC and bifurcation diagrams of recordings (streamed, bounded).
 //! - [`services`]: the tonic services (Rigs, Sessions, Readouts, Analysis, Recordings).
 //! - [`convert`]: validated proto → domain conversions at the edge.
 //! - [`error`]: the one mapping of errors to gRPC status codes.
+//! - [`limits`]: every cost limit (named default, reason, `pamrc serve` flag), the caller
+//!   key, the per-caller token bucket and slot counts.
+//! - [`admission`]: the cost bound of each request type, checked before any work.
+//! - [`msgsize`]: the message size of each method, checked before the body is read.
+//! - [`jobs`]: the bounded pool of long work (IPC, analysis, export, resets, training),
+//!   cancellable.
+//! - [`streams`]: server streams that end with the truth (shutdown, session failure).
+//! - [`ids`]: session ids unique across restarts.
 //!
 //! **Architecture invariant:** closed loop runs here, next to the rigs: clients start and
 //! steer it, they are never in the loop. **Architecture invariant:** no request panics the
-//! server; every request is validated at the edge.
+//! server; every request is validated at the edge. **Architecture invariant:** every request
+//! has a cost bound checked before work starts ([`admission`], [`msgsize`]); long work runs
+//! on [`jobs`], never on the gRPC executor or a session loop, and stops on cancel and on
+//! shutdown.
+
+pub mod admission;
 
 pub mod analysis;
 pub mod convert;
 pub mod error;
+pub mod ids;
+pub mod jobs;
+pub mod limits;
+pub mod msgsize;
 pub mod recording;
 pub mod rigs;
 pub mod services;
 pub mod sessions;
+pub mod streams;
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::net::TcpListener;
@@ -40,11 +60,26 @@ use pamrc_rig::{topics::DEFAULT_PREFIX, AgentOptions, Rig, RigAgent, TimingMode,
 pub const EMBEDDED_RIGS_TIMEOUT: Duration = Duration::from_secs(10);
 /// HTTP/2 keepalive of client connections.
 pub const KEEPALIVE: Duration = Duration::from_secs(30);
-/// Largest gRPC message accepted, bytes (uploads of states for IPC).
+/// Largest gRPC message any build of the server accepts, bytes; the limits of each method
+/// ([`limits::Limits::message_bytes`]) are far lower by default.
 pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
 /// How long requests still open after the shutdown signal may take to finish (unary calls
-/// in flight; streams end at once) before their connections are closed.
-pub const SHUTDOWN_DRAIN: Duration = Duration::from_secs(5);
+/// in flight, whose jobs are cancelled at the signal; streams end at once) before their
+/// connections are closed. With the sessions' stop and the zenoh close, the process is gone
+/// within 2 s of SIGTERM.
+pub const SHUTDOWN_DRAIN: Duration = Duration::from_millis(750);
+/// How often the retention limits are applied to the data directory (and once at start).
+pub const RETENTION_PERIOD: Duration = Duration::from_secs(60);
+
+/// Retention of recordings: finished recordings older than `max_age`, and the oldest beyond
+/// `max_bytes` in all, are deleted (never one still being written). `None`: no limit.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Retention {
+    /// Largest age of a finished recording (since its last write).
+    pub max_age: Option<Duration>,
+    /// Largest size of all recordings, bytes.
+    pub max_bytes: Option<u64>,
+}
 
 /// Configuration of a server.
 #[derive(Debug, Clone)]
@@ -63,6 +98,10 @@ pub struct ServerConfig {
     pub sim_seed: u64,
     /// Their timing.
     pub sim_timing: TimingMode,
+    /// The cost limits of requests.
+    pub limits: limits::Limits,
+    /// Retention of recordings.
+    pub retention: Retention,
 }
 
 impl Default for ServerConfig {
@@ -75,6 +114,8 @@ impl Default for ServerConfig {
             sim_params: PamParams::default(),
             sim_seed: 0,
             sim_timing: TimingMode::Lockstep,
+            limits: limits::Limits::default(),
+            retention: Retention::default(),
         }
     }
 }
@@ -83,9 +124,11 @@ impl Default for ServerConfig {
 struct Parts {
     api: services::Api,
     _agent: Option<RigAgent>,
+    retention: Retention,
 }
 
 fn build(config: &ServerConfig) -> ApiResult<Parts> {
+    config.limits.check().map_err(ApiError::InvalidArgument)?;
     let session = config.zenoh.open()?;
     let agent = if config.sim_rigs > 0 {
         let mut rigs: Vec<Box<dyn Rig>> = Vec::with_capacity(config.sim_rigs);
@@ -118,15 +161,27 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
         }
     }
     let store = recording::RecordingStore::open(&config.data_dir)?;
-    let sessions = sessions::SessionHub::new(rigs.clone(), store.clone());
+    let limits = Arc::new(config.limits.clone());
+    let jobs = jobs::Jobs::new(&limits)?;
+    let ids = ids::SessionIds::open(&config.data_dir)?;
+    let sessions =
+        sessions::SessionHub::with_limits(rigs.clone(), store.clone(), limits.clone(), jobs.clone(), Some(ids));
     Ok(Parts {
         api: services::Api {
             rigs,
             sessions,
             store,
             shutdown: CancellationToken::new(),
+            rate: Arc::new(limits::RateLimiter::new(&limits)),
+            streams: Arc::new(limits::PerCaller::new(
+                "max_streams_per_caller",
+                limits.max_streams_per_caller,
+            )),
+            jobs,
+            limits,
         },
         _agent: agent,
+        retention: config.retention.clone(),
     })
 }
 
@@ -184,13 +239,18 @@ impl Server {
             tokio::spawn(async move {
                 shutdown.cancelled().await;
                 api.shutdown.cancel();
+                api.jobs.shutdown();
                 let sessions = api.sessions.clone();
                 tokio::task::spawn_blocking(move || sessions.shutdown()).await
             })
         };
-        let max = MAX_MESSAGE_BYTES;
+        let retention = spawn_retention(&api, parts.retention.clone(), shutdown.clone());
+        // The per-method limits are checked before a body is read (msgsize); the services'
+        // decoding limit is the largest of them, as a backstop.
+        let max = api.limits.largest_message_bytes().min(MAX_MESSAGE_BYTES);
         let serving = tonic::transport::Server::builder()
             .http2_keepalive_interval(Some(KEEPALIVE))
+            .layer(msgsize::MessageSizeLayer::new(api.limits.clone()))
             .add_service(health)
             .add_service(reflection)
             .add_service(v1::rigs_server::RigsServer::new(api.clone()).max_decoding_message_size(max))
@@ -220,6 +280,8 @@ impl Server {
             // token, so the waiting task goes; the sessions stop below.
             stopping.abort();
         }
+        api.jobs.shutdown();
+        retention.abort();
         let sessions = api.sessions.clone();
         let rigs = api.rigs.clone();
         tokio::task::spawn_blocking(move || {
@@ -231,6 +293,37 @@ impl Server {
         .map_err(|e| ApiError::Internal(format!("shutdown failed: {e}")))?;
         result.map_err(|e| ApiError::Internal(format!("gRPC server: {e}")))
     }
+}
+
+/// Applies `retention` at start and every [`RETENTION_PERIOD`] until `shutdown`.
+fn spawn_retention(
+    api: &services::Api,
+    retention: Retention,
+    shutdown: CancellationToken,
+) -> tokio::task::JoinHandle<()> {
+    let (store, sessions) = (api.store.clone(), api.sessions.clone());
+    tokio::spawn(async move {
+        if retention.max_age.is_none() && retention.max_bytes.is_none() {
+            return;
+        }
+        loop {
+            let (store, sessions, r) = (store.clone(), sessions.clone(), retention.clone());
+            let pass = tokio::task::spawn_blocking(move || {
+                store.enforce_retention(r.max_age, r.max_bytes, &|id| sessions.records_into(id))
+            });
+            match pass.await {
+                Ok(Ok(deleted)) if !deleted.is_empty() => {
+                    tracing::info!(count = deleted.len(), "retention deleted recordings: {deleted:?}");
+                }
+                Ok(Err(e)) => tracing::warn!("retention: {e}"),
+                _ => {}
+            }
+            tokio::select! {
+                () = shutdown.cancelled() => return,
+                () = tokio::time::sleep(RETENTION_PERIOD) => {}
+            }
+        }
+    })
 }
 
 /// [`Server::start`] then [`Server::serve`].

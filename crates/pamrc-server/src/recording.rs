@@ -4,8 +4,9 @@
 //! Crash safety: rows are written as part files `parts/part-NNNNN.parquet`, each a complete
 //! Parquet file (written to a temporary name, fsynced, renamed, directory fsynced) at least
 //! every [`FLUSH_INTERVAL`]; a crash loses at most the rows of the unflushed interval, never
-//! a finished part. The manifest says `recording`, `complete` or, when a server finds a
-//! `recording` manifest at start, `interrupted`. Readers take the `parts/` directory
+//! a finished part. The manifest says `recording`, `complete` or `interrupted` with the
+//! reason (the data directory filled up: the writer keeps [`RESERVE_BYTES`] free for that
+//! manifest; or a server found a `recording` manifest at start). Readers take the `parts/` directory
 //! (`pandas.read_parquet(".../parts")`, pyarrow and polars read it as one dataset);
 //! [`RecordingStore::export`] merges the parts into one file.
 //!
@@ -24,10 +25,11 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use arrow_array::{ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt64Array};
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use parquet::arrow::ArrowWriter;
+use parquet::arrow::{ArrowWriter, ProjectionMask};
 use serde::{Deserialize, Serialize};
 
 use super::error::{ApiError, ApiResult};
+use pamrc_core::cancel::Cancel;
 use pamrc_proto::v1;
 
 /// Rows are flushed to a new part at least this often.
@@ -37,6 +39,15 @@ pub const MAX_ROWS_PER_PART: usize = 100_000;
 /// Rows in flight between a session and its recorder; a full queue blocks the session (rows
 /// are never dropped).
 pub const QUEUE_ROWS: usize = 8192;
+/// Bytes kept free for the manifest of each live recording (a file `reserve` beside it,
+/// removed before the manifest is rewritten after a write failed): when the disk fills,
+/// the manifest can still say `interrupted` and why.
+pub const RESERVE_BYTES: usize = 64 << 10;
+/// Rows per batch when a recording is read for analysis or export (memory per batch, not
+/// per recording).
+pub const READ_BATCH_ROWS: usize = 8192;
+/// The reserve file of a recording.
+const RESERVE_FILE: &str = "reserve";
 
 /// Layout of a recording's rows.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -152,6 +163,30 @@ pub struct Manifest {
     pub columns: Vec<String>,
     /// The session's settings (sensors, clamp, ridge, τ, ...).
     pub session: serde_json::Value,
+    /// Why the recording is `interrupted` (empty otherwise, and for manifests written
+    /// before this field existed).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub reason: String,
+}
+
+/// Whether an error is the disk being full (ENOSPC, or a quota).
+fn is_disk_full(message: &str) -> bool {
+    message.contains("No space left on device")
+        || message.contains("os error 28")
+        || message.contains("Disk quota exceeded")
+}
+
+/// Bytes of the files under `dir` (not following links).
+fn dir_bytes(dir: &Path) -> u64 {
+    let Ok(entries) = fs::read_dir(dir) else { return 0 };
+    entries
+        .filter_map(|e| e.ok())
+        .map(|e| match e.metadata() {
+            Ok(m) if m.is_dir() => dir_bytes(&e.path()),
+            Ok(m) => m.len(),
+            Err(_) => 0,
+        })
+        .sum()
 }
 
 fn unix_now() -> f64 {
@@ -168,8 +203,56 @@ fn fsync_dir(dir: &Path) -> ApiResult<()> {
     fs::File::open(dir).and_then(|f| f.sync_all()).map_err(|e| io(dir, e))
 }
 
+/// The client that recorded `m` (its session's owner).
+fn owner_of(m: &Manifest) -> String {
+    m.session
+        .get("owner")
+        .and_then(serde_json::Value::as_str)
+        .unwrap_or_default()
+        .to_string()
+}
+
+/// Sends `file` in chunks of `chunk` bytes to `send` (false: the receiver left), from the
+/// start; a read error is sent as the last item.
+pub fn stream_file(
+    file: tempfile::NamedTempFile,
+    chunk: usize,
+    mut send: impl FnMut(ApiResult<v1::RecordingChunk>) -> bool,
+) {
+    use std::io::Read;
+    let total = file.as_file().metadata().map_or(0, |m| m.len());
+    let mut f = match file.reopen() {
+        Ok(f) => f,
+        Err(e) => {
+            send(Err(io(file.path(), e)));
+            return;
+        }
+    };
+    let mut offset = 0u64;
+    let mut buf = vec![0u8; chunk];
+    loop {
+        let n = match f.read(&mut buf) {
+            Ok(0) => return,
+            Ok(n) => n,
+            Err(e) => {
+                send(Err(io(file.path(), e)));
+                return;
+            }
+        };
+        let msg = v1::RecordingChunk {
+            data: buf[..n].to_vec(),
+            offset,
+            total,
+        };
+        offset += n as u64;
+        if !send(Ok(msg)) {
+            return;
+        }
+    }
+}
+
 /// Writes `bytes` to `path` atomically and durably.
-fn write_atomic(path: &Path, bytes: &[u8]) -> ApiResult<()> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> ApiResult<()> {
     let dir = path.parent().ok_or_else(|| io(path, "no parent directory"))?;
     let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| io(path, e))?;
     tmp.write_all(bytes)
@@ -199,6 +282,8 @@ impl RecordingStore {
                     m.parts = store.parts_on_disk(&id)?;
                     m.rows = store.count_rows(&id, &m.parts).unwrap_or(m.rows);
                     m.status = Status::Interrupted;
+                    m.reason =
+                        "the server stopped without finishing it (killed or crashed); its flushed rows are kept".into();
                     m.updated_unix_s = unix_now();
                     store.write_manifest(&m)?;
                     tracing::warn!(recording = %id, rows = m.rows, "recording was interrupted; its flushed rows are kept");
@@ -279,6 +364,9 @@ impl RecordingStore {
             columns: m.columns.clone(),
             manifest_json: serde_json::to_string(m).map_err(|e| ApiError::Internal(e.to_string()))?,
             path: self.parts_dir(&m.recording_id)?.display().to_string(),
+            reason: m.reason.clone(),
+            owner: owner_of(m),
+            bytes: dir_bytes(&self.path(&m.recording_id)?),
         })
     }
 
@@ -328,11 +416,152 @@ impl RecordingStore {
         Ok(out)
     }
 
+    /// Reads the flushed rows of recording `id` in order, `READ_BATCH_ROWS` at a time and
+    /// only the `columns` named (all if empty), calling `f` with each batch (its columns in
+    /// the order of the schema); stops early when `cancel` is set. Memory: one batch.
+    pub fn scan(
+        &self,
+        id: &str,
+        columns: &[String],
+        cancel: &Cancel,
+        mut f: impl FnMut(&RecordBatch) -> ApiResult<()>,
+    ) -> ApiResult<Manifest> {
+        let m = self.manifest(id)?;
+        let dir = self.parts_dir(id)?;
+        for p in self.parts_on_disk(id)? {
+            let path = dir.join(&p);
+            let file = fs::File::open(&path).map_err(|e| io(&path, e))?;
+            let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| io(&path, e))?;
+            let builder = if columns.is_empty() {
+                builder
+            } else {
+                let indices: Vec<usize> = columns
+                    .iter()
+                    .map(|c| {
+                        m.columns.iter().position(|x| x == c).ok_or_else(|| {
+                            ApiError::InvalidArgument(format!(
+                                "recording {id} has no column `{}`",
+                                super::limits::clip(c)
+                            ))
+                        })
+                    })
+                    .collect::<ApiResult<_>>()?;
+                let mask = ProjectionMask::roots(builder.parquet_schema(), indices);
+                builder.with_projection(mask)
+            };
+            let reader = builder
+                .with_batch_size(READ_BATCH_ROWS)
+                .build()
+                .map_err(|e| io(&path, e))?;
+            for b in reader {
+                if cancel.is_cancelled() {
+                    return Err(ApiError::Cancelled(format!("reading recording {id} was cancelled")));
+                }
+                f(&b.map_err(|e| io(&path, e))?)?;
+            }
+        }
+        Ok(m)
+    }
+
+    /// The manifest of recording `id`.
+    pub fn manifest_of(&self, id: &str) -> ApiResult<Manifest> {
+        self.manifest(id)
+    }
+
+    /// Recording `id` as one Parquet file in a temporary file of the data directory,
+    /// written batch by batch (memory independent of the recording's length); deleted when
+    /// the returned file is dropped.
+    pub fn export_to_file(&self, id: &str, cancel: &Cancel) -> ApiResult<tempfile::NamedTempFile> {
+        let m = self.manifest(id)?;
+        let mut tmp = tempfile::NamedTempFile::new_in(&self.dir).map_err(|e| io(&self.dir, e))?;
+        {
+            let mut w =
+                ArrowWriter::try_new(tmp.as_file_mut(), m.layout.schema(), None).map_err(|e| io(Path::new(id), e))?;
+            self.scan(id, &[], cancel, |b| w.write(b).map_err(|e| io(Path::new(id), e)))?;
+            w.close().map_err(|e| io(Path::new(id), e))?;
+        }
+        Ok(tmp)
+    }
+
+    /// Deletes recording `id` for `client` (its owner, or anyone if `admin`); the caller
+    /// checks that no session still writes it.
+    pub fn delete(&self, id: &str, client: &str, admin: bool) -> ApiResult<()> {
+        let m = self.manifest(id)?;
+        let owner = owner_of(&m);
+        if !admin && owner != client {
+            return Err(ApiError::PermissionDenied(format!(
+                "recording {id} belongs to `{owner}`, not `{}`; only its owner or an admin may delete it",
+                super::limits::clip(client)
+            )));
+        }
+        self.remove(id)
+    }
+
+    fn remove(&self, id: &str) -> ApiResult<()> {
+        let dir = self.path(id)?;
+        // The manifest goes first: a half-removed recording is no longer listed.
+        let manifest = dir.join("manifest.json");
+        fs::remove_file(&manifest).map_err(|e| io(&manifest, e))?;
+        fs::remove_dir_all(&dir).map_err(|e| io(&dir, e))?;
+        tracing::info!(recording = id, "recording deleted");
+        Ok(())
+    }
+
+    /// Retention: deletes the oldest finished recordings (complete or interrupted, not
+    /// `live`) older than `max_age`, then until the recordings take at most `max_bytes`.
+    /// Returns the ids deleted.
+    pub fn enforce_retention(
+        &self,
+        max_age: Option<Duration>,
+        max_bytes: Option<u64>,
+        live: &dyn Fn(&str) -> bool,
+    ) -> ApiResult<Vec<String>> {
+        let now = unix_now();
+        let mut all: Vec<(f64, String, u64, bool)> = Vec::new();
+        for id in self.ids()? {
+            let Ok(m) = self.manifest(&id) else { continue };
+            let deletable = m.status != Status::Recording && !live(&id);
+            all.push((m.updated_unix_s, id.clone(), dir_bytes(&self.path(&id)?), deletable));
+        }
+        all.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut total: u64 = all.iter().map(|r| r.2).sum();
+        let mut deleted = Vec::new();
+        for (updated, id, bytes, deletable) in &all {
+            if !deletable {
+                continue;
+            }
+            let too_old = max_age.is_some_and(|a| now - updated > a.as_secs_f64());
+            let too_big = max_bytes.is_some_and(|b| total > b);
+            if too_old || too_big {
+                match self.remove(id) {
+                    Ok(()) => {
+                        total = total.saturating_sub(*bytes);
+                        deleted.push(id.clone());
+                    }
+                    Err(e) => tracing::warn!(recording = %id, "retention could not delete it: {e}"),
+                }
+            }
+        }
+        Ok(deleted)
+    }
+
     /// Starts recording `session_id` with `layout`; `settings` go into the manifest.
     pub fn start(&self, session_id: &str, layout: Layout, settings: serde_json::Value) -> ApiResult<Recorder> {
         let id = format!("{session_id}-{}", (unix_now() * 1e3) as u64);
         let dir = self.parts_dir(&id)?;
         fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+        let reserve = self.path(&id)?.join(RESERVE_FILE);
+        if let Err(e) = fs::write(&reserve, vec![0u8; RESERVE_BYTES]) {
+            let _ = fs::remove_dir_all(self.path(&id)?);
+            let m = format!("cannot start recording {id}: {e}");
+            return Err(if is_disk_full(&m) {
+                ApiError::ResourceExhausted(format!(
+                    "{m}: the data directory is full; free space or lower the retention limits"
+                ))
+            } else {
+                ApiError::Internal(m)
+            });
+        }
         let now = unix_now();
         let manifest = Manifest {
             recording_id: id.clone(),
@@ -345,10 +574,13 @@ impl RecordingStore {
             columns: layout.columns(),
             layout,
             session: settings,
+            reason: String::new(),
         };
         self.write_manifest(&manifest)?;
         let (tx, rx) = mpsc::sync_channel(QUEUE_ROWS);
+        let failure = Arc::new(std::sync::Mutex::new(None));
         let store = self.clone();
+        let f = failure.clone();
         let thread = std::thread::Builder::new()
             .name(format!("pamrc-rec-{session_id}"))
             .spawn(move || {
@@ -358,6 +590,8 @@ impl RecordingStore {
                     manifest,
                     rows: Vec::new(),
                     last_flush: Instant::now(),
+                    reserve,
+                    failure: f,
                 }
                 .run(rx)
             })
@@ -366,6 +600,7 @@ impl RecordingStore {
             id,
             tx: Some(tx),
             thread: Some(thread),
+            failure,
         })
     }
 }
@@ -381,6 +616,8 @@ pub struct Recorder {
     id: String,
     tx: Option<SyncSender<Msg>>,
     thread: Option<JoinHandle<ApiResult<()>>>,
+    /// Why the writer stopped, once it has.
+    failure: Arc<std::sync::Mutex<Option<ApiError>>>,
 }
 
 impl Recorder {
@@ -395,8 +632,13 @@ impl Recorder {
             .tx
             .as_ref()
             .ok_or_else(|| ApiError::Internal("the recording is finished".into()))?;
-        tx.send(Msg::Row(Box::new(row)))
-            .map_err(|_| ApiError::Internal(format!("the recorder of {} stopped", self.id)))
+        tx.send(Msg::Row(Box::new(row))).map_err(|_| {
+            self.failure
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .clone()
+                .unwrap_or_else(|| ApiError::Internal(format!("the recorder of {} stopped", self.id)))
+        })
     }
 
     /// Flushes everything and marks the recording complete.
@@ -431,10 +673,58 @@ struct Writer {
     manifest: Manifest,
     rows: Vec<Row>,
     last_flush: Instant,
+    reserve: PathBuf,
+    failure: Arc<std::sync::Mutex<Option<ApiError>>>,
 }
 
 impl Writer {
+    /// Writes until finished; a write that fails (the disk is full) ends the recording
+    /// `interrupted` with the reason, every part flushed before it intact.
     fn run(mut self, rx: Receiver<Msg>) -> ApiResult<()> {
+        match self.write(&rx) {
+            Ok(()) => {
+                let _ = fs::remove_file(&self.reserve);
+                Ok(())
+            }
+            Err(e) => {
+                let reason = e.to_string();
+                let full = is_disk_full(&reason);
+                let why = if full {
+                    format!(
+                        "the data directory is full ({reason}); the recording stopped after {} rows in {} parts, which stay readable",
+                        self.manifest.rows,
+                        self.manifest.parts.len()
+                    )
+                } else {
+                    format!(
+                        "writing the recording failed ({reason}); it stopped after {} rows in {} parts, which stay readable",
+                        self.manifest.rows,
+                        self.manifest.parts.len()
+                    )
+                };
+                tracing::error!(recording = %self.manifest.recording_id, "{why}");
+                // The reserve makes room for the manifest that says so.
+                let _ = fs::remove_file(&self.reserve);
+                self.manifest.status = Status::Interrupted;
+                self.manifest.reason = why.clone();
+                self.manifest.updated_unix_s = unix_now();
+                if let Err(m) = self.store.write_manifest(&self.manifest) {
+                    tracing::error!(recording = %self.manifest.recording_id, "the manifest could not say so either: {m}");
+                }
+                let err = if full {
+                    ApiError::ResourceExhausted(format!("recording {}: {why}", self.manifest.recording_id))
+                } else {
+                    ApiError::Internal(format!("recording {}: {why}", self.manifest.recording_id))
+                };
+                *self.failure.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some(err.clone());
+                // Only now: a session blocked on a full queue then hears why.
+                drop(rx);
+                Err(err)
+            }
+        }
+    }
+
+    fn write(&mut self, rx: &Receiver<Msg>) -> ApiResult<()> {
         loop {
             let wait = FLUSH_INTERVAL.saturating_sub(self.last_flush.elapsed());
             match rx.recv_timeout(wait) {

@@ -16,7 +16,7 @@ use zenoh::{Session, Wait};
 
 use super::error::{ApiError, ApiResult};
 use pamrc_proto::v1;
-use pamrc_rig::remote::fetch_descriptor;
+use pamrc_rig::remote::fetch_info;
 use pamrc_rig::topics::RigTopics;
 use pamrc_rig::wire::{self as proto, RigDescriptor};
 use pamrc_rig::{RemoteOptions, RemoteRig, Rig, RigInfo, RigPresence, RigReset, RigWatcher, StepCommand, StepSamples};
@@ -40,6 +40,23 @@ struct Telemetry {
     next_seq: AtomicU64,
     load_bits: AtomicU64,
     tx: broadcast::Sender<Arc<v1::StepSamples>>,
+    /// The rig's lease holder as the rig last reported it (`info`, `status`): any
+    /// controller on the network, this server included.
+    controller: Mutex<String>,
+    /// Whether that holder is another controller than this server.
+    foreign: AtomicBool,
+}
+
+impl Telemetry {
+    fn controller(&self) -> String {
+        self.controller.lock().unwrap_or_else(PoisonError::into_inner).clone()
+    }
+
+    fn set_controller(&self, holder: &str, ours: &str) {
+        *self.controller.lock().unwrap_or_else(PoisonError::into_inner) = holder.to_string();
+        self.foreign
+            .store(!holder.is_empty() && holder != ours, Ordering::Relaxed);
+    }
 }
 
 struct Grant {
@@ -56,6 +73,7 @@ struct Entry {
     online: bool,
     telemetry: Arc<Telemetry>,
     _samples: Option<Subscriber<()>>,
+    _status: Option<Subscriber<()>>,
     grant: Option<Grant>,
     session_id: Option<String>,
     /// The leased handle, while no session has it.
@@ -89,14 +107,36 @@ impl Entry {
     }
 
     fn state(&self, _id: &str, now: Instant) -> v1::RigState {
+        let controller = self.telemetry.controller();
+        // A rig leased by another controller shows that holder: it is not free here.
+        let holder = match self.holder(now) {
+            Some(h) => h.to_string(),
+            None if self.telemetry.foreign.load(Ordering::Relaxed) => controller.clone(),
+            None => String::new(),
+        };
+        let mut info = v1::RigInfo::from(&self.descriptor);
+        info.lease_holder = controller.clone();
         v1::RigState {
-            info: Some(v1::RigInfo::from(&self.descriptor)),
+            info: Some(info),
             online: self.online,
             load_n: f64::from_bits(self.telemetry.load_bits.load(Ordering::Relaxed)),
-            holder: self.holder(now).unwrap_or_default().to_string(),
+            holder,
             session_id: self.session_id.clone().unwrap_or_default(),
             steps_seen: self.telemetry.steps.load(Ordering::Relaxed),
+            controller,
         }
+    }
+
+    /// Refuses `client` a rig that another controller on the network leases (unless this
+    /// server holds a grant of it, which means its own lease is the rig's).
+    fn foreign_lease(&self, id: &str, now: Instant) -> ApiResult<()> {
+        if self.holder(now).is_none() && self.telemetry.foreign.load(Ordering::Relaxed) {
+            return Err(ApiError::PermissionDenied(format!(
+                "rig {id} is leased by controller `{}` (another server or controller on the network); it is free once that lease is released or expires",
+                self.telemetry.controller()
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -165,7 +205,7 @@ impl RigHub {
     }
 
     fn appeared(&self, id: &str) {
-        let descriptor = match fetch_descriptor(&self.session, &self.prefix, id, INFO_TIMEOUT) {
+        let (descriptor, lease) = match fetch_info(&self.session, &self.prefix, id, INFO_TIMEOUT) {
             Ok(d) => d,
             Err(e) => {
                 tracing::warn!(rig = id, "rig appeared but its info failed: {e}");
@@ -179,8 +219,18 @@ impl RigHub {
                 next_seq: AtomicU64::new(0),
                 load_bits: AtomicU64::new(f64::NAN.to_bits()),
                 tx: broadcast::channel(SAMPLES_BUFFER).0,
+                controller: Mutex::new(String::new()),
+                foreign: AtomicBool::new(false),
             })
         });
+        telemetry.set_controller(&lease.holder, &self.holder);
+        let status = match self.subscribe_status_zenoh(id, telemetry.clone()) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                tracing::warn!(rig = id, "cannot subscribe to status: {e}");
+                None
+            }
+        };
         let subscriber = match self.subscribe_samples_zenoh(id, telemetry.clone()) {
             Ok(s) => Some(s),
             Err(e) => {
@@ -196,6 +246,7 @@ impl RigHub {
                 online: true,
                 telemetry,
                 _samples: None,
+                _status: None,
                 grant: None,
                 session_id: None,
                 controller: None,
@@ -204,6 +255,7 @@ impl RigHub {
             entry.descriptor = descriptor;
             entry.online = true;
             entry._samples = subscriber;
+            entry._status = status;
             entry.state(id, now)
         };
         tracing::info!(rig = id, "rig appeared");
@@ -217,6 +269,8 @@ impl RigHub {
             let Some(entry) = rigs.get_mut(id) else { return };
             entry.online = false;
             entry._samples = None;
+            entry._status = None;
+            entry.telemetry.set_controller("", &self.holder);
             // The lease is gone with the rig.
             entry.controller = None;
             entry.state(id, now)
@@ -240,6 +294,21 @@ impl RigHub {
             })
             .wait()
             .map_err(|e| ApiError::Unavailable(format!("samples subscriber for {id}: {e}")))
+    }
+
+    /// Follows the lease holder on rig `id`'s `status` (every event and heartbeat says it).
+    fn subscribe_status_zenoh(&self, id: &str, t: Arc<Telemetry>) -> ApiResult<Subscriber<()>> {
+        let topics = RigTopics::new(&self.prefix, id).map_err(|e| ApiError::InvalidArgument(e.to_string()))?;
+        let ours = self.holder.clone();
+        self.session
+            .declare_subscriber(topics.status())
+            .callback(move |sample| {
+                if let Ok(msg) = proto::decode::<v1::RigStatus>("RigStatus", &sample.payload().to_bytes()) {
+                    t.set_controller(&msg.lease_holder, &ours);
+                }
+            })
+            .wait()
+            .map_err(|e| ApiError::Unavailable(format!("status subscriber for {id}: {e}")))
     }
 
     /// Waits up to `timeout` for every rig of `ids` to be online; returns those still missing.
@@ -311,6 +380,7 @@ impl RigHub {
                     return Err(e.held_by(id, h, now));
                 }
             }
+            e.foreign_lease(id, now)?;
             e.grant = Some(Grant {
                 holder: client.to_string(),
                 ttl_ms: ttl,
@@ -397,6 +467,7 @@ impl RigHub {
             Some(h) if h == client => Ok(false),
             Some(h) => Err(e.held_by(id, h, now)),
             None => {
+                e.foreign_lease(id, now)?;
                 e.grant = Some(Grant {
                     holder: client.to_string(),
                     ttl_ms: DEFAULT_GRANT_TTL_MS,

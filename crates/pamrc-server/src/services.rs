@@ -4,7 +4,7 @@
 use std::pin::Pin;
 use std::sync::Arc;
 
-use tokio::sync::{broadcast, mpsc};
+use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::Stream;
 use tokio_util::sync::CancellationToken;
@@ -13,9 +13,12 @@ use tonic::{Request, Response, Status};
 use super::analysis;
 use super::convert;
 use super::error::{ApiError, ApiResult};
+use super::jobs::Jobs;
+use super::limits::{caller_key, clip, Limits, PerCaller, RateLimiter};
 use super::recording::RecordingStore;
 use super::rigs::RigHub;
 use super::sessions::{SessionHub, SessionRequest};
+use super::streams::{self, HeldStream};
 use pamrc_core::reservoir::Readout;
 use pamrc_core::session::{LoadSchedule, PhaseKind, PhaseSpec};
 use pamrc_proto::v1::{self, analysis_server, readouts_server, recordings_server, rigs_server, sessions_server};
@@ -29,8 +32,6 @@ pub const ANONYMOUS: &str = "anonymous";
 pub const EXPORT_CHUNK: usize = 1 << 20;
 /// Events buffered per server stream.
 const STREAM_BUFFER: usize = 256;
-/// How long a stream's closing UNAVAILABLE may wait for room in its buffer at shutdown.
-const STREAM_FAREWELL: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// The client id of a request.
 pub fn client_of<T>(req: &Request<T>) -> Result<String, Status> {
@@ -59,6 +60,20 @@ async fn blocking<T: Send + 'static>(f: impl FnOnce() -> ApiResult<T> + Send + '
 
 type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
 
+/// The phases of a request for session `session`, converted and validated.
+fn convert_phases(
+    sessions: &SessionHub,
+    session: &str,
+    phases: &[v1::Phase],
+) -> ApiResult<Vec<(PhaseSpec, Option<pamrc_core::reservoir::Lambda>)>> {
+    let infos = sessions.rig_infos(session)?;
+    phases
+        .iter()
+        .enumerate()
+        .map(|(i, p)| convert::phase(p, i, &infos))
+        .collect()
+}
+
 /// Shared state of every service.
 #[derive(Clone)]
 pub struct Api {
@@ -70,55 +85,28 @@ pub struct Api {
     pub store: RecordingStore,
     /// Cancelled when the server begins to shut down: every telemetry stream then ends.
     pub shutdown: CancellationToken,
-}
-
-/// Forwards a broadcast receiver into a bounded channel until either side ends or the
-/// server shuts down (the client then gets UNAVAILABLE); `map` gets the number of events
-/// skipped since the previous one.
-fn forward<T: Clone + Send + 'static, U: Send + 'static>(
-    mut rx: broadcast::Receiver<T>,
-    tx: mpsc::Sender<Result<U, Status>>,
-    shutdown: CancellationToken,
-    map: impl Fn(T, u64) -> Option<U> + Send + 'static,
-) {
-    tokio::spawn(async move {
-        let mut skipped = 0u64;
-        loop {
-            let next = tokio::select! {
-                next = rx.recv() => next,
-                () = shutdown.cancelled() => {
-                    // Behind the events already queued; a client that reads nothing more
-                    // does not hold the shutdown up.
-                    let farewell = tx.send(Err(Status::unavailable("the server is shutting down")));
-                    let _ = tokio::time::timeout(STREAM_FAREWELL, farewell).await;
-                    break;
-                }
-            };
-            match next {
-                Ok(item) => {
-                    if let Some(out) = map(item, skipped) {
-                        if tx.send(Ok(out)).await.is_err() {
-                            break;
-                        }
-                        skipped = 0;
-                    }
-                }
-                Err(broadcast::error::RecvError::Lagged(n)) => skipped += n,
-                Err(broadcast::error::RecvError::Closed) => break,
-            }
-        }
-    });
+    /// The cost limits.
+    pub limits: Arc<Limits>,
+    /// Request rate per caller.
+    pub rate: Arc<RateLimiter>,
+    /// The pool of long work.
+    pub jobs: Arc<Jobs>,
+    /// Open streams per caller.
+    pub streams: Arc<PerCaller>,
 }
 
 #[tonic::async_trait]
 impl rigs_server::Rigs for Api {
     async fn list_rigs(&self, _req: Request<v1::ListRigsRequest>) -> Result<Response<v1::ListRigsResponse>, Status> {
+        self.admit(&_req)?;
         Ok(Response::new(v1::ListRigsResponse { rigs: self.rigs.list() }))
     }
 
     type WatchRigsStream = ReceiverStream<Result<v1::RigChange, Status>>;
 
     async fn watch_rigs(&self, _req: Request<v1::WatchRigsRequest>) -> Result<Response<Self::WatchRigsStream>, Status> {
+        self.admit(&_req)?;
+        let held = self.streams.take(&caller_key(&_req), "open streams")?;
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
         let changes = self.rigs.watch();
         for rig in self.rigs.list() {
@@ -127,7 +115,7 @@ impl rigs_server::Rigs for Api {
                 rig: Some(rig),
             }));
         }
-        forward(changes, tx, self.shutdown.clone(), |c, _| Some(c));
+        streams::forward(changes, tx, self.shutdown.clone(), None, Some(held), |c, _| Some(c));
         Ok(Response::new(ReceiverStream::new(rx)))
     }
 
@@ -137,6 +125,8 @@ impl rigs_server::Rigs for Api {
         &self,
         req: Request<v1::StreamSamplesRequest>,
     ) -> Result<Response<Self::StreamSamplesStream>, Status> {
+        self.admit(&req)?;
+        let mut held = Some(self.streams.take(&caller_key(&req), "open streams")?);
         let ids = if req.get_ref().rig_ids.is_empty() {
             self.rigs.ids()
         } else {
@@ -145,10 +135,12 @@ impl rigs_server::Rigs for Api {
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
         for id in ids {
             let sub = self.rigs.samples(&id)?;
-            forward(
+            streams::forward(
                 sub,
                 tx.clone(),
                 self.shutdown.clone(),
+                None,
+                held.take(),
                 move |s: Arc<v1::StepSamples>, skipped| {
                     Some(v1::RigSamples {
                         rig_id: id.clone(),
@@ -162,6 +154,7 @@ impl rigs_server::Rigs for Api {
     }
 
     async fn set_load(&self, req: Request<v1::SetLoadRequest>) -> Result<Response<v1::SetLoadResponse>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         let r = req.into_inner();
         match self.rigs.set_load(&r.rig_id, &client, r.load_n)? {
@@ -179,12 +172,14 @@ impl rigs_server::Rigs for Api {
     }
 
     async fn acquire_rig(&self, req: Request<v1::AcquireRigRequest>) -> Result<Response<v1::RigGrant>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         let r = req.into_inner();
         Ok(Response::new(self.rigs.acquire(&r.rig_id, &client, r.ttl_ms)?))
     }
 
     async fn renew_rig(&self, req: Request<v1::RenewRigRequest>) -> Result<Response<v1::RigGrant>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         let r = req.into_inner();
         Ok(Response::new(self.rigs.renew(&r.rig_id, &client, r.ttl_ms)?))
@@ -194,6 +189,7 @@ impl rigs_server::Rigs for Api {
         &self,
         req: Request<v1::ReleaseRigRequest>,
     ) -> Result<Response<v1::ReleaseRigResponse>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         let r = req.into_inner();
         let rigs = self.rigs.clone();
@@ -202,6 +198,8 @@ impl rigs_server::Rigs for Api {
     }
 
     async fn reset_rig(&self, req: Request<v1::ResetRigRequest>) -> Result<Response<v1::ResetRigResponse>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
         let client = client_of(&req)?;
         let r = req.into_inner();
         for (name, v) in [("tau_s", r.tau_s), ("load_n", r.load_n)] {
@@ -214,24 +212,27 @@ impl rigs_server::Rigs for Api {
             }
         }
         let rigs = self.rigs.clone();
-        let d = blocking(move || {
-            rigs.reset(
-                &r.rig_id,
-                &client,
-                RigReset {
-                    seed: r.seed,
-                    tau_s: r.tau_s,
-                    load_n: r.load_n,
-                },
-            )
-        })
-        .await?;
+        let d = self
+            .jobs
+            .run(&caller, "rig reset", move |_| {
+                rigs.reset(
+                    &r.rig_id,
+                    &client,
+                    RigReset {
+                        seed: r.seed,
+                        tau_s: r.tau_s,
+                        load_n: r.load_n,
+                    },
+                )
+            })
+            .await?;
         Ok(Response::new(v1::ResetRigResponse {
             info: Some(v1::RigInfo::from(&d)),
         }))
     }
 
     async fn step_rig(&self, req: Request<v1::StepRigRequest>) -> Result<Response<v1::StepRigResponse>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         let r = req.into_inner();
         if !r.pressure_mpa.is_finite() {
@@ -264,22 +265,36 @@ impl rigs_server::Rigs for Api {
 }
 
 impl Api {
-    fn phases(
+    /// The phases of a request, converted on the job pool: generating the signals is bounded by the request's
+    /// admission (max_signal_work) but may take a second.
+    async fn phases_off_executor(
         &self,
+        caller: &str,
         session: &str,
-        phases: &[v1::Phase],
+        phases: Vec<v1::Phase>,
     ) -> ApiResult<Vec<(PhaseSpec, Option<pamrc_core::reservoir::Lambda>)>> {
-        let infos = self.sessions.rig_infos(session)?;
-        phases
-            .iter()
-            .enumerate()
-            .map(|(i, p)| convert::phase(p, i, &infos))
-            .collect()
+        let sessions = self.sessions.clone();
+        let session = session.to_string();
+        self.jobs
+            .run(caller, "signal generation", move |_| {
+                convert_phases(&sessions, &session, &phases)
+            })
+            .await
     }
 
     async fn create(&self, client: String, r: &v1::CreateSessionRequest) -> Result<v1::SessionInfo, Status> {
         let req = SessionRequest::from_proto(r)?;
         let sessions = self.sessions.clone();
+        if req.reset.is_some() {
+            // Resetting the rigs integrates their settling run: long work.
+            let caller = client.clone();
+            return Ok(self
+                .jobs
+                .run(&caller, "session start (rig reset)", move |_| {
+                    sessions.create(&client, req)
+                })
+                .await?);
+        }
         blocking(move || sessions.create(&client, req)).await
     }
 }
@@ -290,11 +305,13 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::CreateSessionRequest>,
     ) -> Result<Response<v1::SessionInfo>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         Ok(Response::new(self.create(client, req.get_ref()).await?))
     }
 
     async fn get_session(&self, req: Request<v1::GetSessionRequest>) -> Result<Response<v1::SessionInfo>, Status> {
+        self.admit(&req)?;
         Ok(Response::new(self.sessions.info(&req.get_ref().session_id)?))
     }
 
@@ -302,15 +319,20 @@ impl sessions_server::Sessions for Api {
         &self,
         _req: Request<v1::ListSessionsRequest>,
     ) -> Result<Response<v1::ListSessionsResponse>, Status> {
+        self.admit(&_req)?;
         Ok(Response::new(v1::ListSessionsResponse {
             sessions: self.sessions.list(),
         }))
     }
 
     async fn run(&self, req: Request<v1::RunRequest>) -> Result<Response<v1::RunResponse>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
         let client = client_of(&req)?;
         let r = req.into_inner();
-        let phases = self.phases(&r.session_id, &r.phases)?;
+        let phases = self
+            .phases_off_executor(&caller, &r.session_id, r.phases.clone())
+            .await?;
         let (first, results) = self.sessions.run(&r.session_id, &client, phases, r.wait).await?;
         Ok(Response::new(v1::RunResponse {
             first_step: first,
@@ -320,6 +342,7 @@ impl sessions_server::Sessions for Api {
     }
 
     async fn train(&self, req: Request<v1::TrainRequest>) -> Result<Response<v1::TrainResponse>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         let r = req.into_inner();
         let lambda = r.ridge.as_ref().map(|x| convert::ridge(Some(x))).transpose()?;
@@ -336,6 +359,7 @@ impl sessions_server::Sessions for Api {
     }
 
     async fn set_mode(&self, req: Request<v1::SetModeRequest>) -> Result<Response<v1::SetModeResponse>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         let r = req.into_inner();
         Ok(Response::new(v1::SetModeResponse {
@@ -347,6 +371,7 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::SetSessionLoadRequest>,
     ) -> Result<Response<v1::SetSessionLoadResponse>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         let r = req.into_inner();
         let infos = self.sessions.rig_infos(&r.session_id)?;
@@ -373,20 +398,30 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::StreamStepsRequest>,
     ) -> Result<Response<Self::StreamStepsStream>, Status> {
+        self.admit(&req)?;
+        let held = self.streams.take(&caller_key(&req), "open streams")?;
         let r = req.into_inner();
-        let sub = self.sessions.subscribe(&r.session_id)?;
+        let (sub, ended) = self.sessions.subscribe_with_end(&r.session_id)?;
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
-        forward(sub, tx, self.shutdown.clone(), move |e: Arc<v1::StepEvent>, skipped| {
-            let mut e = (*e).clone();
-            if !r.include_state {
-                e.state.clear();
-            }
-            if !r.include_samples {
-                e.samples.clear();
-            }
-            e.skipped = skipped;
-            Some(e)
-        });
+        let shutdown = self.shutdown.clone();
+        streams::forward(
+            sub,
+            tx,
+            shutdown,
+            Some(ended),
+            Some(held),
+            move |e: Arc<v1::StepEvent>, skipped| {
+                let mut e = (*e).clone();
+                if !r.include_state {
+                    e.state.clear();
+                }
+                if !r.include_samples {
+                    e.samples.clear();
+                }
+                e.skipped = skipped;
+                Some(e)
+            },
+        );
         Ok(Response::new(ReceiverStream::new(rx)))
     }
 
@@ -396,6 +431,9 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::RunProtocolRequest>,
     ) -> Result<Response<Self::RunProtocolStream>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
+        let held = self.streams.take(&caller, "open streams")?;
         let client = client_of(&req)?;
         let r = req.into_inner();
         if r.phases.is_empty() {
@@ -410,7 +448,7 @@ impl sessions_server::Sessions for Api {
         } else {
             r.session_id.clone()
         };
-        let phases = match self.phases(&session, &r.phases) {
+        let phases = match self.phases_off_executor(&caller, &session, r.phases.clone()).await {
             Ok(p) => p,
             Err(e) => {
                 if r.session_id.is_empty() {
@@ -427,10 +465,11 @@ impl sessions_server::Sessions for Api {
             .await?;
         let stream = ReceiverStream::new(rx);
         let mapped = tokio_stream::StreamExt::map(stream, |e| e.map_err(Status::from));
-        Ok(Response::new(Box::pin(mapped)))
+        Ok(Response::new(Box::pin(HeldStream::new(mapped, held))))
     }
 
     async fn stop_session(&self, req: Request<v1::StopSessionRequest>) -> Result<Response<v1::SessionInfo>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         Ok(Response::new(
             self.sessions.stop(&req.get_ref().session_id, &client).await?,
@@ -441,6 +480,7 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::DeleteSessionRequest>,
     ) -> Result<Response<v1::DeleteSessionResponse>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         let id = req.into_inner().session_id;
         let sessions = self.sessions.clone();
@@ -466,6 +506,7 @@ const READOUT_FORMAT: &str = "pamrc.readout.v1";
 #[tonic::async_trait]
 impl readouts_server::Readouts for Api {
     async fn get_readout(&self, req: Request<v1::GetReadoutRequest>) -> Result<Response<v1::ReadoutDocument>, Status> {
+        self.admit(&req)?;
         let id = req.into_inner().session_id;
         let info = self.sessions.info(&id)?;
         let infos = self.sessions.rig_infos(&id)?;
@@ -490,6 +531,7 @@ impl readouts_server::Readouts for Api {
     }
 
     async fn put_readout(&self, req: Request<v1::PutReadoutRequest>) -> Result<Response<v1::ReadoutDocument>, Status> {
+        self.admit(&req)?;
         let client = client_of(&req)?;
         let r = req.into_inner();
         let doc: ReadoutDoc = serde_json::from_str(&r.json).map_err(|e| {
@@ -500,14 +542,15 @@ impl readouts_server::Readouts for Api {
         if doc.format != READOUT_FORMAT {
             return Err(Status::invalid_argument(format!(
                 "readout format `{}` is not {READOUT_FORMAT}",
-                doc.format
+                clip(&doc.format)
             )));
         }
         let info = self.sessions.info(&r.session_id)?;
         if doc.sensors != info.sensors {
             return Err(Status::invalid_argument(format!(
-                "the readout was trained on sensors {:?} but the session uses {:?}",
-                doc.sensors, info.sensors
+                "the readout was trained on sensors {} but the session uses {:?}",
+                clip(&format!("{:?}", doc.sensors)),
+                info.sensors
             )));
         }
         let ro = Readout::from_weights(doc.readout.dim, doc.readout.weights.clone(), doc.readout.bias.clone())
@@ -530,11 +573,17 @@ impl readouts_server::Readouts for Api {
 #[tonic::async_trait]
 impl analysis_server::Analysis for Api {
     async fn compute_ipc(&self, req: Request<v1::IpcRequest>) -> Result<Response<v1::IpcResponse>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
         let r = req.into_inner();
         let store = self.store.clone();
-        let sessions = self.sessions.clone();
+        let limits = self.limits.clone();
         Ok(Response::new(
-            blocking(move || analysis::ipc(&store, &sessions, &r)).await?,
+            self.jobs
+                .run(&caller, "IPC", move |cancel| {
+                    analysis::ipc_bounded(&store, &limits, &r, cancel)
+                })
+                .await?,
         ))
     }
 
@@ -542,10 +591,17 @@ impl analysis_server::Analysis for Api {
         &self,
         req: Request<v1::BifurcationRequest>,
     ) -> Result<Response<v1::BifurcationResponse>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
         let r = req.into_inner();
         let store = self.store.clone();
+        let limits = self.limits.clone();
         Ok(Response::new(
-            blocking(move || analysis::bifurcation(&store, &r)).await?,
+            self.jobs
+                .run(&caller, "bifurcation analysis", move |cancel| {
+                    analysis::bifurcation_bounded(&store, &limits, &r, cancel)
+                })
+                .await?,
         ))
     }
 }
@@ -556,6 +612,7 @@ impl recordings_server::Recordings for Api {
         &self,
         _req: Request<v1::ListRecordingsRequest>,
     ) -> Result<Response<v1::ListRecordingsResponse>, Status> {
+        self.admit(&_req)?;
         let store = self.store.clone();
         Ok(Response::new(v1::ListRecordingsResponse {
             recordings: blocking(move || store.list()).await?,
@@ -566,6 +623,7 @@ impl recordings_server::Recordings for Api {
         &self,
         req: Request<v1::DescribeRecordingRequest>,
     ) -> Result<Response<v1::RecordingInfo>, Status> {
+        self.admit(&req)?;
         let store = self.store.clone();
         let id = req.into_inner().recording_id;
         Ok(Response::new(blocking(move || store.describe(&id)).await?))
@@ -577,23 +635,44 @@ impl recordings_server::Recordings for Api {
         &self,
         req: Request<v1::ExportRecordingRequest>,
     ) -> Result<Response<Self::ExportRecordingStream>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
+        let held = self.streams.take(&caller, "open streams")?;
         let store = self.store.clone();
         let id = req.into_inner().recording_id;
-        let bytes = blocking(move || store.export(&id)).await?;
+        // The merged file is written to a temporary file of the data directory on the job
+        // pool (memory independent of the recording's length), then streamed from it.
+        let file = self
+            .jobs
+            .run(&caller, "recording export", move |cancel| {
+                store.export_to_file(&id, cancel)
+            })
+            .await?;
         let (tx, rx) = mpsc::channel(4);
-        tokio::spawn(async move {
-            let total = bytes.len() as u64;
-            for (i, chunk) in bytes.chunks(EXPORT_CHUNK).enumerate() {
-                let msg = v1::RecordingChunk {
-                    data: chunk.to_vec(),
-                    offset: (i * EXPORT_CHUNK) as u64,
-                    total,
-                };
-                if tx.send(Ok(msg)).await.is_err() {
-                    break;
-                }
-            }
+        tokio::task::spawn_blocking(move || {
+            let _held = held;
+            super::recording::stream_file(file, EXPORT_CHUNK, |msg| {
+                tx.blocking_send(msg.map_err(Status::from)).is_ok()
+            });
         });
         Ok(Response::new(ReceiverStream::new(rx)))
+    }
+
+    async fn delete_recording(
+        &self,
+        req: Request<v1::DeleteRecordingRequest>,
+    ) -> Result<Response<v1::DeleteRecordingResponse>, Status> {
+        self.admit(&req)?;
+        let client = client_of(&req)?;
+        let admin = super::limits::is_admin(&req);
+        let id = req.into_inner().recording_id;
+        if self.sessions.records_into(&id) {
+            return Err(Status::failed_precondition(format!(
+                "recording {id} is being written by its session; delete the session first (Sessions.DeleteSession)"
+            )));
+        }
+        let store = self.store.clone();
+        blocking(move || store.delete(&id, &client, admin)).await?;
+        Ok(Response::new(v1::DeleteRecordingResponse {}))
     }
 }

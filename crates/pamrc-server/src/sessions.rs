@@ -13,12 +13,18 @@ use std::time::Duration;
 use tokio::sync::{broadcast, oneshot, watch};
 
 use super::error::{ApiError, ApiResult};
+use super::ids::SessionIds;
+use super::jobs::{JobHandle, Jobs};
+use super::limits::{exhausted, over, Limits};
 use super::recording::{Layout, Recorder, RecordingStore, Row};
 use super::rigs::{RigHub, SessionRigs};
 use pamrc_core::pam::noise;
 use pamrc_core::reservoir::metrics::nmse;
 use pamrc_core::reservoir::{Lambda, Readout, PAPER_CLAMP_MPA};
-use pamrc_core::session::{Engine, EngineConfig, LoadSchedule, PhaseKind, PhaseSpec, StepOutcome, TrainReport};
+use pamrc_core::session::{
+    check_target_mix, Engine, EngineConfig, LoadSchedule, PhaseKind, PhaseSpec, StepOutcome, TrainReport,
+    TrainingOutcome,
+};
 use pamrc_proto::v1;
 use pamrc_rig::{Rig, RigInfo, RigReset};
 
@@ -28,10 +34,21 @@ pub const STEP_BUFFER: usize = 4096;
 pub const PROTOCOL_BUFFER: usize = 65_536;
 /// Steps between progress events and session-info updates.
 pub const PROGRESS_EVERY: u64 = 250;
-/// Most sessions one server runs.
-pub const MAX_SESSIONS: usize = 256;
+/// Most sessions one server runs by default ([`Limits::max_sessions`] sets it).
+pub const MAX_SESSIONS: usize = super::limits::MAX_SESSIONS;
 /// The session thread checks for commands at least this often when idle.
 const IDLE_POLL: Duration = Duration::from_millis(200);
+/// How often the session thread looks for the outcome of its training job (it answers
+/// commands meanwhile).
+const TRAINING_POLL: Duration = Duration::from_millis(5);
+
+/// Counters of a running session, updated at every step and read by `GetSession` (the
+/// published info is refreshed only at phase boundaries and progress events).
+#[derive(Debug, Default)]
+struct Live {
+    steps: AtomicU64,
+    collected: AtomicU64,
+}
 /// The default sensors of a session: all four of the twin.
 pub const DEFAULT_SENSORS: [&str; 4] = ["pressure", "length", "load", "resistance"];
 
@@ -152,6 +169,22 @@ struct Handle {
     info: watch::Receiver<v1::SessionInfo>,
     steps: broadcast::Sender<Arc<v1::StepEvent>>,
     thread: Option<JoinHandle<()>>,
+    live: Arc<Live>,
+    /// Why the session failed for good (rig lost, storage full, ...); every stream of it
+    /// ends with this.
+    ended: watch::Receiver<Option<ApiError>>,
+}
+
+impl Handle {
+    /// The published info with the live counters.
+    fn info_now(&self) -> v1::SessionInfo {
+        let mut info = self.info.borrow().clone();
+        if info.state != v1::SessionStateKind::Deleted as i32 {
+            info.steps = info.steps.max(self.live.steps.load(Ordering::Relaxed));
+            info.collected = self.live.collected.load(Ordering::Relaxed);
+        }
+        info
+    }
 }
 
 /// Every session of the server.
@@ -160,16 +193,42 @@ pub struct SessionHub {
     store: RecordingStore,
     sessions: Mutex<BTreeMap<String, Handle>>,
     next: AtomicU64,
+    limits: Arc<Limits>,
+    jobs: Arc<Jobs>,
+    ids: Option<SessionIds>,
 }
 
 impl SessionHub {
     /// An empty hub over `rigs`, recording into `store`.
     pub fn new(rigs: Arc<RigHub>, store: RecordingStore) -> Arc<Self> {
+        let limits = Arc::new(Limits::default());
+        // A pool of one thread cannot fail to start but for an exhausted process.
+        #[allow(clippy::expect_used, reason = "startup of a one-thread pool")]
+        let jobs = Jobs::new(&Limits {
+            job_threads: 1,
+            ..Limits::default()
+        })
+        .expect("a one-thread job pool starts");
+        Self::with_limits(rigs, store, limits, jobs, None)
+    }
+
+    /// A hub with `limits`, training on `jobs`, its ids from `ids` (unique across restarts;
+    /// `None`: `s1`, `s2`, ... from 1).
+    pub fn with_limits(
+        rigs: Arc<RigHub>,
+        store: RecordingStore,
+        limits: Arc<Limits>,
+        jobs: Arc<Jobs>,
+        ids: Option<SessionIds>,
+    ) -> Arc<Self> {
         Arc::new(Self {
             rigs,
             store,
             sessions: Mutex::new(BTreeMap::new()),
             next: AtomicU64::new(1),
+            limits,
+            jobs,
+            ids,
         })
     }
 
@@ -179,18 +238,29 @@ impl SessionHub {
 
     /// Creates a session for `client` (blocking: leases and resets rigs).
     pub fn create(&self, client: &str, req: SessionRequest) -> ApiResult<v1::SessionInfo> {
-        if self.lock().len() >= MAX_SESSIONS {
-            return Err(ApiError::FailedPrecondition(format!(
-                "the server runs {MAX_SESSIONS} sessions already; delete one"
-            )));
+        let max_sessions = self.limits.max_sessions;
+        let running = self.lock().len();
+        if running >= max_sessions {
+            return Err(exhausted(
+                "sessions of the server",
+                running + 1,
+                "max_sessions",
+                max_sessions,
+                "delete one (Sessions.DeleteSession)",
+            ));
         }
-        let id = format!("s{}", self.next.fetch_add(1, Ordering::Relaxed));
+        let id = match &self.ids {
+            Some(ids) => ids.next()?,
+            None => format!("s{}", self.next.fetch_add(1, Ordering::Relaxed)),
+        };
         let mut rigs = self.rigs.take_for_session(&req.rig_ids, client, &id)?;
         match self.start(client, &id, &req, &mut rigs) {
             Ok((engine, recorder, infos)) => {
                 let (info_tx, info_rx) = watch::channel(v1::SessionInfo::default());
                 let (steps, _) = broadcast::channel(STEP_BUFFER);
                 let (tx, rx) = mpsc::channel();
+                let live = Arc::new(Live::default());
+                let (ended_tx, ended) = watch::channel(None);
                 let actor = Actor {
                     id: id.clone(),
                     owner: client.to_string(),
@@ -208,6 +278,12 @@ impl SessionHub {
                     error: String::new(),
                     closed: false,
                     hub_rigs: self.rigs.clone(),
+                    live: live.clone(),
+                    ended: ended_tx,
+                    fatal: None,
+                    max_queued_steps: self.limits.max_queued_steps,
+                    jobs: self.jobs.clone(),
+                    training: None,
                 };
                 actor.publish_info();
                 let info = actor.info.borrow().clone();
@@ -225,6 +301,8 @@ impl SessionHub {
                         info: info_rx,
                         steps,
                         thread: Some(thread),
+                        live,
+                        ended,
                     },
                 );
                 Ok(info)
@@ -263,6 +341,14 @@ impl SessionHub {
                 lambda: req.lambda.clone(),
             },
         )?;
+        if engine.dim() > self.limits.max_state_dim {
+            return Err(over(
+                "state dimension (sensors x L x rigs)",
+                engine.dim(),
+                "max_state_dim",
+                self.limits.max_state_dim,
+            ));
+        }
         let recorder = if req.record {
             let layout = Layout {
                 rigs: req.rig_ids.clone(),
@@ -313,12 +399,36 @@ impl SessionHub {
 
     /// Info of session `id`.
     pub fn info(&self, id: &str) -> ApiResult<v1::SessionInfo> {
-        self.with(id, None, |h| Ok(h.info.borrow().clone()))
+        self.with(id, None, |h| Ok(h.info_now()))
     }
 
     /// Every session.
     pub fn list(&self) -> Vec<v1::SessionInfo> {
-        self.lock().values().map(|h| h.info.borrow().clone()).collect()
+        self.lock().values().map(Handle::info_now).collect()
+    }
+
+    /// Step events of session `id`, and the watch that says why it failed for good (its
+    /// streams end with that status).
+    pub fn subscribe_with_end(
+        &self,
+        id: &str,
+    ) -> ApiResult<(
+        broadcast::Receiver<Arc<v1::StepEvent>>,
+        watch::Receiver<Option<ApiError>>,
+    )> {
+        self.with(id, None, |h| Ok((h.steps.subscribe(), h.ended.clone())))
+    }
+
+    /// The owner of session `id`.
+    pub fn owner(&self, id: &str) -> ApiResult<String> {
+        self.with(id, None, |h| Ok(h.owner.clone()))
+    }
+
+    /// Whether a session records into `recording_id` now.
+    pub fn records_into(&self, recording_id: &str) -> bool {
+        self.lock()
+            .values()
+            .any(|h| h.info.borrow().recording_id == recording_id)
     }
 
     /// The rigs of session `id`.
@@ -518,6 +628,15 @@ struct Actor {
     /// Whether the last step ran closed loop.
     closed: bool,
     hub_rigs: Arc<RigHub>,
+    live: Arc<Live>,
+    /// Why the session failed for good; set once, read by every stream of the session.
+    ended: watch::Sender<Option<ApiError>>,
+    /// The same, for the refusal of later runs.
+    fatal: Option<ApiError>,
+    max_queued_steps: u64,
+    jobs: Arc<Jobs>,
+    /// The training of the running TRAIN phase, on the job pool.
+    training: Option<JobHandle<TrainingOutcome>>,
 }
 
 fn phase_kind_proto(k: PhaseKind) -> v1::PhaseKind {
@@ -552,7 +671,7 @@ fn train_proto(r: &TrainReport) -> v1::TrainResponse {
 impl Actor {
     fn publish_info(&self) {
         let busy = self.current.is_some() || !self.queue.is_empty();
-        let state = if !self.error.is_empty() && !busy {
+        let state = if self.fatal.is_some() || (!self.error.is_empty() && !busy) {
             v1::SessionStateKind::Failed
         } else if busy {
             v1::SessionStateKind::Running
@@ -590,6 +709,12 @@ impl Actor {
                     Err(RecvTimeoutError::Timeout) => None,
                     Err(RecvTimeoutError::Disconnected) => break,
                 }
+            } else if self.training.is_some() {
+                match rx.recv_timeout(TRAINING_POLL) {
+                    Ok(c) => Some(c),
+                    Err(RecvTimeoutError::Timeout) => None,
+                    Err(RecvTimeoutError::Disconnected) => break,
+                }
             } else {
                 rx.try_recv().ok()
             };
@@ -610,6 +735,10 @@ impl Actor {
     fn handle(&mut self, cmd: Command) -> bool {
         match cmd {
             Command::Run { phases, sink, reply } => {
+                if let Err(e) = self.accept(&phases) {
+                    let _ = reply.send(Err(e));
+                    return true;
+                }
                 let run = self.next_run;
                 self.next_run += 1;
                 let n = phases.len();
@@ -699,13 +828,16 @@ impl Actor {
             });
             self.publish_info();
         }
+        if self
+            .current
+            .as_ref()
+            .is_some_and(|c| c.phase.spec.kind == PhaseKind::Train)
+        {
+            return self.advance_training();
+        }
         let Some(cur) = self.current.as_mut() else {
             return Ok(());
         };
-        if cur.phase.spec.kind == PhaseKind::Train {
-            let report = self.engine.train(cur.phase.lambda.as_ref())?;
-            return self.end_phase(Some(train_proto(&report)));
-        }
         if cur.step >= cur.phase.spec.steps {
             return self.end_phase(None);
         }
@@ -723,6 +855,8 @@ impl Actor {
         let label = cur.label.clone();
         let (run, index, done, total) = (cur.phase.run, cur.phase.index, cur.step, cur.phase.spec.steps);
         self.emit(&out, kind, &label, run)?;
+        self.live.steps.store(self.engine.steps(), Ordering::Relaxed);
+        self.live.collected.store(self.engine.collected(), Ordering::Relaxed);
         if switched {
             self.publish_info();
         }
@@ -748,6 +882,87 @@ impl Actor {
             self.end_phase(None)?;
         }
         Ok(())
+    }
+
+    /// Refuses a run that the session cannot take: it failed for good, the steps queued
+    /// would pass `max_queued_steps`, or a COLLECT would mix training targets.
+    fn accept(&self, phases: &[(PhaseSpec, Option<Lambda>)]) -> ApiResult<()> {
+        if let Some(f) = &self.fatal {
+            return Err(ApiError::FailedPrecondition(format!(
+                "session {} failed: {f}; delete it (Sessions.DeleteSession) and create a new one",
+                self.id
+            )));
+        }
+        let running = self
+            .current
+            .as_ref()
+            .map_or(0, |c| c.phase.spec.steps.saturating_sub(c.step));
+        let queued = self.queue.iter().fold(running, |n, q| n.saturating_add(q.spec.steps));
+        let asked = phases.iter().fold(0u64, |n, (p, _)| n.saturating_add(p.steps));
+        if queued.saturating_add(asked) > self.max_queued_steps {
+            return Err(exhausted(
+                &format!("steps queued in session {} ({queued} already, {asked} asked)", self.id),
+                queued.saturating_add(asked),
+                "max_queued_steps",
+                self.max_queued_steps,
+                "wait for the queued phases to run, or stop them (Sessions.StopSession)",
+            ));
+        }
+        // The training target after everything queued so far, then each new COLLECT.
+        let mut target = self.engine.training_target();
+        let mut rows = self.engine.collected();
+        let earlier = self
+            .current
+            .iter()
+            .map(|c| &c.phase.spec)
+            .chain(self.queue.iter().map(|q| &q.spec));
+        for p in earlier.filter(|p| p.kind == PhaseKind::Collect) {
+            rows = if p.new_training_set { p.steps } else { rows + p.steps };
+            target = Some(p.target);
+        }
+        for (p, _) in phases.iter().filter(|(p, _)| p.kind == PhaseKind::Collect) {
+            check_target_mix(target, rows, p)?;
+            rows = if p.new_training_set { p.steps } else { rows + p.steps };
+            target = Some(p.target);
+        }
+        Ok(())
+    }
+
+    /// The TRAIN phase: its fit runs on the job pool while this thread answers commands.
+    fn advance_training(&mut self) -> ApiResult<()> {
+        match self.training.as_mut() {
+            None => {
+                let lambda = self.current.as_ref().and_then(|c| c.phase.lambda.clone());
+                let job = self.engine.training(lambda.as_ref());
+                match self.jobs.submit(&self.owner, "training", move |cancel| {
+                    job.run(cancel).map_err(ApiError::from)
+                }) {
+                    Ok(h) => self.training = Some(h),
+                    Err(e) => {
+                        // Not the session's fault: the run ends, the session goes on.
+                        if let Some(run) = self.current.take().map(|c| c.phase.run) {
+                            self.fail_run(run, e);
+                        }
+                    }
+                }
+                Ok(())
+            }
+            Some(h) => match h.try_take() {
+                None => Ok(()),
+                Some(outcome) => {
+                    self.training = None;
+                    match outcome.and_then(|o| self.engine.finish_training(o).map_err(ApiError::from)) {
+                        Ok(report) => self.end_phase(Some(train_proto(&report))),
+                        Err(e) => {
+                            if let Some(run) = self.current.take().map(|c| c.phase.run) {
+                                self.fail_run(run, e);
+                            }
+                            Ok(())
+                        }
+                    }
+                }
+            },
+        }
     }
 
     fn emit(&mut self, out: &StepOutcome, kind: PhaseKind, label: &Arc<str>, run: u64) -> ApiResult<()> {
@@ -885,8 +1100,19 @@ impl Actor {
                 self.error = e.to_string();
             }
         }
-        // A lost rig ends every queued run: nothing can step anymore.
-        if matches!(e, ApiError::Unavailable(_)) {
+        if let Some(t) = self.training.take() {
+            t.cancel.cancel();
+        }
+        // A lost rig, a recording that cannot be written, a server fault: the session cannot
+        // go on. Every queued run ends, every stream of the session ends with the reason, and
+        // later runs are refused.
+        if matches!(
+            e,
+            ApiError::Unavailable(_) | ApiError::Internal(_) | ApiError::ResourceExhausted(_)
+        ) {
+            tracing::warn!(session = %self.id, "session failed: {e}");
+            self.fatal = Some(e.clone());
+            self.ended.send_replace(Some(e.clone()));
             self.abort_all(e);
         }
         self.publish_info();
@@ -904,6 +1130,9 @@ impl Actor {
     }
 
     fn abort_all(&mut self, e: ApiError) {
+        if let Some(t) = self.training.take() {
+            t.cancel.cancel();
+        }
         self.current = None;
         self.queue.clear();
         for (_, state) in std::mem::take(&mut self.runs) {

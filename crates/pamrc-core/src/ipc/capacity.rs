@@ -26,6 +26,7 @@ use rayon::prelude::*;
 
 use super::basis::PolynomialTable;
 use super::IpcError;
+use crate::cancel::Cancel;
 
 /// Rows of one target tile. 1024 rows × 64 targets of f64 is 512 KiB, which stays in the
 /// L2 cache with the matching 1024 × r slice of Qᵀ while it is projected.
@@ -88,6 +89,9 @@ pub struct Projector {
     /// Qᵀ1: the r column sums of Q (zero up to rounding).
     q_sum: Vec<f64>,
     singular_values: Vec<f64>,
+    /// Polled before every block of targets: once set, the remaining capacities are 0 and
+    /// the caller reports the computation cancelled.
+    cancel: Cancel,
 }
 
 impl Projector {
@@ -149,6 +153,7 @@ impl Projector {
             q,
             q_sum,
             singular_values: s,
+            cancel: Cancel::never(),
         })
     }
 
@@ -160,6 +165,17 @@ impl Projector {
     /// Number of samples T.
     pub fn samples(&self) -> usize {
         self.q.nrows()
+    }
+
+    /// Polls `cancel` before every block of targets (see [`Projector::project`]).
+    pub fn with_cancel(mut self, cancel: Cancel) -> Self {
+        self.cancel = cancel;
+        self
+    }
+
+    /// Whether the cancellation flag was set.
+    pub fn is_cancelled(&self) -> bool {
+        self.cancel.is_cancelled()
     }
 
     /// All singular values of the centred states, non-increasing.
@@ -197,6 +213,10 @@ impl Projector {
         }
         let tf = t as f64;
         for c0 in (0..n).step_by(BLOCK_COLS) {
+            if self.cancel.is_cancelled() {
+                out.extend(std::iter::repeat_n(0.0, n - c0));
+                return;
+            }
             let b = BLOCK_COLS.min(n - c0);
             ws.sum[..b].fill(0.0);
             ws.sumsq[..b].fill(0.0);

@@ -40,6 +40,7 @@ use faer::MatRef;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::cancel::Cancel;
 use basis::{bases_for_pattern, count_for_pattern, partitions, PolynomialTable};
 use capacity::{Projector, TableTargets};
 
@@ -58,6 +59,10 @@ pub const DEFAULT_CHI2_KAPPA: f64 = 2.0;
 /// Largest number of bases one computation enumerates: past it the report alone would take
 /// gigabytes; lower `max_degree` or the delays.
 pub const MAX_BASES: u128 = 5_000_000;
+/// Most surrogates per pattern: the surrogate maximum settles within a few thousand
+/// permutations (Kubota uses 200), and each one is a full projection of T rows; beyond this
+/// a request is a mistake, not a better threshold.
+pub const MAX_SURROGATES: usize = 100_000;
 /// Input values may lie outside the declared uniform range by this fraction of its width
 /// (rounding of a rescaled input), no more.
 pub const RANGE_TOLERANCE: f64 = 1e-9;
@@ -239,6 +244,11 @@ impl IpcParams {
                 if surrogates == 0 {
                     return bad("surrogate threshold with 0 surrogates; use at least 1 (200 is usual)".into());
                 }
+                if surrogates > MAX_SURROGATES {
+                    return bad(format!(
+                        "{surrogates} surrogates is more than the {MAX_SURROGATES} allowed (200 is usual)"
+                    ));
+                }
                 if !(factor.is_finite() && factor > 0.0) {
                     return bad(format!(
                         "surrogate factor {factor} must be finite and > 0 (1.2 is usual)"
@@ -291,6 +301,28 @@ impl IpcParams {
     /// K: the largest maximum delay of the degrees 1..=max_degree.
     pub fn overall_max_delay(&self) -> u32 {
         (1..=self.max_degree).map(|d| self.delay(d)).max().unwrap_or(0)
+    }
+
+    /// The number of degree patterns (partitions of each degree into at most k_max(d) + 1
+    /// parts): the surrogate threshold projects `surrogates` targets per pattern.
+    pub fn pattern_count(&self) -> u128 {
+        (1..=self.max_degree)
+            .map(|d| partitions(d, self.delay(d) as usize + 1).len() as u128)
+            .fold(0u128, u128::saturating_add)
+    }
+
+    /// The cost of [`compute`] on `rows` × `cols` states, in multiply-adds (up to a small
+    /// constant): the thin SVD T·N² plus the projection of every target, T·N per basis and
+    /// per surrogate target (`surrogates` × patterns). What a server bounds before it
+    /// starts the work.
+    pub fn work(&self, rows: usize, cols: usize) -> u128 {
+        let (t, n) = (rows as u128, cols as u128);
+        let surrogate_targets = match self.threshold {
+            ThresholdRule::Surrogate { surrogates, .. } => (surrogates as u128).saturating_mul(self.pattern_count()),
+            _ => 0,
+        };
+        let targets = self.basis_count().saturating_add(surrogate_targets).saturating_add(n);
+        t.saturating_mul(n).saturating_mul(targets)
     }
 
     /// The number of bases these parameters enumerate (by the counting formula).
@@ -422,6 +454,9 @@ pub enum IpcError {
     /// The SVD did not converge.
     #[error("the SVD of the states did not converge ({0}); check the states for extreme values")]
     Svd(String),
+    /// The computation was cancelled (its caller left or the process is stopping).
+    #[error("the IPC computation was cancelled")]
+    Cancelled,
 }
 
 /// One basis and its capacity (after the threshold: 0 if dropped).
@@ -513,6 +548,18 @@ impl IpcReport {
 /// Every sample, washout rows included, must be finite, and for a uniform input lie in
 /// the declared range; the errors say which sample is not.
 pub fn compute(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Result<IpcReport, IpcError> {
+    compute_cancellable(states, input, params, &Cancel::never())
+}
+
+/// [`compute`], polling `cancel` between blocks of bases and of surrogates: once it is set
+/// the computation ends with [`IpcError::Cancelled`] within one block (the SVD, done first,
+/// is not interrupted; [`IpcParams::work`] bounds it).
+pub fn compute_cancellable(
+    states: MatRef<'_, f64>,
+    input: &[f64],
+    params: &IpcParams,
+    cancel: &Cancel,
+) -> Result<IpcReport, IpcError> {
     let started = Instant::now();
     params.check()?;
     let t = states.nrows();
@@ -536,7 +583,10 @@ pub fn compute(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Re
     }
 
     let phase = Instant::now();
-    let projector = Projector::new(states.subrows(first_row, rows), params.standardize)?;
+    if cancel.is_cancelled() {
+        return Err(IpcError::Cancelled);
+    }
+    let projector = Projector::new(states.subrows(first_row, rows), params.standardize)?.with_cancel(cancel.clone());
     let rank = projector.rank();
     let sv = projector.singular_values();
     tracing::debug!(
@@ -608,6 +658,9 @@ pub fn compute(states: MatRef<'_, f64>, input: &[f64], params: &IpcParams) -> Re
     };
 
     tracing::debug!(ms = ms(phase), "ipc: threshold");
+    if projector.is_cancelled() {
+        return Err(IpcError::Cancelled);
+    }
 
     let mut by_degree: BTreeMap<u32, f64> = (1..=params.max_degree).map(|d| (d, 0.0)).collect();
     let mut by_delay: BTreeMap<u32, f64> = (0..=k_max).map(|k| (k, 0.0)).collect();

@@ -190,6 +190,20 @@ impl Default for PamParams {
     }
 }
 
+/// Most integration sub-steps one step of τ may take (τ/dt). A step is integrated in one go
+/// while the rig answers nothing else (a lockstep command, a realtime boundary, a reset), so
+/// it must stay short: 10⁶ sub-steps take ~40 ms at the twin's ~24 M sub-steps/s (τ = 100 s
+/// at dt = 1e-4 s, a thousand times the paper's τ).
+pub const MAX_SUBSTEPS_PER_STEP: f64 = 1e6;
+/// Most sub-steps of the settling run at creation and at every reset (settle_s/dt):
+/// 10⁷, ~0.4 s (1000 s of settling at dt = 1e-4 s; the spec settles for 2 s).
+pub const MAX_SETTLE_SUBSTEPS: f64 = 1e7;
+/// Most sub-samples per step L: each step sends L × 4 readings (the paper uses 5).
+pub const MAX_SUBSAMPLES: usize = 1000;
+/// Most sub-steps of the laser's delay line (length_delay_s/dt): its ring buffer holds one
+/// value per sub-step (10⁶ values, 8 MB; the spec's delay is 10 sub-steps).
+pub const MAX_DELAY_SUBSTEPS: f64 = 1e6;
+
 impl PamParams {
     /// Reads parameters from a JSON file; omitted fields keep their defaults.
     pub fn from_json_file(path: &Path) -> Result<Self, PamError> {
@@ -197,11 +211,23 @@ impl PamParams {
             path: path.display().to_string(),
             reason: e.to_string(),
         })?;
+        Self::from_json_str(&text).map_err(|e| match e {
+            PamError::ParamsFile { reason, .. } => PamError::ParamsFile {
+                path: path.display().to_string(),
+                reason,
+            },
+            other => other,
+        })
+    }
+
+    /// Reads parameters from JSON text (an object of parameter names and values); omitted
+    /// fields keep their defaults. Errors of the text name the path `<json>`.
+    pub fn from_json_str(text: &str) -> Result<Self, PamError> {
         let file_error = |reason: String| PamError::ParamsFile {
-            path: path.display().to_string(),
+            path: "<json>".to_string(),
             reason,
         };
-        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| file_error(e.to_string()))?;
+        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| file_error(e.to_string()))?;
         if !value.is_object() {
             // serde would read a JSON array positionally, field by field: not what anyone means.
             return Err(file_error(
@@ -299,6 +325,37 @@ impl PamParams {
             return bad(
                 "dt_s",
                 "must be at most 1e-3 s (RK4 stability limit is 1.3 ms, spec 1.8)",
+            );
+        }
+        if self.subsamples > MAX_SUBSAMPLES {
+            return bad(
+                "subsamples",
+                &format!("L must be at most {MAX_SUBSAMPLES}, got {}", self.subsamples),
+            );
+        }
+        let substeps = self.tau_s / self.dt_s;
+        if substeps > MAX_SUBSTEPS_PER_STEP {
+            return bad(
+                "tau_s",
+                &format!(
+                    "tau_s / dt_s = {substeps:.3e} sub-steps per step is more than the {MAX_SUBSTEPS_PER_STEP:e} allowed (tau_s at most {} s at this dt_s)",
+                    MAX_SUBSTEPS_PER_STEP * self.dt_s
+                ),
+            );
+        }
+        if self.settle_s / self.dt_s > MAX_SETTLE_SUBSTEPS {
+            return bad(
+                "settle_s",
+                &format!(
+                    "settle_s / dt_s is more than the {MAX_SETTLE_SUBSTEPS:e} sub-steps allowed (settle_s at most {} s at this dt_s)",
+                    MAX_SETTLE_SUBSTEPS * self.dt_s
+                ),
+            );
+        }
+        if self.length_delay_s / self.dt_s > MAX_DELAY_SUBSTEPS {
+            return bad(
+                "length_delay_s",
+                &format!("length_delay_s / dt_s is more than the {MAX_DELAY_SUBSTEPS:e} sub-steps allowed"),
             );
         }
         let per_sub = self.tau_s / (self.subsamples as f64 * self.dt_s);

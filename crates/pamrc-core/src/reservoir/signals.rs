@@ -15,6 +15,13 @@ const LOGISTIC_BURN_IN: usize = 1000;
 const ROSSLER_DT: f64 = 0.01;
 /// Rössler transient discarded, time units (spec 4).
 const ROSSLER_DISCARD_T: f64 = 200.0;
+/// Largest Rössler sample interval, time units: 10⁴ RK4 steps per sample. The attractor's
+/// mean period is ~6 time units (spec 4 samples every 0.5), so a longer interval only
+/// aliases the signal, and each sample costs interval/dt integration steps.
+pub const MAX_ROSSLER_SAMPLE_INTERVAL: f64 = 100.0;
+/// Most RK4 steps one Rössler series may take (samples × interval/dt plus the transient):
+/// 2·10⁸, a few seconds; beyond it generation is refused before it starts.
+pub const MAX_ROSSLER_RK4_STEPS: u128 = 200_000_000;
 
 /// An input signal. Pressures in MPa; the random ones draw from the named stream
 /// `input/<kind>` of the experiment's seed.
@@ -204,6 +211,11 @@ impl Signal {
                         "sample_interval must be > 0, got {sample_interval}"
                     )));
                 }
+                if *sample_interval > MAX_ROSSLER_SAMPLE_INTERVAL {
+                    return Err(ReservoirError::InvalidSignal(format!(
+                        "sample_interval must be at most {MAX_ROSSLER_SAMPLE_INTERVAL} time units (limit max_rossler_sample_interval), got {sample_interval}"
+                    )));
+                }
             }
             Signal::Sequence { values_mpa } => {
                 if let Some((i, v)) = values_mpa.iter().enumerate().find(|(_, v)| !v.is_finite()) {
@@ -217,9 +229,30 @@ impl Signal {
         Ok(())
     }
 
+    /// The work of generating `steps` values, in elementary iterations: one per value, plus
+    /// the logistic burn-in, or the RK4 steps of a Rössler series (its transient and
+    /// interval/dt steps per sample). What a caller bounds before it generates.
+    pub fn work(&self, steps: usize) -> u128 {
+        let n = steps as u128;
+        match self {
+            Signal::Logistic { .. } => n + LOGISTIC_BURN_IN as u128,
+            Signal::Rossler { sample_interval, .. } => {
+                let per_sample = rossler_steps_per_sample(*sample_interval);
+                n.saturating_mul(per_sample) + (ROSSLER_DISCARD_T / ROSSLER_DT).round() as u128
+            }
+            _ => n,
+        }
+    }
+
     /// Generates `steps` values for a muscle stepped every `tau_s`, random draws from `seed`.
     pub fn generate(&self, steps: usize, tau_s: f64, seed: u64) -> Result<SignalSeries, ReservoirError> {
         self.check()?;
+        if matches!(self, Signal::Rossler { .. }) && self.work(steps) > MAX_ROSSLER_RK4_STEPS {
+            return Err(ReservoirError::InvalidSignal(format!(
+                "a Rössler series of {steps} samples takes {} RK4 steps, more than the {MAX_ROSSLER_RK4_STEPS} allowed; use fewer steps or a shorter sample_interval",
+                self.work(steps)
+            )));
+        }
         Ok(match self {
             Signal::Sine {
                 amplitude_mpa,
@@ -305,7 +338,7 @@ pub fn rossler_y1(a: f64, b: f64, c: f64, sample_interval: f64, samples: usize) 
     for _ in 0..(ROSSLER_DISCARD_T / h).round() as usize {
         rk4(&mut y);
     }
-    let per_sample = (sample_interval / h).round().max(1.0) as usize;
+    let per_sample = rossler_steps_per_sample(sample_interval) as usize;
     let mut out = Vec::with_capacity(samples);
     for _ in 0..samples {
         out.push(y[0]);
@@ -314,6 +347,16 @@ pub fn rossler_y1(a: f64, b: f64, c: f64, sample_interval: f64, samples: usize) 
         }
     }
     out
+}
+
+/// RK4 steps between two Rössler samples (at least one); saturates for absurd intervals.
+fn rossler_steps_per_sample(sample_interval: f64) -> u128 {
+    let steps = (sample_interval / ROSSLER_DT).round().max(1.0);
+    if steps.is_finite() && steps < u64::MAX as f64 {
+        steps as u128
+    } else {
+        u128::MAX
+    }
 }
 
 /// NARMA2 target (spec Eq. 29): y_{n+1} = 0.4 y_n + 0.4 y_n y_{n−1} + 0.6 s_n³ + 0.1, y₀ = y₋₁ = 0.
@@ -427,5 +470,25 @@ mod tests {
         .is_err());
         assert!(Signal::Constant { pressure_mpa: f64::NAN }.generate(3, 0.1, 0).is_err());
         assert!(Signal::Sequence { values_mpa: vec![0.1] }.generate(3, 0.1, 0).is_err());
+    }
+
+    #[test]
+    fn rossler_cost_is_bounded_before_generation() {
+        // Regression: sample_interval 1e12 ran RK4 for ~10¹⁴ steps per sample.
+        let r = |sample_interval: f64| Signal::Rossler {
+            a: 0.2,
+            b: 0.2,
+            c: 5.7,
+            sample_interval,
+            low_mpa: 0.1,
+            high_mpa: 0.5,
+        };
+        for si in [1e12, 1e6, f64::MAX] {
+            let e = r(si).generate(10, 0.1, 0).unwrap_err().to_string();
+            assert!(e.contains("at most 100"), "{e}");
+        }
+        let e = r(100.0).generate(1_000_000, 0.1, 0).unwrap_err().to_string();
+        assert!(e.contains("RK4 steps"), "{e}");
+        assert_eq!(r(0.5).work(10), 10 * 50 + 20_000);
     }
 }

@@ -9,8 +9,9 @@ use serde::Serialize;
 
 use super::phase::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
 use super::SessionError;
+use crate::cancel::Cancel;
 use crate::reservoir::ridge::Gram;
-use crate::reservoir::{clamp_command, Lambda, Multiplexer, Readout, RidgeData};
+use crate::reservoir::{clamp_command, Lambda, Multiplexer, Readout, RidgeData, Trained};
 use crate::rig::{Rig, RigInfo, StepCommand, StepSamples};
 
 /// Settings fixed at creation.
@@ -22,6 +23,18 @@ pub struct EngineConfig {
     pub clamp_mpa: [f64; 2],
     /// Ridge setting used by [`Engine::train`] unless overridden.
     pub lambda: Lambda,
+}
+
+/// Refuses `phase` (a COLLECT) if its target differs from `current`, the target of the
+/// `rows` collected so far, unless it starts a new training set.
+pub fn check_target_mix(current: Option<TargetSpec>, rows: u64, phase: &PhaseSpec) -> Result<(), SessionError> {
+    match current {
+        Some(t) if rows > 0 && t != phase.target && !phase.new_training_set => Err(SessionError::Precondition(format!(
+            "phase {}: it collects target {:?} but the training set holds {rows} rows of target {t:?}; training on both would fit them at once. Set new_training_set on this phase to start a new training set (the rows so far are dropped; a trained readout stays)",
+            phase.label, phase.target
+        ))),
+        _ => Ok(()),
+    }
 }
 
 /// One step as the session saw it.
@@ -60,6 +73,44 @@ pub struct TrainReport {
     pub rows: u64,
 }
 
+/// Largest state dimension D of a session (sensors × L × rigs): every collected row adds a
+/// D × D Gram update and training solves D × D systems, so D bounds both the per-step and the
+/// training cost (4096: 128 MB per Gram matrix; the paper's state has 20).
+pub const MAX_STATE_DIM: usize = 4096;
+
+/// A training of the readout taken out of the engine, to run where it may take long (off
+/// the session's loop); [`Engine::finish_training`] installs its outcome.
+#[derive(Debug, Clone)]
+pub struct TrainingJob {
+    data: RidgeData,
+    all_rows: Gram,
+    lambda: Lambda,
+}
+
+/// What a [`TrainingJob`] computed.
+#[derive(Debug, Clone)]
+pub struct TrainingOutcome {
+    trained: Trained,
+    train_nmse: Vec<f64>,
+}
+
+impl TrainingJob {
+    /// Fits the readout (ridge, Eq. 5; λ by validation if asked). Checks `cancel` before
+    /// the fit and before scoring it.
+    pub fn run(mut self, cancel: &Cancel) -> Result<TrainingOutcome, SessionError> {
+        let cancelled = || SessionError::Precondition("training was cancelled".into());
+        if cancel.is_cancelled() {
+            return Err(cancelled());
+        }
+        let trained = self.data.train(&self.lambda)?;
+        if cancel.is_cancelled() {
+            return Err(cancelled());
+        }
+        let train_nmse = self.all_rows.nmse(&trained.readout)?;
+        Ok(TrainingOutcome { trained, train_nmse })
+    }
+}
+
 /// The engine of one session.
 #[derive(Debug, Clone)]
 pub struct Engine {
@@ -80,6 +131,8 @@ pub struct Engine {
     mode_override: Option<bool>,
     /// Load schedule override set between phases or during one, and the step it starts.
     load_override: Option<(LoadSchedule, u64)>,
+    /// The target of the rows collected so far (None: none collected).
+    training_target: Option<TargetSpec>,
 }
 
 impl Engine {
@@ -100,6 +153,11 @@ impl Engine {
             .map(|info| Multiplexer::new(info, &names))
             .collect::<Result<Vec<_>, _>>()?;
         let dim = muxes.iter().map(Multiplexer::dim).sum();
+        if dim > MAX_STATE_DIM {
+            return Err(SessionError::Invalid(format!(
+                "the state would have {dim} variables (sensors x L x rigs), more than the {MAX_STATE_DIM} allowed; use fewer sensors or rigs"
+            )));
+        }
         let k = rigs.len();
         let limits = RigLimits::of(rigs);
         let [p_lo, p_hi] = limits.pressure_mpa;
@@ -122,6 +180,7 @@ impl Engine {
             n: 0,
             mode_override: None,
             load_override: None,
+            training_target: None,
             config,
         })
     }
@@ -206,6 +265,14 @@ impl Engine {
                 phase.label
             )));
         }
+        if phase.kind == PhaseKind::Collect {
+            self.check_training_target(phase)?;
+            if phase.new_training_set {
+                self.data = RidgeData::new(self.dim, self.outputs());
+                self.all_rows = Gram::new(self.dim, self.outputs());
+            }
+            self.training_target = Some(phase.target);
+        }
         self.mode_override = None;
         if phase.load.is_some() {
             self.load_override = None;
@@ -213,11 +280,36 @@ impl Engine {
         Ok(())
     }
 
+    /// The target of the rows collected so far (None before the first COLLECT step).
+    pub fn training_target(&self) -> Option<TargetSpec> {
+        self.training_target.filter(|_| self.data.count() > 0)
+    }
+
+    /// Refuses a COLLECT phase whose target differs from the rows collected so far, unless
+    /// it starts a new training set: mixed rows would fit both targets at once.
+    pub fn check_training_target(&self, phase: &PhaseSpec) -> Result<(), SessionError> {
+        check_target_mix(self.training_target(), self.data.count(), phase)
+    }
+
     /// Trains the readout on everything collected (with `lambda`, or the session's).
     pub fn train(&mut self, lambda: Option<&Lambda>) -> Result<TrainReport, SessionError> {
-        let lambda = lambda.unwrap_or(&self.config.lambda).clone();
-        let trained = self.data.train(&lambda)?;
-        let train_nmse = self.all_rows.nmse(&trained.readout)?;
+        let outcome = self.training(lambda).run(&Cancel::never())?;
+        self.finish_training(outcome)
+    }
+
+    /// The training of [`Engine::train`] as a job to run elsewhere (it copies the
+    /// collected data: D² values per Gram matrix).
+    pub fn training(&self, lambda: Option<&Lambda>) -> TrainingJob {
+        TrainingJob {
+            data: self.data.clone(),
+            all_rows: self.all_rows.clone(),
+            lambda: lambda.unwrap_or(&self.config.lambda).clone(),
+        }
+    }
+
+    /// Installs the readout a [`TrainingJob`] fitted; returns what training measured.
+    pub fn finish_training(&mut self, outcome: TrainingOutcome) -> Result<TrainReport, SessionError> {
+        let TrainingOutcome { trained, train_nmse } = outcome;
         let report = TrainReport {
             train_nmse,
             validation_nmse: trained.validation_nmse,
@@ -399,5 +491,44 @@ mod tests {
         e.set_mode(false).unwrap();
         assert!(!e.step(&mut [&mut twin], &open, 11).unwrap().closed);
         assert!(e.set_load(LoadSchedule::constant(1e9)).is_err());
+    }
+
+    #[test]
+    fn a_collect_with_another_target_is_refused_unless_it_starts_a_new_training_set() {
+        // Regression: a second COLLECT with a sensor target after a next-input COLLECT mixed
+        // the rows, and training fitted both targets at once (NMSE 0.995) without a word.
+        let mut twin = PamTwin::with_defaults(1);
+        let mut e = Engine::new(&[twin.info().clone()], config()).unwrap();
+        let s = Signal::paper_sine().generate(400, 0.1, 0).unwrap().pressure_mpa;
+        let first = PhaseSpec::new(PhaseKind::Collect, 100, "c1").with_signal(s.clone(), 0);
+        e.begin_phase(&first).unwrap();
+        for i in 0..first.steps {
+            e.step(&mut [&mut twin], &first, i).unwrap();
+        }
+        let sensor = TargetSpec::Sensor {
+            column: 1,
+            subsample: 0,
+        };
+        let other = PhaseSpec::new(PhaseKind::Collect, 100, "c2")
+            .with_signal(s.clone(), 100)
+            .with_target(sensor);
+        let err = e.begin_phase(&other).unwrap_err().to_string();
+        assert!(err.contains("new_training_set") && err.contains("100 rows"), "{err}");
+        // The same target again adds to the set.
+        let same = PhaseSpec::new(PhaseKind::Collect, 50, "c3").with_signal(s.clone(), 100);
+        e.begin_phase(&same).unwrap();
+        for i in 0..same.steps {
+            e.step(&mut [&mut twin], &same, i).unwrap();
+        }
+        assert_eq!(e.collected(), 150);
+        // Explicitly a new set: the old rows are dropped.
+        let fresh = other.with_new_training_set();
+        e.begin_phase(&fresh).unwrap();
+        assert_eq!(e.collected(), 0);
+        for i in 0..fresh.steps {
+            e.step(&mut [&mut twin], &fresh, i).unwrap();
+        }
+        assert_eq!(e.training_target(), Some(sensor));
+        e.train(None).unwrap();
     }
 }

@@ -11,7 +11,9 @@
 pub mod engine;
 pub mod phase;
 
-pub use engine::{Engine, EngineConfig, StepOutcome, TrainReport};
+pub use engine::{
+    check_target_mix, Engine, EngineConfig, StepOutcome, TrainReport, TrainingJob, TrainingOutcome, MAX_STATE_DIM,
+};
 pub use phase::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
 
 use thiserror::Error;

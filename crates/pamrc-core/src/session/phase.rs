@@ -144,6 +144,10 @@ pub struct PhaseSpec {
     pub target: TargetSpec,
     /// Label.
     pub label: String,
+    /// COLLECT only: drop the rows collected so far and start a new training set with this
+    /// phase's target (a trained readout stays). Without it, a COLLECT whose target differs
+    /// from the rows already collected is refused: mixed rows would fit both targets at once.
+    pub new_training_set: bool,
 }
 
 impl PhaseSpec {
@@ -157,7 +161,14 @@ impl PhaseSpec {
             load: None,
             target: TargetSpec::NextInput,
             label: label.into(),
+            new_training_set: false,
         }
+    }
+
+    /// Starts a new training set (COLLECT; see [`PhaseSpec::new_training_set`]).
+    pub fn with_new_training_set(mut self) -> Self {
+        self.new_training_set = true;
+        self
     }
 
     /// Drive signal, one series for every rig, read from `offset`.
@@ -182,7 +193,8 @@ impl PhaseSpec {
     /// Input of rig `k` at step `i` of the phase.
     pub fn input(&self, k: usize, i: u64) -> Option<f64> {
         let s = self.signals.get(k).or_else(|| self.signals.first())?;
-        s.get(self.offset + i as usize).copied()
+        let index = usize::try_from(i).ok().and_then(|i| self.offset.checked_add(i))?;
+        s.get(index).copied()
     }
 
     /// Checks the phase for `rigs` rigs with `limits`: its load schedule within the load
@@ -214,8 +226,19 @@ impl PhaseSpec {
             )));
         }
         let extra = usize::from(self.kind == PhaseKind::Collect && self.target == TargetSpec::NextInput);
+        // Checked: an offset near usize::MAX must not wrap the length check around (it did,
+        // and the rig then got pressures that were not in the sequence).
+        let need = usize::try_from(self.steps)
+            .ok()
+            .and_then(|steps| self.offset.checked_add(steps))
+            .and_then(|n| n.checked_add(extra));
         for (k, s) in self.signals.iter().enumerate() {
-            let need = self.offset + self.steps as usize + extra;
+            let need = need.ok_or_else(|| {
+                SessionError::Invalid(format!(
+                    "phase {label}: signal offset {} + {} steps is beyond any signal; use an offset within the signal",
+                    self.offset, self.steps
+                ))
+            })?;
             if needs_signal && s.len() < need {
                 return Err(SessionError::Invalid(format!(
                     "phase {label}: signal {k} has {} values but needs {need} (offset {} + {} steps{})",
@@ -300,5 +323,18 @@ mod tests {
             .is_err());
         let nan = PhaseSpec::new(PhaseKind::Open, 1, "n").with_signal(vec![f64::NAN, 0.1], 0);
         assert!(nan.check(1, &TEST_LIMITS).is_err());
+    }
+
+    #[test]
+    fn an_offset_near_the_end_of_usize_does_not_wrap_the_length_check() {
+        // Regression: offset 2⁶⁴−1 made offset + steps + 1 wrap to a small number, the check
+        // passed and the phase drove pressures that were not in the sequence.
+        let s = vec![0.3; 4];
+        for offset in [usize::MAX, usize::MAX - 1, usize::MAX - 3] {
+            let p = PhaseSpec::new(PhaseKind::Collect, 3, "c").with_signal(s.clone(), offset);
+            let e = p.check(1, &TEST_LIMITS).unwrap_err().to_string();
+            assert!(e.contains("beyond") || e.contains("needs"), "{e}");
+            assert_eq!(p.input(0, 2), None);
+        }
     }
 }

@@ -1,0 +1,110 @@
+//! Server streams that end with the truth: a forwarder from a broadcast channel into a
+//! client's bounded stream that ends, with a status saying why, when the server shuts down
+//! (UNAVAILABLE) or when the thing streamed fails for good (a session whose rig is lost or
+//! whose recording cannot be written: that error, within a step of it happening). Each
+//! stream holds a slot of its caller's stream limit until it ends.
+
+use std::future::pending;
+use std::time::Duration;
+
+use tokio::sync::{broadcast, mpsc, watch};
+use tokio_util::sync::CancellationToken;
+use tonic::Status;
+
+use super::error::ApiError;
+use super::limits::Held;
+
+/// How long a stream's closing status may wait for room in its buffer.
+pub const FAREWELL: Duration = Duration::from_secs(1);
+
+/// Resolves with the error once `ended` holds one; never if its sender goes away first.
+async fn failure(ended: &mut Option<watch::Receiver<Option<ApiError>>>) -> ApiError {
+    if let Some(rx) = ended.as_mut() {
+        if let Ok(e) = rx.wait_for(Option::is_some).await {
+            if let Some(e) = e.clone() {
+                return e;
+            }
+        }
+    }
+    pending().await
+}
+
+/// Forwards `rx` into `tx` until either side ends, the server shuts down or `ended` says the
+/// source failed; `map` gets the number of events skipped since the previous one. `held`
+/// (the stream's slot of its caller's limit, if this task keeps it) is released when the
+/// stream ends.
+pub fn forward<T: Clone + Send + 'static, U: Send + 'static>(
+    mut rx: broadcast::Receiver<T>,
+    tx: mpsc::Sender<Result<U, Status>>,
+    shutdown: CancellationToken,
+    mut ended: Option<watch::Receiver<Option<ApiError>>>,
+    held: Option<Held>,
+    map: impl Fn(T, u64) -> Option<U> + Send + 'static,
+) {
+    tokio::spawn(async move {
+        let _held = held;
+        let mut skipped = 0u64;
+        loop {
+            let next = tokio::select! {
+                biased;
+                () = shutdown.cancelled() => {
+                    // Behind the events already queued; a client that reads nothing more does
+                    // not hold the shutdown up.
+                    let farewell = tx.send(Err(Status::unavailable("the server is shutting down")));
+                    let _ = tokio::time::timeout(FAREWELL, farewell).await;
+                    break;
+                }
+                e = failure(&mut ended) => {
+                    // The events before the failure first, then why it ended.
+                    while let Ok(item) = rx.try_recv() {
+                        if let Some(out) = map(item, skipped) {
+                            if tx.try_send(Ok(out)).is_err() {
+                                break;
+                            }
+                            skipped = 0;
+                        }
+                    }
+                    let _ = tokio::time::timeout(FAREWELL, tx.send(Err(Status::from(e)))).await;
+                    break;
+                }
+                next = rx.recv() => next,
+            };
+            match next {
+                Ok(item) => {
+                    if let Some(out) = map(item, skipped) {
+                        if tx.send(Ok(out)).await.is_err() {
+                            break;
+                        }
+                        skipped = 0;
+                    }
+                }
+                Err(broadcast::error::RecvError::Lagged(n)) => skipped += n,
+                Err(broadcast::error::RecvError::Closed) => break,
+            }
+        }
+    });
+}
+
+/// A stream that holds a slot of its caller's stream limit while it is open.
+pub struct HeldStream<S> {
+    inner: S,
+    _held: Held,
+}
+
+impl<S> HeldStream<S> {
+    /// `inner`, holding `held` until dropped.
+    pub fn new(inner: S, held: Held) -> Self {
+        Self { inner, _held: held }
+    }
+}
+
+impl<S: tokio_stream::Stream + Unpin> tokio_stream::Stream for HeldStream<S> {
+    type Item = S::Item;
+
+    fn poll_next(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Option<Self::Item>> {
+        std::pin::Pin::new(&mut self.inner).poll_next(cx)
+    }
+}
