@@ -41,6 +41,33 @@ cargo test --workspace --release --all-targets --no-run
 step "cargo test (release)"
 cargo test --workspace --release
 
+# ---- fuzz smoke (issue 12: robustness) -------------------------------------------------
+# Every fuzz target of fuzz/ (cargo-fuzz, libFuzzer) for 30 s, from its committed corpus and
+# the inputs of crashes found and fixed (fuzz/regressions). The fuzz crate is a workspace of
+# its own, built in a target directory of its own (every dependency instrumented);
+# RUSTC_BOOTSTRAP=1 lets the stable toolchain use libFuzzer's -Z flags. New corpus entries go
+# to a temporary directory, never into the repository. tests/ROBUSTNESS.md has the long runs.
+step "fuzz smoke: 30 s per target"
+if ! cargo fuzz --version >/dev/null 2>&1; then
+  cargo install --locked --quiet cargo-fuzz
+fi
+fuzz_target_dir="${CARGO_TARGET_DIR:-$PWD/target}/fuzz"
+fuzz_tmp="$(mktemp -d)"
+for target in grpc_requests rig_payloads params_json npy_input protocol_json; do
+  mkdir -p "$fuzz_tmp/$target" "fuzz/corpus/$target" "fuzz/regressions/$target"
+  if ! (cd fuzz && env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS RUSTC_BOOTSTRAP=1 CARGO_TARGET_DIR="$fuzz_target_dir" \
+    cargo fuzz run --sanitizer none "$target" "$fuzz_tmp/$target" "corpus/$target" "regressions/$target" -- \
+    -max_total_time=30 -timeout=10 -rss_limit_mb=2048 -artifact_prefix="$fuzz_tmp/$target-" -print_final_stats=1 \
+    >"$fuzz_tmp/$target.log" 2>&1); then
+    tail -n 40 "$fuzz_tmp/$target.log" >&2
+    echo "fuzz target $target failed; its inputs are in $fuzz_tmp" >&2
+    exit 1
+  fi
+  grep -E "^stat::(number_of_executed_units|peak_rss_mb|new_units_added)" "$fuzz_tmp/$target.log" | sed "s/^/  $target /"
+done
+rm -rf "$fuzz_tmp"
+# ---- end of fuzz smoke -------------------------------------------------------------------
+
 if [ -d clients/python ] && [ -f clients/python/pyproject.toml ]; then
   step "python client"
   # pytest exit code 5 ("no tests collected") must fail the run.

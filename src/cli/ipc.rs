@@ -11,6 +11,8 @@ use anyhow::{bail, Context};
 use faer::MatRef;
 use pamrc_core::ipc::{self, InputDistribution, IpcParams, ThresholdRule};
 
+use super::npy::Npy;
+
 /// Arguments of `pamrc ipc`.
 #[derive(Debug, clap::Args)]
 pub struct IpcArgs {
@@ -103,37 +105,13 @@ fn parse_range(s: &str) -> Result<Range, String> {
     Ok(Range { low, high })
 }
 
-/// A float64 array read from .npy: its shape and its values in storage order.
-struct Npy {
-    shape: Vec<usize>,
-    fortran: bool,
-    data: Vec<f64>,
-}
-
 fn read_npy(path: &Path, flag: &str) -> anyhow::Result<Npy> {
     let file = File::open(path).with_context(|| format!("cannot open {flag} {}", path.display()))?;
-    let npy = npyz::NpyFile::new(BufReader::new(file))
-        .with_context(|| format!("{flag} {} is not a readable .npy file", path.display()))?;
-    let dtype = npy.dtype();
-    let is_f8 = matches!(&dtype, npyz::DType::Plain(ts) if ts.to_string().ends_with("f8"));
-    if !is_f8 {
-        bail!(
-            "{flag} {} has dtype {}; it must be float64 (numpy: a.astype(np.float64))",
-            path.display(),
-            dtype.descr()
-        );
-    }
-    let shape = npy
-        .shape()
-        .iter()
-        .map(|&s| usize::try_from(s))
-        .collect::<Result<Vec<_>, _>>()
-        .with_context(|| format!("{flag} {}: shape too large", path.display()))?;
-    let fortran = npy.order() == npyz::Order::Fortran;
-    let data = npy
-        .into_vec::<f64>()
-        .with_context(|| format!("reading {flag} {}", path.display()))?;
-    Ok(Npy { shape, fortran, data })
+    let available = file
+        .metadata()
+        .with_context(|| format!("cannot read {flag} {}", path.display()))?
+        .len();
+    super::npy::read(BufReader::new(file), available, &format!("{flag} {}", path.display()))
 }
 
 /// The states as a T x N view of the file's data (either order).

@@ -4,6 +4,7 @@
 mod demo;
 mod experiment;
 mod ipc;
+mod npy;
 mod params;
 mod remote;
 mod rig;

@@ -4,5 +4,6 @@
 
 mod cli_errors;
 mod experiments;
+mod robustness;
 mod server;
 mod util;

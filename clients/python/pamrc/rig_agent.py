@@ -313,6 +313,7 @@ class RigAgent:
     # ---- info ---------------------------------------------------------------------
 
     def info(self) -> pb.RigInfo:
+        holder, remaining_ms = self._lease_state()
         u_min, u_max = PRESSURE_LIMITS_MPA
         f_min, f_max = LOAD_LIMITS_N
         return pb.RigInfo(
@@ -330,7 +331,19 @@ class RigAgent:
             watchdog_steps=self.watchdog_steps,
             protocol_version=pb.RIG_PROTOCOL_VERSION_1,
             reset_supported=False,
+            lease_holder=holder,
+            lease_remaining_ms=remaining_ms,
         )
+
+    def _lease_state(self) -> Tuple[str, int]:
+        """The lease now (holder, ms left), for ``info``: every controller learns who
+        commands the rig."""
+        now = time.monotonic()
+        with self._lock:
+            lease = self._lease if self._lease and self._lease.expires > now else None
+            if lease is None:
+                return "", 0
+            return lease.holder, int((lease.expires - now) * 1000)
 
     def counters(self) -> pb.RigCounters:
         with self._lock:

@@ -139,8 +139,8 @@ pub fn phases(phases: &[v1::Phase], l: &Limits) -> ApiResult<()> {
         }
         for (k, s) in p.signals.iter().enumerate() {
             if let Some(v1::signal::Kind::Rossler(x)) = &s.kind {
-                // Also NaN: not <= the limit.
-                if !(x.sample_interval <= l.max_rossler_sample_interval) {
+                // NaN too: it is not within the limit.
+                if x.sample_interval.is_nan() || x.sample_interval > l.max_rossler_sample_interval {
                     return Err(over(
                         &format!("phase {i}, signal {k}: Rössler sample_interval"),
                         x.sample_interval,

@@ -36,7 +36,7 @@ pub fn ipc(store: &RecordingStore, _sessions: &SessionHub, r: &v1::IpcRequest) -
 }
 
 /// The IPC parameters of a request, but the input law (which may depend on the input).
-fn ipc_params(r: &v1::IpcRequest) -> ApiResult<IpcParams> {
+pub fn ipc_params(r: &v1::IpcRequest) -> ApiResult<IpcParams> {
     let mut p = IpcParams {
         washout: r.washout as usize,
         seed: r.seed,

@@ -135,6 +135,9 @@ impl From<NetError> for ApiError {
     }
 }
 
+/// Result of an API operation.
+pub type ApiResult<T> = Result<T, ApiError>;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -147,6 +150,3 @@ mod tests {
         assert!(s.message().ends_with('…'));
     }
 }
-
-/// Result of an API operation.
-pub type ApiResult<T> = Result<T, ApiError>;

@@ -503,6 +503,34 @@ struct ReadoutDoc {
 /// Format tag of readout documents.
 const READOUT_FORMAT: &str = "pamrc.readout.v1";
 
+/// The readout of a `PutReadout` document for a session on `sensors`, validated.
+pub fn readout_from_json(json: &str, sensors: &[String]) -> ApiResult<Readout> {
+    let doc: ReadoutDoc = serde_json::from_str(json).map_err(|e| {
+        ApiError::InvalidArgument(format!(
+            "the readout document is not valid JSON of {READOUT_FORMAT}: {e}"
+        ))
+    })?;
+    if doc.format != READOUT_FORMAT {
+        return Err(ApiError::InvalidArgument(format!(
+            "readout format `{}` is not {READOUT_FORMAT}",
+            clip(&doc.format)
+        )));
+    }
+    if doc.sensors != sensors {
+        return Err(ApiError::InvalidArgument(format!(
+            "the readout was trained on sensors {} but the session uses {:?}",
+            clip(&format!("{:?}", doc.sensors)),
+            sensors
+        )));
+    }
+    let ro = Readout::from_weights(doc.readout.dim, doc.readout.weights.clone(), doc.readout.bias.clone())?;
+    Ok(Readout {
+        lambda: doc.readout.lambda,
+        n_train: doc.readout.n_train,
+        ..ro
+    })
+}
+
 #[tonic::async_trait]
 impl readouts_server::Readouts for Api {
     async fn get_readout(&self, req: Request<v1::GetReadoutRequest>) -> Result<Response<v1::ReadoutDocument>, Status> {
@@ -534,32 +562,8 @@ impl readouts_server::Readouts for Api {
         self.admit(&req)?;
         let client = client_of(&req)?;
         let r = req.into_inner();
-        let doc: ReadoutDoc = serde_json::from_str(&r.json).map_err(|e| {
-            Status::invalid_argument(format!(
-                "the readout document is not valid JSON of {READOUT_FORMAT}: {e}"
-            ))
-        })?;
-        if doc.format != READOUT_FORMAT {
-            return Err(Status::invalid_argument(format!(
-                "readout format `{}` is not {READOUT_FORMAT}",
-                clip(&doc.format)
-            )));
-        }
         let info = self.sessions.info(&r.session_id)?;
-        if doc.sensors != info.sensors {
-            return Err(Status::invalid_argument(format!(
-                "the readout was trained on sensors {} but the session uses {:?}",
-                clip(&format!("{:?}", doc.sensors)),
-                info.sensors
-            )));
-        }
-        let ro = Readout::from_weights(doc.readout.dim, doc.readout.weights.clone(), doc.readout.bias.clone())
-            .map_err(ApiError::from)?;
-        let ro = Readout {
-            lambda: doc.readout.lambda,
-            n_train: doc.readout.n_train,
-            ..ro
-        };
+        let ro = readout_from_json(&r.json, &info.sensors)?;
         self.sessions.put_readout(&r.session_id, &client, ro.clone()).await?;
         Ok(Response::new(v1::ReadoutDocument {
             json: r.json,

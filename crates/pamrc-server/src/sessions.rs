@@ -160,6 +160,11 @@ enum Command {
     },
 }
 
+/// Step events of a session.
+pub type StepReceiver = broadcast::Receiver<Arc<v1::StepEvent>>;
+/// Why a session failed for good, once it has.
+pub type EndReceiver = watch::Receiver<Option<ApiError>>;
+
 /// A session as the hub knows it.
 struct Handle {
     owner: String,
@@ -409,13 +414,7 @@ impl SessionHub {
 
     /// Step events of session `id`, and the watch that says why it failed for good (its
     /// streams end with that status).
-    pub fn subscribe_with_end(
-        &self,
-        id: &str,
-    ) -> ApiResult<(
-        broadcast::Receiver<Arc<v1::StepEvent>>,
-        watch::Receiver<Option<ApiError>>,
-    )> {
+    pub fn subscribe_with_end(&self, id: &str) -> ApiResult<(StepReceiver, EndReceiver)> {
         self.with(id, None, |h| Ok((h.steps.subscribe(), h.ended.clone())))
     }
 

@@ -92,7 +92,7 @@ class SensorInfo(_message.Message):
     def __init__(self, name: _Optional[str] = ..., unit: _Optional[str] = ...) -> None: ...
 
 class RigInfo(_message.Message):
-    __slots__ = ("id", "kind", "sensors", "tau_s", "subsamples", "pressure_min_mpa", "pressure_max_mpa", "load_min_n", "load_max_n", "timing", "safe_pressure_mpa", "watchdog_steps", "protocol_version", "reset_supported")
+    __slots__ = ("id", "kind", "sensors", "tau_s", "subsamples", "pressure_min_mpa", "pressure_max_mpa", "load_min_n", "load_max_n", "timing", "safe_pressure_mpa", "watchdog_steps", "protocol_version", "reset_supported", "lease_holder", "lease_remaining_ms")
     ID_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
     SENSORS_FIELD_NUMBER: _ClassVar[int]
@@ -107,6 +107,8 @@ class RigInfo(_message.Message):
     WATCHDOG_STEPS_FIELD_NUMBER: _ClassVar[int]
     PROTOCOL_VERSION_FIELD_NUMBER: _ClassVar[int]
     RESET_SUPPORTED_FIELD_NUMBER: _ClassVar[int]
+    LEASE_HOLDER_FIELD_NUMBER: _ClassVar[int]
+    LEASE_REMAINING_MS_FIELD_NUMBER: _ClassVar[int]
     id: str
     kind: RigKind
     sensors: _containers.RepeatedCompositeFieldContainer[SensorInfo]
@@ -121,7 +123,9 @@ class RigInfo(_message.Message):
     watchdog_steps: int
     protocol_version: RigProtocolVersion
     reset_supported: bool
-    def __init__(self, id: _Optional[str] = ..., kind: _Optional[_Union[RigKind, str]] = ..., sensors: _Optional[_Iterable[_Union[SensorInfo, _Mapping]]] = ..., tau_s: _Optional[float] = ..., subsamples: _Optional[int] = ..., pressure_min_mpa: _Optional[float] = ..., pressure_max_mpa: _Optional[float] = ..., load_min_n: _Optional[float] = ..., load_max_n: _Optional[float] = ..., timing: _Optional[_Union[TimingMode, str]] = ..., safe_pressure_mpa: _Optional[float] = ..., watchdog_steps: _Optional[int] = ..., protocol_version: _Optional[_Union[RigProtocolVersion, str]] = ..., reset_supported: _Optional[bool] = ...) -> None: ...
+    lease_holder: str
+    lease_remaining_ms: int
+    def __init__(self, id: _Optional[str] = ..., kind: _Optional[_Union[RigKind, str]] = ..., sensors: _Optional[_Iterable[_Union[SensorInfo, _Mapping]]] = ..., tau_s: _Optional[float] = ..., subsamples: _Optional[int] = ..., pressure_min_mpa: _Optional[float] = ..., pressure_max_mpa: _Optional[float] = ..., load_min_n: _Optional[float] = ..., load_max_n: _Optional[float] = ..., timing: _Optional[_Union[TimingMode, str]] = ..., safe_pressure_mpa: _Optional[float] = ..., watchdog_steps: _Optional[int] = ..., protocol_version: _Optional[_Union[RigProtocolVersion, str]] = ..., reset_supported: _Optional[bool] = ..., lease_holder: _Optional[str] = ..., lease_remaining_ms: _Optional[int] = ...) -> None: ...
 
 class Command(_message.Message):
     __slots__ = ("seq", "pressure_mpa", "load_n", "lease_id")

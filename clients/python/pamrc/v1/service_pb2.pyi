@@ -83,20 +83,22 @@ RECORDING_STATUS_COMPLETE: RecordingStatus
 RECORDING_STATUS_INTERRUPTED: RecordingStatus
 
 class RigState(_message.Message):
-    __slots__ = ("info", "online", "load_n", "holder", "session_id", "steps_seen")
+    __slots__ = ("info", "online", "load_n", "holder", "session_id", "steps_seen", "controller")
     INFO_FIELD_NUMBER: _ClassVar[int]
     ONLINE_FIELD_NUMBER: _ClassVar[int]
     LOAD_N_FIELD_NUMBER: _ClassVar[int]
     HOLDER_FIELD_NUMBER: _ClassVar[int]
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     STEPS_SEEN_FIELD_NUMBER: _ClassVar[int]
+    CONTROLLER_FIELD_NUMBER: _ClassVar[int]
     info: _rig_pb2.RigInfo
     online: bool
     load_n: float
     holder: str
     session_id: str
     steps_seen: int
-    def __init__(self, info: _Optional[_Union[_rig_pb2.RigInfo, _Mapping]] = ..., online: _Optional[bool] = ..., load_n: _Optional[float] = ..., holder: _Optional[str] = ..., session_id: _Optional[str] = ..., steps_seen: _Optional[int] = ...) -> None: ...
+    controller: str
+    def __init__(self, info: _Optional[_Union[_rig_pb2.RigInfo, _Mapping]] = ..., online: _Optional[bool] = ..., load_n: _Optional[float] = ..., holder: _Optional[str] = ..., session_id: _Optional[str] = ..., steps_seen: _Optional[int] = ..., controller: _Optional[str] = ...) -> None: ...
 
 class ListRigsRequest(_message.Message):
     __slots__ = ()
@@ -329,7 +331,7 @@ class Target(_message.Message):
     def __init__(self, kind: _Optional[_Union[TargetKind, str]] = ..., sensor: _Optional[str] = ..., subsample: _Optional[int] = ...) -> None: ...
 
 class Phase(_message.Message):
-    __slots__ = ("kind", "steps", "signals", "signal_offset", "load", "target", "label", "ridge")
+    __slots__ = ("kind", "steps", "signals", "signal_offset", "load", "target", "label", "ridge", "new_training_set")
     KIND_FIELD_NUMBER: _ClassVar[int]
     STEPS_FIELD_NUMBER: _ClassVar[int]
     SIGNALS_FIELD_NUMBER: _ClassVar[int]
@@ -338,6 +340,7 @@ class Phase(_message.Message):
     TARGET_FIELD_NUMBER: _ClassVar[int]
     LABEL_FIELD_NUMBER: _ClassVar[int]
     RIDGE_FIELD_NUMBER: _ClassVar[int]
+    NEW_TRAINING_SET_FIELD_NUMBER: _ClassVar[int]
     kind: PhaseKind
     steps: int
     signals: _containers.RepeatedCompositeFieldContainer[Signal]
@@ -346,7 +349,8 @@ class Phase(_message.Message):
     target: Target
     label: str
     ridge: RidgeSettings
-    def __init__(self, kind: _Optional[_Union[PhaseKind, str]] = ..., steps: _Optional[int] = ..., signals: _Optional[_Iterable[_Union[Signal, _Mapping]]] = ..., signal_offset: _Optional[int] = ..., load: _Optional[_Union[LoadSchedule, _Mapping]] = ..., target: _Optional[_Union[Target, _Mapping]] = ..., label: _Optional[str] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ...) -> None: ...
+    new_training_set: bool
+    def __init__(self, kind: _Optional[_Union[PhaseKind, str]] = ..., steps: _Optional[int] = ..., signals: _Optional[_Iterable[_Union[Signal, _Mapping]]] = ..., signal_offset: _Optional[int] = ..., load: _Optional[_Union[LoadSchedule, _Mapping]] = ..., target: _Optional[_Union[Target, _Mapping]] = ..., label: _Optional[str] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., new_training_set: _Optional[bool] = ...) -> None: ...
 
 class RidgeSettings(_message.Message):
     __slots__ = ("lambda_grid",)
@@ -730,7 +734,7 @@ class DescribeRecordingRequest(_message.Message):
     def __init__(self, recording_id: _Optional[str] = ...) -> None: ...
 
 class RecordingInfo(_message.Message):
-    __slots__ = ("recording_id", "session_id", "status", "rows", "columns", "manifest_json", "path")
+    __slots__ = ("recording_id", "session_id", "status", "rows", "columns", "manifest_json", "path", "reason", "owner", "bytes")
     RECORDING_ID_FIELD_NUMBER: _ClassVar[int]
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     STATUS_FIELD_NUMBER: _ClassVar[int]
@@ -738,6 +742,9 @@ class RecordingInfo(_message.Message):
     COLUMNS_FIELD_NUMBER: _ClassVar[int]
     MANIFEST_JSON_FIELD_NUMBER: _ClassVar[int]
     PATH_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
+    OWNER_FIELD_NUMBER: _ClassVar[int]
+    BYTES_FIELD_NUMBER: _ClassVar[int]
     recording_id: str
     session_id: str
     status: RecordingStatus
@@ -745,7 +752,20 @@ class RecordingInfo(_message.Message):
     columns: _containers.RepeatedScalarFieldContainer[str]
     manifest_json: str
     path: str
-    def __init__(self, recording_id: _Optional[str] = ..., session_id: _Optional[str] = ..., status: _Optional[_Union[RecordingStatus, str]] = ..., rows: _Optional[int] = ..., columns: _Optional[_Iterable[str]] = ..., manifest_json: _Optional[str] = ..., path: _Optional[str] = ...) -> None: ...
+    reason: str
+    owner: str
+    bytes: int
+    def __init__(self, recording_id: _Optional[str] = ..., session_id: _Optional[str] = ..., status: _Optional[_Union[RecordingStatus, str]] = ..., rows: _Optional[int] = ..., columns: _Optional[_Iterable[str]] = ..., manifest_json: _Optional[str] = ..., path: _Optional[str] = ..., reason: _Optional[str] = ..., owner: _Optional[str] = ..., bytes: _Optional[int] = ...) -> None: ...
+
+class DeleteRecordingRequest(_message.Message):
+    __slots__ = ("recording_id",)
+    RECORDING_ID_FIELD_NUMBER: _ClassVar[int]
+    recording_id: str
+    def __init__(self, recording_id: _Optional[str] = ...) -> None: ...
+
+class DeleteRecordingResponse(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
 
 class ExportRecordingRequest(_message.Message):
     __slots__ = ("recording_id",)

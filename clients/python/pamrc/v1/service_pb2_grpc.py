@@ -1267,6 +1267,11 @@ class RecordingsStub:
                 request_serializer=pamrc_dot_v1_dot_service__pb2.ExportRecordingRequest.SerializeToString,
                 response_deserializer=pamrc_dot_v1_dot_service__pb2.RecordingChunk.FromString,
                 _registered_method=True)
+        self.DeleteRecording = channel.unary_unary(
+                '/pamrc.v1.Recordings/DeleteRecording',
+                request_serializer=pamrc_dot_v1_dot_service__pb2.DeleteRecordingRequest.SerializeToString,
+                response_deserializer=pamrc_dot_v1_dot_service__pb2.DeleteRecordingResponse.FromString,
+                _registered_method=True)
 
 
 class RecordingsServicer:
@@ -1295,6 +1300,14 @@ class RecordingsServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def DeleteRecording(self, request, context):
+        """Deletes a finished recording (its owner, or an admin); a recording still being
+        written is FAILED_PRECONDITION (delete its session first).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_RecordingsServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -1312,6 +1325,11 @@ def add_RecordingsServicer_to_server(servicer, server):
                     servicer.ExportRecording,
                     request_deserializer=pamrc_dot_v1_dot_service__pb2.ExportRecordingRequest.FromString,
                     response_serializer=pamrc_dot_v1_dot_service__pb2.RecordingChunk.SerializeToString,
+            ),
+            'DeleteRecording': grpc.unary_unary_rpc_method_handler(
+                    servicer.DeleteRecording,
+                    request_deserializer=pamrc_dot_v1_dot_service__pb2.DeleteRecordingRequest.FromString,
+                    response_serializer=pamrc_dot_v1_dot_service__pb2.DeleteRecordingResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -1399,6 +1417,33 @@ class Recordings:
             '/pamrc.v1.Recordings/ExportRecording',
             pamrc_dot_v1_dot_service__pb2.ExportRecordingRequest.SerializeToString,
             pamrc_dot_v1_dot_service__pb2.RecordingChunk.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def DeleteRecording(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/pamrc.v1.Recordings/DeleteRecording',
+            pamrc_dot_v1_dot_service__pb2.DeleteRecordingRequest.SerializeToString,
+            pamrc_dot_v1_dot_service__pb2.DeleteRecordingResponse.FromString,
             options,
             channel_credentials,
             insecure,
