@@ -159,6 +159,17 @@ fn rossler(sample_interval: f64) -> proto::Signal {
     }
 }
 
+/// Uniform draws on [-1, 1) from a seeded linear congruential generator.
+fn lcg(seed: u64) -> impl FnMut() -> f64 {
+    let mut x = seed;
+    move || {
+        x = x
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+}
+
 /// Rows 1-6, 8-10 of the table, against one server, with the watchdog running.
 #[test]
 fn costly_requests_are_refused_at_once_while_health_is_answered() {
@@ -206,18 +217,25 @@ fn costly_requests_are_refused_at_once_while_health_is_answered() {
         let (code, m) = status(a.ipc(ipc.clone()).await);
         assert_eq!(code, Code::InvalidArgument, "{m}");
         assert!(m.contains("max_ipc_surrogates = 10000"), "{m}");
-        // A work bound beyond the surrogates: degree 5 with long delays.
+        // The work bound: 200,000 x 20 uploaded states (the most values allowed) with
+        // 10,000 surrogates would take ~2.4e11 multiply-adds.
+        let mut next = lcg(3);
+        let (rows, cols) = (200_000u32, 20u32);
         let (code, m) = status(
             a.ipc(proto::IpcRequest {
+                source: Some(proto::ipc_request::Source::States(proto::Matrix {
+                    rows,
+                    cols,
+                    values: (0..rows * cols).map(|_| next()).collect(),
+                })),
+                input: (0..rows).map(|_| next()).collect(),
                 surrogates: 10_000,
-                max_degree: 5,
-                max_delay: "1:200,2:60,3:30,4:20,5:10".into(),
-                ..ipc
+                ..Default::default()
             })
             .await,
         );
-        assert!(matches!(code, Code::InvalidArgument), "{m}");
-        assert!(m.contains("max_ipc_work") || m.contains("bases"), "{m}");
+        assert_eq!(code, Code::InvalidArgument, "{m}");
+        assert!(m.contains("max_ipc_work = 200000000000"), "{m}");
 
         // Row 4: 100 COLLECT phases of 864,000 steps, wait = false.
         let big: Vec<proto::Phase> = (0..100)
@@ -448,13 +466,7 @@ fn sigterm_during_long_jobs_exits_within_two_seconds() {
                 // multiply-adds, far longer than the 2 s.
                 let rows = 100_000u32;
                 let cols = 20u32;
-                let mut x = 1u64;
-                let mut next = move || {
-                    x = x
-                        .wrapping_mul(6_364_136_223_846_793_005)
-                        .wrapping_add(1_442_695_040_888_963_407);
-                    (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-                };
+                let mut next = lcg(1);
                 let values: Vec<f64> = (0..rows * cols).map(|_| next()).collect();
                 let input: Vec<f64> = (0..rows).map(|_| next()).collect();
                 let c2 = c.clone();
@@ -908,4 +920,115 @@ fn a_data_dir_that_fills_up_fails_the_recording_session_cleanly() {
         rec.delete().await.unwrap();
     });
     drop(server);
+}
+
+/// The limits that depend on the server's occupancy or on a method's message size, on a
+/// server with small values of them: every refusal is RESOURCE_EXHAUSTED (or
+/// INVALID_ARGUMENT for a request's own size) naming the limit and its flag.
+#[test]
+fn small_limits_refuse_with_the_limit_named() {
+    let server = ServerProcess::start(&[
+        "--sim",
+        "2",
+        "--max-state-dim",
+        "10",
+        "--max-sessions",
+        "1",
+        "--max-streams-per-caller",
+        "2",
+        "--max-jobs-per-caller",
+        "1",
+        "--max-run-message-bytes",
+        "4000",
+        "--max-readout-message-bytes",
+        "500",
+        "--max-upload-message-bytes",
+        "100000",
+        "--max-analysis-rows",
+        "100",
+    ]);
+    rt().block_on(async {
+        let dog = Watchdog::start(&server.url(), server.pid());
+        let a = Client::connect(&server.url(), "alice").await.unwrap();
+        let (code, m) = status(a.create_session(SessionOptions::new(&["sim-0"])).await);
+        assert_eq!(code, Code::InvalidArgument, "{m}");
+        assert!(m.contains("max_state_dim = 10"), "{m}");
+        let s = a
+            .create_session(SessionOptions::new(&["sim-0"]).sensors(&["pressure"]).record(true))
+            .await
+            .unwrap();
+        let (code, m) = status(
+            a.create_session(SessionOptions::new(&["sim-1"]).sensors(&["pressure"]))
+                .await,
+        );
+        assert_eq!(code, Code::ResourceExhausted, "{m}");
+        assert!(m.contains("max_sessions = 1") && m.contains("--max-sessions"), "{m}");
+        // Streams per caller.
+        let _one = s.steps(false).await.unwrap();
+        let _two = a.watch_rigs().await.unwrap();
+        let (code, m) = status(a.stream_samples(&["sim-0"]).await);
+        assert_eq!(code, Code::ResourceExhausted, "{m}");
+        assert!(m.contains("max_streams_per_caller = 2"), "{m}");
+        drop(_one);
+        // Message sizes of the data methods.
+        let (code, m) = status(
+            s.run(vec![phase::washout(signal::sequence(vec![0.3; 1000]), 10)], false)
+                .await,
+        );
+        assert_eq!(code, Code::ResourceExhausted, "{m}");
+        assert!(m.contains("max_run_message_bytes = 4000"), "{m}");
+        let (code, m) = status(s.put_readout(&"x".repeat(600)).await);
+        assert_eq!(code, Code::ResourceExhausted, "{m}");
+        assert!(m.contains("max_readout_message_bytes = 500"), "{m}");
+        let (code, m) = status(
+            a.ipc(proto::IpcRequest {
+                input: vec![0.0; 20_000],
+                ..Default::default()
+            })
+            .await,
+        );
+        assert_eq!(code, Code::ResourceExhausted, "{m}");
+        assert!(m.contains("max_upload_message_bytes = 100000"), "{m}");
+        // Rows an analysis may read.
+        s.run(vec![phase::washout(signal::constant(0.3), 300)], true)
+            .await
+            .unwrap();
+        let rec = s.refresh().await.unwrap().recording_id;
+        s.delete().await.unwrap();
+        let (code, m) = status(
+            a.bifurcation(proto::BifurcationRequest {
+                recording_id: rec,
+                kind: proto::BifurcationKind::Extrema as i32,
+                ..Default::default()
+            })
+            .await,
+        );
+        assert_eq!(code, Code::InvalidArgument, "{m}");
+        assert!(m.contains("max_analysis_rows = 100"), "{m}");
+        // Long jobs per caller: a second IPC while the first runs.
+        let mut next = lcg(9);
+        let big = proto::IpcRequest {
+            source: Some(proto::ipc_request::Source::States(proto::Matrix {
+                rows: 1200,
+                cols: 4,
+                values: (0..4800).map(|_| next()).collect(),
+            })),
+            input: (0..1200).map(|_| next()).collect(),
+            surrogates: 10_000,
+            ..Default::default()
+        };
+        // Two at once: the second is refused while the first runs.
+        let mut refused = None;
+        for _ in 0..20 {
+            let (r1, r2) = tokio::join!(a.ipc(big.clone()), a.ipc(big.clone()));
+            if let Some(e) = [r1, r2].into_iter().find_map(|r| r.err()) {
+                refused = Some(status::<()>(Err(e)));
+                break;
+            }
+        }
+        let (code, m) = refused.expect("a second job of the caller is refused while one runs");
+        assert_eq!(code, Code::ResourceExhausted, "{m}");
+        assert!(m.contains("max_jobs_per_caller = 1"), "{m}");
+        dog.finish().await;
+    });
 }

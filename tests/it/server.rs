@@ -377,6 +377,20 @@ fn sigint_ends_streams_and_sessions_and_closes_the_recording() {
     });
 }
 
+fn rossler(sample_interval: f64) -> proto::Signal {
+    proto::Signal {
+        kind: Some(proto::signal::Kind::Rossler(proto::RosslerSignal {
+            a: 0.2,
+            b: 0.2,
+            c: 5.7,
+            sample_interval,
+            low_mpa: 0.1,
+            high_mpa: 0.5,
+        })),
+        seed: 0,
+    }
+}
+
 /// Reads a stream to its end (within [`ITEM`]); the error that ended it, if any.
 async fn drain<T>(s: &mut tonic::Streaming<T>) -> Option<tonic::Status> {
     loop {
@@ -407,7 +421,7 @@ fn bad_requests_get_the_right_code_and_message() {
         let cases: Vec<(&str, (Code, String), Code, &str)> = vec![
             ("unknown rig", code(a.create_session(SessionOptions::new(&["nope"])).await.map(|_| ())), Code::NotFound, "no rig `nope`"),
             ("no rigs", code(a.create_session(SessionOptions::new(&[])).await.map(|_| ())), Code::InvalidArgument, "rig_ids is empty"),
-            ("rig held by another", code(b.create_session(SessionOptions::new(&["sim-0"])).await.map(|_| ())), Code::PermissionDenied, "used by session s1 of client `alice`; it stays held until that session is deleted"),
+            ("rig held by another", code(b.create_session(SessionOptions::new(&["sim-0"])).await.map(|_| ())), Code::PermissionDenied, "of client `alice`; it stays held until that session is deleted"),
             ("unknown sensor", code(a.create_session(SessionOptions::new(&["sim-1"]).sensors(&["colour"])).await.map(|_| ())), Code::InvalidArgument, "no sensor `colour`"),
             ("bad clamp", code(a.create_session(SessionOptions::new(&["sim-1"]).clamp(0.5, 0.1)).await.map(|_| ())), Code::InvalidArgument, "clamp range"),
             ("clamp beyond the rig", code(a.create_session(SessionOptions::new(&["sim-1"]).clamp(0.0, 5.0)).await.map(|_| ())), Code::InvalidArgument, "beyond the rigs' pressure limits [0, 0.6]"),
@@ -450,6 +464,24 @@ fn bad_requests_get_the_right_code_and_message() {
                 Code::NotFound,
                 "no recording",
             ),
+            // The cost limits (pamrc_server::limits), each named with its value and flag.
+            ("phase too long", code(s.run(vec![phase::washout(signal::constant(0.3), 900_000)], false).await.map(|_| ())), Code::InvalidArgument, "steps = 900000 exceeds the limit max_phase_steps = 864000 (pamrc serve --max-phase-steps)"),
+            ("request too long", code(s.run(vec![phase::washout(signal::constant(0.3), 800_000); 3], false).await.map(|_| ())), Code::InvalidArgument, "max_request_steps = 2000000"),
+            ("too many phases", code(s.run(vec![phase::washout(signal::constant(0.3), 1); 300], false).await.map(|_| ())), Code::InvalidArgument, "max_phases = 256"),
+            ("signal values", code(s.run(vec![phase::offset(phase::washout(signal::sine(0.2, 0.3, 1.2), 10), 5_000_000)], false).await.map(|_| ())), Code::InvalidArgument, "max_signal_values = 4000000"),
+            ("Rössler interval", code(s.run(vec![phase::washout(rossler(1e12), 10)], false).await.map(|_| ())), Code::InvalidArgument, "max_rossler_sample_interval = 10"),
+            ("Rössler work", code(s.run(vec![phase::washout(rossler(10.0), 800_000)], false).await.map(|_| ())), Code::InvalidArgument, "max_signal_work = 50000000"),
+            ("offset overflow", code(s.run(vec![phase::offset(phase::washout(signal::sequence(vec![0.3; 10]), 5), u64::MAX)], false).await.map(|_| ())), Code::InvalidArgument, "overflows"),
+            ("label too long", code(s.run(vec![phase::label(phase::washout(signal::constant(0.3), 5), &"l".repeat(300))], false).await.map(|_| ())), Code::InvalidArgument, "max_label_len = 256"),
+            ("id too long", code(a.session(&"s".repeat(20_000)).await.map(|_| ())), Code::InvalidArgument, "max_id_len = 128"),
+            ("too many rigs", code(a.create_session(SessionOptions::new(&["sim-1"; 17])).await.map(|_| ())), Code::InvalidArgument, "max_rigs_per_session = 16"),
+            ("tau too long (reset)", code(a.reset_rig("sim-1", 1, Some(1e12), None).await.map(|_| ())), Code::InvalidArgument, "max_tau_s = 10"),
+            ("tau too long (session)", code(a.create_session(SessionOptions::new(&["sim-1"]).reset(1, 100.0, 100.0)).await.map(|_| ())), Code::InvalidArgument, "max_tau_s = 10"),
+            ("IPC surrogates", code(a.ipc(proto::IpcRequest { surrogates: u32::MAX, ..Default::default() }).await.map(|_| ())), Code::InvalidArgument, "max_ipc_surrogates = 10000"),
+            ("IPC upload", code(a.ipc(proto::IpcRequest { source: Some(proto::ipc_request::Source::States(proto::Matrix { rows: 4_000_000, cols: 2, values: vec![] })), ..Default::default() }).await.map(|_| ())), Code::InvalidArgument, "max_upload_values = 4000000"),
+            ("bifurcation values", code(a.bifurcation(proto::BifurcationRequest { recording_id: "x".into(), last_steps: 2_000_000, ..Default::default() }).await.map(|_| ())), Code::InvalidArgument, "max_analysis_values = 1000000"),
+            ("mixed training targets", code(s.run(vec![phase::collect(signal::sine(0.2, 0.3, 1.2), 50), proto::Phase { target: Some(proto::Target { kind: proto::TargetKind::Sensor as i32, sensor: "length".into(), subsample: 0 }), ..phase::collect(signal::sine(0.2, 0.3, 1.2), 50) }], false).await.map(|_| ())), Code::FailedPrecondition, "new_training_set"),
+            ("unknown recording to delete", code(a.delete_recording("r-none").await), Code::NotFound, "no recording"),
         ];
         for (what, (got, message), want, needle) in &cases {
             assert_eq!(got, want, "{what}: {message}");

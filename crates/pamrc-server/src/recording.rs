@@ -650,11 +650,23 @@ impl Recorder {
         if let Some(tx) = self.tx.take() {
             let _ = tx.send(Msg::Finish);
         }
-        match self.thread.take() {
+        let outcome = match self.thread.take() {
             Some(t) => t
                 .join()
                 .map_err(|_| ApiError::Internal("the recorder thread panicked".into()))?,
             None => Ok(()),
+        };
+        // A write failure was reported when it happened (the session failed with it, the
+        // manifest says why): finishing afterwards is not a second error.
+        let reported = self
+            .failure
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .is_some();
+        if reported {
+            Ok(())
+        } else {
+            outcome
         }
     }
 }

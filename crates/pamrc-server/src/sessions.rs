@@ -1111,8 +1111,10 @@ impl Actor {
         ) {
             tracing::warn!(session = %self.id, "session failed: {e}");
             self.fatal = Some(e.clone());
-            self.ended.send_replace(Some(e.clone()));
-            self.abort_all(e);
+            self.abort_all(e.clone());
+            // The info says FAILED before any stream hears why.
+            self.publish_info();
+            self.ended.send_replace(Some(e));
         }
         self.publish_info();
     }
