@@ -119,13 +119,17 @@ async fn worker(url: String, i: usize, end: Instant, c: Arc<Counters>, log: Arc<
                     phase::closed(2000),
                 ]
             };
-            s.run(phases, true).await?;
-            let info = s.refresh().await?;
-            let steps = info.steps;
-            let recording = info.recording_id.clone();
-            s.delete().await?;
-            let rec = client.recording(&recording).await?;
-            pamrc_client::Result::Ok((steps, rec.rows))
+            let ran = async {
+                s.run(phases, true).await?;
+                s.refresh().await
+            }
+            .await;
+            // A failed session is deleted too, so that its rig is free for the next round.
+            let deleted = s.delete().await;
+            let info = ran?;
+            deleted?;
+            let rec = client.recording(&info.recording_id).await?;
+            pamrc_client::Result::Ok((info.steps, rec.rows))
         }
         .await;
         match result {

@@ -1032,3 +1032,79 @@ fn small_limits_refuse_with_the_limit_named() {
         dog.finish().await;
     });
 }
+
+/// A client that passes its deadline cancels its unary work: its long IPC job stops, so the
+/// caller's one job slot is free again at once (it would be held for minutes otherwise),
+/// and health is answered while the job runs.
+#[test]
+fn a_request_past_its_deadline_cancels_its_job() {
+    // Limits raised so that the long job, left alone, would run for many minutes.
+    let server = ServerProcess::start(&[
+        "--sim",
+        "1",
+        "--max-jobs-per-caller",
+        "1",
+        "--max-ipc-surrogates",
+        "100000",
+        "--max-ipc-work",
+        "100000000000000",
+    ]);
+    rt().block_on(async {
+        let dog = Watchdog::start(&server.url(), server.pid());
+        let patient = Client::connect(&server.url(), "ipc-user").await.unwrap();
+        let hasty = patient.clone().with_timeouts(CALL, Duration::from_millis(1500));
+        let mut next = lcg(5);
+        let (rows, cols) = (100_000u32, 20u32);
+        let long = proto::IpcRequest {
+            source: Some(proto::ipc_request::Source::States(proto::Matrix {
+                rows,
+                cols,
+                values: (0..rows * cols).map(|_| next()).collect(),
+            })),
+            input: (0..rows).map(|_| next()).collect(),
+            surrogates: 100_000,
+            ..Default::default()
+        };
+        let t0 = Instant::now();
+        let (code, m) = status(hasty.ipc(long).await);
+        println!("long IPC: {code:?} after {:?}: {m}", t0.elapsed());
+        assert!(
+            matches!(code, Code::DeadlineExceeded | Code::Cancelled),
+            "{code:?}: {m}"
+        );
+        let small = proto::IpcRequest {
+            source: Some(proto::ipc_request::Source::States(proto::Matrix {
+                rows: 500,
+                cols: 2,
+                values: (0..1000).map(|_| next()).collect(),
+            })),
+            input: (0..500).map(|_| next()).collect(),
+            max_degree: 1,
+            max_delay: "1:3".into(),
+            threshold: "none".into(),
+            ..Default::default()
+        };
+        // The cancelled job gives its slot back within a block of its work (seconds, on a
+        // loaded machine; left alone it would hold it for many minutes).
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            match patient.ipc(small.clone()).await {
+                Ok(r) => {
+                    println!("the next job of the caller ran after {:?}", t0.elapsed());
+                    assert!(r.total >= 0.0);
+                    break;
+                }
+                Err(e) => {
+                    let (code, m) = status::<()>(Err(e));
+                    assert_eq!(code, Code::ResourceExhausted, "{m}");
+                    assert!(
+                        Instant::now() < deadline,
+                        "the cancelled job still holds the caller's slot: {m}"
+                    );
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
+            }
+        }
+        dog.finish().await;
+    });
+}

@@ -81,6 +81,11 @@ pub fn surrogate_maxima(
         .map_init(
             || (Workspace::new(projector.rank()), Vec::new(), Vec::new()),
             |(ws, out, series), range| {
+                // A cancelled computation skips the rest of the groups at once: shuffling a
+                // group's series costs as much as projecting it.
+                if projector.is_cancelled() {
+                    return vec![0.0; patterns];
+                }
                 series.resize_with(range.len(), Vec::new);
                 for (buf, s) in series.iter_mut().zip(range) {
                     buf.clear();
