@@ -6,6 +6,7 @@ mod demo;
 mod experiment;
 mod ipc;
 mod keys;
+mod npy;
 mod params;
 mod remote;
 mod rig;

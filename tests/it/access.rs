@@ -171,7 +171,8 @@ fn minimum_role(method: &str) -> &'static str {
         | "DeleteSession"
         | "PutReadout"
         | "SetReadoutVisibility"
-        | "SetRecordingVisibility" => "operator",
+        | "SetRecordingVisibility"
+        | "DeleteRecording" => "operator",
         "CreateKey" | "ListKeys" | "RevokeKey" | "ListAudit" => "admin",
         other => panic!("{method}: no expected role for {other}; add the new RPC to this table"),
     }

@@ -5,5 +5,6 @@
 mod access;
 mod cli_errors;
 mod experiments;
+mod robustness;
 mod server;
 mod util;

@@ -924,6 +924,10 @@ class RecordingInfo:
     #: The principal that recorded it (empty: recorded before keys existed).
     owner: str = ""
     visibility: Visibility = Visibility.PRIVATE
+    #: Why the recording is interrupted (empty otherwise).
+    reason: str = ""
+    #: Bytes on disk.
+    size_bytes: int = 0
 
     @classmethod
     def from_proto(cls, m: pb.RecordingInfo) -> RecordingInfo:
@@ -942,6 +946,8 @@ class RecordingInfo:
             path=m.path,
             owner=m.owner,
             visibility=_enum(Visibility, m.visibility),
+            reason=m.reason,
+            size_bytes=m.bytes,
         )
 
 

@@ -35,7 +35,7 @@ def test_descriptors_have_the_six_services():
 
     assert sorted(s.full_name for s in service_pb2.DESCRIPTOR.services_by_name.values()) == sorted(SERVICES)
     assert sorted(s.full_name for s in admin_pb2.DESCRIPTOR.services_by_name.values()) == sorted(ADMIN_SERVICES)
-    assert len(service_methods()) == 9 + 11 + 3 + 2 + 4 + 5
+    assert len(service_methods()) == 9 + 11 + 3 + 2 + 5 + 5
 
 
 def test_the_table_lists_exactly_the_rpcs_of_the_descriptors():
@@ -117,6 +117,7 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
         threshold="none",
     )
     check("/pamrc.v1.Analysis/Bifurcation", rec.bifurcation, "extrema")
+    check("/pamrc.v1.Recordings/DeleteRecording", rec.delete)
     check(HEALTH, client.health)
     # Admin (the test client is an admin of the single-user server)
     me = check("/pamrc.v1.Admin/WhoAmI", client.whoami)

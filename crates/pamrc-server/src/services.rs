@@ -4,7 +4,7 @@
 use std::pin::Pin;
 use std::sync::Arc;
 
-use tokio::sync::{broadcast, mpsc};
+use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::Stream;
 use tokio_util::sync::CancellationToken;
@@ -15,9 +15,12 @@ use super::analysis;
 use super::auth::{self, AuditNote, Auth};
 use super::convert;
 use super::error::{ApiError, ApiResult};
+use super::jobs::Jobs;
+use super::limits::{caller_key, clip, Limits, PerCaller, RateLimiter};
 use super::recording::RecordingStore;
 use super::rigs::RigHub;
 use super::sessions::{SessionHub, SessionRequest};
+use super::streams::{self, HeldStream};
 use super::takeover::{self, EndOnTakeover, Takeovers};
 use pamrc_core::reservoir::Readout;
 use pamrc_core::session::{LoadSchedule, PhaseKind, PhaseSpec};
@@ -33,8 +36,6 @@ pub const ANONYMOUS: &str = "anonymous";
 pub const EXPORT_CHUNK: usize = 1 << 20;
 /// Events buffered per server stream.
 const STREAM_BUFFER: usize = 256;
-/// How long a stream's closing UNAVAILABLE may wait for room in its buffer at shutdown.
-const STREAM_FAREWELL: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// The display label of a request (`x-pamrc-client`); identity is [`auth::principal`].
 pub fn client_of<T>(req: &Request<T>) -> Result<String, Status> {
@@ -63,6 +64,20 @@ async fn blocking<T: Send + 'static>(f: impl FnOnce() -> ApiResult<T> + Send + '
 
 type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
 
+/// The phases of a request for session `session`, converted and validated.
+fn convert_phases(
+    sessions: &SessionHub,
+    session: &str,
+    phases: &[v1::Phase],
+) -> ApiResult<Vec<(PhaseSpec, Option<pamrc_core::reservoir::Lambda>)>> {
+    let infos = sessions.rig_infos(session)?;
+    phases
+        .iter()
+        .enumerate()
+        .map(|(i, p)| convert::phase(p, i, &infos))
+        .collect()
+}
+
 /// Shared state of every service.
 #[derive(Clone)]
 pub struct Api {
@@ -80,55 +95,28 @@ pub struct Api {
     pub access: Arc<Access>,
     /// Admin takeovers of sessions, announced to their streams.
     pub takeovers: Arc<Takeovers>,
-}
-
-/// Forwards a broadcast receiver into a bounded channel until either side ends or the
-/// server shuts down (the client then gets UNAVAILABLE); `map` gets the number of events
-/// skipped since the previous one.
-fn forward<T: Clone + Send + 'static, U: Send + 'static>(
-    mut rx: broadcast::Receiver<T>,
-    tx: mpsc::Sender<Result<U, Status>>,
-    shutdown: CancellationToken,
-    map: impl Fn(T, u64) -> Option<U> + Send + 'static,
-) {
-    tokio::spawn(async move {
-        let mut skipped = 0u64;
-        loop {
-            let next = tokio::select! {
-                next = rx.recv() => next,
-                () = shutdown.cancelled() => {
-                    // Behind the events already queued; a client that reads nothing more
-                    // does not hold the shutdown up.
-                    let farewell = tx.send(Err(Status::unavailable("the server is shutting down")));
-                    let _ = tokio::time::timeout(STREAM_FAREWELL, farewell).await;
-                    break;
-                }
-            };
-            match next {
-                Ok(item) => {
-                    if let Some(out) = map(item, skipped) {
-                        if tx.send(Ok(out)).await.is_err() {
-                            break;
-                        }
-                        skipped = 0;
-                    }
-                }
-                Err(broadcast::error::RecvError::Lagged(n)) => skipped += n,
-                Err(broadcast::error::RecvError::Closed) => break,
-            }
-        }
-    });
+    /// The cost limits.
+    pub limits: Arc<Limits>,
+    /// Request rate per caller.
+    pub rate: Arc<RateLimiter>,
+    /// The pool of long work.
+    pub jobs: Arc<Jobs>,
+    /// Open streams per caller.
+    pub streams: Arc<PerCaller>,
 }
 
 #[tonic::async_trait]
 impl rigs_server::Rigs for Api {
     async fn list_rigs(&self, _req: Request<v1::ListRigsRequest>) -> Result<Response<v1::ListRigsResponse>, Status> {
+        self.admit(&_req)?;
         Ok(Response::new(v1::ListRigsResponse { rigs: self.rigs.list() }))
     }
 
     type WatchRigsStream = ReceiverStream<Result<v1::RigChange, Status>>;
 
     async fn watch_rigs(&self, _req: Request<v1::WatchRigsRequest>) -> Result<Response<Self::WatchRigsStream>, Status> {
+        self.admit(&_req)?;
+        let held = self.streams.take(&caller_key(&_req), "open streams")?;
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
         let changes = self.rigs.watch();
         for rig in self.rigs.list() {
@@ -138,7 +126,7 @@ impl rigs_server::Rigs for Api {
                 reason: String::new(),
             }));
         }
-        forward(changes, tx, self.shutdown.clone(), |c, _| Some(c));
+        streams::forward(changes, tx, self.shutdown.clone(), None, Some(held), |c, _| Some(c));
         Ok(Response::new(ReceiverStream::new(rx)))
     }
 
@@ -148,6 +136,8 @@ impl rigs_server::Rigs for Api {
         &self,
         req: Request<v1::StreamSamplesRequest>,
     ) -> Result<Response<Self::StreamSamplesStream>, Status> {
+        self.admit(&req)?;
+        let mut held = Some(self.streams.take(&caller_key(&req), "open streams")?);
         let ids = if req.get_ref().rig_ids.is_empty() {
             self.rigs.ids()
         } else {
@@ -156,10 +146,12 @@ impl rigs_server::Rigs for Api {
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
         for id in ids {
             let sub = self.rigs.samples(&id)?;
-            forward(
+            streams::forward(
                 sub,
                 tx.clone(),
                 self.shutdown.clone(),
+                None,
+                held.take(),
                 move |s: Arc<v1::StepSamples>, skipped| {
                     Some(v1::RigSamples {
                         rig_id: id.clone(),
@@ -173,6 +165,7 @@ impl rigs_server::Rigs for Api {
     }
 
     async fn set_load(&self, req: Request<v1::SetLoadRequest>) -> Result<Response<v1::SetLoadResponse>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().rig_id]);
         let client = self.acting_on_grant(&req, &req.get_ref().rig_id)?.name;
         let r = req.into_inner();
@@ -191,6 +184,7 @@ impl rigs_server::Rigs for Api {
     }
 
     async fn acquire_rig(&self, req: Request<v1::AcquireRigRequest>) -> Result<Response<v1::RigGrant>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().rig_id]);
         let client = self.acting_as_self(&req)?.name;
         let r = req.into_inner();
@@ -198,6 +192,7 @@ impl rigs_server::Rigs for Api {
     }
 
     async fn renew_rig(&self, req: Request<v1::RenewRigRequest>) -> Result<Response<v1::RigGrant>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().rig_id]);
         let client = self.acting_on_grant(&req, &req.get_ref().rig_id)?.name;
         let r = req.into_inner();
@@ -208,6 +203,7 @@ impl rigs_server::Rigs for Api {
         &self,
         req: Request<v1::ReleaseRigRequest>,
     ) -> Result<Response<v1::ReleaseRigResponse>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().rig_id]);
         let acting = self.acting_on_grant(&req, &req.get_ref().rig_id)?;
         let r = req.into_inner();
@@ -231,6 +227,8 @@ impl rigs_server::Rigs for Api {
     }
 
     async fn reset_rig(&self, req: Request<v1::ResetRigRequest>) -> Result<Response<v1::ResetRigResponse>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
         auth::layer::note(&req, [&req.get_ref().rig_id]);
         let client = self.acting_as_self(&req)?.name;
         let r = req.into_inner();
@@ -244,24 +242,27 @@ impl rigs_server::Rigs for Api {
             }
         }
         let rigs = self.rigs.clone();
-        let d = blocking(move || {
-            rigs.reset(
-                &r.rig_id,
-                &client,
-                RigReset {
-                    seed: r.seed,
-                    tau_s: r.tau_s,
-                    load_n: r.load_n,
-                },
-            )
-        })
-        .await?;
+        let d = self
+            .jobs
+            .run(&caller, "rig reset", move |_| {
+                rigs.reset(
+                    &r.rig_id,
+                    &client,
+                    RigReset {
+                        seed: r.seed,
+                        tau_s: r.tau_s,
+                        load_n: r.load_n,
+                    },
+                )
+            })
+            .await?;
         Ok(Response::new(v1::ResetRigResponse {
             info: Some(v1::RigInfo::from(&d)),
         }))
     }
 
     async fn step_rig(&self, req: Request<v1::StepRigRequest>) -> Result<Response<v1::StepRigResponse>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().rig_id]);
         let client = self.acting_as_self(&req)?.name;
         let r = req.into_inner();
@@ -295,24 +296,38 @@ impl rigs_server::Rigs for Api {
 }
 
 impl Api {
-    fn phases(
+    /// The phases of a request, converted on the job pool: generating the signals is bounded by the request's
+    /// admission (max_signal_work) but may take a second.
+    async fn phases_off_executor(
         &self,
+        caller: &str,
         session: &str,
-        phases: &[v1::Phase],
+        phases: Vec<v1::Phase>,
     ) -> ApiResult<Vec<(PhaseSpec, Option<pamrc_core::reservoir::Lambda>)>> {
-        let infos = self.sessions.rig_infos(session)?;
-        phases
-            .iter()
-            .enumerate()
-            .map(|(i, p)| convert::phase(p, i, &infos))
-            .collect()
+        let sessions = self.sessions.clone();
+        let session = session.to_string();
+        self.jobs
+            .run(caller, "signal generation", move |_| {
+                convert_phases(&sessions, &session, &phases)
+            })
+            .await
     }
 
     async fn create(&self, client: String, r: &v1::CreateSessionRequest) -> Result<v1::SessionInfo, Status> {
         let visibility = Visibility::from_proto(r.visibility)?;
         let req = SessionRequest::from_proto(r)?;
         let sessions = self.sessions.clone();
-        let info = blocking(move || sessions.create(&client, req)).await?;
+        let info = if req.reset.is_some() {
+            // Resetting the rigs integrates their settling run: long work.
+            let caller = client.clone();
+            self.jobs
+                .run(&caller, "session start (rig reset)", move |_| {
+                    sessions.create(&client, req)
+                })
+                .await?
+        } else {
+            blocking(move || sessions.create(&client, req)).await?
+        };
         self.access.set_readout(&info.session_id, visibility);
         if !info.recording_id.is_empty() && visibility != Visibility::Private {
             self.access
@@ -329,6 +344,7 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::CreateSessionRequest>,
     ) -> Result<Response<v1::SessionInfo>, Status> {
+        self.admit(&req)?;
         let note = AuditNote::of(&req);
         note.add(&req.get_ref().rig_ids);
         let client = self.acting_as_self(&req)?.name;
@@ -338,6 +354,7 @@ impl sessions_server::Sessions for Api {
     }
 
     async fn get_session(&self, req: Request<v1::GetSessionRequest>) -> Result<Response<v1::SessionInfo>, Status> {
+        self.admit(&req)?;
         Ok(Response::new(self.sessions.info(&req.get_ref().session_id)?))
     }
 
@@ -345,16 +362,21 @@ impl sessions_server::Sessions for Api {
         &self,
         _req: Request<v1::ListSessionsRequest>,
     ) -> Result<Response<v1::ListSessionsResponse>, Status> {
+        self.admit(&_req)?;
         Ok(Response::new(v1::ListSessionsResponse {
             sessions: self.sessions.list(),
         }))
     }
 
     async fn run(&self, req: Request<v1::RunRequest>) -> Result<Response<v1::RunResponse>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
         auth::layer::note(&req, [&req.get_ref().session_id]);
         let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         let r = req.into_inner();
-        let phases = self.phases(&r.session_id, &r.phases)?;
+        let phases = self
+            .phases_off_executor(&caller, &r.session_id, r.phases.clone())
+            .await?;
         let (first, results) = self.sessions.run(&r.session_id, &client, phases, r.wait).await?;
         Ok(Response::new(v1::RunResponse {
             first_step: first,
@@ -364,6 +386,7 @@ impl sessions_server::Sessions for Api {
     }
 
     async fn train(&self, req: Request<v1::TrainRequest>) -> Result<Response<v1::TrainResponse>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().session_id]);
         let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         let r = req.into_inner();
@@ -381,6 +404,7 @@ impl sessions_server::Sessions for Api {
     }
 
     async fn set_mode(&self, req: Request<v1::SetModeRequest>) -> Result<Response<v1::SetModeResponse>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().session_id]);
         let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         let r = req.into_inner();
@@ -393,6 +417,7 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::SetSessionLoadRequest>,
     ) -> Result<Response<v1::SetSessionLoadResponse>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().session_id]);
         let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         let r = req.into_inner();
@@ -420,21 +445,31 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::StreamStepsRequest>,
     ) -> Result<Response<Self::StreamStepsStream>, Status> {
+        self.admit(&req)?;
+        let held = self.streams.take(&caller_key(&req), "open streams")?;
         let r = req.into_inner();
-        let sub = self.sessions.subscribe(&r.session_id)?;
+        let (sub, ended) = self.sessions.subscribe_with_end(&r.session_id)?;
         let takeover = self.takeovers.watch(&r.session_id);
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
-        forward(sub, tx, self.shutdown.clone(), move |e: Arc<v1::StepEvent>, skipped| {
-            let mut e = (*e).clone();
-            if !r.include_state {
-                e.state.clear();
-            }
-            if !r.include_samples {
-                e.samples.clear();
-            }
-            e.skipped = skipped;
-            Some(e)
-        });
+        let shutdown = self.shutdown.clone();
+        streams::forward(
+            sub,
+            tx,
+            shutdown,
+            Some(ended),
+            Some(held),
+            move |e: Arc<v1::StepEvent>, skipped| {
+                let mut e = (*e).clone();
+                if !r.include_state {
+                    e.state.clear();
+                }
+                if !r.include_samples {
+                    e.samples.clear();
+                }
+                e.skipped = skipped;
+                Some(e)
+            },
+        );
         Ok(Response::new(Box::pin(EndOnTakeover::new(
             ReceiverStream::new(rx),
             takeover,
@@ -447,6 +482,9 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::RunProtocolRequest>,
     ) -> Result<Response<Self::RunProtocolStream>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
+        let held = self.streams.take(&caller, "open streams")?;
         let note = AuditNote::of(&req);
         note.add([&req.get_ref().session_id]);
         let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
@@ -464,7 +502,7 @@ impl sessions_server::Sessions for Api {
             r.session_id.clone()
         };
         note.add([&session]);
-        let phases = match self.phases(&session, &r.phases) {
+        let phases = match self.phases_off_executor(&caller, &session, r.phases.clone()).await {
             Ok(p) => p,
             Err(e) => {
                 if r.session_id.is_empty() {
@@ -482,10 +520,14 @@ impl sessions_server::Sessions for Api {
             .await?;
         let stream = ReceiverStream::new(rx);
         let mapped = tokio_stream::StreamExt::map(stream, |e| e.map_err(Status::from));
-        Ok(Response::new(Box::pin(EndOnTakeover::new(mapped, takeover))))
+        Ok(Response::new(Box::pin(EndOnTakeover::new(
+            HeldStream::new(mapped, held),
+            takeover,
+        ))))
     }
 
     async fn stop_session(&self, req: Request<v1::StopSessionRequest>) -> Result<Response<v1::SessionInfo>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().session_id]);
         let acting = self.acting_on_session(&req, &req.get_ref().session_id)?;
         self.announce_takeover(&acting, &req.get_ref().session_id, "stopped", &req.get_ref().reason);
@@ -499,6 +541,7 @@ impl sessions_server::Sessions for Api {
         &self,
         req: Request<v1::DeleteSessionRequest>,
     ) -> Result<Response<v1::DeleteSessionResponse>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().session_id]);
         let acting = self.acting_on_session(&req, &req.get_ref().session_id)?;
         self.announce_takeover(&acting, &req.get_ref().session_id, "deleted", &req.get_ref().reason);
@@ -530,9 +573,38 @@ struct ReadoutDoc {
 /// Format tag of readout documents.
 const READOUT_FORMAT: &str = "pamrc.readout.v1";
 
+/// The readout of a `PutReadout` document for a session on `sensors`, validated.
+pub fn readout_from_json(json: &str, sensors: &[String]) -> ApiResult<Readout> {
+    let doc: ReadoutDoc = serde_json::from_str(json).map_err(|e| {
+        ApiError::InvalidArgument(format!(
+            "the readout document is not valid JSON of {READOUT_FORMAT}: {e}"
+        ))
+    })?;
+    if doc.format != READOUT_FORMAT {
+        return Err(ApiError::InvalidArgument(format!(
+            "readout format `{}` is not {READOUT_FORMAT}",
+            clip(&doc.format)
+        )));
+    }
+    if doc.sensors != sensors {
+        return Err(ApiError::InvalidArgument(format!(
+            "the readout was trained on sensors {} but the session uses {:?}",
+            clip(&format!("{:?}", doc.sensors)),
+            sensors
+        )));
+    }
+    let ro = Readout::from_weights(doc.readout.dim, doc.readout.weights.clone(), doc.readout.bias.clone())?;
+    Ok(Readout {
+        lambda: doc.readout.lambda,
+        n_train: doc.readout.n_train,
+        ..ro
+    })
+}
+
 #[tonic::async_trait]
 impl readouts_server::Readouts for Api {
     async fn get_readout(&self, req: Request<v1::GetReadoutRequest>) -> Result<Response<v1::ReadoutDocument>, Status> {
+        self.admit(&req)?;
         let p = auth::principal(&req)?;
         let id = req.into_inner().session_id;
         let info = self.sessions.info(&id)?;
@@ -565,37 +637,15 @@ impl readouts_server::Readouts for Api {
     }
 
     async fn put_readout(&self, req: Request<v1::PutReadoutRequest>) -> Result<Response<v1::ReadoutDocument>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().session_id]);
         let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         // Ownership before the document is parsed: someone else's session is refused as
         // such, whatever the document holds.
         self.check_owner(&req.get_ref().session_id, &client)?;
         let r = req.into_inner();
-        let doc: ReadoutDoc = serde_json::from_str(&r.json).map_err(|e| {
-            Status::invalid_argument(format!(
-                "the readout document is not valid JSON of {READOUT_FORMAT}: {e}"
-            ))
-        })?;
-        if doc.format != READOUT_FORMAT {
-            return Err(Status::invalid_argument(format!(
-                "readout format `{}` is not {READOUT_FORMAT}",
-                doc.format
-            )));
-        }
         let info = self.sessions.info(&r.session_id)?;
-        if doc.sensors != info.sensors {
-            return Err(Status::invalid_argument(format!(
-                "the readout was trained on sensors {:?} but the session uses {:?}",
-                doc.sensors, info.sensors
-            )));
-        }
-        let ro = Readout::from_weights(doc.readout.dim, doc.readout.weights.clone(), doc.readout.bias.clone())
-            .map_err(ApiError::from)?;
-        let ro = Readout {
-            lambda: doc.readout.lambda,
-            n_train: doc.readout.n_train,
-            ..ro
-        };
+        let ro = readout_from_json(&r.json, &info.sensors)?;
         self.sessions.put_readout(&r.session_id, &client, ro.clone()).await?;
         Ok(Response::new(v1::ReadoutDocument {
             json: r.json,
@@ -626,14 +676,20 @@ impl readouts_server::Readouts for Api {
 #[tonic::async_trait]
 impl analysis_server::Analysis for Api {
     async fn compute_ipc(&self, req: Request<v1::IpcRequest>) -> Result<Response<v1::IpcResponse>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
         if let Some(v1::ipc_request::Source::RecordingId(id)) = &req.get_ref().source {
             self.readable_recording(&req, id).await?;
         }
         let r = req.into_inner();
         let store = self.store.clone();
-        let sessions = self.sessions.clone();
+        let limits = self.limits.clone();
         Ok(Response::new(
-            blocking(move || analysis::ipc(&store, &sessions, &r)).await?,
+            self.jobs
+                .run(&caller, "IPC", move |cancel| {
+                    analysis::ipc_bounded(&store, &limits, &r, cancel)
+                })
+                .await?,
         ))
     }
 
@@ -641,11 +697,18 @@ impl analysis_server::Analysis for Api {
         &self,
         req: Request<v1::BifurcationRequest>,
     ) -> Result<Response<v1::BifurcationResponse>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
         self.readable_recording(&req, &req.get_ref().recording_id).await?;
         let r = req.into_inner();
         let store = self.store.clone();
+        let limits = self.limits.clone();
         Ok(Response::new(
-            blocking(move || analysis::bifurcation(&store, &r)).await?,
+            self.jobs
+                .run(&caller, "bifurcation analysis", move |cancel| {
+                    analysis::bifurcation_bounded(&store, &limits, &r, cancel)
+                })
+                .await?,
         ))
     }
 }
@@ -656,6 +719,7 @@ impl recordings_server::Recordings for Api {
         &self,
         req: Request<v1::ListRecordingsRequest>,
     ) -> Result<Response<v1::ListRecordingsResponse>, Status> {
+        self.admit(&req)?;
         let p = auth::principal(&req)?;
         let store = self.store.clone();
         let mut recordings = blocking(move || store.list()).await?;
@@ -667,6 +731,7 @@ impl recordings_server::Recordings for Api {
         &self,
         req: Request<v1::DescribeRecordingRequest>,
     ) -> Result<Response<v1::RecordingInfo>, Status> {
+        self.admit(&req)?;
         let id = req.get_ref().recording_id.clone();
         Ok(Response::new(self.readable_recording(&req, &id).await?))
     }
@@ -677,23 +742,26 @@ impl recordings_server::Recordings for Api {
         &self,
         req: Request<v1::ExportRecordingRequest>,
     ) -> Result<Response<Self::ExportRecordingStream>, Status> {
+        self.admit(&req)?;
+        let caller = caller_key(&req);
+        let held = self.streams.take(&caller, "open streams")?;
         self.readable_recording(&req, &req.get_ref().recording_id).await?;
         let store = self.store.clone();
         let id = req.into_inner().recording_id;
-        let bytes = blocking(move || store.export(&id)).await?;
+        // The merged file is written to a temporary file of the data directory on the job
+        // pool (memory independent of the recording's length), then streamed from it.
+        let file = self
+            .jobs
+            .run(&caller, "recording export", move |cancel| {
+                store.export_to_file(&id, cancel)
+            })
+            .await?;
         let (tx, rx) = mpsc::channel(4);
-        tokio::spawn(async move {
-            let total = bytes.len() as u64;
-            for (i, chunk) in bytes.chunks(EXPORT_CHUNK).enumerate() {
-                let msg = v1::RecordingChunk {
-                    data: chunk.to_vec(),
-                    offset: (i * EXPORT_CHUNK) as u64,
-                    total,
-                };
-                if tx.send(Ok(msg)).await.is_err() {
-                    break;
-                }
-            }
+        tokio::task::spawn_blocking(move || {
+            let _held = held;
+            super::recording::stream_file(file, EXPORT_CHUNK, |msg| {
+                tx.blocking_send(msg.map_err(Status::from)).is_ok()
+            });
         });
         Ok(Response::new(ReceiverStream::new(rx)))
     }
@@ -722,6 +790,25 @@ impl recordings_server::Recordings for Api {
         self.access.set_recording(&r.recording_id, v, p.name()).await?;
         info.visibility = v.to_proto() as i32;
         Ok(Response::new(info))
+    }
+
+    async fn delete_recording(
+        &self,
+        req: Request<v1::DeleteRecordingRequest>,
+    ) -> Result<Response<v1::DeleteRecordingResponse>, Status> {
+        self.admit(&req)?;
+        auth::layer::note(&req, [&req.get_ref().recording_id]);
+        let client = auth::principal(&req)?.name().to_string();
+        let admin = super::limits::is_admin(&req);
+        let id = req.into_inner().recording_id;
+        if self.sessions.records_into(&id) {
+            return Err(Status::failed_precondition(format!(
+                "recording {id} is being written by its session; delete the session first (Sessions.DeleteSession)"
+            )));
+        }
+        let store = self.store.clone();
+        blocking(move || store.delete(&id, &client, admin)).await?;
+        Ok(Response::new(v1::DeleteRecordingResponse {}))
     }
 }
 

@@ -86,6 +86,7 @@ pub const RULES: &[Rule] = &[
     read("/pamrc.v1.Recordings/DescribeRecording", scope::READ_RECORDINGS),
     read("/pamrc.v1.Recordings/ExportRecording", scope::READ_RECORDINGS),
     write("/pamrc.v1.Recordings/SetRecordingVisibility", scope::WRITE_VISIBILITY),
+    write("/pamrc.v1.Recordings/DeleteRecording", scope::WRITE_SESSIONS),
     // Admin
     read("/pamrc.v1.Admin/WhoAmI", scope::READ_STATUS),
     admin("/pamrc.v1.Admin/CreateKey", scope::ADMIN_KEYS, true),
