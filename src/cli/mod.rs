@@ -7,6 +7,7 @@ mod experiment;
 mod ipc;
 mod keys;
 mod params;
+mod queue;
 mod remote;
 mod rig;
 mod router;
@@ -56,6 +57,8 @@ enum Command {
     Keys(keys::KeysArgs),
     /// The audit log of a server's data directory: every mutating call.
     Audit(audit::AuditArgs),
+    /// The experiment queue of a server: submit a protocol file, list, watch, cancel.
+    Queue(queue::QueueArgs),
 }
 
 /// Entry point of the binary.
@@ -72,6 +75,7 @@ pub fn main() -> ExitCode {
         Command::Router(args) => router::run(args),
         Command::Keys(args) => keys::run(args),
         Command::Audit(args) => audit::run(args),
+        Command::Queue(args) => queue::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -54,6 +54,35 @@ pub struct ServeArgs {
     /// are refused. Needs --tls-cert.
     #[arg(long, value_name = "PEM", requires = "tls_cert")]
     tls_client_ca: Option<PathBuf>,
+    /// Interactive sessions with no step and no call for this long expire and free their
+    /// rigs (e.g. 30m, 90s; 0 = never).
+    #[arg(long, value_name = "DURATION", default_value = "30m", value_parser = parse_idle)]
+    session_idle_timeout: IdleTimeout,
+    /// Queued items one principal may have at once in the experiment queue.
+    #[arg(long, value_name = "N", default_value_t = server::queue::DEFAULT_MAX_QUEUED_PER_PRINCIPAL,
+          value_parser = clap::value_parser!(u32).range(1..))]
+    queue_max_queued: u32,
+    /// Steps one queue item may take (the sum over its phases).
+    #[arg(long, value_name = "STEPS", default_value_t = server::queue::DEFAULT_MAX_STEPS_PER_ITEM,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    queue_max_steps: u64,
+}
+
+/// `--session-idle-timeout`: a duration, or 0 for never.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct IdleTimeout(Option<std::time::Duration>);
+
+fn parse_idle(text: &str) -> Result<IdleTimeout, String> {
+    let t = text.trim();
+    if t == "0" {
+        return Ok(IdleTimeout(None));
+    }
+    let d = humantime::parse_duration(t)
+        .map_err(|e| format!("'{text}' is not a duration such as 30m, 90s or 1h (0 = never): {e}"))?;
+    if d.is_zero() {
+        return Ok(IdleTimeout(None));
+    }
+    Ok(IdleTimeout(Some(d)))
 }
 
 /// Timing of embedded rigs.
@@ -86,6 +115,11 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
             ..ZenohOptions::default()
         },
         prefix: args.prefix.clone(),
+        queue: server::queue::QueueOptions {
+            max_queued_per_principal: args.queue_max_queued,
+            max_steps_per_item: args.queue_max_steps,
+        },
+        session_idle_timeout: args.session_idle_timeout.0,
         sim_rigs: args.sim,
         sim_params,
         sim_seed: args.sim_seed,

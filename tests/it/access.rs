@@ -155,6 +155,11 @@ fn minimum_role(method: &str) -> &'static str {
         | "ComputeIpc" | "Bifurcation" | "ListRecordings" | "DescribeRecording" | "ExportRecording" | "WhoAmI" => {
             "observer"
         }
+        // The queue (issue 13): observers list and watch, operators submit and cancel
+        // their own items, admins reorder and pause.
+        "List" | "Get" | "Watch" => "observer",
+        "Submit" | "Cancel" => "operator",
+        "Move" | "Pause" | "Resume" => "admin",
         "SetLoad"
         | "AcquireRig"
         | "RenewRig"

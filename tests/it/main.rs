@@ -5,5 +5,6 @@
 mod access;
 mod cli_errors;
 mod experiments;
+mod queue;
 mod server;
 mod util;

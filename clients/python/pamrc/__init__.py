@@ -12,6 +12,8 @@ Modules:
 
 - :mod:`pamrc.client`: :class:`Client` (rigs, grants, sessions, analysis, recordings).
 - :mod:`pamrc.session`: :class:`Session`, :class:`ProtocolRun`, :class:`StepTable`.
+- :mod:`pamrc.queue_api`: :class:`Queue` (``client.queue``), :class:`QueueItem`: the
+  experiment queue (submit protocol files, wait for results, watch).
 - :mod:`pamrc.signals`: :class:`Sine`, :class:`Uniform`, :class:`Logistic`,
   :class:`Rossler`, :class:`Narma2`, :class:`Sequence`, :class:`Constant`.
 - :mod:`pamrc.phases`: :class:`Phase`, :class:`LoadSchedule`, :class:`Target`,
@@ -46,6 +48,14 @@ _EXPORTS: Dict[str, str] = {
     "Client": "pamrc.client",
     "Grant": "pamrc.client",
     "DEFAULT_TARGET": "pamrc.client",
+    # the experiment queue
+    "Queue": "pamrc.queue_api",
+    "QueueItem": "pamrc.queue_api",
+    "QueueItemState": "pamrc.queue_api",
+    "QueueEvent": "pamrc.queue_api",
+    "QueueRig": "pamrc.queue_api",
+    "ProtocolFileError": "pamrc.queue_api",
+    "load_protocol": "pamrc.queue_api",
     # sessions
     "Session": "pamrc.session",
     "ProtocolRun": "pamrc.session",
@@ -157,8 +167,14 @@ __all__ = [
     "Progress",
     "ProtocolError",
     "ProtocolEvent",
+    "ProtocolFileError",
     "ProtocolResult",
     "ProtocolRun",
+    "Queue",
+    "QueueEvent",
+    "QueueItem",
+    "QueueItemState",
+    "QueueRig",
     "Readout",
     "Recording",
     "RecordingInfo",
@@ -196,10 +212,24 @@ __all__ = [
     "Visibility",
     "WhoAmI",
     "find_pamrc_binary",
+    "load_protocol",
 ]
 
 _SUBMODULES = frozenset(
-    ["analysis", "api", "client", "errors", "local", "models", "phases", "recording", "seeds", "session", "signals"]
+    [
+        "analysis",
+        "api",
+        "client",
+        "errors",
+        "local",
+        "models",
+        "phases",
+        "queue_api",
+        "recording",
+        "seeds",
+        "session",
+        "signals",
+    ]
 )
 
 
@@ -220,6 +250,15 @@ def __dir__() -> List[str]:
 
 if TYPE_CHECKING:
     from pamrc._stream import Stream
+    from pamrc.queue_api import (
+        ProtocolFileError,
+        Queue,
+        QueueEvent,
+        QueueItem,
+        QueueItemState,
+        QueueRig,
+        load_protocol,
+    )
     from pamrc.client import DEFAULT_TARGET, Client, Grant
     from pamrc.errors import (
         AlreadyExists,

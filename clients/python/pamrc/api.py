@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Dict, List, Tuple
 
-__all__ = ["RPC_API", "SERVICES", "ADMIN_SERVICES", "service_methods"]
+__all__ = ["RPC_API", "SERVICES", "ADMIN_SERVICES", "QUEUE_SERVICES", "service_methods"]
 
 #: The pamrc services of ``service.proto``.
 SERVICES: Tuple[str, ...] = (
@@ -23,6 +23,8 @@ SERVICES: Tuple[str, ...] = (
 )
 #: The pamrc services of ``admin.proto``.
 ADMIN_SERVICES: Tuple[str, ...] = ("pamrc.v1.Admin",)
+#: The pamrc services of ``queue.proto``.
+QUEUE_SERVICES: Tuple[str, ...] = ("pamrc.v1.Queue",)
 
 #: Full RPC name -> the public callables that send it (``Class.method``, classes of
 #: package ``pamrc``).
@@ -80,6 +82,15 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
     "/pamrc.v1.Admin/ListKeys": ("Client.keys",),
     "/pamrc.v1.Admin/RevokeKey": ("Client.revoke_key",),
     "/pamrc.v1.Admin/ListAudit": ("Client.audit",),
+    # Queue
+    "/pamrc.v1.Queue/Submit": ("Queue.submit",),
+    "/pamrc.v1.Queue/List": ("Queue.list", "Queue.rigs"),
+    "/pamrc.v1.Queue/Get": ("Queue.get", "QueueItem.refresh", "QueueItem.wait", "QueueItem.results", "QueueItem.recording"),
+    "/pamrc.v1.Queue/Cancel": ("Queue.cancel", "QueueItem.cancel"),
+    "/pamrc.v1.Queue/Move": ("Queue.move",),
+    "/pamrc.v1.Queue/Pause": ("Queue.pause",),
+    "/pamrc.v1.Queue/Resume": ("Queue.resume",),
+    "/pamrc.v1.Queue/Watch": ("Queue.watch",),
     # Standard services
     "/grpc.health.v1.Health/Check": ("Client.health",),
 }
@@ -88,10 +99,10 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
 def service_methods() -> List[str]:
     """Every RPC of the pamrc services, from the protobuf descriptors, as
     ``/package.Service/Method``."""
-    from pamrc.v1 import admin_pb2, service_pb2
+    from pamrc.v1 import admin_pb2, queue_pb2, service_pb2
 
     out = []
-    for file in (service_pb2.DESCRIPTOR, admin_pb2.DESCRIPTOR):
+    for file in (service_pb2.DESCRIPTOR, admin_pb2.DESCRIPTOR, queue_pb2.DESCRIPTOR):
         for svc in file.services_by_name.values():
             for m in svc.methods:
                 out.append(f"/{svc.full_name}/{m.name}")

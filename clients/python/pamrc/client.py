@@ -74,6 +74,7 @@ from pamrc.models import (
     WhoAmI,
 )
 from pamrc.phases import Phase, RidgeLike, phases_proto, ridge_proto
+from pamrc.queue_api import Queue
 from pamrc.v1 import admin_pb2 as apb
 from pamrc.v1 import admin_pb2_grpc as apb_grpc
 from pamrc.v1 import service_pb2 as pb
@@ -361,6 +362,8 @@ class Client:
         self._closed = False
         # Rigs this client acquired explicitly (AcquireRig) and has not released.
         self._acquired: Set[str] = set()
+        #: The experiment queue (``pamrc.v1.Queue``): submit protocols, list, watch.
+        self.queue = Queue(self)
 
     # -- plumbing ---------------------------------------------------------------------
 

@@ -160,6 +160,9 @@ class SessionState(_NamedIntEnum):
     RUNNING = 2
     FAILED = 3
     DELETED = 4
+    #: Idle past the server's ``--session-idle-timeout``: its rigs were released, its
+    #: recording finished (``error`` says so); delete it.
+    EXPIRED = 5
 
 
 class BifurcationKind(_NamedIntEnum):

@@ -25,8 +25,11 @@
 
 pub mod blocking;
 mod config;
+pub mod protocol;
+pub mod queue;
 
 pub use config::{ClientConfig, API_KEY_ENV, CA_CERT_ENV};
+pub use queue::{Queue, QueueItem};
 
 use std::time::Duration;
 
@@ -41,7 +44,7 @@ use tonic::{Request, Status, Streaming};
 pub use pamrc_proto::v1 as proto;
 
 use proto::{
-    admin_client::AdminClient, analysis_client::AnalysisClient, readouts_client::ReadoutsClient,
+    admin_client::AdminClient, analysis_client::AnalysisClient, queue_client::QueueClient, readouts_client::ReadoutsClient,
     recordings_client::RecordingsClient, rigs_client::RigsClient, sessions_client::SessionsClient,
 };
 
@@ -180,6 +183,7 @@ pub struct Client {
     analysis: AnalysisClient<Svc>,
     recordings: RecordingsClient<Svc>,
     admin: AdminClient<Svc>,
+    queue: QueueClient<Svc>,
     timeout: Duration,
     wait_timeout: Duration,
 }
@@ -302,6 +306,7 @@ impl Client {
             readouts: ReadoutsClient::new(svc.clone()),
             analysis: AnalysisClient::new(svc.clone()).max_encoding_message_size(MAX_MESSAGE_BYTES),
             recordings: RecordingsClient::new(svc.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES),
+            queue: QueueClient::new(svc.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES).max_encoding_message_size(MAX_MESSAGE_BYTES),
             admin: AdminClient::new(svc),
             timeout: config.timeout,
             wait_timeout: config.wait_timeout,

@@ -32,6 +32,9 @@ pub enum ApiError {
     /// A server-side failure (disk, thread).
     #[error("{0}")]
     Internal(String),
+    /// A limit of the server or of the caller was reached (the message names it).
+    #[error("{0}")]
+    ResourceExhausted(String),
 }
 
 impl From<ApiError> for Status {
@@ -43,6 +46,7 @@ impl From<ApiError> for Status {
             ApiError::PermissionDenied(m) => Status::permission_denied(m),
             ApiError::Unavailable(m) => Status::unavailable(m),
             ApiError::Internal(m) => Status::internal(m),
+            ApiError::ResourceExhausted(m) => Status::resource_exhausted(m),
         }
     }
 }

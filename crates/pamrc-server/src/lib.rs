@@ -16,8 +16,11 @@
 //! - [`access`]: who may see which recording and readout (`private | lab`).
 //! - [`takeover`]: an admin's stop or delete of another's session ends that session's
 //!   streams with a status naming the admin.
+//! - [`queue`]: the experiment queue (Queue service): items in the state store, the
+//!   scheduler task (FIFO per rig, earlier items reserve their rigs), each item run as a
+//!   recorded session of its submitter.
 //! - [`store`]: the state store (SQLite in the data directory: keys, audit log,
-//!   visibility; migrations), the only module with SQL.
+//!   visibility, the queue; migrations), the only module with SQL.
 //! - [`tls`]: the gRPC listener's TLS (rustls, ring), optionally mutual.
 //! - [`convert`]: validated proto → domain conversions at the edge.
 //! - [`error`]: the one mapping of errors to gRPC status codes.
@@ -35,6 +38,7 @@ pub mod analysis;
 pub mod auth;
 pub mod convert;
 pub mod error;
+pub mod queue;
 pub mod recording;
 pub mod rigs;
 pub mod services;
@@ -88,7 +92,15 @@ pub struct ServerConfig {
     pub auth: auth::AuthOptions,
     /// TLS of the gRPC listener (none: plaintext).
     pub tls: Option<tls::TlsFiles>,
+    /// Limits of the experiment queue.
+    pub queue: queue::QueueOptions,
+    /// Interactive sessions with no step and no call for this long expire, freeing their
+    /// rigs (`--session-idle-timeout`; none: never).
+    pub session_idle_timeout: Option<Duration>,
 }
+
+/// Default of `--session-idle-timeout`: a lab's coffee break, not a night.
+pub const DEFAULT_SESSION_IDLE_TIMEOUT: Duration = Duration::from_secs(30 * 60);
 
 impl Default for ServerConfig {
     fn default() -> Self {
@@ -102,6 +114,8 @@ impl Default for ServerConfig {
             sim_timing: TimingMode::Lockstep,
             auth: auth::AuthOptions::default(),
             tls: None,
+            queue: queue::QueueOptions::default(),
+            session_idle_timeout: Some(DEFAULT_SESSION_IDLE_TIMEOUT),
         }
     }
 }
@@ -147,11 +161,17 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
     }
     let store = recording::RecordingStore::open(&config.data_dir)?;
     let sessions = sessions::SessionHub::new(rigs.clone(), store.clone());
-    let state = store::Store::open(&config.data_dir)?;
+    sessions.set_idle_timeout(config.session_idle_timeout);
+    let mut state = store::Store::open(&config.data_dir)?;
+    let interrupted = queue::scheduler::recover(&mut state)?;
+    if interrupted > 0 {
+        tracing::warn!(interrupted, "queue items that ran when the server stopped are now interrupted");
+    }
     let keys = state.keys()?;
     let visibility = state.recording_visibilities()?;
     let state = store::StoreHandle::spawn(state)?;
     let auth = auth::Auth::load(state.clone(), keys, config.auth);
+    let queue = queue::QueueHandle::new(state.clone(), config.queue);
     Ok(Parts {
         api: services::Api {
             rigs,
@@ -161,6 +181,7 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
             auth,
             access: access::Access::new(state, visibility),
             takeovers: Arc::new(takeover::Takeovers::default()),
+            queue,
         },
         tls: config.tls.clone(),
         _agent: agent,
@@ -209,6 +230,8 @@ impl Server {
         let parts = self.parts;
         let api = parts.api.clone();
         api.auth.spawn_refresh(shutdown.clone());
+        api.queue.spawn(api.clone());
+        api.spawn_expiry_notices();
         let (health_reporter, health) = tonic_health::server::health_reporter();
         health_reporter
             .set_serving::<v1::sessions_server::SessionsServer<services::Api>>()
@@ -227,6 +250,9 @@ impl Server {
             .await;
         health_reporter
             .set_serving::<v1::admin_server::AdminServer<services::Api>>()
+            .await;
+        health_reporter
+            .set_serving::<v1::queue_server::QueueServer<services::Api>>()
             .await;
         let reflection = tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(pamrc_proto::FILE_DESCRIPTOR_SET)
@@ -265,6 +291,7 @@ impl Server {
             .add_service(reflection)
             .add_service(reflection_v1alpha)
             .add_service(v1::admin_server::AdminServer::new(api.clone()))
+            .add_service(v1::queue_server::QueueServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::rigs_server::RigsServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::sessions_server::SessionsServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::readouts_server::ReadoutsServer::new(api.clone()).max_decoding_message_size(max))

@@ -80,6 +80,8 @@ pub struct Api {
     pub access: Arc<Access>,
     /// Admin takeovers of sessions, announced to their streams.
     pub takeovers: Arc<Takeovers>,
+    /// The experiment queue.
+    pub queue: super::queue::QueueHandle,
 }
 
 /// Forwards a broadcast receiver into a bounded channel until either side ends or the
@@ -295,7 +297,8 @@ impl rigs_server::Rigs for Api {
 }
 
 impl Api {
-    fn phases(
+    /// The validated phases of `phases` for session `session`'s rigs.
+    pub(crate) fn phases(
         &self,
         session: &str,
         phases: &[v1::Phase],
@@ -308,7 +311,8 @@ impl Api {
             .collect()
     }
 
-    async fn create(&self, client: String, r: &v1::CreateSessionRequest) -> Result<v1::SessionInfo, Status> {
+    /// Creates a session of `client` (as `Sessions.CreateSession` does).
+    pub(crate) async fn create(&self, client: String, r: &v1::CreateSessionRequest) -> Result<v1::SessionInfo, Status> {
         let visibility = Visibility::from_proto(r.visibility)?;
         let req = SessionRequest::from_proto(r)?;
         let sessions = self.sessions.clone();

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use tokio::sync::{broadcast, oneshot, watch};
 
@@ -32,6 +32,11 @@ pub const PROGRESS_EVERY: u64 = 250;
 pub const MAX_SESSIONS: usize = 256;
 /// The session thread checks for commands at least this often when idle.
 const IDLE_POLL: Duration = Duration::from_millis(200);
+/// Expired sessions kept for their owners to read why (GetSession, ListSessions) until
+/// they delete them; past this the oldest go.
+pub const MAX_EXPIRED_KEPT: usize = 64;
+/// Expiry notices in flight to the server's announcer.
+const EXPIRY_BUFFER: usize = 64;
 /// The default sensors of a session: all four of the twin.
 pub const DEFAULT_SENSORS: [&str; 4] = ["pressure", "length", "load", "resistance"];
 
@@ -160,6 +165,13 @@ pub struct SessionHub {
     store: RecordingStore,
     sessions: Mutex<BTreeMap<String, Handle>>,
     next: AtomicU64,
+    idle_timeout: Mutex<Option<Duration>>,
+    expirations: broadcast::Sender<(String, String)>,
+}
+
+/// Whether a session's info says it expired.
+fn is_expired(info: &v1::SessionInfo) -> bool {
+    info.state == v1::SessionStateKind::Expired as i32
 }
 
 impl SessionHub {
@@ -170,7 +182,20 @@ impl SessionHub {
             store,
             sessions: Mutex::new(BTreeMap::new()),
             next: AtomicU64::new(1),
+            idle_timeout: Mutex::new(None),
+            expirations: broadcast::channel(EXPIRY_BUFFER).0,
         })
+    }
+
+    /// Sessions created from now on expire after `timeout` without a step or a call
+    /// (none: never).
+    pub fn set_idle_timeout(&self, timeout: Option<Duration>) {
+        *self.idle_timeout.lock().unwrap_or_else(PoisonError::into_inner) = timeout;
+    }
+
+    /// `(session id, message)` of every session that expires from now on.
+    pub fn expirations(&self) -> broadcast::Receiver<(String, String)> {
+        self.expirations.subscribe()
     }
 
     fn lock(&self) -> MutexGuard<'_, BTreeMap<String, Handle>> {
@@ -179,7 +204,9 @@ impl SessionHub {
 
     /// Creates a session for `client` (blocking: leases and resets rigs).
     pub fn create(&self, client: &str, req: SessionRequest) -> ApiResult<v1::SessionInfo> {
-        if self.lock().len() >= MAX_SESSIONS {
+        self.forget_expired_beyond(MAX_EXPIRED_KEPT);
+        let live = self.lock().values().filter(|h| !is_expired(&h.info.borrow())).count();
+        if live >= MAX_SESSIONS {
             return Err(ApiError::FailedPrecondition(format!(
                 "the server runs {MAX_SESSIONS} sessions already; delete one"
             )));
@@ -208,6 +235,9 @@ impl SessionHub {
                     error: String::new(),
                     closed: false,
                     hub_rigs: self.rigs.clone(),
+                    idle_timeout: *self.idle_timeout.lock().unwrap_or_else(PoisonError::into_inner),
+                    last_activity: Instant::now(),
+                    expirations: self.expirations.clone(),
                 };
                 actor.publish_info();
                 let info = actor.info.borrow().clone();
@@ -306,6 +336,14 @@ impl SessionHub {
 
     fn send(&self, id: &str, client: &str, cmd: Command) -> ApiResult<()> {
         self.with(id, Some(client), |h| {
+            let info = h.info.borrow();
+            if is_expired(&info) {
+                return Err(ApiError::FailedPrecondition(format!(
+                    "{}; create a new session (and DeleteSession {id} to remove this one)",
+                    info.error
+                )));
+            }
+            drop(info);
             h.tx.send(cmd)
                 .map_err(|_| ApiError::Unavailable(format!("session {id} has stopped")))
         })
@@ -469,8 +507,33 @@ impl SessionHub {
     pub fn session_of_rig(&self, rig: &str) -> Option<(String, String)> {
         self.lock()
             .iter()
-            .find(|(_, h)| h.rig_ids.iter().any(|r| r == rig))
+            .find(|(_, h)| h.rig_ids.iter().any(|r| r == rig) && !is_expired(&h.info.borrow()))
             .map(|(id, h)| (id.clone(), h.owner.clone()))
+    }
+}
+
+impl SessionHub {
+    /// Drops expired sessions past the `keep` most recent (their owners did not delete them).
+    fn forget_expired_beyond(&self, keep: usize) {
+        let mut sessions = self.lock();
+        let mut expired: Vec<(u64, String)> = sessions
+            .iter()
+            .filter(|(_, h)| is_expired(&h.info.borrow()))
+            .map(|(id, _)| (id.trim_start_matches('s').parse().unwrap_or(0), id.clone()))
+            .collect();
+        if expired.len() <= keep {
+            return;
+        }
+        expired.sort();
+        let drop_n = expired.len() - keep;
+        for (_, id) in expired.into_iter().take(drop_n) {
+            if let Some(mut h) = sessions.remove(&id) {
+                if let Some(t) = h.thread.take() {
+                    // The thread has ended (it expired); joining does not block.
+                    let _ = t.join();
+                }
+            }
+        }
     }
 }
 
@@ -518,6 +581,11 @@ struct Actor {
     /// Whether the last step ran closed loop.
     closed: bool,
     hub_rigs: Arc<RigHub>,
+    /// Expire after this long without a step or a command (none: never).
+    idle_timeout: Option<Duration>,
+    /// The last step or command.
+    last_activity: Instant,
+    expirations: broadcast::Sender<(String, String)>,
 }
 
 fn phase_kind_proto(k: PhaseKind) -> v1::PhaseKind {
@@ -584,26 +652,62 @@ impl Actor {
     fn run(mut self, rx: Receiver<Command>) {
         loop {
             // Commands first: between any two steps.
-            let cmd = if self.current.is_none() && self.queue.is_empty() {
+            let idle = self.current.is_none() && self.queue.is_empty();
+            let cmd = if idle {
                 match rx.recv_timeout(IDLE_POLL) {
                     Ok(c) => Some(c),
-                    Err(RecvTimeoutError::Timeout) => None,
+                    Err(RecvTimeoutError::Timeout) => {
+                        if let Some(t) = self.idle_timeout.filter(|t| self.last_activity.elapsed() >= *t) {
+                            return self.expire(t);
+                        }
+                        None
+                    }
                     Err(RecvTimeoutError::Disconnected) => break,
                 }
             } else {
                 rx.try_recv().ok()
             };
             if let Some(cmd) = cmd {
+                self.last_activity = Instant::now();
                 if !self.handle(cmd) {
                     break;
                 }
                 continue;
+            }
+            if !idle {
+                self.last_activity = Instant::now();
             }
             if let Err(e) = self.advance() {
                 self.fail_current(e);
             }
         }
         self.finish();
+    }
+
+    /// No step and no call for `timeout`: the recording is finished, the rigs go back, the
+    /// info says EXPIRED and why, and the owner's streams are told (through the server's
+    /// announcer, [`SessionHub::expirations`]). The hub keeps the session's handle (and
+    /// with it the step channel, so its streams end with the notice, not before it).
+    fn expire(mut self, timeout: Duration) {
+        let why = format!(
+            "session {} of `{}` expired: no steps and no calls for {} (the server's --session-idle-timeout); its rigs were released and its recording finished",
+            self.id,
+            self.owner,
+            humantime::format_duration(Duration::from_secs(timeout.as_secs().max(1)))
+        );
+        tracing::info!(session = %self.id, "{why}");
+        if let Some(rec) = self.recorder.take() {
+            if let Err(e) = rec.finish() {
+                tracing::error!(session = %self.id, "finishing the recording failed: {e}");
+            }
+        }
+        let rigs = std::mem::take(&mut self.rigs);
+        self.hub_rigs.return_from_session(&self.rig_ids, rigs);
+        let mut info = self.info.borrow().clone();
+        info.state = v1::SessionStateKind::Expired as i32;
+        info.error = why.clone();
+        self.info.send_replace(info);
+        let _ = self.expirations.send((self.id.clone(), why));
     }
 
     /// Handles one command; false = shut down.

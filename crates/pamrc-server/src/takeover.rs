@@ -1,6 +1,8 @@
 //! Admin takeovers: when an admin stops or deletes a session of another principal, that
 //! session's open streams (`StreamSteps`, `RunProtocol`) end with ABORTED and a message
 //! naming the admin, the action and the reason, instead of idling or ending unexplained.
+//! A session that expires (`--session-idle-timeout`) ends its streams the same way, with
+//! the expiry's message.
 
 use std::collections::HashMap;
 use std::future::Future;
@@ -115,5 +117,30 @@ where
             }
             other => other,
         }
+    }
+}
+
+impl crate::services::Api {
+    /// Ends the streams of every session that expires (idle past `--session-idle-timeout`)
+    /// with ABORTED and the expiry's message, as a takeover ends them; runs until shutdown.
+    pub fn spawn_expiry_notices(&self) {
+        let mut rx = self.sessions.expirations();
+        let takeovers = self.takeovers.clone();
+        let shutdown = self.shutdown.clone();
+        tokio::spawn(async move {
+            loop {
+                let next = tokio::select! {
+                    n = rx.recv() => n,
+                    () = shutdown.cancelled() => return,
+                };
+                match next {
+                    Ok((session, message)) => takeovers.announce(&session, message),
+                    Err(tokio::sync::broadcast::error::RecvError::Lagged(n)) => {
+                        tracing::warn!("{n} session expiry notices were missed by their streams");
+                    }
+                    Err(tokio::sync::broadcast::error::RecvError::Closed) => return,
+                }
+            }
+        });
     }
 }

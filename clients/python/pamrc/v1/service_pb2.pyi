@@ -45,6 +45,7 @@ class SessionStateKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     SESSION_STATE_KIND_RUNNING: _ClassVar[SessionStateKind]
     SESSION_STATE_KIND_FAILED: _ClassVar[SessionStateKind]
     SESSION_STATE_KIND_DELETED: _ClassVar[SessionStateKind]
+    SESSION_STATE_KIND_EXPIRED: _ClassVar[SessionStateKind]
 
 class BifurcationKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -82,6 +83,7 @@ SESSION_STATE_KIND_IDLE: SessionStateKind
 SESSION_STATE_KIND_RUNNING: SessionStateKind
 SESSION_STATE_KIND_FAILED: SessionStateKind
 SESSION_STATE_KIND_DELETED: SessionStateKind
+SESSION_STATE_KIND_EXPIRED: SessionStateKind
 BIFURCATION_KIND_UNSPECIFIED: BifurcationKind
 BIFURCATION_KIND_MINIMA: BifurcationKind
 BIFURCATION_KIND_EXTREMA: BifurcationKind

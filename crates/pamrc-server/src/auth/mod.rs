@@ -85,6 +85,12 @@ pub mod scope {
     pub const READ_RECORDINGS: &str = "read:recordings";
     /// Who am I.
     pub const READ_STATUS: &str = "read:status";
+    /// The experiment queue: its items, rigs and changes.
+    pub const READ_QUEUE: &str = "read:queue";
+    /// Submit protocols to the queue, cancel one's items.
+    pub const WRITE_QUEUE: &str = "write:queue:edit";
+    /// Reorder the queue, pause and resume rigs, cancel anyone's item.
+    pub const ADMIN_QUEUE: &str = "admin:queue:control";
     /// Acquire, renew, release, reset, step, load a rig.
     pub const WRITE_RIGS: &str = "write:rigs:control";
     /// Create, run, steer, stop, delete one's sessions; put readouts.
@@ -101,6 +107,7 @@ pub mod scope {
 
 const OBSERVER_SCOPES: &[&str] = &[
     scope::READ_STATUS,
+    scope::READ_QUEUE,
     scope::READ_RIGS,
     scope::READ_SESSIONS,
     scope::READ_READOUTS,
@@ -108,6 +115,8 @@ const OBSERVER_SCOPES: &[&str] = &[
 ];
 const OPERATOR_SCOPES: &[&str] = &[
     scope::READ_STATUS,
+    scope::READ_QUEUE,
+    scope::WRITE_QUEUE,
     scope::READ_RIGS,
     scope::READ_SESSIONS,
     scope::READ_READOUTS,
@@ -118,6 +127,9 @@ const OPERATOR_SCOPES: &[&str] = &[
 ];
 const ADMIN_SCOPES: &[&str] = &[
     scope::READ_STATUS,
+    scope::READ_QUEUE,
+    scope::WRITE_QUEUE,
+    scope::ADMIN_QUEUE,
     scope::READ_RIGS,
     scope::READ_SESSIONS,
     scope::READ_READOUTS,

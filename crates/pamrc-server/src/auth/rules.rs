@@ -86,6 +86,15 @@ pub const RULES: &[Rule] = &[
     read("/pamrc.v1.Recordings/DescribeRecording", scope::READ_RECORDINGS),
     read("/pamrc.v1.Recordings/ExportRecording", scope::READ_RECORDINGS),
     write("/pamrc.v1.Recordings/SetRecordingVisibility", scope::WRITE_VISIBILITY),
+    // Queue
+    write("/pamrc.v1.Queue/Submit", scope::WRITE_QUEUE),
+    read("/pamrc.v1.Queue/List", scope::READ_QUEUE),
+    read("/pamrc.v1.Queue/Get", scope::READ_QUEUE),
+    write("/pamrc.v1.Queue/Cancel", scope::WRITE_QUEUE),
+    admin("/pamrc.v1.Queue/Move", scope::ADMIN_QUEUE, true),
+    admin("/pamrc.v1.Queue/Pause", scope::ADMIN_QUEUE, true),
+    admin("/pamrc.v1.Queue/Resume", scope::ADMIN_QUEUE, true),
+    read("/pamrc.v1.Queue/Watch", scope::READ_QUEUE),
     // Admin
     read("/pamrc.v1.Admin/WhoAmI", scope::READ_STATUS),
     admin("/pamrc.v1.Admin/CreateKey", scope::ADMIN_KEYS, true),

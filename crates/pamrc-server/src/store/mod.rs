@@ -1,6 +1,6 @@
 //! The server's state store: one SQLite database in the data directory
 //! (`DATA/state.sqlite3`), the one place the server keeps state besides recordings: API
-//! keys, the audit log, who may see which recording (and, later, the queue).
+//! keys, the audit log, who may see which recording, the experiment queue.
 //!
 //! This module owns the connection and every SQL statement of the server; nothing outside
 //! it writes SQL. SQLite is compiled in (rusqlite's `bundled`), opened in WAL mode with
@@ -20,10 +20,12 @@
 //! - [`keys`]: the `keys` table (API keys: id, principal name, role, SHA-256 of the secret).
 //! - [`audit`]: the `audit` table (every mutating call).
 //! - [`visibility`]: the `recording_visibility` table (recordings shared with the lab).
+//! - [`queue`]: the queue's tables (items, their numbered transitions, paused rigs).
 //! - [`worker`]: the thread that owns the server's connection, and its async handle.
 
 pub mod audit;
 pub mod keys;
+pub mod queue;
 pub mod visibility;
 pub mod worker;
 
@@ -51,7 +53,8 @@ pub struct Migration {
 }
 
 /// The schema's history: `PRAGMA user_version` = how many have been applied. Append only.
-pub const MIGRATIONS: &[Migration] = &[Migration {
+pub const MIGRATIONS: &[Migration] = &[
+    Migration {
     name: "keys, audit log, recording visibility",
     sql: "
         CREATE TABLE keys (
@@ -85,7 +88,47 @@ pub const MIGRATIONS: &[Migration] = &[Migration {
             set_unix_s INTEGER NOT NULL
         );
     ",
-}];
+    },
+    Migration {
+        name: "the experiment queue: items, their transitions, paused rigs",
+        sql: "
+        CREATE TABLE queue_items (
+            id INTEGER PRIMARY KEY AUTOINCREMENT,
+            owner TEXT NOT NULL,
+            rigs TEXT NOT NULL,
+            label TEXT NOT NULL,
+            state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'done', 'failed', 'cancelled', 'interrupted')),
+            order_key INTEGER NOT NULL,
+            protocol BLOB NOT NULL,
+            total_steps INTEGER NOT NULL,
+            submitted_unix_ms INTEGER NOT NULL,
+            started_unix_ms INTEGER,
+            finished_unix_ms INTEGER,
+            session_id TEXT,
+            recording_id TEXT,
+            results BLOB,
+            error TEXT NOT NULL DEFAULT '',
+            cancelled_by TEXT NOT NULL DEFAULT ''
+        );
+        CREATE INDEX queue_items_by_state ON queue_items (state, order_key);
+        CREATE INDEX queue_items_by_owner ON queue_items (owner, state);
+        CREATE TABLE queue_transitions (
+            seq INTEGER PRIMARY KEY AUTOINCREMENT,
+            item_id INTEGER NOT NULL REFERENCES queue_items (id),
+            from_state TEXT,
+            to_state TEXT NOT NULL,
+            time_unix_ms INTEGER NOT NULL,
+            reason TEXT NOT NULL DEFAULT ''
+        );
+        CREATE TABLE queue_paused (
+            rig_id TEXT PRIMARY KEY NOT NULL,
+            paused_by TEXT NOT NULL,
+            reason TEXT NOT NULL,
+            paused_unix_ms INTEGER NOT NULL
+        );
+    ",
+    },
+];
 
 /// Errors of the state store.
 #[derive(Debug, Error)]
