@@ -125,7 +125,10 @@ async fn time_range(client: &Client, recording: &str) -> (f64, f64) {
 #[test]
 fn two_operators_items_run_one_at_a_time_in_submission_order_and_equal_direct_runs_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();
-    let (a_key, b_key) = (add_key(dir.path(), "lab-a", "operator"), add_key(dir.path(), "lab-b", "operator"));
+    let (a_key, b_key) = (
+        add_key(dir.path(), "lab-a", "operator"),
+        add_key(dir.path(), "lab-b", "operator"),
+    );
     let server = ServerProcess::start(&["--sim", "1", "--data-dir", dir.path().to_str().unwrap()]);
     rt().block_on(async {
         let (a, b) = (keyed(&server, &a_key).await, keyed(&server, &b_key).await);
@@ -134,7 +137,11 @@ fn two_operators_items_run_one_at_a_time_in_submission_order_and_equal_direct_ru
         for k in 0..3u64 {
             for (who, c) in [("lab-a", &a), ("lab-b", &b)] {
                 let seed = 10 + ids.len() as u64;
-                let item = c.queue().submit(protocol(seed, 100 + 50 * k), &["sim-0"], "").await.unwrap();
+                let item = c
+                    .queue()
+                    .submit(protocol(seed, 100 + 50 * k), &["sim-0"], "")
+                    .await
+                    .unwrap();
                 assert_eq!(item.item.owner, who);
                 ids.push(item.id().to_string());
                 owners.push((c.clone(), seed, 100 + 50 * k));
@@ -145,7 +152,11 @@ fn two_operators_items_run_one_at_a_time_in_submission_order_and_equal_direct_ru
         for (i, item) in items.iter().enumerate() {
             assert_eq!(state(item), proto::QueueItemState::Done, "{item:#?}");
             assert_eq!(item.done_steps, item.total_steps);
-            assert!(item.started_unix_ms >= previous_end.0, "{} started before the previous ended", item.item_id);
+            assert!(
+                item.started_unix_ms >= previous_end.0,
+                "{} started before the previous ended",
+                item.item_id
+            );
             let (created, updated) = time_range(&a, &item.recording_id).await;
             assert!(
                 created >= previous_end.1,
@@ -216,10 +227,15 @@ async fn expect_code<T: std::fmt::Debug>(what: &str, r: pamrc_client::Result<T>,
 #[test]
 fn owners_cancel_admins_move_and_cancel_running_items_observers_only_watch() {
     let dir = tempfile::tempdir().unwrap();
-    let keys: Vec<String> = [("root", "admin"), ("watcher", "observer"), ("lab-a", "operator"), ("lab-b", "operator")]
-        .iter()
-        .map(|(n, r)| add_key(dir.path(), n, r))
-        .collect();
+    let keys: Vec<String> = [
+        ("root", "admin"),
+        ("watcher", "observer"),
+        ("lab-a", "operator"),
+        ("lab-b", "operator"),
+    ]
+    .iter()
+    .map(|(n, r)| add_key(dir.path(), n, r))
+    .collect();
     let server = ServerProcess::start(&["--sim", "1", "--data-dir", dir.path().to_str().unwrap()]);
     rt().block_on(async {
         let admin = keyed(&server, &keys[0]).await;
@@ -228,7 +244,12 @@ fn owners_cancel_admins_move_and_cancel_running_items_observers_only_watch() {
         // Paused: nothing starts while the queue is arranged.
         let rig = admin.queue().pause("sim-0", "arranging").await.unwrap();
         assert!(rig.paused);
-        expect_code("an operator pauses", a.queue().pause("sim-0", "").await, Code::PermissionDenied).await;
+        expect_code(
+            "an operator pauses",
+            a.queue().pause("sim-0", "").await,
+            Code::PermissionDenied,
+        )
+        .await;
         let mut watch = observer.queue().watch(0).await.unwrap();
         let a1 = a.queue().submit(protocol(1, 100), &["sim-0"], "a1").await.unwrap();
         let a2 = a.queue().submit(protocol(2, 100), &["sim-0"], "a2").await.unwrap();
@@ -247,13 +268,31 @@ fn owners_cancel_admins_move_and_cancel_running_items_observers_only_watch() {
         .await;
         assert!(e.contains("operator"), "{e}");
         // B cannot cancel A's item; A can.
-        let e = expect_code("B cancels A's item", b.queue().cancel(a1.id(), "").await, Code::PermissionDenied).await;
+        let e = expect_code(
+            "B cancels A's item",
+            b.queue().cancel(a1.id(), "").await,
+            Code::PermissionDenied,
+        )
+        .await;
         assert!(e.contains("lab-a"), "{e}");
         let c = a.queue().cancel(a2.id(), "").await.unwrap();
-        assert_eq!((state(&c), c.cancelled_by.as_str()), (proto::QueueItemState::Cancelled, "lab-a"));
-        expect_code("cancel twice", a.queue().cancel(a2.id(), "").await, Code::FailedPrecondition).await;
+        assert_eq!(
+            (state(&c), c.cancelled_by.as_str()),
+            (proto::QueueItemState::Cancelled, "lab-a")
+        );
+        expect_code(
+            "cancel twice",
+            a.queue().cancel(a2.id(), "").await,
+            Code::FailedPrecondition,
+        )
+        .await;
         // Only an admin moves: b2 to the front.
-        expect_code("an operator moves", b.queue().move_item(b2.id(), 0).await, Code::PermissionDenied).await;
+        expect_code(
+            "an operator moves",
+            b.queue().move_item(b2.id(), 0).await,
+            Code::PermissionDenied,
+        )
+        .await;
         let moved = admin.queue().move_item(b2.id(), 0).await.unwrap();
         assert_eq!(moved.position, 1);
         let order: Vec<String> = admin
@@ -280,8 +319,17 @@ fn owners_cancel_admins_move_and_cancel_running_items_observers_only_watch() {
             assert!(start.elapsed() < EVENT, "b2 did not run: {i:?}");
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
-        expect_code("A cancels B's running item", a.queue().cancel(b2.id(), "").await, Code::PermissionDenied).await;
-        admin.queue().cancel(b2.id(), "rig needed for calibration").await.unwrap();
+        expect_code(
+            "A cancels B's running item",
+            a.queue().cancel(b2.id(), "").await,
+            Code::PermissionDenied,
+        )
+        .await;
+        admin
+            .queue()
+            .cancel(b2.id(), "rig needed for calibration")
+            .await
+            .unwrap();
         let items = drained(&admin, &[b2.id().to_string(), a1.id().to_string(), b1.id().to_string()]).await;
         assert_eq!(state(&items[0]), proto::QueueItemState::Cancelled);
         assert_eq!(items[0].cancelled_by, "root");
@@ -294,7 +342,11 @@ fn owners_cancel_admins_move_and_cancel_running_items_observers_only_watch() {
         // The observer's watch saw the snapshot, then the transitions in order.
         let mut seen = Vec::new();
         while seen.len() < 4 + 1 + 3 * 2 + 2 {
-            let e = tokio::time::timeout(EVENT, watch.next()).await.unwrap().unwrap().unwrap();
+            let e = tokio::time::timeout(EVENT, watch.next())
+                .await
+                .unwrap()
+                .unwrap()
+                .unwrap();
             if let Some(proto::queue_event::Event::Transition(t)) = e.event {
                 seen.push((t.item_id, t.to));
             }
@@ -342,7 +394,14 @@ fn sigkill_during_item_2_interrupts_it_and_the_rest_run_in_order_with_every_tran
         for k in 1..=6u64 {
             // Item 2 is long enough to be killed in the middle.
             let closed = if k == 2 { 400_000 } else { 100 };
-            ids.push(c.queue().submit(protocol(k, closed), &["sim-0"], "").await.unwrap().id().to_string());
+            ids.push(
+                c.queue()
+                    .submit(protocol(k, closed), &["sim-0"], "")
+                    .await
+                    .unwrap()
+                    .id()
+                    .to_string(),
+            );
         }
         let mut seen = Vec::new();
         let second = ids[1].clone();
@@ -383,7 +442,12 @@ fn sigkill_during_item_2_interrupts_it_and_the_rest_run_in_order_with_every_tran
             per_item.entry(t.item_id.clone()).or_default().push(t.to);
         }
         use proto::QueueItemState as S;
-        let (q, r, d, i) = (S::Queued as i32, S::Running as i32, S::Done as i32, S::Interrupted as i32);
+        let (q, r, d, i) = (
+            S::Queued as i32,
+            S::Running as i32,
+            S::Done as i32,
+            S::Interrupted as i32,
+        );
         for (k, id) in ids.iter().enumerate() {
             let want = if k == 1 { vec![q, r, i] } else { vec![q, r, d] };
             assert_eq!(per_item[id], want, "{id}: {:?}", per_item[id]);
@@ -399,7 +463,12 @@ fn sigkill_during_item_2_interrupts_it_and_the_rest_run_in_order_with_every_tran
         assert_eq!(rec.status, proto::RecordingStatus::Interrupted as i32);
         assert!(rec.rows > 0);
         for w in items[2..].windows(2) {
-            assert!(w[1].started_unix_ms >= w[0].finished_unix_ms, "{} before {}", w[1].item_id, w[0].item_id);
+            assert!(
+                w[1].started_unix_ms >= w[0].finished_unix_ms,
+                "{} before {}",
+                w[1].item_id,
+                w[0].item_id
+            );
         }
         assert!(items[2].started_unix_ms > second.started_unix_ms);
         // The replay from 0 gives the same history.
@@ -408,8 +477,14 @@ fn sigkill_during_item_2_interrupts_it_and_the_rest_run_in_order_with_every_tran
         let n = seen.len() - 1;
         collect_transitions(&mut all, &mut replayed, |ts, _| ts.len() >= n).await;
         assert_eq!(
-            replayed.iter().map(|t| (t.seq, t.item_id.clone(), t.to)).collect::<Vec<_>>(),
-            seen[1..].iter().map(|t| (t.seq, t.item_id.clone(), t.to)).collect::<Vec<_>>()
+            replayed
+                .iter()
+                .map(|t| (t.seq, t.item_id.clone(), t.to))
+                .collect::<Vec<_>>(),
+            seen[1..]
+                .iter()
+                .map(|t| (t.seq, t.item_id.clone(), t.to))
+                .collect::<Vec<_>>()
         );
     });
 }
@@ -419,7 +494,10 @@ fn an_idle_interactive_session_expires_and_the_queue_then_starts_on_its_rig() {
     let server = ServerProcess::start(&["--sim", "1", "--session-idle-timeout", "2s"]);
     rt().block_on(async {
         let c = local(&server, "lab").await;
-        let session = c.create_session(SessionOptions::new(&["sim-0"]).record(true)).await.unwrap();
+        let session = c
+            .create_session(SessionOptions::new(&["sim-0"]).record(true))
+            .await
+            .unwrap();
         let mut steps = session.steps(false).await.unwrap();
         let item = c.queue().submit(protocol(9, 100), &["sim-0"], "").await.unwrap();
         let listed = c.queue().list(proto::ListQueueRequest::default()).await.unwrap();
@@ -438,7 +516,10 @@ fn an_idle_interactive_session_expires_and_the_queue_then_starts_on_its_rig() {
         let info = session.refresh().await.unwrap();
         assert_eq!(info.state, proto::SessionStateKind::Expired as i32);
         assert!(info.error.contains("--session-idle-timeout"), "{}", info.error);
-        let e = session.run(vec![pamrc_client::phase::washout(sine(), 10)], true).await.unwrap_err();
+        let e = session
+            .run(vec![pamrc_client::phase::washout(sine(), 10)], true)
+            .await
+            .unwrap_err();
         assert!(e.to_string().contains("expired"), "{e}");
         let done = item.wait(DRAIN).await.unwrap();
         assert_eq!(state(&done), proto::QueueItemState::Done, "{done:?}");
@@ -459,12 +540,26 @@ fn limits_refuse_with_resource_exhausted_and_malformed_protocol_files_get_one_li
         let q = c.queue();
         q.submit(protocol(1, 10), &["sim-0"], "").await.unwrap();
         q.submit(protocol(2, 10), &["sim-0"], "").await.unwrap();
-        let e = expect_code("a third item", q.submit(protocol(3, 10), &["sim-0"], "").await, Code::ResourceExhausted).await;
+        let e = expect_code(
+            "a third item",
+            q.submit(protocol(3, 10), &["sim-0"], "").await,
+            Code::ResourceExhausted,
+        )
+        .await;
         assert!(e.contains("--queue-max-queued 2"), "{e}");
-        let e = expect_code("too many steps", q.submit(protocol(3, 200_000), &["sim-0"], "").await, Code::ResourceExhausted)
-            .await;
+        let e = expect_code(
+            "too many steps",
+            q.submit(protocol(3, 200_000), &["sim-0"], "").await,
+            Code::ResourceExhausted,
+        )
+        .await;
         assert!(e.contains("--queue-max-steps 100000"), "{e}");
-        let e = expect_code("an unknown rig", q.submit(protocol(3, 10), &["sim-9"], "").await, Code::NotFound).await;
+        let e = expect_code(
+            "an unknown rig",
+            q.submit(protocol(3, 10), &["sim-9"], "").await,
+            Code::NotFound,
+        )
+        .await;
         assert!(e.contains("sim-9"), "{e}");
         // Every shipped protocol file parses, and the server accepts it for the twin
         // (validated against the rig; A..D and length emulation exceed this server's
@@ -491,9 +586,18 @@ fn limits_refuse_with_resource_exhausted_and_malformed_protocol_files_get_one_li
     });
     // The CLI: a malformed file is refused before any connection, in one line naming the field.
     let bad = tmp.path().join("bad.json");
-    let good = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/protocols/tiny.json")).unwrap();
+    let good =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/protocols/tiny.json")).unwrap();
     std::fs::write(&bad, good.replacen("\"steps\": 400", "\"steps\": -400", 1)).unwrap();
-    let out = run(&["queue", "submit", bad.to_str().unwrap(), "--rig", "sim-0", "--server", &server.url()]);
+    let out = run(&[
+        "queue",
+        "submit",
+        bad.to_str().unwrap(),
+        "--rig",
+        "sim-0",
+        "--server",
+        &server.url(),
+    ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert_eq!(err.trim().lines().count(), 1, "{err}");
@@ -505,7 +609,10 @@ fn limits_refuse_with_resource_exhausted_and_malformed_protocol_files_get_one_li
     let out = run(&["queue", "list", "--server", &server.url()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("queued") || text.contains("running") || text.contains("done"), "{text}");
+    assert!(
+        text.contains("queued") || text.contains("running") || text.contains("done"),
+        "{text}"
+    );
     let _ = tiny;
 }
 

@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, List, Mapping, Optional, Tuple, Union
 
-from google.protobuf import json_format
+from google.protobuf import json_format, message_factory
 
 from pamrc.errors import DeadlineExceeded, InvalidArgument
 from pamrc.models import PhaseResult, _enum, _NamedIntEnum
@@ -77,6 +78,45 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+def _reason(e: Exception) -> str:
+    return _one_line(re.sub(r"Failed to parse \w+ field: ", "", str(e)))
+
+
+def _locate(doc: Any, cls: Any, path: List[str]) -> Tuple[List[str], str]:
+    """The path of the field of ``doc`` that fails to parse into ``cls``, and why: each
+    part is parsed alone, and the failing one descended into."""
+    if not isinstance(doc, Mapping):
+        return path, "not a JSON object"
+    by_json = {f.json_name: f for f in cls.DESCRIPTOR.fields}
+    for key, value in doc.items():
+        try:
+            json_format.ParseDict({key: value}, cls())
+            continue
+        except json_format.ParseError as e:
+            why = _reason(e)
+        field = cls.DESCRIPTOR.fields_by_name.get(key) or by_json.get(key)
+        if field is None or field.message_type is None:
+            return path + [key], why
+        sub = message_factory.GetMessageClass(field.message_type)
+        repeated = bool(getattr(field, "is_repeated", False))
+        if repeated and isinstance(value, list):
+            for i, v in enumerate(value):
+                try:
+                    json_format.ParseDict(v, sub())
+                except json_format.ParseError as e:
+                    if isinstance(v, Mapping):
+                        return _locate(v, sub, path + [f"{key}[{i}]"])
+                    return path + [f"{key}[{i}]"], _reason(e)
+        if isinstance(value, Mapping):
+            return _locate(value, sub, path + [key])
+        return path + [key], why
+    return path, "does not fit pamrc.v1.Protocol"
+
+
+def _dotted(path: List[str]) -> str:
+    return ".".join(path).replace(".[", "[") if path else "(top level)"
+
+
 def load_protocol(protocol: ProtocolLike) -> qpb.Protocol:
     """The ``pamrc.v1.Protocol`` of a path, JSON text, ``dict`` or message."""
     if isinstance(protocol, qpb.Protocol):
@@ -106,8 +146,9 @@ def load_protocol(protocol: ProtocolLike) -> qpb.Protocol:
     out = qpb.Protocol()
     try:
         json_format.ParseDict(doc, out)
-    except json_format.ParseError as e:
-        raise ProtocolFileError(f"{source}: {_one_line(str(e))}") from None
+    except json_format.ParseError:
+        where, why = _locate(doc, qpb.Protocol, [])
+        raise ProtocolFileError(f"{source}: field `{_dotted(where)}`: {why}") from None
     if not out.phases:
         raise ProtocolFileError(f"{source}: field `phases`: no phases: a protocol needs at least one")
     for i, ph in enumerate(out.phases):

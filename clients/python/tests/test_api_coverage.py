@@ -18,6 +18,7 @@ import pamrc
 from pamrc.api import RPC_API, SERVICES, service_methods
 
 HEALTH = "/grpc.health.v1.Health/Check"
+TINY = __import__("pathlib").Path(__file__).resolve().parents[3] / "examples" / "protocols" / "tiny.json"
 #: Sent by tests/test_access.py against a server with keys: creating a key here would end
 #: the shared server's single-user mode for every later test.
 KEYED_ONLY = {"/pamrc.v1.Admin/CreateKey", "/pamrc.v1.Admin/RevokeKey"}
@@ -30,12 +31,13 @@ def resolve(name: str):
 
 
 def test_descriptors_have_the_six_services():
-    from pamrc.api import ADMIN_SERVICES
-    from pamrc.v1 import admin_pb2, service_pb2
+    from pamrc.api import ADMIN_SERVICES, QUEUE_SERVICES
+    from pamrc.v1 import admin_pb2, queue_pb2, service_pb2
 
     assert sorted(s.full_name for s in service_pb2.DESCRIPTOR.services_by_name.values()) == sorted(SERVICES)
     assert sorted(s.full_name for s in admin_pb2.DESCRIPTOR.services_by_name.values()) == sorted(ADMIN_SERVICES)
-    assert len(service_methods()) == 9 + 11 + 3 + 2 + 4 + 5
+    assert sorted(s.full_name for s in queue_pb2.DESCRIPTOR.services_by_name.values()) == sorted(QUEUE_SERVICES)
+    assert len(service_methods()) == 9 + 11 + 3 + 2 + 4 + 5 + 8
 
 
 def test_the_table_lists_exactly_the_rpcs_of_the_descriptors():
@@ -118,6 +120,19 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
     )
     check("/pamrc.v1.Analysis/Bifurcation", rec.bifurcation, "extrema")
     check(HEALTH, client.health)
+    # Queue (paused first, so the item stays queued for Move and Cancel)
+    q = client.queue
+    check("/pamrc.v1.Queue/Pause", q.pause, rig0, reason="coverage")
+    try:
+        item = check("/pamrc.v1.Queue/Submit", q.submit, TINY, rigs=[rig0])
+        check("/pamrc.v1.Queue/List", q.list)
+        check("/pamrc.v1.Queue/Get", q.get, item.item_id)
+        with check("/pamrc.v1.Queue/Watch", q.watch, idle_timeout_s=STREAM_IDLE_S) as w:
+            assert next(w).kind == "snapshot"
+        check("/pamrc.v1.Queue/Move", q.move, item.item_id, 0)
+        check("/pamrc.v1.Queue/Cancel", q.cancel, item.item_id)
+    finally:
+        check("/pamrc.v1.Queue/Resume", q.resume, rig0)
     # Admin (the test client is an admin of the single-user server)
     me = check("/pamrc.v1.Admin/WhoAmI", client.whoami)
     assert (me.principal, me.role, me.mode) == ("pytest-main", pamrc.Role.ADMIN, pamrc.AuthMode.SINGLE_USER)

@@ -2,7 +2,8 @@
 //!
 //! Rust client of the pamrc gRPC API (`proto/pamrc/v1/service.proto`): an async [`Client`]
 //! with typed helpers over the generated stubs, a [`Session`] handle, builders for signals
-//! and phases ([`signal`], [`phase`]), and a [`blocking`] wrapper.
+//! and phases ([`signal`], [`phase`]), and a [`blocking`] wrapper. The experiment queue is
+//! [`Client::queue`] ([`queue`]); protocol files (JSON) are read by [`protocol`].
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), pamrc_client::Error> {
@@ -44,8 +45,9 @@ use tonic::{Request, Status, Streaming};
 pub use pamrc_proto::v1 as proto;
 
 use proto::{
-    admin_client::AdminClient, analysis_client::AnalysisClient, queue_client::QueueClient, readouts_client::ReadoutsClient,
-    recordings_client::RecordingsClient, rigs_client::RigsClient, sessions_client::SessionsClient,
+    admin_client::AdminClient, analysis_client::AnalysisClient, queue_client::QueueClient,
+    readouts_client::ReadoutsClient, recordings_client::RecordingsClient, rigs_client::RigsClient,
+    sessions_client::SessionsClient,
 };
 
 /// Metadata entry that names the client (a display label; a server with keys identifies the
@@ -306,7 +308,9 @@ impl Client {
             readouts: ReadoutsClient::new(svc.clone()),
             analysis: AnalysisClient::new(svc.clone()).max_encoding_message_size(MAX_MESSAGE_BYTES),
             recordings: RecordingsClient::new(svc.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES),
-            queue: QueueClient::new(svc.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES).max_encoding_message_size(MAX_MESSAGE_BYTES),
+            queue: QueueClient::new(svc.clone())
+                .max_decoding_message_size(MAX_MESSAGE_BYTES)
+                .max_encoding_message_size(MAX_MESSAGE_BYTES),
             admin: AdminClient::new(svc),
             timeout: config.timeout,
             wait_timeout: config.wait_timeout,

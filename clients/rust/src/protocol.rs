@@ -122,9 +122,7 @@ pub fn to_json(protocol: &proto::Protocol) -> Result<String, ProtocolError> {
     };
     let desc = descriptor().map_err(err)?;
     let mut message = DynamicMessage::new(desc);
-    message
-        .transcode_from(protocol)
-        .map_err(|e| err(e.to_string()))?;
+    message.transcode_from(protocol).map_err(|e| err(e.to_string()))?;
     let options = prost_reflect::SerializeOptions::new().use_proto_field_name(true);
     let mut out = Vec::new();
     let mut ser = serde_json::Serializer::pretty(&mut out);
@@ -148,7 +146,10 @@ fn check(p: &proto::Protocol) -> Result<(), (String, String)> {
             ));
         }
         if ph.kind != proto::PhaseKind::Train as i32 && ph.steps == 0 {
-            return Err((format!("phases[{i}].steps"), "missing or 0: give the phase's steps".into()));
+            return Err((
+                format!("phases[{i}].steps"),
+                "missing or 0: give the phase's steps".into(),
+            ));
         }
     }
     Ok(())

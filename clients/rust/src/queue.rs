@@ -166,7 +166,9 @@ impl QueueItem {
                     }
                 }
             }
-            Err(Error::Invalid(format!("the queue's watch stream ended before {id} finished")))
+            Err(Error::Invalid(format!(
+                "the queue's watch stream ended before {id} finished"
+            )))
         };
         tokio::time::timeout(timeout, fut)
             .await

@@ -165,7 +165,10 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
     let mut state = store::Store::open(&config.data_dir)?;
     let interrupted = queue::scheduler::recover(&mut state)?;
     if interrupted > 0 {
-        tracing::warn!(interrupted, "queue items that ran when the server stopped are now interrupted");
+        tracing::warn!(
+            interrupted,
+            "queue items that ran when the server stopped are now interrupted"
+        );
     }
     let keys = state.keys()?;
     let visibility = state.recording_visibilities()?;

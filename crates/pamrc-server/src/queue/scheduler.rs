@@ -326,6 +326,7 @@ impl Scheduler {
         let mut tick = tokio::time::interval(RESCHEDULE_EVERY);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let shutdown = self.api.shutdown.clone();
+        let mut rigs_open = true;
         loop {
             tokio::select! {
                 () = shutdown.cancelled() => break,
@@ -333,7 +334,10 @@ impl Scheduler {
                     Some(m) => self.handle(m).await,
                     None => break,
                 },
-                _ = rigs.recv() => {}
+                r = rigs.recv(), if rigs_open => {
+                    // A rig changed hands or appeared: look again (the tick covers the rest).
+                    rigs_open = !matches!(r, Err(broadcast::error::RecvError::Closed));
+                }
                 _ = tick.tick() => {}
             }
             if !shutdown.is_cancelled() {
@@ -506,12 +510,7 @@ impl Scheduler {
                 recording_id,
             } => {
                 let (s, r) = (session_id.clone(), recording_id.clone());
-                if let Err(e) = self
-                    .handle
-                    .store
-                    .call(move |st| st.queue_set_session(id, &s, &r))
-                    .await
-                {
+                if let Err(e) = self.handle.store.call(move |st| st.queue_set_session(id, &s, &r)).await {
                     tracing::error!(item = %item_name(id), "recording the item's session failed: {e}");
                 }
                 if let Some(i) = self.index(id) {
@@ -604,10 +603,7 @@ impl Scheduler {
         if self.active[i].row.state == ItemState::Running {
             // Its runner stops the session and reports Cancelled; the transition is then.
             let a = &mut self.active[i];
-            a.cancelled = Some(Canceller {
-                reason: why,
-                ..by
-            });
+            a.cancelled = Some(Canceller { reason: why, ..by });
             if let Some(c) = &a.cancel {
                 c.cancel();
             }
@@ -624,7 +620,10 @@ impl Scheduler {
     }
 
     async fn move_item(&mut self, id: i64, position: u32) -> ApiResult<v1::QueueItem> {
-        let Some(i) = self.index(id).filter(|i| self.active[*i].row.state == ItemState::Queued) else {
+        let Some(i) = self
+            .index(id)
+            .filter(|i| self.active[*i].row.state == ItemState::Queued)
+        else {
             return Err(ApiError::FailedPrecondition(format!(
                 "{} is not queued: only queued items can be moved (Queue.List shows their states)",
                 item_name(id)
@@ -635,10 +634,7 @@ impl Scheduler {
         let queued_at: Vec<usize> = (0..self.active.len())
             .filter(|k| self.active[*k].row.state == ItemState::Queued)
             .collect();
-        let at = queued_at
-            .get(position as usize)
-            .copied()
-            .unwrap_or(self.active.len());
+        let at = queued_at.get(position as usize).copied().unwrap_or(self.active.len());
         self.active.insert(at, moving);
         let ids: Vec<i64> = self.active.iter().map(|a| a.row.id).collect();
         if let Err(e) = self.handle.store.call(move |s| s.queue_reorder(&ids)).await {
@@ -674,11 +670,7 @@ impl Scheduler {
                 self.paused.remove(&rig);
             }
         }
-        let state = self
-            .rigs()
-            .into_iter()
-            .find(|r| r.rig_id == rig)
-            .unwrap_or_default();
+        let state = self.rigs().into_iter().find(|r| r.rig_id == rig).unwrap_or_default();
         self.send(v1::queue_event::Event::Rig(state.clone()));
         Ok(state)
     }
@@ -830,7 +822,10 @@ mod tests {
         // sim-1 is free, but Y waits for it: Z must not start.
         assert_eq!(startable(items, |r| r == "sim-1", |_| false), Vec::<usize>::new());
         // Without the reservation Z would take sim-1; with Y gone it may.
-        let items = [(x.as_slice(), ItemState::Running, true), (z.as_slice(), ItemState::Queued, true)];
+        let items = [
+            (x.as_slice(), ItemState::Running, true),
+            (z.as_slice(), ItemState::Queued, true),
+        ];
         assert_eq!(startable(items, |r| r == "sim-1", |_| false), vec![1]);
     }
 
@@ -844,11 +839,17 @@ mod tests {
         ];
         assert_eq!(startable(items, |_| true, |_| false), vec![0, 2]);
         let ab = rigs(&["sim-0", "sim-1"]);
-        let items = [(ab.as_slice(), ItemState::Queued, true), (b.as_slice(), ItemState::Queued, true)];
+        let items = [
+            (ab.as_slice(), ItemState::Queued, true),
+            (b.as_slice(), ItemState::Queued, true),
+        ];
         // sim-0 paused: the two-rig item steps aside, sim-1 serves the next.
         assert_eq!(startable(items, |_| true, |r| r == "sim-0"), vec![1]);
         // An item that is not ready yet (retry pause) still holds its place.
-        let items = [(a.as_slice(), ItemState::Queued, false), (a.as_slice(), ItemState::Queued, true)];
+        let items = [
+            (a.as_slice(), ItemState::Queued, false),
+            (a.as_slice(), ItemState::Queued, true),
+        ];
         assert_eq!(startable(items, |_| true, |_| false), Vec::<usize>::new());
     }
 }

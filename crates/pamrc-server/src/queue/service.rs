@@ -29,7 +29,9 @@ pub const MAX_LABEL_CHARS: usize = 200;
 
 fn item_id(s: &str) -> ApiResult<i64> {
     parse_item_id(s).ok_or_else(|| {
-        ApiError::InvalidArgument(format!("`{s}` is not a queue item id (like q12; Queue.List lists them)"))
+        ApiError::InvalidArgument(format!(
+            "`{s}` is not a queue item id (like q12; Queue.List lists them)"
+        ))
     })
 }
 
@@ -63,7 +65,9 @@ impl Api {
         SessionRequest::from_proto(&settings)?;
         Visibility::from_proto(settings.visibility)?;
         if protocol.phases.is_empty() {
-            return Err(ApiError::InvalidArgument("the protocol has no phases: add at least one".into()));
+            return Err(ApiError::InvalidArgument(
+                "the protocol has no phases: add at least one".into(),
+            ));
         }
         for (i, p) in protocol.phases.iter().enumerate() {
             convert::phase(p, i, &infos)?;
@@ -209,7 +213,9 @@ impl queue_server::Queue for Api {
         let mut states = Vec::new();
         for s in &r.states {
             states.push(ItemState::from_proto(*s).ok_or_else(|| {
-                Status::invalid_argument(format!("states: {s} is not a QueueItemState (1 queued .. 6 interrupted)"))
+                Status::invalid_argument(format!(
+                    "states: {s} is not a QueueItemState (1 queued .. 6 interrupted)"
+                ))
             })?);
         }
         let wants = |s: ItemState| states.is_empty() || states.contains(&s);
@@ -232,9 +238,18 @@ impl queue_server::Queue for Api {
                 } else {
                     Some(item_id(&r.before_item_id)?)
                 },
-                limit: if r.limit == 0 { DEFAULT_LIST_LIMIT } else { r.limit.min(MAX_PAGE) },
+                limit: if r.limit == 0 {
+                    DEFAULT_LIST_LIMIT
+                } else {
+                    r.limit.min(MAX_PAGE)
+                },
             };
-            let rows = self.queue.store().call(move |s| s.queue_finished(&filter)).await.map_err(ApiError::from)?;
+            let rows = self
+                .queue
+                .store()
+                .call(move |s| s.queue_finished(&filter))
+                .await
+                .map_err(ApiError::from)?;
             items.extend(rows.iter().map(|row| item_proto(row, 0, 0)));
         }
         Ok(Response::new(v1::ListQueueResponse { items, rigs }))
@@ -242,9 +257,17 @@ impl queue_server::Queue for Api {
 
     async fn get(&self, req: Request<v1::GetQueueItemRequest>) -> Result<Response<v1::QueueItem>, Status> {
         let id = item_id(&req.get_ref().item_id)?;
-        let stored = self.queue.store().call(move |s| s.queue_get(id)).await.map_err(ApiError::from)?;
+        let stored = self
+            .queue
+            .store()
+            .call(move |s| s.queue_get(id))
+            .await
+            .map_err(ApiError::from)?;
         let Some((row, protocol)) = stored else {
-            return Err(Status::not_found(format!("no queue item {} (Queue.List lists them)", item_name(id))));
+            return Err(Status::not_found(format!(
+                "no queue item {} (Queue.List lists them)",
+                item_name(id)
+            )));
         };
         let mut item = if row.state.is_finished() {
             item_proto(&row, 0, 0)

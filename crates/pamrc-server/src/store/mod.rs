@@ -55,8 +55,8 @@ pub struct Migration {
 /// The schema's history: `PRAGMA user_version` = how many have been applied. Append only.
 pub const MIGRATIONS: &[Migration] = &[
     Migration {
-    name: "keys, audit log, recording visibility",
-    sql: "
+        name: "keys, audit log, recording visibility",
+        sql: "
         CREATE TABLE keys (
             id TEXT PRIMARY KEY NOT NULL,
             name TEXT NOT NULL,

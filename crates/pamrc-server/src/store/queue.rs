@@ -349,11 +349,18 @@ impl Store {
         if states.is_empty() {
             return Ok(Vec::new());
         }
-        let list = states.iter().map(|s| format!("'{}'", s.as_str())).collect::<Vec<_>>().join(", ");
+        let list = states
+            .iter()
+            .map(|s| format!("'{}'", s.as_str()))
+            .collect::<Vec<_>>()
+            .join(", ");
         let limit = f.limit.clamp(1, MAX_PAGE);
         // The rig filter matches the JSON array's element exactly (rig ids never contain a
         // quote: the rig protocol's key expressions refuse them).
-        let rig = f.rig_id.as_ref().map(|r| format!("%\"{}\"%", r.replace(['%', '_'], "")));
+        let rig = f
+            .rig_id
+            .as_ref()
+            .map(|r| format!("%\"{}\"%", r.replace(['%', '_'], "")));
         let mut st = self
             .conn
             .prepare(&format!(
@@ -466,7 +473,10 @@ mod tests {
         let (b, tb) = s.queue_insert(&new("bob", &["sim-0", "sim-1"]), 2).unwrap();
         assert!(b.order_key > a.order_key && tb.seq > ta.seq);
         assert_eq!(ta.from, None);
-        assert_eq!(s.queue_active().unwrap().iter().map(|i| i.id).collect::<Vec<_>>(), [a.id, b.id]);
+        assert_eq!(
+            s.queue_active().unwrap().iter().map(|i| i.id).collect::<Vec<_>>(),
+            [a.id, b.id]
+        );
         let start = ItemChange {
             started_unix_ms: Some(3),
             session: Some(("s1".into(), "s1-1".into())),
@@ -475,7 +485,10 @@ mod tests {
         let (r, t) = s
             .queue_transition(a.id, &[ItemState::Queued], ItemState::Running, &start, "", 3)
             .unwrap();
-        assert_eq!((r.state, r.session_id.as_str(), t.from), (ItemState::Running, "s1", Some(ItemState::Queued)));
+        assert_eq!(
+            (r.state, r.session_id.as_str(), t.from),
+            (ItemState::Running, "s1", Some(ItemState::Queued))
+        );
         // A transition from the wrong state is refused and changes nothing.
         let e = s
             .queue_transition(a.id, &[ItemState::Queued], ItemState::Running, &start, "", 4)
