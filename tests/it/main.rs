@@ -6,5 +6,6 @@ mod access;
 mod cli_errors;
 mod experiments;
 mod robustness;
+mod queue;
 mod server;
 mod util;

@@ -103,6 +103,8 @@ pub struct Api {
     pub jobs: Arc<Jobs>,
     /// Open streams per caller.
     pub streams: Arc<PerCaller>,
+    /// The experiment queue.
+    pub queue: super::queue::QueueHandle,
 }
 
 #[tonic::async_trait]
@@ -313,7 +315,8 @@ impl Api {
             .await
     }
 
-    async fn create(&self, client: String, r: &v1::CreateSessionRequest) -> Result<v1::SessionInfo, Status> {
+    /// Creates a session of `client` (as `Sessions.CreateSession` does).
+    pub(crate) async fn create(&self, client: String, r: &v1::CreateSessionRequest) -> Result<v1::SessionInfo, Status> {
         let visibility = Visibility::from_proto(r.visibility)?;
         let req = SessionRequest::from_proto(r)?;
         let sessions = self.sessions.clone();
