@@ -47,4 +47,23 @@ if [ -d clients/python ] && [ -f clients/python/pyproject.toml ]; then
   (cd clients/python && python3 -m pytest -q)
 fi
 
+# ---- dashboard (issue 14): end-to-end in a real headless browser --------------------------
+# Debian's Chromium, driven by playwright-core from npm (pinned in tests/web/package-lock.json;
+# playwright's own browser download is not used), against a real `pamrc serve --sim 2 --http`
+# whose sessions the Python client drives (tests/web/drive.py). Screenshots: tests/web/out/.
+if [ -f tests/web/package.json ]; then
+  step "dashboard in headless Chromium (tests/web)"
+  if [ ! -x /usr/bin/chromium ]; then
+    if [ "$(id -u)" = 0 ]; then
+      apt-get update -qq
+      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+    else
+      echo "the dashboard tests need Debian's chromium: apt-get install chromium" >&2
+      exit 1
+    fi
+  fi
+  (cd tests/web && npm ci --no-audit --no-fund --silent && node --test --test-concurrency=1)
+fi
+# ---- end of the dashboard block -------------------------------------------------------------
+
 step "all checks passed"

@@ -29,6 +29,29 @@ pub struct DemoArgs {
     /// Master seed (the same as `pamrc experiment bifurcation-closed-a --seed`).
     #[arg(long, default_value_t = 7)]
     seed: u64,
+    /// Address of the web dashboard (a free port instead if this one is taken; port 0: any
+    /// free port). Watch the session page while the load sweep runs.
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8080")]
+    http: std::net::SocketAddr,
+    /// Keep serving (gRPC and the dashboard, with the session) after the experiment, until
+    /// Ctrl-C, so you can look around.
+    #[arg(long)]
+    keep: bool,
+}
+
+/// The dashboard's listener: `addr`, or any free port on its host if `addr` is taken.
+async fn dashboard_listener(addr: std::net::SocketAddr) -> anyhow::Result<tokio::net::TcpListener> {
+    match tokio::net::TcpListener::bind(addr).await {
+        Ok(l) => Ok(l),
+        Err(e) if e.kind() == std::io::ErrorKind::AddrInUse => {
+            let any = std::net::SocketAddr::new(addr.ip(), 0);
+            eprintln!("pamrc demo: {addr} is taken; the dashboard takes a free port instead");
+            tokio::net::TcpListener::bind(any)
+                .await
+                .with_context(|| format!("cannot listen on {any} for the dashboard"))
+        }
+        Err(e) => Err(e).with_context(|| format!("cannot listen on {addr} for the dashboard (--http)")),
+    }
 }
 
 /// The phases of experiment A, with the target series generated here exactly as the
@@ -96,6 +119,21 @@ fn closed_commands(parquet: &[u8]) -> anyhow::Result<Vec<f64>> {
     Ok(u)
 }
 
+/// Waits until recording `id` holds `rows` rows on disk (at most 30 s).
+async fn wait_for_rows(client: &Client, id: &str, rows: u64) -> anyhow::Result<()> {
+    let deadline = Instant::now() + std::time::Duration::from_secs(30);
+    loop {
+        let have = client.recording(id).await?.rows;
+        if have >= rows {
+            return Ok(());
+        }
+        if Instant::now() > deadline {
+            bail!("recording {id} holds {have} of {rows} rows after 30 s");
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    }
+}
+
 /// Runs the demo.
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let started = Instant::now();
@@ -104,12 +142,15 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
         let data = args.out.join("data");
         let config = ServerConfig { data_dir: data, sim_rigs: 2, ..ServerConfig::default() };
-        let server = Server::start(config).await?;
+        let http = dashboard_listener(args.http).await?;
+        let web = http.local_addr()?;
+        let server = Server::start(config).await?.with_http(http);
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = listener.local_addr()?;
         let shutdown = CancellationToken::new();
         let serving = tokio::spawn(server.serve(listener, shutdown.clone()));
         eprintln!("pamrc demo: embedded server on {addr} with rigs sim-0, sim-1");
+        eprintln!("pamrc demo: dashboard on http://{web}/ (the session page shows the bifurcation diagram as the sweep runs)");
 
         let client = Client::connect(&format!("http://{addr}"), "demo").await?;
         // The rig reset seed of the in-process experiment's run, so the numbers match it.
@@ -151,8 +192,15 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             bail!("the server did not report the session");
         }
         let session = client.session(&session_id).await?;
-        let recording = session.refresh().await?.recording_id;
-        session.delete().await?;
+        let info = session.refresh().await?;
+        let recording = info.recording_id.clone();
+        if args.keep {
+            // The session stays for the dashboard; its recording has every row on disk
+            // within a second (the recorder's flush interval).
+            wait_for_rows(&client, &recording, info.steps).await?;
+        } else {
+            session.delete().await?;
+        }
         let parquet = client.export_recording(&recording).await?;
         let u = closed_commands(&parquet)?;
 
@@ -169,7 +217,14 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         st.write("summary.md", summary.as_bytes())?;
         st.write_json("results.json", &outcome.results)?;
         st.commit()?;
-        shutdown.cancel();
+        if args.keep {
+            eprintln!(
+                "pamrc demo: done; still serving the dashboard on http://{web}/ and gRPC on {addr} (session {session_id}) until Ctrl-C"
+            );
+            super::serve::cancel_on_signals(shutdown.clone());
+        } else {
+            shutdown.cancel();
+        }
         serving.await.context("server task")??;
 
         let periods = outcome.results["dominant_period_s"].as_array().cloned().unwrap_or_default();

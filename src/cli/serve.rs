@@ -16,6 +16,10 @@ pub struct ServeArgs {
     /// gRPC address to listen on (port 0: any free port; the bound address is printed).
     #[arg(long, default_value = "127.0.0.1:50051")]
     grpc: SocketAddr,
+    /// Also serve the web dashboard, `/metrics` and `/healthz` on this address (HTTP; port
+    /// 0: any free port; the URL is printed).
+    #[arg(long, value_name = "ADDR")]
+    http: Option<SocketAddr>,
     /// Simulated rigs to start in this process (`sim-0`, `sim-1`, ...): the embedded default.
     #[arg(long, default_value_t = 0)]
     sim: usize,
@@ -109,13 +113,28 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("cannot listen on {}", args.grpc))?;
         let addr = listener.local_addr()?;
+        let http = match args.http {
+            Some(a) => Some(
+                tokio::net::TcpListener::bind(a)
+                    .await
+                    .with_context(|| format!("cannot listen on {a} for the dashboard (--http)"))?,
+            ),
+            None => None,
+        };
+        let dashboard = match &http {
+            Some(l) => format!(", dashboard on http://{}/", l.local_addr()?),
+            None => String::new(),
+        };
         let shutdown = CancellationToken::new();
         cancel_on_signals(shutdown.clone());
-        let server = server::Server::start(config).await?;
+        let mut server = server::Server::start(config).await?;
+        if let Some(l) = http {
+            server = server.with_http(l);
+        }
         let rigs = server.rig_ids();
         // Printed when the server is ready: tests and scripts wait for this line.
         super::print_stdout(&format!(
-            "pamrc serve listening on {addr} (rigs: {})",
+            "pamrc serve listening on {addr} (rigs: {}){dashboard}",
             if rigs.is_empty() {
                 "none yet".into()
             } else {

@@ -463,8 +463,11 @@ fn bad_requests_get_the_right_code_and_message() {
 #[test]
 fn demo_runs_with_the_readme_command() {
     let dir = tempfile::tempdir().unwrap();
-    let out = run(&["demo", "--out", dir.path().to_str().unwrap()]);
+    // The dashboard on any free port (the demo's default is 127.0.0.1:8080).
+    let out = run(&["demo", "--out", dir.path().to_str().unwrap(), "--http", "127.0.0.1:0"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("dashboard on http://127.0.0.1:"), "{stderr}");
     for f in ["results.json", "bifurcation.png", "summary.md", "recording.parquet"] {
         assert!(dir.path().join(f).exists(), "{f} missing");
     }

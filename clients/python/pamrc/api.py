@@ -51,6 +51,7 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
     "/pamrc.v1.Sessions/SetMode": ("Session.set_mode", "Session.close_loop", "Session.open_loop"),
     "/pamrc.v1.Sessions/SetSessionLoad": ("Session.set_load", "Session.schedule_load"),
     "/pamrc.v1.Sessions/StreamSteps": ("Session.steps",),
+    "/pamrc.v1.Sessions/WatchSessions": ("Client.watch_sessions",),
     "/pamrc.v1.Sessions/RunProtocol": ("Client.run_protocol", "Session.run_protocol"),
     "/pamrc.v1.Sessions/StopSession": ("Session.stop",),
     "/pamrc.v1.Sessions/DeleteSession": ("Session.delete",),

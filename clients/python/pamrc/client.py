@@ -62,6 +62,7 @@ from pamrc.models import (
     RigInfo,
     RigState,
     Samples,
+    SessionChange,
     SessionInfo,
 )
 from pamrc.phases import Phase, RidgeLike, phases_proto, ridge_proto
@@ -371,12 +372,16 @@ class Client:
         self,
         rig_ids: Union[str, Iterable[str], None] = None,
         *,
+        max_rate_hz: Optional[float] = None,
         idle_timeout_s: Optional[float] = None,
         timeout_s: Optional[float] = None,
     ) -> Stream[Samples]:
         """Sensor samples of the given rigs (all rigs for ``None``) as they are measured
         (``Rigs.StreamSamples``). Each item's :attr:`Samples.values` is an L x M array;
-        :attr:`Samples.skipped` counts samples this subscriber missed by reading slowly."""
+        :attr:`Samples.skipped` counts samples this subscriber missed by reading slowly,
+        :attr:`Samples.server_time_unix_ns` is when the server received them. With
+        ``max_rate_hz`` the server sends at most that many per second and rig, counting
+        the others in :attr:`Samples.decimated`."""
         ids = [rig_ids] if isinstance(rig_ids, str) else list(rig_ids or [])
         if not self._sensor_names or any(i not in self._sensor_names for i in ids):
             try:
@@ -386,13 +391,18 @@ class Client:
         names = self._sensor_names
 
         def convert(m: pb.RigSamples) -> Samples:
-            return Samples.from_proto(m.samples, m.rig_id, m.skipped, names.get(m.rig_id, ()))
+            return Samples.from_proto(
+                m.samples, m.rig_id, m.skipped, names.get(m.rig_id, ()), m.server_time_unix_ns, m.decimated
+            )
 
+        req = pb.StreamSamplesRequest(rig_ids=ids)
+        if max_rate_hz is not None:
+            req.max_rate_hz = float(max_rate_hz)
         return self._stream(
             "Rigs",
             "StreamSamples",
             self._rigs.StreamSamples,
-            pb.StreamSamplesRequest(rig_ids=ids),
+            req,
             convert,
             timeout_s,
             idle_timeout_s,
@@ -537,6 +547,23 @@ class Client:
         """Every session on the server (``Sessions.ListSessions``)."""
         resp = self._unary("Sessions", "ListSessions", self._sessions.ListSessions, pb.ListSessionsRequest(), timeout_s)
         return [SessionInfo.from_proto(s) for s in resp.sessions]
+
+    def watch_sessions(
+        self, *, idle_timeout_s: Optional[float] = None, timeout_s: Optional[float] = None
+    ) -> Stream[SessionChange]:
+        """Session state changes (``Sessions.WatchSessions``): the current sessions first
+        (:attr:`SessionChangeKind.PRESENT`), then every creation, phase start and end, mode
+        switch, stop, failure and deletion, each with the session after the change."""
+        return self._stream(
+            "Sessions",
+            "WatchSessions",
+            self._sessions.WatchSessions,
+            pb.WatchSessionsRequest(),
+            SessionChange.from_proto,
+            timeout_s,
+            idle_timeout_s,
+            api="Client.watch_sessions",
+        )
 
     def run_protocol(
         self,

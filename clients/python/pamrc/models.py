@@ -27,6 +27,7 @@ __all__ = [
     "PhaseKind",
     "TargetKind",
     "SessionState",
+    "SessionChangeKind",
     "BifurcationKind",
     "RecordingStatus",
     "Sensor",
@@ -35,6 +36,7 @@ __all__ = [
     "RigChange",
     "Samples",
     "SessionInfo",
+    "SessionChange",
     "TrainResult",
     "PhaseResult",
     "RunResult",
@@ -156,6 +158,26 @@ class SessionState(_NamedIntEnum):
     DELETED = 4
 
 
+class SessionChangeKind(_NamedIntEnum):
+    """What happened to a session (``pamrc.v1.SessionChangeKind``)."""
+
+    UNSPECIFIED = 0
+    #: Entry of the initial snapshot.
+    PRESENT = 1
+    CREATED = 2
+    PHASE_STARTED = 3
+    #: A phase ran to its end (:attr:`SessionChange.result` is set).
+    PHASE_ENDED = 4
+    #: Open and closed loop switched (:attr:`SessionInfo.closed_loop` is the new mode).
+    MODE_SWITCHED = 5
+    #: StopSession dropped the running phase and the queue.
+    STOPPED = 6
+    #: A phase failed (:attr:`SessionChange.detail` says why).
+    FAILED = 7
+    #: The session is gone; its recording is finished.
+    DELETED = 8
+
+
 class BifurcationKind(_NamedIntEnum):
     """What a bifurcation diagram shows (``pamrc.v1.BifurcationKind``)."""
 
@@ -262,6 +284,12 @@ class RigState:
     session_id: str
     #: Steps seen on the rig's samples stream since the server found it.
     steps_seen: int
+    #: Of those, steps flagged late (realtime: no fresh command before the boundary).
+    late_steps: int = 0
+    #: Watchdog trips the rig reported since its agent started.
+    watchdog_trips: int = 0
+    #: The watchdog holds the rig's safe pressure now.
+    watchdog_tripped: bool = False
 
     @property
     def id(self) -> str:
@@ -278,6 +306,9 @@ class RigState:
             holder=m.holder,
             session_id=m.session_id,
             steps_seen=m.steps_seen,
+            late_steps=m.late_steps,
+            watchdog_trips=m.watchdog_trips,
+            watchdog_tripped=m.watchdog_tripped,
         )
 
 
@@ -320,6 +351,11 @@ class Samples:
     skipped: int = 0
     #: Names of the M columns, when the client knows the rig (else empty).
     sensor_names: Tuple[str, ...] = ()
+    #: The server's wall-clock time when it received these samples, ns since the Unix
+    #: epoch (0 when not streamed); compare with ``time.time_ns()`` for the latency.
+    server_time_unix_ns: int = 0
+    #: Samples left out before this one because of ``max_rate_hz``.
+    decimated: int = 0
 
     def sensor(self, name: str) -> FloatArray:
         """The L sub-samples of sensor ``name`` (needs :attr:`sensor_names`)."""
@@ -331,7 +367,13 @@ class Samples:
 
     @classmethod
     def from_proto(
-        cls, m: rig_pb2.StepSamples, rig_id: str = "", skipped: int = 0, sensor_names: Tuple[str, ...] = ()
+        cls,
+        m: rig_pb2.StepSamples,
+        rig_id: str = "",
+        skipped: int = 0,
+        sensor_names: Tuple[str, ...] = (),
+        server_time_unix_ns: int = 0,
+        decimated: int = 0,
     ) -> Samples:
         """From ``pamrc.v1.StepSamples``."""
         values = _array(m.values)
@@ -353,6 +395,8 @@ class Samples:
             epoch=m.epoch,
             skipped=skipped,
             sensor_names=names,
+            server_time_unix_ns=server_time_unix_ns,
+            decimated=decimated,
         )
 
 
@@ -387,6 +431,12 @@ class SessionInfo:
     queued_phases: int
     clamp_min_mpa: float
     clamp_max_mpa: float
+    #: Label of the running phase; empty when idle.
+    phase: str = ""
+    #: Kind of the running phase (``UNSPECIFIED`` when idle).
+    phase_kind: PhaseKind = PhaseKind.UNSPECIFIED
+    #: The last fit of the readout, if any.
+    last_train: Optional[TrainResult] = None
 
     @classmethod
     def from_proto(cls, m: pb.SessionInfo) -> SessionInfo:
@@ -408,6 +458,9 @@ class SessionInfo:
             queued_phases=m.queued_phases,
             clamp_min_mpa=m.clamp_min_mpa,
             clamp_max_mpa=m.clamp_max_mpa,
+            phase=m.phase,
+            phase_kind=_enum(PhaseKind, m.phase_kind),
+            last_train=TrainResult.from_proto(m.last_train) if m.HasField("last_train") else None,
         )
 
 
@@ -464,6 +517,35 @@ class PhaseResult:
 
 
 @dataclass(frozen=True)
+class SessionChange:
+    """A session changed (``pamrc.v1.SessionChange``, from ``Client.watch_sessions``)."""
+
+    kind: SessionChangeKind
+    #: The session after the change.
+    session: SessionInfo
+    #: The session's step count when it changed.
+    step: int
+    #: PHASE_ENDED: the phase's result.
+    result: Optional[PhaseResult]
+    #: FAILED, STOPPED: why.
+    detail: str
+    #: The server's wall-clock time of the change, ns since the Unix epoch.
+    server_time_unix_ns: int
+
+    @classmethod
+    def from_proto(cls, m: pb.SessionChange) -> SessionChange:
+        """From ``pamrc.v1.SessionChange``."""
+        return cls(
+            kind=_enum(SessionChangeKind, m.kind),
+            session=SessionInfo.from_proto(m.session),
+            step=m.step,
+            result=PhaseResult.from_proto(m.result) if m.HasField("result") else None,
+            detail=m.detail,
+            server_time_unix_ns=m.server_time_unix_ns,
+        )
+
+
+@dataclass(frozen=True)
 class RunResult:
     """Answer to queuing phases (``pamrc.v1.RunResponse``)."""
 
@@ -506,6 +588,12 @@ class StepEvent:
     samples: Tuple[Samples, ...]
     #: Steps this observer missed since its previous event.
     skipped: int
+    #: The server's wall-clock time of the step, ns since the Unix epoch (0 when replayed).
+    server_time_unix_ns: int = 0
+    #: Steps left out before this one because of ``max_rate_hz``.
+    decimated: int = 0
+    #: Read back from the recording (``steps(from_step=...)``), not live.
+    replayed: bool = False
 
     @classmethod
     def from_proto(cls, m: pb.StepEvent, rig_ids: Tuple[str, ...] = ()) -> StepEvent:
@@ -525,6 +613,9 @@ class StepEvent:
             state=_array(m.state) if len(m.state) else None,
             samples=samples,
             skipped=m.skipped,
+            server_time_unix_ns=m.server_time_unix_ns,
+            decimated=m.decimated,
+            replayed=m.replayed,
         )
 
 

@@ -367,18 +367,31 @@ class Session:
         *,
         include_state: bool = False,
         include_samples: bool = False,
+        from_step: Optional[int] = None,
+        max_rate_hz: Optional[float] = None,
         idle_timeout_s: Optional[float] = None,
         timeout_s: Optional[float] = None,
     ) -> Stream[StepEvent]:
         """Every step as it happens (``Sessions.StreamSteps``): n, u_n, y_hat_n, target,
         load (numpy arrays, one entry per rig / output), and with ``include_state`` the
         state x_n, with ``include_samples`` each rig's L x M samples. An observer that
-        reads too slowly skips steps and is told (:attr:`StepEvent.skipped`)."""
+        reads too slowly skips steps and is told (:attr:`StepEvent.skipped`); every event
+        carries the server's time of the step (:attr:`StepEvent.server_time_unix_ns`).
+
+        ``from_step=n`` (a recording session): the recorded steps from n first
+        (:attr:`StepEvent.replayed`), then the live ones, without a gap or a duplicate and
+        without skipping. ``max_rate_hz``: the server sends at most that many live events
+        per second and counts the others in :attr:`StepEvent.decimated` (not with
+        ``from_step``)."""
         c = self._client
         rig_ids = self.rig_ids
         req = pb.StreamStepsRequest(
             session_id=self.id, include_state=bool(include_state), include_samples=bool(include_samples)
         )
+        if from_step is not None:
+            req.from_step = int(from_step)
+        if max_rate_hz is not None:
+            req.max_rate_hz = float(max_rate_hz)
         return c._stream(
             "Sessions",
             "StreamSteps",

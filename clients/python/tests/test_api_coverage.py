@@ -30,7 +30,7 @@ def test_descriptors_have_the_five_services():
     from pamrc.v1 import service_pb2
 
     assert sorted(s.full_name for s in service_pb2.DESCRIPTOR.services_by_name.values()) == sorted(SERVICES)
-    assert len(service_methods()) == 9 + 11 + 2 + 2 + 3
+    assert len(service_methods()) == 9 + 12 + 2 + 2 + 3
 
 
 def test_the_table_lists_exactly_the_rpcs_of_the_descriptors():
@@ -78,6 +78,8 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
     sess = check("/pamrc.v1.Sessions/CreateSession", client.create_session, rig0, record=True, reset_seed=1)
     check("/pamrc.v1.Sessions/GetSession", client.session, sess.id)
     check("/pamrc.v1.Sessions/ListSessions", client.sessions)
+    with check("/pamrc.v1.Sessions/WatchSessions", client.watch_sessions, idle_timeout_s=STREAM_IDLE_S) as ws:
+        assert next(ws).kind is pamrc.SessionChangeKind.PRESENT
     check("/pamrc.v1.Sessions/Run", sess.collect, sine, 500)
     check("/pamrc.v1.Sessions/Train", sess.train)
     with check("/pamrc.v1.Sessions/StreamSteps", sess.steps, idle_timeout_s=STREAM_IDLE_S) as steps:

@@ -233,10 +233,32 @@ impl Client {
 
     /// Live samples of `rigs` (empty: all).
     pub async fn stream_samples(&self, rigs: &[&str]) -> Result<Streaming<proto::RigSamples>> {
+        self.stream_samples_at(rigs, None).await
+    }
+
+    /// Live samples of `rigs` (empty: all), at most `max_rate_hz` per second and rig (the
+    /// server leaves the others out and counts them in `RigSamples::decimated`).
+    pub async fn stream_samples_at(
+        &self,
+        rigs: &[&str],
+        max_rate_hz: Option<f64>,
+    ) -> Result<Streaming<proto::RigSamples>> {
         let r = proto::StreamSamplesRequest {
             rig_ids: rigs.iter().map(|s| s.to_string()).collect(),
+            max_rate_hz,
         };
         Ok(self.rigs.clone().stream_samples(r).await?.into_inner())
+    }
+
+    /// Session changes: the current sessions first (`PRESENT`), then every creation, phase
+    /// start and end, mode switch, stop, failure and deletion.
+    pub async fn watch_sessions(&self) -> Result<Streaming<proto::SessionChange>> {
+        Ok(self
+            .sessions
+            .clone()
+            .watch_sessions(proto::WatchSessionsRequest {})
+            .await?
+            .into_inner())
     }
 
     /// Acquires the grant of `rig` for `ttl_ms` (0 = the server's default).
@@ -568,10 +590,22 @@ impl Session {
 
     /// Every step from now on.
     pub async fn steps(&self, include_state: bool) -> Result<Streaming<proto::StepEvent>> {
+        self.steps_with(StepsOptions {
+            include_state,
+            ..StepsOptions::default()
+        })
+        .await
+    }
+
+    /// The session's steps as `options` ask: from a recorded step on (replayed, then live,
+    /// without a gap or a duplicate), or live at a bounded rate.
+    pub async fn steps_with(&self, options: StepsOptions) -> Result<Streaming<proto::StepEvent>> {
         let r = proto::StreamStepsRequest {
             session_id: self.id.clone(),
-            include_state,
-            include_samples: false,
+            include_state: options.include_state,
+            include_samples: options.include_samples,
+            from_step: options.from_step,
+            max_rate_hz: options.max_rate_hz,
         };
         Ok(self.client.sessions.clone().stream_steps(r).await?.into_inner())
     }
@@ -647,6 +681,19 @@ impl Session {
             .await?;
         Ok(())
     }
+}
+
+/// What [`Session::steps_with`] streams.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepsOptions {
+    /// Include x_n.
+    pub include_state: bool,
+    /// Include each rig's raw samples (live steps only).
+    pub include_samples: bool,
+    /// Start at this step: the recording from there, then live (the session must record).
+    pub from_step: Option<u64>,
+    /// At most this many live events per second (not with `from_step`).
+    pub max_rate_hz: Option<f64>,
 }
 
 /// Signal builders.

@@ -232,17 +232,10 @@ pub fn bifurcation(store: &RecordingStore, r: &v1::BifurcationRequest) -> ApiRes
                     .collect();
             }
             v1::BifurcationKind::Extrema => {
-                let w = &u[s..end];
-                let (mx, mn) = local_extrema(w);
-                entry.values = mx.into_iter().chain(mn).collect();
-                entry.regime = classify_oscillation(w).to_string();
-                entry.dominant_period_s = welch(w, tau).dominant_period_s();
+                entry = extrema_branches(f, &u[s..end], tau);
             }
             v1::BifurcationKind::Values => {
-                let last = if r.last_steps == 0 { 500 } else { r.last_steps as usize };
-                let w = &u[end.saturating_sub(last).max(s)..end];
-                entry.values = w.to_vec();
-                entry.regime = classify_map(w).to_string();
+                entry = values_branches(f, &u[s..end], r.last_steps);
             }
             v1::BifurcationKind::Unspecified => {
                 return Err(ApiError::InvalidArgument("kind: use MINIMA, EXTREMA or VALUES".into()));
@@ -251,4 +244,38 @@ pub fn bifurcation(store: &RecordingStore, r: &v1::BifurcationRequest) -> ApiRes
         loads.push(entry);
     }
     Ok(v1::BifurcationResponse { loads })
+}
+
+/// Steps of a window a VALUES diagram shows when the request leaves `last_steps` at 0.
+pub const DEFAULT_LAST_STEPS: usize = 500;
+
+/// EXTREMA branches of one window of constant load `load_n` (its discarded steps already
+/// dropped): the local maxima then minima of the commands `u`, the regime of the
+/// oscillation and the dominant period of its Welch spectrum (spec 4) at step `tau_s`.
+/// The dashboard's live diagram uses this too, so it equals `Analysis.Bifurcation`.
+pub fn extrema_branches(load_n: f64, u: &[f64], tau_s: f64) -> v1::LoadBranches {
+    let (mx, mn) = local_extrema(u);
+    v1::LoadBranches {
+        load_n,
+        values: mx.into_iter().chain(mn).collect(),
+        regime: classify_oscillation(u).to_string(),
+        dominant_period_s: welch(u, tau_s).dominant_period_s(),
+    }
+}
+
+/// VALUES branches of one window (discarded steps already dropped): its last `last_steps`
+/// commands (0 = [`DEFAULT_LAST_STEPS`]) and the regime of that map orbit.
+pub fn values_branches(load_n: f64, u: &[f64], last_steps: u64) -> v1::LoadBranches {
+    let last = if last_steps == 0 {
+        DEFAULT_LAST_STEPS
+    } else {
+        usize::try_from(last_steps).unwrap_or(usize::MAX)
+    };
+    let w = &u[u.len().saturating_sub(last)..];
+    v1::LoadBranches {
+        load_n,
+        values: w.to_vec(),
+        regime: classify_map(w).to_string(),
+        dominant_period_s: None,
+    }
 }

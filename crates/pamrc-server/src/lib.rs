@@ -9,6 +9,10 @@
 //! - [`recording`]: Parquet parts + manifest per recording; crash-safe.
 //! - [`analysis`]: IPC and bifurcation diagrams of recordings.
 //! - [`services`]: the tonic services (Rigs, Sessions, Readouts, Analysis, Recordings).
+//! - [`streams`]: rate limits of streams and `StreamSteps` replayed from a recording.
+//! - [`metrics`]: `/metrics` (Prometheus text format) and the tower layer counting RPCs.
+//! - [`web`]: the dashboard (`pamrc serve --http`): axum on the same runtime, pages and
+//!   assets embedded in the binary, live frames over server-sent events.
 //! - [`convert`]: validated proto → domain conversions at the edge.
 //! - [`error`]: the one mapping of errors to gRPC status codes.
 //!
@@ -19,12 +23,16 @@
 pub mod analysis;
 pub mod convert;
 pub mod error;
+pub mod metrics;
 pub mod recording;
 pub mod rigs;
 pub mod services;
 pub mod sessions;
+pub mod streams;
+pub mod web;
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::net::TcpListener;
@@ -82,6 +90,7 @@ impl Default for ServerConfig {
 /// The parts of a running server.
 struct Parts {
     api: services::Api,
+    rates: Arc<metrics::RateMeter>,
     _agent: Option<RigAgent>,
 }
 
@@ -119,13 +128,18 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
     }
     let store = recording::RecordingStore::open(&config.data_dir)?;
     let sessions = sessions::SessionHub::new(rigs.clone(), store.clone());
+    let shutdown = CancellationToken::new();
+    let rates = metrics::RateMeter::start(sessions.clone(), shutdown.clone());
+    let metrics = metrics::Metrics::new(&sessions, &rigs, &rates);
     Ok(Parts {
         api: services::Api {
             rigs,
             sessions,
             store,
-            shutdown: CancellationToken::new(),
+            shutdown,
+            metrics,
         },
+        rates,
         _agent: agent,
     })
 }
@@ -133,6 +147,7 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
 /// A started server: rigs discovered, embedded rigs up, recordings opened; not yet serving.
 pub struct Server {
     parts: Parts,
+    http: Option<TcpListener>,
 }
 
 impl Server {
@@ -142,7 +157,14 @@ impl Server {
         let parts = tokio::task::spawn_blocking(move || build(&config))
             .await
             .map_err(|e| ApiError::Internal(format!("server start failed: {e}")))??;
-        Ok(Self { parts })
+        Ok(Self { parts, http: None })
+    }
+
+    /// Also serves the dashboard, `/metrics` and `/healthz` on `listener` (HTTP/1.1), on
+    /// the same runtime and from the same hubs as the gRPC API.
+    pub fn with_http(mut self, listener: TcpListener) -> Self {
+        self.http = Some(listener);
+        self
     }
 
     /// Ids of the rigs seen now.
@@ -155,6 +177,12 @@ impl Server {
     pub async fn serve(self, listener: TcpListener, shutdown: CancellationToken) -> ApiResult<()> {
         let parts = self.parts;
         let api = parts.api.clone();
+        // The dashboard stops with the server, or when the gRPC server ends by itself.
+        let web_stop = shutdown.child_token();
+        let web = self.http.map(|listener| {
+            let state = web::WebState::new(api.clone(), parts.rates.clone());
+            tokio::spawn(web::serve(listener, state, web_stop.clone()))
+        });
         let (health_reporter, health) = tonic_health::server::health_reporter();
         health_reporter
             .set_serving::<v1::sessions_server::SessionsServer<services::Api>>()
@@ -191,6 +219,7 @@ impl Server {
         let max = MAX_MESSAGE_BYTES;
         let serving = tonic::transport::Server::builder()
             .http2_keepalive_interval(Some(KEEPALIVE))
+            .layer(metrics::RpcMetricsLayer(api.metrics.clone()))
             .add_service(health)
             .add_service(reflection)
             .add_service(v1::rigs_server::RigsServer::new(api.clone()).max_decoding_message_size(max))
@@ -219,6 +248,15 @@ impl Server {
             // The server ended by itself (a transport error): nothing will cancel the
             // token, so the waiting task goes; the sessions stop below.
             stopping.abort();
+        }
+        web_stop.cancel();
+        if let Some(web) = web {
+            // Its streams end on the token; its own drain is bounded.
+            match web.await {
+                Ok(Err(e)) => tracing::warn!("dashboard: {e}"),
+                Err(e) => tracing::warn!("dashboard task: {e}"),
+                Ok(Ok(())) => {}
+            }
         }
         let sessions = api.sessions.clone();
         let rigs = api.rigs.clone();

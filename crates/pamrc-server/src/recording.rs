@@ -30,6 +30,9 @@ use serde::{Deserialize, Serialize};
 use super::error::{ApiError, ApiResult};
 use pamrc_proto::v1;
 
+mod replay;
+pub use replay::{ReplayCursor, Replayed};
+
 /// Rows are flushed to a new part at least this often.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 /// A part is also flushed when it holds this many rows.

@@ -5,6 +5,8 @@
 //! One owner: [`RigHub`] holds all of it behind one lock that is never held across a
 //! network call; blocking calls (connect, step, reset) run on the caller's blocking thread.
 
+pub mod status;
+
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
@@ -34,12 +36,26 @@ const INFO_TIMEOUT: Duration = Duration::from_secs(2);
 /// How often the discovery thread checks for shutdown.
 const DISCOVERY_POLL: Duration = Duration::from_millis(100);
 
+/// A rig's samples as the server received them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimedSamples {
+    /// What the rig sent.
+    pub samples: v1::StepSamples,
+    /// The server's wall-clock time of reception, ns since the Unix epoch.
+    pub server_time_unix_ns: u64,
+}
+
 struct Telemetry {
     steps: AtomicU64,
     /// The rig's next step index (the last seen seq + 1; 0 after a reset).
     next_seq: AtomicU64,
     load_bits: AtomicU64,
-    tx: broadcast::Sender<Arc<v1::StepSamples>>,
+    tx: broadcast::Sender<Arc<TimedSamples>>,
+    /// Steps seen flagged late.
+    late: AtomicU64,
+    /// From the rig's status: watchdog trips so far, and whether it holds its safe pressure.
+    watchdog_trips: AtomicU64,
+    watchdog_tripped: AtomicBool,
 }
 
 struct Grant {
@@ -56,6 +72,7 @@ struct Entry {
     online: bool,
     telemetry: Arc<Telemetry>,
     _samples: Option<Subscriber<()>>,
+    _status: Option<Subscriber<()>>,
     grant: Option<Grant>,
     session_id: Option<String>,
     /// The leased handle, while no session has it.
@@ -96,6 +113,9 @@ impl Entry {
             holder: self.holder(now).unwrap_or_default().to_string(),
             session_id: self.session_id.clone().unwrap_or_default(),
             steps_seen: self.telemetry.steps.load(Ordering::Relaxed),
+            late_steps: self.telemetry.late.load(Ordering::Relaxed),
+            watchdog_trips: self.telemetry.watchdog_trips.load(Ordering::Relaxed),
+            watchdog_tripped: self.telemetry.watchdog_tripped.load(Ordering::Relaxed),
         }
     }
 }
@@ -179,12 +199,22 @@ impl RigHub {
                 next_seq: AtomicU64::new(0),
                 load_bits: AtomicU64::new(f64::NAN.to_bits()),
                 tx: broadcast::channel(SAMPLES_BUFFER).0,
+                late: AtomicU64::new(0),
+                watchdog_trips: AtomicU64::new(0),
+                watchdog_tripped: AtomicBool::new(false),
             })
         });
         let subscriber = match self.subscribe_samples_zenoh(id, telemetry.clone()) {
             Ok(s) => Some(s),
             Err(e) => {
                 tracing::warn!(rig = id, "cannot subscribe to samples: {e}");
+                None
+            }
+        };
+        let status = match self.subscribe_status_zenoh(id, telemetry.clone()) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                tracing::warn!(rig = id, "cannot subscribe to status: {e}");
                 None
             }
         };
@@ -196,6 +226,7 @@ impl RigHub {
                 online: true,
                 telemetry,
                 _samples: None,
+                _status: None,
                 grant: None,
                 session_id: None,
                 controller: None,
@@ -204,6 +235,7 @@ impl RigHub {
             entry.descriptor = descriptor;
             entry.online = true;
             entry._samples = subscriber;
+            entry._status = status;
             entry.state(id, now)
         };
         tracing::info!(rig = id, "rig appeared");
@@ -217,6 +249,7 @@ impl RigHub {
             let Some(entry) = rigs.get_mut(id) else { return };
             entry.online = false;
             entry._samples = None;
+            entry._status = None;
             // The lease is gone with the rig.
             entry.controller = None;
             entry.state(id, now)
@@ -233,10 +266,17 @@ impl RigHub {
                 let Ok(msg) = proto::decode::<v1::StepSamples>("StepSamples", &sample.payload().to_bytes()) else {
                     return;
                 };
+                let server_time_unix_ns = crate::sessions::changes::unix_now_ns();
                 t.steps.fetch_add(1, Ordering::Relaxed);
+                if msg.late {
+                    t.late.fetch_add(1, Ordering::Relaxed);
+                }
                 t.next_seq.store(msg.seq + 1, Ordering::Relaxed);
                 t.load_bits.store(msg.load_n.to_bits(), Ordering::Relaxed);
-                let _ = t.tx.send(Arc::new(msg));
+                let _ = t.tx.send(Arc::new(TimedSamples {
+                    samples: msg,
+                    server_time_unix_ns,
+                }));
             })
             .wait()
             .map_err(|e| ApiError::Unavailable(format!("samples subscriber for {id}: {e}")))
@@ -276,7 +316,7 @@ impl RigHub {
     }
 
     /// The samples of rig `id` from now on.
-    pub fn samples(&self, id: &str) -> ApiResult<broadcast::Receiver<Arc<v1::StepSamples>>> {
+    pub fn samples(&self, id: &str) -> ApiResult<broadcast::Receiver<Arc<TimedSamples>>> {
         self.lock()
             .get(id)
             .map(|e| e.telemetry.tx.subscribe())

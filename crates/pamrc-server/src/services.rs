@@ -13,6 +13,7 @@ use tonic::{Request, Response, Status};
 use super::analysis;
 use super::convert;
 use super::error::{ApiError, ApiResult};
+use super::metrics::Metrics;
 use super::recording::RecordingStore;
 use super::rigs::RigHub;
 use super::sessions::{SessionHub, SessionRequest};
@@ -70,18 +71,23 @@ pub struct Api {
     pub store: RecordingStore,
     /// Cancelled when the server begins to shut down: every telemetry stream then ends.
     pub shutdown: CancellationToken,
+    /// Counters of `/metrics`.
+    pub metrics: Arc<Metrics>,
 }
 
 /// Forwards a broadcast receiver into a bounded channel until either side ends or the
 /// server shuts down (the client then gets UNAVAILABLE); `map` gets the number of events
-/// skipped since the previous one.
+/// skipped since the previous one. `stream` names the stream in `/metrics` (open streams,
+/// skipped events).
 fn forward<T: Clone + Send + 'static, U: Send + 'static>(
     mut rx: broadcast::Receiver<T>,
     tx: mpsc::Sender<Result<U, Status>>,
     shutdown: CancellationToken,
-    map: impl Fn(T, u64) -> Option<U> + Send + 'static,
+    (metrics, stream): (Arc<Metrics>, &'static str),
+    mut map: impl FnMut(T, u64) -> Option<U> + Send + 'static,
 ) {
     tokio::spawn(async move {
+        let _open = metrics.open_stream(stream);
         let mut skipped = 0u64;
         loop {
             let next = tokio::select! {
@@ -103,7 +109,10 @@ fn forward<T: Clone + Send + 'static, U: Send + 'static>(
                         skipped = 0;
                     }
                 }
-                Err(broadcast::error::RecvError::Lagged(n)) => skipped += n,
+                Err(broadcast::error::RecvError::Lagged(n)) => {
+                    skipped += n;
+                    metrics.skipped(stream, n);
+                }
                 Err(broadcast::error::RecvError::Closed) => break,
             }
         }
@@ -127,7 +136,13 @@ impl rigs_server::Rigs for Api {
                 rig: Some(rig),
             }));
         }
-        forward(changes, tx, self.shutdown.clone(), |c, _| Some(c));
+        forward(
+            changes,
+            tx,
+            self.shutdown.clone(),
+            (self.metrics.clone(), "WatchRigs"),
+            |c, _| Some(c),
+        );
         Ok(Response::new(ReceiverStream::new(rx)))
     }
 
@@ -142,18 +157,24 @@ impl rigs_server::Rigs for Api {
         } else {
             req.get_ref().rig_ids.clone()
         };
+        let min = super::streams::min_interval(req.get_ref().max_rate_hz)?;
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
         for id in ids {
             let sub = self.rigs.samples(&id)?;
+            let mut rate = super::streams::Decimator::new(min);
             forward(
                 sub,
                 tx.clone(),
                 self.shutdown.clone(),
-                move |s: Arc<v1::StepSamples>, skipped| {
+                (self.metrics.clone(), "StreamSamples"),
+                move |s: Arc<super::rigs::TimedSamples>, skipped| {
+                    let decimated = rate.admit()?;
                     Some(v1::RigSamples {
                         rig_id: id.clone(),
-                        samples: Some((*s).clone()),
+                        samples: Some(s.samples.clone()),
                         skipped,
+                        server_time_unix_ns: s.server_time_unix_ns,
+                        decimated,
                     })
                 },
             );
@@ -264,6 +285,42 @@ impl rigs_server::Rigs for Api {
 }
 
 impl Api {
+    /// `StreamSteps` with `from_step`: the recording from there, then live.
+    fn replay_steps(
+        &self,
+        r: &v1::StreamStepsRequest,
+        from: u64,
+        live: broadcast::Receiver<Arc<v1::StepEvent>>,
+        tx: mpsc::Sender<Result<v1::StepEvent, Status>>,
+    ) -> Result<(), Status> {
+        if r.max_rate_hz.is_some_and(|h| h != 0.0) {
+            return Err(Status::invalid_argument(
+                "from_step streams every step without a gap: leave max_rate_hz out",
+            ));
+        }
+        let info = self.sessions.info(&r.session_id)?;
+        if info.recording_id.is_empty() {
+            return Err(Status::failed_precondition(format!(
+                "session {} does not record, so its past steps cannot be replayed: create it with record = true, or leave from_step out for the live steps",
+                r.session_id
+            )));
+        }
+        super::streams::replay_then_live(
+            self.store.clone(),
+            info.recording_id,
+            from,
+            super::streams::StepFields {
+                include_state: r.include_state,
+                include_samples: r.include_samples,
+            },
+            live,
+            tx,
+            self.shutdown.clone(),
+            self.metrics.clone(),
+        );
+        Ok(())
+    }
+
     fn phases(
         &self,
         session: &str,
@@ -376,17 +433,58 @@ impl sessions_server::Sessions for Api {
         let r = req.into_inner();
         let sub = self.sessions.subscribe(&r.session_id)?;
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
-        forward(sub, tx, self.shutdown.clone(), move |e: Arc<v1::StepEvent>, skipped| {
-            let mut e = (*e).clone();
-            if !r.include_state {
-                e.state.clear();
-            }
-            if !r.include_samples {
-                e.samples.clear();
-            }
-            e.skipped = skipped;
-            Some(e)
-        });
+        if let Some(from) = r.from_step {
+            self.replay_steps(&r, from, sub, tx)?;
+            return Ok(Response::new(ReceiverStream::new(rx)));
+        }
+        let mut rate = super::streams::Decimator::new(super::streams::min_interval(r.max_rate_hz)?);
+        let metrics = (self.metrics.clone(), "StreamSteps");
+        forward(
+            sub,
+            tx,
+            self.shutdown.clone(),
+            metrics,
+            move |e: Arc<v1::StepEvent>, skipped| {
+                let decimated = rate.admit()?;
+                let mut e = (*e).clone();
+                e.decimated = decimated;
+                if !r.include_state {
+                    e.state.clear();
+                }
+                if !r.include_samples {
+                    e.samples.clear();
+                }
+                e.skipped = skipped;
+                Some(e)
+            },
+        );
+        Ok(Response::new(ReceiverStream::new(rx)))
+    }
+
+    type WatchSessionsStream = ReceiverStream<Result<v1::SessionChange, Status>>;
+
+    async fn watch_sessions(
+        &self,
+        _req: Request<v1::WatchSessionsRequest>,
+    ) -> Result<Response<Self::WatchSessionsStream>, Status> {
+        let (tx, rx) = mpsc::channel(STREAM_BUFFER);
+        // Subscribed before the snapshot: a change in between shows twice, never not at all.
+        let changes = self.sessions.watch();
+        for info in self.sessions.list() {
+            let _ = tx.try_send(Ok(super::sessions::changes::change(
+                v1::SessionChangeKind::Present,
+                info,
+                None,
+                String::new(),
+            )));
+        }
+        forward(
+            changes,
+            tx,
+            self.shutdown.clone(),
+            (self.metrics.clone(), "WatchSessions"),
+            |c, _| Some(c),
+        );
         Ok(Response::new(ReceiverStream::new(rx)))
     }
 

@@ -3,6 +3,9 @@
 //! that fall behind skip steps and are told how many; the loop never waits for them) and to
 //! the recorder (bounded, blocking: never dropped).
 
+pub mod changes;
+pub mod live;
+
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
@@ -152,6 +155,7 @@ struct Handle {
     info: watch::Receiver<v1::SessionInfo>,
     steps: broadcast::Sender<Arc<v1::StepEvent>>,
     thread: Option<JoinHandle<()>>,
+    diagram: watch::Receiver<Arc<live::Diagram>>,
 }
 
 /// Every session of the server.
@@ -160,6 +164,7 @@ pub struct SessionHub {
     store: RecordingStore,
     sessions: Mutex<BTreeMap<String, Handle>>,
     next: AtomicU64,
+    changes: broadcast::Sender<v1::SessionChange>,
 }
 
 impl SessionHub {
@@ -170,6 +175,7 @@ impl SessionHub {
             store,
             sessions: Mutex::new(BTreeMap::new()),
             next: AtomicU64::new(1),
+            changes: broadcast::channel(changes::CHANGES_BUFFER).0,
         })
     }
 
@@ -191,6 +197,7 @@ impl SessionHub {
                 let (info_tx, info_rx) = watch::channel(v1::SessionInfo::default());
                 let (steps, _) = broadcast::channel(STEP_BUFFER);
                 let (tx, rx) = mpsc::channel();
+                let (live, diagram) = live::LiveWindows::new(infos[0].tau_s);
                 let actor = Actor {
                     id: id.clone(),
                     owner: client.to_string(),
@@ -208,6 +215,9 @@ impl SessionHub {
                     error: String::new(),
                     closed: false,
                     hub_rigs: self.rigs.clone(),
+                    changes: self.changes.clone(),
+                    live,
+                    last_train: None,
                 };
                 actor.publish_info();
                 let info = actor.info.borrow().clone();
@@ -225,8 +235,15 @@ impl SessionHub {
                         info: info_rx,
                         steps,
                         thread: Some(thread),
+                        diagram,
                     },
                 );
+                let _ = self.changes.send(changes::change(
+                    v1::SessionChangeKind::Created,
+                    info.clone(),
+                    None,
+                    String::new(),
+                ));
                 Ok(info)
             }
             Err(e) => {
@@ -324,6 +341,16 @@ impl SessionHub {
     /// The rigs of session `id`.
     pub fn rig_infos(&self, id: &str) -> ApiResult<Vec<RigInfo>> {
         self.with(id, None, |h| Ok(h.rig_infos.clone()))
+    }
+
+    /// Session changes from now on (`Sessions.WatchSessions`).
+    pub fn watch(&self) -> broadcast::Receiver<v1::SessionChange> {
+        self.changes.subscribe()
+    }
+
+    /// The live closed-loop bifurcation diagram of session `id`.
+    pub fn diagram(&self, id: &str) -> ApiResult<watch::Receiver<Arc<live::Diagram>>> {
+        self.with(id, None, |h| Ok(h.diagram.clone()))
     }
 
     /// Step events of session `id`.
@@ -518,6 +545,9 @@ struct Actor {
     /// Whether the last step ran closed loop.
     closed: bool,
     hub_rigs: Arc<RigHub>,
+    changes: broadcast::Sender<v1::SessionChange>,
+    live: live::LiveWindows,
+    last_train: Option<v1::TrainResponse>,
 }
 
 fn phase_kind_proto(k: PhaseKind) -> v1::PhaseKind {
@@ -577,6 +607,13 @@ impl Actor {
             queued_phases: (self.queue.len() + usize::from(self.current.is_some())) as u32,
             clamp_min_mpa: cfg.clamp_mpa[0],
             clamp_max_mpa: cfg.clamp_mpa[1],
+            phase: self.current.as_ref().map(|c| c.label.to_string()).unwrap_or_default(),
+            phase_kind: self
+                .current
+                .as_ref()
+                .map_or(v1::PhaseKind::Unspecified, |c| phase_kind_proto(c.phase.spec.kind))
+                as i32,
+            last_train: self.last_train.clone(),
         };
         self.info.send_replace(info);
     }
@@ -658,6 +695,7 @@ impl Actor {
             }
             Command::Stop { reply } => {
                 self.abort_all(ApiError::FailedPrecondition(format!("session {} was stopped", self.id)));
+                self.announce(v1::SessionChangeKind::Stopped, None, "stopped by StopSession".into());
                 let _ = reply.send(());
             }
             Command::GetReadout { reply } => {
@@ -698,6 +736,7 @@ impl Actor {
                 pairs: (Vec::new(), Vec::new()),
             });
             self.publish_info();
+            self.announce(v1::SessionChangeKind::PhaseStarted, None, String::new());
         }
         let Some(cur) = self.current.as_mut() else {
             return Ok(());
@@ -725,6 +764,7 @@ impl Actor {
         self.emit(&out, kind, &label, run)?;
         if switched {
             self.publish_info();
+            self.announce(v1::SessionChangeKind::ModeSwitched, None, String::new());
         }
         if done % PROGRESS_EVERY == 0 || done == total {
             if let Some(RunState {
@@ -771,6 +811,9 @@ impl Actor {
                 state: out.state.clone(),
                 samples: out.samples.iter().map(pamrc_rig::wire::samples_to_proto).collect(),
                 skipped: 0,
+                server_time_unix_ns: changes::unix_now_ns(),
+                decimated: 0,
+                replayed: false,
             };
             if let Some(RunState {
                 sink:
@@ -799,6 +842,9 @@ impl Actor {
             if self.steps.receiver_count() > 0 {
                 let _ = self.steps.send(Arc::new(event));
             }
+        }
+        if let (Some(u), Some(load)) = (out.u_mpa.first(), out.load_n.first()) {
+            self.live.push(out.n, out.closed, *u, *load);
         }
         if let Some(rec) = &self.recorder {
             let k = self.engine.outputs();
@@ -832,6 +878,10 @@ impl Actor {
             train,
             nmse: nmse_open,
         };
+        if result.train.is_some() {
+            self.last_train = result.train.clone();
+        }
+        let announced = result.clone();
         let run = cur.phase.run;
         if let Some(state) = self.runs.get_mut(&run) {
             if let Sink::Protocol { tx, .. } = &state.sink {
@@ -845,6 +895,7 @@ impl Actor {
         // The info goes out before the waiter hears of the end, so a GetSession right after
         // a Run(wait) or a protocol's `finished` sees the phase over.
         self.publish_info();
+        self.announce(v1::SessionChangeKind::PhaseEnded, Some(announced), String::new());
         if self.runs.get(&run).is_some_and(|s| s.remaining == 0) {
             if let Some(state) = self.runs.remove(&run) {
                 self.complete_run(state, Ok(()));
@@ -883,6 +934,8 @@ impl Actor {
             None => {
                 tracing::warn!(session = %self.id, "step failed: {e}");
                 self.error = e.to_string();
+                self.publish_info();
+                self.announce(v1::SessionChangeKind::Failed, None, e.to_string());
             }
         }
         // A lost rig ends every queued run: nothing can step anymore.
@@ -897,10 +950,12 @@ impl Actor {
         tracing::warn!(session = %self.id, "phase failed: {e}");
         self.error = e.to_string();
         self.queue.retain(|q| q.run != run);
+        let detail = e.to_string();
         if let Some(state) = self.runs.remove(&run) {
             self.complete_run(state, Err(e));
         }
         self.publish_info();
+        self.announce(v1::SessionChangeKind::Failed, None, detail);
     }
 
     fn abort_all(&mut self, e: ApiError) {
@@ -923,5 +978,6 @@ impl Actor {
         let mut info = self.info.borrow().clone();
         info.state = v1::SessionStateKind::Deleted as i32;
         self.info.send_replace(info);
+        self.announce(v1::SessionChangeKind::Deleted, None, String::new());
     }
 }

@@ -1,0 +1,252 @@
+//! Server streams beyond plain forwarding: the rate limit of `max_rate_hz`
+//! ([`Decimator`]) and `Sessions.StreamSteps` from a recorded step ([`replay_then_live`]):
+//! the recorded steps first, then the live ones, without a gap or a duplicate.
+//!
+//! How the replay joins the live stream: it subscribes to the session's steps *before* it
+//! reads the recording, so every live step from then on is either still buffered in its
+//! receiver or (if the reader fell more than the buffer behind) on disk by the time it is
+//! needed; it sends each step `n` exactly once, in order, taking it from whichever holds it,
+//! and waits for the recorder (which flushes at least every second) when neither does yet.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tokio::sync::{broadcast, mpsc};
+use tokio_util::sync::CancellationToken;
+use tonic::Status;
+
+use crate::error::{ApiError, ApiResult};
+use crate::metrics::Metrics;
+use crate::recording::{RecordingStore, ReplayCursor};
+use pamrc_proto::v1;
+
+/// How long a replay waits for the recording to hold steps it needs (the recorder flushes
+/// at least every second) before it ends the stream with UNAVAILABLE.
+pub const REPLAY_WAIT: Duration = Duration::from_secs(10);
+/// Pause before the recording is read again for steps the live stream no longer holds.
+pub const REPLAY_POLL: Duration = Duration::from_millis(100);
+
+/// The least time between two events for `max_rate_hz` (absent or 0: no limit).
+pub fn min_interval(max_rate_hz: Option<f64>) -> ApiResult<Option<Duration>> {
+    match max_rate_hz {
+        None => Ok(None),
+        Some(r) if r == 0.0 => Ok(None),
+        Some(r) if r.is_finite() && r > 0.0 => Ok(Duration::try_from_secs_f64(1.0 / r).ok()),
+        Some(r) => Err(ApiError::InvalidArgument(format!(
+            "max_rate_hz must be a finite number of events per second > 0 (or 0 for no limit), got {r}"
+        ))),
+    }
+}
+
+/// Lets through at most one event per interval, counting the others.
+#[derive(Debug, Clone, Default)]
+pub struct Decimator {
+    min: Option<Duration>,
+    last: Option<Instant>,
+    left_out: u64,
+}
+
+impl Decimator {
+    /// A decimator passing at most one event per `min` (`None`: every event).
+    pub fn new(min: Option<Duration>) -> Self {
+        Self {
+            min,
+            last: None,
+            left_out: 0,
+        }
+    }
+
+    /// Whether the event arriving now goes out; if so, with the number left out before it.
+    pub fn admit(&mut self) -> Option<u64> {
+        let Some(min) = self.min else { return Some(0) };
+        let now = Instant::now();
+        if self.last.is_some_and(|t| now.duration_since(t) < min) {
+            self.left_out += 1;
+            return None;
+        }
+        self.last = Some(now);
+        Some(std::mem::take(&mut self.left_out))
+    }
+}
+
+/// What a replayed or live step carries for this stream.
+#[derive(Debug, Clone, Copy)]
+pub struct StepFields {
+    /// Keep x_n.
+    pub include_state: bool,
+    /// Keep the raw samples (live steps only: recordings do not keep all their fields).
+    pub include_samples: bool,
+}
+
+impl StepFields {
+    fn live(&self, e: &v1::StepEvent) -> v1::StepEvent {
+        let mut e = e.clone();
+        if !self.include_state {
+            e.state.clear();
+        }
+        if !self.include_samples {
+            e.samples.clear();
+        }
+        e.skipped = 0;
+        e
+    }
+}
+
+/// Sends `item` unless the server shuts down first; false when the stream is over.
+async fn send(tx: &mpsc::Sender<Result<v1::StepEvent, Status>>, item: v1::StepEvent, stop: &CancellationToken) -> bool {
+    tokio::select! {
+        r = tx.send(Ok(item)) => r.is_ok(),
+        () = stop.cancelled() => false,
+    }
+}
+
+/// Streams the steps `n >= from` of a session recorded as `recording_id`: those already on
+/// disk from the recording, then the live ones from `live` (subscribed before this call),
+/// each exactly once and in order. Ends when the session ends and its recording is read to
+/// the end, when the client leaves, or at shutdown (UNAVAILABLE).
+#[allow(clippy::too_many_arguments)]
+pub fn replay_then_live(
+    store: RecordingStore,
+    recording_id: String,
+    from: u64,
+    fields: StepFields,
+    mut live: broadcast::Receiver<Arc<v1::StepEvent>>,
+    tx: mpsc::Sender<Result<v1::StepEvent, Status>>,
+    shutdown: CancellationToken,
+    metrics: Arc<Metrics>,
+) {
+    tokio::spawn(async move {
+        let _open = metrics.open_stream("StreamSteps");
+        let mut next = from;
+        let mut cursor = ReplayCursor::default();
+        // A live step that came before the recording held the steps leading to it.
+        let mut held: Option<Arc<v1::StepEvent>> = None;
+        let mut stalled_since: Option<Instant> = None;
+        loop {
+            let before = next;
+            // 1. What the recording holds from `next` on.
+            let (s, id, c) = (store.clone(), recording_id.clone(), cursor.clone());
+            let read = tokio::task::spawn_blocking(move || {
+                let mut c = c;
+                s.replay(&id, next, fields.include_state, &mut c).map(|r| (r, c))
+            })
+            .await;
+            let replayed = match read {
+                Ok(Ok((r, c))) => {
+                    cursor = c;
+                    r
+                }
+                Ok(Err(e)) => {
+                    let _ = tx.send(Err(e.into())).await;
+                    return;
+                }
+                Err(e) => {
+                    let _ = tx
+                        .send(Err(Status::internal(format!("reading the recording failed: {e}"))))
+                        .await;
+                    return;
+                }
+            };
+            for e in replayed.events {
+                if e.n < next {
+                    continue;
+                }
+                next = e.n + 1;
+                if !send(&tx, e, &shutdown).await {
+                    return farewell(&tx, &shutdown).await;
+                }
+            }
+            if replayed.finished {
+                // The session is over and its recording read to the end.
+                return;
+            }
+            // 2. Live steps, from `next` on.
+            if let Some(h) = held.take() {
+                if h.n == next {
+                    next += 1;
+                    if !send(&tx, fields.live(&h), &shutdown).await {
+                        return farewell(&tx, &shutdown).await;
+                    }
+                } else if h.n > next {
+                    held = Some(h);
+                }
+            }
+            if held.is_none() {
+                loop {
+                    let r = tokio::select! {
+                        r = live.recv() => r,
+                        () = shutdown.cancelled() => return farewell(&tx, &shutdown).await,
+                    };
+                    match r {
+                        Ok(e) if e.n < next => {}
+                        Ok(e) if e.n == next => {
+                            next += 1;
+                            if !send(&tx, fields.live(&e), &shutdown).await {
+                                return farewell(&tx, &shutdown).await;
+                            }
+                        }
+                        // Steps between `next` and this one are not on disk yet.
+                        Ok(e) => {
+                            held = Some(e);
+                            break;
+                        }
+                        // Too slow for the live buffer, or the session ended: the recording
+                        // has (or will have) what was missed.
+                        Err(broadcast::error::RecvError::Lagged(_)) | Err(broadcast::error::RecvError::Closed) => break,
+                    }
+                }
+            }
+            // 3. Wait for the recorder, within bounds.
+            if next > before {
+                stalled_since = None;
+            } else if stalled_since.get_or_insert_with(Instant::now).elapsed() > REPLAY_WAIT {
+                let _ = tx
+                    .send(Err(Status::unavailable(format!(
+                        "step {next} of the session reached neither the live stream nor the recording within {REPLAY_WAIT:?}"
+                    ))))
+                    .await;
+                return;
+            }
+            tokio::select! {
+                () = tokio::time::sleep(REPLAY_POLL) => {}
+                () = shutdown.cancelled() => return farewell(&tx, &shutdown).await,
+            }
+        }
+    });
+}
+
+/// Ends the stream with UNAVAILABLE at shutdown (within a second; nothing if the client left).
+async fn farewell(tx: &mpsc::Sender<Result<v1::StepEvent, Status>>, shutdown: &CancellationToken) {
+    if shutdown.is_cancelled() {
+        let bye = tx.send(Err(Status::unavailable("the server is shutting down")));
+        let _ = tokio::time::timeout(Duration::from_secs(1), bye).await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn max_rate_is_validated_and_zero_means_no_limit() {
+        assert_eq!(min_interval(None).unwrap(), None);
+        assert_eq!(min_interval(Some(0.0)).unwrap(), None);
+        assert_eq!(min_interval(Some(4.0)).unwrap(), Some(Duration::from_millis(250)));
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let e = min_interval(Some(bad)).unwrap_err().to_string();
+            assert!(e.contains("max_rate_hz"), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_decimator_counts_what_it_leaves_out() {
+        let mut d = Decimator::new(Some(Duration::from_secs(3600)));
+        assert_eq!(d.admit(), Some(0));
+        assert_eq!(d.admit(), None);
+        assert_eq!(d.admit(), None);
+        d.last = Some(Instant::now() - Duration::from_secs(3601));
+        assert_eq!(d.admit(), Some(2));
+        let mut all = Decimator::new(None);
+        assert!((0..10).all(|_| all.admit() == Some(0)));
+    }
+}

@@ -1,0 +1,267 @@
+//! The dashboard's JSON handlers and `/metrics`, `/healthz`. Thin: each reads a hub or the
+//! recording store (blocking reads on `spawn_blocking`) and answers JSON; errors are one
+//! [`WebError`] with the status and a message that says what to do.
+
+use std::sync::Arc;
+
+use axum::body::Body;
+use axum::extract::{Path, Query, State};
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::Deserialize;
+
+use super::dto;
+use super::limits::DEFAULT_DISCARD_STEPS;
+use super::WebState;
+use crate::analysis;
+use crate::error::ApiError;
+use pamrc_proto::v1;
+
+/// An error answer: status and message (JSON `{"error": "..."}`).
+#[derive(Debug)]
+pub struct WebError {
+    status: StatusCode,
+    message: String,
+}
+
+impl WebError {
+    /// 404.
+    pub fn not_found(message: String) -> Self {
+        Self {
+            status: StatusCode::NOT_FOUND,
+            message,
+        }
+    }
+
+    /// 400.
+    pub fn bad_request(message: String) -> Self {
+        Self {
+            status: StatusCode::BAD_REQUEST,
+            message,
+        }
+    }
+
+    /// 403.
+    pub fn forbidden(message: String) -> Self {
+        Self {
+            status: StatusCode::FORBIDDEN,
+            message,
+        }
+    }
+
+    /// 409.
+    pub fn conflict(message: String) -> Self {
+        Self {
+            status: StatusCode::CONFLICT,
+            message,
+        }
+    }
+
+    /// 503 (a limit of the dashboard).
+    pub fn busy(message: String) -> Self {
+        Self {
+            status: StatusCode::SERVICE_UNAVAILABLE,
+            message,
+        }
+    }
+}
+
+impl IntoResponse for WebError {
+    fn into_response(self) -> Response {
+        (self.status, Json(serde_json::json!({ "error": self.message }))).into_response()
+    }
+}
+
+/// The one mapping of server errors to HTTP statuses.
+pub fn web_error(e: ApiError) -> WebError {
+    #[allow(unreachable_patterns, reason = "ApiError may gain variants")]
+    let status = match &e {
+        ApiError::InvalidArgument(_) => StatusCode::BAD_REQUEST,
+        ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+        ApiError::FailedPrecondition(_) => StatusCode::CONFLICT,
+        ApiError::PermissionDenied(_) => StatusCode::FORBIDDEN,
+        ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+        ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        _ => StatusCode::INTERNAL_SERVER_ERROR,
+    };
+    WebError {
+        status,
+        message: e.to_string(),
+    }
+}
+
+async fn blocking<T: Send + 'static>(f: impl FnOnce() -> Result<T, ApiError> + Send + 'static) -> Result<T, WebError> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| WebError {
+            status: StatusCode::INTERNAL_SERVER_ERROR,
+            message: format!("worker failed: {e}"),
+        })?
+        .map_err(web_error)
+}
+
+/// A session as the pages show it.
+pub fn session_dto(state: &WebState, s: &v1::SessionInfo) -> dto::Session {
+    dto::Session::of(s, state.rates.steps_per_s(&s.session_id))
+}
+
+/// The overview: rigs, sessions, the queue.
+pub fn overview_of(state: &WebState) -> dto::Overview {
+    dto::Overview {
+        rigs: state.api.rigs.list().iter().map(dto::Rig::from).collect(),
+        sessions: state
+            .api
+            .sessions
+            .list()
+            .iter()
+            .map(|s| session_dto(state, s))
+            .collect(),
+        // QUEUE (issue 13): the experiment queue's items go here once the server has one.
+        queue: None,
+        uptime_s: state.started.elapsed().as_secs_f64(),
+    }
+}
+
+/// `GET /api/overview`.
+pub async fn overview(State(state): State<Arc<WebState>>) -> Json<dto::Overview> {
+    Json(overview_of(&state))
+}
+
+/// `GET /api/rigs/{id}`.
+pub async fn rig(State(state): State<Arc<WebState>>, Path(id): Path<String>) -> Result<Json<dto::Rig>, WebError> {
+    state
+        .api
+        .rigs
+        .list()
+        .iter()
+        .find(|r| r.info.as_ref().is_some_and(|i| i.id == id))
+        .map(|r| Json(dto::Rig::from(r)))
+        .ok_or_else(|| WebError::not_found(format!("no rig `{id}`; the overview lists the rigs this server sees")))
+}
+
+/// `GET /api/sessions/{id}`.
+pub async fn session(
+    State(state): State<Arc<WebState>>,
+    Path(id): Path<String>,
+) -> Result<Json<dto::Session>, WebError> {
+    let info = state.api.sessions.info(&id).map_err(web_error)?;
+    Ok(Json(session_dto(&state, &info)))
+}
+
+/// `GET /api/recordings`: newest first.
+pub async fn recordings(State(state): State<Arc<WebState>>) -> Result<Json<Vec<dto::Recording>>, WebError> {
+    let store = state.api.store.clone();
+    let mut list: Vec<dto::Recording> = blocking(move || store.list()).await?.iter().map(Into::into).collect();
+    list.sort_by(|a, b| {
+        b.created_unix_s
+            .unwrap_or(0.0)
+            .total_cmp(&a.created_unix_s.unwrap_or(0.0))
+    });
+    Ok(Json(list))
+}
+
+/// Query of the recordings page's diagram.
+#[derive(Debug, Deserialize)]
+pub struct DiagramQuery {
+    /// "extrema" (default), "values" or "minima".
+    kind: Option<String>,
+    /// Steps discarded after each load change (default: the live diagram's).
+    discard_steps: Option<u64>,
+    /// VALUES: last steps per load.
+    last_steps: Option<u64>,
+    /// MINIMA: the sensor.
+    sensor: Option<String>,
+}
+
+/// `GET /api/recordings/{id}/bifurcation?kind=extrema&discard_steps=1000`: exactly what
+/// `Analysis.Bifurcation` answers.
+pub async fn bifurcation(
+    State(state): State<Arc<WebState>>,
+    Path(id): Path<String>,
+    Query(q): Query<DiagramQuery>,
+) -> Result<Json<serde_json::Value>, WebError> {
+    let kind = match q.kind.as_deref().unwrap_or("extrema") {
+        "extrema" => v1::BifurcationKind::Extrema,
+        "values" => v1::BifurcationKind::Values,
+        "minima" => v1::BifurcationKind::Minima,
+        other => {
+            return Err(WebError::bad_request(format!(
+                "kind `{other}`: use extrema, values or minima"
+            )))
+        }
+    };
+    let discard = q.discard_steps.unwrap_or(DEFAULT_DISCARD_STEPS);
+    let req = v1::BifurcationRequest {
+        recording_id: id,
+        kind: kind as i32,
+        sensor: q.sensor.unwrap_or_default(),
+        discard_steps: discard,
+        last_steps: q.last_steps.unwrap_or(0),
+    };
+    let store = state.api.store.clone();
+    let r = blocking(move || analysis::bifurcation(&store, &req)).await?;
+    let loads: Vec<dto::Branches> = r.loads.iter().map(Into::into).collect();
+    Ok(Json(serde_json::json!({
+        "kind": q.kind.unwrap_or_else(|| "extrema".into()),
+        "discard_steps": discard,
+        "loads": loads,
+    })))
+}
+
+/// `GET /recordings/{id}/download`: the recording as one Parquet file.
+pub async fn download(State(state): State<Arc<WebState>>, Path(id): Path<String>) -> Result<Response, WebError> {
+    let store = state.api.store.clone();
+    let name = id.clone();
+    let bytes = blocking(move || store.export(&id)).await?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/vnd.apache.parquet".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{name}.parquet\""),
+            ),
+        ],
+        Body::from(bytes),
+    )
+        .into_response())
+}
+
+/// `GET /metrics`: Prometheus text format.
+pub async fn metrics(State(state): State<Arc<WebState>>) -> Response {
+    match state.api.metrics.encode() {
+        Ok(text) => (
+            [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
+            text,
+        )
+            .into_response(),
+        Err(e) => (
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("encoding the metrics failed: {e}"),
+        )
+            .into_response(),
+    }
+}
+
+/// `GET /healthz`: 200 with the rigs online and sessions, or 503 while shutting down.
+pub async fn healthz(State(state): State<Arc<WebState>>) -> Response {
+    let rigs = state.api.rigs.list();
+    let body = serde_json::json!({
+        "status": if state.api.shutdown.is_cancelled() { "shutting down" } else { "ok" },
+        "rigs_online": rigs.iter().filter(|r| r.online).count(),
+        "rigs": rigs.len(),
+        "sessions": state.api.sessions.list().len(),
+        "uptime_s": state.started.elapsed().as_secs_f64(),
+    });
+    let status = if state.api.shutdown.is_cancelled() {
+        StatusCode::SERVICE_UNAVAILABLE
+    } else {
+        StatusCode::OK
+    };
+    (status, Json(body)).into_response()
+}
+
+/// Anything else.
+pub async fn not_found() -> WebError {
+    WebError::not_found("no such page: the dashboard starts at /".into())
+}

@@ -1,0 +1,672 @@
+// pamrc dashboard: one small app for every page (overview, rig, session, recordings,
+// recording). Data comes from /api/... (JSON) and live streams /api/.../events
+// (server-sent events, ~20 frames/s, decimated on the server). What the pages show is
+// also kept in window.__pamrc, so tests (and curious users) can read it from the console.
+'use strict';
+
+const S = (window.__pamrc = {
+  page: null,
+  connected: false,
+  frames: 0,
+  points: 0,
+  skipped: 0,
+  skippedTotal: 0,
+  lastFrame: null,
+  info: null,
+  diagram: { windows: [], open: null, last: null, revision: 0 },
+  overview: null,
+  errors: [],
+});
+
+// ----------------------------------------------------------------------------------------
+// Small helpers
+// ----------------------------------------------------------------------------------------
+
+function h(tag, attrs, ...kids) {
+  const el = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === null || v === undefined || v === false) continue;
+    if (k === 'class') el.className = v;
+    else if (k.startsWith('on')) el.addEventListener(k.slice(2), v);
+    else el.setAttribute(k, v === true ? '' : v);
+  }
+  for (const kid of kids.flat()) {
+    if (kid === null || kid === undefined || kid === false) continue;
+    el.append(kid instanceof Node ? kid : document.createTextNode(String(kid)));
+  }
+  return el;
+}
+
+const app = () => document.getElementById('app');
+const fmtInt = (n) => (n === null || n === undefined ? '–' : Number(n).toLocaleString('en-US'));
+const fmt = (x, digits = 2) => (x === null || x === undefined || !isFinite(x) ? '–' : Number(x).toFixed(digits));
+const fmtSci = (x) => (x === null || x === undefined || !isFinite(x) ? '–' : Number(x).toExponential(2));
+const pill = (text, cls) => h('span', { class: `pill ${cls || text}` }, text);
+const link = (href, text) => h('a', { href }, text);
+
+function ago(unixS) {
+  if (!unixS) return '–';
+  const d = new Date(unixS * 1000);
+  return d.toLocaleString('en-GB', { dateStyle: 'medium', timeStyle: 'medium' });
+}
+
+function setConn(on, text) {
+  S.connected = on;
+  const dot = document.getElementById('conn');
+  dot.className = 'dot ' + (on ? 'on' : 'off');
+  document.getElementById('conn-text').textContent = text;
+}
+
+async function getJSON(url) {
+  const r = await fetch(url, { headers: { accept: 'application/json' } });
+  const body = await r.json().catch(() => ({ error: `${r.status} ${r.statusText}` }));
+  if (!r.ok) throw new Error(body.error || `${r.status} ${r.statusText}`);
+  return body;
+}
+
+let WHO = { controls: false, csrf_token: null, principal: null };
+
+async function post(url, body) {
+  const r = await fetch(url, {
+    method: 'POST',
+    headers: { 'content-type': 'application/json', 'x-pamrc-csrf': WHO.csrf_token || '' },
+    body: JSON.stringify(body || {}),
+  });
+  const out = await r.json().catch(() => ({}));
+  if (!r.ok) throw new Error(out.error || `${r.status} ${r.statusText}`);
+  return out;
+}
+
+// One live stream per page; reconnects by itself (EventSource), shown in the header.
+let SOURCE = null;
+function stream(url, handlers) {
+  if (SOURCE) SOURCE.close();
+  const es = new EventSource(url);
+  SOURCE = es;
+  es.onopen = () => setConn(true, 'live');
+  es.onerror = () => setConn(false, es.readyState === EventSource.CLOSED ? 'disconnected' : 'reconnecting…');
+  for (const [name, fn] of Object.entries(handlers)) {
+    es.addEventListener(name, (ev) => {
+      try {
+        fn(JSON.parse(ev.data));
+      } catch (e) {
+        S.errors.push(String(e));
+        console.error(e);
+      }
+    });
+  }
+  return es;
+}
+
+// ----------------------------------------------------------------------------------------
+// Plots (uPlot)
+// ----------------------------------------------------------------------------------------
+
+const COLORS = { u: '#1d4ed8', y: '#ea580c', target: '#16a34a', load: '#7c3aed', p: '#0891b2' };
+
+function plotWidth(el) {
+  return Math.max(320, Math.floor(el.getBoundingClientRect().width || el.parentElement.clientWidth || 600));
+}
+
+function makePlot(el, opts, data) {
+  const p = new uPlot({ width: plotWidth(el), height: opts.height || 260, ...opts }, data, el);
+  const ro = new ResizeObserver(() => p.setSize({ width: plotWidth(el), height: opts.height || 260 }));
+  ro.observe(el);
+  return p;
+}
+
+function lineSeries(label, stroke, extra) {
+  return { label, stroke, width: 1.5, points: { show: false }, spanGaps: false, ...extra };
+}
+
+function dotSeries(label, fill, size = 4) {
+  return { label, stroke: fill, fill, paths: () => null, points: { show: true, size, fill, stroke: fill } };
+}
+
+// Points (x, y) sorted by x, as uPlot's aligned data wants them.
+function scatter(xs, ys) {
+  const idx = xs.map((_, i) => i).sort((a, b) => xs[a] - xs[b]);
+  return [idx.map((i) => xs[i]), idx.map((i) => ys[i])];
+}
+
+// A rolling buffer of columns.
+class Ring {
+  constructor(cols, max) {
+    this.cols = Array.from({ length: cols }, () => []);
+    this.max = max;
+  }
+  push(row) {
+    row.forEach((v, i) => this.cols[i].push(v));
+    const extra = this.cols[0].length - this.max;
+    if (extra > 0) this.cols.forEach((c) => c.splice(0, extra));
+  }
+  trimX(minX) {
+    let k = 0;
+    const x = this.cols[0];
+    while (k < x.length && x[k] < minX) k++;
+    if (k > 0) this.cols.forEach((c) => c.splice(0, k));
+  }
+}
+
+// ----------------------------------------------------------------------------------------
+// Overview
+// ----------------------------------------------------------------------------------------
+
+function renderOverview() {
+  const root = app();
+  root.replaceChildren(
+    h('h1', {}, 'Overview'),
+    h('p', { class: 'sub' }, 'The rigs this server sees, the sessions running on them, and who holds what. Updates live.'),
+    h('div', { class: 'grid stats', id: 'ov-stats' }),
+    h('div', { class: 'card' }, h('h2', {}, 'Rigs'), h('div', { id: 'ov-rigs' })),
+    h('div', { class: 'card' }, h('h2', {}, 'Sessions'), h('div', { id: 'ov-sessions' })),
+    // QUEUE (issue 13): the experiment queue's table goes here once the server has a queue.
+    h(
+      'div',
+      { class: 'card', id: 'ov-queue' },
+      h('h2', {}, 'Queue'),
+      h('div', { class: 'placeholder' }, 'This server has no experiment queue yet: sessions run as soon as a client starts them.'),
+    ),
+  );
+  stream('/api/overview/events', { overview: drawOverview });
+}
+
+function drawOverview(o) {
+  S.overview = o;
+  const online = o.rigs.filter((r) => r.online).length;
+  const running = o.sessions.filter((s) => s.state === 'running').length;
+  const stat = (k, v) => h('div', { class: 'stat' }, h('div', { class: 'k' }, k), h('div', { class: 'v' }, v));
+  document.getElementById('ov-stats').replaceChildren(
+    stat('Rigs online', h('span', {}, `${online}`, h('small', {}, ` / ${o.rigs.length}`))),
+    stat('Sessions', h('span', {}, `${o.sessions.length}`, h('small', {}, ` (${running} running)`))),
+    stat('Steps/s (all sessions)', fmtInt(Math.round(o.sessions.reduce((a, s) => a + (s.steps_per_s || 0), 0)))),
+    stat('Up', `${Math.floor(o.uptime_s / 60)} min`),
+  );
+  const rigRows = o.rigs.map((r) =>
+    h(
+      'tr',
+      { 'data-rig': r.id },
+      h('td', {}, link(`/rigs/${encodeURIComponent(r.id)}`, r.id)),
+      h('td', {}, `${r.kind}, ${r.timing}`),
+      h('td', {}, pill(r.online ? 'online' : 'offline')),
+      h('td', {}, r.holder || h('span', { class: 'muted' }, 'free')),
+      h('td', {}, r.session_id ? link(`/sessions/${encodeURIComponent(r.session_id)}`, r.session_id) : h('span', { class: 'muted' }, '–')),
+      h('td', { class: 'num' }, fmt(r.load_n, 1)),
+      h('td', { class: 'num' }, fmtInt(r.steps_seen)),
+      h('td', { class: 'num' }, fmtInt(r.late_steps)),
+      h('td', {}, r.watchdog_tripped ? pill('tripped', 'failed') : `${fmtInt(r.watchdog_trips)} trips`),
+    ),
+  );
+  document.getElementById('ov-rigs').replaceChildren(
+    o.rigs.length
+      ? h(
+          'table',
+          {},
+          h('thead', {}, h('tr', {}, ['Rig', 'Kind', 'Status', 'Holder', 'Session'].map((t) => h('th', {}, t)), ['Load (N)', 'Steps seen', 'Late steps'].map((t) => h('th', { class: 'num' }, t)), h('th', {}, 'Watchdog'))),
+          h('tbody', {}, rigRows),
+        )
+      : h('div', { class: 'empty' }, 'No rig yet. Start the server with --sim N, or a rig agent (pamrc rig sim).'),
+  );
+  const sessRows = o.sessions.map((s) =>
+    h(
+      'tr',
+      { 'data-session': s.id },
+      h('td', {}, link(`/sessions/${encodeURIComponent(s.id)}`, s.id)),
+      h('td', {}, s.owner),
+      h('td', {}, s.rig_ids.join(', ')),
+      h('td', {}, pill(s.state)),
+      h('td', {}, pill(s.mode)),
+      h('td', {}, s.phase || h('span', { class: 'muted' }, '–')),
+      h('td', { class: 'num' }, fmtInt(s.steps)),
+      h('td', { class: 'num' }, s.steps_per_s === null ? '–' : fmtInt(Math.round(s.steps_per_s))),
+      h('td', {}, s.recording_id ? link(`/recordings/${encodeURIComponent(s.recording_id)}`, s.recording_id) : h('span', { class: 'muted' }, 'not recorded')),
+    ),
+  );
+  document.getElementById('ov-sessions').replaceChildren(
+    o.sessions.length
+      ? h(
+          'table',
+          {},
+          h('thead', {}, h('tr', {}, ['Session', 'Owner', 'Rigs', 'State', 'Mode', 'Phase'].map((t) => h('th', {}, t)), ['Steps', 'Steps/s'].map((t) => h('th', { class: 'num' }, t)), h('th', {}, 'Recording'))),
+          h('tbody', {}, sessRows),
+        )
+      : h('div', { class: 'empty' }, 'No session. Clients create them through the gRPC API (Python: client.create_session, or pamrc demo).'),
+  );
+}
+
+// ----------------------------------------------------------------------------------------
+// Rig
+// ----------------------------------------------------------------------------------------
+
+const RIG_WINDOW_S = 30;
+
+function renderRig(id) {
+  const root = app();
+  root.replaceChildren(
+    h('p', { class: 'sub' }, link('/', '← Overview')),
+    h('h1', {}, `Rig ${id}`, h('span', { id: 'rig-pill' })),
+    h('div', { class: 'kv', id: 'rig-kv' }),
+    h('div', { class: 'notice hidden', id: 'skip-note' }),
+    h('div', { class: 'grid two', id: 'rig-plots' }),
+  );
+  let plots = null;
+  let rings = null;
+  let info = null;
+  const build = (r) => {
+    info = r;
+    const names = [...r.sensors.map((s) => `${s.name} (${s.unit})`), 'applied pressure (MPa)'];
+    rings = names.map(() => new Ring(2, 200000));
+    const container = document.getElementById('rig-plots');
+    container.replaceChildren();
+    plots = names.map((name, i) => {
+      const el = h('div', { class: 'plot' });
+      container.append(h('div', { class: 'card' }, h('h2', {}, name), el));
+      return makePlot(
+        el,
+        {
+          height: 200,
+          scales: { x: { time: false } },
+          axes: [{ label: 't (s)' }, {}],
+          series: [{ label: 't (s)' }, i < r.sensors.length ? lineSeries(name, COLORS.u) : lineSeries(name, COLORS.p, { paths: uPlot.paths.stepped({ align: 1 }) })],
+          legend: { show: false },
+        },
+        [[], []],
+      );
+    });
+  };
+  const drawInfo = (r) => {
+    S.info = r;
+    document.getElementById('rig-pill').replaceChildren(pill(r.online ? 'online' : 'offline'));
+    const kv = (k, v) => h('span', {}, `${k} `, h('b', {}, v));
+    document.getElementById('rig-kv').replaceChildren(
+      kv('kind', `${r.kind}, ${r.timing}`),
+      kv('τ', `${r.tau_s} s`),
+      kv('L', `${r.subsamples} sub-samples`),
+      kv('pressure', `${r.pressure_limits_mpa.join('–')} MPa`),
+      kv('load', `${fmt(r.load_n, 1)} N`),
+      kv('holder', r.holder || 'free'),
+      kv('session', r.session_id || '–'),
+      kv('steps seen', fmtInt(r.steps_seen)),
+      kv('late', fmtInt(r.late_steps)),
+    );
+    if (!plots) build(r);
+  };
+  stream(`/api/rigs/${encodeURIComponent(id)}/events`, {
+    info: drawInfo,
+    samples: (m) => {
+      if (!plots) return;
+      noteSkipped(m);
+      const f = m.frame;
+      const L = info.subsamples;
+      const M = info.sensors.length;
+      for (const s of f.samples) {
+        for (let k = 0; k < L; k++) {
+          const t = s.t_s + (k * info.tau_s) / L;
+          for (let j = 0; j < M; j++) rings[j].push([t, s.values[k * M + j]]);
+        }
+        rings[M].push([s.t_s, s.applied_pressure_mpa]);
+        S.points += 1;
+      }
+      S.frames += 1;
+      S.lastFrame = f;
+      scheduleDraw(() => {
+        const tEnd = Math.max(...rings.map((r) => (r.cols[0].length ? r.cols[0][r.cols[0].length - 1] : 0)));
+        rings.forEach((r, i) => {
+          r.trimX(tEnd - RIG_WINDOW_S);
+          plots[i].setData(r.cols);
+        });
+      });
+    },
+  });
+}
+
+// ----------------------------------------------------------------------------------------
+// Session
+// ----------------------------------------------------------------------------------------
+
+const SESSION_POINTS = 4000;
+
+function noteSkipped(m) {
+  S.skipped = m.skipped;
+  S.skippedTotal = m.skipped_total;
+  const note = document.getElementById('skip-note');
+  if (!note) return;
+  if (m.skipped_total > 0) {
+    note.classList.remove('hidden');
+    note.textContent = `This page fell behind and skipped ${fmtInt(m.skipped_total)} steps in all (${fmtInt(m.skipped)} just now); the session itself never waits for it.`;
+  }
+}
+
+let drawQueued = false;
+function scheduleDraw(fn) {
+  S.pendingDraw = fn;
+  if (drawQueued) return;
+  drawQueued = true;
+  requestAnimationFrame(() => {
+    drawQueued = false;
+    const f = S.pendingDraw;
+    S.pendingDraw = null;
+    if (f) f();
+  });
+  // A hidden tab gets no animation frames: draw on a timer instead.
+  if (document.hidden) setTimeout(() => { if (S.pendingDraw) { const f = S.pendingDraw; S.pendingDraw = null; drawQueued = false; f(); } }, 250);
+}
+
+function renderSession(id) {
+  const root = app();
+  let kind = 'extrema';
+  root.replaceChildren(
+    h('p', { class: 'sub' }, link('/', '← Overview')),
+    h('h1', {}, `Session ${id}`, h('span', { id: 'ses-pills' })),
+    h('div', { class: 'kv', id: 'ses-kv' }),
+    h('div', { class: 'grid stats', id: 'ses-stats' }),
+    h('div', { class: 'notice hidden', id: 'skip-note' }),
+    h('div', { class: 'card', id: 'ses-controls-card', style: 'display:none' }, h('h2', {}, 'Controls'), h('div', { class: 'controls', id: 'ses-controls' })),
+    h('div', { class: 'card' }, h('h2', {}, 'Command u\u2099, readout \u0177\u2099 and target'), h('p', { class: 'hint' }, 'The last few thousand steps (decimated on the server). In closed loop the readout\u2019s output, clamped, is the next command.'), h('div', { class: 'plot', id: 'p-series' })),
+    h('div', { class: 'card' }, h('h2', {}, 'Load'), h('div', { class: 'plot', id: 'p-load' })),
+    h(
+      'div',
+      { class: 'card' },
+      h('div', { class: 'controls', style: 'justify-content:space-between' },
+        h('h2', {}, 'Closed-loop bifurcation diagram'),
+        h('div', { class: 'seg', id: 'kind-seg' },
+          h('button', { class: 'on', 'data-kind': 'extrema', onclick: () => setKind('extrema') }, 'local extrema'),
+          h('button', { 'data-kind': 'values', onclick: () => setKind('values') }, 'last values'))),
+      h('p', { class: 'hint', id: 'diag-hint' }, 'One column per load window of the closed loop, after its first 1,000 steps; a column appears when the load moves on (paper Fig. 7).'),
+      h('div', { class: 'plot', id: 'p-diagram' }),
+      h('h2', { style: 'margin-top:14px' }, 'Dominant period per load'),
+      h('div', { class: 'plot', id: 'p-period' }),
+    ),
+    h(
+      'div',
+      { class: 'grid two' },
+      h('div', { class: 'card' }, h('h2', { id: 'spec-title' }, 'Power spectrum of the last window'), h('div', { class: 'plot', id: 'p-spectrum' })),
+      h('div', { class: 'card' }, h('h2', { id: 'rmap-title' }, 'Return map (u\u2099, u\u2099\u208a\u2081) of the last window'), h('div', { class: 'plot', id: 'p-return' })),
+    ),
+  );
+  S.diagram = { windows: [], open: null, last: null, revision: 0 };
+  const ring = new Ring(5, SESSION_POINTS);
+  const pSeries = makePlot(document.getElementById('p-series'), {
+    height: 280,
+    scales: { x: { time: false } },
+    axes: [{ label: 'step n' }, { label: 'MPa' }],
+    series: [{ label: 'n' }, lineSeries('u\u2099 (MPa)', COLORS.u), lineSeries('\u0177\u2099', COLORS.y), lineSeries('target', COLORS.target, { dash: [4, 3] })],
+  }, [[], [], [], []]);
+  const pLoad = makePlot(document.getElementById('p-load'), {
+    height: 140,
+    scales: { x: { time: false } },
+    axes: [{ label: 'step n' }, { label: 'N' }],
+    series: [{ label: 'n' }, lineSeries('load (N)', COLORS.load)],
+    legend: { show: false },
+  }, [[], []]);
+  const pDiagram = makePlot(document.getElementById('p-diagram'), {
+    height: 320,
+    scales: { x: { time: false } },
+    axes: [{ label: 'load (N)' }, { label: 'u (MPa)' }],
+    series: [{ label: 'load (N)' }, dotSeries('u (MPa)', COLORS.u, 3)],
+    legend: { show: false },
+  }, [[], []]);
+  const pPeriod = makePlot(document.getElementById('p-period'), {
+    height: 170,
+    scales: { x: { time: false } },
+    axes: [{ label: 'load (N)' }, { label: 'period (s)' }],
+    series: [{ label: 'load (N)' }, dotSeries('dominant period (s)', COLORS.y, 6)],
+    legend: { show: false },
+  }, [[], []]);
+  const pSpec = makePlot(document.getElementById('p-spectrum'), {
+    height: 240,
+    scales: { x: { time: false }, y: { distr: 3 } },
+    axes: [{ label: 'frequency (Hz)' }, { label: 'PSD (MPa\u00b2/Hz)' }],
+    series: [{ label: 'Hz' }, lineSeries('PSD', COLORS.p)],
+    legend: { show: false },
+  }, [[], []]);
+  const pReturn = makePlot(document.getElementById('p-return'), {
+    height: 240,
+    scales: { x: { time: false } },
+    axes: [{ label: 'u\u2099 (MPa)' }, { label: 'u\u2099\u208a\u2081 (MPa)' }],
+    series: [{ label: 'u\u2099' }, dotSeries('u\u2099\u208a\u2081', COLORS.u, 3)],
+    legend: { show: false },
+  }, [[], []]);
+
+  function setKind(k) {
+    kind = k;
+    document.querySelectorAll('#kind-seg button').forEach((b) => b.classList.toggle('on', b.dataset.kind === k));
+    drawDiagram();
+  }
+
+  function drawDiagram() {
+    const d = S.diagram;
+    const cols = d.open ? [...d.windows, d.open] : d.windows;
+    const xs = [];
+    const ys = [];
+    for (const w of cols) for (const v of w[kind].values) { xs.push(w.load_n); ys.push(v); }
+    pDiagram.setData(scatter(xs, ys));
+    const per = cols.filter((w) => w.extrema.dominant_period_s !== null);
+    pPeriod.setData(scatter(per.map((w) => w.load_n), per.map((w) => w.extrema.dominant_period_s)));
+    document.getElementById('diag-hint').textContent =
+      `${d.windows.length} load window${d.windows.length === 1 ? '' : 's'} complete` +
+      (d.open ? `, the ${fmt(d.open.load_n, 1)} N window as far as it went` : '') +
+      '. One column per load window of the closed loop, after its first 1,000 steps; a column appears when the load moves on (paper Fig. 7).';
+    if (d.last) {
+      const f = d.last.frequency_hz.slice(1);
+      const p = d.last.power.slice(1).map((x) => (x > 0 ? x : null));
+      pSpec.setData([f, p]);
+      const u = d.last.u_mpa;
+      pReturn.setData(scatter(u.slice(0, -1), u.slice(1)));
+      document.getElementById('spec-title').textContent = `Power spectrum of the last window (${fmt(d.last.load_n, 1)} N)`;
+      document.getElementById('rmap-title').textContent = `Return map (u\u2099, u\u2099\u208a\u2081) at ${fmt(d.last.load_n, 1)} N`;
+    }
+  }
+
+  const drawInfo = (s) => {
+    S.info = s;
+    document.getElementById('ses-pills').replaceChildren(pill(s.state), ' ', pill(`${s.mode} loop`, s.mode));
+    const kv = (k, v) => h('span', {}, `${k} `, h('b', {}, v));
+    document.getElementById('ses-kv').replaceChildren(
+      kv('owner', s.owner),
+      kv('rigs', s.rig_ids.join(', ')),
+      kv('sensors', s.sensors.join(', ')),
+      kv('state dimension', s.state_dim),
+      kv('phase', s.phase || 'idle'),
+      kv('recording', s.recording_id || 'none'),
+      s.error ? kv('error', s.error) : null,
+    );
+    const stat = (k, v) => h('div', { class: 'stat' }, h('div', { class: 'k' }, k), h('div', { class: 'v' }, v));
+    const last = S.lastFrame;
+    const load = last && last.load.length && last.load[0].length ? last.load[0][last.load[0].length - 1] : null;
+    const nmse = s.last_train ? s.last_train.train_nmse : null;
+    document.getElementById('ses-stats').replaceChildren(
+      stat('Steps', fmtInt(s.steps)),
+      stat('Steps/s', s.steps_per_s === null ? '–' : fmtInt(Math.round(s.steps_per_s))),
+      stat('Load', h('span', {}, fmt(load, 1), h('small', {}, ' N'))),
+      stat('Training NMSE', nmse && nmse.length ? fmtSci(nmse[0]) : '–'),
+      stat('Phases queued', fmtInt(s.queued_phases)),
+    );
+    drawControls(s);
+  };
+
+  const drawControls = (s) => {
+    const card = document.getElementById('ses-controls-card');
+    if (!WHO.controls || s.state === 'deleted') { card.style.display = 'none'; return; }
+    card.style.display = '';
+    const run = async (fn) => {
+      try { await fn(); } catch (e) { alert(e.message); }
+    };
+    const running = s.state === 'running';
+    document.getElementById('ses-controls').replaceChildren(
+      h('button', { class: 'danger', disabled: !running, onclick: () => run(() => post(`/api/sessions/${encodeURIComponent(id)}/stop`)) }, 'Stop the session'),
+      h('button', { disabled: !running || s.mode === 'closed', onclick: () => run(() => post(`/api/sessions/${encodeURIComponent(id)}/mode`, { closed: true })) }, 'Close the loop'),
+      h('button', { disabled: !running || s.mode === 'open', onclick: () => run(() => post(`/api/sessions/${encodeURIComponent(id)}/mode`, { closed: false })) }, 'Open the loop'),
+      h('span', { class: 'legend-note' }, `as ${WHO.principal}`),
+    );
+  };
+
+  stream(`/api/sessions/${encodeURIComponent(id)}/events`, {
+    info: drawInfo,
+    steps: (m) => {
+      noteSkipped(m);
+      const f = m.frame;
+      S.frames += 1;
+      if (!f.n.length) return;
+      S.lastFrame = f;
+      for (let i = 0; i < f.n.length; i++) {
+        ring.push([f.n[i], f.u[0] ? f.u[0][i] : null, f.y[0] ? f.y[0][i] : null, f.target[0] ? f.target[0][i] : null, f.load[0] ? f.load[0][i] : null]);
+      }
+      S.points += f.n.length;
+      scheduleDraw(() => {
+        pSeries.setData(ring.cols.slice(0, 4));
+        pLoad.setData([ring.cols[0], ring.cols[4]]);
+      });
+    },
+    diagram: (d) => {
+      const D = S.diagram;
+      // Windows arrive once each; a reconnect resends them all.
+      for (const w of d.windows) D.windows[w.index] = w;
+      D.windows = D.windows.filter(Boolean);
+      D.open = d.open;
+      if (d.last) D.last = d.last;
+      D.revision = d.revision;
+      drawDiagram();
+    },
+    end: (e) => {
+      setConn(false, 'session ended');
+      if (SOURCE) SOURCE.close();
+      const note = document.getElementById('skip-note');
+      note.classList.remove('hidden');
+      note.textContent = `This session has ended (${e.reason}). Its recording, if any, is on the Recordings page.`;
+    },
+  });
+}
+
+// ----------------------------------------------------------------------------------------
+// Recordings
+// ----------------------------------------------------------------------------------------
+
+async function renderRecordings() {
+  const root = app();
+  root.replaceChildren(
+    h('h1', {}, 'Recordings'),
+    h('p', { class: 'sub' }, 'Every recorded session: one row per step in Parquet (readable with pandas, polars, duckdb). Newest first.'),
+    h('div', { class: 'card', id: 'rec-list' }, h('p', { class: 'muted' }, 'Loading…')),
+  );
+  setConn(true, 'up to date');
+  const load = async () => {
+    const list = await getJSON('/api/recordings');
+    S.recordings = list;
+    const rows = list.map((r) =>
+      h(
+        'tr',
+        { 'data-recording': r.id },
+        h('td', {}, link(`/recordings/${encodeURIComponent(r.id)}`, r.id)),
+        h('td', {}, r.session_id),
+        h('td', {}, r.rigs.join(', ')),
+        h('td', {}, pill(r.status)),
+        h('td', { class: 'num' }, fmtInt(r.rows)),
+        h('td', {}, ago(r.created_unix_s)),
+        h('td', {}, h('a', { href: `/recordings/${encodeURIComponent(r.id)}/download`, download: `${r.id}.parquet` }, 'Parquet')),
+      ),
+    );
+    document.getElementById('rec-list').replaceChildren(
+      list.length
+        ? h('table', {}, h('thead', {}, h('tr', {}, ['Recording', 'Session', 'Rigs', 'Status'].map((t) => h('th', {}, t)), h('th', { class: 'num' }, 'Rows'), h('th', {}, 'Created'), h('th', {}, 'Download'))), h('tbody', {}, rows))
+        : h('div', { class: 'empty' }, 'No recording yet. A session created with record = true writes one.'),
+    );
+  };
+  await load();
+  const timer = setInterval(() => { if (S.page !== 'recordings') clearInterval(timer); else load().catch(() => {}); }, 5000);
+}
+
+async function renderRecording(id) {
+  const root = app();
+  let kind = 'extrema';
+  root.replaceChildren(
+    h('p', { class: 'sub' }, link('/recordings', '← Recordings')),
+    h('h1', {}, `Recording ${id}`),
+    h('div', { class: 'kv', id: 'rc-kv' }),
+    h(
+      'div',
+      { class: 'card' },
+      h('div', { class: 'controls', style: 'justify-content:space-between' },
+        h('h2', {}, 'Bifurcation diagram'),
+        h('div', { class: 'seg', id: 'kind-seg' },
+          ...['extrema', 'values', 'minima'].map((k) => h('button', { 'data-kind': k, class: k === kind ? 'on' : '', onclick: () => show(k) }, { extrema: 'local extrema of u', values: 'last values of u', minima: 'minima of resistance' }[k])))),
+      h('p', { class: 'hint', id: 'rc-hint' }, 'Analysis.Bifurcation of the recording: closed-loop rows grouped by load, the first 1,000 steps of each load dropped.'),
+      h('div', { class: 'plot', id: 'p-rdiag' }),
+      h('h2', { style: 'margin-top:14px' }, 'Dominant period per load'),
+      h('div', { class: 'plot', id: 'p-rperiod' }),
+    ),
+    h('div', { class: 'card' }, h('h2', {}, 'Regime per load'), h('div', { id: 'rc-table' })),
+  );
+  setConn(true, 'up to date');
+  const pD = makePlot(document.getElementById('p-rdiag'), {
+    height: 340, scales: { x: { time: false } }, axes: [{ label: 'load (N)' }, { label: 'value' }],
+    series: [{ label: 'load (N)' }, dotSeries('value', COLORS.u, 3)], legend: { show: false },
+  }, [[], []]);
+  const pP = makePlot(document.getElementById('p-rperiod'), {
+    height: 170, scales: { x: { time: false } }, axes: [{ label: 'load (N)' }, { label: 'period (s)' }],
+    series: [{ label: 'load (N)' }, dotSeries('period (s)', COLORS.y, 6)], legend: { show: false },
+  }, [[], []]);
+  const rec = (await getJSON('/api/recordings')).find((r) => r.id === id);
+  if (rec) {
+    const kv = (k, v) => h('span', {}, `${k} `, h('b', {}, v));
+    document.getElementById('rc-kv').replaceChildren(
+      kv('session', rec.session_id), kv('rigs', rec.rigs.join(', ')), kv('status', rec.status), kv('rows', fmtInt(rec.rows)),
+      kv('created', ago(rec.created_unix_s)),
+      h('a', { href: `/recordings/${encodeURIComponent(id)}/download`, download: `${id}.parquet` }, 'Download Parquet'),
+    );
+  }
+  async function show(k) {
+    kind = k;
+    document.querySelectorAll('#kind-seg button').forEach((b) => b.classList.toggle('on', b.dataset.kind === k));
+    try {
+      const d = await getJSON(`/api/recordings/${encodeURIComponent(id)}/bifurcation?kind=${k}`);
+      S.recordingDiagram = d;
+      const xs = [];
+      const ys = [];
+      for (const l of d.loads) for (const v of l.values) { xs.push(l.load_n); ys.push(v); }
+      pD.setData(scatter(xs, ys));
+      const per = d.loads.filter((l) => l.dominant_period_s !== null);
+      pP.setData(scatter(per.map((l) => l.load_n), per.map((l) => l.dominant_period_s)));
+      document.getElementById('rc-table').replaceChildren(
+        d.loads.length
+          ? h('table', {}, h('thead', {}, h('tr', {}, h('th', { class: 'num' }, 'Load (N)'), h('th', {}, 'Regime'), h('th', { class: 'num' }, 'Dominant period (s)'), h('th', { class: 'num' }, 'Values'))),
+              h('tbody', {}, d.loads.map((l) => h('tr', {}, h('td', { class: 'num' }, fmt(l.load_n, 1)), h('td', {}, l.regime || '–'), h('td', { class: 'num' }, fmt(l.dominant_period_s, 3)), h('td', { class: 'num' }, l.values.length)))))
+          : h('div', { class: 'empty' }, 'No load window with enough steps (each needs more than 1,000 closed-loop steps at one load).'),
+      );
+    } catch (e) {
+      document.getElementById('rc-table').replaceChildren(h('div', { class: 'notice' }, e.message));
+    }
+  }
+  await show(kind);
+}
+
+// ----------------------------------------------------------------------------------------
+// Router
+// ----------------------------------------------------------------------------------------
+
+async function main() {
+  try {
+    WHO = await getJSON('/api/whoami');
+    document.getElementById('who').textContent = WHO.principal ? WHO.principal : 'read-only';
+  } catch (e) {
+    S.errors.push(String(e));
+  }
+  const path = decodeURIComponent(location.pathname);
+  let m;
+  let nav = null;
+  try {
+    if (path === '/') { S.page = 'overview'; nav = 'overview'; renderOverview(); }
+    else if ((m = path.match(/^\/rigs\/(.+)$/))) { S.page = 'rig'; renderRig(m[1]); }
+    else if ((m = path.match(/^\/sessions\/(.+)$/))) { S.page = 'session'; renderSession(m[1]); }
+    else if (path === '/recordings') { S.page = 'recordings'; nav = 'recordings'; await renderRecordings(); }
+    else if ((m = path.match(/^\/recordings\/(.+)$/))) { S.page = 'recording'; nav = 'recordings'; await renderRecording(m[1]); }
+    else app().replaceChildren(h('h1', {}, 'Not found'), h('p', {}, link('/', 'Back to the overview')));
+  } catch (e) {
+    S.errors.push(String(e));
+    app().replaceChildren(h('div', { class: 'notice' }, e.message));
+  }
+  document.querySelectorAll('[data-nav]').forEach((a) => a.classList.toggle('active', a.dataset.nav === nav));
+  document.title = `pamrc · ${S.page || 'dashboard'}`;
+}
+
+main();

@@ -1,0 +1,164 @@
+// End-to-end tests of the dashboard in a real headless browser (Debian's Chromium through
+// playwright-core) against a real `pamrc serve --sim 2 --http 127.0.0.1:0`, with the
+// sessions driven through the Python client (drive.py). Run by tests/run-all.sh:
+//
+//   cd tests/web && npm ci && node --test
+//
+// Screenshots go to $PAMRC_WEB_OUT (default tests/web/out/).
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { mkdirSync } from 'node:fs';
+import { join } from 'node:path';
+
+import { HERE, startServer, drive, driveLive, getJSON, browser, sseClient, sleep, until } from './lib.mjs';
+
+const OUT = process.env.PAMRC_WEB_OUT || join(HERE, 'out');
+/** The stall of the slow-client test, ms (the issue's 60 s). */
+const STALL_MS = Number(process.env.PAMRC_STALL_MS || 60_000);
+/** Steps/s measured before and after the stall, ms each. */
+const BASELINE_MS = Number(process.env.PAMRC_BASELINE_MS || 20_000);
+
+let server;
+let ctx;
+let sweep;
+
+before(async () => {
+  mkdirSync(OUT, { recursive: true });
+  server = await startServer(['--sim', '2']);
+  ctx = await browser();
+});
+
+after(async () => {
+  if (sweep && sweep.child.exitCode === null) sweep.child.kill();
+  if (ctx) await ctx.close();
+  if (server) await server.stop();
+});
+
+const pageState = (page) => page.evaluate(() => JSON.parse(JSON.stringify(window.__pamrc)));
+
+test('the overview lists both rigs', async () => {
+  const page = await ctx.newPage();
+  await page.goto(`${server.http}/`);
+  await page.waitForSelector('tr[data-rig="sim-1"]', { timeout: 10_000 });
+  const rigs = await page.$$eval('tr[data-rig]', (rows) => rows.map((r) => r.dataset.rig));
+  assert.deepEqual(rigs.sort(), ['sim-0', 'sim-1']);
+  const online = await page.$$eval('tr[data-rig] .pill.online', (p) => p.length);
+  assert.equal(online, 2, 'both rigs show as online');
+  await page.screenshot({ path: join(OUT, 'overview.png'), fullPage: true });
+  await page.close();
+});
+
+test('a protocol from the Python client shows on its session page, and the diagram equals Analysis.Bifurcation', async () => {
+  sweep = driveLive('sweep', server.grpc, 'sim-0');
+  const started = await sweep.next((l) => l.session);
+  const { session, recording } = started;
+  const page = await ctx.newPage();
+  await page.goto(`${server.http}/sessions/${session}`);
+  await page.waitForFunction(() => window.__pamrc.info && window.__pamrc.info.state === 'running', null, { timeout: 20_000 });
+
+  // At least 100 new points within 5 s, read from the page's own state.
+  await page.waitForFunction(() => window.__pamrc.points > 0, null, { timeout: 20_000 });
+  const p0 = (await pageState(page)).points;
+  await sleep(5_000);
+  const p1 = (await pageState(page)).points;
+  assert.ok(p1 - p0 >= 100, `the plot received ${p1 - p0} points in 5 s`);
+
+  // Five load windows complete: 100, 105, 110, 115, 120 N.
+  await page.waitForFunction(() => window.__pamrc.diagram.windows.length >= 5, null, { timeout: 120_000 });
+  const live = (await pageState(page)).diagram.windows.slice(0, 5);
+  // The recording holds those windows within a second (the recorder's flush interval).
+  const lastStep = live[4].first_step + live[4].steps;
+  await until('the recording to hold the five windows', async () => {
+    const recs = await getJSON(`${server.http}/api/recordings`);
+    const r = recs.find((x) => x.id === recording);
+    return r && r.rows >= lastStep;
+  }, 20_000, 200);
+  const [{ loads }] = drive('bifurcation', server.grpc, recording);
+  assert.ok(loads.length >= 5, `Analysis.Bifurcation has ${loads.length} loads`);
+  assert.deepEqual(live.map((w) => w.load_n), [100, 105, 110, 115, 120]);
+  for (let i = 0; i < 5; i++) {
+    const w = live[i];
+    const b = loads[i];
+    assert.equal(w.load_n, b.load_n, `load of column ${i}`);
+    assert.deepEqual(w.extrema.values, b.values, `values at ${b.load_n} N`);
+    assert.equal(w.extrema.regime, b.regime, `regime at ${b.load_n} N`);
+    assert.equal(w.extrema.dominant_period_s, b.dominant_period_s, `dominant period at ${b.load_n} N`);
+  }
+  // What the page drew: the five columns' points, plus the open window's if any.
+  const drawn = await page.evaluate(() => window.__pamrc.diagram.windows.slice(0, 5).reduce((a, w) => a + w.extrema.values.length, 0));
+  assert.equal(drawn, loads.slice(0, 5).reduce((a, l) => a + l.values.length, 0));
+  await page.waitForTimeout(500);
+  await page.screenshot({ path: join(OUT, 'session.png'), fullPage: true });
+  await page.close();
+});
+
+test('a paused tab and a client that stops reading for 60 s skip steps, are told, and do not slow the session', async () => {
+  // The sweep's session ends first: nothing else may compete for the CPU while we measure.
+  await sweep.next((l) => l.finished, 180_000);
+  const [{ session }] = drive('long', server.grpc, 'sim-1', '50000000');
+  const base = `${server.http}/api/sessions/${session}`;
+  await until('the long session to close its loop', async () => (await getJSON(base)).phase === 'closed-long', 60_000, 200);
+  const rate = async (ms) => {
+    const a = await getJSON(base);
+    const t0 = performance.now();
+    await sleep(ms);
+    const b = await getJSON(base);
+    return (b.steps - a.steps) / ((performance.now() - t0) / 1000);
+  };
+  // A healthy live client throughout: the baseline is a watched session.
+  const healthy = sseClient(server.http, `/api/sessions/${session}/events`);
+  await until('frames on the healthy client', () => healthy.state.frames.length > 5, 10_000);
+  const before = await rate(BASELINE_MS);
+
+  // The stalled ones: a tab whose JavaScript is paused in the debugger, and a raw client
+  // that stops reading its socket.
+  const page = await ctx.newPage();
+  await page.goto(`${server.http}/sessions/${session}`);
+  await page.waitForFunction(() => window.__pamrc.frames > 5, null, { timeout: 20_000 });
+  const cdp = await page.context().newCDPSession(page);
+  await cdp.send('Debugger.enable');
+  const stalled = sseClient(server.http, `/api/sessions/${session}/events`);
+  await until('frames on the raw client', () => stalled.state.frames.length > 5, 10_000);
+  const seenBefore = stalled.state.frames.length;
+  stalled.pause();
+  await cdp.send('Debugger.pause');
+  const during = await rate(STALL_MS);
+  stalled.resume();
+  await cdp.send('Debugger.resume');
+  const afterRate = await rate(BASELINE_MS);
+
+  const reference = (before + afterRate) / 2;
+  const change = (during - reference) / reference;
+  console.log(`steps/s: ${before.toFixed(0)} before, ${during.toFixed(0)} during the ${STALL_MS / 1000} s stall, ${afterRate.toFixed(0)} after (${(100 * change).toFixed(2)} %)`);
+  assert.ok(Math.abs(change) <= 0.05, `steps/s changed by ${(100 * change).toFixed(2)} % during the stall`);
+
+  // Both were told how many steps they missed.
+  await until('the raw client to hear of its skipped steps', () => stalled.state.frames.slice(seenBefore).some((f) => f.skipped > 0), 20_000);
+  const told = stalled.state.frames.slice(seenBefore).find((f) => f.skipped > 0);
+  console.log(`raw client: told it skipped ${told.skipped} steps; the healthy one skipped ${healthy.state.frames.at(-1).skippedTotal}`);
+  assert.ok(told.skipped > 1000, `the stalled client missed ${told.skipped} steps`);
+  await page.waitForFunction(() => window.__pamrc.skippedTotal > 0, null, { timeout: 20_000 });
+  const st = await pageState(page);
+  console.log(`paused tab: told it skipped ${st.skippedTotal} steps`);
+  const note = await page.textContent('#skip-note');
+  assert.match(note, /skipped [\d,]+ steps/);
+  await page.screenshot({ path: join(OUT, 'session-after-stall.png'), fullPage: true });
+  await page.close();
+  healthy.close();
+  stalled.close();
+  drive('stop', server.grpc, session);
+});
+
+test('/metrics parses as Prometheus text and its step counter matches the session', async () => {
+  const done = await sweep.next((l) => l.finished, 180_000);
+  const { session } = sweep.lines.find((l) => l.session);
+  const [m] = drive('metrics', `${server.http}/metrics`, server.grpc, session);
+  assert.equal(m.counter, m.steps, 'pamrc_session_steps_total equals SessionInfo.steps');
+  assert.equal(m.steps, done.steps);
+  for (const f of ['pamrc_rpc_requests', 'pamrc_rpc_duration_seconds', 'pamrc_sessions', 'pamrc_rig_steps_seen', 'pamrc_rig_late_steps', 'pamrc_rig_watchdog_trips', 'pamrc_open_streams', 'pamrc_stream_skipped']) {
+    assert.ok(m.families.includes(f), `${f} among ${m.families}`);
+  }
+  const health = await getJSON(`${server.http}/healthz`);
+  assert.equal(health.status, 'ok');
+  assert.equal(health.rigs_online, 2);
+});
