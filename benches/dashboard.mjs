@@ -37,7 +37,7 @@ function quantile(sorted, q) {
 
 const server = await startServer(['--sim', '10']);
 try {
-  const [{ session }] = drive('long', server.grpc, 'sim-0', '500000000');
+  const [{ session }] = drive('long', server.grpc, 'sim-0', '20000000');
   const base = `${server.http}/api/sessions/${session}`;
   await until('the closed loop', async () => (await getJSON(base)).phase === 'closed-long', 60_000, 200);
   await sleep(2000);

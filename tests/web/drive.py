@@ -10,6 +10,7 @@ its end. Used by ``dashboard.test.mjs`` and ``benches/dashboard.mjs``.
     python drive.py session TARGET SESSION      # GetSession: steps, state
     python drive.py metrics URL TARGET SESSION  # /metrics parsed; the session's step counter and its steps
     python drive.py stop TARGET SESSION         # StopSession
+    python drive.py delete TARGET SESSION OWNER # DeleteSession, as its owner
 """
 
 from __future__ import annotations
@@ -63,12 +64,21 @@ def sweep(target: str, rig: str) -> None:
                 return
 
 
+#: Most steps of one phase the server accepts (a day at tau = 0.1 s); longer runs queue
+#: several phases.
+MAX_PHASE_STEPS = 864_000
+
+
 def long(target: str, rig: str, steps: int) -> None:
     sine = Sine(amplitude_mpa=0.2, offset_mpa=0.3, period_s=1.2)
     with pamrc.Client(target, client_id="dashboard-load") as c:
         s = c.create_session(rig, reset_seed=11, tau_s=TAU_S, load_n=100.0)
         s.run(training(sine), wait=True)
-        s.run([Phase.closed(steps, label="closed-long")], wait=False)
+        phases = []
+        while steps > 0:
+            phases.append(Phase.closed(min(steps, MAX_PHASE_STEPS), label="closed-long"))
+            steps -= MAX_PHASE_STEPS
+        s.run(phases, wait=False)
         out(session=s.id)
 
 
@@ -95,7 +105,9 @@ def session(target: str, sid: str) -> None:
 
 
 def metrics(url: str, target: str, sid: str) -> None:
-    from prometheus_client.parser import text_string_to_metric_families
+    # The server speaks OpenMetrics (the Prometheus text format's standard successor, what
+    # the prometheus-client crate writes); its parser is the strict one (it needs `# EOF`).
+    from prometheus_client.openmetrics.parser import text_string_to_metric_families
 
     with urllib.request.urlopen(url, timeout=10) as r:
         text = r.read().decode()
@@ -116,6 +128,12 @@ def stop(target: str, sid: str) -> None:
         out(stopped=sid)
 
 
+def delete(target: str, sid: str, owner: str) -> None:
+    with pamrc.Client(target, client_id=owner) as c:
+        c.session(sid).delete()
+        out(deleted=sid)
+
+
 def main(argv: List[str]) -> int:
     cmd, *rest = argv
     if cmd == "sweep":
@@ -130,6 +148,8 @@ def main(argv: List[str]) -> int:
         metrics(*rest)
     elif cmd == "stop":
         stop(*rest)
+    elif cmd == "delete":
+        delete(*rest)
     else:
         print(__doc__, file=sys.stderr)
         return 2

@@ -34,6 +34,19 @@ use crate::rigs::RigHub;
 use crate::sessions::SessionHub;
 use pamrc_proto::v1;
 
+/// The stream kinds of `stream_skipped` and `open_streams`, present (at 0) from the start so
+/// a dashboard of the metrics sees every series before its first event.
+pub const STREAM_KINDS: &[&str] = &[
+    "WatchRigs",
+    "StreamSamples",
+    "StreamSteps",
+    "WatchSessions",
+    "dashboard_feed",
+    "dashboard_session",
+    "dashboard_rig",
+    "dashboard_overview",
+];
+
 /// How often the rate meter samples the sessions' step counts.
 pub const RATE_INTERVAL: Duration = Duration::from_secs(1);
 
@@ -78,6 +91,11 @@ impl Metrics {
             stream_skipped.clone(),
         );
         registry.register("open_streams", "Streams open now, by stream kind", open_streams.clone());
+        for kind in STREAM_KINDS {
+            let labels = vec![("stream", kind.to_string())];
+            stream_skipped.get_or_create(&labels);
+            open_streams.get_or_create(&labels);
+        }
         registry.register_collector(Box::new(HubCollector {
             sessions: Arc::downgrade(sessions),
             rigs: Arc::downgrade(rigs),

@@ -362,7 +362,7 @@ function renderSession(id) {
     h('div', { class: 'grid stats', id: 'ses-stats' }),
     h('div', { class: 'notice hidden', id: 'skip-note' }),
     h('div', { class: 'card', id: 'ses-controls-card', style: 'display:none' }, h('h2', {}, 'Controls'), h('div', { class: 'controls', id: 'ses-controls' })),
-    h('div', { class: 'card' }, h('h2', {}, 'Command u\u2099, readout \u0177\u2099 and target'), h('p', { class: 'hint' }, 'The last few thousand steps (decimated on the server). In closed loop the readout\u2019s output, clamped, is the next command.'), h('div', { class: 'plot', id: 'p-series' })),
+    h('div', { class: 'card' }, h('h2', {}, 'Command u\u2099, readout \u0177\u2099 and target'), h('p', { class: 'hint', id: 'series-hint' }, 'Waiting for steps: the plot fills as the session runs.'), h('div', { class: 'plot', id: 'p-series' })),
     h('div', { class: 'card' }, h('h2', {}, 'Load'), h('div', { class: 'plot', id: 'p-load' })),
     h(
       'div',
@@ -416,7 +416,7 @@ function renderSession(id) {
   const pSpec = makePlot(document.getElementById('p-spectrum'), {
     height: 240,
     scales: { x: { time: false }, y: { distr: 3 } },
-    axes: [{ label: 'frequency (Hz)' }, { label: 'PSD (MPa\u00b2/Hz)' }],
+    axes: [{ label: 'frequency (Hz)' }, { label: 'PSD (MPa\u00b2/Hz)', size: 70, values: (u, vals) => vals.map((v) => (v === null ? '' : Number(v).toExponential(0))) }],
     series: [{ label: 'Hz' }, lineSeries('PSD', COLORS.p)],
     legend: { show: false },
   }, [[], []]);
@@ -469,11 +469,12 @@ function renderSession(id) {
       kv('state dimension', s.state_dim),
       kv('phase', s.phase || 'idle'),
       kv('recording', s.recording_id || 'none'),
-      s.error ? kv('error', s.error) : null,
+      ...(s.error ? [kv('error', s.error)] : []),
     );
     const stat = (k, v) => h('div', { class: 'stat' }, h('div', { class: 'k' }, k), h('div', { class: 'v' }, v));
     const last = S.lastFrame;
-    const load = last && last.load.length && last.load[0].length ? last.load[0][last.load[0].length - 1] : null;
+    const lastLoad = S.diagram.open || S.diagram.windows[S.diagram.windows.length - 1];
+    const load = last && last.load.length && last.load[0].length ? last.load[0][last.load[0].length - 1] : lastLoad ? lastLoad.load_n : null;
     const nmse = s.last_train ? s.last_train.train_nmse : null;
     document.getElementById('ses-stats').replaceChildren(
       stat('Steps', fmtInt(s.steps)),
@@ -513,6 +514,9 @@ function renderSession(id) {
         ring.push([f.n[i], f.u[0] ? f.u[0][i] : null, f.y[0] ? f.y[0][i] : null, f.target[0] ? f.target[0][i] : null, f.load[0] ? f.load[0][i] : null]);
       }
       S.points += f.n.length;
+      if (S.points === f.n.length) {
+        document.getElementById('series-hint').textContent = 'The last few thousand steps since this page opened (decimated on the server). In closed loop the readout\u2019s output, clamped, is the next command.';
+      }
       scheduleDraw(() => {
         pSeries.setData(ring.cols.slice(0, 4));
         pLoad.setData([ring.cols[0], ring.cols[4]]);

@@ -40,6 +40,18 @@ class SessionStateKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     SESSION_STATE_KIND_FAILED: _ClassVar[SessionStateKind]
     SESSION_STATE_KIND_DELETED: _ClassVar[SessionStateKind]
 
+class SessionChangeKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    SESSION_CHANGE_KIND_UNSPECIFIED: _ClassVar[SessionChangeKind]
+    SESSION_CHANGE_KIND_PRESENT: _ClassVar[SessionChangeKind]
+    SESSION_CHANGE_KIND_CREATED: _ClassVar[SessionChangeKind]
+    SESSION_CHANGE_KIND_PHASE_STARTED: _ClassVar[SessionChangeKind]
+    SESSION_CHANGE_KIND_PHASE_ENDED: _ClassVar[SessionChangeKind]
+    SESSION_CHANGE_KIND_MODE_SWITCHED: _ClassVar[SessionChangeKind]
+    SESSION_CHANGE_KIND_STOPPED: _ClassVar[SessionChangeKind]
+    SESSION_CHANGE_KIND_FAILED: _ClassVar[SessionChangeKind]
+    SESSION_CHANGE_KIND_DELETED: _ClassVar[SessionChangeKind]
+
 class BifurcationKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
     BIFURCATION_KIND_UNSPECIFIED: _ClassVar[BifurcationKind]
@@ -73,6 +85,15 @@ SESSION_STATE_KIND_IDLE: SessionStateKind
 SESSION_STATE_KIND_RUNNING: SessionStateKind
 SESSION_STATE_KIND_FAILED: SessionStateKind
 SESSION_STATE_KIND_DELETED: SessionStateKind
+SESSION_CHANGE_KIND_UNSPECIFIED: SessionChangeKind
+SESSION_CHANGE_KIND_PRESENT: SessionChangeKind
+SESSION_CHANGE_KIND_CREATED: SessionChangeKind
+SESSION_CHANGE_KIND_PHASE_STARTED: SessionChangeKind
+SESSION_CHANGE_KIND_PHASE_ENDED: SessionChangeKind
+SESSION_CHANGE_KIND_MODE_SWITCHED: SessionChangeKind
+SESSION_CHANGE_KIND_STOPPED: SessionChangeKind
+SESSION_CHANGE_KIND_FAILED: SessionChangeKind
+SESSION_CHANGE_KIND_DELETED: SessionChangeKind
 BIFURCATION_KIND_UNSPECIFIED: BifurcationKind
 BIFURCATION_KIND_MINIMA: BifurcationKind
 BIFURCATION_KIND_EXTREMA: BifurcationKind
@@ -83,20 +104,26 @@ RECORDING_STATUS_COMPLETE: RecordingStatus
 RECORDING_STATUS_INTERRUPTED: RecordingStatus
 
 class RigState(_message.Message):
-    __slots__ = ("info", "online", "load_n", "holder", "session_id", "steps_seen")
+    __slots__ = ("info", "online", "load_n", "holder", "session_id", "steps_seen", "late_steps", "watchdog_trips", "watchdog_tripped")
     INFO_FIELD_NUMBER: _ClassVar[int]
     ONLINE_FIELD_NUMBER: _ClassVar[int]
     LOAD_N_FIELD_NUMBER: _ClassVar[int]
     HOLDER_FIELD_NUMBER: _ClassVar[int]
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     STEPS_SEEN_FIELD_NUMBER: _ClassVar[int]
+    LATE_STEPS_FIELD_NUMBER: _ClassVar[int]
+    WATCHDOG_TRIPS_FIELD_NUMBER: _ClassVar[int]
+    WATCHDOG_TRIPPED_FIELD_NUMBER: _ClassVar[int]
     info: _rig_pb2.RigInfo
     online: bool
     load_n: float
     holder: str
     session_id: str
     steps_seen: int
-    def __init__(self, info: _Optional[_Union[_rig_pb2.RigInfo, _Mapping]] = ..., online: _Optional[bool] = ..., load_n: _Optional[float] = ..., holder: _Optional[str] = ..., session_id: _Optional[str] = ..., steps_seen: _Optional[int] = ...) -> None: ...
+    late_steps: int
+    watchdog_trips: int
+    watchdog_tripped: bool
+    def __init__(self, info: _Optional[_Union[_rig_pb2.RigInfo, _Mapping]] = ..., online: _Optional[bool] = ..., load_n: _Optional[float] = ..., holder: _Optional[str] = ..., session_id: _Optional[str] = ..., steps_seen: _Optional[int] = ..., late_steps: _Optional[int] = ..., watchdog_trips: _Optional[int] = ..., watchdog_tripped: _Optional[bool] = ...) -> None: ...
 
 class ListRigsRequest(_message.Message):
     __slots__ = ()
@@ -121,20 +148,26 @@ class RigChange(_message.Message):
     def __init__(self, kind: _Optional[_Union[RigChangeKind, str]] = ..., rig: _Optional[_Union[RigState, _Mapping]] = ...) -> None: ...
 
 class StreamSamplesRequest(_message.Message):
-    __slots__ = ("rig_ids",)
+    __slots__ = ("rig_ids", "max_rate_hz")
     RIG_IDS_FIELD_NUMBER: _ClassVar[int]
+    MAX_RATE_HZ_FIELD_NUMBER: _ClassVar[int]
     rig_ids: _containers.RepeatedScalarFieldContainer[str]
-    def __init__(self, rig_ids: _Optional[_Iterable[str]] = ...) -> None: ...
+    max_rate_hz: float
+    def __init__(self, rig_ids: _Optional[_Iterable[str]] = ..., max_rate_hz: _Optional[float] = ...) -> None: ...
 
 class RigSamples(_message.Message):
-    __slots__ = ("rig_id", "samples", "skipped")
+    __slots__ = ("rig_id", "samples", "skipped", "server_time_unix_ns", "decimated")
     RIG_ID_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
     SKIPPED_FIELD_NUMBER: _ClassVar[int]
+    SERVER_TIME_UNIX_NS_FIELD_NUMBER: _ClassVar[int]
+    DECIMATED_FIELD_NUMBER: _ClassVar[int]
     rig_id: str
     samples: _rig_pb2.StepSamples
     skipped: int
-    def __init__(self, rig_id: _Optional[str] = ..., samples: _Optional[_Union[_rig_pb2.StepSamples, _Mapping]] = ..., skipped: _Optional[int] = ...) -> None: ...
+    server_time_unix_ns: int
+    decimated: int
+    def __init__(self, rig_id: _Optional[str] = ..., samples: _Optional[_Union[_rig_pb2.StepSamples, _Mapping]] = ..., skipped: _Optional[int] = ..., server_time_unix_ns: _Optional[int] = ..., decimated: _Optional[int] = ...) -> None: ...
 
 class SetLoadRequest(_message.Message):
     __slots__ = ("rig_id", "load_n")
@@ -378,7 +411,7 @@ class CreateSessionRequest(_message.Message):
     def __init__(self, rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., record: _Optional[bool] = ..., reset_seed: _Optional[int] = ..., tau_s: _Optional[float] = ..., load_n: _Optional[float] = ...) -> None: ...
 
 class SessionInfo(_message.Message):
-    __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa")
+    __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa", "phase", "phase_kind", "last_train")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     OWNER_FIELD_NUMBER: _ClassVar[int]
     RIG_IDS_FIELD_NUMBER: _ClassVar[int]
@@ -395,6 +428,9 @@ class SessionInfo(_message.Message):
     QUEUED_PHASES_FIELD_NUMBER: _ClassVar[int]
     CLAMP_MIN_MPA_FIELD_NUMBER: _ClassVar[int]
     CLAMP_MAX_MPA_FIELD_NUMBER: _ClassVar[int]
+    PHASE_FIELD_NUMBER: _ClassVar[int]
+    PHASE_KIND_FIELD_NUMBER: _ClassVar[int]
+    LAST_TRAIN_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     owner: str
     rig_ids: _containers.RepeatedScalarFieldContainer[str]
@@ -411,7 +447,10 @@ class SessionInfo(_message.Message):
     queued_phases: int
     clamp_min_mpa: float
     clamp_max_mpa: float
-    def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ...) -> None: ...
+    phase: str
+    phase_kind: PhaseKind
+    last_train: TrainResponse
+    def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., last_train: _Optional[_Union[TrainResponse, _Mapping]] = ...) -> None: ...
 
 class GetSessionRequest(_message.Message):
     __slots__ = ("session_id",)
@@ -499,17 +538,21 @@ class SetSessionLoadResponse(_message.Message):
     def __init__(self, from_step: _Optional[int] = ...) -> None: ...
 
 class StreamStepsRequest(_message.Message):
-    __slots__ = ("session_id", "include_state", "include_samples")
+    __slots__ = ("session_id", "include_state", "include_samples", "from_step", "max_rate_hz")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     INCLUDE_STATE_FIELD_NUMBER: _ClassVar[int]
     INCLUDE_SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    FROM_STEP_FIELD_NUMBER: _ClassVar[int]
+    MAX_RATE_HZ_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     include_state: bool
     include_samples: bool
-    def __init__(self, session_id: _Optional[str] = ..., include_state: _Optional[bool] = ..., include_samples: _Optional[bool] = ...) -> None: ...
+    from_step: int
+    max_rate_hz: float
+    def __init__(self, session_id: _Optional[str] = ..., include_state: _Optional[bool] = ..., include_samples: _Optional[bool] = ..., from_step: _Optional[int] = ..., max_rate_hz: _Optional[float] = ...) -> None: ...
 
 class StepEvent(_message.Message):
-    __slots__ = ("n", "phase", "phase_kind", "closed", "u_mpa", "y_hat", "target", "load_n", "state", "samples", "skipped")
+    __slots__ = ("n", "phase", "phase_kind", "closed", "u_mpa", "y_hat", "target", "load_n", "state", "samples", "skipped", "server_time_unix_ns", "decimated", "replayed")
     N_FIELD_NUMBER: _ClassVar[int]
     PHASE_FIELD_NUMBER: _ClassVar[int]
     PHASE_KIND_FIELD_NUMBER: _ClassVar[int]
@@ -521,6 +564,9 @@ class StepEvent(_message.Message):
     STATE_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
     SKIPPED_FIELD_NUMBER: _ClassVar[int]
+    SERVER_TIME_UNIX_NS_FIELD_NUMBER: _ClassVar[int]
+    DECIMATED_FIELD_NUMBER: _ClassVar[int]
+    REPLAYED_FIELD_NUMBER: _ClassVar[int]
     n: int
     phase: str
     phase_kind: PhaseKind
@@ -532,7 +578,30 @@ class StepEvent(_message.Message):
     state: _containers.RepeatedScalarFieldContainer[float]
     samples: _containers.RepeatedCompositeFieldContainer[_rig_pb2.StepSamples]
     skipped: int
-    def __init__(self, n: _Optional[int] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., closed: _Optional[bool] = ..., u_mpa: _Optional[_Iterable[float]] = ..., y_hat: _Optional[_Iterable[float]] = ..., target: _Optional[_Iterable[float]] = ..., load_n: _Optional[_Iterable[float]] = ..., state: _Optional[_Iterable[float]] = ..., samples: _Optional[_Iterable[_Union[_rig_pb2.StepSamples, _Mapping]]] = ..., skipped: _Optional[int] = ...) -> None: ...
+    server_time_unix_ns: int
+    decimated: int
+    replayed: bool
+    def __init__(self, n: _Optional[int] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., closed: _Optional[bool] = ..., u_mpa: _Optional[_Iterable[float]] = ..., y_hat: _Optional[_Iterable[float]] = ..., target: _Optional[_Iterable[float]] = ..., load_n: _Optional[_Iterable[float]] = ..., state: _Optional[_Iterable[float]] = ..., samples: _Optional[_Iterable[_Union[_rig_pb2.StepSamples, _Mapping]]] = ..., skipped: _Optional[int] = ..., server_time_unix_ns: _Optional[int] = ..., decimated: _Optional[int] = ..., replayed: _Optional[bool] = ...) -> None: ...
+
+class WatchSessionsRequest(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class SessionChange(_message.Message):
+    __slots__ = ("kind", "session", "step", "result", "detail", "server_time_unix_ns")
+    KIND_FIELD_NUMBER: _ClassVar[int]
+    SESSION_FIELD_NUMBER: _ClassVar[int]
+    STEP_FIELD_NUMBER: _ClassVar[int]
+    RESULT_FIELD_NUMBER: _ClassVar[int]
+    DETAIL_FIELD_NUMBER: _ClassVar[int]
+    SERVER_TIME_UNIX_NS_FIELD_NUMBER: _ClassVar[int]
+    kind: SessionChangeKind
+    session: SessionInfo
+    step: int
+    result: PhaseResult
+    detail: str
+    server_time_unix_ns: int
+    def __init__(self, kind: _Optional[_Union[SessionChangeKind, str]] = ..., session: _Optional[_Union[SessionInfo, _Mapping]] = ..., step: _Optional[int] = ..., result: _Optional[_Union[PhaseResult, _Mapping]] = ..., detail: _Optional[str] = ..., server_time_unix_ns: _Optional[int] = ...) -> None: ...
 
 class RunProtocolRequest(_message.Message):
     __slots__ = ("session", "session_id", "phases", "stream_steps", "include_state")

@@ -514,6 +514,11 @@ class SessionsStub:
                 request_serializer=pamrc_dot_v1_dot_service__pb2.StreamStepsRequest.SerializeToString,
                 response_deserializer=pamrc_dot_v1_dot_service__pb2.StepEvent.FromString,
                 _registered_method=True)
+        self.WatchSessions = channel.unary_stream(
+                '/pamrc.v1.Sessions/WatchSessions',
+                request_serializer=pamrc_dot_v1_dot_service__pb2.WatchSessionsRequest.SerializeToString,
+                response_deserializer=pamrc_dot_v1_dot_service__pb2.SessionChange.FromString,
+                _registered_method=True)
         self.RunProtocol = channel.unary_stream(
                 '/pamrc.v1.Sessions/RunProtocol',
                 request_serializer=pamrc_dot_v1_dot_service__pb2.RunProtocolRequest.SerializeToString,
@@ -586,6 +591,16 @@ class SessionsServicer:
 
     def StreamSteps(self, request, context):
         """Every step as it happens; observers that read too slowly skip steps (and are told).
+        With from_step: the recorded steps from there first, then live, without gap or
+        duplicate (nothing is skipped; a slow reader falls behind and reads the recording).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def WatchSessions(self, request, context):
+        """Session state changes: the current sessions first (PRESENT), then every creation,
+        phase start and end, mode switch, stop, failure and deletion.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -654,6 +669,11 @@ def add_SessionsServicer_to_server(servicer, server):
                     servicer.StreamSteps,
                     request_deserializer=pamrc_dot_v1_dot_service__pb2.StreamStepsRequest.FromString,
                     response_serializer=pamrc_dot_v1_dot_service__pb2.StepEvent.SerializeToString,
+            ),
+            'WatchSessions': grpc.unary_stream_rpc_method_handler(
+                    servicer.WatchSessions,
+                    request_deserializer=pamrc_dot_v1_dot_service__pb2.WatchSessionsRequest.FromString,
+                    response_serializer=pamrc_dot_v1_dot_service__pb2.SessionChange.SerializeToString,
             ),
             'RunProtocol': grpc.unary_stream_rpc_method_handler(
                     servicer.RunProtocol,
@@ -891,6 +911,33 @@ class Sessions:
             '/pamrc.v1.Sessions/StreamSteps',
             pamrc_dot_v1_dot_service__pb2.StreamStepsRequest.SerializeToString,
             pamrc_dot_v1_dot_service__pb2.StepEvent.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def WatchSessions(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_stream(
+            request,
+            target,
+            '/pamrc.v1.Sessions/WatchSessions',
+            pamrc_dot_v1_dot_service__pb2.WatchSessionsRequest.SerializeToString,
+            pamrc_dot_v1_dot_service__pb2.SessionChange.FromString,
             options,
             channel_credentials,
             insecure,

@@ -167,19 +167,19 @@ pub async fn session(State(state): State<Arc<WebState>>, Path(id): Path<String>)
         }
         let mut info_rev = info;
         let mut diagram_pending = false;
+        // The info (state, steps, phase, steps/s) goes out when it changes, checked with
+        // every frame and at least every second while the session is idle.
+        let mut info_tick = tokio::time::interval(OVERVIEW_INTERVAL);
         loop {
+            let (mut check_info, mut ticked) = (false, false);
             tokio::select! {
+                _ = info_tick.tick() => (check_info, ticked) = (true, true),
                 f = frames.recv() => match f {
                     Ok(f) => {
                         if matches!(c.frame("steps", &f), Sent::Gone) {
                             return;
                         }
-                        // The info rides along with the frames (state, steps, phase move).
-                        if let Ok(now) = st.api.sessions.info(&id) {
-                            if now != info_rev && c.event("info", json(&session_dto(&st, &now))) == Ok(true) {
-                                info_rev = now;
-                            }
-                        }
+                        check_info = true;
                         if f.end {
                             let _ = c.event("end", r#"{"reason":"the session was deleted"}"#.into());
                             return;
@@ -198,6 +198,14 @@ pub async fn session(State(state): State<Arc<WebState>>, Path(id): Path<String>)
                 }
                 () = c.tx.closed() => return,
                 () = st.stop.cancelled() => return,
+            }
+            if check_info {
+                if let Ok(now) = st.api.sessions.info(&id) {
+                    let dto = session_dto(&st, &now);
+                    if (now != info_rev || (ticked && info_tick_due(&dto))) && c.event("info", json(&dto)) == Ok(true) {
+                        info_rev = now;
+                    }
+                }
             }
             if diagram_pending {
                 let d = diagram.borrow_and_update().clone();
@@ -271,6 +279,11 @@ pub async fn rig(State(state): State<Arc<WebState>>, Path(id): Path<String>) -> 
         }
     });
     Ok(sse(rx))
+}
+
+/// The info is re-sent on the ticker while a rate is shown (steps/s moves without a change).
+fn info_tick_due(s: &dto::Session) -> bool {
+    s.steps_per_s.is_some_and(|r| r > 0.0) || s.state == "running"
 }
 
 fn rig_state(state: &WebState, id: &str) -> Result<dto::Rig, WebError> {
