@@ -5,4 +5,5 @@
 mod cli_errors;
 mod experiments;
 mod server;
+mod streams;
 mod util;

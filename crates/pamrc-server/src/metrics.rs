@@ -93,8 +93,8 @@ impl Metrics {
         registry.register("open_streams", "Streams open now, by stream kind", open_streams.clone());
         for kind in STREAM_KINDS {
             let labels = vec![("stream", kind.to_string())];
-            stream_skipped.get_or_create(&labels);
-            open_streams.get_or_create(&labels);
+            let _ = stream_skipped.get_or_create(&labels);
+            let _ = open_streams.get_or_create(&labels);
         }
         registry.register_collector(Box::new(HubCollector {
             sessions: Arc::downgrade(sessions),

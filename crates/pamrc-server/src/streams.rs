@@ -3,11 +3,13 @@
 //! the recorded steps first, then the live ones, without a gap or a duplicate.
 //!
 //! How the replay joins the live stream: it subscribes to the session's steps *before* it
-//! reads the recording, so every live step from then on is either still buffered in its
-//! receiver or (if the reader fell more than the buffer behind) on disk by the time it is
-//! needed; it sends each step `n` exactly once, in order, taking it from whichever holds it,
-//! and waits for the recorder (which flushes at least every second) when neither does yet.
+//! reads the recording and keeps the newest live steps in a ring ([`REPLAY_LIVE_BUFFER`])
+//! while it reads, so every step from then on is either in the ring or (if the reader fell
+//! further behind) on disk by the time it is needed; it sends each step `n` exactly once, in
+//! order, taking it from whichever holds it, and waits for the recorder (which flushes at
+//! least every second) when neither does yet.
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -25,6 +27,10 @@ use pamrc_proto::v1;
 pub const REPLAY_WAIT: Duration = Duration::from_secs(10);
 /// Pause before the recording is read again for steps the live stream no longer holds.
 pub const REPLAY_POLL: Duration = Duration::from_millis(100);
+/// Live steps a replaying stream keeps while it reads the recording: 3 s of a session at
+/// 20,000 steps/s, more than the recorder's flush interval (1 s), so the replay always
+/// meets the live steps. The events are shared with every other stream (an `Arc` each).
+pub const REPLAY_LIVE_BUFFER: usize = 65_536;
 
 /// The least time between two events for `max_rate_hz` (absent or 0: no limit).
 pub fn min_interval(max_rate_hz: Option<f64>) -> ApiResult<Option<Duration>> {
@@ -100,6 +106,50 @@ async fn send(tx: &mpsc::Sender<Result<v1::StepEvent, Status>>, item: v1::StepEv
     }
 }
 
+/// The live steps a replay holds while it reads the recording.
+struct LiveRing {
+    rx: broadcast::Receiver<Arc<v1::StepEvent>>,
+    ring: VecDeque<Arc<v1::StepEvent>>,
+    /// The session has ended: no live step will come.
+    closed: bool,
+}
+
+impl LiveRing {
+    fn push(&mut self, e: Arc<v1::StepEvent>) {
+        if self.ring.len() == REPLAY_LIVE_BUFFER {
+            self.ring.pop_front();
+        }
+        self.ring.push_back(e);
+    }
+
+    /// Takes in every live step buffered now.
+    fn drain(&mut self) {
+        while !self.closed {
+            match self.rx.try_recv() {
+                Ok(e) => self.push(e),
+                // Missed steps are read from the recording.
+                Err(broadcast::error::TryRecvError::Lagged(_)) => {}
+                Err(broadcast::error::TryRecvError::Empty) => return,
+                Err(broadcast::error::TryRecvError::Closed) => self.closed = true,
+            }
+        }
+    }
+
+    /// Waits for the next live step (None once the session has ended).
+    async fn recv(&mut self) -> Option<Arc<v1::StepEvent>> {
+        loop {
+            if self.closed {
+                return None;
+            }
+            match self.rx.recv().await {
+                Ok(e) => return Some(e),
+                Err(broadcast::error::RecvError::Lagged(_)) => {}
+                Err(broadcast::error::RecvError::Closed) => self.closed = true,
+            }
+        }
+    }
+}
+
 /// Streams the steps `n >= from` of a session recorded as `recording_id`: those already on
 /// disk from the recording, then the live ones from `live` (subscribed before this call),
 /// each exactly once and in order. Ends when the session ends and its recording is read to
@@ -110,27 +160,37 @@ pub fn replay_then_live(
     recording_id: String,
     from: u64,
     fields: StepFields,
-    mut live: broadcast::Receiver<Arc<v1::StepEvent>>,
+    live: broadcast::Receiver<Arc<v1::StepEvent>>,
     tx: mpsc::Sender<Result<v1::StepEvent, Status>>,
     shutdown: CancellationToken,
     metrics: Arc<Metrics>,
 ) {
     tokio::spawn(async move {
         let _open = metrics.open_stream("StreamSteps");
+        let mut live = LiveRing {
+            rx: live,
+            ring: VecDeque::new(),
+            closed: false,
+        };
         let mut next = from;
         let mut cursor = ReplayCursor::default();
-        // A live step that came before the recording held the steps leading to it.
-        let mut held: Option<Arc<v1::StepEvent>> = None;
         let mut stalled_since: Option<Instant> = None;
         loop {
             let before = next;
-            // 1. What the recording holds from `next` on.
+            // 1. What the recording holds from `next` on, read while the live steps are
+            //    kept in the ring.
             let (s, id, c) = (store.clone(), recording_id.clone(), cursor.clone());
-            let read = tokio::task::spawn_blocking(move || {
+            let mut read = tokio::task::spawn_blocking(move || {
                 let mut c = c;
                 s.replay(&id, next, fields.include_state, &mut c).map(|r| (r, c))
-            })
-            .await;
+            });
+            let read = loop {
+                tokio::select! {
+                    r = &mut read => break r,
+                    e = live.recv(), if !live.closed => if let Some(e) = e { live.push(e) },
+                    () = shutdown.cancelled() => return farewell(&tx, &shutdown).await,
+                }
+            };
             let replayed = match read {
                 Ok(Ok((r, c))) => {
                     cursor = c;
@@ -147,7 +207,7 @@ pub fn replay_then_live(
                     return;
                 }
             };
-            for e in replayed.events {
+            for (i, e) in replayed.events.into_iter().enumerate() {
                 if e.n < next {
                     continue;
                 }
@@ -155,49 +215,51 @@ pub fn replay_then_live(
                 if !send(&tx, e, &shutdown).await {
                     return farewell(&tx, &shutdown).await;
                 }
+                if i % 256 == 0 {
+                    live.drain();
+                }
             }
             if replayed.finished {
                 // The session is over and its recording read to the end.
                 return;
             }
-            // 2. Live steps, from `next` on.
-            if let Some(h) = held.take() {
-                if h.n == next {
-                    next += 1;
-                    if !send(&tx, fields.live(&h), &shutdown).await {
-                        return farewell(&tx, &shutdown).await;
+            // 2. The live steps from `next` on: the ring's, then new ones, while they follow
+            //    on without a gap.
+            live.drain();
+            let mut gap = false;
+            loop {
+                let e = match live.ring.pop_front() {
+                    Some(e) => e,
+                    None => {
+                        let e = tokio::select! {
+                            e = live.recv() => e,
+                            () = shutdown.cancelled() => return farewell(&tx, &shutdown).await,
+                        };
+                        match e {
+                            Some(e) => e,
+                            None => break,
+                        }
                     }
-                } else if h.n > next {
-                    held = Some(h);
+                };
+                if e.n < next {
+                    continue;
+                }
+                if e.n > next {
+                    // Steps between are not on disk yet: keep this one and read again.
+                    live.ring.push_front(e);
+                    gap = true;
+                    break;
+                }
+                next += 1;
+                if !send(&tx, fields.live(&e), &shutdown).await {
+                    return farewell(&tx, &shutdown).await;
+                }
+                if live.ring.is_empty() {
+                    live.drain();
                 }
             }
-            if held.is_none() {
-                loop {
-                    let r = tokio::select! {
-                        r = live.recv() => r,
-                        () = shutdown.cancelled() => return farewell(&tx, &shutdown).await,
-                    };
-                    match r {
-                        Ok(e) if e.n < next => {}
-                        Ok(e) if e.n == next => {
-                            next += 1;
-                            if !send(&tx, fields.live(&e), &shutdown).await {
-                                return farewell(&tx, &shutdown).await;
-                            }
-                        }
-                        // Steps between `next` and this one are not on disk yet.
-                        Ok(e) => {
-                            held = Some(e);
-                            break;
-                        }
-                        // Too slow for the live buffer, or the session ended: the recording
-                        // has (or will have) what was missed.
-                        Err(broadcast::error::RecvError::Lagged(_)) | Err(broadcast::error::RecvError::Closed) => break,
-                    }
-                }
-            }
-            // 3. Wait for the recorder, within bounds.
-            if next > before {
+            // 3. Wait for the recorder, within bounds (the session ended, or a gap).
+            if next > before || !gap {
                 stalled_since = None;
             } else if stalled_since.get_or_insert_with(Instant::now).elapsed() > REPLAY_WAIT {
                 let _ = tx
@@ -207,9 +269,14 @@ pub fn replay_then_live(
                     .await;
                 return;
             }
-            tokio::select! {
-                () = tokio::time::sleep(REPLAY_POLL) => {}
-                () = shutdown.cancelled() => return farewell(&tx, &shutdown).await,
+            let pause = tokio::time::sleep(REPLAY_POLL);
+            tokio::pin!(pause);
+            loop {
+                tokio::select! {
+                    () = &mut pause => break,
+                    e = live.recv(), if !live.closed => if let Some(e) = e { live.push(e) },
+                    () = shutdown.cancelled() => return farewell(&tx, &shutdown).await,
+                }
             }
         }
     });

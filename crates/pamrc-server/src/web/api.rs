@@ -231,7 +231,10 @@ pub async fn download(State(state): State<Arc<WebState>>, Path(id): Path<String>
 pub async fn metrics(State(state): State<Arc<WebState>>) -> Response {
     match state.api.metrics.encode() {
         Ok(text) => (
-            [(header::CONTENT_TYPE, "application/openmetrics-text; version=1.0.0; charset=utf-8")],
+            [(
+                header::CONTENT_TYPE,
+                "application/openmetrics-text; version=1.0.0; charset=utf-8",
+            )],
             text,
         )
             .into_response(),
