@@ -17,6 +17,13 @@ const OUT = process.env.PAMRC_WEB_OUT || join(HERE, 'out');
 const STALL_MS = Number(process.env.PAMRC_STALL_MS || 60_000);
 /** Steps/s measured before and after the stall, ms each. */
 const BASELINE_MS = Number(process.env.PAMRC_BASELINE_MS || 20_000);
+/**
+ * Each window is measured in slices this long, ms: the ratio of the measured session's
+ * steps/s to the control's is taken per slice and the windows compared by their medians,
+ * so a burst of another process's build on the shared machine moves one slice, not the
+ * verdict.
+ */
+const SLICE_MS = 5_000;
 
 let server;
 let ctx;
@@ -121,13 +128,19 @@ test('a paused tab and a client that stops reading for 60 s skip steps, are told
   for (const id of [session, control]) {
     await until(`session ${id} to close its loop`, async () => (await getJSON(url(id))).phase === 'closed-long', 60_000, 200);
   }
-  const rates = async (ms) => {
+  const rate = async (ms) => {
     const [a, c] = [await getJSON(url(session)), await getJSON(url(control))];
     const t0 = performance.now();
     await sleep(ms);
     const [b, d] = [await getJSON(url(session)), await getJSON(url(control))];
     const dt = (performance.now() - t0) / 1000;
     return { measured: (b.steps - a.steps) / dt, control: (d.steps - c.steps) / dt };
+  };
+  // A window of `ms` in slices: the slices' rates.
+  const rates = async (ms) => {
+    const out = [];
+    for (let left = ms; left > 0; left -= SLICE_MS) out.push(await rate(Math.min(SLICE_MS, left)));
+    return out;
   };
   // A healthy live client on each throughout: the baseline is a watched session.
   const healthy = sseClient(server.http, `/api/sessions/${session}/events`);
@@ -160,19 +173,38 @@ test('a paused tab and a client that stops reading for 60 s skip steps, are told
   const note = await page.textContent('#skip-note');
   await page.screenshot({ path: join(OUT, 'session-after-stall.png'), fullPage: true });
 
-  const ratio = (r) => r.measured / r.control;
-  const reference = (ratio(before) + ratio(afterStall)) / 2;
-  const change = (ratio(during) - reference) / reference;
-  const raw = (during.measured - (before.measured + afterStall.measured) / 2) / ((before.measured + afterStall.measured) / 2);
-  const fmt = (r) => `${r.measured.toFixed(0)} (control ${r.control.toFixed(0)})`;
+  const median = (xs) => {
+    const v = [...xs].sort((x, y) => x - y);
+    return v.length % 2 ? v[(v.length - 1) / 2] : (v[v.length / 2 - 1] + v[v.length / 2]) / 2;
+  };
+  const ratios = (w) => w.map((r) => r.measured / r.control);
+  const mean = (w, k) => w.reduce((acc, r) => acc + r[k], 0) / w.length;
+  const reference = median([...ratios(before), ...ratios(afterStall)]);
+  const change = (median(ratios(during)) - reference) / reference;
+  const outside = (mean(before, 'measured') + mean(afterStall, 'measured')) / 2;
+  const raw = (mean(during, 'measured') - outside) / outside;
+  const fmt = (w) => `${mean(w, 'measured').toFixed(0)} (control ${mean(w, 'control').toFixed(0)}; ratio per ${SLICE_MS / 1000} s slice ${ratios(w).map((x) => x.toFixed(3)).join(' ')})`;
   console.log(`steps/s: ${fmt(before)} before, ${fmt(during)} during the ${STALL_MS / 1000} s stall, ${fmt(afterStall)} after`);
-  console.log(`steps/s during the stall relative to the control session: ${(100 * change).toFixed(2)} % (unnormalized ${(100 * raw).toFixed(2)} %)`);
+  console.log(`median steps/s ratio during the stall against before and after: ${(100 * change).toFixed(2)} % (unnormalized means ${(100 * raw).toFixed(2)} %)`);
   console.log(`raw client: told it skipped ${told.skipped} steps; paused tab: told it skipped ${st.skippedTotal}; healthy client skipped ${healthy.state.frames.at(-1).skippedTotal}`);
   assert.ok(told.skipped > 1000, `the stalled client missed ${told.skipped} steps`);
   assert.match(note, /skipped [\d,]+ steps/);
   assert.ok(Math.abs(change) <= 0.05, `steps/s changed by ${(100 * change).toFixed(2)} % during the stall`);
   await page.close();
   for (const c of [healthy, healthyControl, stalled]) c.close();
-  drive('stop', server.grpc, session);
   drive('stop', server.grpc, control);
+
+  // The controls: a request without the page's token, or from another origin, is refused;
+  // the page's own (single-user loopback mode: the local admin) stops the session.
+  const stop = `${server.http}/api/sessions/${session}/stop`;
+  const forged = await fetch(stop, { method: 'POST', headers: { 'content-type': 'application/json' }, body: '{}' });
+  assert.equal(forged.status, 403, 'no token: refused');
+  const who = await getJSON(`${server.http}/api/whoami`);
+  assert.ok(who.controls && who.csrf_token);
+  const foreign = await fetch(stop, { method: 'POST', headers: { 'content-type': 'application/json', 'x-pamrc-csrf': who.csrf_token, origin: 'http://evil.example' }, body: '{}' });
+  assert.equal(foreign.status, 403, 'another origin: refused');
+  assert.equal((await getJSON(url(session))).state, 'running');
+  const ok = await fetch(stop, { method: 'POST', headers: { 'content-type': 'application/json', 'x-pamrc-csrf': who.csrf_token }, body: '{}' });
+  assert.equal(ok.status, 200, await ok.text());
+  assert.equal((await getJSON(url(session))).state, 'idle');
 });

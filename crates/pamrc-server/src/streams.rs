@@ -36,7 +36,7 @@ pub const REPLAY_LIVE_BUFFER: usize = 65_536;
 pub fn min_interval(max_rate_hz: Option<f64>) -> ApiResult<Option<Duration>> {
     match max_rate_hz {
         None => Ok(None),
-        Some(r) if r == 0.0 => Ok(None),
+        Some(0.0) => Ok(None),
         Some(r) if r.is_finite() && r > 0.0 => Ok(Duration::try_from_secs_f64(1.0 / r).ok()),
         Some(r) => Err(ApiError::InvalidArgument(format!(
             "max_rate_hz must be a finite number of events per second > 0 (or 0 for no limit), got {r}"
