@@ -144,7 +144,9 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         let config = ServerConfig { data_dir: data, sim_rigs: 2, ..ServerConfig::default() };
         let http = dashboard_listener(args.http).await?;
         let web = http.local_addr()?;
-        let server = Server::start(config).await?.with_http(http);
+        let server = Server::start(config).await?;
+        server.check_http_listener(web)?;
+        let server = server.with_http(http);
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = listener.local_addr()?;
         let shutdown = CancellationToken::new();
