@@ -30,6 +30,9 @@ function cpuTicks(pid) {
   return Number(f[11]) + Number(f[12]);
 }
 
+/** The machine's 1-minute load average (the machine is shared: report it with the figures). */
+const loadavg = () => Number(readFileSync('/proc/loadavg', 'utf8').split(' ')[0]);
+
 function quantile(sorted, q) {
   if (!sorted.length) return NaN;
   return sorted[Math.min(sorted.length - 1, Math.floor(q * sorted.length))];
@@ -52,7 +55,7 @@ try {
     const dt = (performance.now() - t0) / 1000;
     const b = await getJSON(base);
     const cpu = (cpuTicks(server.child.pid) - c0) / TICKS_PER_S / dt;
-    const out = { name, steps_per_s: (b.steps - a.steps) / dt, cpu_cores: cpu, seconds: dt };
+    const out = { name, steps_per_s: (b.steps - a.steps) / dt, cpu_cores: cpu, seconds: dt, loadavg_1m: loadavg() };
     if (clients.length) {
       const lat = [];
       let skipped = 0;
@@ -89,6 +92,7 @@ try {
   console.log(`| bytes/s per client | ${(during.bytes_per_s_per_client / 1024).toFixed(1)} KiB/s (${during.frames_per_s_per_client.toFixed(1)} frames/s) |`);
   console.log(`| step-to-client latency p50 / p99 / max | ${during.latency_ms.p50.toFixed(0)} / ${during.latency_ms.p99.toFixed(0)} / ${during.latency_ms.max.toFixed(0)} ms (${during.latency_ms.frames} frames) |`);
   console.log(`| steps skipped by the clients | ${during.skipped_steps} |`);
+  console.log(`| machine load average (1 min) at the end of each phase | ${[before, during, afterPhase].map((p) => p.loadavg_1m.toFixed(2)).join(' / ')} (2 cores) |`);
   drive('stop', server.grpc, session);
 } finally {
   await server.stop();

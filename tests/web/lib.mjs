@@ -43,8 +43,7 @@ export async function until(what, pred, ms, everyMs = 100) {
  * `pamrc serve --grpc 127.0.0.1:0 --http 127.0.0.1:0 ARGS`, with its addresses read back
  * from the line it prints when ready.
  */
-export async function startServer(args) {
-  const data = mkdtempSync(join(tmpdir(), 'pamrc-web-'));
+export async function startServer(args, { data = mkdtempSync(join(tmpdir(), 'pamrc-web-')) } = {}) {
   const child = spawn(pamrcBin(), ['serve', '--grpc', '127.0.0.1:0', '--http', '127.0.0.1:0', '--data-dir', data, ...args], {
     stdio: ['ignore', 'pipe', 'inherit'],
   });
@@ -75,8 +74,21 @@ const PYTHON = process.env.PYTHON || 'python3';
 
 /** Runs `drive.py ARGS` to its end; its JSON lines. */
 export function drive(...args) {
-  const text = execFileSync(PYTHON, [join(HERE, 'drive.py'), ...args], { encoding: 'utf8', timeout: 120_000 });
+  return driveAs(null, ...args);
+}
+
+/** `drive` with API key `key` (PAMRC_API_KEY, which the Python client reads). */
+export function driveAs(key, ...args) {
+  const env = { ...process.env };
+  if (key) env.PAMRC_API_KEY = key;
+  else delete env.PAMRC_API_KEY;
+  const text = execFileSync(PYTHON, [join(HERE, 'drive.py'), ...args], { encoding: 'utf8', timeout: 120_000, env });
   return text.trim().split('\n').filter(Boolean).map((l) => JSON.parse(l));
+}
+
+/** `pamrc ARGS` to its end; its standard output. */
+export function pamrc(...args) {
+  return execFileSync(pamrcBin(), args, { encoding: 'utf8', timeout: 60_000 });
 }
 
 /** Starts `drive.py ARGS` and hands back its lines as they come. */
@@ -190,4 +202,17 @@ export function sseClient(httpUrl, path, { onEvent } = {}) {
 /** Reads a JSON file, or null. */
 export function readJSON(p) {
   try { return JSON.parse(readFileSync(p, 'utf8')); } catch { return null; }
+}
+
+/**
+ * Headless Debian Chromium for several users at once: `newContext()` on the result gives
+ * each its own cookies (playwright's temporary profile per context).
+ */
+export async function browsers() {
+  const { chromium } = await import('playwright-core');
+  return chromium.launch({
+    executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
+    headless: true,
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking', '--no-first-run'],
+  });
 }

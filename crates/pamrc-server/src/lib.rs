@@ -237,10 +237,14 @@ impl Server {
         api.auth.spawn_refresh(shutdown.clone());
         // The dashboard stops with the server, or when the gRPC server ends by itself.
         let web_stop = shutdown.child_token();
-        let web = self.http.map(|listener| {
-            let state = web::WebState::new(api.clone(), parts.rates.clone());
-            tokio::spawn(web::serve(listener, state, web_stop.clone()))
-        });
+        let web = match self.http {
+            Some(listener) => {
+                let state = web::WebState::new(api.clone(), parts.rates.clone())
+                    .map_err(|e| ApiError::Internal(format!("the dashboard cannot start: {}", e.message())))?;
+                Some(tokio::spawn(web::serve(listener, state, web_stop.clone())))
+            }
+            None => None,
+        };
         let (health_reporter, health) = tonic_health::server::health_reporter();
         health_reporter
             .set_serving::<v1::sessions_server::SessionsServer<services::Api>>()

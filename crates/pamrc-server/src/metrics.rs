@@ -11,7 +11,8 @@
 //! `rpc_duration_seconds{method}`, `stream_skipped_total{stream}`, `open_streams{stream}`,
 //! `sessions{state}`, `session_steps_total{session}`, `session_steps_per_second{session}`,
 //! `rig_online{rig}`, `rig_steps_seen_total{rig}`, `rig_late_steps_total{rig}`,
-//! `rig_watchdog_trips_total{rig}`. The queue's length joins them with the queue (issue 13).
+//! `rig_watchdog_trips_total{rig}`, `queue_length` (0 until the experiment queue, issue 13,
+//! sets it through [`Metrics::set_queue_length`]).
 
 use std::collections::BTreeMap;
 use std::future::Future;
@@ -60,6 +61,7 @@ pub struct Metrics {
     rpc_seconds: Family<Labels, Histogram>,
     stream_skipped: Family<Labels, Counter>,
     open_streams: Family<Labels, Gauge>,
+    queue_length: Gauge,
 }
 
 fn rpc_histogram() -> Histogram {
@@ -91,6 +93,12 @@ impl Metrics {
             stream_skipped.clone(),
         );
         registry.register("open_streams", "Streams open now, by stream kind", open_streams.clone());
+        let queue_length = Gauge::default();
+        registry.register(
+            "queue_length",
+            "Protocols waiting in the experiment queue (0 while this server has no queue)",
+            queue_length.clone(),
+        );
         for kind in STREAM_KINDS {
             let labels = vec![("stream", kind.to_string())];
             let _ = stream_skipped.get_or_create(&labels);
@@ -107,7 +115,14 @@ impl Metrics {
             rpc_seconds,
             stream_skipped,
             open_streams,
+            queue_length,
         })
+    }
+
+    /// Sets `queue_length`: the hook of the experiment queue (issue 13), which calls it
+    /// whenever a protocol joins or leaves the queue.
+    pub fn set_queue_length(&self, n: usize) {
+        self.queue_length.set(i64::try_from(n).unwrap_or(i64::MAX));
     }
 
     /// The text exposition of every metric.

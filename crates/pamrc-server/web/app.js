@@ -57,14 +57,35 @@ function setConn(on, text) {
   document.getElementById('conn-text').textContent = text;
 }
 
+// A 401 means the login ended (revoked or expired key, server restart): back to the login.
+function loginEnded(r, body) {
+  if (r.status === 401 && WHO.login_required) {
+    WHO = { ...WHO, logged_in: false, controls: false, csrf_token: null };
+    renderLogin(body.error);
+  }
+}
+
 async function getJSON(url) {
   const r = await fetch(url, { headers: { accept: 'application/json' } });
   const body = await r.json().catch(() => ({ error: `${r.status} ${r.statusText}` }));
-  if (!r.ok) throw new Error(body.error || `${r.status} ${r.statusText}`);
+  if (!r.ok) {
+    loginEnded(r, body);
+    throw new Error(body.error || `${r.status} ${r.statusText}`);
+  }
   return body;
 }
 
-let WHO = { controls: false, csrf_token: null, principal: null };
+// Who the page acts as (GET /api/whoami): the server's mode, the principal, its role,
+// whether it gets controls and the CSRF token every control carries.
+let WHO = { mode: null, login_required: false, logged_in: false, controls: false, csrf_token: null, principal: null, name: null, role: null };
+
+// Whether the viewer may use the controls of a session or rig of `owner`: operators on
+// their own, admins on all, observers on none (the server decides again on every request).
+function canControl(owner) {
+  if (!WHO.controls) return false;
+  if (WHO.mode !== 'keys' || WHO.role === 'admin') return true;
+  return !!owner && owner === WHO.name;
+}
 
 async function post(url, body) {
   const r = await fetch(url, {
@@ -73,7 +94,10 @@ async function post(url, body) {
     body: JSON.stringify(body || {}),
   });
   const out = await r.json().catch(() => ({}));
-  if (!r.ok) throw new Error(out.error || `${r.status} ${r.statusText}`);
+  if (!r.ok) {
+    loginEnded(r, out);
+    throw new Error(out.error || `${r.status} ${r.statusText}`);
+  }
   return out;
 }
 
@@ -247,9 +271,33 @@ function renderRig(id) {
     h('h1', {}, `Rig ${id}`, h('span', { id: 'rig-pill' })),
     h('div', { class: 'kv', id: 'rig-kv' }),
     h('div', { class: 'notice hidden', id: 'skip-note' }),
+    h('div', { class: 'card', id: 'rig-controls-card', style: 'display:none' }, h('h2', {}, 'Controls'), h('div', { class: 'controls', id: 'rig-controls' })),
     h('div', { class: 'grid two', id: 'rig-plots' }),
   );
   let plots = null;
+  // The load of a granted rig (through its session when one runs on it), for its holder
+  // and admins; the field keeps what was typed while the info refreshes.
+  const loadInput = h('input', { type: 'number', step: '1', id: 'rig-load-n', style: 'width:7em' });
+  const drawControls = (r) => {
+    const card = document.getElementById('rig-controls-card');
+    if (!r.holder || !canControl(r.holder)) { card.style.display = 'none'; card.querySelector('#rig-controls').replaceChildren(); return; }
+    if (card.style.display !== 'none') return;
+    card.style.display = '';
+    loadInput.min = r.load_limits_n[0];
+    loadInput.max = r.load_limits_n[1];
+    if (!loadInput.value && isFinite(r.load_n)) loadInput.value = Math.round(r.load_n);
+    const set = async () => {
+      try {
+        const out = await post(`/api/rigs/${encodeURIComponent(id)}/load`, { load_n: Number(loadInput.value) });
+        document.getElementById('rig-load-note').textContent = `from step ${fmtInt(out.from_step)}`;
+      } catch (e) { alert(e.message); }
+    };
+    document.getElementById('rig-controls').replaceChildren(
+      h('label', {}, 'Load ', loadInput, ' N ', h('small', { class: 'muted' }, `(${r.load_limits_n.join('–')} N)`)),
+      h('button', { id: 'rig-load-set', onclick: set }, 'Set the load'),
+      h('span', { class: 'legend-note', id: 'rig-load-note' }, `held by ${r.holder}; as ${WHO.principal}`),
+    );
+  };
   let rings = null;
   let info = null;
   const build = (r) => {
@@ -289,6 +337,7 @@ function renderRig(id) {
       kv('steps seen', fmtInt(r.steps_seen)),
       kv('late', fmtInt(r.late_steps)),
     );
+    drawControls(r);
     if (!plots) build(r);
   };
   stream(`/api/rigs/${encodeURIComponent(id)}/events`, {
@@ -486,9 +535,16 @@ function renderSession(id) {
     drawControls(s);
   };
 
+  // Rebuilt only when what they offer changes (a button replaced under the pointer would
+  // swallow the click: the info arrives several times a second).
+  let controlsKey = null;
   const drawControls = (s) => {
     const card = document.getElementById('ses-controls-card');
-    if (!WHO.controls || s.state === 'deleted') { card.style.display = 'none'; return; }
+    const allowed = canControl(s.owner) && s.state !== 'deleted';
+    const key = `${allowed}|${s.state}|${s.mode}`;
+    if (key === controlsKey) return;
+    controlsKey = key;
+    if (!allowed) { card.style.display = 'none'; card.querySelector('#ses-controls').replaceChildren(); return; }
     card.style.display = '';
     const run = async (fn) => {
       try { await fn(); } catch (e) { alert(e.message); }
@@ -648,12 +704,64 @@ async function renderRecording(id) {
 // Router
 // ----------------------------------------------------------------------------------------
 
+// The login of a server with API keys: the key goes once to POST /api/login, which sets
+// an HttpOnly session cookie (the page's JavaScript never keeps the key).
+function renderLogin(reason) {
+  if (SOURCE) { SOURCE.close(); SOURCE = null; }
+  S.page = 'login';
+  setConn(false, 'not logged in');
+  drawWho();
+  const key = h('input', { type: 'password', id: 'login-key', autocomplete: 'off', placeholder: 'pamrc_…', style: 'width:32em;max-width:100%' });
+  const note = h('p', { class: 'hint', id: 'login-note' }, reason || '');
+  const submit = async (ev) => {
+    ev.preventDefault();
+    const r = await fetch('/api/login', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify({ api_key: key.value }) });
+    const out = await r.json().catch(() => ({ error: `${r.status} ${r.statusText}` }));
+    if (!r.ok) { note.textContent = out.error; return; }
+    location.reload();
+  };
+  app().replaceChildren(
+    h('h1', {}, 'Log in'),
+    h('div', { class: 'card' },
+      h('p', {}, 'This server uses API keys. Log in with yours: observers see the rigs and sessions; operators also control their own sessions and the rigs they hold; admins all of them.'),
+      h('form', { id: 'login-form', class: 'controls', onsubmit: submit },
+        h('label', {}, 'API key ', key),
+        h('button', { type: 'submit', id: 'login-submit' }, 'Log in')),
+      note,
+      h('p', { class: 'hint' }, 'No key? An admin of this server makes one: pamrc keys add NAME --role observer|operator|admin --data-dir DIR.')),
+  );
+  key.focus();
+}
+
+function drawWho() {
+  const el = document.getElementById('who');
+  const label = WHO.principal ? WHO.principal : (WHO.login_required ? 'not logged in' : 'read-only');
+  const kids = [label];
+  if (WHO.logged_in) {
+    kids.push(' ', h('button', { id: 'logout', class: 'small', onclick: async () => {
+      try { await post('/api/logout'); } catch (e) { /* the login may have ended already */ }
+      location.reload();
+    } }, 'Log out'));
+  }
+  el.replaceChildren(...kids);
+  const warn = document.getElementById('warning');
+  if (warn) {
+    warn.textContent = WHO.warning || '';
+    warn.classList.toggle('hidden', !WHO.warning);
+  }
+}
+
 async function main() {
   try {
     WHO = await getJSON('/api/whoami');
-    document.getElementById('who').textContent = WHO.principal ? WHO.principal : 'read-only';
   } catch (e) {
     S.errors.push(String(e));
+  }
+  drawWho();
+  if (WHO.login_required && !WHO.logged_in) {
+    renderLogin(WHO.reason && !WHO.reason.startsWith('this dashboard needs a login') ? WHO.reason : '');
+    document.title = 'pamrc · log in';
+    return;
   }
   const path = decodeURIComponent(location.pathname);
   let m;

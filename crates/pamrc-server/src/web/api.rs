@@ -8,11 +8,12 @@ use axum::body::Body;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
-use axum::Json;
+use axum::{Extension, Json};
 use serde::Deserialize;
 
 use super::dto;
 use super::limits::DEFAULT_DISCARD_STEPS;
+use super::login::Viewer;
 use super::WebState;
 use crate::analysis;
 use crate::error::ApiError;
@@ -56,6 +57,32 @@ impl WebError {
             status: StatusCode::CONFLICT,
             message,
         }
+    }
+
+    /// 401 (no login, or it ended).
+    pub fn unauthorized(message: String) -> Self {
+        Self {
+            status: StatusCode::UNAUTHORIZED,
+            message,
+        }
+    }
+
+    /// 500.
+    pub fn internal(message: String) -> Self {
+        Self {
+            status: StatusCode::INTERNAL_SERVER_ERROR,
+            message,
+        }
+    }
+
+    /// Its status.
+    pub fn status(&self) -> StatusCode {
+        self.status
+    }
+
+    /// Its message.
+    pub fn message(&self) -> &str {
+        &self.message
     }
 
     /// 503 (a limit of the dashboard).
@@ -150,9 +177,26 @@ pub async fn session(
 }
 
 /// `GET /api/recordings`: newest first.
-pub async fn recordings(State(state): State<Arc<WebState>>) -> Result<Json<Vec<dto::Recording>>, WebError> {
+/// Recordings are their owner's: others see one only once it is shared with the lab (as
+/// `Recordings.ListRecordings` answers the same principal).
+pub async fn recordings(
+    State(state): State<Arc<WebState>>,
+    Extension(viewer): Extension<Viewer>,
+) -> Result<Json<Vec<dto::Recording>>, WebError> {
     let store = state.api.store.clone();
-    let mut list: Vec<dto::Recording> = blocking(move || store.list()).await?.iter().map(Into::into).collect();
+    let all = blocking(move || store.list()).await?;
+    let mut list: Vec<dto::Recording> = all
+        .into_iter()
+        .filter_map(|mut r| {
+            state
+                .api
+                .access
+                .check_recording(&viewer.principal, &mut r)
+                .ok()
+                .map(|()| r)
+        })
+        .map(|r| dto::Recording::from(&r))
+        .collect();
     list.sort_by(|a, b| {
         b.created_unix_s
             .unwrap_or(0.0)
@@ -178,9 +222,11 @@ pub struct DiagramQuery {
 /// `Analysis.Bifurcation` answers.
 pub async fn bifurcation(
     State(state): State<Arc<WebState>>,
+    Extension(viewer): Extension<Viewer>,
     Path(id): Path<String>,
     Query(q): Query<DiagramQuery>,
 ) -> Result<Json<serde_json::Value>, WebError> {
+    may_see_recording(&state, &viewer, &id).await?;
     let kind = match q.kind.as_deref().unwrap_or("extrema") {
         "extrema" => v1::BifurcationKind::Extrema,
         "values" => v1::BifurcationKind::Values,
@@ -210,7 +256,12 @@ pub async fn bifurcation(
 }
 
 /// `GET /recordings/{id}/download`: the recording as one Parquet file.
-pub async fn download(State(state): State<Arc<WebState>>, Path(id): Path<String>) -> Result<Response, WebError> {
+pub async fn download(
+    State(state): State<Arc<WebState>>,
+    Extension(viewer): Extension<Viewer>,
+    Path(id): Path<String>,
+) -> Result<Response, WebError> {
+    may_see_recording(&state, &viewer, &id).await?;
     let store = state.api.store.clone();
     let name = id.clone();
     let bytes = blocking(move || store.export(&id)).await?;
@@ -225,6 +276,18 @@ pub async fn download(State(state): State<Arc<WebState>>, Path(id): Path<String>
         Body::from(bytes),
     )
         .into_response())
+}
+
+/// 404 for an unknown recording, 403 for another's private one.
+async fn may_see_recording(state: &WebState, viewer: &Viewer, id: &str) -> Result<(), WebError> {
+    let store = state.api.store.clone();
+    let rid = id.to_string();
+    let mut info = blocking(move || store.describe(&rid)).await?;
+    state
+        .api
+        .access
+        .check_recording(&viewer.principal, &mut info)
+        .map_err(web_error)
 }
 
 /// `GET /metrics`: Prometheus text format.

@@ -1,77 +1,48 @@
 //! Controls of the dashboard — stop a session, switch it between open and closed loop, set
-//! a rig's load — and the checks in front of them.
+//! a granted rig's load — and the one decision in front of them.
 //!
-//! Every control goes through [`allow`], the one place that decides: it checks that the
-//! request comes from the dashboard's own page (the `x-pamrc-csrf` token of `/api/whoami`,
-//! which a page of another site cannot read, and a same-origin `Origin` when the browser
-//! sends one), then finds the [`Principal`] and asks [`authorize`]. Today the only principal
-//! is the single-user mode's local admin: a dashboard on a loopback address, where every
-//! local caller is an admin (as the gRPC API's single-user mode has it). On any other
-//! address the controls answer 403 until access control (API keys, roles) gives the
-//! dashboard a login: that will put the principal of the session cookie here, and
-//! [`authorize`] will check operators against their own sessions and granted rigs.
+//! Every control first passes [`login::check_csrf`] (the viewer's token and a same-site
+//! `Origin`), then [`authorize`]: observers have no controls; operators control their own
+//! sessions and the rigs they hold; admins (with a key) every session and rig, as the
+//! owner — an admin's stop of another's session is announced to its streams as the gRPC
+//! API's takeover is. On a keyless server (single-user loopback mode, or
+//! `--insecure-no-auth`) the viewer is the local admin and acts for the owner. Every
+//! control, allowed or not, is written to the audit log.
 //!
 //! [`check_host`] guards every route of a loopback dashboard against DNS rebinding: a
 //! page of another site that resolves its own name to 127.0.0.1 gets 403.
 
-use std::hash::{BuildHasher, Hasher};
 use std::net::SocketAddr;
 use std::sync::{Arc, OnceLock};
 
 use axum::extract::{Path, Request, State};
-use axum::http::{header, HeaderMap};
+use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use axum::Json;
+use axum::{Extension, Json};
 use serde::Deserialize;
 
 use super::api::{session_dto, web_error, WebError};
 use super::dto;
+use super::login::{self, Viewer};
 use super::WebState;
+use crate::auth::{Principal, Role, Via};
+use crate::takeover;
 use pamrc_core::session::LoadSchedule;
 
-/// Header carrying the page's token on every control request.
-pub const CSRF_HEADER: &str = "x-pamrc-csrf";
+/// The address the dashboard listens on (set once, when it binds).
+#[derive(Debug, Default)]
+pub struct Listen(OnceLock<SocketAddr>);
 
-/// Who may use the controls, and the page's token.
-#[derive(Debug)]
-pub struct Access {
-    listen: OnceLock<SocketAddr>,
-    token: String,
-}
-
-impl Access {
-    /// Single-user mode (no API keys exist yet): controls on a loopback listen address.
-    pub fn single_user() -> Self {
-        // 128 bits from the standard library's per-process random SipHash keys.
-        let mut token = String::new();
-        for i in 0..2u64 {
-            let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-            h.write_u64(i);
-            token.push_str(&format!("{:016x}", h.finish()));
-        }
-        Self {
-            listen: OnceLock::new(),
-            token,
-        }
-    }
-
-    /// The address the dashboard listens on (set once, when it binds).
-    pub fn set_listen(&self, addr: SocketAddr) {
-        let _ = self.listen.set(addr);
+impl Listen {
+    /// Remembers `addr`.
+    pub fn set(&self, addr: SocketAddr) {
+        let _ = self.0.set(addr);
     }
 
     fn loopback(&self) -> bool {
-        self.listen.get().is_some_and(|a| a.ip().is_loopback())
+        self.0.get().is_some_and(|a| a.ip().is_loopback())
     }
-}
-
-/// Who asks.
-#[derive(Debug, Clone, PartialEq, Eq)]
-#[non_exhaustive]
-pub enum Principal {
-    /// Single-user mode: every local caller is an admin.
-    LocalAdmin,
 }
 
 /// What a control does.
@@ -86,65 +57,97 @@ pub enum Control {
     SetRigLoad(String, f64),
 }
 
-/// Whether `who` may do `what`. The one decision; roles (observer, operator, admin) join it
-/// with access control.
-pub fn authorize(who: &Principal, what: &Control) -> Result<(), WebError> {
-    match (who, what) {
-        (Principal::LocalAdmin, _) => Ok(()),
-    }
-}
-
-/// The principal of a request, if the dashboard knows one.
-fn principal(state: &WebState, _headers: &HeaderMap) -> Result<Principal, WebError> {
-    if state.access.loopback() {
-        Ok(Principal::LocalAdmin)
-    } else {
-        Err(WebError::forbidden(
-            "controls need a login, which this server does not offer yet: the dashboard is read-only on a non-loopback address (use the gRPC API with your client id)".into(),
-        ))
-    }
-}
-
-/// Checks the origin and token of a control request, then who asks and whether they may.
-pub fn allow(state: &WebState, headers: &HeaderMap, what: &Control) -> Result<Principal, WebError> {
-    let token = headers.get(CSRF_HEADER).and_then(|v| v.to_str().ok());
-    if token != Some(state.access.token.as_str()) {
-        return Err(WebError::forbidden(format!(
-            "a control request must carry the page's {CSRF_HEADER} token (from /api/whoami); reload the page"
-        )));
-    }
-    if let (Some(origin), Some(host)) = (
-        headers.get(header::ORIGIN).and_then(|v| v.to_str().ok()),
-        headers.get(header::HOST).and_then(|v| v.to_str().ok()),
-    ) {
-        let same = origin
-            .strip_prefix("http://")
-            .or_else(|| origin.strip_prefix("https://"))
-            == Some(host);
-        if !same {
-            return Err(WebError::forbidden(format!(
-                "a control request from {origin} is not from this dashboard ({host})"
-            )));
+impl Control {
+    fn action(&self) -> &'static str {
+        match self {
+            Control::StopSession(_) => "StopSession",
+            Control::SetMode(..) => "SetMode",
+            Control::SetRigLoad(..) => "SetRigLoad",
         }
     }
-    let who = principal(state, headers)?;
-    authorize(&who, what)?;
-    Ok(who)
+
+    fn target(&self) -> &str {
+        match self {
+            Control::StopSession(id) | Control::SetMode(id, _) | Control::SetRigLoad(id, _) => id,
+        }
+    }
+
+    fn what(&self) -> String {
+        match self {
+            Control::StopSession(id) | Control::SetMode(id, _) => format!("session {id}"),
+            Control::SetRigLoad(id, _) => format!("rig {id}"),
+        }
+    }
 }
 
-/// `GET /api/whoami`: who the page acts as, whether it may use controls, and its token.
-pub async fn whoami(State(state): State<Arc<WebState>>, headers: HeaderMap) -> Json<serde_json::Value> {
-    let who = principal(&state, &headers).ok();
-    Json(serde_json::json!({
-        "principal": who.as_ref().map(|_| "local admin (single-user mode)"),
-        "controls": who.is_some(),
-        "csrf_token": who.as_ref().map(|_| state.access.token.clone()),
-    }))
+/// Whether `who` may do `what` to a session or rig of `owner` (the session's owner, the
+/// rig's holder). `Ok(Some(owner))`: allowed as an admin's takeover of another's.
+pub fn authorize(who: &Principal, what: &Control, owner: &str) -> Result<Option<String>, WebError> {
+    if who.role() < Role::Operator {
+        return Err(WebError::forbidden(format!(
+            "{} is an observer: observers have no controls (an operator controls its own sessions and the rigs it holds, an admin every one)",
+            who.describe()
+        )));
+    }
+    if who.via() != Via::Key {
+        // A keyless server's local admin: acts for the owner, as before keys existed.
+        return Ok(None);
+    }
+    if owner == who.name() {
+        return Ok(None);
+    }
+    if who.overrides_owners() {
+        return Ok(Some(owner.to_string()));
+    }
+    Err(WebError::forbidden(format!(
+        "{} belongs to `{owner}`: operator {} controls only its own sessions and the rigs it holds (an admin can act on anyone's)",
+        what.what(),
+        who.describe()
+    )))
+}
+
+/// Checks the token and origin, then whether the viewer may do `what` to `owner`'s;
+/// writes refusals to the audit log.
+async fn allow(
+    state: &WebState,
+    viewer: &Viewer,
+    headers: &HeaderMap,
+    what: &Control,
+    owner: &str,
+) -> Result<Option<String>, WebError> {
+    let decided = login::check_csrf(viewer, headers).and_then(|()| authorize(&viewer.principal, what, owner));
+    if let Err(e) = &decided {
+        audit(state, viewer, what, e.status()).await;
+    }
+    decided
+}
+
+async fn audit(state: &WebState, viewer: &Viewer, what: &Control, status: StatusCode) {
+    login::audit(
+        state,
+        Some(&viewer.principal),
+        what.action(),
+        vec![what.target().to_string()],
+        status,
+    )
+    .await;
+}
+
+/// Audits the outcome of an allowed control and answers it.
+async fn done<T: serde::Serialize>(
+    state: &WebState,
+    viewer: &Viewer,
+    what: &Control,
+    r: Result<T, WebError>,
+) -> Result<Json<T>, WebError> {
+    let status = r.as_ref().map_or_else(WebError::status, |_| StatusCode::OK);
+    audit(state, viewer, what, status).await;
+    r.map(Json)
 }
 
 /// Refuses requests to a loopback dashboard that name another host (DNS rebinding).
 pub async fn check_host(State(state): State<Arc<WebState>>, req: Request, next: Next) -> Response {
-    if state.access.loopback() {
+    if state.listen.loopback() {
         let host = req
             .headers()
             .get(header::HOST)
@@ -170,7 +173,7 @@ pub async fn check_host(State(state): State<Arc<WebState>>, req: Request, next: 
     next.run(req).await
 }
 
-/// The owner of session `id` (an admin acts for the owner).
+/// The owner of session `id`.
 fn owner(state: &WebState, id: &str) -> Result<String, WebError> {
     Ok(state.api.sessions.info(id).map_err(web_error)?.owner)
 }
@@ -178,13 +181,23 @@ fn owner(state: &WebState, id: &str) -> Result<String, WebError> {
 /// `POST /api/sessions/{id}/stop`.
 pub async fn stop_session(
     State(state): State<Arc<WebState>>,
+    Extension(viewer): Extension<Viewer>,
     Path(id): Path<String>,
     headers: HeaderMap,
 ) -> Result<Json<dto::Session>, WebError> {
-    allow(&state, &headers, &Control::StopSession(id.clone()))?;
+    let what = Control::StopSession(id.clone());
     let owner = owner(&state, &id)?;
-    let info = state.api.sessions.stop(&id, &owner).await.map_err(web_error)?;
-    Ok(Json(session_dto(&state, &info)))
+    let takeover_of = allow(&state, &viewer, &headers, &what, &owner).await?;
+    if let Some(of) = &takeover_of {
+        let m = takeover::message(&id, of, viewer.principal.name(), "stopped", "from the dashboard");
+        tracing::warn!("{m}");
+        state.api.takeovers.announce(&id, m);
+    }
+    let r = match state.api.sessions.stop(&id, &owner).await {
+        Ok(info) => Ok(session_dto(&state, &info)),
+        Err(e) => Err(web_error(e)),
+    };
+    done(&state, &viewer, &what, r).await
 }
 
 /// Body of `POST /api/sessions/{id}/mode`.
@@ -197,19 +210,19 @@ pub struct ModeBody {
 /// `POST /api/sessions/{id}/mode` with `{"closed": true}`: from the next step.
 pub async fn set_mode(
     State(state): State<Arc<WebState>>,
+    Extension(viewer): Extension<Viewer>,
     Path(id): Path<String>,
     headers: HeaderMap,
     Json(body): Json<ModeBody>,
 ) -> Result<Json<serde_json::Value>, WebError> {
-    allow(&state, &headers, &Control::SetMode(id.clone(), body.closed))?;
+    let what = Control::SetMode(id.clone(), body.closed);
     let owner = owner(&state, &id)?;
-    let from = state
-        .api
-        .sessions
-        .set_mode(&id, &owner, body.closed)
-        .await
-        .map_err(web_error)?;
-    Ok(Json(serde_json::json!({ "from_step": from })))
+    allow(&state, &viewer, &headers, &what, &owner).await?;
+    let r = match state.api.sessions.set_mode(&id, &owner, body.closed).await {
+        Ok(from) => Ok(serde_json::json!({ "from_step": from })),
+        Err(e) => Err(web_error(e)),
+    };
+    done(&state, &viewer, &what, r).await
 }
 
 /// Body of `POST /api/rigs/{id}/load`.
@@ -220,14 +233,15 @@ pub struct LoadBody {
 }
 
 /// `POST /api/rigs/{id}/load` with `{"load_n": 150}`: from the rig's next step (through its
-/// session when one uses it).
+/// session when one uses it). Only a granted rig has a load to steer.
 pub async fn set_rig_load(
     State(state): State<Arc<WebState>>,
+    Extension(viewer): Extension<Viewer>,
     Path(id): Path<String>,
     headers: HeaderMap,
     Json(body): Json<LoadBody>,
 ) -> Result<Json<serde_json::Value>, WebError> {
-    allow(&state, &headers, &Control::SetRigLoad(id.clone(), body.load_n))?;
+    let what = Control::SetRigLoad(id.clone(), body.load_n);
     let api = &state.api;
     let holder = api
         .rigs
@@ -241,15 +255,20 @@ pub async fn set_rig_load(
             "rig {id} is free: nobody's experiment runs on it, so there is no load to steer (a session or a grant holder sets it)"
         )));
     }
-    let from = match api.rigs.set_load(&id, &holder, body.load_n).map_err(web_error)? {
-        Some(session) => {
-            let owner = owner(&state, &session)?;
-            api.sessions
-                .set_load(&session, &owner, LoadSchedule::constant(body.load_n))
-                .await
-                .map_err(web_error)?
+    allow(&state, &viewer, &headers, &what, &holder).await?;
+    let r = async {
+        match api.rigs.set_load(&id, &holder, body.load_n).map_err(web_error)? {
+            Some(session) => {
+                let owner = owner(&state, &session)?;
+                api.sessions
+                    .set_load(&session, &owner, LoadSchedule::constant(body.load_n))
+                    .await
+                    .map_err(web_error)
+            }
+            None => Ok(api.rigs.next_seq(&id)),
         }
-        None => api.rigs.next_seq(&id),
-    };
-    Ok(Json(serde_json::json!({ "from_step": from })))
+    }
+    .await
+    .map(|from| serde_json::json!({ "from_step": from }));
+    done(&state, &viewer, &what, r).await
 }

@@ -34,6 +34,13 @@ pub const KEEP_ALIVE: Duration = Duration::from_secs(15);
 pub const HTTP_DRAIN: Duration = Duration::from_secs(2);
 /// How long joining a live stream may wait to hand a new client its history and snapshot.
 pub const JOIN_TIMEOUT: Duration = Duration::from_secs(2);
+/// A dashboard login lasts at most this long (never past its key's expiry): a working day
+/// and then some; the key logs in again.
+pub const LOGIN_TTL: Duration = Duration::from_secs(12 * 3600);
+/// Logins held at once (each a few hundred bytes in memory); more get 503 until some end.
+pub const MAX_LOGINS: usize = 10_000;
+/// Bytes of a login request (an API key is 58 characters; JSON around it).
+pub const LOGIN_BODY_BYTES: usize = 4096;
 /// Discarded steps of the recordings page's diagram unless the request says otherwise
 /// (the live diagram's, [`crate::sessions::live::LIVE_DISCARD_STEPS`]).
 pub const DEFAULT_DISCARD_STEPS: u64 = crate::sessions::live::LIVE_DISCARD_STEPS as u64;

@@ -14,6 +14,7 @@ use std::time::Instant;
 use axum::extract::{Path, State};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
+use axum::Extension;
 use tokio::sync::{broadcast, mpsc, OwnedSemaphorePermit};
 use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::StreamExt;
@@ -24,6 +25,7 @@ use super::feed::{Feed, Frame};
 use super::limits::{
     CLIENT_QUEUE, JOIN_TIMEOUT, KEEP_ALIVE, MAX_LIVE_CLIENTS, OVERVIEW_INTERVAL, OVERVIEW_MIN_INTERVAL,
 };
+use super::login::Viewer;
 use super::WebState;
 use crate::metrics::StreamGuard;
 
@@ -132,7 +134,11 @@ async fn join(
 }
 
 /// `GET /api/sessions/{id}/events`: the session's steps, info and live diagram.
-pub async fn session(State(state): State<Arc<WebState>>, Path(id): Path<String>) -> Result<Response, WebError> {
+pub async fn session(
+    State(state): State<Arc<WebState>>,
+    Extension(viewer): Extension<Viewer>,
+    Path(id): Path<String>,
+) -> Result<Response, WebError> {
     let permit = permit(&state)?;
     let api = &state.api;
     let info = api.sessions.info(&id).map_err(web_error)?;
@@ -144,6 +150,8 @@ pub async fn session(State(state): State<Arc<WebState>>, Path(id): Path<String>)
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
     let guard = api.metrics.open_stream("dashboard_session");
     let st = state.clone();
+    // Ends with the server, and with the viewer's key (revoked, expired).
+    let ended = viewer.ended(&state);
     tokio::spawn(async move {
         let _held = (permit, guard);
         let (mut frames, history) = feed.subscribe();
@@ -197,7 +205,7 @@ pub async fn session(State(state): State<Arc<WebState>>, Path(id): Path<String>)
                     diagram_pending = true;
                 }
                 () = c.tx.closed() => return,
-                () = st.stop.cancelled() => return,
+                () = ended.cancelled() => return,
             }
             if check_info {
                 if let Ok(now) = st.api.sessions.info(&id) {
@@ -230,7 +238,11 @@ pub async fn session(State(state): State<Arc<WebState>>, Path(id): Path<String>)
 }
 
 /// `GET /api/rigs/{id}/events`: the rig's samples (decimated) and status.
-pub async fn rig(State(state): State<Arc<WebState>>, Path(id): Path<String>) -> Result<Response, WebError> {
+pub async fn rig(
+    State(state): State<Arc<WebState>>,
+    Extension(viewer): Extension<Viewer>,
+    Path(id): Path<String>,
+) -> Result<Response, WebError> {
     let permit = permit(&state)?;
     let api = &state.api;
     let rig = rig_state(&state, &id)?;
@@ -238,6 +250,8 @@ pub async fn rig(State(state): State<Arc<WebState>>, Path(id): Path<String>) -> 
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
     let guard: StreamGuard = api.metrics.open_stream("dashboard_rig");
     let st = state.clone();
+    // Ends with the server, and with the viewer's key (revoked, expired).
+    let ended = viewer.ended(&state);
     tokio::spawn(async move {
         let _held = (permit, guard);
         let (mut frames, history) = feed.subscribe();
@@ -266,7 +280,7 @@ pub async fn rig(State(state): State<Arc<WebState>>, Path(id): Path<String>) -> 
                 },
                 () = tokio::time::sleep(OVERVIEW_INTERVAL) => {}
                 () = c.tx.closed() => return,
-                () = st.stop.cancelled() => return,
+                () = ended.cancelled() => return,
             }
             if last_info.elapsed() >= OVERVIEW_INTERVAL {
                 last_info = Instant::now();
@@ -299,11 +313,16 @@ fn rig_state(state: &WebState, id: &str) -> Result<dto::Rig, WebError> {
 
 /// `GET /api/overview/events`: the overview, at least every second and soon after a rig or
 /// session changes.
-pub async fn overview(State(state): State<Arc<WebState>>) -> Result<Response, WebError> {
+pub async fn overview(
+    State(state): State<Arc<WebState>>,
+    Extension(viewer): Extension<Viewer>,
+) -> Result<Response, WebError> {
     let permit = permit(&state)?;
     let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
     let guard = state.api.metrics.open_stream("dashboard_overview");
     let st = state.clone();
+    // Ends with the server, and with the viewer's key (revoked, expired).
+    let ended = viewer.ended(&state);
     tokio::spawn(async move {
         let _held = (permit, guard);
         let mut rigs = st.api.rigs.watch();
@@ -336,7 +355,7 @@ pub async fn overview(State(state): State<Arc<WebState>>) -> Result<Response, We
                     dirty = true;
                 }
                 () = tx.closed() => return,
-                () = st.stop.cancelled() => return,
+                () = ended.cancelled() => return,
             }
         }
     });

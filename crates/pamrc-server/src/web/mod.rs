@@ -14,9 +14,12 @@
 //!   serialized once for all its clients.
 //! - [`live`]: the per-client SSE streams; a client that does not keep up skips frames and
 //!   is told how many steps it missed; nothing it does reaches a session.
-//! - [`controls`]: stop a session, switch open/closed, set a rig's load — through one
-//!   authorization function (single-user loopback mode for now; principals and roles
-//!   arrive with access control).
+//! - [`login`]: who looks ([`login::Viewer`]): the API-key login and its HttpOnly,
+//!   SameSite=Strict session cookie on a server with keys, the local admin without; the
+//!   middleware in front of every data route; CSRF and origin checks; the audit of
+//!   dashboard actions.
+//! - [`controls`]: stop a session, switch open/closed, set a granted rig's load — through
+//!   one authorization function (observers none; operators their own; admins all).
 //! - [`dto`]: the JSON shapes.
 //!
 //! **Architecture invariant:** nothing here waits on a session or a rig: feeds read
@@ -31,6 +34,7 @@ pub mod dto;
 pub mod feed;
 pub mod limits;
 pub mod live;
+pub mod login;
 
 use std::future::IntoFuture;
 use std::net::SocketAddr;
@@ -58,37 +62,34 @@ pub struct WebState {
     pub clients: Arc<Semaphore>,
     /// When the dashboard started.
     pub started: Instant,
-    /// Who may use the controls, and the token every control request must carry.
-    pub access: controls::Access,
+    /// The address the dashboard listens on.
+    pub listen: controls::Listen,
+    /// Logins of a server with API keys.
+    pub logins: login::Logins,
     /// Ends every live stream (server shutdown).
     pub stop: CancellationToken,
 }
 
 impl WebState {
     /// The state of a dashboard over `api` (not yet listening).
-    pub fn new(api: Api, rates: Arc<RateMeter>) -> Arc<Self> {
-        Arc::new(Self {
+    pub fn new(api: Api, rates: Arc<RateMeter>) -> Result<Arc<Self>, api::WebError> {
+        Ok(Arc::new(Self {
             api,
             rates,
             feeds: feed::Feeds::default(),
             clients: Arc::new(Semaphore::new(limits::MAX_LIVE_CLIENTS)),
             started: Instant::now(),
-            access: controls::Access::single_user(),
+            listen: controls::Listen::default(),
+            logins: login::Logins::new()?,
             stop: CancellationToken::new(),
-        })
+        }))
     }
 }
 
 /// Every route of the dashboard.
 pub fn router(state: Arc<WebState>) -> Router {
-    Router::new()
-        // Pages: one shell, the app renders the page of the path.
-        .route("/", get(assets::page))
-        .route("/rigs/{id}", get(assets::page))
-        .route("/sessions/{id}", get(assets::page))
-        .route("/recordings", get(assets::page))
-        .route("/recordings/{id}", get(assets::page))
-        .route("/assets/{file}", get(assets::asset))
+    // Behind a login on a server with keys (the viewer in the request's extensions).
+    let viewed = Router::new()
         // Data.
         .route("/api/overview", get(api::overview))
         .route("/api/rigs/{id}", get(api::rig))
@@ -96,16 +97,31 @@ pub fn router(state: Arc<WebState>) -> Router {
         .route("/api/recordings", get(api::recordings))
         .route("/api/recordings/{id}/bifurcation", get(api::bifurcation))
         .route("/recordings/{id}/download", get(api::download))
-        .route("/api/whoami", get(controls::whoami))
         // Live streams (server-sent events).
         .route("/api/overview/events", get(live::overview))
         .route("/api/rigs/{id}/events", get(live::rig))
         .route("/api/sessions/{id}/events", get(live::session))
-        // Controls (single-user loopback mode until access control lands).
+        // Controls (CSRF token, then the viewer's role and ownership).
         .route("/api/sessions/{id}/stop", post(controls::stop_session))
         .route("/api/sessions/{id}/mode", post(controls::set_mode))
         .route("/api/rigs/{id}/load", post(controls::set_rig_load))
-        // Operations.
+        .route("/api/logout", post(login::logout))
+        .route_layer(axum::middleware::from_fn_with_state(state.clone(), login::require));
+    Router::new()
+        // Pages: one shell, the app renders the page of the path (or the login).
+        .route("/", get(assets::page))
+        .route("/rigs/{id}", get(assets::page))
+        .route("/sessions/{id}", get(assets::page))
+        .route("/recordings", get(assets::page))
+        .route("/recordings/{id}", get(assets::page))
+        .route("/assets/{file}", get(assets::asset))
+        .route("/api/whoami", get(login::whoami))
+        .route(
+            "/api/login",
+            post(login::login).layer(axum::extract::DefaultBodyLimit::max(limits::LOGIN_BODY_BYTES)),
+        )
+        .merge(viewed)
+        // Operations (open: a Prometheus scraper and a load balancer have no login).
         .route("/metrics", get(api::metrics))
         .route("/healthz", get(api::healthz))
         .fallback(api::not_found)
@@ -120,7 +136,7 @@ pub fn router(state: Arc<WebState>) -> Router {
 /// once then, and open requests get [`limits::HTTP_DRAIN`] to finish.
 pub async fn serve(listener: TcpListener, state: Arc<WebState>, shutdown: CancellationToken) -> std::io::Result<()> {
     let local: SocketAddr = listener.local_addr()?;
-    state.access.set_listen(local);
+    state.listen.set(local);
     let app = router(state.clone());
     let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
         // Small socket buffers: a client that stops reading fills them in well under a
