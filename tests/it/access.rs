@@ -151,11 +151,9 @@ fn methods() -> Vec<(String, bool)> {
 fn minimum_role(method: &str) -> &'static str {
     let name = method.rsplit('/').next().unwrap();
     match name {
-        "ListRigs" | "WatchRigs" | "StreamSamples" | "GetSession" | "ListSessions" | "StreamSteps" | "WatchSessions"
-        | "GetReadout"
-        | "ComputeIpc" | "Bifurcation" | "ListRecordings" | "DescribeRecording" | "ExportRecording" | "WhoAmI" => {
-            "observer"
-        }
+        "ListRigs" | "WatchRigs" | "StreamSamples" | "GetSession" | "ListSessions" | "StreamSteps"
+        | "WatchSessions" | "GetReadout" | "ComputeIpc" | "Bifurcation" | "ListRecordings" | "DescribeRecording"
+        | "ExportRecording" | "WhoAmI" => "observer",
         "SetLoad"
         | "AcquireRig"
         | "RenewRig"
