@@ -105,9 +105,11 @@ test('/metrics parses as Prometheus text and its step counter matches the sessio
   const [m] = drive('metrics', `${server.http}/metrics`, server.grpc, session);
   assert.equal(m.counter, m.steps, 'pamrc_session_steps_total equals SessionInfo.steps');
   assert.equal(m.steps, done.steps);
-  for (const f of ['pamrc_rpc_requests', 'pamrc_rpc_duration_seconds', 'pamrc_sessions', 'pamrc_rig_steps_seen', 'pamrc_rig_late_steps', 'pamrc_rig_watchdog_trips', 'pamrc_open_streams', 'pamrc_stream_skipped']) {
+  for (const f of ['pamrc_rpc_requests', 'pamrc_rpc_duration_seconds', 'pamrc_sessions', 'pamrc_rig_steps_seen', 'pamrc_rig_late_steps', 'pamrc_rig_watchdog_trips', 'pamrc_open_streams', 'pamrc_stream_skipped', 'pamrc_queue_length']) {
     assert.ok(m.families.includes(f), `${f} among ${m.families}`);
   }
+  // The experiment queue's hook (issue 13): present, 0 while this server has no queue.
+  assert.equal(m.queue_length, 0);
   const health = await getJSON(`${server.http}/healthz`);
   assert.equal(health.status, 'ok');
   assert.equal(health.rigs_online, 2);

@@ -118,7 +118,13 @@ def metrics(url: str, target: str, sid: str) -> None:
             counter = s.value
     with pamrc.Client(target, client_id="dashboard-test") as c:
         steps = c.session(sid).refresh().steps
-    out(counter=counter, steps=steps, families=sorted(families))
+    queue = families.get("pamrc_queue_length")
+    out(
+        counter=counter,
+        steps=steps,
+        families=sorted(families),
+        queue_length=queue.samples[0].value if queue and queue.samples else None,
+    )
 
 
 def stop(target: str, sid: str) -> None:
