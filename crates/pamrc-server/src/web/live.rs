@@ -153,7 +153,8 @@ pub async fn session(
     // Ends with the server, and with the viewer's key (revoked, expired).
     let ended = viewer.ended(&state);
     tokio::spawn(async move {
-        let _held = (permit, guard);
+        // The key watcher of `ended` goes with the stream.
+        let _held = (permit, guard, ended.clone().drop_guard());
         let (mut frames, history) = feed.subscribe();
         let mut c = Client {
             tx,
@@ -253,7 +254,8 @@ pub async fn rig(
     // Ends with the server, and with the viewer's key (revoked, expired).
     let ended = viewer.ended(&state);
     tokio::spawn(async move {
-        let _held = (permit, guard);
+        // The key watcher of `ended` goes with the stream.
+        let _held = (permit, guard, ended.clone().drop_guard());
         let (mut frames, history) = feed.subscribe();
         let mut c = Client {
             tx,
@@ -324,7 +326,8 @@ pub async fn overview(
     // Ends with the server, and with the viewer's key (revoked, expired).
     let ended = viewer.ended(&state);
     tokio::spawn(async move {
-        let _held = (permit, guard);
+        // The key watcher of `ended` goes with the stream.
+        let _held = (permit, guard, ended.clone().drop_guard());
         let mut rigs = st.api.rigs.watch();
         let mut sessions = st.api.sessions.watch();
         let mut tick = tokio::time::interval(OVERVIEW_MIN_INTERVAL);
