@@ -151,10 +151,9 @@ fn methods() -> Vec<(String, bool)> {
 fn minimum_role(method: &str) -> &'static str {
     let name = method.rsplit('/').next().unwrap();
     match name {
-        "ListRigs" | "WatchRigs" | "StreamSamples" | "GetSession" | "ListSessions" | "StreamSteps" | "GetReadout"
-        | "ComputeIpc" | "Bifurcation" | "ListRecordings" | "DescribeRecording" | "ExportRecording" | "WhoAmI" => {
-            "observer"
-        }
+        "ListRigs" | "WatchRigs" | "StreamSamples" | "GetSession" | "ListSessions" | "StreamSteps"
+        | "WatchSessions" | "GetReadout" | "ComputeIpc" | "Bifurcation" | "ListRecordings" | "DescribeRecording"
+        | "ExportRecording" | "WhoAmI" => "observer",
         // The queue (issue 13): observers list and watch, operators submit and cancel
         // their own items, admins reorder and pause.
         "List" | "Get" | "Watch" => "observer",

@@ -8,4 +8,5 @@ mod experiments;
 mod robustness;
 mod queue;
 mod server;
+mod streams;
 mod util;

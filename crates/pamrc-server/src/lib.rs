@@ -10,6 +10,10 @@
 //!   deletion and retention.
 //! - [`analysis`]: IPC and bifurcation diagrams of recordings (streamed, bounded).
 //! - [`services`]: the tonic services (Rigs, Sessions, Readouts, Analysis, Recordings).
+//! - [`streams`]: rate limits of streams and `StreamSteps` replayed from a recording.
+//! - [`metrics`]: `/metrics` (Prometheus text format) and the tower layer counting RPCs.
+//! - [`web`]: the dashboard (`pamrc serve --http`): axum on the same runtime, pages and
+//!   assets embedded in the binary, live frames over server-sent events.
 //! - [`admin`]: the Admin service (WhoAmI, API keys, the audit log).
 //! - [`auth`]: principals, roles, API keys, the tower layer that authenticates, authorizes
 //!   and audits every call.
@@ -56,6 +60,7 @@ pub mod jobs;
 pub mod limits;
 pub mod msgsize;
 pub mod queue;
+pub mod metrics;
 pub mod recording;
 pub mod rigs;
 pub mod services;
@@ -64,6 +69,7 @@ pub mod store;
 pub mod streams;
 pub mod takeover;
 pub mod tls;
+pub mod web;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -162,6 +168,7 @@ impl Default for ServerConfig {
 /// The parts of a running server.
 struct Parts {
     api: services::Api,
+    rates: Arc<metrics::RateMeter>,
     tls: Option<tls::TlsFiles>,
     _agent: Option<RigAgent>,
     retention: Retention,
@@ -220,12 +227,16 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
     let state = store::StoreHandle::spawn(state)?;
     let auth = auth::Auth::load(state.clone(), keys, config.auth);
     let queue = queue::QueueHandle::new(state.clone(), config.queue);
+    let shutdown = CancellationToken::new();
+    let rates = metrics::RateMeter::start(sessions.clone(), shutdown.clone());
+    let metrics = metrics::Metrics::new(&sessions, &rigs, &rates);
     Ok(Parts {
         api: services::Api {
             rigs,
             sessions,
             store,
-            shutdown: CancellationToken::new(),
+            shutdown,
+            metrics,
             auth,
             access: access::Access::new(state, visibility),
             takeovers: Arc::new(takeover::Takeovers::default()),
@@ -238,6 +249,7 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
             limits,
             queue,
         },
+        rates,
         tls: config.tls.clone(),
         _agent: agent,
         retention: config.retention.clone(),
@@ -247,6 +259,7 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
 /// A started server: rigs discovered, embedded rigs up, recordings opened; not yet serving.
 pub struct Server {
     parts: Parts,
+    http: Option<TcpListener>,
 }
 
 impl Server {
@@ -256,7 +269,14 @@ impl Server {
         let parts = tokio::task::spawn_blocking(move || build(&config))
             .await
             .map_err(|e| ApiError::Internal(format!("server start failed: {e}")))??;
-        Ok(Self { parts })
+        Ok(Self { parts, http: None })
+    }
+
+    /// Also serves the dashboard, `/metrics` and `/healthz` on `listener` (HTTP/1.1), on
+    /// the same runtime and from the same hubs as the gRPC API.
+    pub fn with_http(mut self, listener: TcpListener) -> Self {
+        self.http = Some(listener);
+        self
     }
 
     /// Ids of the rigs seen now.
@@ -269,6 +289,11 @@ impl Server {
     /// before announcing the address.
     pub fn check_listener(&self, addr: SocketAddr) -> ApiResult<()> {
         self.parts.api.auth.check_exposure(addr, self.parts.tls.is_some())
+    }
+
+    /// Checks that the dashboard may listen on `addr` (as [`Server::check_listener`]).
+    pub fn check_http_listener(&self, addr: SocketAddr) -> ApiResult<()> {
+        self.parts.api.auth.check_http_exposure(addr)
     }
 
     /// How the server authenticates now.
@@ -288,6 +313,16 @@ impl Server {
         api.auth.spawn_refresh(shutdown.clone());
         api.queue.spawn(api.clone());
         api.spawn_expiry_notices();
+        // The dashboard stops with the server, or when the gRPC server ends by itself.
+        let web_stop = shutdown.child_token();
+        let web = match self.http {
+            Some(listener) => {
+                let state = web::WebState::new(api.clone(), parts.rates.clone())
+                    .map_err(|e| ApiError::Internal(format!("the dashboard cannot start: {}", e.message())))?;
+                Some(tokio::spawn(web::serve(listener, state, web_stop.clone())))
+            }
+            None => None,
+        };
         let (health_reporter, health) = tonic_health::server::health_reporter();
         health_reporter
             .set_serving::<v1::sessions_server::SessionsServer<services::Api>>()
@@ -347,6 +382,7 @@ impl Server {
         // Outermost first: a caller is authenticated before its message size is looked at.
         let serving = builder
             .http2_keepalive_interval(Some(KEEPALIVE))
+            .layer(metrics::RpcMetricsLayer(api.metrics.clone()))
             .layer(auth::AuthLayer::new(api.auth.clone()))
             .layer(msgsize::MessageSizeLayer::new(api.limits.clone()))
             .add_service(health)
@@ -383,6 +419,15 @@ impl Server {
         }
         api.jobs.shutdown();
         retention.abort();
+        web_stop.cancel();
+        if let Some(web) = web {
+            // Its streams end on the token; its own drain is bounded.
+            match web.await {
+                Ok(Err(e)) => tracing::warn!("dashboard: {e}"),
+                Err(e) => tracing::warn!("dashboard task: {e}"),
+                Ok(Ok(())) => {}
+            }
+        }
         let sessions = api.sessions.clone();
         let rigs = api.rigs.clone();
         tokio::task::spawn_blocking(move || {

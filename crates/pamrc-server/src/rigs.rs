@@ -5,6 +5,8 @@
 //! One owner: [`RigHub`] holds all of it behind one lock that is never held across a
 //! network call; blocking calls (connect, step, reset) run on the caller's blocking thread.
 
+pub mod status;
+
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
@@ -34,12 +36,26 @@ const INFO_TIMEOUT: Duration = Duration::from_secs(2);
 /// How often the discovery thread checks for shutdown.
 const DISCOVERY_POLL: Duration = Duration::from_millis(100);
 
+/// A rig's samples as the server received them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimedSamples {
+    /// What the rig sent.
+    pub samples: v1::StepSamples,
+    /// The server's wall-clock time of reception, ns since the Unix epoch.
+    pub server_time_unix_ns: u64,
+}
+
 struct Telemetry {
     steps: AtomicU64,
     /// The rig's next step index (the last seen seq + 1; 0 after a reset).
     next_seq: AtomicU64,
     load_bits: AtomicU64,
-    tx: broadcast::Sender<Arc<v1::StepSamples>>,
+    tx: broadcast::Sender<Arc<TimedSamples>>,
+    /// Steps seen flagged late.
+    late: AtomicU64,
+    /// From the rig's status: watchdog trips so far, and whether it holds its safe pressure.
+    watchdog_trips: AtomicU64,
+    watchdog_tripped: AtomicBool,
     /// The rig's lease holder as the rig last reported it (`info`, `status`): any
     /// controller on the network, this server included.
     controller: Mutex<String>,
@@ -124,6 +140,9 @@ impl Entry {
             session_id: self.session_id.clone().unwrap_or_default(),
             steps_seen: self.telemetry.steps.load(Ordering::Relaxed),
             controller,
+            late_steps: self.telemetry.late.load(Ordering::Relaxed),
+            watchdog_trips: self.telemetry.watchdog_trips.load(Ordering::Relaxed),
+            watchdog_tripped: self.telemetry.watchdog_tripped.load(Ordering::Relaxed),
         }
     }
 
@@ -226,6 +245,9 @@ impl RigHub {
                 tx: broadcast::channel(SAMPLES_BUFFER).0,
                 controller: Mutex::new(String::new()),
                 foreign: AtomicBool::new(false),
+                late: AtomicU64::new(0),
+                watchdog_trips: AtomicU64::new(0),
+                watchdog_tripped: AtomicBool::new(false),
             })
         });
         telemetry.set_controller(&lease.holder, &self.holder);
@@ -292,28 +314,20 @@ impl RigHub {
                 let Ok(msg) = proto::decode::<v1::StepSamples>("StepSamples", &sample.payload().to_bytes()) else {
                     return;
                 };
+                let server_time_unix_ns = crate::sessions::changes::unix_now_ns();
                 t.steps.fetch_add(1, Ordering::Relaxed);
+                if msg.late {
+                    t.late.fetch_add(1, Ordering::Relaxed);
+                }
                 t.next_seq.store(msg.seq + 1, Ordering::Relaxed);
                 t.load_bits.store(msg.load_n.to_bits(), Ordering::Relaxed);
-                let _ = t.tx.send(Arc::new(msg));
+                let _ = t.tx.send(Arc::new(TimedSamples {
+                    samples: msg,
+                    server_time_unix_ns,
+                }));
             })
             .wait()
             .map_err(|e| ApiError::Unavailable(format!("samples subscriber for {id}: {e}")))
-    }
-
-    /// Follows the lease holder on rig `id`'s `status` (every event and heartbeat says it).
-    fn subscribe_status_zenoh(&self, id: &str, t: Arc<Telemetry>) -> ApiResult<Subscriber<()>> {
-        let topics = RigTopics::new(&self.prefix, id).map_err(|e| ApiError::InvalidArgument(e.to_string()))?;
-        let ours = self.holder.clone();
-        self.session
-            .declare_subscriber(topics.status())
-            .callback(move |sample| {
-                if let Ok(msg) = proto::decode::<v1::RigStatus>("RigStatus", &sample.payload().to_bytes()) {
-                    t.set_controller(&msg.lease_holder, &ours);
-                }
-            })
-            .wait()
-            .map_err(|e| ApiError::Unavailable(format!("status subscriber for {id}: {e}")))
     }
 
     /// Waits up to `timeout` for every rig of `ids` to be online; returns those still missing.
@@ -350,7 +364,7 @@ impl RigHub {
     }
 
     /// The samples of rig `id` from now on.
-    pub fn samples(&self, id: &str) -> ApiResult<broadcast::Receiver<Arc<v1::StepSamples>>> {
+    pub fn samples(&self, id: &str) -> ApiResult<broadcast::Receiver<Arc<TimedSamples>>> {
         self.lock()
             .get(id)
             .map(|e| e.telemetry.tx.subscribe())

@@ -17,6 +17,7 @@ use super::convert;
 use super::error::{ApiError, ApiResult};
 use super::jobs::Jobs;
 use super::limits::{caller_key, clip, Limits, PerCaller, RateLimiter};
+use super::metrics::Metrics;
 use super::recording::RecordingStore;
 use super::rigs::RigHub;
 use super::sessions::{SessionHub, SessionRequest};
@@ -89,6 +90,8 @@ pub struct Api {
     pub store: RecordingStore,
     /// Cancelled when the server begins to shut down: every telemetry stream then ends.
     pub shutdown: CancellationToken,
+    /// Counters of `/metrics`.
+    pub metrics: Arc<Metrics>,
     /// Keys and modes.
     pub auth: Arc<Auth>,
     /// Who may see which recording and readout.
@@ -105,6 +108,7 @@ pub struct Api {
     pub streams: Arc<PerCaller>,
     /// The experiment queue.
     pub queue: super::queue::QueueHandle,
+}
 }
 
 #[tonic::async_trait]
@@ -128,7 +132,15 @@ impl rigs_server::Rigs for Api {
                 reason: String::new(),
             }));
         }
-        streams::forward(changes, tx, self.shutdown.clone(), None, Some(held), |c, _| Some(c));
+        streams::forward(
+            changes,
+            tx,
+            self.shutdown.clone(),
+            None,
+            Some(held),
+            (self.metrics.clone(), "WatchRigs"),
+            |c, _| Some(c),
+        );
         Ok(Response::new(ReceiverStream::new(rx)))
     }
 
@@ -145,20 +157,26 @@ impl rigs_server::Rigs for Api {
         } else {
             req.get_ref().rig_ids.clone()
         };
+        let min = super::streams::min_interval(req.get_ref().max_rate_hz)?;
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
         for id in ids {
             let sub = self.rigs.samples(&id)?;
+            let mut rate = super::streams::Decimator::new(min);
             streams::forward(
                 sub,
                 tx.clone(),
                 self.shutdown.clone(),
                 None,
                 held.take(),
-                move |s: Arc<v1::StepSamples>, skipped| {
+                (self.metrics.clone(), "StreamSamples"),
+                move |s: Arc<super::rigs::TimedSamples>, skipped| {
+                    let decimated = rate.admit()?;
                     Some(v1::RigSamples {
                         rig_id: id.clone(),
-                        samples: Some((*s).clone()),
+                        samples: Some(s.samples.clone()),
                         skipped,
+                        server_time_unix_ns: s.server_time_unix_ns,
+                        decimated,
                     })
                 },
             );
@@ -298,6 +316,42 @@ impl rigs_server::Rigs for Api {
 }
 
 impl Api {
+    /// `StreamSteps` with `from_step`: the recording from there, then live.
+    fn replay_steps(
+        &self,
+        r: &v1::StreamStepsRequest,
+        from: u64,
+        live: broadcast::Receiver<Arc<v1::StepEvent>>,
+        tx: mpsc::Sender<Result<v1::StepEvent, Status>>,
+    ) -> Result<(), Status> {
+        if r.max_rate_hz.is_some_and(|h| h != 0.0) {
+            return Err(Status::invalid_argument(
+                "from_step streams every step without a gap: leave max_rate_hz out",
+            ));
+        }
+        let info = self.sessions.info(&r.session_id)?;
+        if info.recording_id.is_empty() {
+            return Err(Status::failed_precondition(format!(
+                "session {} does not record, so its past steps cannot be replayed: create it with record = true, or leave from_step out for the live steps",
+                r.session_id
+            )));
+        }
+        super::streams::replay_then_live(
+            self.store.clone(),
+            info.recording_id,
+            from,
+            super::streams::StepFields {
+                include_state: r.include_state,
+                include_samples: r.include_samples,
+            },
+            live,
+            tx,
+            self.shutdown.clone(),
+            self.metrics.clone(),
+        );
+        Ok(())
+    }
+
     /// The phases of a request, converted on the job pool: generating the signals is bounded by the request's
     /// admission (max_signal_work) but may take a second.
     async fn phases_off_executor(
@@ -454,15 +508,25 @@ impl sessions_server::Sessions for Api {
         let (sub, ended) = self.sessions.subscribe_with_end(&r.session_id)?;
         let takeover = self.takeovers.watch(&r.session_id);
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
-        let shutdown = self.shutdown.clone();
+        if let Some(from) = r.from_step {
+            self.replay_steps(&r, from, sub, tx)?;
+            return Ok(Response::new(Box::pin(EndOnTakeover::new(
+                HeldStream::new(ReceiverStream::new(rx), held),
+                takeover,
+            ))));
+        }
+        let mut rate = super::streams::Decimator::new(super::streams::min_interval(r.max_rate_hz)?);
         streams::forward(
             sub,
             tx,
-            shutdown,
+            self.shutdown.clone(),
             Some(ended),
             Some(held),
+            (self.metrics.clone(), "StreamSteps"),
             move |e: Arc<v1::StepEvent>, skipped| {
+                let decimated = rate.admit()?;
                 let mut e = (*e).clone();
+                e.decimated = decimated;
                 if !r.include_state {
                     e.state.clear();
                 }
@@ -477,6 +541,37 @@ impl sessions_server::Sessions for Api {
             ReceiverStream::new(rx),
             takeover,
         ))))
+    }
+
+    type WatchSessionsStream = ReceiverStream<Result<v1::SessionChange, Status>>;
+
+    async fn watch_sessions(
+        &self,
+        req: Request<v1::WatchSessionsRequest>,
+    ) -> Result<Response<Self::WatchSessionsStream>, Status> {
+        self.admit(&req)?;
+        let held = self.streams.take(&caller_key(&req), "open streams")?;
+        let (tx, rx) = mpsc::channel(STREAM_BUFFER);
+        // Subscribed before the snapshot: a change in between shows twice, never not at all.
+        let changes = self.sessions.watch();
+        for info in self.sessions.list() {
+            let _ = tx.try_send(Ok(super::sessions::changes::change(
+                v1::SessionChangeKind::Present,
+                info,
+                None,
+                String::new(),
+            )));
+        }
+        streams::forward(
+            changes,
+            tx,
+            self.shutdown.clone(),
+            None,
+            Some(held),
+            (self.metrics.clone(), "WatchSessions"),
+            |c, _| Some(c),
+        );
+        Ok(Response::new(ReceiverStream::new(rx)))
     }
 
     type RunProtocolStream = BoxStream<v1::ProtocolEvent>;

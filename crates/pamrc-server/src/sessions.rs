@@ -3,6 +3,9 @@
 //! that fall behind skip steps and are told how many; the loop never waits for them) and to
 //! the recorder (bounded, blocking: never dropped).
 
+pub mod changes;
+pub mod live;
+
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
@@ -183,6 +186,7 @@ struct Handle {
     /// Why the session failed for good (rig lost, storage full, ...); every stream of it
     /// ends with this.
     ended: watch::Receiver<Option<ApiError>>,
+    diagram: watch::Receiver<Arc<live::Diagram>>,
 }
 
 impl Handle {
@@ -208,6 +212,7 @@ pub struct SessionHub {
     ids: Option<SessionIds>,
     idle_timeout: Mutex<Option<Duration>>,
     expirations: broadcast::Sender<(String, String)>,
+    changes: broadcast::Sender<v1::SessionChange>,
 }
 
 /// Whether a session's info says it expired.
@@ -248,6 +253,7 @@ impl SessionHub {
             ids,
             idle_timeout: Mutex::new(None),
             expirations: broadcast::channel(EXPIRY_BUFFER).0,
+            changes: broadcast::channel(changes::CHANGES_BUFFER).0,
         })
     }
 
@@ -292,6 +298,7 @@ impl SessionHub {
                 let (tx, rx) = mpsc::channel();
                 let live = Arc::new(Live::default());
                 let (ended_tx, ended) = watch::channel(None);
+                let (windows, diagram) = live::LiveWindows::new(infos[0].tau_s);
                 let actor = Actor {
                     id: id.clone(),
                     owner: client.to_string(),
@@ -318,6 +325,9 @@ impl SessionHub {
                     idle_timeout: *self.idle_timeout.lock().unwrap_or_else(PoisonError::into_inner),
                     last_activity: Instant::now(),
                     expirations: self.expirations.clone(),
+                    changes: self.changes.clone(),
+                    windows,
+                    last_train: None,
                 };
                 actor.publish_info();
                 let info = actor.info.borrow().clone();
@@ -337,8 +347,15 @@ impl SessionHub {
                         thread: Some(thread),
                         live,
                         ended,
+                        diagram,
                     },
                 );
+                let _ = self.changes.send(changes::change(
+                    v1::SessionChangeKind::Created,
+                    info.clone(),
+                    None,
+                    String::new(),
+                ));
                 Ok(info)
             }
             Err(e) => {
@@ -470,6 +487,16 @@ impl SessionHub {
     /// The rigs of session `id`.
     pub fn rig_infos(&self, id: &str) -> ApiResult<Vec<RigInfo>> {
         self.with(id, None, |h| Ok(h.rig_infos.clone()))
+    }
+
+    /// Session changes from now on (`Sessions.WatchSessions`).
+    pub fn watch(&self) -> broadcast::Receiver<v1::SessionChange> {
+        self.changes.subscribe()
+    }
+
+    /// The live closed-loop bifurcation diagram of session `id`.
+    pub fn diagram(&self, id: &str) -> ApiResult<watch::Receiver<Arc<live::Diagram>>> {
+        self.with(id, None, |h| Ok(h.diagram.clone()))
     }
 
     /// Step events of session `id`.
@@ -703,6 +730,10 @@ struct Actor {
     /// The last step or command.
     last_activity: Instant,
     expirations: broadcast::Sender<(String, String)>,
+    changes: broadcast::Sender<v1::SessionChange>,
+    /// The closed-loop windows of the live bifurcation diagram.
+    windows: live::LiveWindows,
+    last_train: Option<v1::TrainResponse>,
 }
 
 fn phase_kind_proto(k: PhaseKind) -> v1::PhaseKind {
@@ -762,6 +793,13 @@ impl Actor {
             queued_phases: (self.queue.len() + usize::from(self.current.is_some())) as u32,
             clamp_min_mpa: cfg.clamp_mpa[0],
             clamp_max_mpa: cfg.clamp_mpa[1],
+            phase: self.current.as_ref().map(|c| c.label.to_string()).unwrap_or_default(),
+            phase_kind: self
+                .current
+                .as_ref()
+                .map_or(v1::PhaseKind::Unspecified, |c| phase_kind_proto(c.phase.spec.kind))
+                as i32,
+            last_train: self.last_train.clone(),
         };
         self.info.send_replace(info);
     }
@@ -889,6 +927,7 @@ impl Actor {
             }
             Command::Stop { reply } => {
                 self.abort_all(ApiError::FailedPrecondition(format!("session {} was stopped", self.id)));
+                self.announce(v1::SessionChangeKind::Stopped, None, "stopped by StopSession".into());
                 let _ = reply.send(());
             }
             Command::GetReadout { reply } => {
@@ -929,6 +968,7 @@ impl Actor {
                 pairs: (Vec::new(), Vec::new()),
             });
             self.publish_info();
+            self.announce(v1::SessionChangeKind::PhaseStarted, None, String::new());
         }
         if self
             .current
@@ -961,6 +1001,7 @@ impl Actor {
         self.live.collected.store(self.engine.collected(), Ordering::Relaxed);
         if switched {
             self.publish_info();
+            self.announce(v1::SessionChangeKind::ModeSwitched, None, String::new());
         }
         if done % PROGRESS_EVERY == 0 || done == total {
             if let Some(RunState {
@@ -1088,6 +1129,9 @@ impl Actor {
                 state: out.state.clone(),
                 samples: out.samples.iter().map(pamrc_rig::wire::samples_to_proto).collect(),
                 skipped: 0,
+                server_time_unix_ns: changes::unix_now_ns(),
+                decimated: 0,
+                replayed: false,
             };
             if let Some(RunState {
                 sink:
@@ -1116,6 +1160,9 @@ impl Actor {
             if self.steps.receiver_count() > 0 {
                 let _ = self.steps.send(Arc::new(event));
             }
+        }
+        if let (Some(u), Some(load)) = (out.u_mpa.first(), out.load_n.first()) {
+            self.windows.push(out.n, out.closed, *u, *load);
         }
         if let Some(rec) = &self.recorder {
             let k = self.engine.outputs();
@@ -1149,6 +1196,10 @@ impl Actor {
             train,
             nmse: nmse_open,
         };
+        if result.train.is_some() {
+            self.last_train = result.train.clone();
+        }
+        let announced = result.clone();
         let run = cur.phase.run;
         if let Some(state) = self.runs.get_mut(&run) {
             if let Sink::Protocol { tx, .. } = &state.sink {
@@ -1162,6 +1213,7 @@ impl Actor {
         // The info goes out before the waiter hears of the end, so a GetSession right after
         // a Run(wait) or a protocol's `finished` sees the phase over.
         self.publish_info();
+        self.announce(v1::SessionChangeKind::PhaseEnded, Some(announced), String::new());
         if self.runs.get(&run).is_some_and(|s| s.remaining == 0) {
             if let Some(state) = self.runs.remove(&run) {
                 self.complete_run(state, Ok(()));
@@ -1200,6 +1252,8 @@ impl Actor {
             None => {
                 tracing::warn!(session = %self.id, "step failed: {e}");
                 self.error = e.to_string();
+                self.publish_info();
+                self.announce(v1::SessionChangeKind::Failed, None, e.to_string());
             }
         }
         if let Some(t) = self.training.take() {
@@ -1227,10 +1281,12 @@ impl Actor {
         tracing::warn!(session = %self.id, "phase failed: {e}");
         self.error = e.to_string();
         self.queue.retain(|q| q.run != run);
+        let detail = e.to_string();
         if let Some(state) = self.runs.remove(&run) {
             self.complete_run(state, Err(e));
         }
         self.publish_info();
+        self.announce(v1::SessionChangeKind::Failed, None, detail);
     }
 
     fn abort_all(&mut self, e: ApiError) {
@@ -1256,5 +1312,6 @@ impl Actor {
         let mut info = self.info.borrow().clone();
         info.state = v1::SessionStateKind::Deleted as i32;
         self.info.send_replace(info);
+        self.announce(v1::SessionChangeKind::Deleted, None, String::new());
     }
 }

@@ -2,7 +2,10 @@
 //! client's bounded stream that ends, with a status saying why, when the server shuts down
 //! (UNAVAILABLE) or when the thing streamed fails for good (a session whose rig is lost or
 //! whose recording cannot be written: that error, within a step of it happening). Each
-//! stream holds a slot of its caller's stream limit until it ends.
+//! stream holds a slot of its caller's stream limit until it ends, and counts in `/metrics`
+//! (open streams, skipped events) under its name.
+//!
+//! [`replay`]: the rate limit of `max_rate_hz` and `StreamSteps` from a recorded step.
 
 use std::future::pending;
 use std::time::Duration;
@@ -13,6 +16,11 @@ use tonic::Status;
 
 use super::error::ApiError;
 use super::limits::Held;
+use super::metrics::Metrics;
+use std::sync::Arc;
+
+pub mod replay;
+pub use replay::{min_interval, replay_then_live, Decimator, StepFields};
 
 /// How long a stream's closing status may wait for room in its buffer.
 pub const FAREWELL: Duration = Duration::from_secs(1);
@@ -30,19 +38,22 @@ async fn failure(ended: &mut Option<watch::Receiver<Option<ApiError>>>) -> ApiEr
 }
 
 /// Forwards `rx` into `tx` until either side ends, the server shuts down or `ended` says the
-/// source failed; `map` gets the number of events skipped since the previous one. `held`
-/// (the stream's slot of its caller's limit, if this task keeps it) is released when the
-/// stream ends.
+/// source failed; `map` gets the number of events skipped since the previous one (and may
+/// drop an event: a decimated stream). `held` (the stream's slot of its caller's limit, if
+/// this task keeps it) is released when the stream ends. `stream` names the stream in
+/// `/metrics` (open streams, skipped events).
 pub fn forward<T: Clone + Send + 'static, U: Send + 'static>(
     mut rx: broadcast::Receiver<T>,
     tx: mpsc::Sender<Result<U, Status>>,
     shutdown: CancellationToken,
     mut ended: Option<watch::Receiver<Option<ApiError>>>,
     held: Option<Held>,
-    map: impl Fn(T, u64) -> Option<U> + Send + 'static,
+    (metrics, stream): (Arc<Metrics>, &'static str),
+    mut map: impl FnMut(T, u64) -> Option<U> + Send + 'static,
 ) {
     tokio::spawn(async move {
         let _held = held;
+        let _open = metrics.open_stream(stream);
         let mut skipped = 0u64;
         loop {
             let next = tokio::select! {
@@ -78,7 +89,10 @@ pub fn forward<T: Clone + Send + 'static, U: Send + 'static>(
                         skipped = 0;
                     }
                 }
-                Err(broadcast::error::RecvError::Lagged(n)) => skipped += n,
+                Err(broadcast::error::RecvError::Lagged(n)) => {
+                    skipped += n;
+                    metrics.skipped(stream, n);
+                }
                 Err(broadcast::error::RecvError::Closed) => break,
             }
         }

@@ -344,6 +344,7 @@ pub struct Auth {
     store: StoreHandle,
     options: AuthOptions,
     loopback: AtomicBool,
+    http_loopback: AtomicBool,
     tls: AtomicBool,
 }
 
@@ -378,6 +379,7 @@ impl Auth {
             store,
             options,
             loopback: AtomicBool::new(true),
+            http_loopback: AtomicBool::new(true),
             tls: AtomicBool::new(false),
         })
     }
@@ -396,7 +398,7 @@ impl Auth {
     pub fn mode(&self) -> AuthMode {
         if self.cache.any_keys() {
             AuthMode::Keys
-        } else if self.loopback.load(Ordering::Relaxed) {
+        } else if self.loopback.load(Ordering::Relaxed) && self.http_loopback.load(Ordering::Relaxed) {
             AuthMode::SingleUser
         } else {
             AuthMode::Insecure
@@ -411,10 +413,21 @@ impl Auth {
     /// Checks that the server may listen on `addr` (a non-loopback address needs keys or
     /// `--insecure-no-auth`), and remembers it for the mode.
     pub fn check_exposure(&self, addr: SocketAddr, tls: bool) -> ApiResult<()> {
-        let loopback = addr.ip().is_loopback();
-        self.loopback.store(loopback, Ordering::Relaxed);
+        self.loopback.store(addr.ip().is_loopback(), Ordering::Relaxed);
         self.tls.store(tls, Ordering::Relaxed);
-        if !loopback && !self.cache.any_keys() {
+        self.refuse_exposed_without_keys(addr)
+    }
+
+    /// The same check for the dashboard's HTTP address (`pamrc serve --http`): an exposed
+    /// dashboard without keys would let anyone who reaches it steer the rigs, so it counts
+    /// for the mode like the gRPC address.
+    pub fn check_http_exposure(&self, addr: SocketAddr) -> ApiResult<()> {
+        self.http_loopback.store(addr.ip().is_loopback(), Ordering::Relaxed);
+        self.refuse_exposed_without_keys(addr)
+    }
+
+    fn refuse_exposed_without_keys(&self, addr: SocketAddr) -> ApiResult<()> {
+        if !addr.ip().is_loopback() && !self.cache.any_keys() {
             if self.options.insecure_no_auth {
                 tracing::warn!(
                     "INSECURE: serving {addr} without authentication (--insecure-no-auth): anyone who reaches this address is an admin; create keys with `pamrc keys add NAME --role ROLE`"

@@ -71,6 +71,7 @@ pub const RULES: &[Rule] = &[
     write("/pamrc.v1.Sessions/SetMode", scope::WRITE_SESSIONS),
     write("/pamrc.v1.Sessions/SetSessionLoad", scope::WRITE_SESSIONS),
     read("/pamrc.v1.Sessions/StreamSteps", scope::READ_SESSIONS),
+    read("/pamrc.v1.Sessions/WatchSessions", scope::READ_SESSIONS),
     write("/pamrc.v1.Sessions/RunProtocol", scope::WRITE_SESSIONS),
     write("/pamrc.v1.Sessions/StopSession", scope::WRITE_SESSIONS),
     write("/pamrc.v1.Sessions/DeleteSession", scope::WRITE_SESSIONS),
