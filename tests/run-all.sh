@@ -28,9 +28,29 @@ else
 fi
 
 # The Python package goes in before `cargo test`: tests/rig_zenoh drives its rig-agent
-# template as a real process.
+# template as a real process. It goes into a virtual environment, never into the system
+# interpreter (which Debian and Ubuntu protect from pip, PEP 668): the one already active
+# ($VIRTUAL_ENV), else $PAMRC_VENV, else .venv/ at the repository root, created on first
+# use. Its bin/ comes first on PATH, so `python3` in the tests is the environment's.
 if [ -d clients/python ] && [ -f clients/python/pyproject.toml ]; then
-  step "install the python package (with test extras)"
+  venv="${VIRTUAL_ENV:-${PAMRC_VENV:-.venv}}"
+  if [ ! -x "$venv/bin/python3" ]; then
+    step "create the python virtual environment $venv"
+    if ! python3 -m venv "$venv" 2>/dev/null; then
+      # No ensurepip (Debian/Ubuntu without python3-venv): an environment without pip,
+      # which the system's pip then fills (pip >= 22.3 installs into another interpreter).
+      rm -rf "$venv"
+      if python3 -m venv --without-pip "$venv" && python3 -m pip --python "$venv/bin/python3" install --quiet pip; then
+        :
+      else
+        echo "cannot create a Python virtual environment in $venv: install the venv module (Debian/Ubuntu: apt install python3-venv) or activate an environment first" >&2
+        exit 1
+      fi
+    fi
+  fi
+  VIRTUAL_ENV="$(cd "$venv" && pwd)"
+  export VIRTUAL_ENV PATH="$VIRTUAL_ENV/bin:$PATH"
+  step "install the python package (with test extras) into $VIRTUAL_ENV"
   python3 -m pip install --quiet --upgrade pip >/dev/null 2>&1 || true
   python3 -m pip install --quiet -e "clients/python[test]"
 fi

@@ -5,12 +5,13 @@
 use std::path::PathBuf;
 use std::sync::Mutex;
 
+use super::net::ZenohArgs;
 use super::remote::{ServerRig, ServerTarget};
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressStyle};
 use pamrc_core::pam::PamParams;
 use pamrc_experiments::{self as experiments, ClosedLoopRunner, Context, Progress, RigSource, SharedRig, TwinSource};
-use pamrc_rig::{RemoteOptions, RemoteRig, ZenohMode, ZenohOptions};
+use pamrc_rig::{RemoteOptions, RemoteRig, ZenohMode};
 
 /// Arguments of `pamrc experiment`.
 #[derive(Debug, clap::Args)]
@@ -29,9 +30,10 @@ pub struct ExperimentArgs {
     /// Which rig: `sim` (an in-process twin per run) or `zenoh:ID` (a rig over zenoh).
     #[arg(long, default_value = "sim")]
     rig: String,
-    /// zenoh endpoint to connect to for `--rig zenoh:ID` (e.g. tcp/127.0.0.1:7447).
-    #[arg(long, value_name = "ENDPOINT")]
-    connect: Vec<String>,
+    /// zenoh of `--rig zenoh:ID`: endpoints (e.g. --connect tcp/127.0.0.1:7447), a
+    /// configuration file, mode and TLS.
+    #[command(flatten)]
+    zenoh: ZenohArgs,
     /// Run through a `pamrc serve` server at this address: closed-loop protocols run
     /// server-side, the other experiments step the server's rig.
     #[arg(long, value_name = "ADDR")]
@@ -44,13 +46,8 @@ pub struct ExperimentArgs {
 /// How long `--rig zenoh:ID` waits for the rig to answer.
 const ZENOH_RIG_WAIT: std::time::Duration = std::time::Duration::from_secs(10);
 
-fn zenoh_rig(id: &str, connect: &[String]) -> anyhow::Result<RemoteRig> {
-    let options = ZenohOptions {
-        mode: ZenohMode::Peer,
-        connect: connect.to_vec(),
-        ..ZenohOptions::default()
-    };
-    let session = options.open()?;
+fn zenoh_rig(id: &str, zenoh: &ZenohArgs) -> anyhow::Result<RemoteRig> {
+    let session = zenoh.open(ZenohMode::Peer)?;
     let deadline = std::time::Instant::now() + ZENOH_RIG_WAIT;
     loop {
         match RemoteRig::connect(&session, id, &RemoteOptions::default()) {
@@ -119,9 +116,9 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
             "--params sets the in-process twin's parameters; a rig over zenoh or a server's rig has its own (start it with --params instead)"
         );
     }
-    if !args.connect.is_empty() && !args.rig.starts_with("zenoh:") {
+    if args.zenoh.is_given() && !args.rig.starts_with("zenoh:") {
         anyhow::bail!(
-            "--connect is for --rig zenoh:ID; with --rig {} it would be ignored",
+            "the zenoh flags (--connect, --listen, --zenoh-*) are for --rig zenoh:ID; with --rig {} they would be ignored",
             args.rig
         );
     }
@@ -144,7 +141,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         }
         (None, "sim") => Box::new(TwinSource::new(params)?),
         (None, other) => match other.strip_prefix("zenoh:") {
-            Some(id) if !id.is_empty() => Box::new(SharedRig::new(zenoh_rig(id, &args.connect)?, other)),
+            Some(id) if !id.is_empty() => Box::new(SharedRig::new(zenoh_rig(id, &args.zenoh)?, other)),
             _ => anyhow::bail!("--rig must be `sim` or `zenoh:ID`, got `{other}`"),
         },
     };

@@ -1,16 +1,20 @@
 //! Subcommands of the `pamrc` binary. Each submodule owns one subcommand's arguments and
 //! its `run`; errors surface as one line on stderr and a non-zero exit code.
 
+mod certs;
+mod config;
 mod demo;
 mod experiment;
 mod ipc;
+mod logging;
+mod net;
 mod params;
 mod remote;
 mod rig;
 mod router;
 mod serve;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -50,12 +54,44 @@ enum Command {
     Rig(rig::RigArgs),
     /// A zenoh router linking rigs and controllers across hosts and sites.
     Router(router::RouterArgs),
+    /// The lab's certificate authority and node certificates for TLS and access control on the rig network.
+    Certs(certs::CertsArgs),
+}
+
+impl Command {
+    /// The log format the subcommand asks for.
+    fn log_format(&self) -> logging::LogFormat {
+        match self {
+            Command::Serve(a) => a.log.log_format,
+            Command::Rig(a) => a.log_format(),
+            Command::Router(a) => a.log.log_format,
+            _ => logging::LogFormat::Text,
+        }
+    }
+}
+
+/// Parses the command line; `pamrc serve --config F` merges F's keys under the flags.
+fn parse() -> anyhow::Result<Cli> {
+    let matches = Cli::command().get_matches();
+    let mut cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    if let (Command::Serve(args), Some(("serve", given))) = (&cli.command, matches.subcommand()) {
+        if let Some(file) = &args.config {
+            cli.command = Command::Serve(config::merge::<serve::ServeArgs>("pamrc serve", given, file)?);
+        }
+    }
+    Ok(cli)
 }
 
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
-    init_tracing();
-    let cli = Cli::parse();
+    let cli = match parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return ExitCode::FAILURE;
+        }
+    };
+    logging::init(cli.command.log_format());
     let result = match cli.command {
         Command::Demo(args) => demo::run(args),
         Command::Experiment(args) => experiment::run(args),
@@ -64,6 +100,7 @@ pub fn main() -> ExitCode {
         Command::Serve(args) => serve::run(args),
         Command::Rig(args) => rig::run(args),
         Command::Router(args) => router::run(args),
+        Command::Certs(args) => certs::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -82,16 +119,4 @@ pub fn print_stdout(text: &str) -> anyhow::Result<()> {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         other => Ok(other?),
     }
-}
-
-fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_env("PAMRC_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh::net::routing::hat=error"));
-    // Colours only on a terminal: a log file or a pipe gets plain text.
-    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(ansi)
-        .try_init();
 }

@@ -4,9 +4,11 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
+use super::logging::{LogArgs, LogFormat};
+use super::net::ZenohArgs;
 use anyhow::Context;
 use pamrc_core::pam::{PamParams, PamTwin};
-use pamrc_rig::{AgentOptions, Rig, RigAgent, SafetyConfig, TimingMode, ZenohMode, ZenohOptions};
+use pamrc_rig::{AgentOptions, Rig, RigAgent, SafetyConfig, TimingMode, ZenohMode};
 
 /// Arguments of `pamrc rig`.
 #[derive(Debug, clap::Args)]
@@ -21,6 +23,15 @@ enum RigCommand {
     Sim(SimArgs),
 }
 
+impl RigArgs {
+    /// The log format the subcommand asks for.
+    pub fn log_format(&self) -> LogFormat {
+        match &self.command {
+            RigCommand::Sim(s) => s.log.log_format,
+        }
+    }
+}
+
 /// Timing mode on the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum Mode {
@@ -28,72 +39,6 @@ enum Mode {
     Lockstep,
     /// The rig advances every τ on its own clock and applies the newest command.
     Realtime,
-}
-
-/// Zenoh endpoints shared by the subcommands that open a session.
-#[derive(Debug, Clone, clap::Args)]
-pub struct ZenohArgs {
-    /// Listen on this endpoint, e.g. tcp/127.0.0.1:7447 (repeatable). Default: nowhere.
-    #[arg(long = "listen", value_name = "ENDPOINT")]
-    listen: Vec<String>,
-    /// Connect to this endpoint, e.g. tcp/127.0.0.1:7447 (repeatable).
-    #[arg(long = "connect", value_name = "ENDPOINT")]
-    connect: Vec<String>,
-    /// A zenoh JSON5 configuration file; --listen, --connect and the scouting defaults
-    /// (multicast and gossip off) are applied over it.
-    #[arg(long = "zenoh-config", value_name = "FILE")]
-    zenoh_config: Option<PathBuf>,
-    /// Enable UDP multicast scouting (reaches every host on the LAN).
-    #[arg(long)]
-    multicast_scouting: bool,
-    /// Enable gossip scouting.
-    #[arg(long)]
-    gossip: bool,
-    /// Zenoh role of this process: peer (default; on one host) or client (through a router).
-    /// Ignored by `pamrc router`, which is always a router.
-    #[arg(long, value_enum)]
-    zenoh_mode: Option<ZenohMode>,
-}
-
-impl ZenohArgs {
-    /// Opens a session in `--zenoh-mode`, or `default` if not given.
-    pub fn open(&self, default: ZenohMode) -> anyhow::Result<zenoh::Session> {
-        let mode = self.zenoh_mode.unwrap_or(default);
-        self.open_as(mode)
-    }
-
-    /// Opens a session in `mode`.
-    pub fn open_as(&self, mode: ZenohMode) -> anyhow::Result<zenoh::Session> {
-        let options = ZenohOptions {
-            mode,
-            listen: self.listen.clone(),
-            connect: self.connect.clone(),
-            multicast_scouting: self.multicast_scouting,
-            gossip: self.gossip,
-            ..ZenohOptions::default()
-        };
-        let mut config = match &self.zenoh_config {
-            Some(path) => pamrc_rig::session::config_from_file(path)?,
-            None => zenoh::Config::default(),
-        };
-        if self.zenoh_config.is_some() && self.listen.is_empty() && self.connect.is_empty() {
-            // Keep the file's endpoints and scouting.
-            config
-                .insert_json5("mode", &format!("\"{}\"", mode_name(mode)))
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-        } else {
-            options.apply(&mut config)?;
-        }
-        Ok(pamrc_rig::session::open(config)?)
-    }
-}
-
-fn mode_name(mode: ZenohMode) -> &'static str {
-    match mode {
-        ZenohMode::Peer => "peer",
-        ZenohMode::Client => "client",
-        ZenohMode::Router => "router",
-    }
 }
 
 /// Arguments of `pamrc rig sim`.
@@ -134,6 +79,8 @@ struct SimArgs {
     /// Stop after this many seconds (default: run until interrupted).
     #[arg(long, value_parser = super::parse_seconds)]
     duration_s: Option<Duration>,
+    #[command(flatten)]
+    log: LogArgs,
 }
 
 /// Runs `pamrc rig ...`.

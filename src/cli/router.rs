@@ -1,7 +1,9 @@
 //! `pamrc router`: a zenoh router (zenoh's own router mode, in this process) that links rig
 //! agents and controllers on several hosts, or two sites router to router.
 
-use super::rig::{Shutdown, ZenohArgs};
+use super::logging::LogArgs;
+use super::net::ZenohArgs;
+use super::rig::Shutdown;
 use pamrc_rig::ZenohMode;
 
 /// Arguments of `pamrc router`.
@@ -9,6 +11,8 @@ use pamrc_rig::ZenohMode;
 pub struct RouterArgs {
     #[command(flatten)]
     zenoh: ZenohArgs,
+    #[command(flatten)]
+    pub log: LogArgs,
 }
 
 /// Runs the router until interrupted.

@@ -4,15 +4,23 @@
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
+use super::logging::LogArgs;
+use super::net::TlsArgs;
 use anyhow::Context;
 use pamrc_core::pam::PamParams;
 use pamrc_rig::{TimingMode, ZenohMode, ZenohOptions};
 use pamrc_server::{self as server, ServerConfig};
 use tokio_util::sync::CancellationToken;
 
-/// Arguments of `pamrc serve`.
+/// Arguments of `pamrc serve`. Every long flag is also a key of `--config FILE` (TOML,
+/// `src/cli/config.rs`); flags override the file.
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {
+    /// A TOML file of settings: every flag of `pamrc serve` is a key (`sim-seed = 3`,
+    /// `zenoh-connect = ["tls/router.lab:7447"]`); flags given here override it. Sample:
+    /// deploy/serve.toml.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
     /// gRPC address to listen on (port 0: any free port; the bound address is printed).
     #[arg(long, default_value = "127.0.0.1:50051")]
     grpc: SocketAddr,
@@ -31,15 +39,26 @@ pub struct ServeArgs {
     /// zenoh endpoint to listen on (rigs in other processes connect here).
     #[arg(long = "zenoh-listen", value_name = "ENDPOINT")]
     zenoh_listen: Vec<String>,
-    /// zenoh endpoint to connect to (a rig process or a router).
+    /// zenoh endpoint to connect to (a rig process or a router; tls/HOST:PORT for TLS).
     #[arg(long = "zenoh-connect", value_name = "ENDPOINT")]
     zenoh_connect: Vec<String>,
+    /// Zenoh role of the server: peer (default; rigs on this host) or client (through a
+    /// router, between hosts).
+    #[arg(long, value_enum, default_value_t = ZenohMode::Peer)]
+    zenoh_mode: ZenohMode,
+    /// A zenoh JSON5 configuration file under the zenoh flags.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    #[command(flatten)]
+    zenoh_tls: TlsArgs,
     /// Key prefix of the rig protocol.
     #[arg(long, default_value = pamrc_rig::topics::DEFAULT_PREFIX)]
     prefix: String,
     /// Data directory (recordings).
     #[arg(long, default_value = "pamrc-data")]
     data_dir: PathBuf,
+    #[command(flatten)]
+    pub log: LogArgs,
 }
 
 /// Timing of embedded rigs.
@@ -58,9 +77,11 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
     Ok(ServerConfig {
         data_dir: args.data_dir.clone(),
         zenoh: ZenohOptions {
-            mode: ZenohMode::Peer,
+            mode: args.zenoh_mode,
             listen: args.zenoh_listen.clone(),
             connect: args.zenoh_connect.clone(),
+            tls: args.zenoh_tls.options()?,
+            config_file: args.zenoh_config.clone(),
             ..ZenohOptions::default()
         },
         prefix: args.prefix.clone(),

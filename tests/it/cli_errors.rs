@@ -109,7 +109,7 @@ fn bad_parameters_and_names_fail_with_one_line() {
             "--connect",
             "tcp/127.0.0.1:9",
         ],
-        "--connect is for --rig zenoh:ID",
+        "(--connect, --listen, --zenoh-*) are for --rig zenoh:ID",
     );
     // Values clap checks: its error line, then its usual pointer to --help; no panic.
     for bad in ["-1", "nan", "1e30", "abc"] {

@@ -25,6 +25,7 @@ from typing import Any, Deque, List, Optional, Sequence
 import numpy as np
 
 import pamrc
+from _extras import require_matplotlib  # examples/_extras.py
 
 HISTORY_STEPS = 150
 
@@ -50,6 +51,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--frames", type=int, default=0, help="draw this many frames off-screen, then exit")
     ap.add_argument("--save", type=Path, help="with --frames: save the last frame here (PNG)")
     args = ap.parse_args(argv)
+    require_matplotlib("dashboard.py")
 
     import matplotlib
 

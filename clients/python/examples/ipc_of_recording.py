@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 import pamrc
+from _extras import require_matplotlib  # examples/_extras.py
 from pamrc import Uniform
 
 LOW_MPA, HIGH_MPA = 0.1, 0.5
@@ -73,6 +74,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--rig", default="sim-0")
     ap.add_argument("--out", type=Path, help="stacked bars of the capacities (PNG; needs matplotlib)")
     args = ap.parse_args(argv)
+    if args.out is not None:
+        require_matplotlib("ipc_of_recording.py --out")
     if args.server:
         with pamrc.Client(args.server) as client:
             run(client, args.rig, args.out)

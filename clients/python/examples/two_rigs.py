@@ -19,6 +19,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 import pamrc
+from _extras import require_matplotlib  # examples/_extras.py
 from pamrc import Sine
 
 TAU_S = 0.1
@@ -78,6 +79,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--rigs", nargs=2, default=["sim-0", "sim-1"])
     ap.add_argument("--out", type=Path, help="figure of the closed loop (PNG; needs matplotlib)")
     args = ap.parse_args(argv)
+    if args.out is not None:
+        require_matplotlib("two_rigs.py --out")
     if args.server:
         with pamrc.Client(args.server) as client:
             run(client, args.rigs, args.out)

@@ -7,6 +7,13 @@ experiment runs against it unchanged. To connect hardware, fill in the two funct
 
     python -m pamrc.rig_agent --id lab-pam-1 --connect tcp/<controller-or-router>:7447 --mode realtime
 
+In a lab, through the lab router over mutual TLS (certificates from ``pamrc certs``, see
+``deploy/README.md``)::
+
+    python -m pamrc.rig_agent --id lab-pam-1 --mode realtime --zenoh-mode client \
+        --connect tls/router.lab:7447 --zenoh-tls-ca pki/ca.crt \
+        --zenoh-tls-cert pki/rig/lab-pam-1.crt --zenoh-tls-key pki/rig/lab-pam-1.key
+
 Until then it drives a built-in fake plant (first-order pressure lag, spring-damper
 length), so it runs anywhere. The protocol is ``proto/pamrc/v1/rig.proto``; the keys are
 ``{prefix}/rigs/{id}/{alive,info,lease,reset,command,samples,status}``.
@@ -609,17 +616,98 @@ class RigAgent:
         set_pressure(self.safe_pressure_mpa)
 
 
-def zenoh_config(listen: Sequence[str], connect: Sequence[str], mode: str = "peer") -> zenoh.Config:
+class ConfigError(ValueError):
+    """A zenoh configuration that cannot work, with what to fix."""
+
+
+def tls_settings(ca: Optional[str], cert: Optional[str], key: Optional[str]) -> Optional[dict]:
+    """The ``transport/link/tls`` settings of the TLS flags (None when none is given): the lab
+    CA alone, or mutual TLS with this rig's certificate and key (from ``pamrc certs``)."""
+    if cert is not None and key is None:
+        raise ConfigError("--zenoh-tls-cert needs its private key: add --zenoh-tls-key FILE")
+    if key is not None and cert is None:
+        raise ConfigError("--zenoh-tls-key needs its certificate: add --zenoh-tls-cert FILE")
+    if ca is None:
+        if cert is not None:
+            raise ConfigError("--zenoh-tls-cert needs the lab CA that signed the router's certificate: add --zenoh-tls-ca ca.crt")
+        return None
+    for what, path in (("CA certificate", ca), ("certificate", cert), ("private key", key)):
+        if path is not None:
+            try:
+                with open(path, "rb"):
+                    pass
+            except OSError as e:
+                raise ConfigError(f"TLS {what} {path}: {e.strerror}") from None
+    tls: dict = {"root_ca_certificate": ca, "enable_mtls": cert is not None}
+    if cert is not None:
+        tls.update(
+            listen_certificate=cert, listen_private_key=key, connect_certificate=cert, connect_private_key=key
+        )
+    return tls
+
+
+def _endpoints(conf: zenoh.Config, key: str) -> List[str]:
+    def collect(v: object, out: List[str]) -> None:
+        if isinstance(v, str):
+            out.append(v)
+        elif isinstance(v, list):
+            for x in v:
+                collect(x, out)
+        elif isinstance(v, dict):
+            for x in v.values():
+                collect(x, out)
+
+    out: List[str] = []
+    try:
+        collect(json.loads(conf.get_json(key)), out)
+    except Exception:  # a key zenoh does not know: no endpoints
+        pass
+    return out
+
+
+def zenoh_config(
+    listen: Sequence[str],
+    connect: Sequence[str],
+    mode: str = "peer",
+    *,
+    config_file: Optional[str] = None,
+    tls: Optional[dict] = None,
+) -> zenoh.Config:
     """An explicit zenoh configuration: listen only where told, no multicast scouting, no
-    gossip, 1 s link lease (a vanished rig is noticed within 2 s)."""
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps(mode))
-    conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "false")
-    conf.insert_json5("transport/link/tx/lease", "1000")
-    conf.insert_json5("transport/link/tx/keep_alive", "4")
+    gossip, 1 s link lease (a vanished rig is noticed within 2 s). With ``config_file`` (a
+    zenoh JSON5 file) the file stands and only the mode, the endpoints given and ``tls``
+    are set over it, as ``pamrc rig sim --zenoh-config`` does."""
+    if config_file is not None:
+        conf = zenoh.Config.from_file(config_file)
+        conf.insert_json5("mode", json.dumps(mode))
+        if listen:
+            conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+        if connect:
+            conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(mode))
+        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("scouting/gossip/enabled", "false")
+        conf.insert_json5("transport/link/tx/lease", "1000")
+        conf.insert_json5("transport/link/tx/keep_alive", "4")
+    if tls is not None:
+        for k, v in tls.items():
+            conf.insert_json5(f"transport/link/tls/{k}", json.dumps(v))
+    endpoints = _endpoints(conf, "listen/endpoints") + _endpoints(conf, "connect/endpoints")
+    tls_endpoints = [e for e in endpoints if e.startswith("tls/")]
+    has_ca = conf.get_json("transport/link/tls/root_ca_certificate") not in ("null", "")
+    if tls_endpoints and not has_ca:
+        raise ConfigError(
+            f"endpoint {tls_endpoints[0]} uses TLS but no CA certificate is given: pass the lab CA (--zenoh-tls-ca ca.crt)"
+        )
+    if tls is not None and not tls_endpoints:
+        raise ConfigError(
+            f"TLS options are given but no endpoint uses TLS ({', '.join(endpoints) or 'no endpoints at all'}): "
+            "write the endpoints as tls/HOST:PORT"
+        )
     return conf
 
 
@@ -629,6 +717,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447")
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT", help="e.g. tcp/192.0.2.10:7447")
     parser.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer")
+    parser.add_argument("--zenoh-config", metavar="FILE", help="a zenoh JSON5 configuration; the flags here override it")
+    parser.add_argument("--zenoh-tls-ca", metavar="FILE", help="the lab CA certificate (pamrc certs init): the only one trusted")
+    parser.add_argument("--zenoh-tls-cert", metavar="FILE", help="this rig's certificate (pamrc certs issue DIR ID --role rig)")
+    parser.add_argument("--zenoh-tls-key", metavar="FILE", help="this rig's private key")
     parser.add_argument("--mode", choices=["realtime", "lockstep"], default="realtime", help="timing mode")
     parser.add_argument("--prefix", default="pamrc")
     parser.add_argument("--tau-s", type=float, default=0.1, help="input interval tau, s")
@@ -636,7 +728,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--watchdog-steps", type=int, default=5, help="realtime: missed steps before the safe pressure (0 = off)")
     parser.add_argument("--safe-pressure-mpa", type=float, default=None, help="default: u_min")
     args = parser.parse_args(argv)
-    session = zenoh.open(zenoh_config(args.listen, args.connect, args.zenoh_mode))
+    try:
+        tls = tls_settings(args.zenoh_tls_ca, args.zenoh_tls_cert, args.zenoh_tls_key)
+        conf = zenoh_config(args.listen, args.connect, args.zenoh_mode, config_file=args.zenoh_config, tls=tls)
+    except ConfigError as e:
+        parser.error(str(e))
+    session = zenoh.open(conf)
     agent = RigAgent(
         session,
         args.id,

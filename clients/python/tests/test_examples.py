@@ -54,3 +54,26 @@ def test_experiment_a_figure_without_matplotlib(monkeypatch, tmp_path):
     path = Path(tmp_path / "plain.png")
     exp.figure(results, path)
     assert path.read_bytes()[:8] == PNG
+
+
+def run_without_matplotlib(name: str, *args: str) -> subprocess.CompletedProcess:
+    """Runs example `name` as a script in an interpreter where `import matplotlib` fails."""
+    code = (
+        "import runpy, sys; sys.modules['matplotlib'] = None; "
+        f"sys.path.insert(0, {str(EXAMPLES)!r}); sys.argv = [{name!r}, *{list(args)!r}]; "
+        f"runpy.run_path({str(EXAMPLES / (name + '.py'))!r}, run_name='__main__')"
+    )
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+
+
+def test_drawing_examples_without_matplotlib_exit_with_a_one_line_hint(tmp_path):
+    for name, args in [
+        ("dashboard", ["--frames", "1"]),
+        ("ipc_of_recording", ["--out", str(tmp_path / "x.png")]),
+        ("two_rigs", ["--out", str(tmp_path / "y.png")]),
+    ]:
+        out = run_without_matplotlib(name, *args)
+        lines = out.stderr.strip().splitlines()
+        assert out.returncode == 1, f"{name}: {out.returncode}\n{out.stderr}"
+        assert len(lines) == 1 and "matplotlib" in lines[0] and "[examples]" in lines[0], f"{name}: {out.stderr}"
+        assert out.stdout == "", f"{name} did work before stopping: {out.stdout}"

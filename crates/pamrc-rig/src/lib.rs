@@ -8,7 +8,8 @@
 //! # Layout
 //!
 //! - [`topics`]: every key expression, with its payload type.
-//! - [`session`]: zenoh configuration helpers (explicit endpoints, scouting off).
+//! - [`session`]: zenoh configuration helpers (explicit endpoints, scouting off, TLS).
+//! - [`acl`]: the lab router's access control over these keys, and certificate names.
 //! - [`wire`]: validated conversions between the protobuf messages and the domain types.
 //! - [`lease`]: the control lease rules.
 //! - [`core`]: one served rig's protocol state: lease, safety rules, step bookkeeping.
@@ -17,8 +18,10 @@
 //! - [`discovery`]: list rigs alive, watch them appear and vanish.
 //!
 //! **Architecture invariant:** every zenoh key expression is built in [`topics`] and nowhere
-//! else; payloads are the messages of `proto/pamrc/v1/rig.proto`, converted in [`wire`].
+//! else (the access-control rules of [`acl`] included); payloads are the messages of
+//! `proto/pamrc/v1/rig.proto`, converted in [`wire`].
 
+pub mod acl;
 pub mod agent;
 pub mod core;
 pub mod discovery;
@@ -33,5 +36,5 @@ pub use core::SafetyConfig;
 pub use discovery::{list_rigs, RigPresence, RigWatcher};
 pub use pamrc_core::rig::*;
 pub use remote::{RemoteOptions, RemoteRig};
-pub use session::{NetError, ZenohMode, ZenohOptions};
+pub use session::{NetError, TlsIdentity, TlsOptions, ZenohMode, ZenohOptions};
 pub use wire::RigDescriptor;

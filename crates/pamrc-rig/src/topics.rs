@@ -13,6 +13,8 @@
 
 /// Default prefix of every key.
 pub const DEFAULT_PREFIX: &str = "pamrc";
+/// The chunk that stands for any rig id in the keys of [`RigTopics::any`].
+pub const ANY_RIG: &str = "*";
 
 /// Why a rig id or prefix cannot be used in a key expression.
 #[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
@@ -34,6 +36,11 @@ fn check(name: &str, allow_slash: bool) -> Result<(), BadName> {
     }
 }
 
+/// Checks a rig id (or another node's name): letters, digits, '-', '_' and '.'.
+pub fn check_name(name: &str) -> Result<(), BadName> {
+    check(name, false)
+}
+
 /// The keys of one rig.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RigTopics {
@@ -52,7 +59,17 @@ impl RigTopics {
         })
     }
 
-    /// The rig id.
+    /// The keys of every rig under `prefix` (`{prefix}/rigs/*/…`): key expressions that
+    /// cover all rigs, for subscriptions and access-control rules.
+    pub fn any(prefix: &str) -> Result<Self, BadName> {
+        check(prefix, true)?;
+        Ok(Self {
+            rig: ANY_RIG.to_string(),
+            base: format!("{prefix}/rigs/{ANY_RIG}"),
+        })
+    }
+
+    /// The rig id (`*` for [`RigTopics::any`]).
     pub fn rig(&self) -> &str {
         &self.rig
     }
@@ -96,8 +113,7 @@ impl RigTopics {
 
 /// Liveliness key expression matching every rig's `alive` token under `prefix`.
 pub fn all_alive(prefix: &str) -> Result<String, BadName> {
-    check(prefix, true)?;
-    Ok(format!("{prefix}/rigs/*/alive"))
+    Ok(RigTopics::any(prefix)?.alive())
 }
 
 /// The rig id of an `alive` key under `prefix`, if it is one.
@@ -122,6 +138,10 @@ mod tests {
         assert_eq!(t.samples(), "pamrc/rigs/sim-0/samples");
         assert_eq!(t.status(), "pamrc/rigs/sim-0/status");
         assert_eq!(all_alive("lab/a").unwrap(), "lab/a/rigs/*/alive");
+        let any = RigTopics::any("pamrc").unwrap();
+        assert_eq!(any.command(), "pamrc/rigs/*/command");
+        assert_eq!(any.samples(), "pamrc/rigs/*/samples");
+        assert!(RigTopics::any("p/**").is_err());
         assert_eq!(rig_of_alive_key("lab/a", "lab/a/rigs/r1/alive"), Some("r1"));
         assert_eq!(rig_of_alive_key("pamrc", "pamrc/rigs/r1/info"), None);
     }
