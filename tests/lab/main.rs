@@ -1,0 +1,34 @@
+//! Acceptance tests of a lab deployment on separate hosts: each host a Linux network
+//! namespace (router, server, rigs, clients, rogues), linked by veth pairs to one LAN bridge,
+//! running the `deploy/` configuration as shipped: the lab profile router with mutual TLS
+//! and access control, `serve.toml`, the systemd units' command lines, certificates from
+//! `pamrc certs`. They need root (CI runs as root) and skip with a message elsewhere.
+//!
+//! - [`secure`]: the experiment through the server from a fifth host equals the in-process
+//!   run; strangers cannot connect; another rig's certificate cannot command, forge or
+//!   lease rig-a; each denial observed.
+//! - [`restart`]: the router killed mid-session, then restarted.
+//! - [`faults`]: loss and delay on the rigs' links (netem, or its user-space equivalent).
+//! - [`serve_config`]: `pamrc serve --config deploy/serve.toml` as documented.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+#![allow(
+    clippy::disallowed_methods,
+    reason = "probes pace their traffic with short sleeps on plain threads"
+)]
+
+mod faults;
+mod netem;
+mod netns;
+mod probe;
+mod proc;
+mod restart;
+mod secure;
+mod serve_config;
+mod setup;
+
+/// One lab at a time: each runs a router, a server and several agents, and the timing
+/// promises (a lost rig reported within 2 s) are about the software, not a starved CPU.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
