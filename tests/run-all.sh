@@ -11,6 +11,18 @@ export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
 started=$SECONDS
 step() { printf '\n==> [%dm%02ds] %s\n' $(((SECONDS - started) / 60)) $(((SECONDS - started) % 60)) "$*"; }
 
+# tests/lab builds its hosts as network namespaces with `ip` and shapes links with `tc`
+# (both iproute2). As root (CI) they are installed when missing; elsewhere the lab tests skip
+# with a message saying so.
+if [ "$(id -u)" = 0 ] && ! { command -v ip && command -v tc; } >/dev/null 2>&1; then
+  if command -v apt-get >/dev/null 2>&1; then
+    step "install iproute2 (ip, tc) for the lab tests"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iproute2 >/dev/null
+  else
+    echo "ip or tc missing and no apt-get: the lab tests will skip (install iproute2)" >&2
+  fi
+fi
+
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
