@@ -22,9 +22,9 @@ const CONFIG_KEY: &str = "config";
 pub fn merge<T: Args + FromArgMatches>(name: &'static str, given: &ArgMatches, file: &Path) -> anyhow::Result<T> {
     let command = T::augment_args(Command::new(name).no_binary_name(true));
     let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
-    let table: toml::Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| anyhow::anyhow!("{} is not valid TOML: {e}", file.display()))?;
+    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+        anyhow::anyhow!("{} is not valid TOML{}", file.display(), toml_error_line(&text, &e))
+    })?;
     let argv = argv(&command, given, &table, file)?;
     let matches = command.try_get_matches_from(argv).map_err(|e| {
         let text = e.to_string();
@@ -146,6 +146,21 @@ fn argv(command: &Command, given: &ArgMatches, table: &toml::Table, file: &Path)
         tokens(arg, long, &values, &mut out);
     }
     Ok(out)
+}
+
+/// A TOML parse error on one line (`toml`'s own rendering spans several, with a caret
+/// under the source): where it is, line and column counted from 1, and what is wrong.
+fn toml_error_line(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().split_whitespace().collect::<Vec<_>>().join(" ");
+    match e.span() {
+        Some(span) => {
+            let before = text.get(..span.start).unwrap_or(text);
+            let line = before.matches('\n').count() + 1;
+            let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            format!(" at line {line}, column {column}: {message}")
+        }
+        None => format!(": {message}"),
+    }
 }
 
 #[cfg(test)]
