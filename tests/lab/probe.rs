@@ -462,14 +462,17 @@ async fn session_until_lost(client: &pamrc_client::Client, addr: &str, task: &Va
         .filter_map(|v| v.as_str().map(str::to_string))
         .collect();
     let ids: Vec<&str> = rigs.iter().map(String::as_str).collect();
-    let mut stream = client
+    let mut stream = match client
         .run_protocol(
             pamrc_client::SessionOptions::new(&ids),
             vec![open_phase(10_000_000)],
             true,
         )
         .await
-        .expect("run protocol");
+    {
+        Ok(s) => s,
+        Err(e) => return report(json!({"run_protocol_error": e.to_string()})),
+    };
     let mut session_id = String::new();
     let mut steps = 0u64;
     let ended = loop {
@@ -543,7 +546,15 @@ async fn session_run(addr: &str, task: &Value) {
         stream_steps,
         include_state: stream_steps,
     };
-    let mut stream = sessions.run_protocol(req).await.expect("run protocol").into_inner();
+    let mut stream = match sessions.run_protocol(req).await {
+        Ok(r) => r.into_inner(),
+        Err(status) => {
+            return report(json!({
+                "steps": 0,
+                "run_protocol_error": format!("{:?}: {}", status.code(), status.message()),
+            }))
+        }
+    };
     let (mut n, mut late, mut seqs, mut skipped) = (0u64, Vec::new(), Vec::new(), 0u64);
     let mut state = Value::Null;
     while let Ok(Some(event)) = tokio::time::timeout(Duration::from_secs(60), stream.next()).await {

@@ -40,9 +40,14 @@ fn a_router_restart_fails_the_session_then_the_rigs_come_back() {
         "client",
         json!({"kind": "session-until-lost", "server": SERVER, "rigs": ["rig-a", "rig-b"]}),
     );
-    session.expect_line(setup::START, |_, l| {
-        probe::parse(l).is_some_and(|v| v["streaming"] == true)
+    let line = session.expect_line(setup::START, |_, l| {
+        probe::parse(l).is_some_and(|v| v["streaming"] == true || v.get("run_protocol_error").is_some())
     });
+    let first = probe::parse(&line).unwrap();
+    assert!(
+        first.get("run_protocol_error").is_none(),
+        "the session did not start on rigs the server lists online: {first}"
+    );
     router.kill();
     let killed_ms = unix_ms();
     let line = session.expect_line(Duration::from_secs(30), |_, l| {
