@@ -75,25 +75,48 @@ fn lossy_slow_links_keep_lockstep_exact_and_realtime_honest() {
         &lab,
         &config,
         "client",
-        json!({"kind": "session-run", "server": SERVER, "rigs": ["rig-b"], "steps": REALTIME_STEPS}),
+        json!({"kind": "session-run", "server": SERVER, "rigs": ["rig-b"], "steps": REALTIME_STEPS, "delete": true}),
         Duration::from_secs(300),
     );
     assert_eq!(run["steps"], REALTIME_STEPS, "{run}");
     assert_eq!(run["skipped"], 0, "{run}");
-    // Let the last samples arrive, then stop watching and stop the rig.
-    std::thread::sleep(Duration::from_secs(1));
-    let seen = setup::finish_probe(&mut watcher, Duration::from_secs(30));
+    // The session deleted, its lease released: the rig counts no more late steps. Stop the
+    // rig (its counters are final), then the watcher, once it has the samples up to the
+    // rig's last step (seqs count from 0; rig-b was never reset).
+    assert_eq!(run["deleted"], true, "{run}");
     let counters = setup::stop_rig(&mut rig_b);
+    let last_seq = counters["steps"].as_u64().unwrap().saturating_sub(1);
+    watcher.send_line(&last_seq.to_string());
+    let seen = setup::finish_probe(&mut watcher, Duration::from_secs(60));
+    assert_eq!(
+        seen["drained"], true,
+        "the watcher never got the samples up to step {last_seq}"
+    );
 
     let session_seqs = seqs(&run["seqs"]);
-    let session_late: BTreeSet<u64> = seqs(&run["late_seqs"]).into_iter().collect();
+    let session_flagged: BTreeSet<u64> = seqs(&run["late_seqs"]).into_iter().collect();
     let rig_late: BTreeSet<u64> = seqs(&seen["late_seqs"]).into_iter().collect();
     let (first, last) = (session_seqs[0], *session_seqs.last().unwrap());
+    assert!(
+        session_seqs.windows(2).all(|w| w[0] < w[1]),
+        "the session's steps go forward on the rig's clock: {session_seqs:?}"
+    );
+    // A realtime rig does not wait: when the samples of step n reach the session late (a
+    // lost segment is resent after TCP's retransmission timeout), the rig has already taken
+    // steps n+1.. without a command, holding the pressure, and the session's next command is
+    // for the first step that has not started. Those steps are gaps in the seqs the session
+    // saw; the rig counts them late (leased, no fresh command), as it does the steps whose
+    // command came too late, which reach the session flagged.
+    let span: BTreeSet<u64> = (first..=last).collect();
+    let stepped: BTreeSet<u64> = session_seqs.iter().copied().collect();
+    let passed_over: BTreeSet<u64> = span.difference(&stepped).copied().collect();
+    let session_late: BTreeSet<u64> = session_flagged.union(&passed_over).copied().collect();
     let rig_late_in_session: BTreeSet<u64> = rig_late.range(first..=last).copied().collect();
     eprintln!(
-        "realtime over the faulty link: {} of {} session steps late; the rig flagged {} late in that span and {} in all (counter {})",
-        session_late.len(),
+        "realtime over the faulty link: {} session steps over rig steps {first}..={last}; {} flagged late, {} passed over; the rig flagged {} late in that span and {} in all (counter {})",
         session_seqs.len(),
+        session_flagged.len(),
+        passed_over.len(),
         rig_late_in_session.len(),
         rig_late.len(),
         counters["late_steps"]
@@ -102,12 +125,11 @@ fn lossy_slow_links_keep_lockstep_exact_and_realtime_honest() {
         !session_late.is_empty(),
         "20 ms of delay in a 20 ms command window makes steps late"
     );
-    // What the session saw is what the rig reported, step for step ...
-    assert_eq!(session_late, rig_late_in_session, "late steps: session vs rig");
+    // What the session saw (flagged or passed over) is what the rig reported, step for step
+    // (a sample lost between rig and session would be a gap the rig did not flag) ...
     assert_eq!(
-        session_seqs,
-        (first..=last).collect::<Vec<_>>(),
-        "the session saw every step of its span"
+        session_late, rig_late_in_session,
+        "late steps: the session's (flagged {session_flagged:?}, passed over {passed_over:?}) vs the rig's"
     );
     // ... and the rig's counter is the sum of the steps it flagged late.
     assert_eq!(

@@ -7,9 +7,8 @@
 //! denial they report is the router's doing, observed on the wire; the gRPC probes ask the
 //! real server.
 
-use std::io::Read as _;
 use std::process::Command;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -68,15 +67,30 @@ fn unix_ms() -> u64 {
 
 /// Set when the probe's stdin closes: time to report.
 fn stop_on_eof() -> Arc<AtomicBool> {
+    stop_on_eof_until().0
+}
+
+/// [`stop_on_eof`], and the last number written to stdin before it closed (an observer
+/// then waits for the samples up to that seq before it reports; `u64::MAX`: none).
+fn stop_on_eof_until() -> (Arc<AtomicBool>, Arc<AtomicU64>) {
     let stop = Arc::new(AtomicBool::new(false));
-    let s = stop.clone();
+    let until = Arc::new(AtomicU64::new(u64::MAX));
+    let (s, u) = (stop.clone(), until.clone());
     std::thread::spawn(move || {
-        let mut sink = Vec::new();
-        let _ = std::io::stdin().read_to_end(&mut sink);
+        for line in std::io::stdin().lines() {
+            let Ok(line) = line else { break };
+            if let Ok(n) = line.trim().parse::<u64>() {
+                u.store(n, Ordering::Relaxed);
+            }
+        }
         s.store(true, Ordering::Relaxed);
     });
-    stop
+    (stop, until)
 }
+
+/// How long an observer waits, after stdin closed, for the samples up to the seq it was
+/// given (the link under test resends lost segments after TCP's retransmission timeout).
+const DRAIN_TIMEOUT: Duration = Duration::from_secs(30);
 
 fn text(task: &Value, key: &str) -> String {
     task[key]
@@ -296,7 +310,7 @@ fn observer(task: &Value) {
         .wait()
         .expect("the observer may subscribe to status");
     report(json!({"ready": true}));
-    let stop = stop_on_eof();
+    let (stop, until) = stop_on_eof_until();
     let attack = task["attack"].as_bool().unwrap_or(false);
     let (mut commands, mut replies, mut i) = (0u64, 0usize, 0u64);
     while !stop.load(Ordering::Relaxed) {
@@ -323,9 +337,20 @@ fn observer(task: &Value) {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+    // Asked to: wait (bounded) until the samples up to seq `until` have arrived.
+    let until = until.load(Ordering::Relaxed);
+    let newest = || seen.lock().ok().and_then(|v| v.iter().map(|(s, _)| *s).max());
+    let drained = until == u64::MAX || {
+        let deadline = Instant::now() + DRAIN_TIMEOUT;
+        while newest().is_none_or(|n| n < until) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        newest().is_some_and(|n| n >= until)
+    };
     let seen = seen.lock().map(|v| v.clone()).unwrap_or_default();
     let counters = counters.lock().ok().and_then(|c| *c);
     report(json!({
+        "drained": drained,
         "samples": seen.len(),
         "seqs": seen.iter().map(|(s, _)| *s).collect::<Vec<_>>(),
         "late_seqs": seen.iter().filter(|(_, l)| *l).map(|(s, _)| *s).collect::<Vec<_>>(),
@@ -446,6 +471,16 @@ async fn server_samples(client: &pamrc_client::Client, task: &Value) {
     report(json!({"samples": total, "forged": forged}));
 }
 
+/// The session options of `task`: its `rigs`, and its `sensors` when given (default: the
+/// server's, all four; a Python template agent has no `resistance`).
+fn session_options(rigs: &[&str], task: &Value) -> pamrc_client::SessionOptions {
+    let options = pamrc_client::SessionOptions::new(rigs);
+    match task["sensors"].as_array() {
+        Some(list) => options.sensors(&list.iter().filter_map(Value::as_str).collect::<Vec<_>>()),
+        None => options,
+    }
+}
+
 fn open_phase(steps: u64) -> v1::Phase {
     pamrc_client::phase::open(pamrc_client::signal::sine(0.15, 0.3, 2.0), steps)
 }
@@ -464,8 +499,8 @@ async fn session_until_lost(client: &pamrc_client::Client, addr: &str, task: &Va
     let ids: Vec<&str> = rigs.iter().map(String::as_str).collect();
     let mut stream = match client
         .run_protocol(
-            pamrc_client::SessionOptions::new(&ids),
-            vec![open_phase(10_000_000)],
+            session_options(&ids, task),
+            vec![open_phase(pamrc_server::convert::MAX_PHASE_STEPS)],
             true,
         )
         .await
@@ -510,7 +545,16 @@ async fn session_until_lost(client: &pamrc_client::Client, addr: &str, task: &Va
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     let _ = addr;
-    report(json!({"steps": steps, "end": ended, "stream_end_ms": stream_end_ms, "failed": failed}));
+    // A FAILED session keeps its rigs until its owner deletes it, as a client does.
+    let deleted = match client.session(&session_id).await {
+        Ok(s) => s
+            .delete()
+            .await
+            .map(|_| true)
+            .unwrap_or_else(|e| panic!("delete {session_id}: {e}")),
+        Err(e) => panic!("session {session_id}: {e}"),
+    };
+    report(json!({"steps": steps, "end": ended, "stream_end_ms": stream_end_ms, "failed": failed, "deleted": deleted}));
 }
 
 /// Runs `steps` open-loop steps on `rigs` through RunProtocol with every step streamed
@@ -540,7 +584,7 @@ async fn session_run(addr: &str, task: &Value) {
     });
     let started = Instant::now();
     let req = v1::RunProtocolRequest {
-        session: Some(pamrc_client::SessionOptions::new(&rigs.iter().map(String::as_str).collect::<Vec<_>>()).request),
+        session: Some(session_options(&rigs.iter().map(String::as_str).collect::<Vec<_>>(), task).request),
         session_id: String::new(),
         phases: vec![open_phase(steps)],
         stream_steps,
@@ -557,8 +601,10 @@ async fn session_run(addr: &str, task: &Value) {
     };
     let (mut n, mut late, mut seqs, mut skipped) = (0u64, Vec::new(), Vec::new(), 0u64);
     let mut state = Value::Null;
+    let mut session_id = String::new();
     while let Ok(Some(event)) = tokio::time::timeout(Duration::from_secs(60), stream.next()).await {
         match event.map(|e| e.event) {
+            Ok(Some(v1::protocol_event::Event::Started(info))) => session_id = info.session_id,
             Ok(Some(v1::protocol_event::Event::Step(s))) => {
                 n += 1;
                 skipped += s.skipped;
@@ -583,7 +629,22 @@ async fn session_run(addr: &str, task: &Value) {
             }
         }
     }
+    // Asked to: delete the session, which releases its rigs' leases (a realtime rig then no
+    // longer counts steps without a command as late).
+    let deleted = if task["delete"].as_bool().unwrap_or(false) {
+        let id = session_id.clone();
+        Some(
+            sessions
+                .delete_session(v1::DeleteSessionRequest { session_id: id })
+                .await
+                .map(|_| true)
+                .unwrap_or_else(|status| panic!("delete session {session_id}: {}", status.message())),
+        )
+    } else {
+        None
+    };
     report(json!({
+        "deleted": deleted,
         "steps": n,
         "skipped": skipped,
         "seqs": seqs,

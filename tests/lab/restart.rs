@@ -12,6 +12,9 @@ use crate::setup::{self, ConfigDir, SERVER};
 
 /// The rig protocol's promise: a vanished rig is reported within this long.
 const LOST_WITHIN_MS: u64 = 2_000;
+/// The sensors both rigs have: rig-b is the Python template agent, which has no
+/// `resistance` (a session asking for it is refused, rightly).
+const SENSORS: [&str; 2] = ["pressure", "length"];
 
 fn unix_ms() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_millis() as u64
@@ -38,7 +41,7 @@ fn a_router_restart_fails_the_session_then_the_rigs_come_back() {
         &lab,
         &config,
         "client",
-        json!({"kind": "session-until-lost", "server": SERVER, "rigs": ["rig-a", "rig-b"]}),
+        json!({"kind": "session-until-lost", "server": SERVER, "rigs": ["rig-a", "rig-b"], "sensors": SENSORS}),
     );
     let line = session.expect_line(setup::START, |_, l| {
         probe::parse(l).is_some_and(|v| v["streaming"] == true || v.get("run_protocol_error").is_some())
@@ -81,6 +84,11 @@ fn a_router_restart_fails_the_session_then_the_rigs_come_back() {
         failed_at - killed_ms
     );
 
+    assert_eq!(
+        report["deleted"], true,
+        "the failed session could not be deleted: {report}"
+    );
+
     // The router comes back; nothing else is restarted.
     let _router = setup::start_router(&lab, &config);
     for rig in ["rig-a", "rig-b"] {
@@ -91,7 +99,7 @@ fn a_router_restart_fails_the_session_then_the_rigs_come_back() {
         &lab,
         &config,
         "client",
-        json!({"kind": "session-run", "server": SERVER, "rigs": ["rig-a", "rig-b"], "steps": 300}),
+        json!({"kind": "session-run", "server": SERVER, "rigs": ["rig-a", "rig-b"], "steps": 300, "sensors": SENSORS}),
         Duration::from_secs(120),
     );
     assert_eq!(run["steps"], 300, "a new session after the restart: {run}");

@@ -405,6 +405,8 @@ class RigAgent:
                 elif self._lease is not None:
                     left = int((self._lease.expires - now) * 1000)
                     reply.reason = f"lease held by {self._lease.holder} for another {left} ms"
+                    # As the proto says: the current holder and what is left of its lease.
+                    reply.holder, reply.ttl_ms = self._lease.holder, max(left, 0)
                 else:
                     lease_id = 0
                     while lease_id == 0:

@@ -71,7 +71,7 @@ impl Default for LeaseTable {
     }
 }
 
-fn bounded_ttl(ttl_ms: u32) -> u32 {
+pub(crate) fn bounded_ttl(ttl_ms: u32) -> u32 {
     if ttl_ms == 0 {
         DEFAULT_TTL_MS
     } else {

@@ -20,7 +20,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
-use super::lease::DEFAULT_TTL_MS;
+use super::lease::{bounded_ttl, DEFAULT_TTL_MS};
 use super::topics::{RigTopics, DEFAULT_PREFIX};
 use super::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples, TimingMode};
 use crate::wire::{self as proto, RigDescriptor};
@@ -29,6 +29,9 @@ use pamrc_proto::v1;
 /// Samples (and rejections) kept for a controller that is not reading (oldest dropped
 /// first).
 pub const MAX_QUEUED_SAMPLES: usize = 1024;
+/// Past the end of our own stale lease before acquiring again, ms: the rig's clock and
+/// ours run apart by a query's transit time.
+const STALE_LEASE_MARGIN_MS: u64 = 100;
 /// Default deadline of a query (info, lease, reset).
 pub const DEFAULT_QUERY_TIMEOUT: Duration = Duration::from_secs(1);
 /// Default deadline of a lockstep step.
@@ -350,7 +353,7 @@ impl RemoteRig {
             lease_id: 0,
             ttl_ms: options.lease_ttl_ms,
         };
-        let reply: v1::LeaseReply = query(
+        let mut reply: v1::LeaseReply = query(
             session,
             &topics.lease(),
             req.encode_to_vec(),
@@ -358,6 +361,29 @@ impl RemoteRig {
             id,
             "LeaseReply",
         )?;
+        // Our own lease, left from a connection that was lost (the router restarted while we
+        // held the rig): nobody can renew it any more, so it runs out within the TTL we asked
+        // for. Wait for that once rather than refuse the caller until it does.
+        if !reply.granted && reply.holder == options.holder && reply.ttl_ms <= bounded_ttl(options.lease_ttl_ms) {
+            tracing::debug!(
+                rig = id,
+                left_ms = reply.ttl_ms,
+                "waiting for our own stale lease to expire"
+            );
+            #[allow(
+                clippy::disallowed_methods,
+                reason = "connect blocks by contract; one wait, bounded by the TTL we asked for"
+            )]
+            std::thread::sleep(Duration::from_millis(u64::from(reply.ttl_ms) + STALE_LEASE_MARGIN_MS));
+            reply = query(
+                session,
+                &topics.lease(),
+                req.encode_to_vec(),
+                options.query_timeout,
+                id,
+                "LeaseReply",
+            )?;
+        }
         if !reply.granted {
             return Err(RigError::Lease {
                 rig: id.to_string(),
