@@ -23,9 +23,9 @@ from pathlib import Path
 from typing import Any, Deque, List, Optional, Sequence
 
 import numpy as np
+from _extras import require_matplotlib  # examples/_extras.py
 
 import pamrc
-from _extras import require_matplotlib  # examples/_extras.py
 
 HISTORY_STEPS = 150
 

@@ -16,8 +16,9 @@ import sys
 from pathlib import Path
 from typing import Any, Dict, List, Optional
 
-import pamrc
 from _extras import require_matplotlib  # examples/_extras.py
+
+import pamrc
 from pamrc import Uniform
 
 LOW_MPA, HIGH_MPA = 0.1, 0.5

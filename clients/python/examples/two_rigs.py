@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 import numpy as np
+from _extras import require_matplotlib  # examples/_extras.py
 
 import pamrc
-from _extras import require_matplotlib  # examples/_extras.py
 from pamrc import Sine
 
 TAU_S = 0.1
