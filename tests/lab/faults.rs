@@ -65,7 +65,7 @@ fn lossy_slow_links_keep_lockstep_exact_and_realtime_honest() {
     );
 
     // Realtime: a dashboard records every sample rig-b publishes, with its late flag.
-    let task = json!({"kind": "observer", "endpoint": ROUTER, "rig": "rig-b"});
+    let task = json!({"kind": "observer", "endpoint": ROUTER, "rig": "rig-b", "drain": true});
     let mut task = task;
     for (k, v) in config.tls("observer", "dashboard").as_object().unwrap() {
         task[k] = v.clone();
@@ -80,19 +80,24 @@ fn lossy_slow_links_keep_lockstep_exact_and_realtime_honest() {
     );
     assert_eq!(run["steps"], REALTIME_STEPS, "{run}");
     assert_eq!(run["skipped"], 0, "{run}");
-    // The session deleted, its lease released: the rig counts no more late steps. Stop the
-    // rig (its counters are final), then the watcher, once it has the samples up to the
-    // rig's last step (seqs count from 0; rig-b was never reset).
+    // The session deleted, its lease released: from then on the rig counts no late steps.
+    // The watcher reports once it has that release and every sample before it (bounded),
+    // instead of a sleep; then the rig stops and prints its counters.
     assert_eq!(run["deleted"], true, "{run}");
-    let counters = setup::stop_rig(&mut rig_b);
-    let last_seq = counters["steps"].as_u64().unwrap().saturating_sub(1);
-    watcher.send_line(&last_seq.to_string());
     let seen = setup::finish_probe(&mut watcher, Duration::from_secs(60));
     assert_eq!(
-        seen["drained"], true,
-        "the watcher never got the samples up to step {last_seq}"
+        seen["drained"],
+        true,
+        "the watcher never got the lease release and the samples before it: {}",
+        json!({
+            "newest_seq": seen["newest_seq"], "released_next_seq": seen["released_next_seq"]
+        })
     );
-
+    let counters = setup::stop_rig(&mut rig_b);
+    assert_eq!(
+        counters["late_steps"], seen["released_late_steps"],
+        "the rig counted late steps after the session released its lease"
+    );
     let session_seqs = seqs(&run["seqs"]);
     let session_flagged: BTreeSet<u64> = seqs(&run["late_seqs"]).into_iter().collect();
     let rig_late: BTreeSet<u64> = seqs(&seen["late_seqs"]).into_iter().collect();

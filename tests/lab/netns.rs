@@ -43,16 +43,24 @@ fn run(program: &str, args: &[&str]) -> Result<(), String> {
 
 /// Why lab tests cannot run here, if they cannot (not root, no `ip`, no namespaces).
 pub fn unavailable() -> Option<String> {
-    let name = format!("pamrc-probe-{}", std::process::id());
-    match ip(&["netns", "add", &name]) {
-        Ok(()) => {
-            let _ = ip(&["netns", "del", &name]);
-            None
-        }
-        Err(e) => Some(format!(
-            "network namespaces cannot be created here ({e}); the lab tests need root and iproute2"
-        )),
-    }
+    // Checked once per process: the tests start in parallel, and each adding and deleting
+    // the same probe namespace made all but one of them fail `netns add` (File exists)
+    // and skip, silently under `cargo test`'s capture.
+    static CHECKED: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+    CHECKED
+        .get_or_init(|| {
+            let name = format!("pamrc-probe-{}", std::process::id());
+            match ip(&["netns", "add", &name]) {
+                Ok(()) => {
+                    let _ = ip(&["netns", "del", &name]);
+                    None
+                }
+                Err(e) => Some(format!(
+                    "network namespaces cannot be created here ({e}); the lab tests need root and iproute2"
+                )),
+            }
+        })
+        .clone()
 }
 
 /// Skips the calling test (returns from it) with a clear message where namespaces cannot

@@ -7,8 +7,9 @@
 //! denial they report is the router's doing, observed on the wire; the gRPC probes ask the
 //! real server.
 
+use std::io::Read as _;
 use std::process::Command;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -67,29 +68,19 @@ fn unix_ms() -> u64 {
 
 /// Set when the probe's stdin closes: time to report.
 fn stop_on_eof() -> Arc<AtomicBool> {
-    stop_on_eof_until().0
-}
-
-/// [`stop_on_eof`], and the last number written to stdin before it closed (an observer
-/// then waits for the samples up to that seq before it reports; `u64::MAX`: none).
-fn stop_on_eof_until() -> (Arc<AtomicBool>, Arc<AtomicU64>) {
     let stop = Arc::new(AtomicBool::new(false));
-    let until = Arc::new(AtomicU64::new(u64::MAX));
-    let (s, u) = (stop.clone(), until.clone());
+    let s = stop.clone();
     std::thread::spawn(move || {
-        for line in std::io::stdin().lines() {
-            let Ok(line) = line else { break };
-            if let Ok(n) = line.trim().parse::<u64>() {
-                u.store(n, Ordering::Relaxed);
-            }
-        }
+        let mut sink = Vec::new();
+        let _ = std::io::stdin().read_to_end(&mut sink);
         s.store(true, Ordering::Relaxed);
     });
-    (stop, until)
+    stop
 }
 
-/// How long an observer waits, after stdin closed, for the samples up to the seq it was
-/// given (the link under test resends lost segments after TCP's retransmission timeout).
+/// How long an observer asked to drain waits, after stdin closed, for the rig's lease
+/// release and the samples before it (the link under test resends lost segments after
+/// TCP's retransmission timeout).
 const DRAIN_TIMEOUT: Duration = Duration::from_secs(30);
 
 fn text(task: &Value, key: &str) -> String {
@@ -298,10 +289,18 @@ fn observer(task: &Value) {
         .wait()
         .expect("the observer may subscribe to samples");
     let c = counters.clone();
+    // The rig's next seq and late-step counter when a lease was released.
+    let released = Arc::new(std::sync::Mutex::new(None::<(u64, u64)>));
+    let r = released.clone();
     let _status = session
         .declare_subscriber(t.status())
         .callback(move |sample| {
             if let Ok(m) = v1::RigStatus::decode(&*sample.payload().to_bytes()) {
+                if m.event == v1::RigEvent::LeaseReleased as i32 {
+                    if let Ok(mut v) = r.lock() {
+                        *v = Some((m.next_seq, m.counters.map_or(0, |c| c.late_steps)));
+                    }
+                }
                 if let Ok(mut v) = c.lock() {
                     *v = m.counters;
                 }
@@ -310,7 +309,7 @@ fn observer(task: &Value) {
         .wait()
         .expect("the observer may subscribe to status");
     report(json!({"ready": true}));
-    let (stop, until) = stop_on_eof_until();
+    let stop = stop_on_eof();
     let attack = task["attack"].as_bool().unwrap_or(false);
     let (mut commands, mut replies, mut i) = (0u64, 0usize, 0u64);
     while !stop.load(Ordering::Relaxed) {
@@ -337,20 +336,27 @@ fn observer(task: &Value) {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    // Asked to: wait (bounded) until the samples up to seq `until` have arrived.
-    let until = until.load(Ordering::Relaxed);
+    // Asked to: wait (bounded) for a lease release and every sample the rig took before it
+    // (after a release the rig counts no late steps: the counts are final).
     let newest = || seen.lock().ok().and_then(|v| v.iter().map(|(s, _)| *s).max());
-    let drained = until == u64::MAX || {
+    let release = || released.lock().ok().and_then(|r| *r);
+    let complete = || release().is_some_and(|(next, _)| newest().is_some_and(|n| n + 1 >= next));
+    let drained = !task["drain"].as_bool().unwrap_or(false) || {
         let deadline = Instant::now() + DRAIN_TIMEOUT;
-        while newest().is_none_or(|n| n < until) && Instant::now() < deadline {
+        while !complete() && Instant::now() < deadline {
             std::thread::sleep(Duration::from_millis(20));
         }
-        newest().is_some_and(|n| n >= until)
+        complete()
     };
+    let newest_seq = newest();
+    let release = release();
     let seen = seen.lock().map(|v| v.clone()).unwrap_or_default();
     let counters = counters.lock().ok().and_then(|c| *c);
     report(json!({
         "drained": drained,
+        "newest_seq": newest_seq,
+        "released_next_seq": release.map(|r| r.0),
+        "released_late_steps": release.map(|r| r.1),
         "samples": seen.len(),
         "seqs": seen.iter().map(|(s, _)| *s).collect::<Vec<_>>(),
         "late_seqs": seen.iter().filter(|(_, l)| *l).map(|(s, _)| *s).collect::<Vec<_>>(),

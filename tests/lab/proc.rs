@@ -114,14 +114,6 @@ impl Proc {
         self.child.as_mut().is_some_and(|c| matches!(c.try_wait(), Ok(None)))
     }
 
-    /// Writes `line` to its stdin (a probe's parameter for when it finishes).
-    pub fn send_line(&mut self, line: &str) {
-        use std::io::Write as _;
-        if let Some(stdin) = self.stdin.as_mut() {
-            writeln!(stdin, "{line}").unwrap_or_else(|e| panic!("{}: write to stdin: {e}", self.name));
-        }
-    }
-
     /// Closes its stdin (a probe's signal to finish and report).
     pub fn close_stdin(&mut self) {
         self.stdin.take();
