@@ -11,6 +11,18 @@ export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
 started=$SECONDS
 step() { printf '\n==> [%dm%02ds] %s\n' $(((SECONDS - started) / 60)) $(((SECONDS - started) % 60)) "$*"; }
 
+# tests/lab builds its hosts as network namespaces with `ip` and shapes links with `tc`
+# (both iproute2). As root (CI) they are installed when missing; elsewhere the lab tests skip
+# with a message saying so.
+if [ "$(id -u)" = 0 ] && ! { command -v ip && command -v tc; } >/dev/null 2>&1; then
+  if command -v apt-get >/dev/null 2>&1; then
+    step "install iproute2 (ip, tc) for the lab tests"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iproute2 >/dev/null
+  else
+    echo "ip or tc missing and no apt-get: the lab tests will skip (install iproute2)" >&2
+  fi
+fi
+
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
@@ -28,9 +40,29 @@ else
 fi
 
 # The Python package goes in before `cargo test`: tests/rig_zenoh drives its rig-agent
-# template as a real process.
+# template as a real process. It goes into a virtual environment, never into the system
+# interpreter (which Debian and Ubuntu protect from pip, PEP 668): the one already active
+# ($VIRTUAL_ENV), else $PAMRC_VENV, else .venv/ at the repository root, created on first
+# use. Its bin/ comes first on PATH, so `python3` in the tests is the environment's.
 if [ -d clients/python ] && [ -f clients/python/pyproject.toml ]; then
-  step "install the python package (with test extras)"
+  venv="${VIRTUAL_ENV:-${PAMRC_VENV:-.venv}}"
+  if [ ! -x "$venv/bin/python3" ]; then
+    step "create the python virtual environment $venv"
+    if ! python3 -m venv "$venv" 2>/dev/null; then
+      # No ensurepip (Debian/Ubuntu without python3-venv): an environment without pip,
+      # which the system's pip then fills (pip >= 22.3 installs into another interpreter).
+      rm -rf "$venv"
+      if python3 -m venv --without-pip "$venv" && python3 -m pip --python "$venv/bin/python3" install --quiet pip; then
+        :
+      else
+        echo "cannot create a Python virtual environment in $venv: install the venv module (Debian/Ubuntu: apt install python3-venv) or activate an environment first" >&2
+        exit 1
+      fi
+    fi
+  fi
+  VIRTUAL_ENV="$(cd "$venv" && pwd)"
+  export VIRTUAL_ENV PATH="$VIRTUAL_ENV/bin:$PATH"
+  step "install the python package (with test extras) into $VIRTUAL_ENV"
   python3 -m pip install --quiet --upgrade pip >/dev/null 2>&1 || true
   python3 -m pip install --quiet -e "clients/python[test]"
 fi

@@ -4,6 +4,8 @@
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
+use super::logging::LogArgs;
+use super::net::TlsArgs;
 use anyhow::Context;
 use pamrc_core::pam::PamParams;
 use pamrc_rig::{TimingMode, ZenohMode, ZenohOptions};
@@ -11,9 +13,15 @@ use pamrc_server::limits::{self as lim, Limits};
 use pamrc_server::{self as server, Retention, ServerConfig};
 use tokio_util::sync::CancellationToken;
 
-/// Arguments of `pamrc serve`.
+/// Arguments of `pamrc serve`. Every long flag is also a key of `--config FILE` (TOML,
+/// `src/cli/config.rs`); flags override the file.
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {
+    /// A TOML file of settings: every flag of `pamrc serve` is a key (`sim-seed = 3`,
+    /// `zenoh-connect = ["tls/router.lab:7447"]`); flags given here override it. Sample:
+    /// deploy/serve.toml.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
     /// gRPC address to listen on (port 0: any free port; the bound address is printed).
     #[arg(long, default_value = "127.0.0.1:50051")]
     grpc: SocketAddr,
@@ -36,9 +44,18 @@ pub struct ServeArgs {
     /// zenoh endpoint to listen on (rigs in other processes connect here).
     #[arg(long = "zenoh-listen", value_name = "ENDPOINT")]
     zenoh_listen: Vec<String>,
-    /// zenoh endpoint to connect to (a rig process or a router).
+    /// zenoh endpoint to connect to (a rig process or a router; tls/HOST:PORT for TLS).
     #[arg(long = "zenoh-connect", value_name = "ENDPOINT")]
     zenoh_connect: Vec<String>,
+    /// Zenoh role of the server: peer (default; rigs on this host) or client (through a
+    /// router, between hosts).
+    #[arg(long, value_enum, default_value_t = ZenohMode::Peer)]
+    zenoh_mode: ZenohMode,
+    /// A zenoh JSON5 configuration file under the zenoh flags.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    #[command(flatten)]
+    zenoh_tls: TlsArgs,
     /// Key prefix of the rig protocol.
     #[arg(long, default_value = pamrc_rig::topics::DEFAULT_PREFIX)]
     prefix: String,
@@ -78,6 +95,8 @@ pub struct ServeArgs {
     #[arg(long, value_name = "STEPS", default_value_t = server::queue::DEFAULT_MAX_STEPS_PER_ITEM,
           value_parser = clap::value_parser!(u64).range(1..))]
     queue_max_steps: u64,
+    #[command(flatten)]
+    pub log: LogArgs,
     #[command(flatten)]
     limits: LimitArgs,
 }
@@ -259,9 +278,11 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
         tls,
         data_dir: args.data_dir.clone(),
         zenoh: ZenohOptions {
-            mode: ZenohMode::Peer,
+            mode: args.zenoh_mode,
             listen: args.zenoh_listen.clone(),
             connect: args.zenoh_connect.clone(),
+            tls: args.zenoh_tls.options()?,
+            config_file: args.zenoh_config.clone(),
             ..ZenohOptions::default()
         },
         prefix: args.prefix.clone(),

@@ -4,6 +4,7 @@
 
 mod access;
 mod cli_errors;
+mod deploy;
 mod experiments;
 mod robustness;
 mod queue;

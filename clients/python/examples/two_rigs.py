@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 import numpy as np
+from _extras import require_matplotlib  # examples/_extras.py
 
 import pamrc
 from pamrc import Sine
@@ -78,6 +79,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     ap.add_argument("--rigs", nargs=2, default=["sim-0", "sim-1"])
     ap.add_argument("--out", type=Path, help="figure of the closed loop (PNG; needs matplotlib)")
     args = ap.parse_args(argv)
+    if args.out is not None:
+        require_matplotlib("two_rigs.py --out")
     if args.server:
         with pamrc.Client(args.server) as client:
             run(client, args.rigs, args.out)
