@@ -38,6 +38,10 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "parsed once at start and moved into its handler; boxing would only obscure the clap derive"
+)]
 enum Command {
     /// The main job: an embedded server with simulated rigs runs the paper's experiment A through the gRPC API.
     Demo(demo::DemoArgs),
