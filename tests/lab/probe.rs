@@ -641,7 +641,10 @@ async fn session_run(addr: &str, task: &Value) {
         let id = session_id.clone();
         Some(
             sessions
-                .delete_session(v1::DeleteSessionRequest { session_id: id })
+                .delete_session(v1::DeleteSessionRequest {
+                    session_id: id,
+                    ..Default::default()
+                })
                 .await
                 .map(|_| true)
                 .unwrap_or_else(|status| panic!("delete session {session_id}: {}", status.message())),

@@ -218,6 +218,29 @@ impl Admit for v1::RunProtocolRequest {
     }
 }
 
+/// A queue item's protocol costs what the same `RunProtocol` would (its session's settings
+/// and phases), checked when it is submitted rather than when it starts hours later.
+impl Admit for v1::SubmitRequest {
+    fn admit(&self, l: &Limits) -> ApiResult<()> {
+        ids(
+            "rig_ids",
+            &self.rig_ids,
+            l.max_rigs_per_session,
+            "max_rigs_per_session",
+            l,
+        )?;
+        label("label", &self.label, l)?;
+        if let Some(p) = &self.protocol {
+            if let Some(s) = &p.session {
+                s.admit(l)?;
+            }
+            label("protocol.label", &p.label, l)?;
+            phases(&p.phases, l)?;
+        }
+        Ok(())
+    }
+}
+
 impl Admit for v1::ResetRigRequest {
     fn admit(&self, l: &Limits) -> ApiResult<()> {
         id("rig_id", &self.rig_id, l)?;
@@ -328,6 +351,14 @@ admit_ids! {
     v1::DescribeRecordingRequest => [recording_id],
     v1::ExportRecordingRequest => [recording_id],
     v1::DeleteRecordingRequest => [recording_id],
+    v1::WatchSessionsRequest => [],
+    v1::ListQueueRequest => [rig_id, owner, before_item_id],
+    v1::GetQueueItemRequest => [item_id],
+    v1::CancelQueueItemRequest => [item_id],
+    v1::MoveQueueItemRequest => [item_id],
+    v1::PauseQueueRequest => [rig_id],
+    v1::ResumeQueueRequest => [rig_id],
+    v1::WatchQueueRequest => [],
 }
 
 #[cfg(test)]

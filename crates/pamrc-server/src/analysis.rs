@@ -302,7 +302,11 @@ pub fn bifurcation_bounded(
     if kind == v1::BifurcationKind::Minima {
         wanted.extend((0..l).map(|k| format!("{rig}.{sensor}[{k}]")));
     }
-    let last = if r.last_steps == 0 { DEFAULT_LAST_STEPS } else { r.last_steps as usize };
+    let last = if r.last_steps == 0 {
+        DEFAULT_LAST_STEPS
+    } else {
+        r.last_steps as usize
+    };
     let keep_rows = match kind {
         v1::BifurcationKind::Values => last.min(WINDOW_ROWS),
         _ => WINDOW_ROWS,

@@ -4,7 +4,7 @@
 use std::pin::Pin;
 use std::sync::Arc;
 
-use tokio::sync::mpsc;
+use tokio::sync::{broadcast, mpsc};
 use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::Stream;
 use tokio_util::sync::CancellationToken;
@@ -108,7 +108,6 @@ pub struct Api {
     pub streams: Arc<PerCaller>,
     /// The experiment queue.
     pub queue: super::queue::QueueHandle,
-}
 }
 
 #[tonic::async_trait]
@@ -354,7 +353,7 @@ impl Api {
 
     /// The phases of a request, converted on the job pool: generating the signals is bounded by the request's
     /// admission (max_signal_work) but may take a second.
-    async fn phases_off_executor(
+    pub(crate) async fn phases_off_executor(
         &self,
         caller: &str,
         session: &str,

@@ -112,15 +112,20 @@ fn forward_watch(
     mut events: broadcast::Receiver<Arc<v1::QueueEvent>>,
     mut last: u64,
     tx: mpsc::Sender<Result<v1::QueueEvent, Status>>,
+    held: crate::limits::Held,
 ) {
     let store = api.queue.store().clone();
     let shutdown = api.shutdown.clone();
     tokio::spawn(async move {
+        // The caller's stream slot, released when the stream ends.
+        let _held = held;
         loop {
             let next = tokio::select! {
                 e = events.recv() => e,
                 () = shutdown.cancelled() => {
-                    let _ = tx.send(Err(Status::unavailable("the server is shutting down"))).await;
+                    // Bounded: a client that reads nothing more does not hold the shutdown up.
+                    let farewell = tx.send(Err(Status::unavailable("the server is shutting down")));
+                    let _ = tokio::time::timeout(crate::streams::FAREWELL, farewell).await;
                     return;
                 }
             };
@@ -195,6 +200,7 @@ async fn replay(store: &crate::store::StoreHandle, after: u64, until: u64) -> Ap
 #[tonic::async_trait]
 impl queue_server::Queue for Api {
     async fn submit(&self, req: Request<v1::SubmitRequest>) -> Result<Response<v1::SubmitResponse>, Status> {
+        self.admit(&req)?;
         let note = auth::AuditNote::of(&req);
         let p = auth::principal(&req)?;
         let r = req.into_inner();
@@ -209,6 +215,7 @@ impl queue_server::Queue for Api {
     }
 
     async fn list(&self, req: Request<v1::ListQueueRequest>) -> Result<Response<v1::ListQueueResponse>, Status> {
+        self.admit(&req)?;
         let r = req.into_inner();
         let mut states = Vec::new();
         for s in &r.states {
@@ -256,6 +263,7 @@ impl queue_server::Queue for Api {
     }
 
     async fn get(&self, req: Request<v1::GetQueueItemRequest>) -> Result<Response<v1::QueueItem>, Status> {
+        self.admit(&req)?;
         let id = item_id(&req.get_ref().item_id)?;
         let stored = self
             .queue
@@ -283,6 +291,7 @@ impl queue_server::Queue for Api {
     }
 
     async fn cancel(&self, req: Request<v1::CancelQueueItemRequest>) -> Result<Response<v1::QueueItem>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().item_id]);
         let p = auth::principal(&req)?;
         let r = req.into_inner();
@@ -296,6 +305,7 @@ impl queue_server::Queue for Api {
     }
 
     async fn r#move(&self, req: Request<v1::MoveQueueItemRequest>) -> Result<Response<v1::QueueItem>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().item_id]);
         let r = req.into_inner();
         let id = item_id(&r.item_id)?;
@@ -303,6 +313,7 @@ impl queue_server::Queue for Api {
     }
 
     async fn pause(&self, req: Request<v1::PauseQueueRequest>) -> Result<Response<v1::QueueRig>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().rig_id]);
         let p = auth::principal(&req)?;
         let r = req.into_inner();
@@ -315,6 +326,7 @@ impl queue_server::Queue for Api {
     }
 
     async fn resume(&self, req: Request<v1::ResumeQueueRequest>) -> Result<Response<v1::QueueRig>, Status> {
+        self.admit(&req)?;
         auth::layer::note(&req, [&req.get_ref().rig_id]);
         let r = req.into_inner();
         self.rigs.info(&r.rig_id)?;
@@ -324,6 +336,8 @@ impl queue_server::Queue for Api {
     type WatchStream = ReceiverStream<Result<v1::QueueEvent, Status>>;
 
     async fn watch(&self, req: Request<v1::WatchQueueRequest>) -> Result<Response<Self::WatchStream>, Status> {
+        self.admit(&req)?;
+        let held = self.streams.take(&crate::limits::caller_key(&req), "open streams")?;
         let after = req.get_ref().after_seq;
         let sub = self.queue.subscribe().await?;
         let (tx, rx) = mpsc::channel(WATCH_STREAM_BUFFER);
@@ -347,7 +361,7 @@ impl queue_server::Queue for Api {
                     return;
                 }
             }
-            forward_watch(&api, sub.events, last, tx);
+            forward_watch(&api, sub.events, last, tx, held);
         });
         Ok(Response::new(ReceiverStream::new(rx)))
     }
