@@ -74,6 +74,8 @@ fn run(variant: Variant) -> (Vec<f64>, f64) {
     let lab = Lab::new(["router", "server", "rig-a", "client"].map(HostSpec::from)).expect("lab");
     let config = ConfigDir::new();
     let data = tempfile::tempdir().unwrap();
+    // Every variant's server listens on 0.0.0.0 and so requires API keys: the probes' key.
+    setup::add_probe_key(&config, data.path());
     let data_dir = data.path().to_str().unwrap();
     let _procs: Vec<Proc> = match variant {
         Variant::Tcp => {

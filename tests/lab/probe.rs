@@ -48,6 +48,11 @@ pub fn command(lab: &Lab, host: &str, dir: &std::path::Path, task: &Value) -> Co
         ],
     );
     cmd.env(PROBE_ENV, task.to_string()).current_dir(dir);
+    // The lab's server requires API keys (a non-loopback listener): the key of the lab's
+    // probe principal, if the test made one (setup::add_probe_key).
+    if let Ok(key) = std::fs::read_to_string(dir.join(super::setup::PROBE_KEY_FILE)) {
+        cmd.env(pamrc_client::API_KEY_ENV, key.trim());
+    }
     cmd
 }
 
@@ -581,13 +586,21 @@ async fn session_run(addr: &str, task: &Value) {
         .connect()
         .await
         .expect("connect");
-    let mut sessions = v1::sessions_client::SessionsClient::with_interceptor(channel, |mut r: tonic::Request<()>| {
-        r.metadata_mut().insert(
-            "x-pamrc-client",
-            tonic::metadata::MetadataValue::from_static("lab-probe"),
-        );
-        Ok(r)
-    });
+    let bearer: Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>> =
+        std::env::var(pamrc_client::API_KEY_ENV)
+            .ok()
+            .map(|k| format!("Bearer {k}").parse().expect("an API key is ASCII"));
+    let mut sessions =
+        v1::sessions_client::SessionsClient::with_interceptor(channel, move |mut r: tonic::Request<()>| {
+            r.metadata_mut().insert(
+                "x-pamrc-client",
+                tonic::metadata::MetadataValue::from_static("lab-probe"),
+            );
+            if let Some(b) = &bearer {
+                r.metadata_mut().insert("authorization", b.clone());
+            }
+            Ok(r)
+        });
     let started = Instant::now();
     let req = v1::RunProtocolRequest {
         session: Some(session_options(&rigs.iter().map(String::as_str).collect::<Vec<_>>(), task).request),

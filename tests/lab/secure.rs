@@ -95,7 +95,14 @@ fn the_lab_profile_runs_experiments_across_hosts_and_denies_strangers() {
         "client",
         "bifurcation-open",
         &out.path().join("server"),
-        &["--server", &server_url, "--server-rig", "rig-a"],
+        &[
+            "--server",
+            &server_url,
+            "--server-rig",
+            "rig-a",
+            "--api-key",
+            &setup::probe_key(&config),
+        ],
     );
     let local = setup::in_process("bifurcation-open", &out.path().join("local"));
     setup::assert_same_results(&remote, &local);

@@ -20,6 +20,9 @@ fn serve_starts_from_the_documented_sample() {
     // Exactly the sample: the file from deploy/, only the data directory on the command
     // line (the sample's /var/lib/pamrc is the service's; a flag overrides its key).
     let sample = setup::repo().join("deploy/serve.toml");
+    // The sample listens on 0.0.0.0: the server requires API keys (deploy/README.md, the
+    // first user key), so the lab's first key is made as the README says.
+    setup::add_probe_key(&config, data.path());
     let data_dir = data.path().to_str().unwrap();
     let mut cmd = lab.command(
         "server",

@@ -45,6 +45,35 @@ fn pamrc_in(dir: &Path, args: &[&str]) {
     );
 }
 
+/// File of the configuration directory holding the probes' API key (principal lab-probe).
+pub const PROBE_KEY_FILE: &str = "lab-probe.key";
+
+/// Creates the admin key of principal `lab-probe` in the server's data directory `data`
+/// (`pamrc keys add`, as deploy/README.md's first user key) and leaves it in `config` for
+/// the probes: the sample's server listens on 0.0.0.0 and so requires keys.
+pub fn add_probe_key(config: &ConfigDir, data: &Path) {
+    let data = data.to_str().expect("utf-8 path");
+    let out = Command::new(pamrc())
+        .args(["keys", "add", "lab-probe", "--role", "admin", "--data-dir", data])
+        .output()
+        .expect("pamrc keys add runs");
+    assert!(
+        out.status.success(),
+        "pamrc keys add failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let key = String::from_utf8(out.stdout).expect("the key is text");
+    std::fs::write(config.path().join(PROBE_KEY_FILE), key.trim()).expect("write the probe key");
+}
+
+/// The probes' API key that [`add_probe_key`] left in `config`.
+pub fn probe_key(config: &ConfigDir) -> String {
+    std::fs::read_to_string(config.path().join(PROBE_KEY_FILE))
+        .expect("the probe key (setup::add_probe_key runs before the server starts)")
+        .trim()
+        .to_string()
+}
+
 /// The lab's configuration directory: `deploy/`'s files and a PKI with the names of the
 /// lab profile (router lab-router for router.lab, server lab-server, rigs rig-a and rig-b,
 /// observer dashboard), plus a foreign CA with a rig-a certificate of its own.
@@ -147,6 +176,7 @@ pub fn start_router(lab: &Lab, config: &ConfigDir) -> Proc {
 /// The server of `serve.toml` (the deploy sample, as is; only its data directory moved
 /// into `data`), ready.
 pub fn start_server(lab: &Lab, config: &ConfigDir, data: &Path) -> Proc {
+    add_probe_key(config, data);
     let data = data.to_str().expect("utf-8 path").to_string();
     let p = start_unit(lab, config, "server", "pamrc-serve.service", "", &["--data-dir", &data]);
     p.expect_line(START, |s, l| {

@@ -11,8 +11,8 @@
 //! `rpc_duration_seconds{method}`, `stream_skipped_total{stream}`, `open_streams{stream}`,
 //! `sessions{state}`, `session_steps_total{session}`, `session_steps_per_second{session}`,
 //! `rig_online{rig}`, `rig_steps_seen_total{rig}`, `rig_late_steps_total{rig}`,
-//! `rig_watchdog_trips_total{rig}`, `queue_length` (0 until the experiment queue, issue 13,
-//! sets it through [`Metrics::set_queue_length`]).
+//! `rig_watchdog_trips_total{rig}`, `queue_length` (the experiment queue's scheduler sets it through
+//! [`Metrics::set_queue_length`]).
 
 use std::collections::BTreeMap;
 use std::future::Future;
@@ -96,7 +96,7 @@ impl Metrics {
         let queue_length = Gauge::default();
         registry.register(
             "queue_length",
-            "Protocols waiting in the experiment queue (0 while this server has no queue)",
+            "Protocols waiting in the experiment queue (queued, not yet running)",
             queue_length.clone(),
         );
         for kind in STREAM_KINDS {
@@ -119,8 +119,8 @@ impl Metrics {
         })
     }
 
-    /// Sets `queue_length`: the hook of the experiment queue (issue 13), which calls it
-    /// whenever a protocol joins or leaves the queue.
+    /// Sets `queue_length`: the experiment queue's scheduler calls it after every message
+    /// and scheduling round.
     pub fn set_queue_length(&self, n: usize) {
         self.queue_length.set(i64::try_from(n).unwrap_or(i64::MAX));
     }

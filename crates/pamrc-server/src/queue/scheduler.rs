@@ -343,6 +343,7 @@ impl Scheduler {
             if !shutdown.is_cancelled() {
                 self.schedule().await;
             }
+            self.publish_length();
         }
         // Shutdown: the sessions are being stopped by the server; the runners' outcomes
         // (interrupted) are written if they arrive in time, otherwise at the next start.
@@ -358,6 +359,12 @@ impl Scheduler {
                 },
             }
         }
+    }
+
+    /// `/metrics` `queue_length`: the items waiting (queued, not running).
+    fn publish_length(&self) {
+        let queued = self.active.iter().filter(|a| a.row.state == ItemState::Queued).count();
+        self.api.metrics.set_queue_length(queued);
     }
 
     fn send(&self, event: v1::queue_event::Event) {
