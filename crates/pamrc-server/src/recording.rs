@@ -441,7 +441,8 @@ impl RecordingStore {
 
     /// Reads the flushed rows of recording `id` in order, `READ_BATCH_ROWS` at a time and
     /// only the `columns` named (all if empty), calling `f` with each batch (its columns in
-    /// the order of the schema); stops early when `cancel` is set. Memory: one batch.
+    /// the order of `columns`, or of the schema when all); stops early when `cancel` is set.
+    /// Memory: one batch.
     pub fn scan(
         &self,
         id: &str,
@@ -455,6 +456,9 @@ impl RecordingStore {
             let path = dir.join(&p);
             let file = fs::File::open(&path).map_err(|e| io(&path, e))?;
             let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| io(&path, e))?;
+            // Parquet projects in file order; `order` puts the batches' columns back in the
+            // order asked for (`closed, load_n[0], u_mpa[0]` is not the file's order).
+            let mut order: Option<Vec<usize>> = None;
             let builder = if columns.is_empty() {
                 builder
             } else {
@@ -469,7 +473,14 @@ impl RecordingStore {
                         })
                     })
                     .collect::<ApiResult<_>>()?;
-                let mask = ProjectionMask::roots(builder.parquet_schema(), indices);
+                let mut sorted = indices.clone();
+                sorted.sort_unstable();
+                sorted.dedup();
+                let asked: Vec<usize> = indices.iter().map(|i| sorted.partition_point(|x| x < i)).collect();
+                if asked.iter().enumerate().any(|(k, &j)| k != j) || asked.len() != sorted.len() {
+                    order = Some(asked);
+                }
+                let mask = ProjectionMask::roots(builder.parquet_schema(), sorted);
                 builder.with_projection(mask)
             };
             let reader = builder
@@ -480,7 +491,11 @@ impl RecordingStore {
                 if cancel.is_cancelled() {
                     return Err(ApiError::Cancelled(format!("reading recording {id} was cancelled")));
                 }
-                f(&b.map_err(|e| io(&path, e))?)?;
+                let b = b.map_err(|e| io(&path, e))?;
+                match &order {
+                    Some(o) => f(&b.project(o).map_err(|e| io(&path, e))?)?,
+                    None => f(&b)?,
+                }
             }
         }
         Ok(m)
@@ -901,5 +916,34 @@ mod tests {
             shown(Path::new("/srv/data/recordings/s1-2/parts/p")),
             "recordings/s1-2/parts/p"
         );
+    }
+
+    #[test]
+    fn a_scan_gives_the_columns_in_the_order_asked() {
+        use arrow_array::Array;
+        let dir = tempfile::tempdir().unwrap();
+        let store = RecordingStore::open(dir.path()).unwrap();
+        let rec = store.start("s1", layout(), serde_json::json!({})).unwrap();
+        let id = rec.id().to_string();
+        for n in 0..3 {
+            rec.record(row(n)).unwrap();
+        }
+        rec.finish().unwrap();
+        // Not the file's order (u_mpa[0] comes before load_n[0] there), and one twice.
+        let asked: Vec<String> = ["closed", "load_n[0]", "u_mpa[0]", "load_n[0]"]
+            .map(String::from)
+            .into();
+        let mut seen = 0;
+        store
+            .scan(&id, &asked, &Cancel::default(), |b| {
+                assert_eq!(b.num_columns(), 4);
+                assert!(b.column(0).as_any().downcast_ref::<BooleanArray>().is_some());
+                let f = |k: usize| b.column(k).as_any().downcast_ref::<Float64Array>().unwrap().value(0);
+                assert_eq!((f(1), f(2), f(3)), (100.0, 0.3, 100.0));
+                seen += b.num_rows();
+                Ok(())
+            })
+            .unwrap();
+        assert_eq!(seen, 3);
     }
 }
