@@ -133,11 +133,12 @@ fn serve_config_keys_stand_under_the_flags() {
     .unwrap();
     let c = config.to_str().unwrap();
     let line = ready_line(&["serve", "--config", c]);
-    assert!(line.contains("127.0.0.1:") && line.ends_with("(rigs: sim-0)"), "{line}");
+    // "pamrc serve listening on ADDR (rigs: ...; auth: ...; plaintext|TLS)"
+    assert!(line.contains("127.0.0.1:") && line.contains("(rigs: sim-0;"), "{line}");
     assert!(data.exists(), "the file's data-dir was used");
     let line = ready_line(&["serve", "--config", c, "--sim", "2"]);
     assert!(
-        line.ends_with("(rigs: sim-0, sim-1)"),
+        line.contains("(rigs: sim-0, sim-1;"),
         "the flag overrides the key: {line}"
     );
 }

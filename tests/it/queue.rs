@@ -157,7 +157,9 @@ fn two_operators_items_run_one_at_a_time_in_submission_order_and_equal_direct_ru
                 "{} started before the previous ended",
                 item.item_id
             );
-            let (created, updated) = time_range(&a, &item.recording_id).await;
+            // The recording is its owner's (private by default: the other operator is
+            // refused), so each is read by the client that submitted the item.
+            let (created, updated) = time_range(&owners[i].0, &item.recording_id).await;
             assert!(
                 created >= previous_end.1,
                 "recording of {} ({created}) overlaps the previous one (ended {})",
@@ -170,7 +172,6 @@ fn two_operators_items_run_one_at_a_time_in_submission_order_and_equal_direct_ru
             assert!(a.session(&item.session_id).await.is_err() || b.session(&item.session_id).await.is_err());
             assert_eq!(item.results.len(), 5);
             assert!(item.results[2].train.is_some());
-            let _ = i;
         }
         // The same protocols run directly (RunProtocol) with the same seeds: identical
         // phase results and recorded commands and outputs, bit for bit.
@@ -341,18 +342,36 @@ fn owners_cancel_admins_move_and_cancel_running_items_observers_only_watch() {
         assert!(items[2].started_unix_ms >= items[1].finished_unix_ms);
         // The observer's watch saw the snapshot, then the transitions in order.
         let mut seen = Vec::new();
-        while seen.len() < 4 + 1 + 3 * 2 + 2 {
+        // Four submissions, a2's cancel, then b2, a1, b1 each started and ended (a move
+        // reorders, it is no transition).
+        while seen.len() < 4 + 1 + 3 * 2 {
             let e = tokio::time::timeout(EVENT, watch.next())
                 .await
-                .unwrap()
+                .unwrap_or_else(|_| panic!("the watch stopped after {seen:?}"))
                 .unwrap()
                 .unwrap();
             if let Some(proto::queue_event::Event::Transition(t)) = e.event {
                 seen.push((t.item_id, t.to));
             }
         }
-        assert_eq!(seen[4], (a2.id().to_string(), proto::QueueItemState::Cancelled as i32));
-        assert_eq!(seen[5], (b2.id().to_string(), proto::QueueItemState::Running as i32));
+        use proto::QueueItemState as S;
+        let expected: Vec<(String, i32)> = [
+            (&a1, S::Queued),
+            (&a2, S::Queued),
+            (&b1, S::Queued),
+            (&b2, S::Queued),
+            (&a2, S::Cancelled),
+            (&b2, S::Running),
+            (&b2, S::Cancelled),
+            (&a1, S::Running),
+            (&a1, S::Done),
+            (&b1, S::Running),
+            (&b1, S::Done),
+        ]
+        .iter()
+        .map(|(i, s)| (i.id().to_string(), *s as i32))
+        .collect();
+        assert_eq!(seen, expected);
     });
 }
 
@@ -409,6 +428,17 @@ fn sigkill_during_item_2_interrupts_it_and_the_rest_run_in_order_with_every_tran
             p.is_some_and(|p| p.item_id == second && p.done_steps >= 1000)
         })
         .await;
+        // And its recording has flushed rows (the recorder writes a part at least every
+        // second): the kill then interrupts a recording with rows to keep.
+        let start = Instant::now();
+        loop {
+            let item = c.queue().get(&second).await.unwrap();
+            if !item.recording_id.is_empty() && c.recording(&item.recording_id).await.unwrap().rows > 0 {
+                break;
+            }
+            assert!(start.elapsed() < EVENT, "item 2's recording flushed no row");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
         (ids, seen)
     });
     server.kill();

@@ -98,11 +98,35 @@ impl StepFields {
     }
 }
 
-/// Sends `item` unless the server shuts down first; false when the stream is over.
-async fn send(tx: &mpsc::Sender<Result<v1::StepEvent, Status>>, item: v1::StepEvent, stop: &CancellationToken) -> bool {
-    tokio::select! {
-        r = tx.send(Ok(item)) => r.is_ok(),
-        () = stop.cancelled() => false,
+/// Sends `item` unless the server shuts down first; false when the stream is over. While
+/// the client's buffer is full, the live steps go on into the ring (a slow reader must not
+/// make the ring miss the live steps it is to join, or it never catches up with a fast
+/// session).
+async fn send(
+    tx: &mpsc::Sender<Result<v1::StepEvent, Status>>,
+    item: v1::StepEvent,
+    stop: &CancellationToken,
+    live: &mut LiveRing,
+) -> bool {
+    loop {
+        tokio::select! {
+            biased;
+            () = stop.cancelled() => return false,
+            permit = tx.reserve() => {
+                return match permit {
+                    Ok(p) => {
+                        p.send(Ok(item));
+                        true
+                    }
+                    Err(_) => false,
+                };
+            }
+            e = live.recv(), if !live.closed => {
+                if let Some(e) = e {
+                    live.push(e);
+                }
+            }
+        }
     }
 }
 
@@ -212,7 +236,7 @@ pub fn replay_then_live(
                     continue;
                 }
                 next = e.n + 1;
-                if !send(&tx, e, &shutdown).await {
+                if !send(&tx, e, &shutdown, &mut live).await {
                     return farewell(&tx, &shutdown).await;
                 }
                 if i % 256 == 0 {
@@ -251,7 +275,7 @@ pub fn replay_then_live(
                     break;
                 }
                 next += 1;
-                if !send(&tx, fields.live(&e), &shutdown).await {
+                if !send(&tx, fields.live(&e), &shutdown, &mut live).await {
                     return farewell(&tx, &shutdown).await;
                 }
                 if live.ring.is_empty() {
