@@ -78,7 +78,11 @@ fn rig_infos() -> &'static [Vec<RigInfo>; 2] {
 /// A refusal must be a status with a bounded message.
 fn refused(e: ApiError) {
     let s: tonic::Status = e.into();
-    assert!(s.message().len() <= MAX_STATUS_MESSAGE_BYTES, "status message of {} bytes", s.message().len());
+    assert!(
+        s.message().len() <= MAX_STATUS_MESSAGE_BYTES,
+        "status message of {} bytes",
+        s.message().len()
+    );
 }
 
 fn decoded<M: Message + Default>(bytes: &[u8], f: impl FnOnce(&M) -> ApiResult<()>) {
@@ -111,7 +115,7 @@ pub fn grpc_requests(data: &[u8]) {
         return;
     };
     let l = small_limits();
-    match which % 27 {
+    match which % 36 {
         0 => decoded::<v1::CreateSessionRequest>(bytes, |r| {
             r.admit(l)?;
             SessionRequest::from_proto(r).map(|_| ())
@@ -154,7 +158,11 @@ pub fn grpc_requests(data: &[u8]) {
         9 => decoded::<v1::StreamSamplesRequest>(bytes, |r| r.admit(l)),
         10 => decoded::<v1::TrainRequest>(bytes, |r| {
             r.admit(l)?;
-            r.ridge.as_ref().map(|x| pamrc_server::convert::ridge(Some(x))).transpose().map(|_| ())
+            r.ridge
+                .as_ref()
+                .map(|x| pamrc_server::convert::ridge(Some(x)))
+                .transpose()
+                .map(|_| ())
         }),
         11 => decoded::<v1::GetSessionRequest>(bytes, |r| r.admit(l)),
         12 => decoded::<v1::SetModeRequest>(bytes, |r| r.admit(l)),
@@ -180,6 +188,26 @@ pub fn grpc_requests(data: &[u8]) {
         23 => decoded::<v1::ReleaseRigRequest>(bytes, |r| r.admit(l)),
         24 => decoded::<v1::ListRigsRequest>(bytes, |r| r.admit(l)),
         25 => decoded::<v1::ListSessionsRequest>(bytes, |r| r.admit(l)),
+        // The experiment queue (issue 13): a submitted protocol is admitted as the same
+        // RunProtocol would be, and its phases converted as its runner does.
+        26 => decoded::<v1::SubmitRequest>(bytes, |r| {
+            r.admit(l)?;
+            if let Some(p) = &r.protocol {
+                if let Some(s) = &p.session {
+                    SessionRequest::from_proto(s)?;
+                }
+                phases(&p.phases, l)?;
+            }
+            Ok(())
+        }),
+        27 => decoded::<v1::ListQueueRequest>(bytes, |r| r.admit(l)),
+        28 => decoded::<v1::GetQueueItemRequest>(bytes, |r| r.admit(l)),
+        29 => decoded::<v1::CancelQueueItemRequest>(bytes, |r| r.admit(l)),
+        30 => decoded::<v1::MoveQueueItemRequest>(bytes, |r| r.admit(l)),
+        31 => decoded::<v1::PauseQueueRequest>(bytes, |r| r.admit(l)),
+        32 => decoded::<v1::ResumeQueueRequest>(bytes, |r| r.admit(l)),
+        33 => decoded::<v1::WatchQueueRequest>(bytes, |r| r.admit(l)),
+        34 => decoded::<v1::WatchSessionsRequest>(bytes, |r| r.admit(l)),
         _ => decoded::<v1::ListRecordingsRequest>(bytes, |r| r.admit(l)),
     }
 }
@@ -330,7 +358,7 @@ pub fn protocol_json(data: &[u8]) {
     let Some((&which, bytes)) = data.split_first() else {
         return;
     };
-    match which % 3 {
+    match which % 4 {
         0 => {
             if let Ok(sig) = serde_json::from_slice::<Signal>(bytes) {
                 if sig.check().is_ok() && sig.work(200) <= 1_000_000 {
@@ -347,6 +375,23 @@ pub fn protocol_json(data: &[u8]) {
                     let _ = p.work(usize::MAX, usize::MAX);
                     assert!(p.basis_count() <= pamrc_core::ipc::MAX_BASES);
                 }
+            }
+        }
+        // A protocol file of `pamrc queue submit` (the proto3 JSON mapping): parsed or a
+        // one-line error naming the field, then admitted as the queue's Submit admits it.
+        3 => {
+            let Ok(text) = std::str::from_utf8(bytes) else { return };
+            match pamrc_client::protocol::from_json(text, "fuzz.json") {
+                Ok(p) => {
+                    let r = v1::SubmitRequest {
+                        protocol: Some(p),
+                        ..Default::default()
+                    };
+                    if let Err(e) = r.admit(small_limits()) {
+                        refused(e);
+                    }
+                }
+                Err(e) => assert!(!e.to_string().contains('\n'), "a protocol error is one line: {e}"),
             }
         }
         _ => {

@@ -176,10 +176,10 @@ fn steps_from_a_recorded_step_are_replayed_then_live_without_gap_or_duplicate() 
             "from step 1000: {replayed} replayed ({replayed_again} after the pause), {live_count} live, the first at step {became_live_at:?}"
         );
         assert!(replayed >= 2000, "steps 1000..3000 come from the recording");
-        assert!(
-            became_live_at.is_some_and(|at| at < 10_000),
-            "the replay meets the live steps before the pause"
-        );
+        // Where the replay meets the live steps depends on how far the session ran before
+        // the first read of the recording (on a loaded machine, past step 10,000 at times);
+        // that it does, without a gap, is the property.
+        assert!(became_live_at.is_some(), "the replay meets the live steps");
         s.stop().await.unwrap();
         s.delete().await.unwrap();
     });

@@ -108,7 +108,7 @@ test('/metrics parses as Prometheus text and its step counter matches the sessio
   for (const f of ['pamrc_rpc_requests', 'pamrc_rpc_duration_seconds', 'pamrc_sessions', 'pamrc_rig_steps_seen', 'pamrc_rig_late_steps', 'pamrc_rig_watchdog_trips', 'pamrc_open_streams', 'pamrc_stream_skipped', 'pamrc_queue_length']) {
     assert.ok(m.families.includes(f), `${f} among ${m.families}`);
   }
-  // The experiment queue's hook (issue 13): present, 0 while this server has no queue.
+  // The experiment queue's length (issue 13): nothing queued yet.
   assert.equal(m.queue_length, 0);
   const health = await getJSON(`${server.http}/healthz`);
   assert.equal(health.status, 'ok');
@@ -209,4 +209,30 @@ test('a paused tab and a client that stops reading for 60 s skip steps, are told
   const ok = await fetch(stop, { method: 'POST', headers: { 'content-type': 'application/json', 'x-pamrc-csrf': who.csrf_token }, body: '{}' });
   assert.equal(ok.status, 200, await ok.text());
   assert.equal((await getJSON(url(session))).state, 'idle');
+});
+
+test('the overview lists the experiment queue: a held item, its position, its rig paused', async () => {
+  const [{ item, position }] = drive('queue-hold', server.grpc, 'sim-1');
+  assert.equal(position, 1);
+  try {
+    const page = await ctx.newPage();
+    await page.goto(`${server.http}/`);
+    const row = await page.waitForSelector(`tr[data-queue-item="${item}"]`, { timeout: 10_000 });
+    const text = await row.innerText();
+    assert.match(text, /queued/);
+    assert.match(text, /held by the dashboard test/);
+    assert.match(text, /sim-1/);
+    const card = await page.$eval('#ov-queue', (el) => el.innerText);
+    assert.match(card, /sim-1: paused by an admin \(1 queued\)/);
+    const o = await getJSON(`${server.http}/api/overview`);
+    assert.equal(o.queue.items.find((i) => i.id === item).state, 'queued');
+    await page.screenshot({ path: join(OUT, 'overview-queue.png'), fullPage: true });
+    await page.close();
+  } finally {
+    drive('queue-release', server.grpc, 'sim-1', item);
+  }
+  await until('the cancelled item to leave the overview', async () => {
+    const o = await getJSON(`${server.http}/api/overview`);
+    return !o.queue.items.some((i) => i.id === item);
+  }, 10_000, 200);
 });

@@ -11,6 +11,8 @@ its end. Used by ``dashboard.test.mjs`` and ``benches/dashboard.mjs``.
     python drive.py metrics URL TARGET SESSION  # /metrics parsed; the session's step counter and its steps
     python drive.py stop TARGET SESSION         # StopSession
     python drive.py delete TARGET SESSION OWNER # DeleteSession, as its owner
+    python drive.py queue-hold TARGET RIG       # pause RIG's queue, submit examples/protocols/tiny.json to it
+    python drive.py queue-release TARGET RIG ID # cancel item ID, resume RIG's queue
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from __future__ import annotations
 import json
 import sys
 import urllib.request
+from pathlib import Path
 from typing import Any, List
 
 import pamrc
@@ -140,6 +143,24 @@ def delete(target: str, sid: str, owner: str) -> None:
         out(deleted=sid)
 
 
+TINY = Path(__file__).resolve().parents[2] / "examples" / "protocols" / "tiny.json"
+
+
+def queue_hold(target: str, rig: str) -> None:
+    # Single-user mode: the local caller is an admin, who may pause.
+    with pamrc.Client(target, client_id="dashboard-queue") as c:
+        c.queue.pause(rig, reason="the dashboard test holds it")
+        item = c.queue.submit(TINY, [rig], label="held by the dashboard test")
+        out(item=item.item_id, position=item.position)
+
+
+def queue_release(target: str, rig: str, item: str) -> None:
+    with pamrc.Client(target, client_id="dashboard-queue") as c:
+        c.queue.cancel(item, reason="the dashboard test is done")
+        c.queue.resume(rig)
+        out(released=item)
+
+
 def main(argv: List[str]) -> int:
     cmd, *rest = argv
     if cmd == "sweep":
@@ -156,6 +177,10 @@ def main(argv: List[str]) -> int:
         stop(*rest)
     elif cmd == "delete":
         delete(*rest)
+    elif cmd == "queue-hold":
+        queue_hold(*rest)
+    elif cmd == "queue-release":
+        queue_release(*rest)
     else:
         print(__doc__, file=sys.stderr)
         return 2

@@ -190,6 +190,7 @@ impl ClientConfig {
             client_id: self.client_id.clone(),
             api_key,
             tls,
+            has_identity: self.identity_pem.is_some(),
         })
     }
 }
@@ -202,6 +203,8 @@ pub(crate) struct Resolved {
     pub client_id: String,
     pub api_key: Option<String>,
     pub tls: Option<ClientTlsConfig>,
+    /// A client certificate is configured (mutual TLS).
+    pub has_identity: bool,
 }
 
 /// An error and its sources, as one line.
@@ -219,11 +222,24 @@ pub(crate) fn chain(e: &(dyn std::error::Error + 'static)) -> String {
     out
 }
 
-/// What a TLS failure means, if `text` (an error chain) is one.
-fn tls_meaning(text: &str) -> Option<&'static str> {
+const MTLS_HINT: &str = "the server requires a client certificate (mutual TLS): set ClientConfig::identity_pem to a certificate signed by the server's client CA";
+
+/// What a TLS failure means, if `text` (an error chain) is one. `has_identity`: whether
+/// this client shows a certificate.
+fn tls_meaning(text: &str, has_identity: bool) -> Option<&'static str> {
     let t = text.to_ascii_lowercase();
     if t.contains("certificaterequired") || t.contains("certificate required") {
-        Some("the server requires a client certificate (mutual TLS): set ClientConfig::identity_pem to a certificate signed by the server's client CA")
+        Some(MTLS_HINT)
+    } else if !has_identity
+        && (t.contains("connection closed")
+            || t.contains("canceled")
+            || t.contains("reset by peer")
+            || t.contains("broken pipe"))
+    {
+        // In TLS 1.3 the server checks the client's certificate after the client thinks the
+        // handshake is done: its "certificate required" alert and the close race, and the
+        // client often sees only the close.
+        Some("the server closed the connection right after the TLS handshake; a server that requires a client certificate (mutual TLS) does that: set ClientConfig::identity_pem to a certificate signed by the server's client CA")
     } else if t.contains("unknownissuer") || t.contains("badsignature") || t.contains("invalid peer certificate") {
         Some("the server's certificate is not signed by the CA given: set ClientConfig::ca_pem (or PAMRC_CA_CERT) to the CA that signed it, and check that the address matches a name in the certificate")
     } else if t.contains("notvalidforname") {
@@ -239,7 +255,7 @@ fn tls_meaning(text: &str) -> Option<&'static str> {
 
 pub(crate) fn connect_error(r: &Resolved, e: &tonic::transport::Error) -> Error {
     let text = chain(e);
-    match (r.tls.is_some(), tls_meaning(&text)) {
+    match (r.tls.is_some(), tls_meaning(&text, r.has_identity)) {
         (true, Some(meaning)) => Error::Tls {
             addr: r.url.clone(),
             reason: format!("{meaning} ({text})"),
@@ -256,7 +272,10 @@ pub(crate) async fn transport_error(r: &Resolved, s: &Status) -> Error {
     if r.tls.is_some() {
         return Error::Tls {
             addr: r.url.clone(),
-            reason: format!("{} ({text})", tls_meaning(&text).unwrap_or("the connection failed")),
+            reason: format!(
+                "{} ({text})",
+                tls_meaning(&text, r.has_identity).unwrap_or("the connection failed")
+            ),
         };
     }
     let reason = match probe_tls(&r.host_port).await {

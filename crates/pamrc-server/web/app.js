@@ -184,13 +184,7 @@ function renderOverview() {
     h('div', { class: 'grid stats', id: 'ov-stats' }),
     h('div', { class: 'card' }, h('h2', {}, 'Rigs'), h('div', { id: 'ov-rigs' })),
     h('div', { class: 'card' }, h('h2', {}, 'Sessions'), h('div', { id: 'ov-sessions' })),
-    // QUEUE (issue 13): the experiment queue's table goes here once the server has a queue.
-    h(
-      'div',
-      { class: 'card', id: 'ov-queue' },
-      h('h2', {}, 'Queue'),
-      h('div', { class: 'placeholder' }, 'This server has no experiment queue yet: sessions run as soon as a client starts them.'),
-    ),
+    h('div', { class: 'card' }, h('h2', {}, 'Queue'), h('div', { id: 'ov-queue' })),
   );
   stream('/api/overview/events', { overview: drawOverview });
 }
@@ -255,6 +249,44 @@ function drawOverview(o) {
           h('tbody', {}, sessRows),
         )
       : h('div', { class: 'empty' }, 'No session. Clients create them through the gRPC API (Python: client.create_session, or pamrc demo).'),
+  );
+  drawQueue(o.queue);
+}
+
+// The experiment queue: queued and running items in order, and each rig's queue.
+function drawQueue(q) {
+  const el = document.getElementById('ov-queue');
+  if (!q) {
+    el.replaceChildren(h('div', { class: 'empty' }, 'The queue is starting.'));
+    return;
+  }
+  const itemRows = q.items.map((i) =>
+    h(
+      'tr',
+      { 'data-queue-item': i.id },
+      h('td', {}, i.id),
+      h('td', {}, i.label || h('span', { class: 'muted' }, '–')),
+      h('td', {}, i.owner),
+      h('td', {}, i.rig_ids.join(', ')),
+      h('td', {}, pill(i.state)),
+      h('td', { class: 'num' }, i.state === 'queued' ? `${i.position}` : '–'),
+      h('td', { class: 'num' }, `${fmtInt(i.done_steps)} / ${fmtInt(i.total_steps)}`),
+      h('td', {}, i.session_id ? link(`/sessions/${encodeURIComponent(i.session_id)}`, i.session_id) : h('span', { class: 'muted' }, '–')),
+    ),
+  );
+  const rigNotes = q.rigs
+    .filter((r) => r.paused || r.blocked_by)
+    .map((r) => h('div', { class: 'muted' }, `${r.rig_id}: ${r.paused ? 'paused by an admin' : `waits for ${r.blocked_by}`} (${r.queued} queued)`));
+  el.replaceChildren(
+    q.items.length
+      ? h(
+          'table',
+          {},
+          h('thead', {}, h('tr', {}, ['Item', 'Label', 'Owner', 'Rigs', 'State'].map((t) => h('th', {}, t)), ['Position', 'Steps'].map((t) => h('th', { class: 'num' }, t)), h('th', {}, 'Session'))),
+          h('tbody', {}, itemRows),
+        )
+      : h('div', { class: 'empty' }, 'Nothing queued. Submit a protocol: pamrc queue submit FILE.json --rig RIG, or client.queue.submit in Python.'),
+    ...rigNotes,
   );
 }
 

@@ -95,6 +95,9 @@ pub struct QueueHandle {
     tx: mpsc::Sender<Msg>,
     rx: Arc<Mutex<Option<mpsc::Receiver<Msg>>>>,
     events: broadcast::Sender<Arc<v1::QueueEvent>>,
+    /// The queue as of the scheduler's last round (the dashboard's overview reads it
+    /// without a round trip to the scheduler).
+    latest: Arc<Mutex<Option<Arc<v1::QueueSnapshot>>>>,
     store: StoreHandle,
     /// The limits.
     pub options: QueueOptions,
@@ -147,9 +150,16 @@ impl QueueHandle {
             tx,
             rx: Arc::new(Mutex::new(Some(rx))),
             events,
+            latest: Arc::new(Mutex::new(None)),
             store,
             options,
         }
+    }
+
+    /// The queued and running items and the rigs as of the scheduler's last round (none
+    /// before it started): at most one scheduling round ([`super::RESCHEDULE_EVERY`]) old.
+    pub fn latest(&self) -> Option<Arc<v1::QueueSnapshot>> {
+        self.latest.lock().unwrap_or_else(PoisonError::into_inner).clone()
     }
 
     /// The store (for the service's reads).
@@ -322,6 +332,7 @@ impl Scheduler {
     }
 
     async fn run(mut self, mut rx: mpsc::Receiver<Msg>) {
+        self.publish();
         let mut rigs = self.api.rigs.watch();
         let mut tick = tokio::time::interval(RESCHEDULE_EVERY);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
@@ -343,7 +354,7 @@ impl Scheduler {
             if !shutdown.is_cancelled() {
                 self.schedule().await;
             }
-            self.publish_length();
+            self.publish();
         }
         // Shutdown: the sessions are being stopped by the server; the runners' outcomes
         // (interrupted) are written if they arrive in time, otherwise at the next start.
@@ -361,10 +372,13 @@ impl Scheduler {
         }
     }
 
-    /// `/metrics` `queue_length`: the items waiting (queued, not running).
-    fn publish_length(&self) {
+    /// What others read without asking the scheduler: `/metrics` `queue_length` (the items
+    /// waiting: queued, not running) and the snapshot of the dashboard's overview.
+    fn publish(&self) {
         let queued = self.active.iter().filter(|a| a.row.state == ItemState::Queued).count();
         self.api.metrics.set_queue_length(queued);
+        let snapshot = Arc::new(self.snapshot());
+        *self.handle.latest.lock().unwrap_or_else(PoisonError::into_inner) = Some(snapshot);
     }
 
     fn send(&self, event: v1::queue_event::Event) {

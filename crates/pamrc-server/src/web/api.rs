@@ -144,8 +144,7 @@ pub fn overview_of(state: &WebState) -> dto::Overview {
             .iter()
             .map(|s| session_dto(state, s))
             .collect(),
-        // QUEUE (issue 13): the experiment queue's items go here once the server has one.
-        queue: None,
+        queue: state.api.queue.latest().map(|q| dto::Queue::of(&q)),
         uptime_s: state.started.elapsed().as_secs_f64(),
     }
 }

@@ -209,8 +209,9 @@ pub struct Overview {
     pub rigs: Vec<Rig>,
     /// Every session.
     pub sessions: Vec<Session>,
-    /// The experiment queue: `null` until the queue (issue 13) is part of the server.
-    pub queue: Option<serde_json::Value>,
+    /// The experiment queue (queued and running items, the rigs' queues); `null` before the
+    /// queue's scheduler has run its first round.
+    pub queue: Option<Queue>,
     /// Seconds since the dashboard started.
     pub uptime_s: f64,
 }
@@ -377,6 +378,96 @@ impl DiagramUpdate {
             total,
             open: d.open.as_ref().map(|w| DiagramWindow::of(total, w)),
             last: d.last.as_deref().map(LastWindowDto::from),
+        }
+    }
+}
+
+/// The experiment queue as the overview shows it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Queue {
+    /// Queued and running items, in queue order.
+    pub items: Vec<QueueItem>,
+    /// Each rig with a queue: paused, running item, items waiting, what blocks it.
+    pub rigs: Vec<QueueRig>,
+}
+
+/// One queued or running item.
+#[derive(Debug, Clone, Serialize)]
+pub struct QueueItem {
+    /// Item id (`q17`).
+    pub id: String,
+    /// Its submitter.
+    pub owner: String,
+    /// Its label.
+    pub label: String,
+    /// Its rigs.
+    pub rig_ids: Vec<String>,
+    /// "queued" or "running".
+    pub state: &'static str,
+    /// 1 + the queued items before it on its rigs (0 once running).
+    pub position: u32,
+    /// Steps done and in all.
+    pub done_steps: u64,
+    /// Steps in all.
+    pub total_steps: u64,
+    /// Its session once it runs.
+    pub session_id: String,
+}
+
+/// A rig's queue.
+#[derive(Debug, Clone, Serialize)]
+pub struct QueueRig {
+    /// Rig id.
+    pub rig_id: String,
+    /// Paused by an admin.
+    pub paused: bool,
+    /// The item running on it, if any.
+    pub running_item_id: String,
+    /// Items waiting for it.
+    pub queued: u32,
+    /// What keeps its next item from starting (a session, a grant), if anything.
+    pub blocked_by: String,
+}
+
+impl Queue {
+    /// From the scheduler's snapshot.
+    pub fn of(s: &v1::QueueSnapshot) -> Self {
+        use v1::QueueItemState as S;
+        Self {
+            items: s
+                .items
+                .iter()
+                .map(|i| QueueItem {
+                    id: i.item_id.clone(),
+                    owner: i.owner.clone(),
+                    label: i.label.clone(),
+                    rig_ids: i.rig_ids.clone(),
+                    state: match S::try_from(i.state) {
+                        Ok(S::Running) => "running",
+                        Ok(S::Queued) => "queued",
+                        Ok(S::Done) => "done",
+                        Ok(S::Failed) => "failed",
+                        Ok(S::Cancelled) => "cancelled",
+                        Ok(S::Interrupted) => "interrupted",
+                        _ => "unknown",
+                    },
+                    position: i.position,
+                    done_steps: i.done_steps,
+                    total_steps: i.total_steps,
+                    session_id: i.session_id.clone(),
+                })
+                .collect(),
+            rigs: s
+                .rigs
+                .iter()
+                .map(|r| QueueRig {
+                    rig_id: r.rig_id.clone(),
+                    paused: r.paused,
+                    running_item_id: r.running_item_id.clone(),
+                    queued: r.queued,
+                    blocked_by: r.blocked_by.clone(),
+                })
+                .collect(),
         }
     }
 }
