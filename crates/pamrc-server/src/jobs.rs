@@ -152,7 +152,6 @@ impl Jobs {
         let c = cancel.clone();
         let what = what.to_string();
         self.pool.spawn(move || {
-            let _slot = slot;
             let outcome = if c.is_cancelled() {
                 Err(ApiError::Cancelled(format!("{what} was cancelled before it started")))
             } else {
@@ -169,6 +168,10 @@ impl Jobs {
                     )))
                 })
             };
+            // The slot is free before the requester hears the outcome: a caller who sends
+            // its next request on the answer must find it free (the slot was released after
+            // the send, and a sequential client was refused max_jobs_per_caller at times).
+            drop(slot);
             // The requester may have left: nobody to tell.
             let _ = tx.send(outcome);
         });
@@ -235,6 +238,20 @@ mod tests {
                 return o;
             }
             tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    }
+
+    #[tokio::test]
+    async fn a_sequential_caller_always_finds_its_slot_free() {
+        // One slot: each job is asked for as soon as the previous one answered.
+        let jobs = pool(1, 2);
+        for i in 0..2_000u32 {
+            let got = jobs.run("alice", "tiny", move |_| Ok(i)).await;
+            assert_eq!(
+                got.unwrap(),
+                i,
+                "job {i} was refused although the previous one had answered"
+            );
         }
     }
 
