@@ -177,6 +177,10 @@ pub struct LimitArgs {
     /// Requests of one caller in a burst (token bucket size).
     #[arg(long, default_value_t = lim::RATE_BURST)]
     rate_burst: f64,
+    /// Rigs.StepRig calls per second of one caller (their own bucket: lockstep experiments
+    /// through the server step once per call).
+    #[arg(long, default_value_t = lim::STEP_RATE_PER_S)]
+    step_rate_per_s: f64,
     /// Threads of the pool for long work (0 = one per core).
     #[arg(long, default_value_t = lim::JOB_THREADS)]
     job_threads: usize,
@@ -219,6 +223,7 @@ impl LimitArgs {
             max_readout_message_bytes: self.max_readout_message_bytes,
             rate_per_s: self.rate_per_s,
             rate_burst: self.rate_burst,
+            step_rate_per_s: self.step_rate_per_s,
             job_threads: self.job_threads,
             max_jobs_per_caller: self.max_jobs_per_caller,
             max_queued_jobs: self.max_queued_jobs,

@@ -400,6 +400,18 @@ fn a_caller_over_its_rate_is_told_when_to_retry() {
         rigs.list_rigs(named(v1::ListRigsRequest {}, "patient")).await.unwrap();
         tokio::time::sleep(Duration::from_millis(ms)).await;
         rigs.list_rigs(named(v1::ListRigsRequest {}, "greedy")).await.unwrap();
+        // Rig steps have buckets of their own (--step-rate-per-s, 20,000/s): a lockstep
+        // experiment through the server steps a held rig once per call, far above 20/s.
+        for i in 0..200 {
+            let step = v1::StepRigRequest {
+                rig_id: "sim-0".into(),
+                pressure_mpa: 0.3,
+                load_n: None,
+            };
+            if let Err(e) = rigs.step_rig(named(step, "stepper")).await {
+                panic!("step {i} refused: {}", e.message());
+            }
+        }
     });
 }
 

@@ -54,7 +54,14 @@ fn lossy_slow_links_keep_lockstep_exact_and_realtime_honest() {
         "client",
         "bifurcation-open",
         &out.path().join("server"),
-        &["--server", &url, "--server-rig", "rig-a"],
+        &[
+            "--server",
+            &url,
+            "--server-rig",
+            "rig-a",
+            "--api-key",
+            &setup::probe_key(&config),
+        ],
     );
     let local = setup::in_process("bifurcation-open", &out.path().join("local"));
     setup::assert_same_results(&remote, &local);

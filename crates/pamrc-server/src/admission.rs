@@ -21,6 +21,8 @@ const MAX_KEYWORD_LEN: usize = 256;
 
 /// The cost bound of a request.
 pub trait Admit {
+    /// Counted against the caller's rig-step rate (`Rigs.StepRig`), not the request rate.
+    const RIG_STEP: bool = false;
     /// Refuses the request if it would cost more than `limits` allow.
     fn admit(&self, limits: &Limits) -> ApiResult<()>;
 }
@@ -29,7 +31,11 @@ impl Api {
     /// The rate limit of the caller of `req`, then the cost bound of its message.
     #[allow(clippy::result_large_err, reason = "tonic's Status is the error of every handler")]
     pub fn admit<T: Admit>(&self, req: &Request<T>) -> Result<(), Status> {
-        self.rate.admit(req)?;
+        if T::RIG_STEP {
+            self.rate.admit_step(req)?;
+        } else {
+            self.rate.admit(req)?;
+        }
         req.get_ref().admit(&self.limits).map_err(Status::from)
     }
 }
@@ -241,6 +247,13 @@ impl Admit for v1::SubmitRequest {
     }
 }
 
+impl Admit for v1::StepRigRequest {
+    const RIG_STEP: bool = true;
+    fn admit(&self, l: &Limits) -> ApiResult<()> {
+        id("rig_id", &self.rig_id, l)
+    }
+}
+
 impl Admit for v1::ResetRigRequest {
     fn admit(&self, l: &Limits) -> ApiResult<()> {
         id("rig_id", &self.rig_id, l)?;
@@ -336,7 +349,6 @@ admit_ids! {
     v1::AcquireRigRequest => [rig_id],
     v1::RenewRigRequest => [rig_id],
     v1::ReleaseRigRequest => [rig_id],
-    v1::StepRigRequest => [rig_id],
     v1::GetSessionRequest => [session_id],
     v1::ListSessionsRequest => [],
     v1::TrainRequest => [session_id],

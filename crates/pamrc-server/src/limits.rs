@@ -82,6 +82,12 @@ pub const MAX_READOUT_MESSAGE_BYTES: usize = 4 << 20;
 pub const RATE_PER_S: f64 = 200.0;
 /// Requests one caller may make in a burst (token bucket size).
 pub const RATE_BURST: f64 = 400.0;
+/// `Rigs.StepRig` calls per second of one caller (their own bucket, a second of them its
+/// burst): a lockstep experiment through the server (`pamrc experiment --server-rig`) steps
+/// a held rig once per call, thousands of times a second, and each call costs one twin step
+/// (~42 µs), so the request rate above would stall it; this bounds a flood at about one core
+/// of twin steps.
+pub const STEP_RATE_PER_S: f64 = 20_000.0;
 /// Threads of the job pool for long work (IPC, analysis, export, resets, training); 0 = one
 /// per core.
 pub const JOB_THREADS: usize = 0;
@@ -146,6 +152,8 @@ pub struct Limits {
     pub rate_per_s: f64,
     /// [`RATE_BURST`].
     pub rate_burst: f64,
+    /// [`STEP_RATE_PER_S`].
+    pub step_rate_per_s: f64,
     /// [`JOB_THREADS`].
     pub job_threads: usize,
     /// [`MAX_JOBS_PER_CALLER`].
@@ -183,6 +191,7 @@ impl Default for Limits {
             max_readout_message_bytes: MAX_READOUT_MESSAGE_BYTES,
             rate_per_s: RATE_PER_S,
             rate_burst: RATE_BURST,
+            step_rate_per_s: STEP_RATE_PER_S,
             job_threads: JOB_THREADS,
             max_jobs_per_caller: MAX_JOBS_PER_CALLER,
             max_queued_jobs: MAX_QUEUED_JOBS,
@@ -227,6 +236,7 @@ impl Limits {
             ("max_rossler_sample_interval", self.max_rossler_sample_interval),
             ("rate_per_s", self.rate_per_s),
             ("rate_burst", self.rate_burst),
+            ("step_rate_per_s", self.step_rate_per_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("limit {name} must be a finite number > 0, got {v}"));
@@ -335,30 +345,25 @@ struct Bucket {
     at: Instant,
 }
 
-/// Token buckets, one per caller: `rate_per_s` tokens a second up to `rate_burst`; a request
-/// takes one token or is refused with RESOURCE_EXHAUSTED and the delay until the next token.
+/// Token buckets, one per caller, of one kind of request.
 #[derive(Debug)]
-pub struct RateLimiter {
+struct Buckets {
     rate_per_s: f64,
     burst: f64,
     buckets: Mutex<HashMap<String, Bucket>>,
 }
 
-/// Metadata entry of a rate refusal: milliseconds until the caller may retry.
-pub const RETRY_AFTER_MS: &str = "retry-after-ms";
-
-impl RateLimiter {
-    /// Buckets of `limits`.
-    pub fn new(limits: &Limits) -> Self {
+impl Buckets {
+    fn new(rate_per_s: f64, burst: f64) -> Self {
         Self {
-            rate_per_s: limits.rate_per_s,
-            burst: limits.rate_burst,
+            rate_per_s,
+            burst,
             buckets: Mutex::new(HashMap::new()),
         }
     }
 
     /// Takes a token of `caller` at `now`; `Err(delay)` until one is there.
-    pub fn take(&self, caller: &str, now: Instant) -> Result<(), Duration> {
+    fn take(&self, caller: &str, now: Instant) -> Result<(), Duration> {
         let mut buckets = self.buckets.lock().unwrap_or_else(PoisonError::into_inner);
         if buckets.len() >= MAX_TRACKED_CALLERS && !buckets.contains_key(caller) {
             let (rate, burst) = (self.rate_per_s, self.burst);
@@ -380,21 +385,60 @@ impl RateLimiter {
     }
 
     /// The refusal of a request of `caller` when its bucket is empty.
-    pub fn admit<T>(&self, req: &Request<T>) -> Result<(), Status> {
+    fn admit<T>(&self, req: &Request<T>, what: &str, limit: &str, flags: &str) -> Result<(), Status> {
         let caller = caller_key(req);
         self.take(&caller, Instant::now()).map_err(|delay| {
             let ms = delay.as_millis().max(1);
             let mut status = Status::resource_exhausted(format!(
-                "caller `{}` sent more than {} requests per second (burst {}): the limit rate_per_s (pamrc serve --rate-per-s, --rate-burst); retry in {ms} ms",
+                "caller `{}` sent more than {} {what} per second (burst {}): the limit {limit} (pamrc serve {flags}); retry in {ms} ms",
                 clip(&caller),
                 self.rate_per_s,
-                self.burst
+                self.burst,
             ));
             if let Ok(v) = ms.to_string().parse() {
                 status.metadata_mut().insert(RETRY_AFTER_MS, v);
             }
             status
         })
+    }
+}
+
+/// Token buckets, one per caller: `rate_per_s` tokens a second up to `rate_burst`; a request
+/// takes one token or is refused with RESOURCE_EXHAUSTED and the delay until the next token.
+/// `Rigs.StepRig` has buckets of its own ([`STEP_RATE_PER_S`]).
+#[derive(Debug)]
+pub struct RateLimiter {
+    requests: Buckets,
+    steps: Buckets,
+}
+
+/// Metadata entry of a rate refusal: milliseconds until the caller may retry.
+pub const RETRY_AFTER_MS: &str = "retry-after-ms";
+
+impl RateLimiter {
+    /// Buckets of `limits`.
+    pub fn new(limits: &Limits) -> Self {
+        Self {
+            requests: Buckets::new(limits.rate_per_s, limits.rate_burst),
+            steps: Buckets::new(limits.step_rate_per_s, limits.step_rate_per_s.max(1.0)),
+        }
+    }
+
+    /// Takes a request token of `caller` at `now`; `Err(delay)` until one is there.
+    pub fn take(&self, caller: &str, now: Instant) -> Result<(), Duration> {
+        self.requests.take(caller, now)
+    }
+
+    /// The refusal of a request of `caller` when its bucket is empty.
+    pub fn admit<T>(&self, req: &Request<T>) -> Result<(), Status> {
+        self.requests
+            .admit(req, "requests", "rate_per_s", "--rate-per-s, --rate-burst")
+    }
+
+    /// The same for `Rigs.StepRig`, against the step buckets.
+    pub fn admit_step<T>(&self, req: &Request<T>) -> Result<(), Status> {
+        self.steps
+            .admit(req, "rig steps (StepRig)", "step_rate_per_s", "--step-rate-per-s")
     }
 }
 
