@@ -31,16 +31,26 @@ fn serve_starts_from_the_documented_sample() {
     );
     cmd.current_dir(config.path()).env("PAMRC_LOG", "info");
     let server = Proc::spawn("pamrc serve --config deploy/serve.toml", cmd);
-    // Ready, on the sample's gRPC address.
-    let ready = server.expect_line(setup::START, |s, l| {
-        s == Stream::Out && l.starts_with("pamrc serve listening on")
-    });
+    // Ready, on the sample's gRPC address, and its log line of the rig (JSON, as the
+    // sample's log-format says); either may come first (the rig may be found before the
+    // listener is up), and lines are read once, so both are waited for together.
+    let (mut ready, mut log) = (None, None);
+    while ready.is_none() || log.is_none() {
+        let line = server.expect_line(setup::START, |s, l| {
+            (s == Stream::Out && l.starts_with("pamrc serve listening on"))
+                || (s == Stream::Err && l.contains("rig appeared"))
+        });
+        if line.starts_with("pamrc serve listening on") {
+            ready = Some(line);
+        } else {
+            log = Some(line);
+        }
+    }
+    let (ready, log) = (ready.unwrap_or_default(), log.unwrap_or_default());
     assert!(ready.contains("0.0.0.0:50051"), "{ready}");
     // It sees the rig through the router: zenoh client, TLS, the server's certificate.
     let s = setup::rig_state(&lab, &config, "rig-a", true, 30.0);
     assert_eq!(s["reached"], true, "the sample's server never saw rig-a: {s}");
-    // Its logs are JSON lines (log-format = "json" in the sample).
-    let log = server.expect_line(setup::START, |s, l| s == Stream::Err && l.contains("rig appeared"));
     let v: serde_json::Value = serde_json::from_str(&log).unwrap_or_else(|e| panic!("not a JSON log line: {log}: {e}"));
     assert_eq!(v["level"], "INFO", "{v}");
     assert_eq!(v["rig"], "rig-a", "{v}");
