@@ -66,6 +66,10 @@ fn dotted(path: &serde_path_to_error::Path) -> String {
                 }
                 out.push_str(key);
             }
+            // An unknown segment names nothing (serde_path_to_error as locked after the
+            // merges, 0.1.20, reports one for a document that ends inside its top-level
+            // object): dropped there.
+            serde_path_to_error::Segment::Unknown if out.is_empty() => {}
             serde_path_to_error::Segment::Unknown => out.push_str(".?"),
         }
     }
