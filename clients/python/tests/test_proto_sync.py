@@ -36,11 +36,13 @@ def test_a_removed_proto_leaves_its_committed_modules_stale(tmp_path):
     if not regen.PROTO_ROOT.is_dir():
         pytest.skip(f"{regen.PROTO_ROOT} not found: run from a repository checkout (pip install -e)")
     shutil.copytree(regen.PROTO_ROOT, tmp_path, dirs_exist_ok=True)
-    (tmp_path / "pamrc" / "v1" / "service.proto").unlink()
+    # admin.proto: no other proto imports it (queue.proto imports service.proto, so removing
+    # that one would only make protoc fail).
+    (tmp_path / "pamrc" / "v1" / "admin.proto").unlink()
     assert regen.stale(tmp_path) == [
-        "pamrc/v1/service_pb2.py",
-        "pamrc/v1/service_pb2.pyi",
-        "pamrc/v1/service_pb2_grpc.py",
+        "pamrc/v1/admin_pb2.py",
+        "pamrc/v1/admin_pb2.pyi",
+        "pamrc/v1/admin_pb2_grpc.py",
     ]
 
 
