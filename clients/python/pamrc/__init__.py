@@ -255,15 +255,6 @@ def __dir__() -> List[str]:
 
 if TYPE_CHECKING:
     from pamrc._stream import Stream
-    from pamrc.queue_api import (
-        ProtocolFileError,
-        Queue,
-        QueueEvent,
-        QueueItem,
-        QueueItemState,
-        QueueRig,
-        load_protocol,
-    )
     from pamrc.client import DEFAULT_TARGET, Client, Grant
     from pamrc.errors import (
         AlreadyExists,
@@ -321,6 +312,15 @@ if TYPE_CHECKING:
         WhoAmI,
     )
     from pamrc.phases import LoadSchedule, Phase, Ridge, Target
+    from pamrc.queue_api import (
+        ProtocolFileError,
+        Queue,
+        QueueEvent,
+        QueueItem,
+        QueueItemState,
+        QueueRig,
+        load_protocol,
+    )
     from pamrc.recording import Recording
     from pamrc.session import ProtocolResult, ProtocolRun, Session, StepTable
     from pamrc.signals import Constant, Logistic, Narma2, Rossler, Sequence, Signal, Sine, Uniform

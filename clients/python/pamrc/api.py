@@ -87,7 +87,13 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
     # Queue
     "/pamrc.v1.Queue/Submit": ("Queue.submit",),
     "/pamrc.v1.Queue/List": ("Queue.list", "Queue.rigs"),
-    "/pamrc.v1.Queue/Get": ("Queue.get", "QueueItem.refresh", "QueueItem.wait", "QueueItem.results", "QueueItem.recording"),
+    "/pamrc.v1.Queue/Get": (
+        "Queue.get",
+        "QueueItem.refresh",
+        "QueueItem.wait",
+        "QueueItem.results",
+        "QueueItem.recording",
+    ),
     "/pamrc.v1.Queue/Cancel": ("Queue.cancel", "QueueItem.cancel"),
     "/pamrc.v1.Queue/Move": ("Queue.move",),
     "/pamrc.v1.Queue/Pause": ("Queue.pause",),

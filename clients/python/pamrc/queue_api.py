@@ -66,7 +66,12 @@ class QueueItemState(_NamedIntEnum):
     @property
     def finished(self) -> bool:
         """Whether it will not change again."""
-        return self in (QueueItemState.DONE, QueueItemState.FAILED, QueueItemState.CANCELLED, QueueItemState.INTERRUPTED)
+        return self in (
+            QueueItemState.DONE,
+            QueueItemState.FAILED,
+            QueueItemState.CANCELLED,
+            QueueItemState.INTERRUPTED,
+        )
 
 
 class ProtocolFileError(InvalidArgument):
@@ -282,7 +287,8 @@ class Queue:
         return self._client._unary("Queue", name, getattr(self._stub, name), request, timeout_s)
 
     def _get(self, item_id: str, timeout_s: Optional[float]) -> qpb.QueueItem:
-        return self._call("Get", qpb.GetQueueItemRequest(item_id=item_id), timeout_s)
+        item: qpb.QueueItem = self._call("Get", qpb.GetQueueItemRequest(item_id=item_id), timeout_s)
+        return item
 
     def submit(
         self,
@@ -313,10 +319,9 @@ class Queue:
     ) -> List[QueueItem]:
         """Queued and running items in queue order, then the newest finished ones (at most
         ``limit``, default 100) (``Queue.List``)."""
-        codes = [int(QueueItemState[s.upper()] if isinstance(s, str) else s) for s in states]
-        req = qpb.ListQueueRequest(
-            states=codes, rig_id=rig_id, owner=owner, limit=limit, before_item_id=before_item_id
-        )
+        # The enum's values (the stubs type the field by its names, the message takes both).
+        codes: List[Any] = [int(QueueItemState[s.upper()] if isinstance(s, str) else s) for s in states]
+        req = qpb.ListQueueRequest(states=codes, rig_id=rig_id, owner=owner, limit=limit, before_item_id=before_item_id)
         resp = self._call("List", req, timeout_s)
         return [QueueItem(self, m) for m in resp.items]
 
@@ -333,12 +338,16 @@ class Queue:
     def cancel(self, item_id: str, *, reason: str = "", timeout_s: Optional[float] = None) -> QueueItem:
         """Cancels a queued or running item: one's own, or (an admin) anyone's
         (``Queue.Cancel``)."""
-        return QueueItem(self, self._call("Cancel", qpb.CancelQueueItemRequest(item_id=item_id, reason=reason), timeout_s))
+        return QueueItem(
+            self, self._call("Cancel", qpb.CancelQueueItemRequest(item_id=item_id, reason=reason), timeout_s)
+        )
 
     def move(self, item_id: str, position: int, *, timeout_s: Optional[float] = None) -> QueueItem:
         """Moves a queued item to ``position`` among the queued items, 0 = the front
         (``Queue.Move``; admin)."""
-        return QueueItem(self, self._call("Move", qpb.MoveQueueItemRequest(item_id=item_id, position=position), timeout_s))
+        return QueueItem(
+            self, self._call("Move", qpb.MoveQueueItemRequest(item_id=item_id, position=position), timeout_s)
+        )
 
     def pause(self, rig_id: str, *, reason: str = "", timeout_s: Optional[float] = None) -> QueueRig:
         """Stops starting items on ``rig_id`` (``Queue.Pause``; admin)."""
@@ -382,7 +391,9 @@ class Queue:
                 )
             if which == "progress":
                 p = m.progress
-                return QueueEvent(kind="progress", item_id=p.item_id, done_steps=p.done_steps, total_steps=p.total_steps)
+                return QueueEvent(
+                    kind="progress", item_id=p.item_id, done_steps=p.done_steps, total_steps=p.total_steps
+                )
             if which == "rig":
                 return QueueEvent(kind="rig", rigs=(QueueRig.from_proto(m.rig),))
             return None
