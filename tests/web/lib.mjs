@@ -44,7 +44,10 @@ export async function until(what, pred, ms, everyMs = 100) {
  * from the line it prints when ready.
  */
 export async function startServer(args, { data = mkdtempSync(join(tmpdir(), 'pamrc-web-')) } = {}) {
-  const child = spawn(pamrcBin(), ['serve', '--grpc', '127.0.0.1:0', '--http', '127.0.0.1:0', '--data-dir', data, ...args], {
+  // The long closed loops of the stall test (drive.py long: 10,000,000 steps) are above the
+  // default request limits (issue 12: 864,000 steps a phase, 2,000,000 a request), raised here.
+  const limits = ['--max-phase-steps', '20000000', '--max-request-steps', '20000000', '--max-queued-steps', '20000000'];
+  const child = spawn(pamrcBin(), ['serve', '--grpc', '127.0.0.1:0', '--http', '127.0.0.1:0', '--data-dir', data, ...limits, ...args], {
     stdio: ['ignore', 'pipe', 'inherit'],
   });
   const lines = createInterface({ input: child.stdout });
