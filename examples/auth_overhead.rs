@@ -9,47 +9,18 @@
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::Instant;
 
 use pamrc_client::{Client, ClientConfig};
 
-struct Guard(Child);
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+mod common;
+use common::{binary, Guard};
 
-fn binary() -> String {
-    let dir = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| "target".into());
-    format!("{dir}/release/pamrc")
-}
-
+/// `pamrc serve --sim 1` on `data` with `extra`; its `host:port`.
 fn serve(data: &Path, extra: &[&str]) -> (Guard, String) {
-    let mut child = Command::new(binary())
-        .args([
-            "serve",
-            "--sim",
-            "1",
-            "--grpc",
-            "127.0.0.1:0",
-            "--data-dir",
-            data.to_str().unwrap(),
-        ])
-        .args(extra)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("pamrc serve (build with cargo build --release first)");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let addr = line.split_whitespace().nth(4).expect("address").to_string();
-    (Guard(child), addr)
+    common::serve(data, &[&["--sim", "1"], extra].concat())
 }
 
 fn add_key(data: &Path) -> String {

@@ -17,9 +17,7 @@
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use pamrc_client::{phase, proto, signal, Client, ClientConfig, SessionOptions};
@@ -29,40 +27,13 @@ use pamrc_server::store::Store;
 use prost::Message;
 use tokio_stream::StreamExt;
 
-struct Guard(Child);
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+mod common;
+use common::Guard;
 
-fn binary() -> String {
-    let dir = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| "target".into());
-    format!("{dir}/release/pamrc")
-}
-
+/// `pamrc serve --sim 1` on `data` with `extra`; its URL.
 fn serve(data: &Path, extra: &[&str]) -> (Guard, String) {
-    let mut child = Command::new(binary())
-        .args([
-            "serve",
-            "--sim",
-            "1",
-            "--grpc",
-            "127.0.0.1:0",
-            "--data-dir",
-            data.to_str().unwrap(),
-        ])
-        .args(extra)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("pamrc serve (build with cargo build --release first)");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let addr = line.split_whitespace().nth(4).expect("address").to_string();
-    (Guard(child), format!("http://{addr}"))
+    let (guard, addr) = common::serve(data, &[&["--sim", "1"], extra].concat());
+    (guard, format!("http://{addr}"))
 }
 
 fn arg(name: &str, default: usize) -> usize {

@@ -12,24 +12,13 @@
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use pamrc_client::{phase, signal, Client, SessionOptions};
 
-struct Guard(Child);
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn binary() -> String {
-    let dir = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| "target".into());
-    format!("{dir}/release/pamrc")
-}
+mod common;
+use common::{binary, Guard};
 
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -39,20 +28,11 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// `pamrc serve ARGS` on a fresh data directory; its URL.
 fn serve(args: &[&str]) -> (Guard, String) {
     let data = tempfile::tempdir().unwrap().keep();
-    let mut child = Command::new(binary())
-        .args(["serve", "--grpc", "127.0.0.1:0", "--data-dir", data.to_str().unwrap()])
-        .args(args)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("pamrc serve (build with cargo build --release first)");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let addr = line.split_whitespace().nth(4).expect("address").to_string();
-    (Guard(child), format!("http://{addr}"))
+    let (guard, addr) = common::serve(&data, args);
+    (guard, format!("http://{addr}"))
 }
 
 fn pct(v: &mut [f64], q: f64) -> f64 {

@@ -30,8 +30,9 @@ pub fn pamrc() -> &'static str {
     env!("CARGO_BIN_EXE_pamrc")
 }
 
-/// Runs `pamrc args` in `dir` (on the machine itself: certificate work needs no network).
-fn pamrc_in(dir: &Path, args: &[&str]) {
+/// Runs `pamrc args` in `dir` (on the machine itself: certificate and key work needs no
+/// network); its standard output.
+fn pamrc_in(dir: &Path, args: &[&str]) -> String {
     let out = Command::new(pamrc())
         .args(args)
         .current_dir(dir)
@@ -43,6 +44,7 @@ fn pamrc_in(dir: &Path, args: &[&str]) {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 /// File of the configuration directory holding the probes' API key (principal lab-probe).
@@ -53,16 +55,10 @@ pub const PROBE_KEY_FILE: &str = "lab-probe.key";
 /// the probes: the sample's server listens on 0.0.0.0 and so requires keys.
 pub fn add_probe_key(config: &ConfigDir, data: &Path) {
     let data = data.to_str().expect("utf-8 path");
-    let out = Command::new(pamrc())
-        .args(["keys", "add", "lab-probe", "--role", "admin", "--data-dir", data])
-        .output()
-        .expect("pamrc keys add runs");
-    assert!(
-        out.status.success(),
-        "pamrc keys add failed: {}",
-        String::from_utf8_lossy(&out.stderr)
+    let key = pamrc_in(
+        config.path(),
+        &["keys", "add", "lab-probe", "--role", "admin", "--data-dir", data],
     );
-    let key = String::from_utf8(out.stdout).expect("the key is text");
     std::fs::write(config.path().join(PROBE_KEY_FILE), key.trim()).expect("write the probe key");
 }
 

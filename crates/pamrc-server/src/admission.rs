@@ -388,6 +388,21 @@ mod tests {
         }
     }
 
+    /// The paper's Rössler signal at `sample_interval`.
+    fn rossler(sample_interval: f64) -> v1::Signal {
+        v1::Signal {
+            kind: Some(v1::signal::Kind::Rossler(v1::RosslerSignal {
+                a: 0.2,
+                b: 0.2,
+                c: 5.7,
+                sample_interval,
+                low_mpa: 0.1,
+                high_mpa: 0.5,
+            })),
+            seed: 0,
+        }
+    }
+
     fn collect(steps: u64) -> v1::Phase {
         v1::Phase {
             kind: v1::PhaseKind::Collect as i32,
@@ -427,17 +442,7 @@ mod tests {
             (
                 phases(
                     &[v1::Phase {
-                        signals: vec![v1::Signal {
-                            kind: Some(v1::signal::Kind::Rossler(v1::RosslerSignal {
-                                a: 0.2,
-                                b: 0.2,
-                                c: 5.7,
-                                sample_interval: 1e12,
-                                low_mpa: 0.1,
-                                high_mpa: 0.5,
-                            })),
-                            seed: 0,
-                        }],
+                        signals: vec![rossler(1e12)],
                         ..collect(10)
                     }],
                     &l,
@@ -447,17 +452,7 @@ mod tests {
             (
                 phases(
                     &[v1::Phase {
-                        signals: vec![v1::Signal {
-                            kind: Some(v1::signal::Kind::Rossler(v1::RosslerSignal {
-                                a: 0.2,
-                                b: 0.2,
-                                c: 5.7,
-                                sample_interval: 10.0,
-                                low_mpa: 0.1,
-                                high_mpa: 0.5,
-                            })),
-                            seed: 0,
-                        }],
+                        signals: vec![rossler(10.0)],
                         ..collect(800_000)
                     }],
                     &l,

@@ -36,8 +36,10 @@ fn item_id(s: &str) -> ApiResult<i64> {
 }
 
 impl Api {
-    /// Validates a submission into what the scheduler stores.
-    fn submission(&self, owner: &str, r: v1::SubmitRequest) -> ApiResult<Submission> {
+    /// Validates a submission into what the scheduler stores. Converting the phases
+    /// generates their signals (bounded by admission, but up to a second of work), so it runs
+    /// on the job pool, as RunProtocol's conversion does, not on the executor.
+    async fn submission(&self, owner: &str, r: v1::SubmitRequest) -> ApiResult<Submission> {
         let mut protocol = r
             .protocol
             .ok_or_else(|| ApiError::InvalidArgument("protocol is missing: give the protocol to queue".into()))?;
@@ -69,9 +71,15 @@ impl Api {
                 "the protocol has no phases: add at least one".into(),
             ));
         }
-        for (i, p) in protocol.phases.iter().enumerate() {
-            convert::phase(p, i, &infos)?;
-        }
+        let phases = protocol.phases.clone();
+        self.jobs
+            .run(owner, "protocol check (signal generation)", move |_| {
+                phases
+                    .iter()
+                    .enumerate()
+                    .try_for_each(|(i, p)| convert::phase(p, i, &infos).map(|_| ()))
+            })
+            .await?;
         let total_steps = protocol
             .phases
             .iter()
@@ -205,7 +213,7 @@ impl queue_server::Queue for Api {
         let p = auth::principal(&req)?;
         let r = req.into_inner();
         note.add(&r.rig_ids);
-        let submission = self.submission(p.name(), r)?;
+        let submission = self.submission(p.name(), r).await?;
         let (item, position) = self.queue.submit(submission).await?;
         note.add([&item.item_id]);
         Ok(Response::new(v1::SubmitResponse {

@@ -3,6 +3,7 @@
 
 use serde::Serialize;
 
+use crate::queue::ItemState;
 use crate::sessions::live::{Diagram, LastWindow, Window};
 use pamrc_proto::v1;
 
@@ -432,7 +433,6 @@ pub struct QueueRig {
 impl Queue {
     /// From the scheduler's snapshot.
     pub fn of(s: &v1::QueueSnapshot) -> Self {
-        use v1::QueueItemState as S;
         Self {
             items: s
                 .items
@@ -442,15 +442,7 @@ impl Queue {
                     owner: i.owner.clone(),
                     label: i.label.clone(),
                     rig_ids: i.rig_ids.clone(),
-                    state: match S::try_from(i.state) {
-                        Ok(S::Running) => "running",
-                        Ok(S::Queued) => "queued",
-                        Ok(S::Done) => "done",
-                        Ok(S::Failed) => "failed",
-                        Ok(S::Cancelled) => "cancelled",
-                        Ok(S::Interrupted) => "interrupted",
-                        _ => "unknown",
-                    },
+                    state: ItemState::from_proto(i.state).map_or("unknown", ItemState::as_str),
                     position: i.position,
                     done_steps: i.done_steps,
                     total_steps: i.total_steps,
