@@ -103,6 +103,20 @@ pub struct StepFlags {
     pub clamped: bool,
     /// Realtime only: the command missed its step boundary; the previous pressure was held.
     pub late: bool,
+    /// Arm only (spec 8): the muscle's tendon went slack (carried no tension) at some
+    /// instant of the step, so the muscle moved on its own.
+    #[serde(default)]
+    pub slack: bool,
+}
+
+/// The joint of an arm during one step (spec 8): one value per sub-sample, read at the same
+/// instants as [`StepSamples::values`]' rows. Every muscle of the arm carries the same joint.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct JointSamples {
+    /// Joint angle θ at t_n + kτ/L, rad (+ = flexion).
+    pub angle_rad: Vec<f64>,
+    /// Angular velocity θ̇ at t_n + kτ/L, rad s⁻¹.
+    pub velocity_rad_per_s: Vec<f64>,
 }
 
 /// What a rig measured during one step.
@@ -120,8 +134,10 @@ pub struct StepSamples {
     pub sensors: usize,
     /// L x M readings, sub-sample major: `values[k * M + m]` is sensor m at t_n + kτ/L.
     pub values: Vec<f64>,
-    /// Clamped / late.
+    /// Clamped / late / slack.
     pub flags: StepFlags,
+    /// The joint the muscle pulls on, for a muscle of an arm; `None` for a lone muscle.
+    pub joint: Option<JointSamples>,
 }
 
 impl StepSamples {
@@ -209,8 +225,24 @@ pub enum RigError {
     },
 }
 
+/// What [`Rig::begin_step`] did with a command.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StepStart {
+    /// The step was taken; here are its samples.
+    Done(StepSamples),
+    /// The step waits for something else (the other muscles of an arm, or the rig's answer
+    /// over the network); [`Rig::finish_step`] waits for it, [`Rig::poll_step`] asks.
+    Pending,
+}
+
 /// A muscle that can be stepped: the in-process twin, a remote rig over zenoh, or hardware.
 /// Experiments are written against this trait only.
+///
+/// K rigs stepped together (a session) hand every rig its command with
+/// [`Rig::begin_step`] before they wait for any samples with [`Rig::finish_step`], so rigs
+/// that step on one clock (the muscles of an arm, spec 8) see all their commands of a step
+/// before they integrate it, and K rigs over a network step in parallel. A lone muscle only
+/// needs [`Rig::step`]: the defaults of the other three take the step at once.
 pub trait Rig: Send {
     /// What the rig is: sensors, τ, L, limits.
     fn info(&self) -> &RigInfo;
@@ -221,6 +253,31 @@ pub trait Rig: Send {
 
     /// Restarts the rig (state, noise streams, optionally τ and load).
     fn reset(&mut self, reset: &RigReset) -> Result<(), RigError>;
+
+    /// Hands over the command of the next step. The default takes the step at once.
+    fn begin_step(&mut self, command: &StepCommand) -> Result<StepStart, RigError> {
+        self.step(command).map(StepStart::Done)
+    }
+
+    /// The samples of a pending step if they are ready, without waiting or forcing.
+    fn poll_step(&mut self) -> Result<Option<StepSamples>, RigError> {
+        Ok(None)
+    }
+
+    /// Waits for (or forces) the samples of the step begun by [`Rig::begin_step`] that
+    /// returned [`StepStart::Pending`].
+    fn finish_step(&mut self) -> Result<StepSamples, RigError> {
+        Err(RigError::Unsupported {
+            rig: self.info().id.clone(),
+            what: "finish_step without a pending step (call begin_step first)".into(),
+        })
+    }
+
+    /// The name of the group of rigs this one steps together with on one clock (the arm's
+    /// id for the muscles of an arm); `None` for a rig that steps alone.
+    fn coupling(&self) -> Option<&str> {
+        None
+    }
 }
 
 impl<R: Rig + ?Sized> Rig for Box<R> {
@@ -232,5 +289,17 @@ impl<R: Rig + ?Sized> Rig for Box<R> {
     }
     fn reset(&mut self, reset: &RigReset) -> Result<(), RigError> {
         (**self).reset(reset)
+    }
+    fn begin_step(&mut self, command: &StepCommand) -> Result<StepStart, RigError> {
+        (**self).begin_step(command)
+    }
+    fn poll_step(&mut self) -> Result<Option<StepSamples>, RigError> {
+        (**self).poll_step()
+    }
+    fn finish_step(&mut self) -> Result<StepSamples, RigError> {
+        (**self).finish_step()
+    }
+    fn coupling(&self) -> Option<&str> {
+        (**self).coupling()
     }
 }

@@ -1,8 +1,10 @@
 //! The digital twin of the McKibben muscle (spec section 1): parameters, the muscle's
-//! equations, seeded noise streams and the integrator with its four sensors.
+//! equations, seeded noise streams and the integrator with its four sensors; and
+//! [`arm`], two muscles on one joint (spec 8).
 //!
 //! **Architecture invariant:** `pam` knows nothing of networks, readouts or experiments.
 
+pub mod arm;
 pub mod model;
 pub mod noise;
 pub mod params;

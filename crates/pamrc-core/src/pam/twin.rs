@@ -69,28 +69,34 @@ impl Sensor {
 
 /// The twin's independent noise streams (spec 1.8: "separate seeded RNG streams").
 #[derive(Debug, Clone)]
-struct NoiseStreams {
-    load_fluctuation: StreamRng,
-    pressure: StreamRng,
-    length: StreamRng,
-    load_cell: StreamRng,
-    resistance: StreamRng,
+pub(crate) struct NoiseStreams {
+    pub(crate) load_fluctuation: StreamRng,
+    pub(crate) pressure: StreamRng,
+    pub(crate) length: StreamRng,
+    pub(crate) load_cell: StreamRng,
+    pub(crate) resistance: StreamRng,
 }
 
 impl NoiseStreams {
     fn new(seed: u64) -> Self {
+        Self::named(seed, "")
+    }
+
+    /// The streams of a muscle whose names start with `prefix` (e.g. `arm/flexor/`).
+    pub(crate) fn named(seed: u64, prefix: &str) -> Self {
+        let s = |name: &str| noise::stream(seed, &format!("{prefix}pam/{name}"));
         Self {
-            load_fluctuation: noise::stream(seed, "pam/load_fluctuation"),
-            pressure: noise::stream(seed, "pam/pressure_sensor"),
-            length: noise::stream(seed, "pam/length_sensor"),
-            load_cell: noise::stream(seed, "pam/load_cell"),
-            resistance: noise::stream(seed, "pam/resistance_sensor"),
+            load_fluctuation: s("load_fluctuation"),
+            pressure: s("pressure_sensor"),
+            length: s("length_sensor"),
+            load_cell: s("load_cell"),
+            resistance: s("resistance_sensor"),
         }
     }
 }
 
 #[inline]
-fn gauss(rng: &mut StreamRng) -> f64 {
+pub(crate) fn gauss(rng: &mut StreamRng) -> f64 {
     StandardNormal.sample(rng)
 }
 
@@ -146,7 +152,7 @@ impl StepConstants {
 /// defaults): a degree-6 Taylor polynomial, relative error below x⁷/5040 ≤ 1.6e-13 for
 /// x ≤ 0.05; libm's exp beyond.
 #[inline(always)]
-fn exp_neg_small(x: f64) -> f64 {
+pub(crate) fn exp_neg_small(x: f64) -> f64 {
     if x > 0.05 {
         return (-x).exp();
     }
@@ -165,7 +171,7 @@ fn exp_neg_small(x: f64) -> f64 {
 const FLUSH_BELOW: f64 = 1e-300;
 
 #[inline(always)]
-fn flush_tiny(v: f64) -> f64 {
+pub(crate) fn flush_tiny(v: f64) -> f64 {
     if v.abs() < FLUSH_BELOW {
         0.0
     } else {
@@ -470,7 +476,11 @@ impl Rig for PamTwin {
             load_n: self.load_n,
             sensors: SENSOR_COUNT,
             values,
-            flags: StepFlags { clamped, late: false },
+            flags: StepFlags {
+                clamped,
+                ..StepFlags::default()
+            },
+            joint: None,
         })
     }
 

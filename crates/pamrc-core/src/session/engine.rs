@@ -11,7 +11,7 @@ use super::phase::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
 use super::SessionError;
 use crate::reservoir::ridge::Gram;
 use crate::reservoir::{clamp_command, Lambda, Multiplexer, Readout, RidgeData};
-use crate::rig::{Rig, RigInfo, StepCommand, StepSamples};
+use crate::rig::{Rig, RigInfo, StepCommand, StepSamples, StepStart};
 
 /// Settings fixed at creation.
 #[derive(Debug, Clone, PartialEq)]
@@ -258,13 +258,22 @@ impl Engine {
             Some((s, from)) => s.change_at(self.n - from),
             None => phase.load.as_ref().and_then(|s| s.change_at(i)),
         };
-        // Step every rig, then build the state.
-        let mut samples = Vec::with_capacity(k);
+        // Hand every rig its command before waiting for any samples: rigs on one clock (the
+        // muscles of an arm) integrate the step once all their commands are in, and rigs over
+        // a network step in parallel. Then build the state.
+        let mut started = Vec::with_capacity(k);
         for (r, rig) in rigs.iter_mut().enumerate() {
-            let s = rig.step(&StepCommand {
+            started.push(rig.begin_step(&StepCommand {
                 pressure_mpa: u[r],
                 load_n: load,
-            })?;
+            })?);
+        }
+        let mut samples = Vec::with_capacity(k);
+        for (r, (rig, start)) in rigs.iter_mut().zip(started).enumerate() {
+            let s = match start {
+                StepStart::Done(s) => s,
+                StepStart::Pending => rig.finish_step()?,
+            };
             self.loads_n[r] = s.load_n;
             samples.push(s);
         }
