@@ -1,10 +1,13 @@
 //! `pamrc rig sim`: simulated rig agents. Serves one digital twin (or `--count N` twins
-//! `ID-0..ID-{N-1}`) over the zenoh rig protocol until interrupted.
+//! `ID-0..ID-{N-1}`) over the zenoh rig protocol until interrupted; with `--arm
+//! antagonistic`, an arm of two muscles on one joint instead (rigs `ID/flexor`,
+//! `ID/extensor`, stepped together on one clock, spec 8).
 
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
+use pamrc_core::pam::arm::{self, ArmParams};
 use pamrc_core::pam::{PamParams, PamTwin};
 use pamrc_rig::{AgentOptions, Rig, RigAgent, SafetyConfig, TimingMode, ZenohMode, ZenohOptions};
 
@@ -96,6 +99,13 @@ fn mode_name(mode: ZenohMode) -> &'static str {
     }
 }
 
+/// Arms on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ArmKind {
+    /// Two muscles (flexor, extensor) pulling on one revolute joint through a pulley.
+    Antagonistic,
+}
+
 /// Arguments of `pamrc rig sim`.
 #[derive(Debug, clap::Args)]
 struct SimArgs {
@@ -110,9 +120,14 @@ struct SimArgs {
     /// Master seed of the twin's noise streams (rig i of --count gets seed + i).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Twin parameters (JSON, see `pamrc params`); omitted fields keep their defaults.
+    /// Twin parameters (JSON, see `pamrc params`); omitted fields keep their defaults. With
+    /// --arm: the arm's parameters (pulley, joint, tendons, and `muscle`: the twin's).
     #[arg(long)]
     params: Option<PathBuf>,
+    /// Serve an arm instead of lone muscles: its muscles are the rigs ID/flexor and
+    /// ID/extensor (with --count N: arms ID-0 .. ID-{N-1}). Lockstep only so far.
+    #[arg(long, value_enum)]
+    arm: Option<ArmKind>,
     /// Realtime watchdog: steps without a fresh command before the safe pressure (0 = off).
     #[arg(long, default_value_t = pamrc_rig::core::DEFAULT_WATCHDOG_STEPS)]
     watchdog_steps: u32,
@@ -144,20 +159,37 @@ pub fn run(args: RigArgs) -> anyhow::Result<()> {
 }
 
 fn run_sim(args: SimArgs) -> anyhow::Result<()> {
-    let params = match &args.params {
-        Some(path) => PamParams::from_json_file(path)?,
-        None => PamParams::default(),
-    };
-    let ids: Vec<String> = match args.count {
+    let names: Vec<String> = match args.count {
         None => vec![args.id.clone()],
         Some(0) => anyhow::bail!("--count must be at least 1"),
         Some(n) => (0..n).map(|i| format!("{}-{i}", args.id)).collect(),
     };
-    let mut rigs: Vec<Box<dyn Rig>> = Vec::with_capacity(ids.len());
-    for (i, id) in ids.iter().enumerate() {
-        let seed = args.seed.wrapping_add(i as u64);
-        rigs.push(Box::new(PamTwin::new(id, params.clone(), seed)?));
+    if args.arm.is_some() && args.mode == Mode::Realtime {
+        anyhow::bail!("--arm runs in lockstep only so far (a realtime arm is issue 16, part 4); drop --mode realtime");
     }
+    let mut rigs: Vec<Box<dyn Rig>> = Vec::new();
+    for (i, name) in names.iter().enumerate() {
+        let seed = args.seed.wrapping_add(i as u64);
+        match args.arm {
+            None => {
+                let params = match &args.params {
+                    Some(path) => PamParams::from_json_file(path)?,
+                    None => PamParams::default(),
+                };
+                rigs.push(Box::new(PamTwin::new(name, params, seed)?));
+            }
+            Some(ArmKind::Antagonistic) => {
+                let params = match &args.params {
+                    Some(path) => ArmParams::from_json_file(path)?,
+                    None => ArmParams::default(),
+                };
+                for muscle in arm::antagonistic(name, params, seed)? {
+                    rigs.push(Box::new(muscle));
+                }
+            }
+        }
+    }
+    let ids: Vec<String> = rigs.iter().map(|r| r.info().id.clone()).collect();
     let options = AgentOptions {
         prefix: args.prefix.clone(),
         timing: match args.mode {

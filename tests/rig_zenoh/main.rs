@@ -2,6 +2,7 @@
 //! `pamrc router` and Python agent processes, the test as controller over loopback.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
+mod arm;
 mod configs;
 mod lockstep;
 mod presence;

@@ -9,6 +9,8 @@
 //!
 //! - [`bifurcation_open`], [`length_emulation`], [`narma2`], [`embed`],
 //!   [`bifurcation_closed`], [`ipc_table`], [`ipc_load`]: one module per experiment.
+//! - [`arm`]: the antagonistic arm and multi-muscle reservoirs (issue 16, spec 8):
+//!   `arm-limit-cycle`, `arm-rossler`, `arm-bifurcation`.
 //! - [`protocol`]: stepping, teacher-forced collection and training, the paper's
 //!   closed-loop settings; [`baselines`]: ESN and physical-model comparisons.
 //! - [`output`]: staging directories, `summary.md` rows; [`plot`]: the figures (plotters).
@@ -18,6 +20,7 @@
 //! Every run inside an experiment starts with a reset to a seed derived from the
 //! experiment's seed and the run's name, so results do not depend on how runs are scheduled.
 
+pub mod arm;
 pub mod baselines;
 pub mod bifurcation_closed;
 pub mod bifurcation_open;
@@ -54,6 +57,9 @@ pub enum ExperimentError {
     /// The reservoir layer failed.
     #[error(transparent)]
     Reservoir(#[from] ReservoirError),
+    /// A multi-rig session (the arm experiments) failed.
+    #[error(transparent)]
+    Session(#[from] pamrc_core::session::SessionError),
     /// Parameters were invalid.
     #[error(transparent)]
     Params(#[from] PamError),
@@ -305,7 +311,7 @@ pub struct Outcome {
 }
 
 /// Names accepted by [`run`], in the order `all` runs them.
-pub const NAMES: [&str; 14] = [
+pub const NAMES: [&str; 17] = [
     "bifurcation-open",
     "length-emulation",
     "narma2",
@@ -318,6 +324,9 @@ pub const NAMES: [&str; 14] = [
     "bifurcation-closed-d",
     "ipc-table",
     "ipc-load",
+    "arm-limit-cycle",
+    "arm-rossler",
+    "arm-bifurcation",
     "all",
     "list",
 ];
@@ -337,6 +346,9 @@ fn title(name: &str) -> &'static str {
         "bifurcation-closed-d" => "Closed-loop bifurcation D: logistic a = 3.55 (Fig. 7D)",
         "ipc-table" => "Information processing capacity of the sensors (Table 1)",
         "ipc-load" => "IPC against the load (Fig. 4)",
+        "arm-limit-cycle" => "Arm: joint-angle limit cycle with both muscles in closed loop (issue 16, spec 8)",
+        "arm-rossler" => "Rössler with 1, 2, 3 muscles and the arm (issue 16; paper Fig. 6 for one)",
+        "arm-bifurcation" => "Arm: bifurcation of the joint angle under one muscle's load (issue 16)",
         _ => "Experiment",
     }
 }
@@ -362,6 +374,9 @@ fn run_one(name: &str, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, Exper
         "bifurcation-closed-d" => closed(ctx, st, bifurcation_closed::Protocol::D),
         "ipc-table" => ipc_table::run(ctx, st),
         "ipc-load" => ipc_load::run(ctx, st),
+        "arm-limit-cycle" => arm::limit_cycle::run(ctx, st),
+        "arm-rossler" => arm::rossler::run(ctx, st),
+        "arm-bifurcation" => arm::bifurcation::run(ctx, st),
         other => Err(ExperimentError::Unknown(other.to_string())),
     }
 }

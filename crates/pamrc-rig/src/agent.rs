@@ -159,11 +159,41 @@ impl RigAgent {
     pub fn serve(session: &Session, rigs: Vec<Box<dyn Rig>>, options: &AgentOptions) -> Result<Self, NetError> {
         let mut served = Vec::with_capacity(rigs.len());
         let mut entities = Vec::with_capacity(rigs.len());
-        for rig in rigs {
-            let reset_supported = options.reset_supported.unwrap_or(rig.info().kind == RigKind::Simulated);
-            let topics = RigTopics::new(&options.prefix, &rig.info().id)?;
-            let core = RigCore::new(rig, options.timing, options.safety, reset_supported)?;
-            let (s, e) = Self::declare(session, topics, core)?;
+        let couplings: Vec<Option<String>> = rigs.iter().map(|r| r.coupling().map(str::to_string)).collect();
+        if options.timing == TimingMode::Realtime {
+            if let Some(rig) = rigs.iter().find(|r| r.coupling().is_some()) {
+                return Err(NetError::Declare {
+                    what: format!("rig {}", rig.info().id),
+                    reason: "rigs that share a clock (the muscles of an arm) are served in lockstep only so far; serve them without realtime timing".into(),
+                });
+            }
+        }
+        let cores = rigs
+            .into_iter()
+            .map(|rig| {
+                let reset_supported = options.reset_supported.unwrap_or(rig.info().kind == RigKind::Simulated);
+                let topics = RigTopics::new(&options.prefix, &rig.info().id)?;
+                let core = RigCore::new(rig, options.timing, options.safety, reset_supported)?;
+                Ok((topics, core))
+            })
+            .collect::<Result<Vec<_>, NetError>>()?;
+        // The rigs of one coupling group: after a command to one of them, all of them are
+        // polled for the samples of a step their shared clock took.
+        let groups: Vec<Arc<Mutex<Vec<Arc<Served>>>>> =
+            couplings.iter().map(|_| Arc::new(Mutex::new(Vec::new()))).collect();
+        let mut group_of: Vec<Arc<Mutex<Vec<Arc<Served>>>>> = Vec::with_capacity(couplings.len());
+        for (i, c) in couplings.iter().enumerate() {
+            let first = c
+                .as_deref()
+                .and_then(|c| couplings.iter().position(|o| o.as_deref() == Some(c)))
+                .unwrap_or(i);
+            group_of.push(groups[first].clone());
+        }
+        for ((topics, core), group) in cores.into_iter().zip(&group_of) {
+            let (s, e) = Self::declare(session, topics, core, group.clone())?;
+            if let Ok(mut g) = group.lock() {
+                g.push(s.clone());
+            }
             served.push(s);
             entities.push(e);
         }
@@ -177,7 +207,12 @@ impl RigAgent {
         Ok(agent)
     }
 
-    fn declare(session: &Session, topics: RigTopics, core: RigCore) -> Result<(Arc<Served>, Entities), NetError> {
+    fn declare(
+        session: &Session,
+        topics: RigTopics,
+        core: RigCore,
+        group: Arc<Mutex<Vec<Arc<Served>>>>,
+    ) -> Result<(Arc<Served>, Entities), NetError> {
         let samples = session
             .declare_publisher(topics.samples())
             .congestion_control(CongestionControl::Block)
@@ -261,8 +296,15 @@ impl RigAgent {
                 let bytes = sample.payload().to_bytes();
                 match proto::decode::<v1::Command>("Command", &bytes) {
                     Ok(cmd) => {
-                        let out = s.core().on_command(&cmd, Instant::now());
+                        let (out, awaiting) = {
+                            let mut core = s.core();
+                            let out = core.on_command(&cmd, Instant::now());
+                            (out, core.is_awaiting())
+                        };
                         s.publish(&out);
+                        if awaiting {
+                            poll_group(&group);
+                        }
                     }
                     Err(e) => tracing::warn!(rig = s.topics.rig(), "dropping undecodable command: {e}"),
                 }
@@ -373,6 +415,16 @@ impl RigAgent {
 impl Drop for RigAgent {
     fn drop(&mut self) {
         self.stop_all();
+    }
+}
+
+/// Publishes the samples of every rig of a coupling group whose shared clock has taken the
+/// step it waited for. Each core is locked on its own, never two at once.
+fn poll_group(group: &Mutex<Vec<Arc<Served>>>) {
+    let members = group.lock().unwrap_or_else(PoisonError::into_inner).clone();
+    for m in members {
+        let out = m.core().poll(Instant::now());
+        m.publish(&out);
     }
 }
 

@@ -11,7 +11,7 @@
 use std::time::Instant;
 
 use super::lease::{LeaseChange, LeaseRefusal, LeaseTable};
-use super::{Rig, RigError, RigInfo, RigReset, StepCommand, TimingMode};
+use super::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples, StepStart, TimingMode};
 use crate::wire::{self, RigDescriptor};
 use pamrc_core::pam::PamTwin;
 use pamrc_proto::v1;
@@ -65,6 +65,8 @@ pub struct RigCore {
     epoch: u64,
     pressure_mpa: f64,
     pending: Option<Pending>,
+    /// A step begun on a rig that shares its clock with siblings, and whether it was late.
+    awaiting: Option<(Pending, bool)>,
     missed_steps: u32,
     watchdog_tripped: bool,
     started: Instant,
@@ -124,10 +126,16 @@ impl RigCore {
             epoch: 0,
             pressure_mpa: safe,
             pending: None,
+            awaiting: None,
             missed_steps: 0,
             watchdog_tripped: false,
             started: Instant::now(),
         })
+    }
+
+    /// The group of rigs this one steps together with ([`Rig::coupling`]).
+    pub fn coupling(&self) -> Option<&str> {
+        self.rig.coupling()
     }
 
     /// What the rig advertises on `info`.
@@ -332,31 +340,68 @@ impl RigCore {
             pressure_mpa: p.pressure_mpa,
             load_n: p.load_n,
         };
-        match self.rig.step(&command) {
-            Ok(samples) => {
-                let mut m = wire::samples_to_proto(&samples);
-                m.seq = p.seq;
-                m.clamped |= p.clamped;
-                m.late |= late;
-                m.epoch = self.epoch;
-                self.pressure_mpa = samples.applied_pressure_mpa;
+        match self.rig.begin_step(&command) {
+            Ok(StepStart::Done(samples)) => self.finish(p, late, samples, out),
+            Ok(StepStart::Pending) => {
+                // A rig on a shared clock (a muscle of an arm): the step is taken once its
+                // siblings have their commands; the agent polls for it.
                 self.next_seq = p.seq + 1;
-                self.counters.steps += 1;
-                if m.clamped {
-                    self.counters.clamped += 1;
-                }
-                out.samples = Some(m);
+                self.awaiting = Some((p, late));
             }
+            Err(e) => self.fail(p, e, now, out),
+        }
+    }
+
+    /// Whether a step waits for the rig's siblings ([`RigCore::poll`] finishes it).
+    pub fn is_awaiting(&self) -> bool {
+        self.awaiting.is_some()
+    }
+
+    /// Finishes a step that waited for the rig's siblings, once its samples are ready.
+    pub fn poll(&mut self, now: Instant) -> Outputs {
+        let mut out = Outputs::default();
+        let Some((p, late)) = self.awaiting else {
+            return out;
+        };
+        match self.rig.poll_step() {
+            Ok(Some(samples)) => {
+                self.awaiting = None;
+                self.finish(p, late, samples, &mut out);
+            }
+            Ok(None) => {}
             Err(e) => {
-                self.counters.faults += 1;
-                // A failed realtime step still consumes its slot on the clock.
-                if self.info().timing == TimingMode::Realtime {
-                    self.next_seq = p.seq + 1;
-                }
-                out.status
-                    .push(self.status(v1::RigEvent::Fault, p.seq, format!("step {} failed: {e}", p.seq), now));
+                self.awaiting = None;
+                self.fail(p, e, now, &mut out);
             }
         }
+        out
+    }
+
+    fn finish(&mut self, p: Pending, late: bool, samples: StepSamples, out: &mut Outputs) {
+        let mut m = wire::samples_to_proto(&samples);
+        m.seq = p.seq;
+        m.clamped |= p.clamped;
+        m.late |= late;
+        m.epoch = self.epoch;
+        self.pressure_mpa = samples.applied_pressure_mpa;
+        self.next_seq = p.seq + 1;
+        self.counters.steps += 1;
+        if m.clamped {
+            self.counters.clamped += 1;
+        }
+        out.samples = Some(m);
+    }
+
+    fn fail(&mut self, p: Pending, e: RigError, now: Instant, out: &mut Outputs) {
+        self.counters.faults += 1;
+        // A failed realtime step still consumes its slot on the clock; a failed lockstep
+        // step leaves its seq free.
+        self.next_seq = match self.info().timing {
+            TimingMode::Realtime => p.seq + 1,
+            TimingMode::Lockstep => p.seq,
+        };
+        out.status
+            .push(self.status(v1::RigEvent::Fault, p.seq, format!("step {} failed: {e}", p.seq), now));
     }
 
     /// A lease request arrived on `lease`.
@@ -439,6 +484,7 @@ impl RigCore {
                 self.next_seq = 0;
                 self.epoch += 1;
                 self.pending = None;
+                self.awaiting = None;
                 self.missed_steps = 0;
                 let detail = format!("reset to seed {} (epoch {})", req.seed, self.epoch);
                 status.push(self.status(v1::RigEvent::Reset, 0, detail, now));

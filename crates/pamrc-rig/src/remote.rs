@@ -22,7 +22,7 @@ use zenoh::{Session, Wait};
 
 use super::lease::DEFAULT_TTL_MS;
 use super::topics::{RigTopics, DEFAULT_PREFIX};
-use super::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples, TimingMode};
+use super::{Rig, RigError, RigInfo, RigReset, StepCommand, StepSamples, StepStart, TimingMode};
 use crate::wire::{self as proto, RigDescriptor};
 use pamrc_proto::v1;
 
@@ -130,6 +130,8 @@ pub struct RemoteRig {
     /// Realtime: whether the controller has seen fresh samples since connecting (or a reset),
     /// so that its next command can make the coming step boundary.
     synced: bool,
+    /// The seq of a step begun by [`Rig::begin_step`] whose samples are not yet taken.
+    pending_seq: Option<u64>,
     mailbox: Arc<Mailbox>,
     command: Publisher<'static>,
     _samples: Subscriber<()>,
@@ -376,6 +378,7 @@ impl RemoteRig {
             lease_id: reply.lease_id,
             next_seq: reply.next_seq,
             synced: false,
+            pending_seq: None,
             mailbox,
             command,
             _samples: samples,
@@ -620,6 +623,29 @@ impl Rig for RemoteRig {
         self.wait_samples(seq, timeout)
     }
 
+    /// Publishes the command and returns at once: K rigs of a session are commanded
+    /// before any is waited for, so they step in parallel (and the muscles of an arm get
+    /// their commands of a step together).
+    fn begin_step(&mut self, command: &StepCommand) -> Result<StepStart, RigError> {
+        if self.pending_seq.is_some() {
+            return Err(RigError::Rejected {
+                rig: self.topics.rig().to_string(),
+                reason: "a step is already pending; finish it first".into(),
+            });
+        }
+        self.pending_seq = Some(self.submit(command)?);
+        Ok(StepStart::Pending)
+    }
+
+    fn finish_step(&mut self) -> Result<StepSamples, RigError> {
+        let seq = self.pending_seq.take().ok_or_else(|| RigError::Unsupported {
+            rig: self.topics.rig().to_string(),
+            what: "finish_step without a pending step (call begin_step first)".into(),
+        })?;
+        let timeout = self.default_step_timeout();
+        self.wait_samples(seq, timeout)
+    }
+
     fn reset(&mut self, reset: &RigReset) -> Result<(), RigError> {
         let rig = self.topics.rig().to_string();
         self.check_health(&self.mailbox.lock())?;
@@ -644,6 +670,7 @@ impl Rig for RemoteRig {
                 }
                 self.next_seq = reply.next_seq;
                 self.synced = false;
+                self.pending_seq = None;
                 self.mailbox.update(|i| {
                     i.epoch = reply.epoch;
                     i.samples.clear();

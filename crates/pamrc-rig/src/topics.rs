@@ -16,7 +16,7 @@ pub const DEFAULT_PREFIX: &str = "pamrc";
 
 /// Why a rig id or prefix cannot be used in a key expression.
 #[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
-#[error("`{0}` is not a valid rig id or prefix: use letters, digits, '-', '_' and '.' (prefix may contain '/')")]
+#[error("`{0}` is not a valid rig id or prefix: use letters, digits, '-', '_' and '.'; a rig id may have two parts (arm-1/flexor), not named like a protocol key (alive, info, ...); a prefix may contain '/'")]
 pub struct BadName(pub String);
 
 fn check(name: &str, allow_slash: bool) -> Result<(), BadName> {
@@ -34,6 +34,23 @@ fn check(name: &str, allow_slash: bool) -> Result<(), BadName> {
     }
 }
 
+/// The last chunks of the protocol's keys: a rig id's member part may not be one of them.
+const KEY_WORDS: [&str; 7] = ["alive", "info", "lease", "reset", "command", "samples", "status"];
+
+/// A rig id is one key chunk (`sim-0`), or two for a member of a group of rigs that step on
+/// one clock (`arm-1/flexor`: the muscles of an arm, spec 8); no chunk may be a protocol
+/// key word.
+fn check_rig(rig: &str) -> Result<(), BadName> {
+    let chunks: Vec<&str> = rig.split('/').collect();
+    if chunks.len() > 2 || chunks.iter().any(|c| KEY_WORDS.contains(c)) {
+        return Err(BadName(rig.to_string()));
+    }
+    for c in chunks {
+        check(c, false).map_err(|_| BadName(rig.to_string()))?;
+    }
+    Ok(())
+}
+
 /// The keys of one rig.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RigTopics {
@@ -45,7 +62,7 @@ impl RigTopics {
     /// Keys of rig `rig` under `prefix`. Ids may not contain `/`, `*`, `$`, `#` or `?`.
     pub fn new(prefix: &str, rig: &str) -> Result<Self, BadName> {
         check(prefix, true)?;
-        check(rig, false)?;
+        check_rig(rig)?;
         Ok(Self {
             rig: rig.to_string(),
             base: format!("{prefix}/rigs/{rig}"),
@@ -97,14 +114,14 @@ impl RigTopics {
 /// Liveliness key expression matching every rig's `alive` token under `prefix`.
 pub fn all_alive(prefix: &str) -> Result<String, BadName> {
     check(prefix, true)?;
-    Ok(format!("{prefix}/rigs/*/alive"))
+    Ok(format!("{prefix}/rigs/**/alive"))
 }
 
 /// The rig id of an `alive` key under `prefix`, if it is one.
 pub fn rig_of_alive_key<'a>(prefix: &str, key: &'a str) -> Option<&'a str> {
     let rest = key.strip_prefix(prefix)?.strip_prefix("/rigs/")?;
     let rig = rest.strip_suffix("/alive")?;
-    (!rig.is_empty() && !rig.contains('/')).then_some(rig)
+    check_rig(rig).is_ok().then_some(rig)
 }
 
 #[cfg(test)]
@@ -121,14 +138,23 @@ mod tests {
         assert_eq!(t.command(), "pamrc/rigs/sim-0/command");
         assert_eq!(t.samples(), "pamrc/rigs/sim-0/samples");
         assert_eq!(t.status(), "pamrc/rigs/sim-0/status");
-        assert_eq!(all_alive("lab/a").unwrap(), "lab/a/rigs/*/alive");
+        assert_eq!(all_alive("lab/a").unwrap(), "lab/a/rigs/**/alive");
         assert_eq!(rig_of_alive_key("lab/a", "lab/a/rigs/r1/alive"), Some("r1"));
+        assert_eq!(
+            rig_of_alive_key("pamrc", "pamrc/rigs/arm-1/flexor/alive"),
+            Some("arm-1/flexor")
+        );
+        assert_eq!(rig_of_alive_key("pamrc", "pamrc/rigs/a/b/c/alive"), None);
+        let arm = RigTopics::new(DEFAULT_PREFIX, "arm-1/flexor").unwrap();
+        assert_eq!(arm.samples(), "pamrc/rigs/arm-1/flexor/samples");
         assert_eq!(rig_of_alive_key("pamrc", "pamrc/rigs/r1/info"), None);
     }
 
     #[test]
     fn wildcards_and_empty_names_are_refused() {
-        for bad in ["", "a/b", "*", "a*", "$x", "a#", "a?b", "a b"] {
+        for bad in [
+            "", "a/b/c", "/a", "a/", "a//b", "a/info", "alive", "*", "a/*", "a*", "$x", "a#", "a?b", "a b",
+        ] {
             assert!(RigTopics::new("pamrc", bad).is_err(), "{bad}");
         }
         for bad in ["", "/p", "p/", "p//q", "p/**"] {

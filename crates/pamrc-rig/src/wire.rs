@@ -3,7 +3,7 @@
 //! the edge: a missing or bad field becomes a [`ProtoError`] that names the field and what
 //! to fix.
 
-use pamrc_core::rig::{RigInfo, RigKind, SensorInfo, StepCommand, StepFlags, StepSamples, TimingMode};
+use pamrc_core::rig::{JointSamples, RigInfo, RigKind, SensorInfo, StepCommand, StepFlags, StepSamples, TimingMode};
 use pamrc_proto::v1;
 pub use pamrc_proto::{decode, ProtoError};
 
@@ -220,6 +220,11 @@ pub fn samples_to_proto(s: &StepSamples) -> v1::StepSamples {
         clamped: s.flags.clamped,
         late: s.flags.late,
         epoch: 0,
+        slack: s.flags.slack,
+        joint: s.joint.as_ref().map(|j| v1::JointSamples {
+            angle_rad: j.angle_rad.clone(),
+            velocity_rad_per_s: j.velocity_rad_per_s.clone(),
+        }),
     }
 }
 
@@ -247,6 +252,20 @@ pub fn samples_from_proto(m: v1::StepSamples) -> Result<StepSamples, ProtoError>
             ),
         ));
     }
+    if let Some(j) = &m.joint {
+        let l = m.subsamples as usize;
+        if j.angle_rad.len() != l || j.velocity_rad_per_s.len() != l {
+            return Err(invalid(
+                MSG,
+                "joint",
+                format!(
+                    "must hold one angle and one velocity per sub-sample ({l}), got {} and {}",
+                    j.angle_rad.len(),
+                    j.velocity_rad_per_s.len()
+                ),
+            ));
+        }
+    }
     Ok(StepSamples {
         seq: m.seq,
         t_s: m.t_s,
@@ -257,7 +276,12 @@ pub fn samples_from_proto(m: v1::StepSamples) -> Result<StepSamples, ProtoError>
         flags: StepFlags {
             clamped: m.clamped,
             late: m.late,
+            slack: m.slack,
         },
+        joint: m.joint.map(|j| JointSamples {
+            angle_rad: j.angle_rad,
+            velocity_rad_per_s: j.velocity_rad_per_s,
+        }),
     })
 }
 
@@ -385,6 +409,26 @@ mod tests {
         assert!(samples_from_proto(short).is_err());
         let no_m = v1::StepSamples { sensors: 0, ..m };
         assert!(samples_from_proto(no_m).is_err());
+    }
+
+    #[test]
+    fn arm_samples_round_trip_with_joint_and_slack() {
+        use pamrc_core::pam::arm::{antagonistic, ArmParams};
+        let [mut f, _e] = antagonistic("arm-1", ArmParams::default(), 3).unwrap();
+        let mut s = f.step(&StepCommand::pressure(0.6)).unwrap();
+        s.flags.slack = true;
+        assert!(s.joint.is_some());
+        let m = samples_to_proto(&s);
+        let back = samples_from_proto(decode::<v1::StepSamples>("StepSamples", &m.encode_to_vec()).unwrap()).unwrap();
+        assert_eq!(back, s);
+        // A joint of the wrong length is refused; an old sender's samples (no joint) decode.
+        let mut bad = m.clone();
+        if let Some(j) = bad.joint.as_mut() {
+            j.angle_rad.pop();
+        }
+        assert!(samples_from_proto(bad).unwrap_err().to_string().contains("joint"));
+        let old = v1::StepSamples { joint: None, ..m };
+        assert_eq!(samples_from_proto(old).unwrap().joint, None);
     }
 
     #[test]
