@@ -19,7 +19,11 @@ pub struct ServeArgs {
     /// Simulated rigs to start in this process (`sim-0`, `sim-1`, ...): the embedded default.
     #[arg(long, default_value_t = 0)]
     sim: usize,
-    /// Seed of the embedded rigs' noise (sim-i gets seed + i).
+    /// Simulated antagonistic arms to start in this process (`arm-0`, ...): each is the two
+    /// rigs `arm-i/flexor` and `arm-i/extensor` on one joint (lockstep only).
+    #[arg(long = "sim-arm", default_value_t = 0)]
+    sim_arm: usize,
+    /// Seed of the embedded rigs' noise (sim-i gets seed + i, arm-i seed + sim + i).
     #[arg(long, default_value_t = 0)]
     sim_seed: u64,
     /// Timing of the embedded rigs.
@@ -71,6 +75,7 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
             SimMode::Lockstep => TimingMode::Lockstep,
             SimMode::Realtime => TimingMode::Realtime,
         },
+        sim_arms: args.sim_arm,
     })
 }
 

@@ -122,3 +122,34 @@ fn ipc_table_meets_the_paper_bounds() {
     let summary = std::fs::read_to_string(dir.path().join("summary.md")).unwrap();
     assert!(summary.contains("9.861"), "summary.md shows the paper's Table 1");
 }
+
+#[test]
+fn the_arm_experiments_write_their_results_and_figures() {
+    // Issue 16: each writes results.json and its figures. The checks are what the runs must
+    // show to be meaningful at all (a moving joint, a spectrum per reservoir), not targets.
+    let dir = tempfile::tempdir().unwrap();
+    let lc = experiment("arm-limit-cycle", &dir.path().join("lc"));
+    for f in ["timeseries.png", "attractor.png", "spectrum.png", "summary.md"] {
+        assert!(dir.path().join("lc").join(f).exists(), "{f}");
+    }
+    assert!(
+        f64_at(&lc, &["target", "angle_amplitude_rad"]) > 0.05,
+        "the teacher-forced joint swings"
+    );
+    assert!(f64_at(&lc, &["closed_loop", "angle_amplitude_rad"]).is_finite());
+    let ro = experiment("arm-rossler", &dir.path().join("ro"));
+    for f in ["spectra.png", "attractors.png", "timeseries.png"] {
+        assert!(dir.path().join("ro").join(f).exists(), "{f}");
+    }
+    let rows = ro["reservoirs"].as_array().unwrap();
+    assert_eq!(
+        rows.iter().map(|r| r["muscles"].as_u64().unwrap()).collect::<Vec<_>>(),
+        vec![1, 2, 3, 2]
+    );
+    assert!(rows
+        .iter()
+        .all(|r| r["peaks"].as_array().is_some_and(|p| !p.is_empty())));
+    let bi = experiment("arm-bifurcation", &dir.path().join("bi"));
+    assert!(dir.path().join("bi").join("bifurcation.png").exists());
+    assert_eq!(bi["windows"].as_array().unwrap().len(), 31);
+}

@@ -471,3 +471,43 @@ fn demo_runs_with_the_readme_command() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("experiment A through the server"), "{stdout}");
 }
+
+#[test]
+fn a_session_on_an_embedded_arm_drives_both_muscles_on_one_clock() {
+    // `pamrc serve --sim-arm 1`: the arm's muscles are the rigs arm-0/flexor and
+    // arm-0/extensor; a two-rig session commands both before it waits, so the arm steps.
+    let server = ServerProcess::start(&["--sim-arm", "1"]);
+    rt().block_on(async {
+        let client = Client::connect(&server.url(), "arm").await.unwrap();
+        let rigs = client.rigs().await.unwrap();
+        let ids: Vec<&str> = rigs
+            .iter()
+            .filter_map(|r| r.info.as_ref().map(|i| i.id.as_str()))
+            .collect();
+        assert!(
+            ids.contains(&"arm-0/flexor") && ids.contains(&"arm-0/extensor"),
+            "{ids:?}"
+        );
+        let s = client
+            .create_session(SessionOptions::new(&["arm-0/flexor", "arm-0/extensor"]).reset(5, 0.1, 0.0))
+            .await
+            .unwrap();
+        assert_eq!((s.info.state_dim, s.info.outputs), (40, 2));
+        let collect = proto::Phase {
+            signals: vec![signal::sine(0.2, 0.3, 1.2), signal::sine(0.1, 0.3, 2.4)],
+            ..phase::collect(signal::sine(0.2, 0.3, 1.2), 1500)
+        };
+        s.run(vec![collect], true).await.unwrap();
+        let fit = s.train().await.unwrap();
+        assert_eq!(fit.train_nmse.len(), 2, "one output per muscle");
+        let mut steps = s.steps(false).await.unwrap();
+        s.run(vec![phase::closed(200)], false).await.unwrap();
+        let mut n = 0;
+        while n < 200 {
+            let e = next(&mut steps).await;
+            assert_eq!(e.u_mpa.len(), 2);
+            n += 1;
+        }
+        s.delete().await.unwrap();
+    });
+}

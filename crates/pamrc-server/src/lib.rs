@@ -32,6 +32,7 @@ use tokio_stream::wrappers::TcpListenerStream;
 use tokio_util::sync::CancellationToken;
 
 pub use error::{ApiError, ApiResult};
+use pamrc_core::pam::arm::ArmParams;
 use pamrc_core::pam::{PamParams, PamTwin};
 use pamrc_proto::v1;
 use pamrc_rig::{topics::DEFAULT_PREFIX, AgentOptions, Rig, RigAgent, TimingMode, ZenohOptions};
@@ -63,6 +64,10 @@ pub struct ServerConfig {
     pub sim_seed: u64,
     /// Their timing.
     pub sim_timing: TimingMode,
+    /// Simulated antagonistic arms started in this process (`arm-0` …, each the two rigs
+    /// `arm-i/flexor` and `arm-i/extensor`, spec 8), with the default arm parameters and
+    /// `sim_params` for their muscles; lockstep only. Arm i gets seed sim_seed + sim_rigs + i.
+    pub sim_arms: usize,
 }
 
 impl Default for ServerConfig {
@@ -75,6 +80,7 @@ impl Default for ServerConfig {
             sim_params: PamParams::default(),
             sim_seed: 0,
             sim_timing: TimingMode::Lockstep,
+            sim_arms: 0,
         }
     }
 }
@@ -87,8 +93,13 @@ struct Parts {
 
 fn build(config: &ServerConfig) -> ApiResult<Parts> {
     let session = config.zenoh.open()?;
-    let agent = if config.sim_rigs > 0 {
-        let mut rigs: Vec<Box<dyn Rig>> = Vec::with_capacity(config.sim_rigs);
+    if config.sim_arms > 0 && config.sim_timing == TimingMode::Realtime {
+        return Err(ApiError::InvalidArgument(
+            "embedded arms run in lockstep only so far; start them without realtime sim timing".into(),
+        ));
+    }
+    let agent = if config.sim_rigs + config.sim_arms > 0 {
+        let mut rigs: Vec<Box<dyn Rig>> = Vec::with_capacity(config.sim_rigs + 2 * config.sim_arms);
         for i in 0..config.sim_rigs {
             let twin = PamTwin::new(
                 &format!("sim-{i}"),
@@ -97,6 +108,24 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
             )
             .map_err(|e| ApiError::InvalidArgument(e.to_string()))?;
             rigs.push(Box::new(twin));
+        }
+        for i in 0..config.sim_arms {
+            let defaults = ArmParams::default();
+            let params = ArmParams {
+                muscle: PamParams {
+                    load_min_n: defaults.muscle.load_min_n,
+                    load_max_n: defaults.muscle.load_max_n,
+                    initial_load_n: defaults.muscle.initial_load_n,
+                    ..config.sim_params.clone()
+                },
+                ..defaults
+            };
+            let seed = config.sim_seed.wrapping_add((config.sim_rigs + i) as u64);
+            let muscles = pamrc_core::pam::arm::antagonistic(&format!("arm-{i}"), params, seed)
+                .map_err(|e| ApiError::InvalidArgument(e.to_string()))?;
+            for m in muscles {
+                rigs.push(Box::new(m));
+            }
         }
         let options = AgentOptions {
             prefix: config.prefix.clone(),
