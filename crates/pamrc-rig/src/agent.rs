@@ -129,6 +129,9 @@ fn query_payload<M: Message + Default>(query: &Query, name: &'static str) -> Res
     proto::decode::<M>(name, &bytes)
 }
 
+/// The served rigs of one coupling group ([`super::Rig::coupling`]), polled together.
+type Group = Arc<Mutex<Vec<Arc<Served>>>>;
+
 /// The zenoh entities that keep one rig on the network; dropping them undeclares it.
 struct Entities {
     _token: LivelinessToken,
@@ -179,9 +182,8 @@ impl RigAgent {
             .collect::<Result<Vec<_>, NetError>>()?;
         // The rigs of one coupling group: after a command to one of them, all of them are
         // polled for the samples of a step their shared clock took.
-        let groups: Vec<Arc<Mutex<Vec<Arc<Served>>>>> =
-            couplings.iter().map(|_| Arc::new(Mutex::new(Vec::new()))).collect();
-        let mut group_of: Vec<Arc<Mutex<Vec<Arc<Served>>>>> = Vec::with_capacity(couplings.len());
+        let groups: Vec<Group> = couplings.iter().map(|_| Arc::new(Mutex::new(Vec::new()))).collect();
+        let mut group_of: Vec<Group> = Vec::with_capacity(couplings.len());
         for (i, c) in couplings.iter().enumerate() {
             let first = c
                 .as_deref()
@@ -211,7 +213,7 @@ impl RigAgent {
         session: &Session,
         topics: RigTopics,
         core: RigCore,
-        group: Arc<Mutex<Vec<Arc<Served>>>>,
+        group: Group,
     ) -> Result<(Arc<Served>, Entities), NetError> {
         let samples = session
             .declare_publisher(topics.samples())

@@ -46,10 +46,10 @@ impl Shared {
         let t_s = seq as f64 * self.arm.params().muscle.tau_s;
         let mut u = self.last_mpa;
         let mut clamped = [false; MUSCLES];
-        for i in 0..MUSCLES {
-            if let Some(q) = self.queued[i].take() {
-                u[i] = q.pressure_mpa;
-                clamped[i] = q.clamped;
+        for ((queued, u), clamped) in self.queued.iter_mut().zip(&mut u).zip(&mut clamped) {
+            if let Some(q) = queued.take() {
+                *u = q.pressure_mpa;
+                *clamped = q.clamped;
             }
         }
         self.arm.advance(u, &mut self.out);

@@ -420,24 +420,14 @@ impl ArmTwin {
             let [alpha, af, ae] = self.derivatives(y, held);
             [y[1], alpha, y[3], af, y[5], ae]
         };
-        let shift = |y: &[f64; 6], k: &[f64; 6], s: f64| -> [f64; 6] {
-            let mut o = [0.0; 6];
-            for i in 0..6 {
-                o[i] = s.mul_add(k[i], y[i]);
-            }
-            o
-        };
+        let shift = |y: &[f64; 6], k: &[f64; 6], s: f64| -> [f64; 6] { std::array::from_fn(|i| s.mul_add(k[i], y[i])) };
         let hh = 0.5 * h;
         let k1 = rate(&y);
         let k2 = rate(&shift(&y, &k1, hh));
         let k3 = rate(&shift(&y, &k2, hh));
         let k4 = rate(&shift(&y, &k3, h));
         let h6 = h / 6.0;
-        let mut out = [0.0; 6];
-        for i in 0..6 {
-            out[i] = h6.mul_add(2.0f64.mul_add(k2[i] + k3[i], k1[i] + k4[i]), y[i]);
-        }
-        out
+        std::array::from_fn(|i| h6.mul_add(2.0f64.mul_add(k2[i] + k3[i], k1[i] + k4[i]), y[i]))
     }
 
     /// One integration substep under the commands `u_mpa` (spec 1.8 per muscle). Returns
@@ -446,14 +436,10 @@ impl ArmTwin {
     fn substep(&mut self, u_mpa: [f64; MUSCLES]) -> [bool; MUSCLES] {
         let h = self.k.dt_s;
         let s = self.state;
-        let mut held = Held {
-            pressure_force_n: [0.0; MUSCLES],
-            external_n: [0.0; MUSCLES],
+        let held = Held {
+            pressure_force_n: s.muscles.map(|m| self.muscle.force_per_mpa_n * m.pressure_mpa),
+            external_n: std::array::from_fn(|i| self.extra_load_n[i] + s.muscles[i].load_fluctuation_n),
         };
-        for i in 0..MUSCLES {
-            held.pressure_force_n[i] = self.muscle.force_per_mpa_n * s.muscles[i].pressure_mpa;
-            held.external_n[i] = self.extra_load_n[i] + s.muscles[i].load_fluctuation_n;
-        }
         let slack = [
             self.tension_n(ArmMuscle::Flexor) <= 0.0,
             self.tension_n(ArmMuscle::Extensor) <= 0.0,
