@@ -81,6 +81,7 @@ use tokio_stream::wrappers::TcpListenerStream;
 use tokio_util::sync::CancellationToken;
 
 pub use error::{ApiError, ApiResult};
+use pamrc_core::pam::arm::ArmParams;
 use pamrc_core::pam::{PamParams, PamTwin};
 use pamrc_proto::v1;
 use pamrc_rig::{topics::DEFAULT_PREFIX, AgentOptions, Rig, RigAgent, TimingMode, ZenohOptions};
@@ -140,6 +141,10 @@ pub struct ServerConfig {
     /// Interactive sessions with no step and no call for this long expire, freeing their
     /// rigs (`--session-idle-timeout`; none: never).
     pub session_idle_timeout: Option<Duration>,
+    /// Simulated antagonistic arms started in this process (`arm-0` …, each the two rigs
+    /// `arm-i/flexor` and `arm-i/extensor`, spec 8), with the default arm parameters and
+    /// `sim_params` for their muscles; lockstep only. Arm i gets seed sim_seed + sim_rigs + i.
+    pub sim_arms: usize,
 }
 
 /// Default of `--session-idle-timeout`: a lab's coffee break, not a night.
@@ -161,6 +166,7 @@ impl Default for ServerConfig {
             retention: Retention::default(),
             queue: queue::QueueOptions::default(),
             session_idle_timeout: Some(DEFAULT_SESSION_IDLE_TIMEOUT),
+            sim_arms: 0,
         }
     }
 }
@@ -177,8 +183,13 @@ struct Parts {
 fn build(config: &ServerConfig) -> ApiResult<Parts> {
     config.limits.check().map_err(ApiError::InvalidArgument)?;
     let session = config.zenoh.open()?;
-    let agent = if config.sim_rigs > 0 {
-        let mut rigs: Vec<Box<dyn Rig>> = Vec::with_capacity(config.sim_rigs);
+    if config.sim_arms > 0 && config.sim_timing == TimingMode::Realtime {
+        return Err(ApiError::InvalidArgument(
+            "embedded arms run in lockstep only so far; start them without realtime sim timing".into(),
+        ));
+    }
+    let agent = if config.sim_rigs + config.sim_arms > 0 {
+        let mut rigs: Vec<Box<dyn Rig>> = Vec::with_capacity(config.sim_rigs + 2 * config.sim_arms);
         for i in 0..config.sim_rigs {
             let twin = PamTwin::new(
                 &format!("sim-{i}"),
@@ -187,6 +198,24 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
             )
             .map_err(|e| ApiError::InvalidArgument(e.to_string()))?;
             rigs.push(Box::new(twin));
+        }
+        for i in 0..config.sim_arms {
+            let defaults = ArmParams::default();
+            let params = ArmParams {
+                muscle: PamParams {
+                    load_min_n: defaults.muscle.load_min_n,
+                    load_max_n: defaults.muscle.load_max_n,
+                    initial_load_n: defaults.muscle.initial_load_n,
+                    ..config.sim_params.clone()
+                },
+                ..defaults
+            };
+            let seed = config.sim_seed.wrapping_add((config.sim_rigs + i) as u64);
+            let muscles = pamrc_core::pam::arm::antagonistic(&format!("arm-{i}"), params, seed)
+                .map_err(|e| ApiError::InvalidArgument(e.to_string()))?;
+            for m in muscles {
+                rigs.push(Box::new(m));
+            }
         }
         let options = AgentOptions {
             prefix: config.prefix.clone(),
