@@ -6,6 +6,7 @@ mod access;
 mod cli_errors;
 mod deploy;
 mod experiments;
+mod multirig;
 mod queue;
 mod robustness;
 mod server;

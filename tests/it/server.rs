@@ -424,7 +424,7 @@ fn bad_requests_get_the_right_code_and_message() {
             ("rig held by another", code(b.create_session(SessionOptions::new(&["sim-0"])).await.map(|_| ())), Code::PermissionDenied, "of client `alice`; it stays held until that session is deleted"),
             ("unknown sensor", code(a.create_session(SessionOptions::new(&["sim-1"]).sensors(&["colour"])).await.map(|_| ())), Code::InvalidArgument, "no sensor `colour`"),
             ("bad clamp", code(a.create_session(SessionOptions::new(&["sim-1"]).clamp(0.5, 0.1)).await.map(|_| ())), Code::InvalidArgument, "clamp range"),
-            ("clamp beyond the rig", code(a.create_session(SessionOptions::new(&["sim-1"]).clamp(0.0, 5.0)).await.map(|_| ())), Code::InvalidArgument, "beyond the rigs' pressure limits [0, 0.6]"),
+            ("clamp beyond the rig", code(a.create_session(SessionOptions::new(&["sim-1"]).clamp(0.0, 5.0)).await.map(|_| ())), Code::InvalidArgument, "beyond the rig's pressure limits [0, 0.6]"),
             ("signal beyond the rig", code(s.run(vec![phase::washout(signal::constant(5.0), 10)], false).await.map(|_| ())), Code::InvalidArgument, "outside the rigs' pressure limits"),
             ("empty protocol", code(s.run(vec![], false).await.map(|_| ())), Code::InvalidArgument, "no phases"),
             ("non-finite signal", code(s.run(vec![phase::washout(nan, 10)], false).await.map(|_| ())), Code::InvalidArgument, "finite"),

@@ -100,6 +100,7 @@ fn lockstep_arm_over_zenoh_is_bit_identical_to_the_in_process_arm() {
         sensors: ["pressure", "length", "load", "resistance"].map(String::from).to_vec(),
         clamp_mpa: [0.0, 0.5],
         lambda: Lambda::Fixed(1e-4),
+        per_rig: Vec::new(),
     };
     let infos = [remote[0].info().clone(), remote[1].info().clone()];
     let mut er = Engine::new(&infos, config.clone()).unwrap();

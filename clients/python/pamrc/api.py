@@ -53,7 +53,7 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
     ),
     "/pamrc.v1.Sessions/Train": ("Session.train",),
     "/pamrc.v1.Sessions/SetMode": ("Session.set_mode", "Session.close_loop", "Session.open_loop"),
-    "/pamrc.v1.Sessions/SetSessionLoad": ("Session.set_load", "Session.schedule_load"),
+    "/pamrc.v1.Sessions/SetSessionLoad": ("Session.set_load", "Session.schedule_load", "Session.set_rig_loads"),
     "/pamrc.v1.Sessions/StreamSteps": ("Session.steps",),
     "/pamrc.v1.Sessions/WatchSessions": ("Client.watch_sessions",),
     "/pamrc.v1.Sessions/RunProtocol": ("Client.run_protocol", "Session.run_protocol"),

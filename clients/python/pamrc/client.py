@@ -55,7 +55,7 @@ import numpy.typing as npt
 
 from pamrc._check import U32_MAX, whole, within
 from pamrc._stream import Stream
-from pamrc.errors import PamrcError, error_from_rpc
+from pamrc.errors import InvalidArgument, PamrcError, error_from_rpc
 from pamrc.models import (
     AuditEntry,
     Bifurcation,
@@ -537,8 +537,11 @@ class Client:
         )
 
     def set_load(self, rig_id: str, load_n: float, *, timeout_s: Optional[float] = None) -> int:
-        """Sets a rig's external load from its next step (grant holder only); returns the
-        step from which it applies (``Rigs.SetLoad``)."""
+        """Sets a rig's external load ``load_n`` (N) from its next step (grant holder
+        only); returns the step from which it applies (``Rigs.SetLoad``). On a rig of a
+        session this is that rig's load alone (the session's other rigs keep theirs),
+        from the session's next step, and the step returned is the session's; see also
+        :meth:`pamrc.Session.set_load` and :meth:`pamrc.Session.set_rig_loads`."""
         resp = self._unary(
             "Rigs", "SetLoad", self._rigs.SetLoad, pb.SetLoadRequest(rig_id=rig_id, load_n=float(load_n)), timeout_s
         )
@@ -620,6 +623,8 @@ class Client:
         *,
         sensors: Optional[Iterable[str]] = None,
         clamp: Optional[Tuple[float, float]] = None,
+        rig_sensors: Optional[Mapping[str, Union[str, Iterable[str]]]] = None,
+        rig_clamps: Optional[Mapping[str, Tuple[float, float]]] = None,
         ridge: RidgeLike = None,
         record: bool = False,
         reset_seed: Optional[int] = None,
@@ -634,11 +639,22 @@ class Client:
             rigs: rig id, or ids (multi-PAM: their sensors side by side, one output each).
             sensors: sensors in the state (default: all four).
             clamp: Eq. 6 clamp ``(u_min, u_max)`` MPa (default ``(0, 0.5)``).
+            rig_sensors: multi-PAM: sensors of single rigs' parts of the state, by rig id
+                (``{"sim-1": ["length"]}``; a rig left out, or given ``[]``, uses
+                ``sensors``). The state dimension is then L x the sum of the rigs'
+                sensor counts.
+            rig_clamps: multi-PAM: Eq. 6 clamp ``(u_min, u_max)`` MPa of single rigs'
+                commands, by rig id (a rig left out uses ``clamp``).
             ridge: a lambda, a grid of lambdas (validated), or a :class:`pamrc.Ridge`.
             record: record every step (then :meth:`pamrc.Session.recording`).
             reset_seed: reset the (simulated) rigs first, with this noise seed.
             tau_s: with the reset, the input interval tau (default: keep).
             load_n: with the reset, the initial load (default: keep).
+
+        The rigs of ``rig_sensors`` and ``rig_clamps`` must be among ``rigs``, and the
+        sensors and ranges valid for them: the server checks
+        (:class:`pamrc.errors.InvalidArgument` naming the rig otherwise).
+        :attr:`pamrc.SessionInfo.rig_settings` reports what every rig uses.
 
         The session is deleted when its ``with`` block ends.
         """
@@ -648,6 +664,8 @@ class Client:
             rigs,
             sensors=sensors,
             clamp=clamp,
+            rig_sensors=rig_sensors,
+            rig_clamps=rig_clamps,
             ridge=ridge,
             record=record,
             reset_seed=reset_seed,
@@ -702,6 +720,8 @@ class Client:
         *,
         sensors: Optional[Iterable[str]] = None,
         clamp: Optional[Tuple[float, float]] = None,
+        rig_sensors: Optional[Mapping[str, Union[str, Iterable[str]]]] = None,
+        rig_clamps: Optional[Mapping[str, Tuple[float, float]]] = None,
         ridge: RidgeLike = None,
         record: bool = False,
         reset_seed: Optional[int] = None,
@@ -725,6 +745,8 @@ class Client:
                 rigs,
                 sensors=sensors,
                 clamp=clamp,
+                rig_sensors=rig_sensors,
+                rig_clamps=rig_clamps,
                 ridge=ridge,
                 record=record,
                 reset_seed=reset_seed,
@@ -1014,14 +1036,16 @@ def session_request(
     reset_seed: Optional[int] = None,
     tau_s: Optional[float] = None,
     load_n: Optional[float] = None,
+    rig_sensors: Optional[Mapping[str, Union[str, Iterable[str]]]] = None,
+    rig_clamps: Optional[Mapping[str, Tuple[float, float]]] = None,
 ) -> pb.CreateSessionRequest:
     """The ``pamrc.v1.CreateSessionRequest`` of :meth:`Client.create_session`'s
     arguments."""
     ids = [rigs] if isinstance(rigs, str) else list(rigs)
     req = pb.CreateSessionRequest(rig_ids=ids, sensors=list(sensors or []), record=bool(record))
     if clamp is not None:
-        lo, hi = clamp
-        req.clamp_min_mpa, req.clamp_max_mpa = float(lo), float(hi)
+        req.clamp_min_mpa, req.clamp_max_mpa = _clamp_pair("clamp", clamp)
+    req.rig_settings.extend(rig_settings_proto(ids, rig_sensors, rig_clamps))
     r = ridge_proto(ridge)
     if r is not None:
         req.ridge.CopyFrom(r)
@@ -1032,3 +1056,40 @@ def session_request(
     if load_n is not None:
         req.load_n = float(load_n)
     return req
+
+
+def _clamp_pair(what: str, clamp: Any) -> Tuple[float, float]:
+    """``(u_min, u_max)`` as floats; a clear error for anything that is not a pair."""
+    try:
+        lo, hi = clamp
+        return float(lo), float(hi)
+    except (TypeError, ValueError):
+        raise InvalidArgument(f"{what} must be a pair (u_min_mpa, u_max_mpa), e.g. (0.0, 0.5); got {clamp!r}") from None
+
+
+def rig_settings_proto(
+    rig_ids: Seq[str],
+    rig_sensors: Optional[Mapping[str, Union[str, Iterable[str]]]],
+    rig_clamps: Optional[Mapping[str, Tuple[float, float]]],
+) -> List[pb.RigSettings]:
+    """One ``pamrc.v1.RigSettings`` per rig named by ``rig_sensors`` or ``rig_clamps``:
+    the session's rigs in ``rig_ids`` order, then the others (which the server refuses,
+    naming them). A rig's sensors may be one name (a ``str``)."""
+    sensors_by = dict(rig_sensors or {})
+    clamps_by = dict(rig_clamps or {})
+    for what, by in (("rig_sensors", sensors_by), ("rig_clamps", clamps_by)):
+        for rig in by:
+            if not isinstance(rig, str) or not rig:
+                raise InvalidArgument(f"{what}: a rig id is a non-empty string (e.g. 'sim-1'), got {rig!r}")
+    named = list(sensors_by) + [r for r in clamps_by if r not in sensors_by]
+    order = [r for r in rig_ids if r in named] + [r for r in named if r not in rig_ids]
+    out = []
+    for rig in order:
+        msg = pb.RigSettings(rig_id=rig)
+        if rig in sensors_by:
+            names = sensors_by[rig]
+            msg.sensors.extend([names] if isinstance(names, str) else [str(n) for n in names])
+        if rig in clamps_by:
+            msg.clamp_min_mpa, msg.clamp_max_mpa = _clamp_pair(f"rig_clamps[{rig!r}]", clamps_by[rig])
+        out.append(msg)
+    return out

@@ -35,6 +35,7 @@ __all__ = [
     "RigState",
     "RigChange",
     "Samples",
+    "RigSettings",
     "SessionInfo",
     "SessionChange",
     "TrainResult",
@@ -556,14 +557,45 @@ class Samples:
 
 
 @dataclass(frozen=True)
+class RigSettings:
+    """The sensors and clamp range one rig of a session uses (``pamrc.v1.RigSettings``,
+    as :attr:`SessionInfo.rig_settings` reports them): the session's own, or what
+    ``create_session(rig_sensors=..., rig_clamps=...)`` gave this rig."""
+
+    rig_id: str
+    #: Sensors of this rig's part of the state x_n, in state order.
+    sensors: Tuple[str, ...]
+    #: Eq. 6 clamp range of this rig's command in closed loop, MPa.
+    clamp_min_mpa: float
+    clamp_max_mpa: float
+
+    @property
+    def clamp_mpa(self) -> Tuple[float, float]:
+        """``(u_min, u_max)``, MPa."""
+        return (self.clamp_min_mpa, self.clamp_max_mpa)
+
+    @classmethod
+    def from_proto(cls, m: pb.RigSettings) -> RigSettings:
+        """From ``pamrc.v1.RigSettings``."""
+        return cls(
+            rig_id=m.rig_id,
+            sensors=tuple(m.sensors),
+            clamp_min_mpa=m.clamp_min_mpa,
+            clamp_max_mpa=m.clamp_max_mpa,
+        )
+
+
+@dataclass(frozen=True)
 class SessionInfo:
     """A session's settings and progress (``pamrc.v1.SessionInfo``)."""
 
     session_id: str
     owner: str
     rig_ids: Tuple[str, ...]
+    #: The session's sensors (every rig's, unless :attr:`rig_settings` says otherwise).
     sensors: Tuple[str, ...]
-    #: D = sensors x L x rigs.
+    #: D = L x the sum over the rigs of their sensor counts (sensors x L x rigs when
+    #: every rig uses the session's sensors).
     state_dim: int
     #: K = rigs.
     outputs: int
@@ -579,6 +611,8 @@ class SessionInfo:
     #: Why the session failed (state FAILED).
     error: str
     queued_phases: int
+    #: The session's Eq. 6 clamp range, MPa (every rig's, unless :attr:`rig_settings`
+    #: says otherwise).
     clamp_min_mpa: float
     clamp_max_mpa: float
     #: Label of the running phase; empty when idle.
@@ -587,6 +621,20 @@ class SessionInfo:
     phase_kind: PhaseKind = PhaseKind.UNSPECIFIED
     #: The last fit of the readout, if any.
     last_train: Optional[TrainResult] = None
+    #: Per rig, in :attr:`rig_ids` order: the sensors and clamp range it uses (empty
+    #: from a server that predates per-rig settings).
+    rig_settings: Tuple[RigSettings, ...] = ()
+
+    def settings_of(self, rig_id: str) -> RigSettings:
+        """The sensors and clamp range rig ``rig_id`` uses in this session (from
+        :attr:`rig_settings`, else the session's own); ``KeyError`` for a rig not in the
+        session."""
+        for r in self.rig_settings:
+            if r.rig_id == rig_id:
+                return r
+        if rig_id in self.rig_ids:
+            return RigSettings(rig_id, self.sensors, self.clamp_min_mpa, self.clamp_max_mpa)
+        raise KeyError(f"rig {rig_id!r} is not in session {self.session_id}; its rigs: {list(self.rig_ids)}")
 
     @classmethod
     def from_proto(cls, m: pb.SessionInfo) -> SessionInfo:
@@ -611,6 +659,7 @@ class SessionInfo:
             phase=m.phase,
             phase_kind=_enum(PhaseKind, m.phase_kind),
             last_train=TrainResult.from_proto(m.last_train) if m.HasField("last_train") else None,
+            rig_settings=tuple(RigSettings.from_proto(r) for r in m.rig_settings),
         )
 
 
@@ -638,7 +687,7 @@ class TrainResult:
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PhaseResult:
     """The outcome of one phase (``pamrc.v1.PhaseResult``)."""
 
@@ -649,8 +698,12 @@ class PhaseResult:
     steps: int
     #: TRAIN: the fit.
     train: Optional[TrainResult]
-    #: OPEN with a readout and a target: NMSE of y_hat against it.
+    #: OPEN with a readout and a target: NMSE of y_hat against it, the mean over the
+    #: outputs (:attr:`output_nmse` has each).
     nmse: Optional[float]
+    #: The NMSE per output (one per rig, in ``rig_ids`` order) when :attr:`nmse` is
+    #: set; empty otherwise.
+    output_nmse: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
     def from_proto(cls, m: pb.PhaseResult) -> PhaseResult:
@@ -663,6 +716,7 @@ class PhaseResult:
             steps=m.steps,
             train=TrainResult.from_proto(m.train) if m.HasField("train") else None,
             nmse=m.nmse if m.HasField("nmse") else None,
+            output_nmse=_array(m.output_nmse),
         )
 
 

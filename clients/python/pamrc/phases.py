@@ -14,6 +14,11 @@ A protocol is a list of phases that the server runs next to the rigs::
         Phase.closed(62000, load=LoadSchedule.ramp(100, 250, 5, every_steps=2000)),
     ]
 
+On a multi-rig session (multi-PAM: the muscles of an arm), ``rig_loads`` gives single rigs
+their own load during a phase; the others follow ``load`` (or keep theirs)::
+
+    Phase.washout(500, sine, load=100, rig_loads={"sim-1": LoadSchedule.ramp(100, 200, 10, 50)})
+
 Wherever a signal is asked for, a signal constructor (:class:`pamrc.Sine`, ...), a 1-D
 array of pressures (becomes a :class:`pamrc.Sequence`), or a list with one signal per rig
 is accepted.
@@ -22,7 +27,7 @@ is accepted.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Iterable, List, Optional, Tuple, Union
+from typing import Any, Iterable, List, Mapping, Optional, Tuple, Union
 from typing import Sequence as Seq
 
 import numpy as np
@@ -35,6 +40,9 @@ from pamrc.v1 import service_pb2 as pb
 
 __all__ = [
     "LoadSchedule",
+    "LoadLike",
+    "RigLoadsLike",
+    "rig_loads_tuple",
     "Ridge",
     "RidgeLike",
     "Target",
@@ -118,10 +126,58 @@ def _proto_enum(value: int) -> Any:
     return int(value)
 
 
+#: A load: a :class:`LoadSchedule`, or a constant load in N.
+LoadLike = Union[LoadSchedule, float]
+
+#: Loads of single rigs, by rig id: each a :class:`LoadSchedule` or a constant load in N
+#: (``{"sim-1": 200.0}``, ``{"arm-0/flexor": LoadSchedule.ramp(100, 200, 10, 50)}``).
+RigLoadsLike = Mapping[str, LoadLike]
+
+
 def _load(load: Union[LoadSchedule, float, None]) -> Optional[LoadSchedule]:
     if load is None or isinstance(load, LoadSchedule):
         return load
     return LoadSchedule.constant(float(load))
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def rig_loads_tuple(rig_loads: Optional[RigLoadsLike], what: str = "rig_loads") -> Tuple[Tuple[str, LoadSchedule], ...]:
+    """``(rig_id, schedule)`` pairs of a mapping of loads by rig id (empty for ``None``),
+    in the mapping's order; a constant load in N becomes :meth:`LoadSchedule.constant`.
+
+    A key that is not a non-empty string raises :class:`pamrc.errors.InvalidArgument`, a
+    value that is neither a :class:`LoadSchedule` nor a number ``TypeError``. Whether the
+    rigs belong to the session and the loads are within their limits is the server's to
+    check."""
+    if rig_loads is None:
+        return ()
+    if not isinstance(rig_loads, Mapping):
+        raise TypeError(
+            f"{what} maps rig ids to loads, e.g. {{'sim-1': 200.0}} or {{'sim-1': LoadSchedule.ramp(...)}}; "
+            f"got {type(rig_loads).__name__}"
+        )
+    out = []
+    for rig, load in rig_loads.items():
+        if not isinstance(rig, str) or not rig:
+            raise InvalidArgument(f"{what}: a rig id is a non-empty string (e.g. 'sim-1'), got {rig!r}")
+        if isinstance(load, LoadSchedule):
+            out.append((rig, load))
+        elif _is_number(load):
+            out.append((rig, LoadSchedule.constant(float(load))))
+        else:
+            raise TypeError(
+                f"{what}[{rig!r}] must be a load in N or a pamrc.LoadSchedule, got {type(load).__name__} "
+                "(leave the rig out to keep its load)"
+            )
+    return tuple(out)
+
+
+def rig_loads_proto(pairs: Iterable[Tuple[str, LoadSchedule]]) -> List[pb.RigLoad]:
+    """``pamrc.v1.RigLoad`` messages of ``(rig_id, schedule)`` pairs."""
+    return [pb.RigLoad(rig_id=rig, schedule=s.to_proto()) for rig, s in pairs]
 
 
 @dataclass(frozen=True)
@@ -223,7 +279,8 @@ class Phase:
     signals: Tuple[Signal, ...] = ()
     #: Start index into the signal.
     offset: int = 0
-    #: Load schedule applied to every rig during the phase (``None``: keep).
+    #: Load schedule applied to every rig during the phase, but those of
+    #: :attr:`rig_loads` (``None``: keep).
     load: Optional[LoadSchedule] = None
     #: COLLECT only.
     target: Optional[Target] = None
@@ -231,6 +288,9 @@ class Phase:
     label: str = ""
     #: TRAIN only: overrides the session's ridge settings.
     ridge: Optional[Ridge] = None
+    #: Loads of single rigs during the phase, as ``(rig_id, schedule)`` pairs: each
+    #: replaces :attr:`load` for its rig (multi-PAM). Build with ``rig_loads={...}``.
+    rig_loads: Tuple[Tuple[str, LoadSchedule], ...] = ()
 
     def __post_init__(self) -> None:
         # Whole numbers the message can carry; the server checks the rest (its maximum
@@ -241,6 +301,21 @@ class Phase:
             steps = whole("steps", self.steps, 1)
         object.__setattr__(self, "steps", steps)
         object.__setattr__(self, "offset", whole("offset", self.offset, 0))
+        if isinstance(self.rig_loads, Mapping):
+            object.__setattr__(self, "rig_loads", rig_loads_tuple(self.rig_loads))
+        rigs = [r for r, _ in self.rig_loads]
+        if len(set(rigs)) != len(rigs):
+            raise InvalidArgument(f"rig_loads names a rig twice ({rigs}); give one load per rig")
+        if self.rig_loads and self.kind == PhaseKind.TRAIN:
+            raise InvalidArgument("a TRAIN phase takes no steps, so no rig_loads; give them to the phases around it")
+
+    def load_of(self, rig_id: str) -> Optional[LoadSchedule]:
+        """The load schedule rig ``rig_id`` follows during the phase: its
+        :attr:`rig_loads` entry, else :attr:`load` (``None``: it keeps its load)."""
+        for rig, sched in self.rig_loads:
+            if rig == rig_id:
+                return sched
+        return self.load
 
     @classmethod
     def washout(
@@ -250,10 +325,24 @@ class Phase:
         *,
         offset: int = 0,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         label: str = "",
     ) -> Phase:
-        """Open loop with ``signal`` for ``steps`` steps; nothing collected."""
-        return cls(PhaseKind.WASHOUT, steps, signals_tuple(signal), offset, _load(load), None, label)
+        """Open loop with ``signal`` for ``steps`` steps; nothing collected.
+
+        ``load`` (a :class:`LoadSchedule`, or a constant load in N) applies to every rig
+        of the session, ``rig_loads`` (``{rig_id: load}``) to single rigs instead; rigs
+        named by neither keep their load."""
+        return cls(
+            PhaseKind.WASHOUT,
+            steps,
+            signals_tuple(signal),
+            offset,
+            _load(load),
+            None,
+            label,
+            rig_loads=rig_loads_tuple(rig_loads),
+        )
 
     @classmethod
     def collect(
@@ -264,11 +353,13 @@ class Phase:
         target: Optional[Target] = None,
         offset: int = 0,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         label: str = "",
     ) -> Phase:
         """Open loop with ``signal``; ``(x_n, target)`` rows collected for training.
         The default target is teacher forcing (the next input), which reads one more
-        value of the signal than ``steps``."""
+        value of the signal than ``steps``. ``load`` and ``rig_loads`` as in
+        :meth:`washout`."""
         return cls(
             PhaseKind.COLLECT,
             steps,
@@ -277,6 +368,7 @@ class Phase:
             _load(load),
             target if target is not None else Target.next_input(),
             label,
+            rig_loads=rig_loads_tuple(rig_loads),
         )
 
     @classmethod
@@ -300,11 +392,23 @@ class Phase:
         *,
         offset: int = 0,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         label: str = "",
     ) -> Phase:
         """Open loop with ``signal``; the readout's outputs are computed (and their NMSE
-        against the next input is reported)."""
-        return cls(PhaseKind.OPEN, steps, signals_tuple(signal), offset, _load(load), None, label)
+        against the next input is reported: :attr:`pamrc.PhaseResult.nmse`, the mean of
+        :attr:`pamrc.PhaseResult.output_nmse`). ``load`` and ``rig_loads`` as in
+        :meth:`washout`."""
+        return cls(
+            PhaseKind.OPEN,
+            steps,
+            signals_tuple(signal),
+            offset,
+            _load(load),
+            None,
+            label,
+            rig_loads=rig_loads_tuple(rig_loads),
+        )
 
     @classmethod
     def closed(
@@ -312,14 +416,25 @@ class Phase:
         steps: int,
         *,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         signal: Optional[SignalLike] = None,
         offset: int = 0,
         label: str = "",
     ) -> Phase:
-        """Closed loop (paper Eq. 6) for ``steps`` steps: each output, clamped, drives its
-        rig. ``signal`` is optional: the reference the outputs are compared with, and
-        what drives the rigs if the phase is switched to open loop."""
-        return cls(PhaseKind.CLOSED, steps, signals_tuple(signal), offset, _load(load), None, label)
+        """Closed loop (paper Eq. 6) for ``steps`` steps: each output, clamped (to its
+        rig's clamp range), drives its rig. ``signal`` is optional: the reference the
+        outputs are compared with, and what drives the rigs if the phase is switched to
+        open loop. ``load`` and ``rig_loads`` as in :meth:`washout`."""
+        return cls(
+            PhaseKind.CLOSED,
+            steps,
+            signals_tuple(signal),
+            offset,
+            _load(load),
+            None,
+            label,
+            rig_loads=rig_loads_tuple(rig_loads),
+        )
 
     def to_proto(self) -> pb.Phase:
         """The ``pamrc.v1.Phase`` message."""
@@ -336,6 +451,7 @@ class Phase:
             msg.target.CopyFrom(self.target.to_proto())
         if self.ridge is not None:
             msg.ridge.CopyFrom(self.ridge.to_proto())
+        msg.rig_loads.extend(rig_loads_proto(self.rig_loads))
         return msg
 
     @classmethod
@@ -352,6 +468,7 @@ class Phase:
             else None,
             label=m.label,
             ridge=Ridge(getattr(m.ridge, "lambda"), tuple(m.ridge.lambda_grid)) if m.HasField("ridge") else None,
+            rig_loads=tuple((r.rig_id, LoadSchedule.from_proto(r.schedule)) for r in m.rig_loads),
         )
 
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from pamrc._check import whole
 from pamrc._stream import Stream
-from pamrc.errors import DeadlineExceeded, NotFound, PamrcError
+from pamrc.errors import DeadlineExceeded, InvalidArgument, NotFound, PamrcError
 from pamrc.models import (
     Bifurcation,
     BifurcationKind,
@@ -42,7 +42,19 @@ from pamrc.models import (
     Visibility,
     protocol_event_from_proto,
 )
-from pamrc.phases import LoadSchedule, Phase, RidgeLike, SignalLike, Target, check_ramp, phases_proto, ridge_proto
+from pamrc.phases import (
+    LoadSchedule,
+    Phase,
+    RidgeLike,
+    RigLoadsLike,
+    SignalLike,
+    Target,
+    check_ramp,
+    phases_proto,
+    ridge_proto,
+    rig_loads_proto,
+    rig_loads_tuple,
+)
 from pamrc.v1 import service_pb2 as pb
 
 if TYPE_CHECKING:
@@ -142,13 +154,18 @@ class Session:
         *,
         offset: int = 0,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         label: str = "",
         wait: bool = True,
         timeout_s: Optional[float] = None,
     ) -> RunResult:
-        """Drives open loop with ``signal`` for ``steps`` steps, collecting nothing."""
+        """Drives open loop with ``signal`` for ``steps`` steps, collecting nothing.
+        ``load`` applies to every rig, ``rig_loads`` (``{rig_id: load}``) to single rigs
+        instead (see :meth:`pamrc.Phase.washout`)."""
         return self.run(
-            Phase.washout(steps, signal, offset=offset, load=load, label=label), wait=wait, timeout_s=timeout_s
+            Phase.washout(steps, signal, offset=offset, load=load, rig_loads=rig_loads, label=label),
+            wait=wait,
+            timeout_s=timeout_s,
         )
 
     def collect(
@@ -159,13 +176,14 @@ class Session:
         target: Optional[Target] = None,
         offset: int = 0,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         label: str = "",
         wait: bool = True,
         timeout_s: Optional[float] = None,
     ) -> RunResult:
         """Drives open loop with ``signal`` and collects ``(x_n, target)`` rows for
         training; the default target is teacher forcing (the next input)."""
-        phase = Phase.collect(steps, signal, target=target, offset=offset, load=load, label=label)
+        phase = Phase.collect(steps, signal, target=target, offset=offset, load=load, rig_loads=rig_loads, label=label)
         return self.run(phase, wait=wait, timeout_s=timeout_s)
 
     def drive(
@@ -175,6 +193,7 @@ class Session:
         *,
         offset: int = 0,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         label: str = "",
         wait: bool = True,
         timeout_s: Optional[float] = None,
@@ -182,7 +201,9 @@ class Session:
         """Drives open loop with ``signal`` for ``steps`` steps (an OPEN phase: with a
         readout, its outputs are computed and streamed)."""
         return self.run(
-            Phase.open(steps, signal, offset=offset, load=load, label=label), wait=wait, timeout_s=timeout_s
+            Phase.open(steps, signal, offset=offset, load=load, rig_loads=rig_loads, label=label),
+            wait=wait,
+            timeout_s=timeout_s,
         )
 
     def train(self, ridge: RidgeLike = None, *, timeout_s: Optional[float] = None) -> TrainResult:
@@ -222,6 +243,7 @@ class Session:
         steps: int,
         *,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         signal: Optional[SignalLike] = None,
         offset: int = 0,
         label: str = "",
@@ -234,6 +256,7 @@ class Session:
         steps: Optional[int] = None,
         *,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         signal: Optional[SignalLike] = None,
         offset: int = 0,
         label: str = "",
@@ -248,7 +271,7 @@ class Session:
         """
         if steps is None:
             return self.set_mode(True, timeout_s=timeout_s)
-        phase = Phase.closed(steps, load=load, signal=signal, offset=offset, label=label)
+        phase = Phase.closed(steps, load=load, rig_loads=rig_loads, signal=signal, offset=offset, label=label)
         return self.run(phase, wait=wait, timeout_s=timeout_s)
 
     @overload
@@ -262,6 +285,7 @@ class Session:
         *,
         offset: int = 0,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         label: str = "",
         wait: bool = True,
         timeout_s: Optional[float] = None,
@@ -274,6 +298,7 @@ class Session:
         *,
         offset: int = 0,
         load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
         label: str = "",
         wait: bool = True,
         timeout_s: Optional[float] = None,
@@ -291,15 +316,18 @@ class Session:
             return self.set_mode(False, timeout_s=timeout_s)
         if signal is None:
             raise ValueError("an OPEN phase needs a signal: open_loop(signal, steps)")
-        return self.drive(signal, steps, offset=offset, load=load, label=label, wait=wait, timeout_s=timeout_s)
+        return self.drive(
+            signal, steps, offset=offset, load=load, rig_loads=rig_loads, label=label, wait=wait, timeout_s=timeout_s
+        )
 
-    def set_load(self, load_n: float, *, timeout_s: Optional[float] = None) -> int:
-        """Sets the load of every rig of the session from the next step; returns that
-        step (``Sessions.SetSessionLoad``)."""
-        c = self._client
+    def set_load(self, load_n: float, *, rig: Optional[str] = None, timeout_s: Optional[float] = None) -> int:
+        """Sets the load ``load_n`` (N) of every rig of the session from the next step, or
+        with ``rig`` of that rig alone (the others keep theirs); returns that step
+        (``Sessions.SetSessionLoad``)."""
+        if rig is not None:
+            return self.set_rig_loads({rig: float(load_n)}, timeout_s=timeout_s)
         req = pb.SetSessionLoadRequest(session_id=self.id, load_n=float(load_n))
-        resp = c._unary("Sessions", "SetSessionLoad", c._sessions.SetSessionLoad, req, timeout_s)
-        return int(resp.from_step)
+        return self._set_session_load(req, timeout_s)
 
     def schedule_load(
         self,
@@ -308,21 +336,46 @@ class Session:
         step: float = 0.0,
         every: int = 0,
         *,
+        rig: Optional[str] = None,
         timeout_s: Optional[float] = None,
     ) -> int:
-        """Schedules the load of every rig from the next step: ``start`` N, then
-        ``+step`` every ``every`` steps, never past ``stop`` (or pass a
-        :class:`pamrc.LoadSchedule`); returns the step it starts from
-        (``Sessions.SetSessionLoad``). ``every`` is a whole number >= 0, and >= 1 when
-        ``step`` is not 0 (``every = 0`` holds ``start``)."""
+        """Schedules the load of every rig (with ``rig``: of that rig alone) from the
+        next step: ``start`` N, then ``+step`` N every ``every`` steps, never past
+        ``stop`` N (or pass a :class:`pamrc.LoadSchedule`); returns the step it starts
+        from (``Sessions.SetSessionLoad``). ``every`` is a whole number >= 0, and >= 1
+        when ``step`` is not 0 (``every = 0`` holds ``start``)."""
         if isinstance(start, LoadSchedule):
             sched = start
         else:
             n = whole("every", every, 0, note="0 holds start")
             check_ramp("every", n, "step", step)
             sched = LoadSchedule(float(start), stop, float(step), n)
-        c = self._client
+        if rig is not None:
+            return self.set_rig_loads({rig: sched}, timeout_s=timeout_s)
         req = pb.SetSessionLoadRequest(session_id=self.id, schedule=sched.to_proto())
+        return self._set_session_load(req, timeout_s)
+
+    def set_rig_loads(self, loads: RigLoadsLike, *, timeout_s: Optional[float] = None) -> int:
+        """Sets the loads of single rigs, all from the same next step: ``loads`` maps rig
+        ids to a constant load in N or a :class:`pamrc.LoadSchedule`
+        (``{"sim-0": 120.0, "sim-1": LoadSchedule.ramp(100, 200, 10, 50)}``); the rigs
+        not named keep theirs. Returns that step (``Sessions.SetSessionLoad`` with
+        ``rig_loads``).
+
+        An empty ``loads`` raises :class:`pamrc.errors.InvalidArgument` before any call;
+        a rig not in the session, or a load outside a rig's limits, is refused by the
+        server (:class:`pamrc.errors.InvalidArgument` naming the rig)."""
+        pairs = rig_loads_tuple(loads, "loads")
+        if not pairs:
+            raise InvalidArgument(
+                f"set_rig_loads: loads is empty; name at least one of the session's rigs {list(self.rig_ids)} "
+                "(or use set_load(load_n) for every rig)"
+            )
+        req = pb.SetSessionLoadRequest(session_id=self.id, rig_loads=rig_loads_proto(pairs))
+        return self._set_session_load(req, timeout_s)
+
+    def _set_session_load(self, req: pb.SetSessionLoadRequest, timeout_s: Optional[float]) -> int:
+        c = self._client
         resp = c._unary("Sessions", "SetSessionLoad", c._sessions.SetSessionLoad, req, timeout_s)
         return int(resp.from_step)
 

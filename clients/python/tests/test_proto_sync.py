@@ -28,7 +28,10 @@ def test_a_changed_proto_is_detected_as_stale(tmp_path):
         pytest.skip(f"{regen.PROTO_ROOT} not found: run from a repository checkout (pip install -e)")
     shutil.copytree(regen.PROTO_ROOT, tmp_path, dirs_exist_ok=True)
     changed = tmp_path / "pamrc" / "v1" / "rig.proto"
-    changed.write_text(changed.read_text().replace("uint64 epoch = 10;", "uint64 epoch = 10;\n  uint64 extra = 11;"))
+    # A field number far above StepSamples' own (11 and 12 are slack and joint now).
+    text = changed.read_text()
+    assert "uint64 epoch = 10;" in text and "= 999;" not in text
+    changed.write_text(text.replace("uint64 epoch = 10;", "uint64 epoch = 10;\n  uint64 extra = 999;"))
     assert regen.stale(tmp_path) == ["pamrc/v1/rig_pb2.py", "pamrc/v1/rig_pb2.pyi"]
 
 

@@ -249,6 +249,35 @@ impl SessionOptions {
         self.request.clamp_max_mpa = max_mpa;
         self
     }
+
+    /// The sensors of rig `rig`'s part of the state, instead of the session's.
+    pub fn rig_sensors(mut self, rig: &str, sensors: &[&str]) -> Self {
+        self.rig_settings(rig).sensors = sensors.iter().map(|s| s.to_string()).collect();
+        self
+    }
+
+    /// The Eq. 6 clamp range of rig `rig`'s command, MPa, instead of the session's.
+    pub fn rig_clamp(mut self, rig: &str, min_mpa: f64, max_mpa: f64) -> Self {
+        let s = self.rig_settings(rig);
+        s.clamp_min_mpa = min_mpa;
+        s.clamp_max_mpa = max_mpa;
+        self
+    }
+
+    fn rig_settings(&mut self, rig: &str) -> &mut proto::RigSettings {
+        let list = &mut self.request.rig_settings;
+        let i = match list.iter().position(|s| s.rig_id == rig) {
+            Some(i) => i,
+            None => {
+                list.push(proto::RigSettings {
+                    rig_id: rig.to_string(),
+                    ..Default::default()
+                });
+                list.len() - 1
+            }
+        };
+        &mut list[i]
+    }
 }
 
 impl Client {
@@ -806,11 +835,40 @@ impl Session {
             .await
     }
 
+    /// Sets the load of rig `rig` of the session alone from the next step; the other rigs
+    /// keep theirs.
+    pub async fn set_rig_load(&self, rig: &str, load_n: f64) -> Result<u64> {
+        self.schedule_rig_loads(vec![(rig.to_string(), phase::constant_load(load_n))])
+            .await
+    }
+
+    /// Schedules the loads of single rigs, all from the next step; the rigs not named keep
+    /// theirs.
+    pub async fn schedule_rig_loads(&self, loads: Vec<(String, proto::LoadSchedule)>) -> Result<u64> {
+        let r = proto::SetSessionLoadRequest {
+            session_id: self.id.clone(),
+            load: None,
+            rig_loads: loads
+                .into_iter()
+                .map(|(rig_id, schedule)| proto::RigLoad {
+                    rig_id,
+                    schedule: Some(schedule),
+                })
+                .collect(),
+        };
+        self.send_session_load(r).await
+    }
+
     async fn set_session_load(&self, load: proto::set_session_load_request::Load) -> Result<u64> {
         let r = proto::SetSessionLoadRequest {
             session_id: self.id.clone(),
             load: Some(load),
+            rig_loads: Vec::new(),
         };
+        self.send_session_load(r).await
+    }
+
+    async fn send_session_load(&self, r: proto::SetSessionLoadRequest) -> Result<u64> {
         Ok(self
             .client
             .sessions
@@ -1052,13 +1110,29 @@ pub mod phase {
         p
     }
 
-    /// With a constant load.
-    pub fn at_load(mut p: proto::Phase, load_n: f64) -> proto::Phase {
-        p.load = Some(proto::LoadSchedule {
+    /// A constant load schedule.
+    pub fn constant_load(load_n: f64) -> proto::LoadSchedule {
+        proto::LoadSchedule {
             start_n: load_n,
             stop_n: load_n,
             step_n: 0.0,
             every_steps: 0,
+        }
+    }
+
+    /// With a constant load.
+    pub fn at_load(mut p: proto::Phase, load_n: f64) -> proto::Phase {
+        p.load = Some(constant_load(load_n));
+        p
+    }
+
+    /// With a load schedule of rig `rig` alone (the other rigs follow the phase's load):
+    /// e.g. a sweep on one muscle of a pair.
+    pub fn rig_load(mut p: proto::Phase, rig: &str, schedule: proto::LoadSchedule) -> proto::Phase {
+        p.rig_loads.retain(|l| l.rig_id != rig);
+        p.rig_loads.push(proto::RigLoad {
+            rig_id: rig.to_string(),
+            schedule: Some(schedule),
         });
         p
     }

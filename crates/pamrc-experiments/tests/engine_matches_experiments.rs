@@ -15,6 +15,7 @@ fn config() -> EngineConfig {
         sensors: ALL_SENSORS.iter().map(|s| s.to_string()).collect(),
         clamp_mpa: [0.0, 0.5],
         lambda: Lambda::Fixed(1e-4),
+        per_rig: Vec::new(),
     }
 }
 

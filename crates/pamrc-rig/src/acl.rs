@@ -109,6 +109,9 @@ impl LabAcl {
         let mut policies = Vec::new();
 
         for rig in &self.rigs {
+            // One chunk: the id is also the certificate's common name (`rig:rig-a`). The
+            // muscles of an arm (`arm-1/flexor`) are not entries of their own yet.
+            topics::check_name(rig)?;
             let t = RigTopics::new(&self.prefix, rig)?;
             let id = |what: &str| format!("rig/{rig}/{what}");
             let mine = [
@@ -320,17 +323,17 @@ mod tests {
     fn only_servers_command_and_observers_only_watch() {
         let acl = lab().access_control().unwrap();
         let s = allowed(&acl, "servers");
-        assert!(has(&s, "ingress", "put", "pamrc/rigs/*/command"));
-        assert!(has(&s, "ingress", "query", "pamrc/rigs/*/lease"));
+        assert!(has(&s, "ingress", "put", "pamrc/rigs/**/command"));
+        assert!(has(&s, "ingress", "query", "pamrc/rigs/**/lease"));
         assert!(has(
             &s,
             "ingress",
             "declare_liveliness_subscriber",
-            "pamrc/rigs/*/alive"
+            "pamrc/rigs/**/alive"
         ));
         let o = allowed(&acl, "observers");
-        assert!(has(&o, "ingress", "declare_subscriber", "pamrc/rigs/*/samples"));
-        assert!(has(&o, "ingress", "query", "pamrc/rigs/*/info"));
+        assert!(has(&o, "ingress", "declare_subscriber", "pamrc/rigs/**/samples"));
+        assert!(has(&o, "ingress", "query", "pamrc/rigs/**/info"));
         for (flow, message, key) in &o {
             if flow == "ingress" {
                 assert!(

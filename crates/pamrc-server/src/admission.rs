@@ -143,6 +143,7 @@ pub fn phases(phases: &[v1::Phase], l: &Limits) -> ApiResult<()> {
         if let Some(t) = &p.target {
             id(&format!("phase {i}: target sensor"), &t.sensor, l)?;
         }
+        rig_loads(&format!("phase {i}: rig_loads"), &p.rig_loads, l)?;
         for (k, s) in p.signals.iter().enumerate() {
             if let Some(v1::signal::Kind::Rossler(x)) = &s.kind {
                 // NaN too: it is not within the limit.
@@ -184,6 +185,39 @@ pub fn phases(phases: &[v1::Phase], l: &Limits) -> ApiResult<()> {
     Ok(())
 }
 
+/// Load schedules of single rigs: at most one per rig of a session, ids bounded.
+fn rig_loads(field: &str, loads: &[v1::RigLoad], l: &Limits) -> ApiResult<()> {
+    if loads.len() > l.max_rigs_per_session {
+        return Err(over(
+            &format!("{field}: count"),
+            loads.len(),
+            "max_rigs_per_session",
+            l.max_rigs_per_session,
+        ));
+    }
+    loads
+        .iter()
+        .try_for_each(|r| id(&format!("{field}: rig_id"), &r.rig_id, l))
+}
+
+/// A list of sensor names: at most [`MAX_SENSORS`], each an id.
+fn sensors(field: &str, names: &[String], l: &Limits) -> ApiResult<()> {
+    if names.len() > MAX_SENSORS {
+        return Err(ApiError::InvalidArgument(format!(
+            "{field} names {} channels; at most {MAX_SENSORS}",
+            names.len()
+        )));
+    }
+    names.iter().try_for_each(|s| id("sensor", s, l))
+}
+
+impl Admit for v1::SetSessionLoadRequest {
+    fn admit(&self, l: &Limits) -> ApiResult<()> {
+        id("session_id", &self.session_id, l)?;
+        rig_loads("rig_loads", &self.rig_loads, l)
+    }
+}
+
 impl Admit for v1::CreateSessionRequest {
     fn admit(&self, l: &Limits) -> ApiResult<()> {
         ids(
@@ -193,13 +227,19 @@ impl Admit for v1::CreateSessionRequest {
             "max_rigs_per_session",
             l,
         )?;
-        if self.sensors.len() > MAX_SENSORS {
-            return Err(ApiError::InvalidArgument(format!(
-                "sensors names {} channels; at most {MAX_SENSORS}",
-                self.sensors.len()
-            )));
+        sensors("sensors", &self.sensors, l)?;
+        if self.rig_settings.len() > l.max_rigs_per_session {
+            return Err(over(
+                "rig_settings: count",
+                self.rig_settings.len(),
+                "max_rigs_per_session",
+                l.max_rigs_per_session,
+            ));
         }
-        self.sensors.iter().try_for_each(|s| id("sensor", s, l))?;
+        for r in &self.rig_settings {
+            id("rig_settings: rig_id", &r.rig_id, l)?;
+            sensors("rig_settings: sensors", &r.sensors, l)?;
+        }
         if self.tau_s > l.max_tau_s {
             return Err(over("tau_s", self.tau_s, "max_tau_s", l.max_tau_s));
         }
@@ -353,7 +393,6 @@ admit_ids! {
     v1::ListSessionsRequest => [],
     v1::TrainRequest => [session_id],
     v1::SetModeRequest => [session_id],
-    v1::SetSessionLoadRequest => [session_id],
     v1::StreamStepsRequest => [session_id],
     v1::StopSessionRequest => [session_id],
     v1::DeleteSessionRequest => [session_id],

@@ -125,24 +125,6 @@ fn check_ipc_size(p: &IpcParams, rows: u64, cols: u64, limits: &Limits) -> ApiRe
     Ok(())
 }
 
-/// The state columns of a recording (its sensors x L per rig, in order) and its input.
-fn state_columns(m: &Manifest) -> Vec<String> {
-    let sensors: Vec<String> = m
-        .session
-        .get("sensors")
-        .and_then(|v| serde_json::from_value(v.clone()).ok())
-        .unwrap_or_default();
-    let mut cols = Vec::new();
-    for (r, rig) in m.layout.rigs.iter().enumerate() {
-        for k in 0..m.layout.subsamples.get(r).copied().unwrap_or(0) {
-            for s in &sensors {
-                cols.push(format!("{rig}.{s}[{k}]"));
-            }
-        }
-    }
-    cols
-}
-
 fn f64_values(b: &RecordBatch, i: usize, m: &Manifest, out: &mut Vec<f64>) -> ApiResult<()> {
     let col = b
         .column(i)
@@ -164,7 +146,7 @@ pub fn ipc_bounded(
     let (x, recorded_u) = match &r.source {
         Some(v1::ipc_request::Source::RecordingId(id)) => {
             let m = store.manifest_of(id)?;
-            let names = state_columns(&m);
+            let names = m.state_columns();
             let n = names.len() as u64;
             check_ipc_size(&p, m.rows, n, limits)?;
             let mut wanted = names.clone();

@@ -84,6 +84,37 @@ pub fn load_schedule(s: &v1::LoadSchedule, limits_n: [f64; 2]) -> ApiResult<Load
     Ok(ls)
 }
 
+/// Load schedules of single rigs (by id) as one entry per rig of `rigs` (state order;
+/// `None`: not named), each checked against its rig's load limits; empty when none is named.
+pub fn rig_loads(loads: &[v1::RigLoad], rigs: &[RigInfo]) -> ApiResult<Vec<Option<LoadSchedule>>> {
+    if loads.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut out = vec![None; rigs.len()];
+    for l in loads {
+        let k = rigs.iter().position(|r| r.id == l.rig_id).ok_or_else(|| {
+            bad(format!(
+                "rig_loads names rig `{}`, which is not in the session; name one of {:?}",
+                super::limits::clip(&l.rig_id),
+                rigs.iter().map(|r| r.id.as_str()).collect::<Vec<_>>()
+            ))
+        })?;
+        let schedule = l
+            .schedule
+            .as_ref()
+            .ok_or_else(|| bad(format!("rig_loads of rig `{}` has no schedule: give one", l.rig_id)))?;
+        if out[k].is_some() {
+            return Err(bad(format!(
+                "rig_loads names rig `{}` twice; give one schedule per rig",
+                l.rig_id
+            )));
+        }
+        out[k] =
+            Some(load_schedule(schedule, rigs[k].load_limits_n).map_err(|e| bad(format!("rig `{}`: {e}", l.rig_id)))?);
+    }
+    Ok(out)
+}
+
 /// Ridge settings: a validated grid, or a fixed λ (0 = the spec default 1e-4).
 pub fn ridge(r: Option<&v1::RidgeSettings>) -> ApiResult<Lambda> {
     let Some(r) = r else {
@@ -149,6 +180,7 @@ pub fn phase(p: &v1::Phase, index: usize, rigs: &[RigInfo]) -> ApiResult<(PhaseS
         .map(|l| load_schedule(l, limits.load_n))
         .transpose()
         .map_err(|e| bad(format!("phase {label}: {e}")))?;
+    let rig_loads = rig_loads(&p.rig_loads, rigs).map_err(|e| bad(format!("phase {label}: {e}")))?;
     let target = match p.target.as_ref().map(|t| v1::TargetKind::try_from(t.kind)) {
         None | Some(Ok(v1::TargetKind::Unspecified | v1::TargetKind::NextInput)) => TargetSpec::NextInput,
         Some(Ok(v1::TargetKind::Sensor)) => {
@@ -188,11 +220,12 @@ pub fn phase(p: &v1::Phase, index: usize, rigs: &[RigInfo]) -> ApiResult<(PhaseS
         signals,
         offset,
         load,
+        rig_loads,
         target,
         label,
         new_training_set: p.new_training_set,
     };
-    spec.check(rigs.len(), &limits)?;
+    spec.check(&RigLimits::each(rigs))?;
     Ok((spec, lambda))
 }
 

@@ -175,6 +175,40 @@ pub struct Manifest {
     pub reason: String,
 }
 
+impl Manifest {
+    /// The sensors of each rig's part of the state x_n, in rig order, as the session used
+    /// them: the session's `sensors`, or a rig's own from `rig_settings` (sessions with
+    /// per-rig settings; older recordings have none).
+    pub fn state_sensors(&self) -> Vec<Vec<String>> {
+        let strings = |v: Option<&serde_json::Value>| -> Option<Vec<String>> {
+            v.and_then(|v| serde_json::from_value(v.clone()).ok())
+        };
+        let session = strings(self.session.get("sensors")).unwrap_or_default();
+        let per_rig: Vec<Option<Vec<String>>> = self
+            .session
+            .get("rig_settings")
+            .and_then(|v| v.as_array())
+            .map(|a| a.iter().map(|r| strings(r.get("sensors"))).collect())
+            .unwrap_or_default();
+        (0..self.layout.rigs.len())
+            .map(|r| per_rig.get(r).cloned().flatten().unwrap_or_else(|| session.clone()))
+            .collect()
+    }
+
+    /// The columns of x_n, in the engine's order: per rig, per sub-sample, its sensors.
+    pub fn state_columns(&self) -> Vec<String> {
+        let mut cols = Vec::new();
+        for (r, (rig, sensors)) in self.layout.rigs.iter().zip(self.state_sensors()).enumerate() {
+            for k in 0..self.layout.subsamples.get(r).copied().unwrap_or(0) {
+                for s in &sensors {
+                    cols.push(format!("{rig}.{s}[{k}]"));
+                }
+            }
+        }
+        cols
+    }
+}
+
 /// Whether an error is the disk being full (ENOSPC, or a quota).
 fn is_disk_full(message: &str) -> bool {
     message.contains("No space left on device")

@@ -190,9 +190,10 @@ impl rigs_server::Rigs for Api {
         let r = req.into_inner();
         match self.rigs.set_load(&r.rig_id, &client, r.load_n)? {
             Some(session) => {
+                // This rig alone: the session's other rigs keep their loads.
                 let from = self
                     .sessions
-                    .set_load(&session, &client, LoadSchedule::constant(r.load_n))
+                    .set_rig_load(&session, &client, &r.rig_id, LoadSchedule::constant(r.load_n))
                     .await?;
                 Ok(Response::new(v1::SetLoadResponse { from_seq: from }))
             }
@@ -478,6 +479,17 @@ impl sessions_server::Sessions for Api {
         let client = self.acting_on_session(&req, &req.get_ref().session_id)?.name;
         let r = req.into_inner();
         let infos = self.sessions.rig_infos(&r.session_id)?;
+        if !r.rig_loads.is_empty() {
+            if r.load.is_some() {
+                return Err(Status::invalid_argument(
+                    "give either load (every rig) or rig_loads (single rigs), not both",
+                ));
+            }
+            let loads = convert::rig_loads(&r.rig_loads, &infos)?;
+            return Ok(Response::new(v1::SetSessionLoadResponse {
+                from_step: self.sessions.set_loads(&r.session_id, &client, loads).await?,
+            }));
+        }
         let limits = pamrc_core::session::RigLimits::of(&infos).load_n;
         let schedule = match r.load {
             Some(v1::set_session_load_request::Load::LoadN(l)) => convert::load_schedule(
@@ -488,7 +500,11 @@ impl sessions_server::Sessions for Api {
                 limits,
             )?,
             Some(v1::set_session_load_request::Load::Schedule(s)) => convert::load_schedule(&s, limits)?,
-            None => return Err(Status::invalid_argument("set load_n or schedule")),
+            None => {
+                return Err(Status::invalid_argument(
+                    "set load_n or schedule (every rig), or rig_loads (single rigs)",
+                ))
+            }
         };
         Ok(Response::new(v1::SetSessionLoadResponse {
             from_step: self.sessions.set_load(&r.session_id, &client, schedule).await?,
@@ -663,8 +679,21 @@ struct ReadoutDoc {
     readout: Readout,
     rigs: Vec<String>,
     sensors: Vec<String>,
+    /// Each rig's sensors, when some rig's differ from `sensors` (per-rig settings).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    rig_sensors: Vec<Vec<String>>,
     subsamples: usize,
     clamp_mpa: [f64; 2],
+}
+
+/// Each rig's sensors of a session whose rigs do not all use the session's sensors; empty
+/// when they all do.
+fn rig_sensors_of(info: &v1::SessionInfo) -> Vec<Vec<String>> {
+    if info.rig_settings.iter().all(|r| r.sensors == info.sensors) {
+        Vec::new()
+    } else {
+        info.rig_settings.iter().map(|r| r.sensors.clone()).collect()
+    }
 }
 
 /// Format tag of readout documents.
@@ -672,6 +701,12 @@ const READOUT_FORMAT: &str = "pamrc.readout.v1";
 
 /// The readout of a `PutReadout` document for a session on `sensors`, validated.
 pub fn readout_from_json(json: &str, sensors: &[String]) -> ApiResult<Readout> {
+    readout_for_rigs(json, sensors, &[])
+}
+
+/// The readout of a `PutReadout` document for a session on `sensors` whose rigs use
+/// `rig_sensors` each (empty: every rig the session's `sensors`), validated.
+pub fn readout_for_rigs(json: &str, sensors: &[String], rig_sensors: &[Vec<String>]) -> ApiResult<Readout> {
     let doc: ReadoutDoc = serde_json::from_str(json).map_err(|e| {
         ApiError::InvalidArgument(format!(
             "the readout document is not valid JSON of {READOUT_FORMAT}: {e}"
@@ -688,6 +723,13 @@ pub fn readout_from_json(json: &str, sensors: &[String]) -> ApiResult<Readout> {
             "the readout was trained on sensors {} but the session uses {:?}",
             clip(&format!("{:?}", doc.sensors)),
             sensors
+        )));
+    }
+    if doc.rig_sensors != rig_sensors {
+        return Err(ApiError::InvalidArgument(format!(
+            "the readout was trained on per-rig sensors {} but the session's rigs use {:?}",
+            clip(&format!("{:?}", doc.rig_sensors)),
+            rig_sensors
         )));
     }
     let ro = Readout::from_weights(doc.readout.dim, doc.readout.weights.clone(), doc.readout.bias.clone())?;
@@ -718,6 +760,7 @@ impl readouts_server::Readouts for Api {
             owner: info.owner.clone(),
             rigs: info.rig_ids.clone(),
             sensors: info.sensors.clone(),
+            rig_sensors: rig_sensors_of(&info),
             subsamples: infos.first().map_or(0, |i| i.subsamples),
             clamp_mpa: [info.clamp_min_mpa, info.clamp_max_mpa],
             readout: readout.clone(),
@@ -742,7 +785,7 @@ impl readouts_server::Readouts for Api {
         self.check_owner(&req.get_ref().session_id, &client)?;
         let r = req.into_inner();
         let info = self.sessions.info(&r.session_id)?;
-        let ro = readout_from_json(&r.json, &info.sensors)?;
+        let ro = readout_for_rigs(&r.json, &info.sensors, &rig_sensors_of(&info))?;
         self.sessions.put_readout(&r.session_id, &client, ro.clone()).await?;
         Ok(Response::new(v1::ReadoutDocument {
             json: r.json,

@@ -25,7 +25,7 @@ use pamrc_core::pam::noise;
 use pamrc_core::reservoir::metrics::nmse;
 use pamrc_core::reservoir::{Lambda, Readout, PAPER_CLAMP_MPA};
 use pamrc_core::session::{
-    check_target_mix, Engine, EngineConfig, LoadSchedule, PhaseKind, PhaseSpec, StepOutcome, TrainReport,
+    check_target_mix, Engine, EngineConfig, LoadSchedule, PhaseKind, PhaseSpec, RigSettings, StepOutcome, TrainReport,
     TrainingOutcome,
 };
 use pamrc_proto::v1;
@@ -75,6 +75,55 @@ pub struct SessionRequest {
     pub record: bool,
     /// Reset the rigs first: seed, τ, load.
     pub reset: Option<RigReset>,
+    /// Per rig, in state order (empty: every rig takes the session's sensors and clamp).
+    pub per_rig: Vec<RigSettings>,
+}
+
+/// A clamp range from its proto fields: both 0 = `default`; finite with min < max.
+fn clamp_range(min_mpa: f64, max_mpa: f64, default: [f64; 2], what: &str) -> ApiResult<[f64; 2]> {
+    let clamp_mpa = if min_mpa == 0.0 && max_mpa == 0.0 {
+        default
+    } else {
+        [min_mpa, max_mpa]
+    };
+    let [lo, hi] = clamp_mpa;
+    if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+        return Err(ApiError::InvalidArgument(format!(
+            "{what}clamp range must be finite with min < max, got [{lo}, {hi}]"
+        )));
+    }
+    Ok(clamp_mpa)
+}
+
+/// The per-rig settings of a proto request, in `rig_ids` order (empty when it names none).
+fn per_rig_settings(r: &v1::CreateSessionRequest) -> ApiResult<Vec<RigSettings>> {
+    if r.rig_settings.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut per_rig = vec![RigSettings::default(); r.rig_ids.len()];
+    let mut seen = vec![false; r.rig_ids.len()];
+    for s in &r.rig_settings {
+        let k = r.rig_ids.iter().position(|id| *id == s.rig_id).ok_or_else(|| {
+            ApiError::InvalidArgument(format!(
+                "rig_settings names rig `{}`, which is not one of the session's rig_ids; name one of {:?}",
+                s.rig_id, r.rig_ids
+            ))
+        })?;
+        if std::mem::replace(&mut seen[k], true) {
+            return Err(ApiError::InvalidArgument(format!(
+                "rig_settings names rig `{}` twice; give one entry per rig",
+                s.rig_id
+            )));
+        }
+        let what = format!("rig_settings of `{}`: ", s.rig_id);
+        per_rig[k] = RigSettings {
+            sensors: (!s.sensors.is_empty()).then(|| s.sensors.clone()),
+            clamp_mpa: (s.clamp_min_mpa != 0.0 || s.clamp_max_mpa != 0.0)
+                .then(|| clamp_range(s.clamp_min_mpa, s.clamp_max_mpa, PAPER_CLAMP_MPA, &what))
+                .transpose()?,
+        };
+    }
+    Ok(per_rig)
 }
 
 impl SessionRequest {
@@ -90,17 +139,7 @@ impl SessionRequest {
         } else {
             r.sensors.clone()
         };
-        let clamp_mpa = if r.clamp_min_mpa == 0.0 && r.clamp_max_mpa == 0.0 {
-            PAPER_CLAMP_MPA
-        } else {
-            [r.clamp_min_mpa, r.clamp_max_mpa]
-        };
-        let [lo, hi] = clamp_mpa;
-        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-            return Err(ApiError::InvalidArgument(format!(
-                "clamp range must be finite with min < max, got [{lo}, {hi}]"
-            )));
-        }
+        let clamp_mpa = clamp_range(r.clamp_min_mpa, r.clamp_max_mpa, PAPER_CLAMP_MPA, "")?;
         for (name, v) in [("tau_s", r.tau_s), ("load_n", r.load_n)] {
             if !v.is_finite() || v < 0.0 {
                 return Err(ApiError::InvalidArgument(format!(
@@ -120,6 +159,7 @@ impl SessionRequest {
             lambda: super::convert::ridge(r.ridge.as_ref())?,
             record: r.record,
             reset,
+            per_rig: per_rig_settings(r)?,
         })
     }
 }
@@ -151,6 +191,11 @@ enum Command {
     },
     SetLoad {
         schedule: LoadSchedule,
+        reply: oneshot::Sender<ApiResult<u64>>,
+    },
+    /// Schedules per rig (state order; `None`: the rig keeps its load), from one step.
+    SetLoads {
+        loads: Vec<Option<LoadSchedule>>,
         reply: oneshot::Sender<ApiResult<u64>>,
     },
     Stop {
@@ -390,6 +435,7 @@ impl SessionHub {
                 sensors: req.sensors.clone(),
                 clamp_mpa: req.clamp_mpa,
                 lambda: req.lambda.clone(),
+                per_rig: req.per_rig.clone(),
             },
         )?;
         if engine.dim() > self.limits.max_state_dim {
@@ -415,6 +461,11 @@ impl SessionHub {
                 "rigs": infos,
                 "sensors": req.sensors,
                 "clamp_mpa": req.clamp_mpa,
+                "rig_settings": (0..infos.len()).map(|k| serde_json::json!({
+                    "rig": req.rig_ids[k],
+                    "sensors": engine.config().sensors_of(k),
+                    "clamp_mpa": engine.config().clamp_of(k),
+                })).collect::<Vec<_>>(),
                 "lambda": req.lambda,
                 "reset": req.reset.map(|r| serde_json::json!({ "seed": r.seed, "tau_s": r.tau_s, "load_n": r.load_n })),
             });
@@ -578,6 +629,28 @@ impl SessionHub {
         rx.await.map_err(|_| stopped(id))?
     }
 
+    /// Sets or schedules the load of single rigs from the next step, all at one step: one
+    /// entry per rig of the session (state order; `None`: that rig keeps its load).
+    pub async fn set_loads(&self, id: &str, client: &str, loads: Vec<Option<LoadSchedule>>) -> ApiResult<u64> {
+        let (reply, rx) = oneshot::channel();
+        self.send(id, client, Command::SetLoads { loads, reply })?;
+        rx.await.map_err(|_| stopped(id))?
+    }
+
+    /// Sets or schedules the load of rig `rig_id` of session `id` alone (`Rigs.SetLoad` on
+    /// a rig of a session, the dashboard's load control); the session's other rigs keep
+    /// theirs.
+    pub async fn set_rig_load(&self, id: &str, client: &str, rig_id: &str, schedule: LoadSchedule) -> ApiResult<u64> {
+        let infos = self.rig_infos(id)?;
+        let k = infos
+            .iter()
+            .position(|r| r.id == rig_id)
+            .ok_or_else(|| ApiError::InvalidArgument(format!("rig {rig_id} is not one of session {id}'s rigs")))?;
+        let mut loads = vec![None; infos.len()];
+        loads[k] = Some(schedule);
+        self.set_loads(id, client, loads).await
+    }
+
     /// Stops the running phase and the queue.
     pub async fn stop(&self, id: &str, client: &str) -> ApiResult<v1::SessionInfo> {
         let (reply, rx) = oneshot::channel();
@@ -694,8 +767,8 @@ struct Current {
     step: u64,
     first_step: u64,
     label: Arc<str>,
-    /// (ŷ, target) of output 0 for the OPEN-phase NMSE.
-    pairs: (Vec<f64>, Vec<f64>),
+    /// (ŷ, target) per output for the OPEN-phase NMSE.
+    pairs: Vec<(Vec<f64>, Vec<f64>)>,
 }
 
 struct Actor {
@@ -800,6 +873,20 @@ impl Actor {
                 .map_or(v1::PhaseKind::Unspecified, |c| phase_kind_proto(c.phase.spec.kind))
                 as i32,
             last_train: self.last_train.clone(),
+            rig_settings: self
+                .rig_ids
+                .iter()
+                .enumerate()
+                .map(|(k, rig_id)| {
+                    let [lo, hi] = cfg.clamp_of(k);
+                    v1::RigSettings {
+                        rig_id: rig_id.clone(),
+                        sensors: cfg.sensors_of(k).to_vec(),
+                        clamp_min_mpa: lo,
+                        clamp_max_mpa: hi,
+                    }
+                })
+                .collect(),
         };
         self.info.send_replace(info);
     }
@@ -925,6 +1012,9 @@ impl Actor {
             Command::SetLoad { schedule, reply } => {
                 let _ = reply.send(self.engine.set_load(schedule).map_err(ApiError::from));
             }
+            Command::SetLoads { loads, reply } => {
+                let _ = reply.send(self.engine.set_loads(&loads).map_err(ApiError::from));
+            }
             Command::Stop { reply } => {
                 self.abort_all(ApiError::FailedPrecondition(format!("session {} was stopped", self.id)));
                 self.announce(v1::SessionChangeKind::Stopped, None, "stopped by StopSession".into());
@@ -965,7 +1055,7 @@ impl Actor {
                 phase: next,
                 step: 0,
                 label,
-                pairs: (Vec::new(), Vec::new()),
+                pairs: Vec::new(),
             });
             self.publish_info();
             self.announce(v1::SessionChangeKind::PhaseStarted, None, String::new());
@@ -990,8 +1080,12 @@ impl Actor {
         self.closed = out.closed;
         cur.step += 1;
         if cur.phase.spec.kind == PhaseKind::Open && !out.y_hat.is_empty() && !out.target.is_empty() {
-            cur.pairs.0.push(out.y_hat[0]);
-            cur.pairs.1.push(out.target[0]);
+            let outputs = out.y_hat.len().min(out.target.len());
+            cur.pairs.resize_with(outputs, Default::default);
+            for (k, (y, t)) in cur.pairs.iter_mut().enumerate() {
+                y.push(out.y_hat[k]);
+                t.push(out.target[k]);
+            }
         }
         let kind = cur.phase.spec.kind;
         let label = cur.label.clone();
@@ -1184,9 +1278,16 @@ impl Actor {
 
     fn end_phase(&mut self, train: Option<v1::TrainResponse>) -> ApiResult<()> {
         let Some(cur) = self.current.take() else { return Ok(()) };
-        let nmse_open = (cur.pairs.0.len() > 1)
-            .then(|| nmse(&cur.pairs.0, &cur.pairs.1))
-            .filter(|v| v.is_finite());
+        // NMSE per output (paper Eq. 8), and their mean for the single-value field.
+        let output_nmse: Vec<f64> = cur
+            .pairs
+            .iter()
+            .filter(|(y, _)| y.len() > 1)
+            .map(|(y, t)| nmse(y, t))
+            .collect();
+        let nmse_open = (!output_nmse.is_empty() && output_nmse.iter().all(|v| v.is_finite()))
+            .then(|| output_nmse.iter().sum::<f64>() / output_nmse.len() as f64);
+        let output_nmse = if nmse_open.is_some() { output_nmse } else { Vec::new() };
         let result = v1::PhaseResult {
             index: cur.phase.index,
             label: cur.label.to_string(),
@@ -1195,6 +1296,7 @@ impl Actor {
             steps: self.engine.steps() - cur.first_step,
             train,
             nmse: nmse_open,
+            output_nmse,
         };
         if result.train.is_some() {
             self.last_train = result.train.clone();

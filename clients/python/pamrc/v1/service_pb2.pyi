@@ -379,7 +379,7 @@ class Target(_message.Message):
     def __init__(self, kind: _Optional[_Union[TargetKind, str]] = ..., sensor: _Optional[str] = ..., subsample: _Optional[int] = ...) -> None: ...
 
 class Phase(_message.Message):
-    __slots__ = ("kind", "steps", "signals", "signal_offset", "load", "target", "label", "ridge", "new_training_set")
+    __slots__ = ("kind", "steps", "signals", "signal_offset", "load", "target", "label", "ridge", "new_training_set", "rig_loads")
     KIND_FIELD_NUMBER: _ClassVar[int]
     STEPS_FIELD_NUMBER: _ClassVar[int]
     SIGNALS_FIELD_NUMBER: _ClassVar[int]
@@ -389,6 +389,7 @@ class Phase(_message.Message):
     LABEL_FIELD_NUMBER: _ClassVar[int]
     RIDGE_FIELD_NUMBER: _ClassVar[int]
     NEW_TRAINING_SET_FIELD_NUMBER: _ClassVar[int]
+    RIG_LOADS_FIELD_NUMBER: _ClassVar[int]
     kind: PhaseKind
     steps: int
     signals: _containers.RepeatedCompositeFieldContainer[Signal]
@@ -398,7 +399,16 @@ class Phase(_message.Message):
     label: str
     ridge: RidgeSettings
     new_training_set: bool
-    def __init__(self, kind: _Optional[_Union[PhaseKind, str]] = ..., steps: _Optional[int] = ..., signals: _Optional[_Iterable[_Union[Signal, _Mapping]]] = ..., signal_offset: _Optional[int] = ..., load: _Optional[_Union[LoadSchedule, _Mapping]] = ..., target: _Optional[_Union[Target, _Mapping]] = ..., label: _Optional[str] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., new_training_set: _Optional[bool] = ...) -> None: ...
+    rig_loads: _containers.RepeatedCompositeFieldContainer[RigLoad]
+    def __init__(self, kind: _Optional[_Union[PhaseKind, str]] = ..., steps: _Optional[int] = ..., signals: _Optional[_Iterable[_Union[Signal, _Mapping]]] = ..., signal_offset: _Optional[int] = ..., load: _Optional[_Union[LoadSchedule, _Mapping]] = ..., target: _Optional[_Union[Target, _Mapping]] = ..., label: _Optional[str] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., new_training_set: _Optional[bool] = ..., rig_loads: _Optional[_Iterable[_Union[RigLoad, _Mapping]]] = ...) -> None: ...
+
+class RigLoad(_message.Message):
+    __slots__ = ("rig_id", "schedule")
+    RIG_ID_FIELD_NUMBER: _ClassVar[int]
+    SCHEDULE_FIELD_NUMBER: _ClassVar[int]
+    rig_id: str
+    schedule: LoadSchedule
+    def __init__(self, rig_id: _Optional[str] = ..., schedule: _Optional[_Union[LoadSchedule, _Mapping]] = ...) -> None: ...
 
 class RidgeSettings(_message.Message):
     __slots__ = ("lambda_grid",)
@@ -408,7 +418,7 @@ class RidgeSettings(_message.Message):
     def __init__(self, lambda_grid: _Optional[_Iterable[float]] = ..., **kwargs) -> None: ...
 
 class CreateSessionRequest(_message.Message):
-    __slots__ = ("rig_ids", "sensors", "clamp_min_mpa", "clamp_max_mpa", "ridge", "record", "reset_seed", "tau_s", "load_n", "visibility")
+    __slots__ = ("rig_ids", "sensors", "clamp_min_mpa", "clamp_max_mpa", "ridge", "record", "reset_seed", "tau_s", "load_n", "visibility", "rig_settings")
     RIG_IDS_FIELD_NUMBER: _ClassVar[int]
     SENSORS_FIELD_NUMBER: _ClassVar[int]
     CLAMP_MIN_MPA_FIELD_NUMBER: _ClassVar[int]
@@ -419,6 +429,7 @@ class CreateSessionRequest(_message.Message):
     TAU_S_FIELD_NUMBER: _ClassVar[int]
     LOAD_N_FIELD_NUMBER: _ClassVar[int]
     VISIBILITY_FIELD_NUMBER: _ClassVar[int]
+    RIG_SETTINGS_FIELD_NUMBER: _ClassVar[int]
     rig_ids: _containers.RepeatedScalarFieldContainer[str]
     sensors: _containers.RepeatedScalarFieldContainer[str]
     clamp_min_mpa: float
@@ -429,10 +440,23 @@ class CreateSessionRequest(_message.Message):
     tau_s: float
     load_n: float
     visibility: Visibility
-    def __init__(self, rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., record: _Optional[bool] = ..., reset_seed: _Optional[int] = ..., tau_s: _Optional[float] = ..., load_n: _Optional[float] = ..., visibility: _Optional[_Union[Visibility, str]] = ...) -> None: ...
+    rig_settings: _containers.RepeatedCompositeFieldContainer[RigSettings]
+    def __init__(self, rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., record: _Optional[bool] = ..., reset_seed: _Optional[int] = ..., tau_s: _Optional[float] = ..., load_n: _Optional[float] = ..., visibility: _Optional[_Union[Visibility, str]] = ..., rig_settings: _Optional[_Iterable[_Union[RigSettings, _Mapping]]] = ...) -> None: ...
+
+class RigSettings(_message.Message):
+    __slots__ = ("rig_id", "sensors", "clamp_min_mpa", "clamp_max_mpa")
+    RIG_ID_FIELD_NUMBER: _ClassVar[int]
+    SENSORS_FIELD_NUMBER: _ClassVar[int]
+    CLAMP_MIN_MPA_FIELD_NUMBER: _ClassVar[int]
+    CLAMP_MAX_MPA_FIELD_NUMBER: _ClassVar[int]
+    rig_id: str
+    sensors: _containers.RepeatedScalarFieldContainer[str]
+    clamp_min_mpa: float
+    clamp_max_mpa: float
+    def __init__(self, rig_id: _Optional[str] = ..., sensors: _Optional[_Iterable[str]] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ...) -> None: ...
 
 class SessionInfo(_message.Message):
-    __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa", "phase", "phase_kind", "last_train")
+    __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa", "phase", "phase_kind", "last_train", "rig_settings")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     OWNER_FIELD_NUMBER: _ClassVar[int]
     RIG_IDS_FIELD_NUMBER: _ClassVar[int]
@@ -452,6 +476,7 @@ class SessionInfo(_message.Message):
     PHASE_FIELD_NUMBER: _ClassVar[int]
     PHASE_KIND_FIELD_NUMBER: _ClassVar[int]
     LAST_TRAIN_FIELD_NUMBER: _ClassVar[int]
+    RIG_SETTINGS_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     owner: str
     rig_ids: _containers.RepeatedScalarFieldContainer[str]
@@ -471,7 +496,8 @@ class SessionInfo(_message.Message):
     phase: str
     phase_kind: PhaseKind
     last_train: TrainResponse
-    def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., last_train: _Optional[_Union[TrainResponse, _Mapping]] = ...) -> None: ...
+    rig_settings: _containers.RepeatedCompositeFieldContainer[RigSettings]
+    def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., last_train: _Optional[_Union[TrainResponse, _Mapping]] = ..., rig_settings: _Optional[_Iterable[_Union[RigSettings, _Mapping]]] = ...) -> None: ...
 
 class GetSessionRequest(_message.Message):
     __slots__ = ("session_id",)
@@ -543,14 +569,16 @@ class SetModeResponse(_message.Message):
     def __init__(self, from_step: _Optional[int] = ...) -> None: ...
 
 class SetSessionLoadRequest(_message.Message):
-    __slots__ = ("session_id", "load_n", "schedule")
+    __slots__ = ("session_id", "load_n", "schedule", "rig_loads")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     LOAD_N_FIELD_NUMBER: _ClassVar[int]
     SCHEDULE_FIELD_NUMBER: _ClassVar[int]
+    RIG_LOADS_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     load_n: float
     schedule: LoadSchedule
-    def __init__(self, session_id: _Optional[str] = ..., load_n: _Optional[float] = ..., schedule: _Optional[_Union[LoadSchedule, _Mapping]] = ...) -> None: ...
+    rig_loads: _containers.RepeatedCompositeFieldContainer[RigLoad]
+    def __init__(self, session_id: _Optional[str] = ..., load_n: _Optional[float] = ..., schedule: _Optional[_Union[LoadSchedule, _Mapping]] = ..., rig_loads: _Optional[_Iterable[_Union[RigLoad, _Mapping]]] = ...) -> None: ...
 
 class SetSessionLoadResponse(_message.Message):
     __slots__ = ("from_step",)
@@ -639,7 +667,7 @@ class RunProtocolRequest(_message.Message):
     def __init__(self, session: _Optional[_Union[CreateSessionRequest, _Mapping]] = ..., session_id: _Optional[str] = ..., phases: _Optional[_Iterable[_Union[Phase, _Mapping]]] = ..., stream_steps: _Optional[bool] = ..., include_state: _Optional[bool] = ...) -> None: ...
 
 class PhaseResult(_message.Message):
-    __slots__ = ("index", "label", "kind", "first_step", "steps", "train", "nmse")
+    __slots__ = ("index", "label", "kind", "first_step", "steps", "train", "nmse", "output_nmse")
     INDEX_FIELD_NUMBER: _ClassVar[int]
     LABEL_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
@@ -647,6 +675,7 @@ class PhaseResult(_message.Message):
     STEPS_FIELD_NUMBER: _ClassVar[int]
     TRAIN_FIELD_NUMBER: _ClassVar[int]
     NMSE_FIELD_NUMBER: _ClassVar[int]
+    OUTPUT_NMSE_FIELD_NUMBER: _ClassVar[int]
     index: int
     label: str
     kind: PhaseKind
@@ -654,7 +683,8 @@ class PhaseResult(_message.Message):
     steps: int
     train: TrainResponse
     nmse: float
-    def __init__(self, index: _Optional[int] = ..., label: _Optional[str] = ..., kind: _Optional[_Union[PhaseKind, str]] = ..., first_step: _Optional[int] = ..., steps: _Optional[int] = ..., train: _Optional[_Union[TrainResponse, _Mapping]] = ..., nmse: _Optional[float] = ...) -> None: ...
+    output_nmse: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, index: _Optional[int] = ..., label: _Optional[str] = ..., kind: _Optional[_Union[PhaseKind, str]] = ..., first_step: _Optional[int] = ..., steps: _Optional[int] = ..., train: _Optional[_Union[TrainResponse, _Mapping]] = ..., nmse: _Optional[float] = ..., output_nmse: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class Progress(_message.Message):
     __slots__ = ("phase_index", "label", "done_steps", "total_steps")

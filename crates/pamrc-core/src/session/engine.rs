@@ -17,12 +17,53 @@ use crate::rig::{Rig, RigInfo, StepCommand, StepSamples, StepStart};
 /// Settings fixed at creation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EngineConfig {
-    /// Sensors in each rig's part of the state.
+    /// Sensors in each rig's part of the state (unless [`RigSettings::sensors`] says
+    /// otherwise for a rig).
     pub sensors: Vec<String>,
-    /// Eq. 6 clamp range, MPa.
+    /// Eq. 6 clamp range of every rig's command, MPa (unless [`RigSettings::clamp_mpa`]
+    /// says otherwise for a rig).
     pub clamp_mpa: [f64; 2],
     /// Ridge setting used by [`Engine::train`] unless overridden.
     pub lambda: Lambda,
+    /// Settings per rig, in state order: empty (every rig takes the session's), or one
+    /// entry per rig.
+    pub per_rig: Vec<RigSettings>,
+}
+
+impl EngineConfig {
+    /// The settings of a session whose rigs all take `sensors` and `clamp_mpa`.
+    pub fn uniform(sensors: Vec<String>, clamp_mpa: [f64; 2], lambda: Lambda) -> Self {
+        Self {
+            sensors,
+            clamp_mpa,
+            lambda,
+            per_rig: Vec::new(),
+        }
+    }
+
+    /// The sensors of rig `k`'s part of the state.
+    pub fn sensors_of(&self, k: usize) -> &[String] {
+        self.per_rig
+            .get(k)
+            .and_then(|r| r.sensors.as_deref())
+            .unwrap_or(&self.sensors)
+    }
+
+    /// The Eq. 6 clamp range of rig `k`'s command, MPa.
+    pub fn clamp_of(&self, k: usize) -> [f64; 2] {
+        self.per_rig.get(k).and_then(|r| r.clamp_mpa).unwrap_or(self.clamp_mpa)
+    }
+}
+
+/// What one rig of a session does differently from the session's settings (`None`: the
+/// session's). A multi-PAM arm's muscles, say, read different sensors or need different
+/// pressure ranges.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RigSettings {
+    /// Sensors in this rig's part of the state.
+    pub sensors: Option<Vec<String>>,
+    /// Eq. 6 clamp range of this rig's command, MPa.
+    pub clamp_mpa: Option<[f64; 2]>,
 }
 
 /// Refuses `phase` (a COLLECT) if its target differs from `current`, the target of the
@@ -116,7 +157,11 @@ impl TrainingJob {
 pub struct Engine {
     config: EngineConfig,
     muxes: Vec<Multiplexer>,
+    /// Each rig's limits, and their intersection.
+    each_limits: Vec<RigLimits>,
     limits: RigLimits,
+    /// Each rig's Eq. 6 clamp range, MPa.
+    clamps_mpa: Vec<[f64; 2]>,
     dim: usize,
     data: RidgeData,
     /// Gram of every collected row, for the training NMSE.
@@ -129,8 +174,9 @@ pub struct Engine {
     n: u64,
     /// Open/closed override of the running phase (set by a mode switch).
     mode_override: Option<bool>,
-    /// Load schedule override set between phases or during one, and the step it starts.
-    load_override: Option<(LoadSchedule, u64)>,
+    /// Per rig: the load schedule override set between phases or during one, and the step
+    /// it starts.
+    load_override: Vec<Option<(LoadSchedule, u64)>>,
     /// The target of the rows collected so far (None: none collected).
     training_target: Option<TargetSpec>,
 }
@@ -141,16 +187,39 @@ impl Engine {
         if rigs.is_empty() {
             return Err(SessionError::Invalid("a session needs at least one rig".into()));
         }
-        let [lo, hi] = config.clamp_mpa;
-        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+        let k = rigs.len();
+        if !config.per_rig.is_empty() && config.per_rig.len() != k {
             return Err(SessionError::Invalid(format!(
-                "clamp range must be finite with min < max, got [{lo}, {hi}]"
+                "give per-rig settings for none of the rigs or for each of the {k}, got {}",
+                config.per_rig.len()
             )));
         }
-        let names: Vec<&str> = config.sensors.iter().map(String::as_str).collect();
+        let each_limits = RigLimits::each(rigs);
+        let mut clamps_mpa = Vec::with_capacity(k);
+        for (r, (info, limits)) in rigs.iter().zip(&each_limits).enumerate() {
+            let [lo, hi] = config.clamp_of(r);
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(SessionError::Invalid(format!(
+                    "rig {}: clamp range must be finite with min < max, got [{lo}, {hi}]",
+                    info.id
+                )));
+            }
+            let [p_lo, p_hi] = limits.pressure_mpa;
+            if lo < p_lo || hi > p_hi {
+                return Err(SessionError::Invalid(format!(
+                    "rig {}: clamp range [{lo}, {hi}] MPa goes beyond the rig's pressure limits [{p_lo}, {p_hi}] MPa; keep it within them",
+                    info.id
+                )));
+            }
+            clamps_mpa.push([lo, hi]);
+        }
         let muxes = rigs
             .iter()
-            .map(|info| Multiplexer::new(info, &names))
+            .enumerate()
+            .map(|(r, info)| {
+                let names: Vec<&str> = config.sensors_of(r).iter().map(String::as_str).collect();
+                Multiplexer::new(info, &names)
+            })
             .collect::<Result<Vec<_>, _>>()?;
         let dim = muxes.iter().map(Multiplexer::dim).sum();
         if dim > MAX_STATE_DIM {
@@ -158,28 +227,22 @@ impl Engine {
                 "the state would have {dim} variables (sensors x L x rigs), more than the {MAX_STATE_DIM} allowed; use fewer sensors or rigs"
             )));
         }
-        let k = rigs.len();
-        let limits = RigLimits::of(rigs);
-        let [p_lo, p_hi] = limits.pressure_mpa;
-        if lo < p_lo || hi > p_hi {
-            return Err(SessionError::Invalid(format!(
-                "clamp range [{lo}, {hi}] MPa goes beyond the rigs' pressure limits [{p_lo}, {p_hi}] MPa; keep it within them"
-            )));
-        }
         Ok(Self {
             muxes,
-            limits,
+            limits: RigLimits::meet(&each_limits),
+            each_limits,
+            last_u_mpa: clamps_mpa.iter().map(|c| c[0]).collect(),
+            clamps_mpa,
             dim,
             data: RidgeData::new(dim, k),
             all_rows: Gram::new(dim, k),
             readout: None,
             last_y_hat: None,
-            last_u_mpa: vec![lo; k],
             loads_n: vec![f64::NAN; k],
             state: vec![0.0; dim],
             n: 0,
             mode_override: None,
-            load_override: None,
+            load_override: vec![None; k],
             training_target: None,
             config,
         })
@@ -220,6 +283,11 @@ impl Engine {
         self.limits.load_n
     }
 
+    /// Each rig's limits, in state order.
+    pub fn rig_limits(&self) -> &[RigLimits] {
+        &self.each_limits
+    }
+
     /// Sets the readout; its shape must match the state and the rigs.
     pub fn set_readout(&mut self, readout: Readout) -> Result<(), SessionError> {
         if readout.dim != self.dim || readout.outputs != self.outputs() {
@@ -247,18 +315,52 @@ impl Engine {
         Ok(self.n)
     }
 
-    /// Sets a load schedule from the next step; it replaces the running phase's schedule
-    /// and holds until a phase with its own schedule starts.
+    /// Sets a load schedule of every rig from the next step; it replaces the running
+    /// phase's schedules and holds until a phase with its own schedule starts.
     pub fn set_load(&mut self, schedule: LoadSchedule) -> Result<u64, SessionError> {
-        schedule.check(self.limits.load_n)?;
-        self.load_override = Some((schedule, self.n));
+        self.set_loads(&vec![Some(schedule); self.outputs()])
+    }
+
+    /// Sets the load schedule of rig `k` (state order) alone from the next step, as
+    /// [`Engine::set_load`] does for every rig; the other rigs keep theirs.
+    pub fn set_rig_load(&mut self, k: usize, schedule: LoadSchedule) -> Result<u64, SessionError> {
+        let mut loads = vec![None; self.outputs()];
+        let slot = loads.get_mut(k).ok_or_else(|| {
+            SessionError::Invalid(format!("rig {k} is not in the session of {} rigs", self.outputs()))
+        })?;
+        *slot = Some(schedule);
+        self.set_loads(&loads)
+    }
+
+    /// Sets load schedules per rig (one entry per rig, state order; `None`: that rig keeps
+    /// its load) from the next step, all at the same step. Nothing changes if one is
+    /// refused.
+    pub fn set_loads(&mut self, loads: &[Option<LoadSchedule>]) -> Result<u64, SessionError> {
+        if loads.len() != self.outputs() {
+            return Err(SessionError::Invalid(format!(
+                "give one load entry per rig ({}), got {}",
+                self.outputs(),
+                loads.len()
+            )));
+        }
+        for (k, (s, limits)) in loads.iter().zip(&self.each_limits).enumerate() {
+            if let Some(s) = s {
+                s.check(limits.load_n)
+                    .map_err(|e| SessionError::Invalid(format!("rig {k}: {e}")))?;
+            }
+        }
+        for (slot, s) in self.load_override.iter_mut().zip(loads) {
+            if let Some(s) = s {
+                *slot = Some((*s, self.n));
+            }
+        }
         Ok(self.n)
     }
 
     /// Call when a new phase starts: clears the mode override, and a phase with its own
     /// load schedule replaces a load override.
     pub fn begin_phase(&mut self, phase: &PhaseSpec) -> Result<(), SessionError> {
-        phase.check(self.outputs(), &self.limits)?;
+        phase.check(&self.each_limits)?;
         if phase.kind == PhaseKind::Closed && self.last_y_hat.is_none() {
             return Err(SessionError::Precondition(format!(
                 "phase {}: closed loop needs a trained readout and at least one step with it; collect, train and run an open or collect step first",
@@ -274,8 +376,10 @@ impl Engine {
             self.training_target = Some(phase.target);
         }
         self.mode_override = None;
-        if phase.load.is_some() {
-            self.load_override = None;
+        for (k, slot) in self.load_override.iter_mut().enumerate() {
+            if phase.sets_load_of(k) {
+                *slot = None;
+            }
         }
         Ok(())
     }
@@ -338,26 +442,26 @@ impl Engine {
                 let y = self.last_y_hat.as_ref().ok_or_else(|| {
                     SessionError::Precondition("closed loop needs a trained readout and one step with it".into())
                 })?;
-                clamp_command(y[r], self.config.clamp_mpa, self.last_u_mpa[r])
+                clamp_command(y[r], self.clamps_mpa[r], self.last_u_mpa[r])
             } else {
                 // A closed phase switched open without a signal holds the last command.
                 phase.input(r, i).unwrap_or(self.last_u_mpa[r])
             };
             u.push(cmd);
         }
-        // Load change of this step.
-        let load = match &self.load_override {
-            Some((s, from)) => s.change_at(self.n - from),
-            None => phase.load.as_ref().and_then(|s| s.change_at(i)),
-        };
         // Hand every rig its command before waiting for any samples: rigs on one clock (the
         // muscles of an arm) integrate the step once all their commands are in, and rigs over
         // a network step in parallel. Then build the state.
         let mut started = Vec::with_capacity(k);
         for (r, rig) in rigs.iter_mut().enumerate() {
+            // Load change of this step, per rig.
+            let load_n = match &self.load_override[r] {
+                Some((s, from)) => s.change_at(self.n - from),
+                None => phase.load_for(r).and_then(|s| s.change_at(i)),
+            };
             started.push(rig.begin_step(&StepCommand {
                 pressure_mpa: u[r],
-                load_n: load,
+                load_n,
             })?);
         }
         let mut samples = Vec::with_capacity(k);
@@ -397,8 +501,8 @@ impl Engine {
                 .push_split(i as usize, phase.steps as usize, &self.state, &target);
             self.all_rows.push(&self.state, &target);
         }
-        for (last, &cmd) in self.last_u_mpa.iter_mut().zip(&u) {
-            *last = clamp_command(cmd, self.config.clamp_mpa, self.config.clamp_mpa[0]);
+        for ((last, &cmd), &clamp) in self.last_u_mpa.iter_mut().zip(&u).zip(&self.clamps_mpa) {
+            *last = clamp_command(cmd, clamp, clamp[0]);
         }
         self.last_y_hat = y_hat.clone();
         let outcome = StepOutcome {
@@ -430,6 +534,7 @@ mod tests {
             sensors: ALL_SENSORS.iter().map(|s| s.to_string()).collect(),
             clamp_mpa: [0.0, 0.5],
             lambda: Lambda::Fixed(1e-4),
+            per_rig: Vec::new(),
         }
     }
 
@@ -500,6 +605,104 @@ mod tests {
         e.set_mode(false).unwrap();
         assert!(!e.step(&mut [&mut twin], &open, 11).unwrap().closed);
         assert!(e.set_load(LoadSchedule::constant(1e9)).is_err());
+    }
+
+    #[test]
+    fn loads_clamps_and_sensors_are_per_rig() {
+        let mut a = PamTwin::with_defaults(1);
+        let mut b = PamTwin::with_defaults(2);
+        let per_rig = vec![
+            RigSettings::default(),
+            RigSettings {
+                sensors: Some(vec!["length".into()]),
+                clamp_mpa: Some([0.1, 0.3]),
+            },
+        ];
+        let mut e = Engine::new(
+            &[a.info().clone(), b.info().clone()],
+            EngineConfig { per_rig, ..config() },
+        )
+        .unwrap();
+        // Rig 0: 4 sensors x L = 5; rig 1: 1 sensor x 5.
+        assert_eq!(e.dim(), 25);
+        assert_eq!(e.config().sensors_of(1), ["length".to_string()]);
+        assert_eq!(e.config().clamp_of(0), [0.0, 0.5]);
+        let s = Signal::paper_sine().generate(3000, 0.1, 0).unwrap().pressure_mpa;
+        // The phase holds rig 0 at 100 N and ramps rig 1 100 -> 140 N.
+        let ramp = LoadSchedule {
+            start_n: 100.0,
+            stop_n: 140.0,
+            step_n: 20.0,
+            every_steps: 100,
+        };
+        let collect = PhaseSpec::new(PhaseKind::Collect, 600, "c")
+            .with_signal(s.clone(), 0)
+            .with_load(LoadSchedule::constant(100.0))
+            .with_rig_load(2, 1, ramp);
+        e.begin_phase(&collect).unwrap();
+        for i in 0..collect.steps {
+            let o = e.step(&mut [&mut a, &mut b], &collect, i).unwrap();
+            let want_1 = [100.0, 120.0, 140.0][(i / 100).min(2) as usize];
+            assert_eq!(o.load_n, vec![100.0, want_1], "step {i}");
+        }
+        e.train(None).unwrap();
+        // One rig's override leaves the other's schedule alone; a bad one changes nothing.
+        let open = PhaseSpec::new(PhaseKind::Open, 200, "o")
+            .with_signal(s, 600)
+            .with_load(LoadSchedule::constant(110.0));
+        e.begin_phase(&open).unwrap();
+        e.step(&mut [&mut a, &mut b], &open, 0).unwrap();
+        e.set_rig_load(1, LoadSchedule::constant(90.0)).unwrap();
+        assert_eq!(
+            e.step(&mut [&mut a, &mut b], &open, 1).unwrap().load_n,
+            vec![110.0, 90.0]
+        );
+        let refused = e.set_loads(&[Some(LoadSchedule::constant(50.0)), Some(LoadSchedule::constant(1e9))]);
+        assert!(refused.unwrap_err().to_string().contains("rig 1"));
+        assert!(e.set_rig_load(2, LoadSchedule::constant(50.0)).is_err());
+        assert_eq!(
+            e.step(&mut [&mut a, &mut b], &open, 2).unwrap().load_n,
+            vec![110.0, 90.0]
+        );
+        // Closed loop: each rig's command within its own clamp range.
+        e.set_mode(true).unwrap();
+        for i in 3..200 {
+            let o = e.step(&mut [&mut a, &mut b], &open, i).unwrap();
+            assert!(
+                (0.0..=0.5).contains(&o.u_mpa[0]) && (0.1..=0.3).contains(&o.u_mpa[1]),
+                "{:?}",
+                o.u_mpa
+            );
+        }
+    }
+
+    #[test]
+    fn per_rig_settings_are_checked() {
+        let a = PamTwin::with_defaults(1);
+        let info = a.info().clone();
+        let bad = |per_rig: Vec<RigSettings>| {
+            Engine::new(&[info.clone(), info.clone()], EngineConfig { per_rig, ..config() })
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(bad(vec![RigSettings::default()]).contains("each of the 2"));
+        let wide = RigSettings {
+            clamp_mpa: Some([0.0, 5.0]),
+            ..RigSettings::default()
+        };
+        assert!(bad(vec![RigSettings::default(), wide]).contains("pressure limits"));
+        let unknown = RigSettings {
+            sensors: Some(vec!["torque".into()]),
+            ..RigSettings::default()
+        };
+        assert!(bad(vec![unknown, RigSettings::default()]).contains("torque"));
+        let phase = PhaseSpec::new(PhaseKind::Closed, 5, "z").with_rig_load(3, 0, LoadSchedule::constant(100.0));
+        let mut e = Engine::new(&[info.clone(), info], config()).unwrap();
+        assert!(e
+            .begin_phase(&phase)
+            .unwrap_err()
+            .to_string()
+            .contains("one entry per rig"));
     }
 
     #[test]

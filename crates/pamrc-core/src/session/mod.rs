@@ -12,7 +12,8 @@ pub mod engine;
 pub mod phase;
 
 pub use engine::{
-    check_target_mix, Engine, EngineConfig, StepOutcome, TrainReport, TrainingJob, TrainingOutcome, MAX_STATE_DIM,
+    check_target_mix, Engine, EngineConfig, RigSettings, StepOutcome, TrainReport, TrainingJob, TrainingOutcome,
+    MAX_STATE_DIM,
 };
 pub use phase::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
 

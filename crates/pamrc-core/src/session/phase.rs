@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use super::SessionError;
 use crate::rig::RigInfo;
 
-/// What every rig of a session accepts: the intersection of their load and pressure limits.
+/// What a rig accepts (or every rig of a session: the intersection of their limits).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigLimits {
     /// Load range, N.
@@ -15,14 +15,34 @@ pub struct RigLimits {
 }
 
 impl RigLimits {
+    /// What any rig accepts before its own limits are met.
+    const ANY: Self = Self {
+        load_n: [f64::NEG_INFINITY, f64::INFINITY],
+        pressure_mpa: [f64::NEG_INFINITY, f64::INFINITY],
+    };
+
     /// The limits every rig of `rigs` accepts.
     pub fn of(rigs: &[RigInfo]) -> Self {
+        Self::meet(&Self::each(rigs))
+    }
+
+    /// The limits of each rig of `rigs`, in order.
+    pub fn each(rigs: &[RigInfo]) -> Vec<Self> {
+        rigs.iter()
+            .map(|r| Self {
+                load_n: r.load_limits_n,
+                pressure_mpa: r.pressure_limits_mpa,
+            })
+            .collect()
+    }
+
+    /// What every one of `each` accepts: the intersection of their ranges.
+    pub fn meet(each: &[Self]) -> Self {
         let meet = |[a, b]: [f64; 2], [c, d]: [f64; 2]| [a.max(c), b.min(d)];
-        let all = [f64::NEG_INFINITY, f64::INFINITY];
-        Self {
-            load_n: rigs.iter().fold(all, |acc, r| meet(acc, r.load_limits_n)),
-            pressure_mpa: rigs.iter().fold(all, |acc, r| meet(acc, r.pressure_limits_mpa)),
-        }
+        each.iter().fold(Self::ANY, |acc, o| Self {
+            load_n: meet(acc.load_n, o.load_n),
+            pressure_mpa: meet(acc.pressure_mpa, o.pressure_mpa),
+        })
     }
 }
 
@@ -138,8 +158,11 @@ pub struct PhaseSpec {
     pub signals: Vec<Vec<f64>>,
     /// First index into the signals.
     pub offset: usize,
-    /// Load schedule of the phase (`None`: keep the current load).
+    /// Load schedule of every rig during the phase (`None`: keep the current load).
     pub load: Option<LoadSchedule>,
+    /// Load schedules per rig (empty, or one entry per rig in state order): an entry
+    /// replaces `load` for its rig (`None`: the rig follows `load`).
+    pub rig_loads: Vec<Option<LoadSchedule>>,
     /// Collect target.
     pub target: TargetSpec,
     /// Label.
@@ -159,6 +182,7 @@ impl PhaseSpec {
             signals: Vec::new(),
             offset: 0,
             load: None,
+            rig_loads: Vec::new(),
             target: TargetSpec::NextInput,
             label: label.into(),
             new_training_set: false,
@@ -184,6 +208,25 @@ impl PhaseSpec {
         self
     }
 
+    /// Load schedule of rig `k` (state order) alone, the others following `load`.
+    pub fn with_rig_load(mut self, rigs: usize, k: usize, load: LoadSchedule) -> Self {
+        self.rig_loads.resize(rigs, None);
+        if let Some(slot) = self.rig_loads.get_mut(k) {
+            *slot = Some(load);
+        }
+        self
+    }
+
+    /// The load schedule rig `k` follows during the phase (`None`: it keeps its load).
+    pub fn load_for(&self, k: usize) -> Option<&LoadSchedule> {
+        self.rig_loads.get(k).and_then(Option::as_ref).or(self.load.as_ref())
+    }
+
+    /// Whether the phase sets rig `k`'s load (and so ends a load override of that rig).
+    pub fn sets_load_of(&self, k: usize) -> bool {
+        self.load_for(k).is_some()
+    }
+
     /// Collect target.
     pub fn with_target(mut self, target: TargetSpec) -> Self {
         self.target = target;
@@ -197,17 +240,29 @@ impl PhaseSpec {
         s.get(index).copied()
     }
 
-    /// Checks the phase for `rigs` rigs with `limits`: its load schedule within the load
-    /// limits, its drive signals within the pressure limits (so that what a recording says
-    /// was commanded is what the rigs applied).
-    pub fn check(&self, rigs: usize, limits: &RigLimits) -> Result<(), SessionError> {
+    /// Checks the phase for rigs with limits `each` (one entry per rig, state order): each
+    /// rig's load schedule within that rig's load limits, the drive signals within the
+    /// pressure limits (so that what a recording says was commanded is what the rigs
+    /// applied).
+    pub fn check(&self, each: &[RigLimits]) -> Result<(), SessionError> {
+        let rigs = each.len();
+        let limits = &RigLimits::meet(each);
         let label = if self.label.is_empty() {
             format!("{:?}", self.kind).to_lowercase()
         } else {
             self.label.clone()
         };
-        if let Some(l) = &self.load {
-            l.check(limits.load_n)?;
+        if !self.rig_loads.is_empty() && self.rig_loads.len() != rigs {
+            return Err(SessionError::Invalid(format!(
+                "phase {label}: give no per-rig loads or one entry per rig ({rigs}), got {}",
+                self.rig_loads.len()
+            )));
+        }
+        for (k, rig) in each.iter().enumerate() {
+            if let Some(l) = self.load_for(k) {
+                l.check(rig.load_n)
+                    .map_err(|e| SessionError::Invalid(format!("phase {label}, rig {k}: {e}")))?;
+            }
         }
         let needs_signal = matches!(self.kind, PhaseKind::Washout | PhaseKind::Collect | PhaseKind::Open);
         if self.kind != PhaseKind::Train && self.steps == 0 {
@@ -300,29 +355,23 @@ mod tests {
     #[test]
     fn signals_beyond_the_pressure_limits_are_refused() {
         let high = PhaseSpec::new(PhaseKind::Open, 3, "o").with_signal(vec![0.1, 5.0, 0.3], 0);
-        let e = high.check(1, &TEST_LIMITS).unwrap_err().to_string();
+        let e = high.check(&[TEST_LIMITS]).unwrap_err().to_string();
         assert!(e.contains("5 MPa") && e.contains("[0, 0.6]"), "{e}");
         // Values outside the steps the phase reads do not matter.
         let unused = PhaseSpec::new(PhaseKind::Open, 2, "o").with_signal(vec![-1.0, 0.1, 0.2, 9.0], 1);
-        assert!(unused.check(1, &TEST_LIMITS).is_ok());
+        assert!(unused.check(&[TEST_LIMITS]).is_ok());
     }
 
     #[test]
     fn phases_are_checked() {
         let ok = PhaseSpec::new(PhaseKind::Collect, 3, "c").with_signal(vec![0.1, 0.2, 0.3, 0.4], 0);
-        assert!(ok.check(1, &TEST_LIMITS).is_ok());
+        assert!(ok.check(&[TEST_LIMITS]).is_ok());
         let short = PhaseSpec::new(PhaseKind::Collect, 4, "c").with_signal(vec![0.1, 0.2, 0.3, 0.4], 0);
-        assert!(short
-            .check(1, &TEST_LIMITS)
-            .unwrap_err()
-            .to_string()
-            .contains("needs 5"));
-        assert!(PhaseSpec::new(PhaseKind::Open, 3, "o").check(1, &TEST_LIMITS).is_err());
-        assert!(PhaseSpec::new(PhaseKind::Closed, 0, "z")
-            .check(1, &TEST_LIMITS)
-            .is_err());
+        assert!(short.check(&[TEST_LIMITS]).unwrap_err().to_string().contains("needs 5"));
+        assert!(PhaseSpec::new(PhaseKind::Open, 3, "o").check(&[TEST_LIMITS]).is_err());
+        assert!(PhaseSpec::new(PhaseKind::Closed, 0, "z").check(&[TEST_LIMITS]).is_err());
         let nan = PhaseSpec::new(PhaseKind::Open, 1, "n").with_signal(vec![f64::NAN, 0.1], 0);
-        assert!(nan.check(1, &TEST_LIMITS).is_err());
+        assert!(nan.check(&[TEST_LIMITS]).is_err());
     }
 
     #[test]
@@ -332,7 +381,7 @@ mod tests {
         let s = vec![0.3; 4];
         for offset in [usize::MAX, usize::MAX - 1, usize::MAX - 3] {
             let p = PhaseSpec::new(PhaseKind::Collect, 3, "c").with_signal(s.clone(), offset);
-            let e = p.check(1, &TEST_LIMITS).unwrap_err().to_string();
+            let e = p.check(&[TEST_LIMITS]).unwrap_err().to_string();
             assert!(e.contains("beyond") || e.contains("needs"), "{e}");
             assert_eq!(p.input(0, 2), None);
         }

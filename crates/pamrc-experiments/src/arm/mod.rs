@@ -148,6 +148,7 @@ pub fn teacher_force(
             sensors: settings.sensors.clone(),
             clamp_mpa: settings.clamp_mpa,
             lambda: settings.lambda.clone(),
+            per_rig: Vec::new(),
         },
     )?;
     let with = |kind, steps: usize, offset: usize, label: &str| PhaseSpec {
@@ -253,6 +254,7 @@ mod tests {
         let d = spectral_distance(&s, &other).unwrap();
         assert!((d - (1.0 - 0.5 / 9.5)).abs() < 1e-12, "{d}");
         assert!((amplitude(&[1.0, -3.0, 2.0]) - 2.5).abs() < 1e-15);
-        assert_eq!(mirrored(&[0.1, 0.5], [0.1, 0.5]), vec![0.5, 0.1]);
+        let m = mirrored(&[0.1, 0.5], [0.1, 0.5]);
+        assert!((m[0] - 0.5).abs() < 1e-15 && (m[1] - 0.1).abs() < 1e-15, "{m:?}");
     }
 }

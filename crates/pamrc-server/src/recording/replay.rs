@@ -59,18 +59,9 @@ impl Columns {
         let k = m.layout.outputs;
         let mut state = Vec::new();
         if include_state {
-            // x_n as the engine builds it: per rig, per sub-sample, the session's sensors.
-            let sensors: Vec<String> = m
-                .session
-                .get("sensors")
-                .and_then(|v| serde_json::from_value(v.clone()).ok())
-                .unwrap_or_default();
-            for (r, rig) in m.layout.rigs.iter().enumerate() {
-                for sub in 0..m.layout.subsamples[r] {
-                    for s in &sensors {
-                        state.push(at(&format!("{rig}.{s}[{sub}]"))?);
-                    }
-                }
+            // x_n as the engine builds it: per rig, per sub-sample, that rig's sensors.
+            for name in m.state_columns() {
+                state.push(at(&name)?);
             }
         }
         Ok(Self {

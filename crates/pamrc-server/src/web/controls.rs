@@ -261,7 +261,7 @@ pub async fn set_rig_load(
             Some(session) => {
                 let owner = owner(&state, &session)?;
                 api.sessions
-                    .set_load(&session, &owner, LoadSchedule::constant(body.load_n))
+                    .set_rig_load(&session, &owner, &id, LoadSchedule::constant(body.load_n))
                     .await
                     .map_err(web_error)
             }
