@@ -91,6 +91,12 @@ pub struct ServeArgs {
     /// rigs (e.g. 30m, 90s; 0 = never).
     #[arg(long, value_name = "DURATION", default_value = "30m", value_parser = parse_idle)]
     session_idle_timeout: IdleTimeout,
+    /// Run each session's thread at real-time priority (SCHED_FIFO, 1..=99) so that
+    /// observers, recording and gRPC traffic on the same host cannot delay a step of a
+    /// realtime rig; needs root or CAP_SYS_NICE (without it the thread logs that and runs
+    /// as a normal thread). Default: normal threads.
+    #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
+    session_rt_priority: Option<i32>,
     /// Queued items one principal may have at once in the experiment queue.
     #[arg(long, value_name = "N", default_value_t = server::queue::DEFAULT_MAX_QUEUED_PER_PRINCIPAL,
           value_parser = clap::value_parser!(u32).range(1..))]
@@ -300,6 +306,7 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
             max_steps_per_item: args.queue_max_steps,
         },
         session_idle_timeout: args.session_idle_timeout.0,
+        session_rt_priority: args.session_rt_priority,
         sim_rigs: args.sim,
         sim_params,
         sim_seed: args.sim_seed,

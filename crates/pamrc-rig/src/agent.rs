@@ -12,7 +12,7 @@
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 use prost::Message;
 use zenoh::liveliness::LivelinessToken;
@@ -463,24 +463,81 @@ fn housekeeping(served: &[Arc<Served>], heartbeat: Duration, stop: &Receiver<()>
     }
 }
 
+/// The host's wall clock (`CLOCK_REALTIME`) read once against the monotonic clock, so that
+/// step boundaries are scheduled on `Instant`s (immune to clock steps while the agent runs)
+/// yet fall on the wall clock's grid.
+#[derive(Debug, Clone, Copy)]
+pub struct WallClock {
+    instant: Instant,
+    unix_ns: u64,
+}
+
+impl WallClock {
+    /// Reads both clocks now.
+    pub fn now() -> Self {
+        let instant = Instant::now();
+        let unix_ns = SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+        Self { instant, unix_ns }
+    }
+
+    /// Wall-clock time of `at`, ns since the Unix epoch.
+    pub fn unix_ns(&self, at: Instant) -> u64 {
+        match at.checked_duration_since(self.instant) {
+            Some(d) => self
+                .unix_ns
+                .saturating_add(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)),
+            None => self
+                .unix_ns
+                .saturating_sub(u64::try_from((self.instant - at).as_nanos()).unwrap_or(u64::MAX)),
+        }
+    }
+
+    /// The first step boundary at or after `after` on the grid of multiples of `tau` since
+    /// the Unix epoch.
+    ///
+    /// Why a grid rather than an epoch told at session start: every realtime rig of every
+    /// process (and of every host whose clock is synchronised, by NTP to ~1 ms or PTP to
+    /// ~1 µs) then starts step boundaries at the same instants without any message, whoever
+    /// leases it and whenever it started; a rig's clock never jumps when a session begins
+    /// (no shortened or stretched step in a recording); and an agent in any language
+    /// implements it with one line (`ceil(now / tau) * tau`).
+    pub fn next_boundary(&self, after: Instant, tau: Duration) -> Instant {
+        let tau_ns = u64::try_from(tau.as_nanos()).unwrap_or(u64::MAX).max(1);
+        let t = self.unix_ns(after);
+        let next = t.div_ceil(tau_ns).saturating_mul(tau_ns);
+        after + Duration::from_nanos(next.saturating_sub(t))
+    }
+}
+
 /// One rig's place on a clock thread.
 struct Slot {
     served: Arc<Served>,
     boundary: Instant,
+    /// The τ its boundaries are on (a reset may change the rig's).
+    tau: Duration,
     publish: Option<(Instant, v1::StepSamples)>,
 }
 
-/// Realtime step clock of a group of rigs. At each rig's boundary t_n it applies the newest
-/// command and takes the step; the samples are published at t_n + (L−1)τ/L, when the last
-/// sub-sample is read, which leaves the controller τ/L to answer with command n+1.
+/// Realtime step clock of a group of rigs. At each rig's boundary t_n (on the wall clock's
+/// grid of multiples of τ, [`WallClock::next_boundary`]) it applies the newest command and
+/// takes the step, stamped with its wall-clock start; the samples are published at
+/// t_n + (L−1)τ/L, when the last sub-sample is read, which leaves the controller τ/L to
+/// answer with command n+1.
 fn clock(group: Vec<Arc<Served>>, stop: &Receiver<()>) {
+    let wall = WallClock::now();
     let start = Instant::now();
     let mut slots: Vec<Slot> = group
         .into_iter()
-        .map(|served| Slot {
-            served,
-            boundary: start,
-            publish: None,
+        .map(|served| {
+            let tau = Duration::from_secs_f64(served.core().info().tau_s);
+            Slot {
+                served,
+                boundary: wall.next_boundary(start, tau),
+                tau,
+                publish: None,
+            }
         })
         .collect();
     loop {
@@ -502,7 +559,8 @@ fn clock(group: Vec<Arc<Served>>, stop: &Receiver<()>) {
                 slot.served.publish_status(&out.status);
                 let last_read =
                     Duration::from_secs_f64(tau_s * (subsamples.saturating_sub(1)) as f64 / subsamples as f64);
-                if let Some(samples) = out.samples {
+                if let Some(mut samples) = out.samples {
+                    samples.start_unix_ns = wall.unix_ns(now);
                     // A previous step's samples still waiting go out first.
                     if let Some((_, old)) = slot.publish.take() {
                         slot.served.publish_samples(&old);
@@ -510,13 +568,19 @@ fn clock(group: Vec<Arc<Served>>, stop: &Receiver<()>) {
                     slot.publish = Some((slot.boundary + last_read, samples));
                 }
                 let tau = Duration::from_secs_f64(tau_s);
-                slot.boundary += tau;
+                if tau == slot.tau {
+                    slot.boundary += tau;
+                } else {
+                    // A reset changed τ: the next boundary on the new grid.
+                    slot.tau = tau;
+                    slot.boundary = wall.next_boundary(slot.boundary + tau / 2, tau);
+                }
                 if slot.boundary + tau < now {
                     tracing::warn!(
                         rig = slot.served.topics.rig(),
                         "clock fell more than one step behind; resyncing"
                     );
-                    slot.boundary = now + tau;
+                    slot.boundary = wall.next_boundary(now, tau);
                 }
             }
         }

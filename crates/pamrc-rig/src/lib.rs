@@ -35,6 +35,6 @@ pub use agent::{AgentOptions, RigAgent};
 pub use core::SafetyConfig;
 pub use discovery::{list_rigs, RigPresence, RigWatcher};
 pub use pamrc_core::rig::*;
-pub use remote::{RemoteOptions, RemoteRig};
+pub use remote::{RemoteOptions, RemoteRig, StepTiming};
 pub use session::{NetError, TlsIdentity, TlsOptions, ZenohMode, ZenohOptions};
 pub use wire::RigDescriptor;

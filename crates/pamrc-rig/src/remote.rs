@@ -72,10 +72,28 @@ pub fn default_holder() -> String {
     format!("pamrc@{host}/{}/{:08x}", std::process::id(), rand::random::<u32>())
 }
 
+/// When a step's samples arrived and when the rig says the step started: what a controller
+/// needs to measure its own latency and how well several rigs' clocks agree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepTiming {
+    /// When the samples arrived, in the zenoh callback (before the controller's thread woke).
+    pub arrived_at: Instant,
+    /// The rig's wall-clock start of the step, ns since the Unix epoch
+    /// (`StepSamples.start_unix_ns`); 0 = not reported (lockstep rigs).
+    pub start_unix_ns: u64,
+}
+
+/// Samples as they arrived.
+#[derive(Debug)]
+struct Arrived {
+    samples: StepSamples,
+    timing: StepTiming,
+}
+
 /// What zenoh callbacks deliver, read by the controller's thread.
 #[derive(Debug, Default)]
 struct Inbox {
-    samples: VecDeque<StepSamples>,
+    samples: VecDeque<Arrived>,
     /// Epoch of the samples in `samples`; older epochs are dropped on arrival.
     epoch: u64,
     /// Newest seq seen in the current epoch, and when it arrived.
@@ -135,6 +153,9 @@ pub struct RemoteRig {
     synced: bool,
     /// The seq of a step begun by [`Rig::begin_step`] whose samples are not yet taken.
     pending_seq: Option<u64>,
+    /// Timing of the samples last returned, and when the last command was put.
+    last_timing: Option<StepTiming>,
+    last_put_at: Option<Instant>,
     mailbox: Arc<Mailbox>,
     command: Publisher<'static>,
     _samples: Subscriber<()>,
@@ -294,7 +315,9 @@ impl RemoteRig {
                         return;
                     }
                 };
+                let arrived_at = Instant::now();
                 let epoch = msg.epoch;
+                let start_unix_ns = msg.start_unix_ns;
                 let s = match proto::samples_from_proto(msg) {
                     Ok(s) => s,
                     Err(e) => {
@@ -313,12 +336,18 @@ impl RemoteRig {
                         i.newest_at = None;
                     }
                     i.newest_seq = Some(i.newest_seq.map_or(s.seq, |n| n.max(s.seq)));
-                    i.newest_at = Some(Instant::now());
+                    i.newest_at = Some(arrived_at);
                     if i.samples.len() == MAX_QUEUED_SAMPLES {
                         i.samples.pop_front();
                         i.dropped_samples += 1;
                     }
-                    i.samples.push_back(s);
+                    i.samples.push_back(Arrived {
+                        samples: s,
+                        timing: StepTiming {
+                            arrived_at,
+                            start_unix_ns,
+                        },
+                    });
                 });
             })
             .wait()
@@ -429,6 +458,8 @@ impl RemoteRig {
             next_seq: reply.next_seq,
             synced: false,
             pending_seq: None,
+            last_timing: None,
+            last_put_at: None,
             mailbox,
             command,
             _samples: samples,
@@ -492,6 +523,17 @@ impl RemoteRig {
         self.mailbox.lock().last_status.clone()
     }
 
+    /// When the samples last returned (by a step, [`RemoteRig::wait_samples`] or
+    /// [`RemoteRig::next_samples`]) arrived, and when the rig says their step started.
+    pub fn last_timing(&self) -> Option<StepTiming> {
+        self.last_timing
+    }
+
+    /// When the last command was put (the zenoh put returned).
+    pub fn last_put_at(&self) -> Option<Instant> {
+        self.last_put_at
+    }
+
     /// Samples dropped because the controller did not read them in time.
     pub fn dropped_samples(&self) -> u64 {
         self.mailbox.lock().dropped_samples
@@ -527,11 +569,12 @@ impl RemoteRig {
         loop {
             self.check_health(&inbox)?;
             if inbox.newest_seq != seen {
-                let newest = inbox.samples.back().cloned();
+                let newest = inbox.samples.pop_back();
                 inbox.samples.clear();
-                if let Some(s) = newest {
+                if let Some(a) = newest {
                     self.synced = true;
-                    return Ok(s);
+                    self.last_timing = Some(a.timing);
+                    return Ok(a.samples);
                 }
             }
             inbox = mailbox
@@ -580,6 +623,7 @@ impl RemoteRig {
             .put(msg.encode_to_vec())
             .wait()
             .map_err(|e| transport(rig, format!("publish command: {e}")))?;
+        self.last_put_at = Some(Instant::now());
         self.next_seq = seq + 1;
         Ok(seq)
     }
@@ -604,18 +648,19 @@ impl RemoteRig {
                 }
             }
             while let Some(front) = inbox.samples.front() {
-                if front.seq > seq {
+                if front.samples.seq > seq {
                     return Err(transport(
                         self.topics.rig(),
                         format!(
                             "step {seq} was skipped by the rig (next samples are for step {})",
-                            front.seq
+                            front.samples.seq
                         ),
                     ));
                 }
-                let s = inbox.samples.pop_front();
-                if let Some(s) = s.filter(|s| s.seq == seq) {
-                    return Ok(s);
+                let a = inbox.samples.pop_front();
+                if let Some(a) = a.filter(|a| a.samples.seq == seq) {
+                    self.last_timing = Some(a.timing);
+                    return Ok(a.samples);
                 }
             }
             inbox = mailbox

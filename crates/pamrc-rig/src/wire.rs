@@ -222,6 +222,8 @@ pub fn samples_to_proto(s: &StepSamples) -> v1::StepSamples {
         clamped: s.flags.clamped,
         late: s.flags.late,
         epoch: 0,
+        // The agent's clock stamps it (the domain samples carry no wall-clock time).
+        start_unix_ns: 0,
         slack: s.flags.slack,
         joint: s.joint.as_ref().map(|j| v1::JointSamples {
             angle_rad: j.angle_rad.clone(),

@@ -145,6 +145,9 @@ pub struct ServerConfig {
     /// `arm-i/flexor` and `arm-i/extensor`, spec 8), with the default arm parameters and
     /// `sim_params` for their muscles; lockstep only. Arm i gets seed sim_seed + sim_rigs + i.
     pub sim_arms: usize,
+    /// SCHED_FIFO priority of the session threads (`--session-rt-priority`, 1..=99; none:
+    /// normal threads). Refused without the right: the thread logs it and runs as normal.
+    pub session_rt_priority: Option<i32>,
 }
 
 /// Default of `--session-idle-timeout`: a lab's coffee break, not a night.
@@ -167,6 +170,7 @@ impl Default for ServerConfig {
             queue: queue::QueueOptions::default(),
             session_idle_timeout: Some(DEFAULT_SESSION_IDLE_TIMEOUT),
             sim_arms: 0,
+            session_rt_priority: None,
         }
     }
 }
@@ -243,6 +247,7 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
     let sessions =
         sessions::SessionHub::with_limits(rigs.clone(), store.clone(), limits.clone(), jobs.clone(), Some(ids));
     sessions.set_idle_timeout(config.session_idle_timeout);
+    sessions.set_realtime_priority(config.session_rt_priority);
     let mut state = store::Store::open(&config.data_dir)?;
     let interrupted = queue::scheduler::recover(&mut state)?;
     if interrupted > 0 {

@@ -269,6 +269,44 @@ impl Collector for HubCollector {
             for s in &list {
                 ConstCounter::new(s.steps).encode(m.encode_family(&[("session", s.session_id.as_str())])?)?;
             }
+            // Quantiles as the session's thread measured them (SessionInfo.control).
+            let timed: Vec<(&str, v1::ControlTiming)> = list
+                .iter()
+                .filter_map(|s| s.control.map(|c| (s.session_id.as_str(), c)))
+                .collect();
+            if !timed.is_empty() {
+                let mut m = encoder.encode_descriptor(
+                    "control_latency_seconds",
+                    "Control latency of a session: last sample of step n arrived to the last command of step n+1 put, by quantile (1 = max)",
+                    None,
+                    MetricType::Gauge,
+                )?;
+                for (id, c) in &timed {
+                    for (q, v) in [
+                        ("0.5", c.latency_p50_s),
+                        ("0.99", c.latency_p99_s),
+                        ("0.999", c.latency_p999_s),
+                        ("1", c.latency_max_s),
+                    ] {
+                        ConstGauge::new(v).encode(m.encode_family(&[("session", *id), ("quantile", q)])?)?;
+                    }
+                }
+                let mut m = encoder.encode_descriptor(
+                    "step_start_spread_seconds",
+                    "Spread of the step start times a session's rigs reported for one step, by quantile (1 = max)",
+                    None,
+                    MetricType::Gauge,
+                )?;
+                for (id, c) in &timed {
+                    for (q, v) in [
+                        ("0.5", c.start_spread_p50_s),
+                        ("0.99", c.start_spread_p99_s),
+                        ("1", c.start_spread_max_s),
+                    ] {
+                        ConstGauge::new(v).encode(m.encode_family(&[("session", *id), ("quantile", q)])?)?;
+                    }
+                }
+            }
             if let Some(rates) = self.rates.upgrade() {
                 let mut m = encoder.encode_descriptor(
                     "session_steps_per_second",

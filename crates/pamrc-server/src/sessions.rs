@@ -5,6 +5,8 @@
 
 pub mod changes;
 pub mod live;
+pub mod priority;
+pub mod timing;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -187,6 +189,8 @@ struct Handle {
     /// ends with this.
     ended: watch::Receiver<Option<ApiError>>,
     diagram: watch::Receiver<Arc<live::Diagram>>,
+    /// The control timing the session's thread measures.
+    control: timing::ControlStats,
 }
 
 impl Handle {
@@ -197,6 +201,7 @@ impl Handle {
             info.steps = info.steps.max(self.live.steps.load(Ordering::Relaxed));
             info.collected = self.live.collected.load(Ordering::Relaxed);
         }
+        info.control = self.control.summary();
         info
     }
 }
@@ -211,6 +216,8 @@ pub struct SessionHub {
     jobs: Arc<Jobs>,
     ids: Option<SessionIds>,
     idle_timeout: Mutex<Option<Duration>>,
+    /// SCHED_FIFO priority of the session threads created from now on (none: normal).
+    realtime_priority: Mutex<Option<i32>>,
     expirations: broadcast::Sender<(String, String)>,
     changes: broadcast::Sender<v1::SessionChange>,
 }
@@ -252,6 +259,7 @@ impl SessionHub {
             jobs,
             ids,
             idle_timeout: Mutex::new(None),
+            realtime_priority: Mutex::new(None),
             expirations: broadcast::channel(EXPIRY_BUFFER).0,
             changes: broadcast::channel(changes::CHANGES_BUFFER).0,
         })
@@ -261,6 +269,13 @@ impl SessionHub {
     /// (none: never).
     pub fn set_idle_timeout(&self, timeout: Option<Duration>) {
         *self.idle_timeout.lock().unwrap_or_else(PoisonError::into_inner) = timeout;
+    }
+
+    /// Session threads created from now on ask for real-time scheduling (SCHED_FIFO at
+    /// `priority`, 1..=99) so that nothing else on the host delays a step; where that is
+    /// not permitted they log it once and run as normal threads (none: normal threads).
+    pub fn set_realtime_priority(&self, priority: Option<i32>) {
+        *self.realtime_priority.lock().unwrap_or_else(PoisonError::into_inner) = priority;
     }
 
     /// `(session id, message)` of every session that expires from now on.
@@ -299,6 +314,8 @@ impl SessionHub {
                 let live = Arc::new(Live::default());
                 let (ended_tx, ended) = watch::channel(None);
                 let (windows, diagram) = live::LiveWindows::new(infos[0].tau_s);
+                let (timer, control) = timing::StepTimer::new();
+                let priority = *self.realtime_priority.lock().unwrap_or_else(PoisonError::into_inner);
                 let actor = Actor {
                     id: id.clone(),
                     owner: client.to_string(),
@@ -328,12 +345,18 @@ impl SessionHub {
                     changes: self.changes.clone(),
                     windows,
                     last_train: None,
+                    timer,
                 };
                 actor.publish_info();
                 let info = actor.info.borrow().clone();
                 let thread = std::thread::Builder::new()
                     .name(format!("pamrc-session-{id}"))
-                    .spawn(move || actor.run(rx))
+                    .spawn(move || {
+                        if let Some(p) = priority {
+                            priority::raise_this_thread(p, &actor.id);
+                        }
+                        actor.run(rx)
+                    })
                     .map_err(|e| ApiError::Internal(format!("cannot start the session thread: {e}")))?;
                 self.lock().insert(
                     id,
@@ -348,6 +371,7 @@ impl SessionHub {
                         live,
                         ended,
                         diagram,
+                        control,
                     },
                 );
                 let _ = self.changes.send(changes::change(
@@ -734,6 +758,8 @@ struct Actor {
     /// The closed-loop windows of the live bifurcation diagram.
     windows: live::LiveWindows,
     last_train: Option<v1::TrainResponse>,
+    /// Control latency and step-start spread of every step (no allocation per step).
+    timer: Box<timing::StepTimer>,
 }
 
 fn phase_kind_proto(k: PhaseKind) -> v1::PhaseKind {
@@ -800,6 +826,8 @@ impl Actor {
                 .map_or(v1::PhaseKind::Unspecified, |c| phase_kind_proto(c.phase.spec.kind))
                 as i32,
             last_train: self.last_train.clone(),
+            // Filled by the hub when read (Handle::info_now), from the timer's histograms.
+            control: None,
         };
         self.info.send_replace(info);
     }
@@ -808,6 +836,9 @@ impl Actor {
         loop {
             // Commands first: between any two steps.
             let idle = self.current.is_none() && self.queue.is_empty();
+            if idle {
+                self.timer.gap();
+            }
             let cmd = if idle {
                 match rx.recv_timeout(IDLE_POLL) {
                     Ok(c) => Some(c),
@@ -839,9 +870,11 @@ impl Actor {
                 self.last_activity = Instant::now();
             }
             if let Err(e) = self.advance() {
+                self.timer.gap();
                 self.fail_current(e);
             }
         }
+        self.timer.flush_now();
         self.finish();
     }
 
@@ -986,6 +1019,8 @@ impl Actor {
         let i = cur.step;
         let mut refs: Vec<&mut dyn Rig> = self.rigs.iter_mut().map(|r| r as &mut dyn Rig).collect();
         let out = self.engine.step(&mut refs, &cur.phase.spec, i)?;
+        let late = out.samples.iter().filter(|s| s.flags.late).count() as u64;
+        self.timer.after_step(&self.rigs, late);
         let switched = out.closed != self.closed;
         self.closed = out.closed;
         cur.step += 1;
@@ -1073,6 +1108,9 @@ impl Actor {
 
     /// The TRAIN phase: its fit runs on the job pool while this thread answers commands.
     fn advance_training(&mut self) -> ApiResult<()> {
+        // No commands while the readout is fitted: the next step is not measured against
+        // the last one before it.
+        self.timer.gap();
         match self.training.as_mut() {
             None => {
                 let lambda = self.current.as_ref().and_then(|c| c.phase.lambda.clone());
@@ -1127,7 +1165,16 @@ impl Actor {
                 target: out.target.clone(),
                 load_n: out.load_n.clone(),
                 state: out.state.clone(),
-                samples: out.samples.iter().map(pamrc_rig::wire::samples_to_proto).collect(),
+                samples: out
+                    .samples
+                    .iter()
+                    .zip(&self.rigs)
+                    .map(|(s, rig)| {
+                        let mut m = pamrc_rig::wire::samples_to_proto(s);
+                        m.start_unix_ns = rig.last_timing().map_or(0, |t| t.start_unix_ns);
+                        m
+                    })
+                    .collect(),
                 skipped: 0,
                 server_time_unix_ns: changes::unix_now_ns(),
                 decimated: 0,

@@ -140,7 +140,7 @@ class Command(_message.Message):
     def __init__(self, seq: _Optional[int] = ..., pressure_mpa: _Optional[float] = ..., load_n: _Optional[float] = ..., lease_id: _Optional[int] = ...) -> None: ...
 
 class StepSamples(_message.Message):
-    __slots__ = ("seq", "t_s", "applied_pressure_mpa", "load_n", "sensors", "subsamples", "values", "clamped", "late", "epoch")
+    __slots__ = ("seq", "t_s", "applied_pressure_mpa", "load_n", "sensors", "subsamples", "values", "clamped", "late", "epoch", "slack", "joint", "start_unix_ns")
     SEQ_FIELD_NUMBER: _ClassVar[int]
     T_S_FIELD_NUMBER: _ClassVar[int]
     APPLIED_PRESSURE_MPA_FIELD_NUMBER: _ClassVar[int]
@@ -151,6 +151,9 @@ class StepSamples(_message.Message):
     CLAMPED_FIELD_NUMBER: _ClassVar[int]
     LATE_FIELD_NUMBER: _ClassVar[int]
     EPOCH_FIELD_NUMBER: _ClassVar[int]
+    SLACK_FIELD_NUMBER: _ClassVar[int]
+    JOINT_FIELD_NUMBER: _ClassVar[int]
+    START_UNIX_NS_FIELD_NUMBER: _ClassVar[int]
     seq: int
     t_s: float
     applied_pressure_mpa: float
@@ -161,7 +164,18 @@ class StepSamples(_message.Message):
     clamped: bool
     late: bool
     epoch: int
-    def __init__(self, seq: _Optional[int] = ..., t_s: _Optional[float] = ..., applied_pressure_mpa: _Optional[float] = ..., load_n: _Optional[float] = ..., sensors: _Optional[int] = ..., subsamples: _Optional[int] = ..., values: _Optional[_Iterable[float]] = ..., clamped: _Optional[bool] = ..., late: _Optional[bool] = ..., epoch: _Optional[int] = ...) -> None: ...
+    slack: bool
+    joint: JointSamples
+    start_unix_ns: int
+    def __init__(self, seq: _Optional[int] = ..., t_s: _Optional[float] = ..., applied_pressure_mpa: _Optional[float] = ..., load_n: _Optional[float] = ..., sensors: _Optional[int] = ..., subsamples: _Optional[int] = ..., values: _Optional[_Iterable[float]] = ..., clamped: _Optional[bool] = ..., late: _Optional[bool] = ..., epoch: _Optional[int] = ..., slack: _Optional[bool] = ..., joint: _Optional[_Union[JointSamples, _Mapping]] = ..., start_unix_ns: _Optional[int] = ...) -> None: ...
+
+class JointSamples(_message.Message):
+    __slots__ = ("angle_rad", "velocity_rad_per_s")
+    ANGLE_RAD_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_RAD_PER_S_FIELD_NUMBER: _ClassVar[int]
+    angle_rad: _containers.RepeatedScalarFieldContainer[float]
+    velocity_rad_per_s: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, angle_rad: _Optional[_Iterable[float]] = ..., velocity_rad_per_s: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class LeaseRequest(_message.Message):
     __slots__ = ("action", "holder", "lease_id", "ttl_ms")

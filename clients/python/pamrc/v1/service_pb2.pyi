@@ -432,7 +432,7 @@ class CreateSessionRequest(_message.Message):
     def __init__(self, rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., record: _Optional[bool] = ..., reset_seed: _Optional[int] = ..., tau_s: _Optional[float] = ..., load_n: _Optional[float] = ..., visibility: _Optional[_Union[Visibility, str]] = ...) -> None: ...
 
 class SessionInfo(_message.Message):
-    __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa", "phase", "phase_kind", "last_train")
+    __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa", "phase", "phase_kind", "last_train", "control")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     OWNER_FIELD_NUMBER: _ClassVar[int]
     RIG_IDS_FIELD_NUMBER: _ClassVar[int]
@@ -452,6 +452,7 @@ class SessionInfo(_message.Message):
     PHASE_FIELD_NUMBER: _ClassVar[int]
     PHASE_KIND_FIELD_NUMBER: _ClassVar[int]
     LAST_TRAIN_FIELD_NUMBER: _ClassVar[int]
+    CONTROL_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     owner: str
     rig_ids: _containers.RepeatedScalarFieldContainer[str]
@@ -471,7 +472,30 @@ class SessionInfo(_message.Message):
     phase: str
     phase_kind: PhaseKind
     last_train: TrainResponse
-    def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., last_train: _Optional[_Union[TrainResponse, _Mapping]] = ...) -> None: ...
+    control: ControlTiming
+    def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., last_train: _Optional[_Union[TrainResponse, _Mapping]] = ..., control: _Optional[_Union[ControlTiming, _Mapping]] = ...) -> None: ...
+
+class ControlTiming(_message.Message):
+    __slots__ = ("steps", "latency_p50_s", "latency_p99_s", "latency_p999_s", "latency_max_s", "start_spread_p50_s", "start_spread_p99_s", "start_spread_max_s", "late_steps")
+    STEPS_FIELD_NUMBER: _ClassVar[int]
+    LATENCY_P50_S_FIELD_NUMBER: _ClassVar[int]
+    LATENCY_P99_S_FIELD_NUMBER: _ClassVar[int]
+    LATENCY_P999_S_FIELD_NUMBER: _ClassVar[int]
+    LATENCY_MAX_S_FIELD_NUMBER: _ClassVar[int]
+    START_SPREAD_P50_S_FIELD_NUMBER: _ClassVar[int]
+    START_SPREAD_P99_S_FIELD_NUMBER: _ClassVar[int]
+    START_SPREAD_MAX_S_FIELD_NUMBER: _ClassVar[int]
+    LATE_STEPS_FIELD_NUMBER: _ClassVar[int]
+    steps: int
+    latency_p50_s: float
+    latency_p99_s: float
+    latency_p999_s: float
+    latency_max_s: float
+    start_spread_p50_s: float
+    start_spread_p99_s: float
+    start_spread_max_s: float
+    late_steps: int
+    def __init__(self, steps: _Optional[int] = ..., latency_p50_s: _Optional[float] = ..., latency_p99_s: _Optional[float] = ..., latency_p999_s: _Optional[float] = ..., latency_max_s: _Optional[float] = ..., start_spread_p50_s: _Optional[float] = ..., start_spread_p99_s: _Optional[float] = ..., start_spread_max_s: _Optional[float] = ..., late_steps: _Optional[int] = ...) -> None: ...
 
 class GetSessionRequest(_message.Message):
     __slots__ = ("session_id",)
