@@ -7,6 +7,7 @@ mod cli_errors;
 mod deploy;
 mod experiments;
 mod queue;
+mod realtime;
 mod robustness;
 mod server;
 mod streams;

@@ -1231,6 +1231,8 @@ impl Actor {
 
     fn end_phase(&mut self, train: Option<v1::TrainResponse>) -> ApiResult<()> {
         let Some(cur) = self.current.take() else { return Ok(()) };
+        // A caller told of the phase's end reads timing that includes its last step.
+        self.timer.flush_now();
         let nmse_open = (cur.pairs.0.len() > 1)
             .then(|| nmse(&cur.pairs.0, &cur.pairs.1))
             .filter(|v| v.is_finite());
