@@ -594,3 +594,31 @@ fn clock(group: Vec<Arc<Served>>, stop: &Receiver<()>) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn boundaries_fall_on_the_wall_clocks_grid_of_tau() {
+        let wall = WallClock::now();
+        let tau = Duration::from_millis(100);
+        let now = Instant::now();
+        let b = wall.next_boundary(now, tau);
+        assert!(b >= now && b - now <= tau, "within one τ ahead");
+        assert_eq!(
+            wall.unix_ns(b) % 100_000_000,
+            0,
+            "on a multiple of τ since the Unix epoch"
+        );
+        // A boundary is its own next boundary; the following one is τ later.
+        assert_eq!(wall.next_boundary(b, tau), b);
+        assert_eq!(wall.next_boundary(b + Duration::from_nanos(1), tau), b + tau);
+        // Two processes' clocks read at different times agree on the grid (up to the ns
+        // their readings of the two clocks are apart).
+        let other = WallClock::now();
+        let d = other.next_boundary(now, tau);
+        let apart_ns = wall.unix_ns(b).abs_diff(other.unix_ns(d));
+        assert!(apart_ns < 1_000_000, "{apart_ns} ns");
+    }
+}
