@@ -8,6 +8,7 @@ mod deploy;
 mod experiments;
 mod multirig;
 mod queue;
+mod realtime;
 mod robustness;
 mod server;
 mod streams;

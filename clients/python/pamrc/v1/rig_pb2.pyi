@@ -140,7 +140,7 @@ class Command(_message.Message):
     def __init__(self, seq: _Optional[int] = ..., pressure_mpa: _Optional[float] = ..., load_n: _Optional[float] = ..., lease_id: _Optional[int] = ...) -> None: ...
 
 class StepSamples(_message.Message):
-    __slots__ = ("seq", "t_s", "applied_pressure_mpa", "load_n", "sensors", "subsamples", "values", "clamped", "late", "epoch", "slack", "joint")
+    __slots__ = ("seq", "t_s", "applied_pressure_mpa", "load_n", "sensors", "subsamples", "values", "clamped", "late", "epoch", "slack", "joint", "start_unix_ns")
     SEQ_FIELD_NUMBER: _ClassVar[int]
     T_S_FIELD_NUMBER: _ClassVar[int]
     APPLIED_PRESSURE_MPA_FIELD_NUMBER: _ClassVar[int]
@@ -153,6 +153,7 @@ class StepSamples(_message.Message):
     EPOCH_FIELD_NUMBER: _ClassVar[int]
     SLACK_FIELD_NUMBER: _ClassVar[int]
     JOINT_FIELD_NUMBER: _ClassVar[int]
+    START_UNIX_NS_FIELD_NUMBER: _ClassVar[int]
     seq: int
     t_s: float
     applied_pressure_mpa: float
@@ -165,7 +166,8 @@ class StepSamples(_message.Message):
     epoch: int
     slack: bool
     joint: JointSamples
-    def __init__(self, seq: _Optional[int] = ..., t_s: _Optional[float] = ..., applied_pressure_mpa: _Optional[float] = ..., load_n: _Optional[float] = ..., sensors: _Optional[int] = ..., subsamples: _Optional[int] = ..., values: _Optional[_Iterable[float]] = ..., clamped: _Optional[bool] = ..., late: _Optional[bool] = ..., epoch: _Optional[int] = ..., slack: _Optional[bool] = ..., joint: _Optional[_Union[JointSamples, _Mapping]] = ...) -> None: ...
+    start_unix_ns: int
+    def __init__(self, seq: _Optional[int] = ..., t_s: _Optional[float] = ..., applied_pressure_mpa: _Optional[float] = ..., load_n: _Optional[float] = ..., sensors: _Optional[int] = ..., subsamples: _Optional[int] = ..., values: _Optional[_Iterable[float]] = ..., clamped: _Optional[bool] = ..., late: _Optional[bool] = ..., epoch: _Optional[int] = ..., slack: _Optional[bool] = ..., joint: _Optional[_Union[JointSamples, _Mapping]] = ..., start_unix_ns: _Optional[int] = ...) -> None: ...
 
 class JointSamples(_message.Message):
     __slots__ = ("angle_rad", "velocity_rad_per_s")

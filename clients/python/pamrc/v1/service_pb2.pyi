@@ -456,7 +456,7 @@ class RigSettings(_message.Message):
     def __init__(self, rig_id: _Optional[str] = ..., sensors: _Optional[_Iterable[str]] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ...) -> None: ...
 
 class SessionInfo(_message.Message):
-    __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa", "phase", "phase_kind", "last_train", "rig_settings")
+    __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa", "phase", "phase_kind", "last_train", "rig_settings", "control")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     OWNER_FIELD_NUMBER: _ClassVar[int]
     RIG_IDS_FIELD_NUMBER: _ClassVar[int]
@@ -477,6 +477,7 @@ class SessionInfo(_message.Message):
     PHASE_KIND_FIELD_NUMBER: _ClassVar[int]
     LAST_TRAIN_FIELD_NUMBER: _ClassVar[int]
     RIG_SETTINGS_FIELD_NUMBER: _ClassVar[int]
+    CONTROL_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     owner: str
     rig_ids: _containers.RepeatedScalarFieldContainer[str]
@@ -497,7 +498,30 @@ class SessionInfo(_message.Message):
     phase_kind: PhaseKind
     last_train: TrainResponse
     rig_settings: _containers.RepeatedCompositeFieldContainer[RigSettings]
-    def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., last_train: _Optional[_Union[TrainResponse, _Mapping]] = ..., rig_settings: _Optional[_Iterable[_Union[RigSettings, _Mapping]]] = ...) -> None: ...
+    control: ControlTiming
+    def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., last_train: _Optional[_Union[TrainResponse, _Mapping]] = ..., rig_settings: _Optional[_Iterable[_Union[RigSettings, _Mapping]]] = ..., control: _Optional[_Union[ControlTiming, _Mapping]] = ...) -> None: ...
+
+class ControlTiming(_message.Message):
+    __slots__ = ("steps", "latency_p50_s", "latency_p99_s", "latency_p999_s", "latency_max_s", "start_spread_p50_s", "start_spread_p99_s", "start_spread_max_s", "late_steps")
+    STEPS_FIELD_NUMBER: _ClassVar[int]
+    LATENCY_P50_S_FIELD_NUMBER: _ClassVar[int]
+    LATENCY_P99_S_FIELD_NUMBER: _ClassVar[int]
+    LATENCY_P999_S_FIELD_NUMBER: _ClassVar[int]
+    LATENCY_MAX_S_FIELD_NUMBER: _ClassVar[int]
+    START_SPREAD_P50_S_FIELD_NUMBER: _ClassVar[int]
+    START_SPREAD_P99_S_FIELD_NUMBER: _ClassVar[int]
+    START_SPREAD_MAX_S_FIELD_NUMBER: _ClassVar[int]
+    LATE_STEPS_FIELD_NUMBER: _ClassVar[int]
+    steps: int
+    latency_p50_s: float
+    latency_p99_s: float
+    latency_p999_s: float
+    latency_max_s: float
+    start_spread_p50_s: float
+    start_spread_p99_s: float
+    start_spread_max_s: float
+    late_steps: int
+    def __init__(self, steps: _Optional[int] = ..., latency_p50_s: _Optional[float] = ..., latency_p99_s: _Optional[float] = ..., latency_p999_s: _Optional[float] = ..., latency_max_s: _Optional[float] = ..., start_spread_p50_s: _Optional[float] = ..., start_spread_p99_s: _Optional[float] = ..., start_spread_max_s: _Optional[float] = ..., late_steps: _Optional[int] = ...) -> None: ...
 
 class GetSessionRequest(_message.Message):
     __slots__ = ("session_id",)
