@@ -340,6 +340,7 @@ impl Api {
             self.store.clone(),
             info.recording_id,
             from,
+            info.steps,
             super::streams::StepFields {
                 include_state: r.include_state,
                 include_samples: r.include_samples,

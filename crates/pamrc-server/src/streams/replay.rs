@@ -176,13 +176,16 @@ impl LiveRing {
 
 /// Streams the steps `n >= from` of a session recorded as `recording_id`: those already on
 /// disk from the recording, then the live ones from `live` (subscribed before this call),
-/// each exactly once and in order. Ends when the session ends and its recording is read to
+/// each exactly once and in order. `steps_taken` is how many steps the session had taken
+/// when `live` subscribed (a lower bound will do): steps below it are read from the
+/// recording even when the session is idle and no live step will come. Ends when the session ends and its recording is read to
 /// the end, when the client leaves, or at shutdown (UNAVAILABLE).
 #[allow(clippy::too_many_arguments)]
 pub fn replay_then_live(
     store: RecordingStore,
     recording_id: String,
     from: u64,
+    steps_taken: u64,
     fields: StepFields,
     live: broadcast::Receiver<Arc<v1::StepEvent>>,
     tx: mpsc::Sender<Result<v1::StepEvent, Status>>,
@@ -254,6 +257,13 @@ pub fn replay_then_live(
             loop {
                 let e = match live.ring.pop_front() {
                     Some(e) => e,
+                    None if next < steps_taken => {
+                        // The session took this step before the stream subscribed (it may
+                        // be idle now, with no live step to come): it is the recorder's,
+                        // which flushes within a second.
+                        gap = true;
+                        break;
+                    }
                     None => {
                         let e = tokio::select! {
                             e = live.recv() => e,
