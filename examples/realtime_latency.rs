@@ -4,6 +4,8 @@
 //! attached, and prints what the server measured (SessionInfo.control): the control latency
 //! (last sample of step n arrived → last command of step n+1 put) as p50 / p99 / p99.9 /
 //! max, the steps the rigs flagged late, and the spread of the rigs' step start times.
+//! `--rt-priority N` raises the session thread and the rigs' clock threads to SCHED_FIFO N
+//! (and locks the rigs' memory).
 //!
 //! ```sh
 //! cargo build --release && cargo run --release --example realtime_latency -- [--minutes 10] [--rt-priority 50] [--taus 0.01,0.1] [--rigs 1,4]
@@ -67,6 +69,7 @@ async fn measure(tau_s: f64, rigs: usize, minutes: f64, rt_priority: Option<&str
                     "--params",
                 ])
                 .arg(params.path())
+                .args(rt_priority.map(|p| ["--rt-priority", p]).into_iter().flatten())
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
                 .spawn()

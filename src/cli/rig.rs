@@ -91,6 +91,12 @@ struct SimArgs {
     /// Realtime: threads running the step clocks (0 = one per core).
     #[arg(long, default_value_t = 0)]
     clock_threads: usize,
+    /// Realtime: run the step clocks at real-time priority (SCHED_FIFO, 1..=99) and lock the
+    /// process's memory (mlockall), so a step waits neither for a core nor for a page
+    /// fault; needs root or CAP_SYS_NICE and CAP_IPC_LOCK (without them it logs that and
+    /// runs normally). Default: normal threads.
+    #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
+    rt_priority: Option<i32>,
     /// Stop after this many seconds (default: run until interrupted).
     #[arg(long, value_parser = super::parse_seconds)]
     duration_s: Option<Duration>,
@@ -111,6 +117,9 @@ fn run_sim(args: SimArgs) -> anyhow::Result<()> {
         Some(0) => anyhow::bail!("--count must be at least 1"),
         Some(n) => (0..n).map(|i| format!("{}-{i}", args.id)).collect(),
     };
+    if args.rt_priority.is_some() && args.mode != Mode::Realtime {
+        anyhow::bail!("--rt-priority raises the realtime step clocks: add --mode realtime, or drop --rt-priority");
+    }
     if args.arm.is_some() && args.mode == Mode::Realtime {
         anyhow::bail!("--arm runs in lockstep only so far (a realtime arm is issue 16, part 4); drop --mode realtime");
     }
@@ -150,7 +159,11 @@ fn run_sim(args: SimArgs) -> anyhow::Result<()> {
         reset_supported: None,
         heartbeat: Duration::from_millis(args.heartbeat_ms.max(10)),
         clock_threads: args.clock_threads,
+        clock_rt_priority: args.rt_priority,
     };
+    if args.rt_priority.is_some() {
+        pamrc_rig::rtsched::lock_memory();
+    }
     let shutdown = Shutdown::install()?;
     let session = args.zenoh.open(ZenohMode::Peer)?;
     let agent = RigAgent::serve(&session, rigs, &options).context("serving the rigs")?;

@@ -93,7 +93,7 @@ pub struct ServeArgs {
     session_idle_timeout: IdleTimeout,
     /// Run each session's thread at real-time priority (SCHED_FIFO, 1..=99) so that
     /// observers, recording and gRPC traffic on the same host cannot delay a step of a
-    /// realtime rig; needs root or CAP_SYS_NICE (without it the thread logs that and runs
+    /// realtime rig (and the clocks of embedded `--sim-mode realtime` rigs); needs root or CAP_SYS_NICE (without it the thread logs that and runs
     /// as a normal thread). Default: normal threads.
     #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
     session_rt_priority: Option<i32>,

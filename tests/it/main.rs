@@ -8,7 +8,6 @@ mod deploy;
 mod experiments;
 mod multirig;
 mod queue;
-mod realtime;
 mod robustness;
 mod server;
 mod streams;

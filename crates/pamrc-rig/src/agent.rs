@@ -51,6 +51,9 @@ pub struct AgentOptions {
     /// Realtime: threads that run the step clocks (rigs are dealt round robin); 0 = one per
     /// core.
     pub clock_threads: usize,
+    /// Realtime: SCHED_FIFO priority of the clock threads (1..=99), when permitted
+    /// ([`crate::rtsched`]); `None`: normal threads.
+    pub clock_rt_priority: Option<i32>,
 }
 
 impl Default for AgentOptions {
@@ -62,6 +65,7 @@ impl Default for AgentOptions {
             reset_supported: None,
             heartbeat: DEFAULT_HEARTBEAT,
             clock_threads: 0,
+            clock_rt_priority: None,
         }
     }
 }
@@ -361,7 +365,13 @@ impl RigAgent {
             .min(self.served.len());
             for t in 0..threads {
                 let group: Vec<_> = self.served.iter().skip(t).step_by(threads).cloned().collect();
-                self.spawn(format!("rig-clock-{t}"), move |stop| clock(group, &stop))?;
+                let priority = options.clock_rt_priority;
+                self.spawn(format!("rig-clock-{t}"), move |stop| {
+                    if let Some(p) = priority {
+                        crate::rtsched::raise_this_thread(p, &format!("rig clock {t}"));
+                    }
+                    clock(group, &stop)
+                })?;
             }
         }
         Ok(())

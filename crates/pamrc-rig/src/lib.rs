@@ -16,6 +16,8 @@
 //! - [`agent`]: [`agent::RigAgent`] serves local rigs over zenoh (lockstep or realtime).
 //! - [`remote`]: [`remote::RemoteRig`] drives a rig over zenoh behind the [`Rig`] trait.
 //! - [`discovery`]: list rigs alive, watch them appear and vanish.
+//! - [`rtsched`]: real-time scheduling and memory locking for the threads that keep a
+//!   realtime rig's time (the agent's clocks, a server's session threads).
 //!
 //! **Architecture invariant:** every zenoh key expression is built in [`topics`] and nowhere
 //! else (the access-control rules of [`acl`] included); payloads are the messages of
@@ -27,6 +29,7 @@ pub mod core;
 pub mod discovery;
 pub mod lease;
 pub mod remote;
+pub mod rtsched;
 pub mod session;
 pub mod topics;
 pub mod wire;

@@ -145,8 +145,8 @@ pub struct ServerConfig {
     /// `arm-i/flexor` and `arm-i/extensor`, spec 8), with the default arm parameters and
     /// `sim_params` for their muscles; lockstep only. Arm i gets seed sim_seed + sim_rigs + i.
     pub sim_arms: usize,
-    /// SCHED_FIFO priority of the session threads (`--session-rt-priority`, 1..=99; none:
-    /// normal threads). Refused without the right: the thread logs it and runs as normal.
+    /// SCHED_FIFO priority of the session threads and of the embedded realtime sim rigs'
+    /// clocks (`--session-rt-priority`, 1..=99; none: normal threads). Refused without the right: the thread logs it and runs as normal.
     pub session_rt_priority: Option<i32>,
 }
 
@@ -224,6 +224,7 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
         let options = AgentOptions {
             prefix: config.prefix.clone(),
             timing: config.sim_timing,
+            clock_rt_priority: config.session_rt_priority,
             ..AgentOptions::default()
         };
         Some(RigAgent::serve(&session, rigs, &options)?)

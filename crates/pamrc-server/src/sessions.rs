@@ -5,7 +5,6 @@
 
 pub mod changes;
 pub mod live;
-pub mod priority;
 pub mod timing;
 
 use std::collections::{BTreeMap, VecDeque};
@@ -398,7 +397,7 @@ impl SessionHub {
                     .name(format!("pamrc-session-{id}"))
                     .spawn(move || {
                         if let Some(p) = priority {
-                            priority::raise_this_thread(p, &actor.id);
+                            pamrc_rig::rtsched::raise_this_thread(p, &format!("session {}", actor.id));
                         }
                         actor.run(rx)
                     })

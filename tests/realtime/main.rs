@@ -1,16 +1,29 @@
 //! Realtime closed loop through a server: realtime twins in their own processes, a server
 //! session driving them with recording on and observers attached, the rigs' late steps and
 //! the server's control timing (issue 16, part 4).
+//!
+//! A test binary of its own: cargo runs test binaries one after another, so no other test
+//! competes with the rigs' clocks and the session thread for the cores during its 60 s. In
+//! `tests/it`, among 52 tests on 2 cores, it saw a late step (1 of 1,200; latency p99.9
+//! 9.9 ms) — the contention the benchmark's notes describe, not a defect of the loop.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::time::{Duration, Instant};
 
 use pamrc_client::{phase, signal, Client, SessionOptions, StepsOptions};
 use tokio_stream::StreamExt;
 
-use super::util::{pamrc, ServerProcess};
+#[path = "../it/util.rs"]
+#[allow(dead_code)]
+mod util;
+
+use util::{pamrc, ServerProcess};
 
 /// Deadline of one awaited stream item.
 const ITEM: Duration = Duration::from_secs(30);
+/// SCHED_FIFO priority of the session thread and of the rigs' clock threads.
+const RT_PRIORITY: &str = "50";
 /// How long the rigs take to appear on the server.
 const APPEAR: Duration = Duration::from_secs(30);
 
@@ -36,7 +49,10 @@ fn free_endpoint() -> String {
 #[test]
 fn two_realtime_rigs_in_their_own_processes_run_60_s_without_a_late_step() {
     let ep = free_endpoint();
-    let server = ServerProcess::start(&["--zenoh-listen", &ep]);
+    // Real-time priority for the session thread and the rigs' clocks (and the rigs' memory
+    // locked), as a lab runs a realtime loop; without the right (not root) they log that and
+    // run as normal threads.
+    let server = ServerProcess::start(&["--zenoh-listen", &ep, "--session-rt-priority", RT_PRIORITY]);
     // Each twin in its own process: their clocks are apart, only the wall clock's grid of
     // τ = 0.1 s (the default) makes them step together.
     let rigs: Vec<Child> = ["rt-a", "rt-b"]
@@ -45,6 +61,7 @@ fn two_realtime_rigs_in_their_own_processes_run_60_s_without_a_late_step() {
             Child(
                 pamrc()
                     .args(["rig", "sim", "--connect", &ep, "--id", id, "--mode", "realtime"])
+                    .args(["--rt-priority", RT_PRIORITY])
                     .stdin(std::process::Stdio::null())
                     .stdout(std::process::Stdio::null())
                     .spawn()
