@@ -150,10 +150,10 @@ async fn main() {
     let rigs: Vec<usize> = arg(&args, "--rigs").map_or(vec![1, 4], |s| list(&s));
     let rt_priority = arg(&args, "--rt-priority");
     println!(
-        "{minutes} min per configuration, {OBSERVERS} observers, recording on, session thread {}",
+        "{minutes} min per configuration, {OBSERVERS} observers, recording on, session thread and rig clocks {}",
         rt_priority
             .as_deref()
-            .map_or("normal".to_string(), |p| format!("SCHED_FIFO {p}"))
+            .map_or("normal".to_string(), |p| format!("SCHED_FIFO {p} (rigs' memory locked)"))
     );
     println!("| τ s | rigs | steps | latency p50 ms | p99 ms | p99.9 ms | max ms | late steps | start spread p50 ms | p99 ms | max ms | min steps an observer saw |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
