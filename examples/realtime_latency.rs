@@ -77,7 +77,12 @@ async fn measure(tau_s: f64, rigs: usize, minutes: f64, rt_priority: Option<&str
             Guard(child)
         })
         .collect();
-    let client = Client::connect(&format!("http://{addr}"), "bench").await.unwrap();
+    // A waiting Run lasts the whole phase: its deadline is the phase's length and a margin.
+    let phase_s = minutes * 60.0;
+    let client = Client::connect(&format!("http://{addr}"), "bench")
+        .await
+        .unwrap()
+        .with_timeouts(Duration::from_secs(30), Duration::from_secs_f64(phase_s * 1.5 + 60.0));
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let online = client.rigs().await.unwrap();
@@ -151,9 +156,9 @@ async fn main() {
     let rt_priority = arg(&args, "--rt-priority");
     println!(
         "{minutes} min per configuration, {OBSERVERS} observers, recording on, session thread and rig clocks {}",
-        rt_priority
-            .as_deref()
-            .map_or("normal".to_string(), |p| format!("SCHED_FIFO {p} (rigs' memory locked)"))
+        rt_priority.as_deref().map_or("normal".to_string(), |p| format!(
+            "SCHED_FIFO {p} (rigs' memory locked)"
+        ))
     );
     println!("| τ s | rigs | steps | latency p50 ms | p99 ms | p99.9 ms | max ms | late steps | start spread p50 ms | p99 ms | max ms | min steps an observer saw |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
