@@ -2,32 +2,10 @@
 //! and sensors per rig, NMSE per output — through a real server process, driven by the Rust
 //! client.
 
-use std::time::Duration;
-
 use pamrc_client::{phase, proto, signal, Client, SessionOptions, StepsOptions};
-use tokio_stream::StreamExt;
 use tonic::Code;
 
-use super::util::ServerProcess;
-
-/// Deadline of one awaited stream item in these tests.
-const ITEM: Duration = Duration::from_secs(30);
-
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap()
-}
-
-async fn next<T>(s: &mut tonic::Streaming<T>) -> T {
-    tokio::time::timeout(ITEM, s.next())
-        .await
-        .expect("a stream item in time")
-        .expect("stream open")
-        .expect("no error")
-}
+use super::util::{next, rt, ServerProcess};
 
 fn ramp(start_n: f64, stop_n: f64, step_n: f64, every_steps: u64) -> proto::LoadSchedule {
     proto::LoadSchedule {

@@ -7,26 +7,7 @@ use pamrc_client::{phase, proto, signal, Client, SessionOptions};
 use tokio_stream::StreamExt;
 use tonic::Code;
 
-use super::util::{experiment, run, ServerProcess};
-
-/// Deadline of one awaited stream item in these tests.
-const ITEM: Duration = Duration::from_secs(30);
-
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap()
-}
-
-async fn next<T>(s: &mut tonic::Streaming<T>) -> T {
-    tokio::time::timeout(ITEM, s.next())
-        .await
-        .expect("a stream item in time")
-        .expect("stream open")
-        .expect("no error")
-}
+use super::util::{experiment, next, rt, run, ServerProcess, ITEM};
 
 /// A session with a trained limit-cycle readout.
 async fn trained_session(client: &Client, rigs: &[&str]) -> pamrc_client::Session {

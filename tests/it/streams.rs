@@ -5,29 +5,9 @@
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use pamrc_client::{phase, proto, signal, Client, SessionOptions, StepsOptions};
-use tokio_stream::StreamExt;
 use tonic::Code;
 
-use super::util::ServerProcess;
-
-/// Deadline of one awaited stream item.
-const ITEM: Duration = Duration::from_secs(30);
-
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap()
-}
-
-async fn next<T>(s: &mut tonic::Streaming<T>) -> T {
-    tokio::time::timeout(ITEM, s.next())
-        .await
-        .expect("a stream item in time")
-        .expect("stream open")
-        .expect("no error")
-}
+use super::util::{next, rt, ServerProcess};
 
 fn now_ns() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64

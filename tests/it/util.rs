@@ -161,3 +161,26 @@ pub fn rss_bytes(pid: u32) -> u64 {
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
         .map_or(0, |kb| kb * 1024)
 }
+
+/// Deadline of one awaited stream item in the tests of a server process.
+pub const ITEM: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// The runtime the client side of a test runs on.
+pub fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+/// The next item of a stream within [`ITEM`]; panics if it is late, the stream ended or
+/// the item is an error.
+pub async fn next<T>(s: &mut tonic::Streaming<T>) -> T {
+    use tokio_stream::StreamExt;
+    tokio::time::timeout(ITEM, s.next())
+        .await
+        .expect("a stream item in time")
+        .expect("stream open")
+        .expect("no error")
+}
