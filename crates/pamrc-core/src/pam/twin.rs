@@ -236,7 +236,8 @@ impl PamTwin {
         Self::new("sim-0", PamParams::default(), seed).expect("default parameters are valid")
     }
 
-    fn describe(id: &str, p: &PamParams) -> RigInfo {
+    /// The rig description of a simulated muscle `id` with parameters `p` (lockstep).
+    pub(crate) fn describe(id: &str, p: &PamParams) -> RigInfo {
         RigInfo {
             id: id.to_string(),
             kind: RigKind::Simulated,

@@ -12,12 +12,9 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 use super::params::ArmParams;
 use super::twin::{ArmMuscle, ArmStepOut, ArmTwin, MUSCLES};
-use crate::pam::twin::{Sensor, SENSOR_COUNT};
+use crate::pam::twin::SENSOR_COUNT;
 use crate::pam::{PamError, PamTwin};
-use crate::rig::{
-    JointSamples, Rig, RigError, RigInfo, RigKind, RigReset, SensorInfo, StepCommand, StepFlags, StepSamples,
-    StepStart, TimingMode,
-};
+use crate::rig::{JointSamples, Rig, RigError, RigInfo, RigReset, StepCommand, StepFlags, StepSamples, StepStart};
 
 /// A validated command waiting for the arm's step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -150,19 +147,7 @@ impl ArmRig {
             let s = arm.lock();
             (s.id.clone(), s.arm.params().muscle.clone())
         };
-        let info = RigInfo {
-            id: format!("{id}/{}", muscle.name()),
-            kind: RigKind::Simulated,
-            sensors: Sensor::ALL
-                .iter()
-                .map(|s| SensorInfo::new(s.name(), s.unit()))
-                .collect(),
-            tau_s: p.tau_s,
-            subsamples: p.subsamples,
-            pressure_limits_mpa: [p.pressure_min_mpa, p.pressure_max_mpa],
-            load_limits_n: [p.load_min_n, p.load_max_n],
-            timing: TimingMode::Lockstep,
-        };
+        let info = PamTwin::describe(&format!("{id}/{}", muscle.name()), &p);
         Self {
             arm,
             muscle,

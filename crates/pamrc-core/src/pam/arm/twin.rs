@@ -79,22 +79,9 @@ impl ArmMuscle {
     }
 }
 
-/// Continuous state of one muscle of the arm (spec 1.1).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ArmMuscleState {
-    /// x = l − l_n, m.
-    pub displacement_m: f64,
-    /// v = ẋ, m s⁻¹.
-    pub velocity_m_per_s: f64,
-    /// Chamber gauge pressure p, MPa.
-    pub pressure_mpa: f64,
-    /// Load fluctuation ξ, N (spec Eq. 6).
-    pub load_fluctuation_n: f64,
-    /// Fast relaxed wall thickness d_f, mm.
-    pub fast_thickness_mm: f64,
-    /// Slow relaxed wall thickness d_s, mm.
-    pub slow_thickness_mm: f64,
-}
+/// Continuous state of one muscle of the arm (spec 1.1): a lone muscle's state, its
+/// displacement and velocity following the joint.
+pub type ArmMuscleState = crate::pam::twin::TwinState;
 
 /// Continuous state of the arm.
 #[derive(Debug, Clone, Copy, PartialEq)]
