@@ -133,12 +133,13 @@ async fn measure(tau_s: f64, rigs: usize, minutes: f64, rt_priority: Option<&str
     }
     let ms = |v: f64| v * 1e3;
     println!(
-        "| {tau_s} | {rigs} | {steps} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.3} | {:.3} | {:.3} | {} |",
+        "| {tau_s} | {rigs} | {steps} | {:.3} | {:.3} | {:.3} | {:.3} | {} ({}) | {:.3} | {:.3} | {:.3} | {} |",
         ms(c.latency_p50_s),
         ms(c.latency_p99_s),
         ms(c.latency_p999_s),
         ms(c.latency_max_s),
         c.late_steps,
+        c.late_steps_server,
         ms(c.start_spread_p50_s),
         ms(c.start_spread_p99_s),
         ms(c.start_spread_max_s),
@@ -160,7 +161,7 @@ async fn main() {
             "SCHED_FIFO {p} (rigs' memory locked)"
         ))
     );
-    println!("| τ s | rigs | steps | latency p50 ms | p99 ms | p99.9 ms | max ms | late steps | start spread p50 ms | p99 ms | max ms | min steps an observer saw |");
+    println!("| τ s | rigs | steps | latency p50 ms | p99 ms | p99.9 ms | max ms | late steps (server's) | start spread p50 ms | p99 ms | max ms | min steps an observer saw |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for &tau_s in &taus {
         for &k in &rigs {

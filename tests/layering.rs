@@ -73,6 +73,13 @@ fn pamrc_experiments_has_no_networking_dependency() {
 }
 
 #[test]
+fn pamrc_calibrate_has_no_networking_or_columnar_dependency() {
+    let names = closure("pamrc-calibrate", &[]);
+    assert_eq!(offenders(&names, NETWORK_AND_COLUMNAR), Vec::<String>::new());
+    assert!(names.contains("pamrc-core") && names.contains("argmin"));
+}
+
+#[test]
 fn pamrc_rig_speaks_zenoh_without_grpc() {
     let names = closure("pamrc-rig", &[]);
     assert!(names.contains("zenoh"), "the rig protocol runs on zenoh");

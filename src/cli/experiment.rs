@@ -1,4 +1,4 @@
-//! `pamrc experiment NAME --out DIR [--seed N] [--params F]`: runs one of the paper's
+//! `pamrc experiment NAME --out DIR [--seed N] [--params SET|F]`: runs one of the paper's
 //! experiments (or `all`) on the in-process twin and writes `results.json`, figures and
 //! `summary.md` into DIR.
 
@@ -24,9 +24,10 @@ pub struct ExperimentArgs {
     /// Master seed of inputs, ESN weights and rig noise.
     #[arg(long, default_value_t = 7)]
     seed: u64,
-    /// Twin parameters (JSON; omitted fields keep the spec's defaults). In-process twin only.
+    /// Twin parameters: a named set (`paper-v1`, `paper-v2` the default; `pamrc params
+    /// --list`) or a JSON file laid over one. In-process twin only.
     #[arg(long)]
-    params: Option<PathBuf>,
+    params: Option<String>,
     /// Which rig: `sim` (an in-process twin per run) or `zenoh:ID` (a rig over zenoh).
     #[arg(long, default_value = "sim")]
     rig: String,
@@ -47,6 +48,42 @@ pub struct ExperimentArgs {
     /// CA certificate (PEM) of a TLS `--server` (default: the file PAMRC_CA_CERT names).
     #[arg(long, value_name = "PEM")]
     ca_cert: Option<PathBuf>,
+    /// With `all`: seeds the fidelity figures (Table 1, Fig. 2D, Fig. 7's switches) are
+    /// reported over, median and range; their experiments rerun at each seed other than
+    /// --seed (into OUT/seeds/seedN/). `none`: --seed alone.
+    #[arg(long, value_name = "SEEDS", default_value = "7,8,9,10,11", value_parser = parse_seeds)]
+    range_seeds: Seeds,
+}
+
+/// A list of seeds (`7,8,9`, `7-11`, or `none`).
+#[derive(Debug, Clone)]
+struct Seeds(Vec<u64>);
+
+fn parse_seeds(s: &str) -> Result<Seeds, String> {
+    if s.trim() == "none" {
+        return Ok(Seeds(Vec::new()));
+    }
+    let mut out = Vec::new();
+    for part in s.split(',') {
+        let part = part.trim();
+        let bad = || format!("`{part}` is not a seed or a range like 7-11");
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b): (u64, u64) = (
+                    a.trim().parse().map_err(|_| bad())?,
+                    b.trim().parse().map_err(|_| bad())?,
+                );
+                if b < a || b - a > 100 {
+                    return Err(format!("range {part}: give a low-high range of at most 100 seeds"));
+                }
+                out.extend(a..=b);
+            }
+            None => out.push(part.parse().map_err(|_| bad())?),
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    Ok(Seeds(out))
 }
 
 /// How long `--rig zenoh:ID` waits for the rig to answer.
@@ -129,7 +166,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         );
     }
     let params = match &args.params {
-        Some(path) => PamParams::from_json_file(path)?,
+        Some(path) => PamParams::load(path)?,
         None => PamParams::default(),
     };
     let bars = Bars { bar: Mutex::new(None) };
@@ -167,7 +204,11 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         server: target.as_ref().map(|t| t as &dyn ClosedLoopRunner),
     };
     let started = std::time::Instant::now();
-    experiments::run(&args.name, &ctx, &args.out).with_context(|| format!("experiment {}", args.name))?;
+    // The seeds' range reruns experiments: only on the in-process twin (a rig elsewhere is
+    // one rig, its time is booked).
+    let range: &[u64] = if in_process { &args.range_seeds.0 } else { &[] };
+    experiments::run_with_seeds(&args.name, &ctx, &args.out, range)
+        .with_context(|| format!("experiment {}", args.name))?;
     bars.finish();
     super::print_stdout(&format!(
         "{} done in {:.1} s: {}",

@@ -105,7 +105,7 @@ fn parse_range(s: &str) -> Result<Range, String> {
     Ok(Range { low, high })
 }
 
-fn read_npy(path: &Path, flag: &str) -> anyhow::Result<Npy> {
+pub(super) fn read_npy(path: &Path, flag: &str) -> anyhow::Result<Npy> {
     let file = File::open(path).with_context(|| format!("cannot open {flag} {}", path.display()))?;
     let available = file
         .metadata()

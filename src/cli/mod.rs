@@ -2,6 +2,7 @@
 //! its `run`; errors surface as one line on stderr and a non-zero exit code.
 
 mod audit;
+mod calibrate;
 mod certs;
 mod config;
 mod demo;
@@ -13,6 +14,7 @@ mod net;
 mod npy;
 mod params;
 mod queue;
+mod recording_input;
 mod remote;
 mod rig;
 mod router;
@@ -52,8 +54,10 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Run one of the paper's experiments (or `all`) and write results.json, figures and summary.md.
     Experiment(experiment::ExperimentArgs),
-    /// Print the twin's parameters as JSON (defaults, or a file merged over them).
+    /// Print the twin's parameters as JSON (a named set, or a file laid over one); --list the sets.
     Params(params::ParamsArgs),
+    /// Fit twin parameters to a rig's recording (Parquet, CSV, .npy) or to the paper's open-loop figures.
+    Calibrate(calibrate::CalibrateArgs),
     /// Information processing capacity of recorded states (.npy) driven by a recorded input.
     Ipc(ipc::IpcArgs),
     /// The gRPC server over the rigs on zenoh (`--sim N`: N simulated rigs in process).
@@ -110,6 +114,7 @@ pub fn main() -> ExitCode {
         Command::Demo(args) => demo::run(args),
         Command::Experiment(args) => experiment::run(args),
         Command::Params(args) => params::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
         Command::Ipc(args) => ipc::run(args),
         Command::Serve(args) => serve::run(args),
         Command::Rig(args) => rig::run(args),

@@ -3,7 +3,7 @@
 //! antagonistic`, an arm of two muscles on one joint instead (rigs `ID/flexor`,
 //! `ID/extensor`, stepped together on one clock, spec 8).
 
-use std::path::PathBuf;
+use std::path::Path;
 use std::time::Duration;
 
 use super::logging::{LogArgs, LogFormat};
@@ -65,10 +65,11 @@ struct SimArgs {
     /// Master seed of the twin's noise streams (rig i of --count gets seed + i).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Twin parameters (JSON, see `pamrc params`); omitted fields keep their defaults. With
-    /// --arm: the arm's parameters (pulley, joint, tendons, and `muscle`: the twin's).
+    /// Twin parameters: a named set (`pamrc params --list`) or a JSON file laid over one.
+    /// With --arm: a JSON file of the arm's parameters (pulley, joint, tendons, and `muscle`:
+    /// the twin's, laid over the default set).
     #[arg(long)]
-    params: Option<PathBuf>,
+    params: Option<String>,
     /// Serve an arm instead of lone muscles: its muscles are the rigs ID/flexor and
     /// ID/extensor (with --count N: arms ID-0 .. ID-{N-1}). Lockstep only so far.
     #[arg(long, value_enum)]
@@ -129,14 +130,14 @@ fn run_sim(args: SimArgs) -> anyhow::Result<()> {
         match args.arm {
             None => {
                 let params = match &args.params {
-                    Some(path) => PamParams::from_json_file(path)?,
+                    Some(name_or_path) => PamParams::load(name_or_path)?,
                     None => PamParams::default(),
                 };
                 rigs.push(Box::new(PamTwin::new(name, params, seed)?));
             }
             Some(ArmKind::Antagonistic) => {
                 let params = match &args.params {
-                    Some(path) => ArmParams::from_json_file(path)?,
+                    Some(path) => ArmParams::from_json_file(Path::new(path))?,
                     None => ArmParams::default(),
                 };
                 for muscle in arm::antagonistic(name, params, seed)? {

@@ -42,9 +42,9 @@ pub struct ServeArgs {
     /// Timing of the embedded rigs.
     #[arg(long, value_enum, default_value_t = SimMode::Lockstep)]
     sim_mode: SimMode,
-    /// Twin parameters of the embedded rigs (JSON).
+    /// Twin parameters of the embedded rigs: a named set (see `pamrc params`) or a JSON file.
     #[arg(long)]
-    params: Option<PathBuf>,
+    params: Option<String>,
     /// zenoh endpoint to listen on (rigs in other processes connect here).
     #[arg(long = "zenoh-listen", value_name = "ENDPOINT")]
     zenoh_listen: Vec<String>,
@@ -269,7 +269,7 @@ enum SimMode {
 /// The server configuration of `args`.
 pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
     let sim_params = match &args.params {
-        Some(p) => PamParams::from_json_file(p)?,
+        Some(p) => PamParams::load(p)?,
         None => PamParams::default(),
     };
     let tls = match (&args.tls_cert, &args.tls_key) {

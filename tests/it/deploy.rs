@@ -18,7 +18,9 @@ fn serve_flags() -> Vec<String> {
     let out = run(&["serve", "--help"]);
     assert!(out.status.success());
     let help = String::from_utf8_lossy(&out.stdout);
-    let re = regex::Regex::new(r"--([a-z0-9][a-z0-9-]*)").unwrap();
+    // The flags clap lists, one per line (`  -x, --flag <V>` or `      --flag`); not a
+    // `--word` that a flag's help text happens to mention.
+    let re = regex::Regex::new(r"(?m)^\s+(?:-[A-Za-z0-9], )?--([a-z0-9][a-z0-9-]*)").unwrap();
     let mut flags: Vec<String> = re
         .captures_iter(&help)
         .map(|c| c[1].to_string())

@@ -3,6 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod access;
+mod calibrate;
 mod cli_errors;
 mod deploy;
 mod experiments;

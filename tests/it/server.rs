@@ -62,6 +62,41 @@ fn experiment_a_through_a_server_process_matches_in_process() {
         );
     }
     assert!(remote.path().join("recording.parquet").exists());
+    // Analysis.Bifurcation of the server's recording classifies each load window with the
+    // experiments' classifier: the same regimes and the same switching load.
+    let diagram = rt().block_on(async {
+        let client = Client::connect(&server.url(), "analyst").await.unwrap();
+        let recordings = client.recordings().await.unwrap();
+        assert_eq!(recordings.len(), 1, "the experiment recorded one session");
+        client
+            .bifurcation(proto::BifurcationRequest {
+                recording_id: recordings[0].recording_id.clone(),
+                kind: proto::BifurcationKind::Extrema as i32,
+                discard_steps: pamrc_experiments::bifurcation_closed::DISCARD as u64,
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+    });
+    let regimes: Vec<String> = diagram.loads.iter().map(|l| l.regime.clone()).collect();
+    let loads: Vec<f64> = diagram.loads.iter().map(|l| l.load_n).collect();
+    assert_eq!(
+        serde_json::json!(loads),
+        a["loads_n"],
+        "one window per load of the sweep"
+    );
+    let expected: Vec<String> = a["regime"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(regimes, expected, "the server's regime of each window");
+    assert_eq!(serde_json::json!(diagram.switch_load_n), a["switch_load_n"]);
+    assert!(diagram
+        .loads
+        .iter()
+        .all(|l| l.amplitude_mpa >= 0.0 && l.spectral_concentration <= 1.0 + 1e-12));
 }
 
 #[test]

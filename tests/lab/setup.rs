@@ -275,9 +275,9 @@ pub fn in_process(name: &str, out: &Path) -> Value {
 }
 
 /// Keys of `results.json` that name where and how long a run was, not what it found: the
-/// wall time, the rig's label, and the in-process twin's parameters (a remote rig has its
-/// own).
-pub const CIRCUMSTANCES: [&str; 3] = ["elapsed_s", "rig", "params"];
+/// wall time, the rig's label, and the in-process twin's parameters and their named set (a
+/// remote rig has its own, which the client does not know).
+pub const CIRCUMSTANCES: [&str; 4] = ["elapsed_s", "rig", "params", "params_set"];
 
 /// Asserts that two `results.json` are equal but for [`CIRCUMSTANCES`] (every number bit
 /// for bit, as JSON keeps them).

@@ -90,6 +90,10 @@ test('a protocol from the Python client shows on its session page, and the diagr
     assert.deepEqual(w.extrema.values, b.values, `values at ${b.load_n} N`);
     assert.equal(w.extrema.regime, b.regime, `regime at ${b.load_n} N`);
     assert.equal(w.extrema.dominant_period_s, b.dominant_period_s, `dominant period at ${b.load_n} N`);
+    // The attractor, by the one classifier (pamrc_core::reservoir::regime, issue 17).
+    assert.equal(w.extrema.period_s, b.period_s, `attractor period at ${b.load_n} N`);
+    assert.equal(w.extrema.amplitude_mpa, b.amplitude_mpa, `amplitude at ${b.load_n} N`);
+    assert.equal(w.extrema.rides_clamp, b.rides_clamp, `clamp at ${b.load_n} N`);
   }
   // What the page drew: the five columns' points, plus the open window's if any.
   const drawn = await page.evaluate(() => window.__pamrc.diagram.windows.slice(0, 5).reduce((a, w) => a + w.extrema.values.length, 0));
@@ -161,7 +165,11 @@ test('a paused tab and a client that stops reading for 60 s skip steps, are told
   await until('frames on the raw client', () => stalled.state.frames.length > 5, 10_000);
   const seenBefore = stalled.state.frames.length;
   stalled.pause();
+  // The pause takes effect at the page's next statement (its next event, within a frame).
+  let pausedAt = null;
+  cdp.once('Debugger.paused', () => { pausedAt = performance.now(); });
   await cdp.send('Debugger.pause');
+  await until('the tab to stop in the debugger', () => pausedAt !== null, 10_000, 20);
   const during = await rates(STALL_MS);
   stalled.resume();
   await cdp.send('Debugger.resume');
@@ -171,6 +179,8 @@ test('a paused tab and a client that stops reading for 60 s skip steps, are told
   await until('the raw client to hear of its skipped steps', () => stalled.state.frames.slice(seenBefore).some((f) => f.skipped > 0), 20_000);
   const told = stalled.state.frames.slice(seenBefore).find((f) => f.skipped > 0);
   await page.waitForFunction(() => window.__pamrc.skippedTotal > 0, null, { timeout: 20_000 });
+  // ... and it shows the present again, not the minute its browser had buffered.
+  await page.waitForFunction(() => window.__pamrc.lagMs < 1000, null, { timeout: 20_000 });
   const st = await pageState(page);
   const note = await page.textContent('#skip-note');
   await page.screenshot({ path: join(OUT, 'session-after-stall.png'), fullPage: true });
@@ -188,12 +198,37 @@ test('a paused tab and a client that stops reading for 60 s skip steps, are told
   const fmt = (w) => `${mean(w, 'measured').toFixed(0)} (control ${mean(w, 'control').toFixed(0)}; ratio per ${SLICE_MS / 1000} s slice ${ratios(w).map((x) => x.toFixed(3)).join(' ')})`;
   console.log(`steps/s: ${fmt(before)} before, ${fmt(during)} during the ${STALL_MS / 1000} s stall, ${fmt(afterStall)} after`);
   console.log(`median steps/s ratio during the stall against before and after: ${(100 * change).toFixed(2)} % (unnormalized means ${(100 * raw).toFixed(2)} %)`);
-  console.log(`raw client: told it skipped ${told.skipped} steps; paused tab: told it skipped ${st.skippedTotal}; healthy client skipped ${healthy.state.frames.at(-1).skippedTotal}`);
+  console.log(`raw client: told it skipped ${told.skipped} steps; paused tab: told it skipped ${st.skippedTotal} (rejoined the present ${st.resyncs} times, now ${st.lagMs} ms behind); healthy client skipped ${healthy.state.frames.at(-1).skippedTotal}`);
   assert.ok(told.skipped > 1000, `the stalled client missed ${told.skipped} steps`);
   assert.match(note, /skipped [\d,]+ steps/);
+  assert.ok(st.resyncs >= 1, 'the tab, a minute behind, dropped its backlog and rejoined the present');
   assert.ok(Math.abs(change) <= 0.05, `steps/s changed by ${(100 * change).toFixed(2)} % during the stall`);
   await page.close();
   for (const c of [healthy, healthyControl, stalled]) c.close();
+
+  // A client that comes back says the last step it has (Last-Event-ID, as a browser's
+  // EventSource does by itself; ?since= as the page does when it drops a backlog): it gets
+  // only the steps after it, every one of them either delivered or counted as skipped.
+  const events = `/api/sessions/${session}/events`;
+  const lastSeen = healthy.state.frames.at(-1);
+  assert.equal(lastSeen.id, String(lastSeen.last), "a frame's id is its last step");
+  assert.equal(lastSeen.lastN, lastSeen.last, "and so is its last_n, from which the page resumes");
+  await sleep(1_000);
+  const back = sseClient(server.http, events, { headers: { 'Last-Event-ID': lastSeen.id } });
+  const fromStart = sseClient(server.http, `${events}?since=0`);
+  await until('frames on the clients that came back', () => back.state.frames.length > 10 && fromStart.state.frames.length > 0, 10_000);
+  back.close();
+  fromStart.close();
+  const f = back.state.frames;
+  assert.ok(f[0].first > lastSeen.last, `resumed at step ${f[0].first}, after ${lastSeen.last}`);
+  const accounted = f.reduce((a, x) => a + (x.last - x.first + 1) + x.skipped, 0);
+  assert.equal(accounted, f.at(-1).last - lastSeen.last, 'every step after the last one seen is delivered or counted as skipped, once');
+  assert.equal(fromStart.state.frames[0].skipped, fromStart.state.frames[0].first - 1, 'told exactly the steps before the recent frames');
+  for (const q of ['since=yesterday', 'from=3']) {
+    const bad = await fetch(`${server.http}${events}?${q}`);
+    assert.equal(bad.status, 400, q);
+    assert.match((await bad.json()).error, /step number|takes only since=/, q);
+  }
   drive('stop', server.grpc, control);
 
   // The controls: a request without the page's token, or from another origin, is refused;

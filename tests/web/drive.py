@@ -95,9 +95,14 @@ def bifurcation(target: str, recording: str) -> None:
                     "values": [float(v) for v in x.values],
                     "regime": x.regime,
                     "dominant_period_s": x.dominant_period_s,
+                    "period_s": x.period_s,
+                    "amplitude_mpa": x.amplitude_mpa,
+                    "rides_clamp": x.rides_clamp,
                 }
                 for x in b.loads
-            ]
+            ],
+            switch_load_n=b.switch_load_n,
+            switch_change=b.switch_change,
         )
 
 

@@ -138,13 +138,14 @@ export async function browser() {
  * bytes and parses `steps` events; `pause()` stops reading the socket entirely (the kernel
  * buffers fill, then the server's), `resume()` reads on.
  */
-export function sseClient(httpUrl, path, { onEvent } = {}) {
+export function sseClient(httpUrl, path, { onEvent, headers = {} } = {}) {
   const u = new URL(httpUrl);
   const sock = net.createConnection({ host: u.hostname, port: Number(u.port) });
   const state = { bytes: 0, events: 0, frames: [], headers: null, buf: '', sock, closed: false };
   sock.setNoDelay(true);
   sock.on('connect', () => {
-    sock.write(`GET ${path} HTTP/1.1\r\nHost: ${u.host}\r\nAccept: text/event-stream\r\nConnection: keep-alive\r\n\r\n`);
+    const extra = Object.entries(headers).map(([k, v]) => `${k}: ${v}\r\n`).join('');
+    sock.write(`GET ${path} HTTP/1.1\r\nHost: ${u.host}\r\nAccept: text/event-stream\r\nConnection: keep-alive\r\n${extra}\r\n`);
   });
   let raw = Buffer.alloc(0); // undecoded transfer-encoding bytes
   let chunked = false;
@@ -178,9 +179,11 @@ export function sseClient(httpUrl, path, { onEvent } = {}) {
       const block = state.buf.slice(0, k);
       state.buf = state.buf.slice(k + 2);
       let event = 'message';
+      let id = null;
       const data = [];
       for (const line of block.split('\n')) {
         if (line.startsWith('event:')) event = line.slice(6).trim();
+        else if (line.startsWith('id:')) id = line.slice(3).trim();
         else if (line.startsWith('data:')) data.push(line.slice(5).replace(/^ /, ''));
       }
       if (!data.length) continue;
@@ -188,7 +191,7 @@ export function sseClient(httpUrl, path, { onEvent } = {}) {
       const v = JSON.parse(data.join('\n'));
       if (onEvent) onEvent(event, v, recvNs);
       if (event === 'steps' || event === 'samples') {
-        state.frames.push({ recvNs, skipped: v.skipped, skippedTotal: v.skipped_total, first: v.frame.first_n, last: v.frame.last_n, t0: BigInt(v.frame.t0_ns || 0) });
+        state.frames.push({ recvNs, id, skipped: v.skipped, skippedTotal: v.skipped_total, lastN: v.last_n, first: v.frame.first_n, last: v.frame.last_n, t0: BigInt(v.frame.t0_ns || 0) });
       }
     }
   });

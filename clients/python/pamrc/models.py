@@ -996,9 +996,20 @@ class LoadBranch:
 
     load_n: float
     values: FloatArray
-    #: "static", "periodic:K" or "chaotic" (EXTREMA / VALUES).
+    #: "static", "periodic:K" or "chaotic" (EXTREMA / VALUES), by the server's regime
+    #: classifier (``pamrc_core::reservoir::regime``).
     regime: str
     dominant_period_s: Optional[float]
+    #: The classifier's period of the window, in steps and seconds (None when static).
+    period_steps: Optional[float] = None
+    period_s: Optional[float] = None
+    #: Half the 5–95 % spread of u_n, MPa.
+    amplitude_mpa: float = 0.0
+    #: Whether u_n rides the clamp, and the share of steps on the clamp.
+    rides_clamp: bool = False
+    clamp_share: float = 0.0
+    #: Share of the spectral power at the fundamental and its harmonics.
+    spectral_concentration: float = 0.0
 
     @classmethod
     def from_proto(cls, m: pb.LoadBranches) -> LoadBranch:
@@ -1008,6 +1019,12 @@ class LoadBranch:
             values=_array(m.values),
             regime=m.regime,
             dominant_period_s=m.dominant_period_s if m.HasField("dominant_period_s") else None,
+            period_steps=m.period_steps if m.HasField("period_steps") else None,
+            period_s=m.period_s if m.HasField("period_s") else None,
+            amplitude_mpa=m.amplitude_mpa,
+            rides_clamp=m.rides_clamp,
+            clamp_share=m.clamp_share,
+            spectral_concentration=m.spectral_concentration,
         )
 
 
@@ -1016,6 +1033,10 @@ class Bifurcation:
     """A bifurcation diagram: values per load (``pamrc.v1.BifurcationResponse``)."""
 
     loads: Tuple[LoadBranch, ...]
+    #: EXTREMA / VALUES: the first load whose attractor differs from the first window's
+    #: (kind, branches, period, amplitude or clamp riding), and which attribute changed.
+    switch_load_n: Optional[float] = None
+    switch_change: str = ""
 
     def __iter__(self) -> Any:
         return iter(self.loads)
@@ -1051,7 +1072,11 @@ class Bifurcation:
     @classmethod
     def from_proto(cls, m: pb.BifurcationResponse) -> Bifurcation:
         """From ``pamrc.v1.BifurcationResponse``."""
-        return cls(tuple(LoadBranch.from_proto(b) for b in m.loads))
+        return cls(
+            tuple(LoadBranch.from_proto(b) for b in m.loads),
+            switch_load_n=m.switch_load_n if m.HasField("switch_load_n") else None,
+            switch_change=m.switch_change,
+        )
 
 
 @dataclass(frozen=True)

@@ -42,8 +42,12 @@ def test_steps_from_a_recorded_step_replay_then_go_live_without_gap(client, rig_
     s = client.create_session(rig_ids[0], reset_seed=1, record=True)
     try:
         s.washout(Uniform(0.0, 0.5, seed=2), 2000)
+        # The phase runs long (~15 s of a lockstep twin) so that the replay meets the live
+        # steps however late its first read of the recording comes on a loaded machine;
+        # the stream is read until it has (the recorder flushes every second, so a read
+        # that starts a second late finds ~14,000 more steps on disk).
         with s.steps(from_step=500, include_state=True, idle_timeout_s=STREAM_IDLE_S) as steps:
-            s.run([Phase.washout(20_000, Uniform(0.0, 0.5, seed=3))], wait=False)
+            s.run([Phase.washout(200_000, Uniform(0.0, 0.5, seed=3))], wait=False)
             n = 500
             live = 0
             for e in steps:
@@ -56,9 +60,9 @@ def test_steps_from_a_recorded_step_replay_then_go_live_without_gap(client, rig_
                     live += 1
                     assert abs(time.time_ns() - e.server_time_unix_ns) < 10e9
                 n += 1
-                if n == 12_000:
+                if live == 1000 or n == 202_000:
                     break
-        assert live > 0, "the replay met the live steps"
+        assert live > 0, f"the replay met the live steps (read to step {n})"
     finally:
         s.stop()
         s.delete()

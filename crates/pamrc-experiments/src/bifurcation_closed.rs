@@ -16,7 +16,7 @@ use super::plot::{self, Panel, Series};
 use super::protocol::{self, ClosedLoopSettings, ForcedBlock};
 use super::{Context, ExperimentError, Outcome, Staging};
 use pamrc_core::reservoir::metrics::{delay_coordinates, local_extrema, welch};
-use pamrc_core::reservoir::regime::{classify_map, classify_oscillation};
+use pamrc_core::reservoir::regime::{self, Attractor, Regime};
 use pamrc_core::reservoir::{Drive, RidgeData, Signal};
 
 /// Steps per load window [P].
@@ -168,39 +168,55 @@ pub fn analyse(st: &Staging, p: Protocol, u: &[f64], lambda: f64, n_train: u64) 
         )));
     }
     let mut branches = Vec::with_capacity(sweep.len());
-    let mut regimes = Vec::with_capacity(sweep.len());
+    let mut attractors: Vec<Attractor> = Vec::with_capacity(sweep.len());
     let mut periods = Vec::with_capacity(sweep.len());
     for w in 0..sweep.len() {
         let kept = &u[w * WINDOW + DISCARD..(w + 1) * WINDOW];
+        attractors.push(regime::classify(kept, tau));
         if p.is_map() {
             let last = &kept[kept.len() - MAP_LAST..];
             branches.push(last.to_vec());
-            regimes.push(classify_map(last));
             periods.push(None);
         } else {
             let (mx, mn) = local_extrema(kept);
             branches.push(mx.into_iter().chain(mn).collect::<Vec<f64>>());
-            regimes.push(classify_oscillation(kept));
             periods.push(welch(kept, tau).dominant_period_s());
         }
     }
+    let regimes: Vec<Regime> = attractors.iter().map(|a| a.regime).collect();
     let trained_regime = regimes[0];
-    let switch = regimes.iter().position(|r| *r != trained_regime).map(|i| sweep[i]);
+    // The switch (issue 17): the first load whose attractor differs from the trained load's
+    // in kind, branches, period, amplitude or clamp riding; and, for comparison, the first
+    // load whose label alone differs.
+    let change = regime::first_change(&attractors);
+    let switch = change.map(|(i, _)| sweep[i]);
+    let switch_reason =
+        change.map(|(i, c)| format!("{c}: {} → {}", attractors[0].describe(), attractors[i].describe()));
+    let label_switch = regimes.iter().position(|r| *r != trained_regime).map(|i| sweep[i]);
 
     figures(st, p, &sweep, &branches, &periods, u, tau)?;
 
     let mut summary = vec![
         Comparison::new(
-            "regime at the trained load (100 N)",
-            trained_regime.to_string(),
+            "attractor at the trained load (100 N)",
+            attractors[0].describe(),
             "as trained",
             "",
         ),
         Comparison::new(
-            "first load with another regime (N)",
+            "first load whose attractor differs (N)",
             fmt(switch, 0),
             p.paper_switch(),
-            "fidelity target, reported",
+            &format!(
+                "fidelity target ±15 N; {}",
+                switch_reason.as_deref().unwrap_or("no change up to 250 N")
+            ),
+        ),
+        Comparison::new(
+            "first load with another regime label (N)",
+            fmt(label_switch, 0),
+            p.paper_switch(),
+            "label only (static / periodic:K / chaotic)",
         ),
     ];
     let mut extra = json!(null);
@@ -230,14 +246,36 @@ pub fn analyse(st: &Staging, p: Protocol, u: &[f64], lambda: f64, n_train: u64) 
             "≈ 1 (linear interpolation)",
             "fidelity target",
         ));
-        extra = json!({ "period_vs_load_linear_r2": r2 });
+        let mono = monotonicity(&pts);
+        summary.push(Comparison::new(
+            "period rises monotonically over 100–250 N",
+            format!(
+                "{} ({} drops > {:.0}% between neighbouring loads; Spearman ρ {})",
+                if mono.monotonic { "yes" } else { "no" },
+                mono.drops,
+                100.0 * MONOTONE_SLACK,
+                fmt(mono.spearman, 2)
+            ),
+            "yes (1.2 → 2.4 s)",
+            "fidelity target",
+        ));
+        extra = json!({
+            "period_vs_load_linear_r2": r2,
+            "monotonic": mono.monotonic,
+            "drops": mono.drops,
+            "spearman_rho": mono.spearman,
+        });
     }
     let results = json!({
         "loads_n": sweep,
         "branches": branches,
         "regime": regimes,
+        "attractors": attractors,
         "dominant_period_s": if p.is_map() { json!(null) } else { json!(periods) },
         "switch_load_n": switch,
+        "switch_change": change.map(|(_, c)| c),
+        "switch_reason": switch_reason,
+        "label_switch_load_n": label_switch,
         "trained_regime": trained_regime,
         "interpolation": extra,
         "training": { "lambda": lambda, "n_train": n_train },
@@ -255,6 +293,60 @@ pub fn analyse(st: &Staging, p: Protocol, u: &[f64], lambda: f64, n_train: u64) 
         summary,
         notes: String::new(),
     })
+}
+
+/// A period may fall by this fraction between neighbouring loads and still count as
+/// rising monotonically (the window-to-window scatter of the twin's closed-loop period).
+pub const MONOTONE_SLACK: f64 = 0.05;
+
+/// How monotonically the period rises with the load.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Monotonicity {
+    /// No drop beyond [`MONOTONE_SLACK`] between neighbouring loads, and the last period
+    /// above the first.
+    pub monotonic: bool,
+    /// Drops beyond the slack.
+    pub drops: usize,
+    /// Spearman rank correlation of period and load.
+    pub spearman: Option<f64>,
+}
+
+/// [`Monotonicity`] of (load, period) points in load order.
+pub fn monotonicity(pts: &[(f64, f64)]) -> Monotonicity {
+    let drops = pts
+        .windows(2)
+        .filter(|w| w[1].1 < w[0].1 * (1.0 - MONOTONE_SLACK))
+        .count();
+    let rises = match (pts.first(), pts.last()) {
+        (Some(a), Some(b)) => b.1 > a.1,
+        _ => false,
+    };
+    let ranks = |v: Vec<f64>| -> Vec<f64> {
+        let mut idx: Vec<usize> = (0..v.len()).collect();
+        idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+        let mut r = vec![0.0; v.len()];
+        for (rank, &i) in idx.iter().enumerate() {
+            r[i] = rank as f64;
+        }
+        r
+    };
+    let rx = ranks(pts.iter().map(|p| p.0).collect());
+    let ry = ranks(pts.iter().map(|p| p.1).collect());
+    let pairs: Vec<(f64, f64)> = rx.into_iter().zip(ry).collect();
+    let spearman = linear_r2(&pairs).map(|r2| {
+        let n = pairs.len() as f64;
+        let (mx, my) = (
+            pairs.iter().map(|p| p.0).sum::<f64>() / n,
+            pairs.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let sign = pairs.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>().signum();
+        sign * r2.sqrt()
+    });
+    Monotonicity {
+        monotonic: drops == 0 && rises && pts.len() >= 2,
+        drops,
+        spearman,
+    }
 }
 
 /// Coefficient of determination of a least-squares line through `pts`.
@@ -338,4 +430,28 @@ fn figures(
     }
     plot::render(&st.path("bifurcation.png"), &panels, 1, (1100, 420))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn monotonicity_allows_scatter_not_drops() {
+        let rising: Vec<(f64, f64)> = (0..31)
+            .map(|i| (100.0 + 5.0 * i as f64, 1.2 + 0.04 * i as f64))
+            .collect();
+        let m = monotonicity(&rising);
+        assert!(m.monotonic && m.drops == 0);
+        assert!((m.spearman.unwrap() - 1.0).abs() < 1e-12);
+        let mut scatter = rising.clone();
+        scatter[10].1 -= 0.03; // 2% below its neighbour: within the slack
+        assert!(monotonicity(&scatter).monotonic);
+        let mut jump = rising.clone();
+        jump[20].1 = 1.0;
+        let m = monotonicity(&jump);
+        assert!(!m.monotonic && m.drops == 1);
+        let flat: Vec<(f64, f64)> = (0..31).map(|i| (100.0 + 5.0 * i as f64, 1.2)).collect();
+        assert!(!monotonicity(&flat).monotonic, "a flat period does not rise");
+    }
 }

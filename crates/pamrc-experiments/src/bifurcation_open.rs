@@ -73,8 +73,46 @@ pub fn branch_count(minima: usize, periods: f64) -> usize {
     (minima as f64 / periods).round() as usize
 }
 
-/// Runs the experiment.
-pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
+/// What one sweep measured.
+#[derive(Debug, Clone)]
+pub struct Measured {
+    /// The settings of the sweep.
+    pub settings: Settings,
+    /// Loads, N.
+    pub loads: Vec<f64>,
+    /// Per-load kept samples.
+    blocks: Vec<LoadBlock>,
+    /// Sub-samples per step.
+    subsamples: usize,
+    /// Minimum values per load, Ω.
+    pub minima_ohm: Vec<Vec<f64>>,
+    /// Minima per input period, per load.
+    pub minima_per_period: Vec<f64>,
+    /// Branches per load ([`branch_count`]).
+    pub branch_count: Vec<usize>,
+    /// First load with two branches, N.
+    pub split_load_n: Option<f64>,
+    /// First load after the split back to one branch, N.
+    pub merge_load_n: Option<f64>,
+}
+
+impl Measured {
+    /// Split and merge loads located between the grid's loads: where the minima per period
+    /// cross 1.5 (the rounding boundary of [`branch_count`]) upward and then downward,
+    /// linearly interpolated. A continuous measure of Fig. 2D's bifurcation points for a
+    /// calibration, whose objective the 5 N grid would make piecewise constant.
+    pub fn interpolated_split_merge_n(&self) -> (Option<f64>, Option<f64>) {
+        let m = &self.minima_per_period;
+        let f = &self.loads;
+        let cross = |i: usize| f[i] + (1.5 - m[i]) / (m[i + 1] - m[i]) * (f[i + 1] - f[i]);
+        let up = (0..m.len().saturating_sub(1)).find(|&i| m[i] < 1.5 && m[i + 1] >= 1.5);
+        let down = up.and_then(|u| (u + 1..m.len() - 1).find(|&i| m[i] >= 1.5 && m[i + 1] < 1.5));
+        (up.map(cross), down.map(cross))
+    }
+}
+
+/// Runs the sweep of [`Settings::default`] and finds the minima (no figures).
+pub fn measure(ctx: &Context<'_>) -> Result<Measured, ExperimentError> {
     let s = Settings::default();
     let loads = loads(s.load_start_n, s.load_stop_n, s.load_step_n);
     let total = loads.len() * s.steps_per_load;
@@ -144,6 +182,32 @@ pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> 
     let split_load_n = split.map(|i| loads[i]);
     let merge_load_n = merge.map(|i| loads[i]);
 
+    Ok(Measured {
+        settings: s,
+        loads,
+        blocks,
+        subsamples: l,
+        minima_ohm,
+        minima_per_period,
+        branch_count,
+        split_load_n,
+        merge_load_n,
+    })
+}
+
+/// Runs the experiment.
+pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
+    let Measured {
+        settings: s,
+        loads,
+        blocks,
+        subsamples: l,
+        minima_ohm,
+        minima_per_period,
+        branch_count,
+        split_load_n,
+        merge_load_n,
+    } = measure(ctx)?;
     figures(st, &s, &blocks, &loads, &minima_ohm, l)?;
 
     let results = json!({

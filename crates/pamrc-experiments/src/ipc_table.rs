@@ -52,8 +52,18 @@ pub struct IpcRecording {
 
 /// Drives the IPC input at `load_n` and records the five state sets (run `run`).
 pub fn record(ctx: &Context<'_>, run: &str, load_n: f64) -> Result<IpcRecording, ExperimentError> {
+    record_samples(ctx, run, load_n, SAMPLES)
+}
+
+/// [`record`] with `samples` rows for the IPC after the washout (Table 1 uses [`SAMPLES`]).
+pub fn record_samples(
+    ctx: &Context<'_>,
+    run: &str,
+    load_n: f64,
+    samples: usize,
+) -> Result<IpcRecording, ExperimentError> {
     let tau_s = 0.1;
-    let n = WASH + SAMPLES;
+    let n = WASH + samples;
     let signal = Signal::Uniform {
         low_mpa: 0.1,
         high_mpa: 0.5,
@@ -129,6 +139,15 @@ pub fn capacities(rec: &IpcRecording, seed: u64) -> Result<Vec<(&'static str, Ip
                 .map_err(|e| ExperimentError::Invalid(format!("IPC of {name}: {e}")))
         })
         .collect()
+}
+
+/// Table 1's row of a report: the total and the named components, in [`PAPER`]'s order.
+pub fn table_row(report: &IpcReport) -> [f64; 7] {
+    let mut out = [report.total, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    for (slot, (_, basis)) in out.iter_mut().skip(1).zip(NAMED) {
+        *slot = report.capacity(basis);
+    }
+    out
 }
 
 /// Table 1's row of a report.

@@ -11,7 +11,6 @@ use super::output::{fmt, Comparison};
 use super::plot::{self, Panel, Series};
 use super::protocol;
 use super::{Context, ExperimentError, Outcome, Staging};
-use pamrc_core::pam::PamParams;
 use pamrc_core::reservoir::esn::coupling_grid;
 use pamrc_core::reservoir::metrics::nmse;
 use pamrc_core::reservoir::physical::{match_training_mean, PhysicalModel};
@@ -130,7 +129,7 @@ pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> 
     ctx.progress.advance(1);
 
     // 2. Physical model of Eq. 18 driven by the measured pressures, bias on the training block.
-    let model = PhysicalModel::nominal(&PamParams::default());
+    let model = PhysicalModel::paper();
     let mut phys = model.lengths_mm(&pressures[..n_total], s.load_n, l - 1);
     match_training_mean(&mut phys, &targets, split.wash..split.wash + split.train);
     let eval = split.wash + split.train..n_total;

@@ -13,6 +13,8 @@
 //!   `arm-limit-cycle`, `arm-rossler`, `arm-bifurcation`.
 //! - [`protocol`]: stepping, teacher-forced collection and training, the paper's
 //!   closed-loop settings; [`baselines`]: ESN and physical-model comparisons.
+//! - [`fidelity`]: issue 17's figures (Table 1 totals, Fig. 2D, the closed-loop switches)
+//!   over seeds, median and range, for `experiment all`'s `summary.md`.
 //! - [`output`]: staging directories, `summary.md` rows; [`plot`]: the figures (plotters).
 //!
 //! **Architecture invariant:** an experiment sees rigs only through [`RigSource`]: the
@@ -25,6 +27,7 @@ pub mod baselines;
 pub mod bifurcation_closed;
 pub mod bifurcation_open;
 pub mod embed;
+pub mod fidelity;
 pub mod ipc_load;
 pub mod ipc_table;
 pub mod length_emulation;
@@ -40,7 +43,7 @@ use serde_json::Value;
 use thiserror::Error;
 
 pub use output::{Comparison, Staging};
-use pamrc_core::pam::{noise, PamError, PamParams, PamTwin};
+use pamrc_core::pam::{noise, sets, PamError, PamParams, PamTwin};
 use pamrc_core::reservoir::ReservoirError;
 use pamrc_core::rig::{Rig, RigError, RigReset};
 
@@ -382,12 +385,25 @@ fn run_one(name: &str, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, Exper
 }
 
 /// Runs experiment `name` (or `all`) into `out`. Returns the `results.json` document.
+/// `all` reports its fidelity figures at the context's seed alone; see [`run_with_seeds`].
 pub fn run(name: &str, ctx: &Context<'_>, out: &Path) -> Result<Value, ExperimentError> {
+    run_with_seeds(name, ctx, out, &[])
+}
+
+/// [`run`]; for `all`, the experiments behind the fidelity figures ([`fidelity::EXPERIMENTS`])
+/// also run at each of `range_seeds` other than the context's (into `out/seeds/seedN/`), and
+/// `summary.md` and `results.json` report the figures over all these seeds.
+pub fn run_with_seeds(
+    name: &str,
+    ctx: &Context<'_>,
+    out: &Path,
+    range_seeds: &[u64],
+) -> Result<Value, ExperimentError> {
     if !NAMES.contains(&name) || name == "list" {
         return Err(ExperimentError::Unknown(name.to_string()));
     }
     if name == "all" {
-        return run_all(ctx, out);
+        return run_all(ctx, out, range_seeds);
     }
     let started = std::time::Instant::now();
     let st = Staging::new(out)?;
@@ -404,6 +420,7 @@ pub fn run(name: &str, ctx: &Context<'_>, out: &Path) -> Result<Value, Experimen
                     reason: format!("parameters as JSON: {e}"),
                 })?,
             );
+            map.insert("params_set".into(), params_set_json(p));
         }
         map.insert("elapsed_s".into(), Value::from(started.elapsed().as_secs_f64()));
     }
@@ -416,18 +433,41 @@ pub fn run(name: &str, ctx: &Context<'_>, out: &Path) -> Result<Value, Experimen
     Ok(outcome.results)
 }
 
-fn run_all(ctx: &Context<'_>, out: &Path) -> Result<Value, ExperimentError> {
+/// The set the parameters are (name or `custom`) and their content hash, for `results.json`.
+fn params_set_json(p: &PamParams) -> Value {
+    let info = sets::identify(p);
+    serde_json::json!({ "name": info.name, "sha256": info.sha256 })
+}
+
+fn run_all(ctx: &Context<'_>, out: &Path, range_seeds: &[u64]) -> Result<Value, ExperimentError> {
     let started = std::time::Instant::now();
     let mut index = serde_json::Map::new();
     let mut summary = String::from("# pamrc: the paper's experiments, measured\n\n");
+    let set = ctx
+        .rigs
+        .params()
+        .map(|p| {
+            let info = sets::identify(p);
+            format!(", parameters `{}` (sha256 {})", info.name, &info.sha256[..12])
+        })
+        .unwrap_or_default();
     summary.push_str(&format!(
-        "Seed {}, rig `{}`. Each section is the experiment's own `summary.md`.\n\n",
+        "Seed {}, rig `{}`{set}. Each section is the experiment's own `summary.md`.\n\n",
         ctx.seed,
         ctx.rigs.describe()
     ));
+    let header_len = summary.len();
+    let mut per_seed: std::collections::BTreeMap<u64, std::collections::BTreeMap<String, Value>> =
+        std::collections::BTreeMap::new();
     for name in NAMES.iter().filter(|n| !matches!(**n, "all" | "list")) {
         let dir = out.join(name);
         let results = run(name, ctx, &dir)?;
+        if fidelity::EXPERIMENTS.contains(name) {
+            per_seed
+                .entry(ctx.seed)
+                .or_default()
+                .insert((*name).to_string(), results.clone());
+        }
         let elapsed = results.get("elapsed_s").and_then(Value::as_f64).unwrap_or(f64::NAN);
         index.insert(
             (*name).to_string(),
@@ -439,13 +479,29 @@ fn run_all(ctx: &Context<'_>, out: &Path) -> Result<Value, ExperimentError> {
         })?;
         summary.push_str(&part);
     }
-    let results = serde_json::json!({
+    for &seed in range_seeds.iter().filter(|s| **s != ctx.seed) {
+        let at_seed = Context { seed, ..*ctx };
+        for name in fidelity::EXPERIMENTS {
+            let dir = out.join("seeds").join(format!("seed{seed}")).join(name);
+            let results = run(name, &at_seed, &dir)?;
+            per_seed.entry(seed).or_default().insert(name.to_string(), results);
+        }
+    }
+    let (fidelity_doc, fidelity_md) = fidelity::report(&per_seed);
+    // The figures first, after the header: they are what a reader of the twin's fidelity
+    // looks for.
+    summary.insert_str(header_len, &fidelity_md);
+    let mut results = serde_json::json!({
+        "fidelity": fidelity_doc,
         "experiment": "all",
         "seed": ctx.seed,
         "rig": ctx.rigs.describe(),
         "experiments": index,
         "elapsed_s": started.elapsed().as_secs_f64(),
     });
+    if let (Some(p), Value::Object(map)) = (ctx.rigs.params(), &mut results) {
+        map.insert("params_set".into(), params_set_json(p));
+    }
     let st = Staging::new(out)?;
     st.write("summary.md", summary.as_bytes())?;
     st.write_json("results.json", &results)?;

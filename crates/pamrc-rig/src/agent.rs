@@ -96,6 +96,10 @@ impl Served {
 
     fn publish_status(&self, status: &[v1::RigStatus]) {
         for s in status {
+            if s.event == v1::RigEvent::CommandLate as i32 {
+                // What a lab reads first when a realtime loop misses: which step, how late.
+                tracing::warn!(rig = self.topics.rig(), "{}", s.detail);
+            }
             let publisher = if s.event == v1::RigEvent::Heartbeat as i32 {
                 &self.heartbeat
             } else {
@@ -527,7 +531,26 @@ struct Slot {
     boundary: Instant,
     /// The τ its boundaries are on (a reset may change the rig's).
     tau: Duration,
+    /// The rig's sub-samples per step L (the controller's command window is τ/L).
+    subsamples: usize,
     publish: Option<(Instant, v1::StepSamples)>,
+}
+
+/// Logs a clock thread that reached its time for `what` on `slot` `lag` late, when that is more than
+/// half the controller's command window τ/L: the host did not run the thread in time (a
+/// stalled virtual CPU, a thread of higher priority, a page fault), which makes a late step
+/// however fast the controller is. This is how a lab tells such steps from a slow server
+/// (whose own delay `SessionInfo.control` reports).
+fn overrun(slot: &Slot, what: &str, lag: Duration) {
+    let half_window = slot.tau.div_f64(2.0 * slot.subsamples.max(1) as f64);
+    if lag > half_window {
+        tracing::warn!(
+            rig = slot.served.topics.rig(),
+            "the rig's clock thread was {:.3} ms late to {what} (more than half the command window of {:.3} ms): the host stalled it",
+            lag.as_secs_f64() * 1e3,
+            2.0 * half_window.as_secs_f64() * 1e3,
+        );
+    }
 }
 
 /// Realtime step clock of a group of rigs. At each rig's boundary t_n (on the wall clock's
@@ -541,11 +564,16 @@ fn clock(group: Vec<Arc<Served>>, stop: &Receiver<()>) {
     let mut slots: Vec<Slot> = group
         .into_iter()
         .map(|served| {
-            let tau = Duration::from_secs_f64(served.core().info().tau_s);
+            let (tau_s, subsamples) = {
+                let core = served.core();
+                (core.info().tau_s, core.info().subsamples)
+            };
+            let tau = Duration::from_secs_f64(tau_s);
             Slot {
                 served,
                 boundary: wall.next_boundary(start, tau),
                 tau,
+                subsamples,
                 publish: None,
             }
         })
@@ -555,12 +583,14 @@ fn clock(group: Vec<Arc<Served>>, stop: &Receiver<()>) {
         for slot in &mut slots {
             if let Some((at, _)) = &slot.publish {
                 if *at <= now {
+                    overrun(slot, "publish the samples", now - *at);
                     if let Some((_, samples)) = slot.publish.take() {
                         slot.served.publish_samples(&samples);
                     }
                 }
             }
             if slot.boundary <= now {
+                overrun(slot, "take the step boundary", now - slot.boundary);
                 let (out, tau_s, subsamples) = {
                     let mut core = slot.served.core();
                     let out = core.on_boundary(now);
@@ -578,6 +608,7 @@ fn clock(group: Vec<Arc<Served>>, stop: &Receiver<()>) {
                     slot.publish = Some((slot.boundary + last_read, samples));
                 }
                 let tau = Duration::from_secs_f64(tau_s);
+                slot.subsamples = subsamples;
                 if tau == slot.tau {
                     slot.boundary += tau;
                 } else {

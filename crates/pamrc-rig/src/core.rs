@@ -70,6 +70,8 @@ pub struct RigCore {
     missed_steps: u32,
     watchdog_tripped: bool,
     started: Instant,
+    /// Realtime: when the clock took the last boundary (that of step `next_seq - 1`).
+    last_boundary_at: Option<Instant>,
 }
 
 impl std::fmt::Debug for RigCore {
@@ -130,6 +132,7 @@ impl RigCore {
             missed_steps: 0,
             watchdog_tripped: false,
             started: Instant::now(),
+            last_boundary_at: None,
         })
     }
 
@@ -262,8 +265,15 @@ impl RigCore {
             TimingMode::Realtime => {
                 if cmd.seq < self.next_seq {
                     self.counters.late_commands += 1;
+                    // How late, when it is the command of the step just taken.
+                    let by = self
+                        .last_boundary_at
+                        .filter(|_| cmd.seq + 1 == self.next_seq)
+                        .and_then(|b| now.checked_duration_since(b))
+                        .map(|d| format!(" by {:.3} ms", d.as_secs_f64() * 1e3))
+                        .unwrap_or_default();
                     let detail = format!(
-                        "command seq {} arrived after its step boundary (next step is {}); dropped",
+                        "command seq {} arrived after its step boundary{by} (next step is {}); dropped",
                         cmd.seq, self.next_seq
                     );
                     out.status
@@ -285,6 +295,7 @@ impl RigCore {
             status: self.tick(now),
         };
         let n = self.next_seq;
+        self.last_boundary_at = Some(now);
         let fresh = match self.pending {
             Some(p) if p.seq == n => self.pending.take(),
             Some(p) if p.seq < n => {

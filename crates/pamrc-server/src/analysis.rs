@@ -19,7 +19,7 @@ use super::sessions::SessionHub;
 use pamrc_core::cancel::Cancel;
 use pamrc_core::ipc::{self, InputDistribution, IpcParams, ThresholdRule};
 use pamrc_core::reservoir::metrics::{local_extrema, local_minima, welch, MinimaSettings};
-use pamrc_core::reservoir::regime::{classify_map, classify_oscillation};
+use pamrc_core::reservoir::regime::{self, Attractor};
 use pamrc_proto::v1;
 
 /// Largest uploaded state matrix, values (the server's own limit, `max_upload_values`, is
@@ -289,17 +289,17 @@ pub fn bifurcation_bounded(
     } else {
         r.last_steps as usize
     };
-    let keep_rows = match kind {
-        v1::BifurcationKind::Values => last.min(WINDOW_ROWS),
-        _ => WINDOW_ROWS,
-    };
+    // VALUES shows the last rows of a window but classifies all of it (as EXTREMA does).
+    let keep_rows = WINDOW_ROWS;
     let discard = r.discard_steps as usize;
     let mut loads = Vec::new();
+    let mut attractors: Vec<Attractor> = Vec::new();
     let mut values_out: u64 = 0;
     let mut window: Option<Window> = None;
     let mut finish = |w: Window, loads: &mut Vec<v1::LoadBranches>| -> ApiResult<()> {
-        let entry = window_branches(kind, r, &w, discard, last, tau, l)?;
-        if let Some(e) = entry {
+        let entry = window_branches(kind, &w, discard, last, tau, l)?;
+        if let Some((e, attractor)) = entry {
+            attractors.extend(attractor);
             values_out += e.values.len() as u64;
             if values_out > limits.max_analysis_values {
                 return Err(over(
@@ -360,20 +360,37 @@ pub fn bifurcation_bounded(
     if let Some(w) = window.take() {
         finish(w, &mut loads)?;
     }
-    Ok(v1::BifurcationResponse { loads })
+    // The switch: the first window whose attractor differs from the first window's (the
+    // load the loop was closed at), as the experiments report it.
+    let change = regime::first_change(&attractors);
+    Ok(v1::BifurcationResponse {
+        switch_load_n: change.map(|(i, _)| loads[i].load_n),
+        switch_change: change.map_or(String::new(), |(_, c)| c.to_string()),
+        loads,
+    })
 }
 
-/// The branches of one window of constant load (None when fewer than 3 rows remain after
-/// the discarded transient).
+/// The classifier's description of a window on its response entry.
+fn set_attractor(entry: &mut v1::LoadBranches, a: &Attractor) {
+    entry.regime = a.regime.to_string();
+    entry.period_steps = a.period_steps;
+    entry.period_s = a.period_s;
+    entry.amplitude_mpa = a.amplitude_mpa;
+    entry.rides_clamp = a.rides_clamp;
+    entry.clamp_share = a.clamp_share;
+    entry.spectral_concentration = a.spectral_concentration;
+}
+
+/// The branches of one window of constant load and, for EXTREMA and VALUES, its
+/// attractor (None when fewer than 3 rows remain after the discarded transient).
 fn window_branches(
     kind: v1::BifurcationKind,
-    _r: &v1::BifurcationRequest,
     w: &Window,
     discard: usize,
     last: usize,
     tau: f64,
     l: usize,
-) -> ApiResult<Option<v1::LoadBranches>> {
+) -> ApiResult<Option<(v1::LoadBranches, Option<Attractor>)>> {
     let (start, end) = (discard.min(w.rows), w.rows);
     if end - start < 3 {
         return Ok(None);
@@ -382,58 +399,69 @@ fn window_branches(
     let kept = w.u.len().min(end - start);
     let mut u: Vec<f64> = w.u.iter().copied().collect();
     let u = u.split_off(u.len() - kept);
-    let mut entry = v1::LoadBranches {
-        load_n: w.load_n,
-        ..Default::default()
-    };
-    match kind {
+    Ok(Some(match kind {
         v1::BifurcationKind::Minima => {
             let series: Vec<f64> = w.series.iter().copied().collect();
             let series = &series[series.len() - kept * l..];
-            entry.values = local_minima(series, &MinimaSettings::default())
+            let values = local_minima(series, &MinimaSettings::default())
                 .iter()
                 .map(|x| x.value)
                 .collect();
+            let entry = v1::LoadBranches {
+                load_n: w.load_n,
+                values,
+                ..Default::default()
+            };
+            (entry, None)
         }
-        v1::BifurcationKind::Extrema => entry = extrema_branches(w.load_n, &u, tau),
-        v1::BifurcationKind::Values => entry = values_branches(w.load_n, &u, last as u64),
+        v1::BifurcationKind::Extrema => {
+            let a = regime::classify(&u, tau);
+            (extrema_branches(w.load_n, &u, tau, &a), Some(a))
+        }
+        v1::BifurcationKind::Values => {
+            let a = regime::classify(&u, tau);
+            (values_branches(w.load_n, &u, last as u64, &a), Some(a))
+        }
         v1::BifurcationKind::Unspecified => {
             return Err(ApiError::InvalidArgument("kind: use MINIMA, EXTREMA or VALUES".into()));
         }
-    }
-    Ok(Some(entry))
+    }))
 }
 
 /// Steps of a window a VALUES diagram shows when the request leaves `last_steps` at 0.
 pub const DEFAULT_LAST_STEPS: usize = 500;
 
 /// EXTREMA branches of one window of constant load `load_n` (its discarded steps already
-/// dropped): the local maxima then minima of the commands `u`, the regime of the
-/// oscillation and the dominant period of its Welch spectrum (spec 4) at step `tau_s`.
-/// The dashboard's live diagram uses this too, so it equals `Analysis.Bifurcation`.
-pub fn extrema_branches(load_n: f64, u: &[f64], tau_s: f64) -> v1::LoadBranches {
+/// dropped): the local maxima then minima of the commands `u`, the window's attractor `a`
+/// (`regime::classify(u, tau_s)`) and the dominant period of its Welch spectrum (spec 4) at
+/// step `tau_s`. The dashboard's live diagram uses this too, so it equals
+/// `Analysis.Bifurcation`.
+pub fn extrema_branches(load_n: f64, u: &[f64], tau_s: f64, a: &Attractor) -> v1::LoadBranches {
     let (mx, mn) = local_extrema(u);
-    v1::LoadBranches {
+    let mut entry = v1::LoadBranches {
         load_n,
         values: mx.into_iter().chain(mn).collect(),
-        regime: classify_oscillation(u).to_string(),
         dominant_period_s: welch(u, tau_s).dominant_period_s(),
-    }
+        ..Default::default()
+    };
+    set_attractor(&mut entry, a);
+    entry
 }
 
 /// VALUES branches of one window (discarded steps already dropped): its last `last_steps`
-/// commands (0 = [`DEFAULT_LAST_STEPS`]) and the regime of that map orbit.
-pub fn values_branches(load_n: f64, u: &[f64], last_steps: u64) -> v1::LoadBranches {
+/// commands (0 = [`DEFAULT_LAST_STEPS`]) and the attractor `a` of the whole window (as the
+/// experiments classify it).
+pub fn values_branches(load_n: f64, u: &[f64], last_steps: u64, a: &Attractor) -> v1::LoadBranches {
     let last = if last_steps == 0 {
         DEFAULT_LAST_STEPS
     } else {
         usize::try_from(last_steps).unwrap_or(usize::MAX)
     };
-    let w = &u[u.len().saturating_sub(last)..];
-    v1::LoadBranches {
+    let mut entry = v1::LoadBranches {
         load_n,
-        values: w.to_vec(),
-        regime: classify_map(w).to_string(),
-        dominant_period_s: None,
-    }
+        values: u[u.len().saturating_sub(last)..].to_vec(),
+        ..Default::default()
+    };
+    set_attractor(&mut entry, a);
+    entry
 }

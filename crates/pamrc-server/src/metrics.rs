@@ -10,6 +10,8 @@
 //! Names (all prefixed `pamrc_`): `rpc_requests_total{method,code}`,
 //! `rpc_duration_seconds{method}`, `stream_skipped_total{stream}`, `open_streams{stream}`,
 //! `sessions{state}`, `session_steps_total{session}`, `session_steps_per_second{session}`,
+//! `control_latency_seconds{session,quantile}`, `step_start_spread_seconds{session,quantile}`,
+//! `session_late_steps_total{session,by}`,
 //! `rig_online{rig}`, `rig_steps_seen_total{rig}`, `rig_late_steps_total{rig}`,
 //! `rig_watchdog_trips_total{rig}`, `queue_length` (the experiment queue's scheduler sets it through
 //! [`Metrics::set_queue_length`]).
@@ -304,6 +306,18 @@ impl Collector for HubCollector {
                         ("1", c.start_spread_max_s),
                     ] {
                         ConstGauge::new(v).encode(m.encode_family(&[("session", *id), ("quantile", q)])?)?;
+                    }
+                }
+                let mut m = encoder.encode_descriptor(
+                    "session_late_steps",
+                    "Steps of a session its rigs flagged late, by whose making: the server's (it answered later than half the command window) or outside it (a stalled rig host, the network)",
+                    None,
+                    MetricType::Counter,
+                )?;
+                for (id, c) in &timed {
+                    let server = c.late_steps_server.min(c.late_steps);
+                    for (by, v) in [("server", server), ("outside", c.late_steps - server)] {
+                        ConstCounter::new(v).encode(m.encode_family(&[("session", *id), ("by", by)])?)?;
                     }
                 }
             }

@@ -11,6 +11,14 @@ const S = (window.__pamrc = {
   points: 0,
   skipped: 0,
   skippedTotal: 0,
+  // Skips told on earlier connections of this page (each connection counts from 0).
+  skippedBefore: 0,
+  skippedThisConnection: 0,
+  // The last step this page has, how far behind the server it is (ms), and how often it
+  // dropped a backlog and rejoined the present.
+  lastN: null,
+  lagMs: 0,
+  resyncs: 0,
   lastFrame: null,
   info: null,
   diagram: { windows: [], open: null, last: null, revision: 0 },
@@ -41,6 +49,12 @@ const app = () => document.getElementById('app');
 const fmtInt = (n) => (n === null || n === undefined ? '–' : Number(n).toLocaleString('en-US'));
 const fmt = (x, digits = 2) => (x === null || x === undefined || !isFinite(x) ? '–' : Number(x).toFixed(digits));
 const fmtSci = (x) => (x === null || x === undefined || !isFinite(x) ? '–' : Number(x).toExponential(2));
+// The attractor switch of a closed-loop diagram (the first load whose attractor differs from
+// the first window's, by pamrc_core::reservoir::regime, as Analysis.Bifurcation reports it).
+const switchText = (load, change) =>
+  load === null || load === undefined
+    ? 'The attractor is the same at every load so far (no switch).'
+    : `Switch: at ${fmt(load, 1)} N the attractor differs from the first window's (${change}).`;
 const pill = (text, cls) => h('span', { class: `pill ${cls || text}` }, text);
 const link = (href, text) => h('a', { href }, text);
 
@@ -101,18 +115,50 @@ async function post(url, body) {
   return out;
 }
 
-// One live stream per page; reconnects by itself (EventSource), shown in the header.
+// A page further behind the server than this drops what its browser buffered and rejoins
+// the present. The server skips frames for a client whose queue is full, but a paused or
+// asleep tab may have a minute of frames held by the browser and the kernel before that
+// queue fills; played back, they would show the past as live.
+const RESYNC_LAG_MS = 3000;
+
+// One live stream per page; reconnects by itself (EventSource, which sends the last frame's
+// id so the server counts what it missed), shown in the header.
 let SOURCE = null;
-function stream(url, handlers) {
+function stream(url, handlers, resumed = false) {
   if (SOURCE) SOURCE.close();
+  if (!resumed) Object.assign(S, { lastN: null, lagMs: 0, skipped: 0, skippedTotal: 0, skippedBefore: 0, skippedThisConnection: 0 });
   const es = new EventSource(url);
   SOURCE = es;
-  es.onopen = () => setConn(true, 'live');
+  // How far the browser's clock is ahead of the server's, plus the quickest delivery: the
+  // least (receipt - queued) seen on this connection. A frame's lag is its excess over it.
+  let offsetMs = Infinity;
+  es.onopen = () => {
+    // A new connection counts its skips from 0 (after it said how many it missed).
+    S.skippedBefore += S.skippedThisConnection;
+    S.skippedThisConnection = 0;
+    setConn(true, 'live');
+  };
   es.onerror = () => setConn(false, es.readyState === EventSource.CLOSED ? 'disconnected' : 'reconnecting…');
   for (const [name, fn] of Object.entries(handlers)) {
     es.addEventListener(name, (ev) => {
+      // Frames already buffered for a stream this page replaced.
+      if (es !== SOURCE) return;
       try {
-        fn(JSON.parse(ev.data));
+        const m = JSON.parse(ev.data);
+        if (m.sent_unix_ms !== undefined) {
+          const d = Date.now() - m.sent_unix_ms;
+          offsetMs = Math.min(offsetMs, d);
+          S.lagMs = d - offsetMs;
+          if (S.lagMs > RESYNC_LAG_MS && S.lastN !== null) {
+            S.resyncs += 1;
+            const u = new URL(url, location.href);
+            u.searchParams.set('since', String(S.lastN));
+            stream(u.pathname + u.search, handlers, true);
+            return;
+          }
+        }
+        fn(m);
+        if (m.last_n !== undefined) S.lastN = m.last_n;
       } catch (e) {
         S.errors.push(String(e));
         console.error(e);
@@ -409,12 +455,13 @@ const SESSION_POINTS = 4000;
 
 function noteSkipped(m) {
   S.skipped = m.skipped;
-  S.skippedTotal = m.skipped_total;
+  S.skippedThisConnection = m.skipped_total;
+  S.skippedTotal = S.skippedBefore + S.skippedThisConnection;
   const note = document.getElementById('skip-note');
   if (!note) return;
-  if (m.skipped_total > 0) {
+  if (S.skippedTotal > 0) {
     note.classList.remove('hidden');
-    note.textContent = `This page fell behind and skipped ${fmtInt(m.skipped_total)} steps in all (${fmtInt(m.skipped)} just now); the session itself never waits for it.`;
+    note.textContent = `This page fell behind and skipped ${fmtInt(S.skippedTotal)} steps in all (${fmtInt(m.skipped)} just now); the session itself never waits for it.`;
   }
 }
 
@@ -527,7 +574,8 @@ function renderSession(id) {
     document.getElementById('diag-hint').textContent =
       `${d.windows.length} load window${d.windows.length === 1 ? '' : 's'} complete` +
       (d.open ? `, the ${fmt(d.open.load_n, 1)} N window as far as it went` : '') +
-      '. One column per load window of the closed loop, after its first 1,000 steps; a column appears when the load moves on (paper Fig. 7).';
+      '. One column per load window of the closed loop, after its first 1,000 steps; a column appears when the load moves on (paper Fig. 7). ' +
+      (d.windows.length > 1 ? switchText(d.switch_load_n, d.switch_change) : '');
     if (d.last) {
       const f = d.last.frequency_hz.slice(1);
       const p = d.last.power.slice(1).map((x) => (x > 0 ? x : null));
@@ -612,6 +660,8 @@ function renderSession(id) {
     },
     diagram: (d) => {
       const D = S.diagram;
+      D.switch_load_n = d.switch_load_n;
+      D.switch_change = d.switch_change;
       // Windows arrive once each; a reconnect resends them all.
       for (const w of d.windows) D.windows[w.index] = w;
       D.windows = D.windows.filter(Boolean);
@@ -721,8 +771,10 @@ async function renderRecording(id) {
       pP.setData(scatter(per.map((l) => l.load_n), per.map((l) => l.dominant_period_s)));
       document.getElementById('rc-table').replaceChildren(
         d.loads.length
-          ? h('table', {}, h('thead', {}, h('tr', {}, h('th', { class: 'num' }, 'Load (N)'), h('th', {}, 'Regime'), h('th', { class: 'num' }, 'Dominant period (s)'), h('th', { class: 'num' }, 'Values'))),
-              h('tbody', {}, d.loads.map((l) => h('tr', {}, h('td', { class: 'num' }, fmt(l.load_n, 1)), h('td', {}, l.regime || '–'), h('td', { class: 'num' }, fmt(l.dominant_period_s, 3)), h('td', { class: 'num' }, l.values.length)))))
+          ? h('div', {},
+              h('p', { class: 'hint', id: 'rc-switch' }, switchText(d.switch_load_n, d.switch_change)),
+              h('table', {}, h('thead', {}, h('tr', {}, h('th', { class: 'num' }, 'Load (N)'), h('th', {}, 'Regime'), h('th', { class: 'num' }, 'Period (steps)'), h('th', { class: 'num' }, 'Period (s)'), h('th', { class: 'num' }, 'Amplitude (MPa)'), h('th', {}, 'Clamp'), h('th', { class: 'num' }, 'Dominant period (s)'), h('th', { class: 'num' }, 'Values'))),
+                h('tbody', {}, d.loads.map((l) => h('tr', { class: l.load_n === d.switch_load_n ? 'switch' : '' }, h('td', { class: 'num' }, fmt(l.load_n, 1)), h('td', {}, l.regime || '–'), h('td', { class: 'num' }, fmt(l.period_steps, 2)), h('td', { class: 'num' }, fmt(l.period_s, 3)), h('td', { class: 'num' }, fmt(l.amplitude_mpa, 3)), h('td', {}, l.regime ? (l.rides_clamp ? 'rides it' : 'free') : '–'), h('td', { class: 'num' }, fmt(l.dominant_period_s, 3)), h('td', { class: 'num' }, l.values.length))))))
           : h('div', { class: 'empty' }, 'No load window with enough steps (each needs more than 1,000 closed-loop steps at one load).'),
       );
     } catch (e) {

@@ -502,7 +502,7 @@ class SessionInfo(_message.Message):
     def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., last_train: _Optional[_Union[TrainResponse, _Mapping]] = ..., rig_settings: _Optional[_Iterable[_Union[RigSettings, _Mapping]]] = ..., control: _Optional[_Union[ControlTiming, _Mapping]] = ...) -> None: ...
 
 class ControlTiming(_message.Message):
-    __slots__ = ("steps", "latency_p50_s", "latency_p99_s", "latency_p999_s", "latency_max_s", "start_spread_p50_s", "start_spread_p99_s", "start_spread_max_s", "late_steps")
+    __slots__ = ("steps", "latency_p50_s", "latency_p99_s", "latency_p999_s", "latency_max_s", "start_spread_p50_s", "start_spread_p99_s", "start_spread_max_s", "late_steps", "late_steps_server")
     STEPS_FIELD_NUMBER: _ClassVar[int]
     LATENCY_P50_S_FIELD_NUMBER: _ClassVar[int]
     LATENCY_P99_S_FIELD_NUMBER: _ClassVar[int]
@@ -512,6 +512,7 @@ class ControlTiming(_message.Message):
     START_SPREAD_P99_S_FIELD_NUMBER: _ClassVar[int]
     START_SPREAD_MAX_S_FIELD_NUMBER: _ClassVar[int]
     LATE_STEPS_FIELD_NUMBER: _ClassVar[int]
+    LATE_STEPS_SERVER_FIELD_NUMBER: _ClassVar[int]
     steps: int
     latency_p50_s: float
     latency_p99_s: float
@@ -521,7 +522,8 @@ class ControlTiming(_message.Message):
     start_spread_p99_s: float
     start_spread_max_s: float
     late_steps: int
-    def __init__(self, steps: _Optional[int] = ..., latency_p50_s: _Optional[float] = ..., latency_p99_s: _Optional[float] = ..., latency_p999_s: _Optional[float] = ..., latency_max_s: _Optional[float] = ..., start_spread_p50_s: _Optional[float] = ..., start_spread_p99_s: _Optional[float] = ..., start_spread_max_s: _Optional[float] = ..., late_steps: _Optional[int] = ...) -> None: ...
+    late_steps_server: int
+    def __init__(self, steps: _Optional[int] = ..., latency_p50_s: _Optional[float] = ..., latency_p99_s: _Optional[float] = ..., latency_p999_s: _Optional[float] = ..., latency_max_s: _Optional[float] = ..., start_spread_p50_s: _Optional[float] = ..., start_spread_p99_s: _Optional[float] = ..., start_spread_max_s: _Optional[float] = ..., late_steps: _Optional[int] = ..., late_steps_server: _Optional[int] = ...) -> None: ...
 
 class GetSessionRequest(_message.Message):
     __slots__ = ("session_id",)
@@ -862,22 +864,38 @@ class BifurcationRequest(_message.Message):
     def __init__(self, recording_id: _Optional[str] = ..., kind: _Optional[_Union[BifurcationKind, str]] = ..., sensor: _Optional[str] = ..., discard_steps: _Optional[int] = ..., last_steps: _Optional[int] = ...) -> None: ...
 
 class LoadBranches(_message.Message):
-    __slots__ = ("load_n", "values", "regime", "dominant_period_s")
+    __slots__ = ("load_n", "values", "regime", "dominant_period_s", "period_steps", "period_s", "amplitude_mpa", "rides_clamp", "clamp_share", "spectral_concentration")
     LOAD_N_FIELD_NUMBER: _ClassVar[int]
     VALUES_FIELD_NUMBER: _ClassVar[int]
     REGIME_FIELD_NUMBER: _ClassVar[int]
     DOMINANT_PERIOD_S_FIELD_NUMBER: _ClassVar[int]
+    PERIOD_STEPS_FIELD_NUMBER: _ClassVar[int]
+    PERIOD_S_FIELD_NUMBER: _ClassVar[int]
+    AMPLITUDE_MPA_FIELD_NUMBER: _ClassVar[int]
+    RIDES_CLAMP_FIELD_NUMBER: _ClassVar[int]
+    CLAMP_SHARE_FIELD_NUMBER: _ClassVar[int]
+    SPECTRAL_CONCENTRATION_FIELD_NUMBER: _ClassVar[int]
     load_n: float
     values: _containers.RepeatedScalarFieldContainer[float]
     regime: str
     dominant_period_s: float
-    def __init__(self, load_n: _Optional[float] = ..., values: _Optional[_Iterable[float]] = ..., regime: _Optional[str] = ..., dominant_period_s: _Optional[float] = ...) -> None: ...
+    period_steps: float
+    period_s: float
+    amplitude_mpa: float
+    rides_clamp: bool
+    clamp_share: float
+    spectral_concentration: float
+    def __init__(self, load_n: _Optional[float] = ..., values: _Optional[_Iterable[float]] = ..., regime: _Optional[str] = ..., dominant_period_s: _Optional[float] = ..., period_steps: _Optional[float] = ..., period_s: _Optional[float] = ..., amplitude_mpa: _Optional[float] = ..., rides_clamp: _Optional[bool] = ..., clamp_share: _Optional[float] = ..., spectral_concentration: _Optional[float] = ...) -> None: ...
 
 class BifurcationResponse(_message.Message):
-    __slots__ = ("loads",)
+    __slots__ = ("loads", "switch_load_n", "switch_change")
     LOADS_FIELD_NUMBER: _ClassVar[int]
+    SWITCH_LOAD_N_FIELD_NUMBER: _ClassVar[int]
+    SWITCH_CHANGE_FIELD_NUMBER: _ClassVar[int]
     loads: _containers.RepeatedCompositeFieldContainer[LoadBranches]
-    def __init__(self, loads: _Optional[_Iterable[_Union[LoadBranches, _Mapping]]] = ...) -> None: ...
+    switch_load_n: float
+    switch_change: str
+    def __init__(self, loads: _Optional[_Iterable[_Union[LoadBranches, _Mapping]]] = ..., switch_load_n: _Optional[float] = ..., switch_change: _Optional[str] = ...) -> None: ...
 
 class SetRecordingVisibilityRequest(_message.Message):
     __slots__ = ("recording_id", "visibility")

@@ -1,18 +1,22 @@
-//! The digital twin of the McKibben muscle (spec section 1): parameters, the muscle's
-//! equations, seeded noise streams and the integrator with its four sensors; and
+//! The digital twin of the McKibben muscle (spec section 1): parameters (`params`, their
+//! metadata `meta` and the named, versioned sets `sets`), the muscle's equations (`model`),
+//! seeded noise streams (`noise`) and the integrator with its four sensors (`twin`); and
 //! [`arm`], two muscles on one joint (spec 8).
 //!
 //! **Architecture invariant:** `pam` knows nothing of networks, readouts or experiments.
 
 pub mod arm;
+pub mod meta;
 pub mod model;
 pub mod noise;
 pub mod params;
+pub mod sets;
 pub mod tanh;
 pub mod twin;
 
 pub use model::Muscle;
 pub use params::{PamParams, ValveLaw};
+pub use sets::{NamedSet, SetInfo};
 pub use twin::{PamTwin, Sensor, TwinState, SENSOR_COUNT};
 
 use thiserror::Error;

@@ -62,6 +62,10 @@ pub struct Muscle {
     pub outer_intercept_mm: f64,
     /// Valve law.
     pub valve: ValveLaw,
+    /// p_ref of the orifice law, MPa.
+    pub orifice_reference_mpa: f64,
+    /// p_floor of the orifice law, MPa.
+    pub orifice_floor_mpa: f64,
     /// tanh of the friction term.
     pub tanh: &'static TanhTable,
 }
@@ -93,6 +97,8 @@ impl Muscle {
             outer_slope: params.outer_diameter_slope,
             outer_intercept_mm: params.outer_diameter_intercept_mm,
             valve: params.valve,
+            orifice_reference_mpa: params.orifice_reference_mpa,
+            orifice_floor_mpa: params.orifice_floor_mpa,
             tanh: TanhTable::get(),
         }
     }
@@ -234,12 +240,15 @@ impl Muscle {
                 - params.resistance_slow_gain * (slow_thickness_mm - d0) / d0)
     }
 
-    /// Rate factor of the orifice law (spec 1.5): √(0.2/(|u − p| + 0.005)); 1 for the linear valve.
+    /// Rate factor of the orifice law (spec 1.5): √(p_ref/(|u − p| + p_floor)), p_ref = 0.2
+    /// and p_floor = 0.005 MPa in the spec; 1 for the other valve laws.
     #[inline]
     pub fn valve_rate_factor(&self, command_mpa: f64, pressure_mpa: f64) -> f64 {
         match self.valve {
-            ValveLaw::Linear => 1.0,
-            ValveLaw::Orifice => (0.2 / ((command_mpa - pressure_mpa).abs() + 0.005)).sqrt(),
+            ValveLaw::Linear | ValveLaw::RateLimited => 1.0,
+            ValveLaw::Orifice => {
+                (self.orifice_reference_mpa / ((command_mpa - pressure_mpa).abs() + self.orifice_floor_mpa)).sqrt()
+            }
         }
     }
 }
@@ -248,8 +257,9 @@ impl Muscle {
 mod tests {
     use super::*;
 
+    /// The spec's values (paper-v1), which the hand-worked numbers below use.
     fn muscle() -> (PamParams, Muscle) {
-        let p = PamParams::default();
+        let p = crate::pam::sets::paper_v1();
         let m = Muscle::new(&p);
         (p, m)
     }

@@ -1,5 +1,7 @@
-//! Parameters of the digital twin, with the spec's defaults (spec Appendix) and units in
-//! every name. Loadable from JSON; any field may be omitted and keeps its default.
+//! Parameters of the digital twin, with units in every name. The values come as named sets
+//! ([`super::sets`]: `paper-v1`, `paper-v2` the default); a JSON file lays its values over a
+//! set, and any field may be omitted. [`super::meta`] gives each number its unit, provenance
+//! tag and calibration bounds.
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -8,23 +10,32 @@ use super::PamError;
 
 /// Valve law of the pressure dynamics (spec 1.5).
 ///
-/// **Calibration (the default differs from the spec's table).** Spec 7 lists the
-/// all-sensor IPC deficit (about 7 against the paper's 9.9) as a calibration target and names
-/// the orifice law as the first remedy. With it the twin meets every acceptance check of the
-/// twin issue with the spec's other defaults unchanged: the open-loop bifurcation stays at
-/// 155 / 225 N (paper 160 / 220; the spec predicted 150–225 N), the all-sensor IPC rises from
-/// 6.8 to 7.5 and the load-cell IPC becomes the paper's 0.0037, and the logistic-map
-/// embedding's return-map error falls from 0.17 to 0.13 (the issue asks for ≤ 0.15). The
-/// spec's linear law stays available as `"valve": "linear"`; both are tested.
+/// **paper-v1 (the first calibration).** Spec 7 lists the all-sensor IPC deficit (about 7
+/// against the paper's 9.9) as a calibration target and names the orifice law as the first
+/// remedy. With it the twin met every acceptance check of the twin issue with the spec's
+/// other defaults unchanged: the open-loop bifurcation stays at 155 / 225 N (paper 160 / 220),
+/// the all-sensor IPC rises from 6.8 to 7.5, the load-cell IPC becomes the paper's 0.0037 and
+/// the logistic-map embedding's return-map error falls from 0.17 to 0.13. `paper-v1` keeps
+/// it, and so does `paper-v2` (see [`super::sets`]: the rate-limited law was tried there and
+/// left off).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum ValveLaw {
-    /// Spec Eq. 5: ṗ = (u − p)/τ±, integrated exactly (the spec's default).
+    /// Spec Eq. 5: ṗ = (u − p)/τ±, integrated exactly.
     Linear,
-    /// Orifice law (spec 1.5): ṗ = (u − p)/τ± · √(0.2/(|u − p| + 0.005)): flow through the
-    /// valve grows with the square root of the pressure difference. The default (see above).
+    /// Orifice law (spec 1.5): ṗ = (u − p)/τ± · √(p_ref/(|u − p| + p_floor)): flow through
+    /// the valve grows with the square root of the pressure difference (p_ref = 0.2 MPa,
+    /// p_floor = 0.005 MPa in the spec). The law of `paper-v1`.
     #[default]
     Orifice,
+    /// A proportional pressure regulator whose valve saturates: ṗ = clamp((u − p)/τ±,
+    /// −S₋, S₊). Small errors settle with the lag τ± (spec Eq. 5); a large step is
+    /// flow-limited, so the pressure ramps at the valve's largest filling (S₊) or exhausting
+    /// (S₋) rate and the end of a step still remembers the previous command, the way the
+    /// paper's Table 1 pressure column does (P₁(u_{n−1}) = 0.089 with a cubic
+    /// P₂(u_n)P₁(u_{n−1}) = 0.036). No named set uses it yet: with it the logistic
+    /// embedding's return-map NRMSE is 0.207 at seed 7, above its acceptance bound 0.15.
+    RateLimited,
 }
 
 /// Every parameter of the PAM twin. Defaults are the spec's Appendix; the tag of each value
@@ -63,6 +74,14 @@ pub struct PamParams {
     pub fill_tau_s: f64,
     /// τ₋: exhausting time constant (u ≤ p), s [A].
     pub exhaust_tau_s: f64,
+    /// p_ref of the orifice law, MPa [A] (spec 1.5: 0.2).
+    pub orifice_reference_mpa: f64,
+    /// p_floor of the orifice law: keeps its rate finite at u = p, MPa [A] (spec 1.5: 0.005).
+    pub orifice_floor_mpa: f64,
+    /// S₊: largest filling rate of the rate-limited valve, MPa s⁻¹ [A].
+    pub fill_rate_limit_mpa_per_s: f64,
+    /// S₋: largest exhausting rate of the rate-limited valve, MPa s⁻¹ [A].
+    pub exhaust_rate_limit_mpa_per_s: f64,
 
     // ---- External load, spec Eq. 6 ----
     /// σ_ξ: stationary standard deviation of the load fluctuation, N [A].
@@ -107,8 +126,15 @@ pub struct PamParams {
     pub thickness_fast_tau_s: f64,
     /// τ_s: slow thickness relaxation time, s [A].
     pub thickness_slow_tau_s: f64,
-    /// σ_R: resistance noise, Ω [A].
+    /// σ_R: resistance noise (white, per sample), Ω [A].
     pub resistance_noise_ohm: f64,
+    /// σ_D: stationary standard deviation of the slow drift of the resistance reading, Ω [A].
+    /// Filled rubber's resistivity drifts with temperature and slow relaxation of its carbon
+    /// network (Yamaguchi–Busfield–Thomas 2003; the paper's Fig. S4 studies temperature). 0
+    /// turns it off (paper-v1).
+    pub resistance_drift_sigma_ohm: f64,
+    /// τ_D: correlation time of the resistance drift (an Ornstein–Uhlenbeck process), s [A].
+    pub resistance_drift_tau_s: f64,
 
     // ---- Time grid, spec 1.1 and 1.8 ----
     /// Integration step, s [A].
@@ -140,53 +166,9 @@ pub struct PamParams {
 }
 
 impl Default for PamParams {
+    /// The default parameter set, `paper-v2` ([`super::sets`]).
     fn default() -> Self {
-        Self {
-            stiffness_a_per_s2: 6353.0,
-            damping_b_per_s: 80.05,
-            coulomb_c_m_per_s2: 10.0,
-            inverse_mass_d_per_kg: 0.635,
-            creep_velocity_m_per_s: 5e-3,
-            rest_length_mm: 97.0,
-            equilibrium_length_mm: 108.0,
-            braid_angle_rad: std::f64::consts::FRAC_PI_6,
-            inner_diameter_mm: 9.0,
-            force_efficiency: 0.81,
-            valve: ValveLaw::Orifice,
-            fill_tau_s: 0.03,
-            exhaust_tau_s: 0.12,
-            load_fluctuation_sigma_n: 2.0,
-            load_fluctuation_tau_s: 0.5,
-            pressure_noise_mpa: 0.003,
-            length_delay_s: 0.01,
-            length_offset_mm: -2.0,
-            length_noise_mm: 0.02,
-            load_cell_pressure_gain_n_per_mpa: 1.25,
-            load_cell_reference_pressure_mpa: 0.3,
-            load_cell_noise_n: 1.0,
-            outer_diameter_slope: -0.3382,
-            outer_diameter_intercept_mm: 47.525,
-            inner_radius_mm: 4.5,
-            extension_thickness_slope: 0.1691,
-            resistance_ref_ohm: 172.0,
-            resistance_fast_gain: 1.0,
-            resistance_slow_gain: 0.3,
-            wall_compression_mm_per_mpa: 0.2,
-            thickness_fast_tau_s: 0.01,
-            thickness_slow_tau_s: 0.3,
-            resistance_noise_ohm: 0.2,
-            dt_s: 1e-4,
-            tau_s: 0.1,
-            subsamples: 5,
-            pressure_min_mpa: 0.0,
-            pressure_max_mpa: 0.6,
-            load_min_n: 0.0,
-            load_max_n: 400.0,
-            initial_pressure_mpa: 0.3,
-            initial_load_n: 100.0,
-            settle_s: 2.0,
-            noise: true,
-        }
+        super::sets::paper_v2()
     }
 }
 
@@ -205,7 +187,10 @@ pub const MAX_SUBSAMPLES: usize = 1000;
 pub const MAX_DELAY_SUBSTEPS: f64 = 1e6;
 
 impl PamParams {
-    /// Reads parameters from a JSON file; omitted fields keep their defaults.
+    /// Reads parameters from a JSON file: an object of parameter names and values, laid
+    /// over a named set. The set is the file's `"base"` (e.g. `{"base": "paper-v1", "noise":
+    /// false}`), or the default set ([`super::sets::DEFAULT_SET`]); omitted fields keep the
+    /// set's values, unknown names are refused.
     pub fn from_json_file(path: &Path) -> Result<Self, PamError> {
         let text = std::fs::read_to_string(path).map_err(|e| PamError::ParamsFile {
             path: path.display().to_string(),
@@ -220,23 +205,54 @@ impl PamParams {
         })
     }
 
-    /// Reads parameters from JSON text (an object of parameter names and values); omitted
-    /// fields keep their defaults. Errors of the text name the path `<json>`.
+    /// [`Self::from_json_file`] of a JSON text (errors name the path `<json>`).
     pub fn from_json_str(text: &str) -> Result<Self, PamError> {
         let file_error = |reason: String| PamError::ParamsFile {
-            path: "<json>".to_string(),
+            path: "<json>".into(),
             reason,
         };
         let value: serde_json::Value = serde_json::from_str(text).map_err(|e| file_error(e.to_string()))?;
-        if !value.is_object() {
+        let serde_json::Value::Object(mut fields) = value else {
             // serde would read a JSON array positionally, field by field: not what anyone means.
             return Err(file_error(
                 "expected a JSON object of parameter names and values, e.g. {\"tau_s\": 0.1}".into(),
             ));
-        }
-        let params: Self = serde_json::from_value(value).map_err(|e| file_error(e.to_string()))?;
+        };
+        let base = match fields.remove("base") {
+            None => super::sets::DEFAULT_SET.to_string(),
+            Some(serde_json::Value::String(name)) => name,
+            Some(other) => {
+                return Err(file_error(format!(
+                    "`base` names a parameter set ({}), got {other}",
+                    super::sets::names().join(", ")
+                )))
+            }
+        };
+        let base_params = super::sets::named(&base).ok_or_else(|| {
+            file_error(format!(
+                "`base`: no parameter set `{base}`; known: {}",
+                super::sets::names().join(", ")
+            ))
+        })?;
+        let mut merged = match serde_json::to_value(&base_params) {
+            Ok(serde_json::Value::Object(map)) => map,
+            _ => return Err(file_error("the base set does not serialise to an object".into())),
+        };
+        merged.extend(fields);
+        let params: Self =
+            serde_json::from_value(serde_json::Value::Object(merged)).map_err(|e| file_error(e.to_string()))?;
         params.check()?;
         Ok(params)
+    }
+
+    /// Parameters from `spec`: a named set (`paper-v1`, `paper-v2`, ...) or a JSON file
+    /// ([`Self::from_json_file`]). A name wins over a file of the same name; write
+    /// `./paper-v1` for the file.
+    pub fn load(spec: &str) -> Result<Self, PamError> {
+        match super::sets::named(spec) {
+            Some(p) => Ok(p),
+            None => Self::from_json_file(Path::new(spec)),
+        }
     }
 
     /// Integration sub-steps per sub-sample interval δ = τ/L.
@@ -252,7 +268,7 @@ impl PamParams {
                 reason: why.to_string(),
             })
         };
-        let positive: [(&str, f64); 17] = [
+        let positive: [(&str, f64); 22] = [
             ("stiffness_a_per_s2", self.stiffness_a_per_s2),
             ("inverse_mass_d_per_kg", self.inverse_mass_d_per_kg),
             ("creep_velocity_m_per_s", self.creep_velocity_m_per_s),
@@ -263,6 +279,11 @@ impl PamParams {
             ("force_efficiency", self.force_efficiency),
             ("fill_tau_s", self.fill_tau_s),
             ("exhaust_tau_s", self.exhaust_tau_s),
+            ("orifice_reference_mpa", self.orifice_reference_mpa),
+            ("orifice_floor_mpa", self.orifice_floor_mpa),
+            ("fill_rate_limit_mpa_per_s", self.fill_rate_limit_mpa_per_s),
+            ("exhaust_rate_limit_mpa_per_s", self.exhaust_rate_limit_mpa_per_s),
+            ("resistance_drift_tau_s", self.resistance_drift_tau_s),
             ("load_fluctuation_tau_s", self.load_fluctuation_tau_s),
             ("inner_radius_mm", self.inner_radius_mm),
             ("resistance_ref_ohm", self.resistance_ref_ohm),
@@ -276,7 +297,7 @@ impl PamParams {
                 return bad(name, &format!("must be a finite number > 0, got {value}"));
             }
         }
-        let non_negative: [(&str, f64); 12] = [
+        let non_negative: [(&str, f64); 13] = [
             ("damping_b_per_s", self.damping_b_per_s),
             ("coulomb_c_m_per_s2", self.coulomb_c_m_per_s2),
             ("load_fluctuation_sigma_n", self.load_fluctuation_sigma_n),
@@ -285,6 +306,7 @@ impl PamParams {
             ("length_noise_mm", self.length_noise_mm),
             ("load_cell_noise_n", self.load_cell_noise_n),
             ("resistance_noise_ohm", self.resistance_noise_ohm),
+            ("resistance_drift_sigma_ohm", self.resistance_drift_sigma_ohm),
             ("pressure_min_mpa", self.pressure_min_mpa),
             ("load_min_n", self.load_min_n),
             ("initial_pressure_mpa", self.initial_pressure_mpa),

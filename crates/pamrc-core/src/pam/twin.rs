@@ -3,7 +3,8 @@
 //! Integration (spec 1.8): dt = 1e-4 s; (x, v) by classical RK4 with p, ξ and F_ex held at
 //! their start-of-substep values; p, ξ, d_f, d_s by exact exponential updates (operator
 //! splitting). Sampling (spec 1.1): sample k of step n is read at t_n + kδ, δ = τ/L, before
-//! the sub-interval that starts there is integrated.
+//! the sub-interval that starts there is integrated. The slow resistance drift (paper-v2) is
+//! an Ornstein–Uhlenbeck process advanced exactly from one reading to the next.
 
 use rand_distr::{Distribution, StandardNormal};
 
@@ -75,6 +76,7 @@ pub(crate) struct NoiseStreams {
     pub(crate) length: StreamRng,
     pub(crate) load_cell: StreamRng,
     pub(crate) resistance: StreamRng,
+    pub(crate) resistance_drift: StreamRng,
 }
 
 impl NoiseStreams {
@@ -91,6 +93,7 @@ impl NoiseStreams {
             length: s("length_sensor"),
             load_cell: s("load_cell"),
             resistance: s("resistance_sensor"),
+            resistance_drift: s("resistance_drift"),
         }
     }
 }
@@ -122,8 +125,7 @@ pub struct TwinState {
 struct StepConstants {
     dt_s: f64,
     substeps_per_subsample: usize,
-    fill_decay: f64,
-    exhaust_decay: f64,
+    valve: Valve,
     ou_decay: f64,
     ou_kick_n: f64,
     fast_decay: f64,
@@ -137,14 +139,141 @@ impl StepConstants {
         Self {
             dt_s: dt,
             substeps_per_subsample: p.substeps_per_subsample(),
-            fill_decay: (-dt / p.fill_tau_s).exp(),
-            exhaust_decay: (-dt / p.exhaust_tau_s).exp(),
+            valve: Valve::new(p),
             ou_decay,
             // Exact OU update (spec Eq. 6): σ_ξ √(1 − e^{−2dt/τ_ξ}).
             ou_kick_n: p.load_fluctuation_sigma_n * (1.0 - ou_decay * ou_decay).sqrt(),
             fast_decay: (-dt / p.thickness_fast_tau_s).exp(),
             slow_decay: (-dt / p.thickness_slow_tau_s).exp(),
         }
+    }
+}
+
+/// The valve's pressure update over one substep (spec Eq. 5 and the laws of [`ValveLaw`]),
+/// with its constants precomputed for the fixed dt. One implementation for the lone twin
+/// and the arm's muscles.
+#[derive(Debug, Clone)]
+pub(crate) struct Valve {
+    law: ValveLaw,
+    dt_s: f64,
+    fill_tau_s: f64,
+    exhaust_tau_s: f64,
+    /// e^{−dt/τ₊} and e^{−dt/τ₋}.
+    fill_decay: f64,
+    exhaust_decay: f64,
+    /// S₊ τ₊ and S₋ τ₋: the pressure gaps beyond which the rate-limited valve saturates, MPa.
+    fill_saturation_gap_mpa: f64,
+    exhaust_saturation_gap_mpa: f64,
+    /// S₊ dt and S₋ dt: the saturated valve's pressure change per substep, MPa.
+    fill_ramp_mpa: f64,
+    exhaust_ramp_mpa: f64,
+}
+
+impl Valve {
+    pub(crate) fn new(p: &PamParams) -> Self {
+        let dt = p.dt_s;
+        Self {
+            law: p.valve,
+            dt_s: dt,
+            fill_tau_s: p.fill_tau_s,
+            exhaust_tau_s: p.exhaust_tau_s,
+            fill_decay: (-dt / p.fill_tau_s).exp(),
+            exhaust_decay: (-dt / p.exhaust_tau_s).exp(),
+            fill_saturation_gap_mpa: p.fill_rate_limit_mpa_per_s * p.fill_tau_s,
+            exhaust_saturation_gap_mpa: p.exhaust_rate_limit_mpa_per_s * p.exhaust_tau_s,
+            fill_ramp_mpa: p.fill_rate_limit_mpa_per_s * dt,
+            exhaust_ramp_mpa: p.exhaust_rate_limit_mpa_per_s * dt,
+        }
+    }
+
+    /// The chamber pressure after one substep from `p_mpa` under command `u_mpa` (before
+    /// the clip at 0): p ← u + (p − u) e^{−dt/τ±}, τ₊ filling, τ₋ exhausting (spec Eq. 5),
+    /// with the orifice's rate factor (spec 1.5) or the rate limit as the law says.
+    #[inline(always)]
+    pub(crate) fn next_pressure_mpa(&self, m: &Muscle, u_mpa: f64, p_mpa: f64) -> f64 {
+        let (u, p) = (u_mpa, p_mpa);
+        let filling = u > p;
+        match self.law {
+            ValveLaw::Linear => {
+                let decay = if filling { self.fill_decay } else { self.exhaust_decay };
+                u + (p - u) * decay
+            }
+            ValveLaw::Orifice => {
+                let tau = if filling { self.fill_tau_s } else { self.exhaust_tau_s };
+                let decay = exp_neg_small(self.dt_s * m.valve_rate_factor(u, p) / tau);
+                u + (p - u) * decay
+            }
+            ValveLaw::RateLimited => {
+                // ṗ = clamp((u − p)/τ±, −S₋, S₊): a ramp at the valve's largest flow while
+                // the gap exceeds S±τ± (where the lag's rate would pass S±), the exact lag
+                // inside it; the two meet continuously at the boundary.
+                if filling {
+                    if u - p > self.fill_saturation_gap_mpa {
+                        p + self.fill_ramp_mpa
+                    } else {
+                        u + (p - u) * self.fill_decay
+                    }
+                } else if p - u > self.exhaust_saturation_gap_mpa {
+                    p - self.exhaust_ramp_mpa
+                } else {
+                    u + (p - u) * self.exhaust_decay
+                }
+            }
+        }
+    }
+}
+
+/// The slow drift D of the resistance reading (an OU process of σ_D over τ_D, paper-v2's
+/// baseline wander of the conductive rubber), on its own clock of substeps: advanced
+/// exactly over the time since its last reading, so it costs nothing between readings.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct ResistanceDrift {
+    /// D now, Ω.
+    ohm: f64,
+    /// Substeps integrated since the restart.
+    clock_substeps: u64,
+    /// The clock when D was last advanced.
+    read_at_substeps: u64,
+}
+
+impl ResistanceDrift {
+    /// Whether the resistance reading drifts (noise on and σ_D > 0).
+    #[inline(always)]
+    pub(crate) fn active(p: &PamParams) -> bool {
+        p.noise && p.resistance_drift_sigma_ohm > 0.0
+    }
+
+    /// The drift at a restart: drawn from its stationary law (it is slow, a start at 0
+    /// would show), or 0 when off.
+    pub(crate) fn start(p: &PamParams, rng: &mut StreamRng) -> Self {
+        Self {
+            ohm: if Self::active(p) {
+                p.resistance_drift_sigma_ohm * gauss(rng)
+            } else {
+                0.0
+            },
+            clock_substeps: 0,
+            read_at_substeps: 0,
+        }
+    }
+
+    /// `substeps` more were integrated.
+    #[inline(always)]
+    pub(crate) fn tick(&mut self, substeps: u64) {
+        self.clock_substeps += substeps;
+    }
+
+    /// D at the current clock, Ω (a repeated reading of the same instant draws nothing).
+    #[inline(never)]
+    pub(crate) fn read_ohm(&mut self, p: &PamParams, rng: &mut StreamRng) -> f64 {
+        let elapsed = self.clock_substeps - self.read_at_substeps;
+        if elapsed > 0 {
+            let decay = (-(elapsed as f64) * p.dt_s / p.resistance_drift_tau_s).exp();
+            let kick = p.resistance_drift_sigma_ohm * (1.0 - decay * decay).sqrt();
+            self.ohm = self.ohm * decay + kick * gauss(rng);
+            self.read_at_substeps = self.clock_substeps;
+        }
+        self.ohm
     }
 }
 
@@ -195,6 +324,8 @@ pub struct PamTwin {
     rng: NoiseStreams,
     seed: u64,
     seq: u64,
+    /// Slow drift of the resistance reading, on its clock of substeps.
+    drift: ResistanceDrift,
 }
 
 impl PamTwin {
@@ -224,6 +355,7 @@ impl PamTwin {
             rng: NoiseStreams::new(seed),
             seed,
             seq: 0,
+            drift: ResistanceDrift::default(),
             params,
         };
         twin.restart(seed);
@@ -273,6 +405,7 @@ impl PamTwin {
         };
         self.length_history_mm.fill(l0);
         self.history_head = 0;
+        self.drift = ResistanceDrift::start(&self.params, &mut self.rng.resistance_drift);
         let settle_substeps = (self.params.settle_s / self.k.dt_s).round() as usize;
         self.integrate(p0, settle_substeps);
     }
@@ -323,26 +456,9 @@ impl PamTwin {
         s.fast_thickness_mm = target + (s.fast_thickness_mm - target) * self.k.fast_decay;
         s.slow_thickness_mm = target + (s.slow_thickness_mm - target) * self.k.slow_decay;
 
-        // Valve, spec Eq. 5: p ← u + (p − u) e^{−dt/τ±}, τ₊ filling, τ₋ exhausting.
-        let filling = u_mpa > p;
-        let decay = match m.valve {
-            ValveLaw::Linear => {
-                if filling {
-                    self.k.fill_decay
-                } else {
-                    self.k.exhaust_decay
-                }
-            }
-            ValveLaw::Orifice => {
-                let tau = if filling {
-                    self.params.fill_tau_s
-                } else {
-                    self.params.exhaust_tau_s
-                };
-                exp_neg_small(h * m.valve_rate_factor(u_mpa, p) / tau)
-            }
-        };
-        s.pressure_mpa = flush_tiny((u_mpa + (p - u_mpa) * decay).max(0.0));
+        // Valve, spec Eq. 5.
+        let next = self.k.valve.next_pressure_mpa(m, u_mpa, p);
+        s.pressure_mpa = flush_tiny(next.max(0.0));
 
         // Load fluctuation, spec Eq. 6 (exact OU update).
         if self.params.noise {
@@ -380,6 +496,9 @@ impl PamTwin {
             load += p.load_cell_noise_n * gauss(&mut self.rng.load_cell);
             resistance += p.resistance_noise_ohm * gauss(&mut self.rng.resistance);
         }
+        if ResistanceDrift::active(p) {
+            resistance += self.drift.read_ohm(p, &mut self.rng.resistance_drift);
+        }
         out[Sensor::Pressure.index()] = pressure;
         out[Sensor::Length.index()] = length;
         out[Sensor::Load.index()] = load;
@@ -400,6 +519,7 @@ impl PamTwin {
                     for _ in 0..per_subsample {
                         self.substep(u_mpa);
                     }
+                    self.drift.tick(per_subsample as u64);
                 }
             },
         );
@@ -416,6 +536,7 @@ impl PamTwin {
                 }
             },
         );
+        self.drift.tick(count as u64);
     }
 
     /// Reads the sensors at the current instant without advancing (e.g. s_{n+1,0}, the
@@ -512,10 +633,11 @@ impl Rig for PamTwin {
 mod tests {
     use super::*;
 
+    /// The spec's values (paper-v1: orifice valve), noise off.
     fn quiet() -> PamParams {
         PamParams {
             noise: false,
-            ..PamParams::default()
+            ..crate::pam::sets::paper_v1()
         }
     }
 
@@ -590,6 +712,77 @@ mod tests {
         assert!(ori_end < lin_end / 5.0, "{ori_end} vs {lin_end}");
         assert!(ori_first < lin_first, "{ori_first} vs {lin_first}");
         assert!(ori_end >= 0.0);
+    }
+
+    #[test]
+    fn rate_limited_valve_ramps_then_settles_with_the_lag() {
+        let p_idx = Sensor::Pressure.index();
+        let params = PamParams {
+            valve: ValveLaw::RateLimited,
+            fill_tau_s: 0.03,
+            exhaust_tau_s: 0.05,
+            fill_rate_limit_mpa_per_s: 2.0,
+            exhaust_rate_limit_mpa_per_s: 1.0,
+            ..quiet()
+        };
+        // Filling 0.3 -> 0.5: the lag's rate 0.2/0.03 = 6.7 MPa/s exceeds S+ = 2, so p ramps
+        // at 2 MPa/s until the gap is S+ tau+ = 0.06 MPa, then relaxes with tau+.
+        let mut twin = PamTwin::new("t", params.clone(), 1).unwrap();
+        let s = twin.step(&StepCommand::pressure(0.5)).unwrap();
+        assert!(
+            (s.get(1, p_idx) - (0.3 + 2.0 * 0.02)).abs() < 1e-9,
+            "{}",
+            s.get(1, p_idx)
+        );
+        // The ramp reaches the gap 0.06 at t = 0.07 s; 0.03 s of lag later (end of the step):
+        let end = 0.5 - 0.06 * (-0.03f64 / 0.03).exp();
+        assert!(
+            (twin.state().pressure_mpa - end).abs() < 1e-6,
+            "{}",
+            twin.state().pressure_mpa
+        );
+        // Exhausting 0.3 -> 0.0 at S- = 1 MPa/s: still ramping at the end of the step.
+        let mut twin = PamTwin::new("t", params, 1).unwrap();
+        let s = twin.step(&StepCommand::pressure(0.0)).unwrap();
+        assert!((s.get(1, p_idx) - (0.3 - 0.02)).abs() < 1e-9);
+        assert!((twin.state().pressure_mpa - 0.2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn resistance_drift_is_slow_and_seeded() {
+        let params = PamParams {
+            resistance_drift_sigma_ohm: 1.0,
+            resistance_drift_tau_s: 10.0,
+            resistance_noise_ohm: 0.0,
+            ..crate::pam::sets::paper_v1()
+        };
+        let r = Sensor::Resistance.index();
+        let run = |seed| {
+            let mut twin = PamTwin::new("t", params.clone(), seed).unwrap();
+            (0..2000)
+                .map(|_| twin.step(&StepCommand::pressure(0.3)).unwrap().get(0, r))
+                .collect::<Vec<f64>>()
+        };
+        let a = run(3);
+        assert_eq!(a, run(3));
+        // Held pressure: the reading is the drift around a constant. Over 200 s (20 τ_D) its
+        // spread is of order σ_D, and neighbouring steps (0.1 s = τ_D/100) barely differ.
+        let mean = a.iter().sum::<f64>() / a.len() as f64;
+        let sd = (a.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / a.len() as f64).sqrt();
+        assert!((0.4..2.0).contains(&sd), "{sd}");
+        let step_sd = (a.windows(2).map(|w| (w[1] - w[0]).powi(2)).sum::<f64>() / (a.len() - 1) as f64).sqrt();
+        assert!(step_sd < 0.25 * sd, "{step_sd} vs {sd}");
+        // Off without noise.
+        let quiet_params = PamParams {
+            noise: false,
+            ..params.clone()
+        };
+        let mut twin = PamTwin::new("t", quiet_params, 3).unwrap();
+        let first = twin.step(&StepCommand::pressure(0.3)).unwrap().get(0, r);
+        for _ in 0..50 {
+            twin.step(&StepCommand::pressure(0.3)).unwrap();
+        }
+        assert!((twin.step(&StepCommand::pressure(0.3)).unwrap().get(0, r) - first).abs() < 1e-9);
     }
 
     #[test]

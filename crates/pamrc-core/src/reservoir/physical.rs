@@ -15,6 +15,13 @@ pub struct PhysicalModel {
 }
 
 impl PhysicalModel {
+    /// The paper's model: [`Self::nominal`] of the spec's values (`paper-v1`). A baseline,
+    /// so it does not follow the twin's calibration: whichever set the twin runs, this model
+    /// is the same.
+    pub fn paper() -> Self {
+        Self::nominal(&crate::pam::sets::paper_v1())
+    }
+
     /// Eq. 18 with the paper's (A, B, C, D) and geometry taken from `params`, η_F = 1.
     pub fn nominal(params: &PamParams) -> Self {
         let nominal = PamParams {
@@ -74,12 +81,12 @@ mod tests {
 
     #[test]
     fn constant_pressure_stays_at_equilibrium() {
-        let model = PhysicalModel::nominal(&PamParams::default());
+        let model = PhysicalModel::paper();
         let steps = vec![vec![0.3; 5]; 10];
         let l = model.lengths_mm(&steps, 100.0, 4);
         let m = Muscle::new(&PamParams {
             force_efficiency: 1.0,
-            ..PamParams::default()
+            ..crate::pam::sets::paper_v1()
         });
         let expected = m.length_mm(m.static_displacement_m(0.3, 100.0));
         assert!(l.iter().all(|v| (v - expected).abs() < 1e-9));

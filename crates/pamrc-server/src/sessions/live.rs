@@ -16,6 +16,7 @@ use tokio::sync::watch;
 
 use crate::analysis::{extrema_branches, values_branches};
 use pamrc_core::reservoir::metrics::{welch, Spectrum};
+use pamrc_core::reservoir::regime::{self, Attractor, Change};
 use pamrc_proto::v1;
 
 /// Steps dropped at the start of each load window before its extrema are taken: the
@@ -28,6 +29,13 @@ pub const MAX_WINDOWS: usize = 1024;
 /// Commands of the last window kept for its spectrum and return map (the paper's windows
 /// keep 1,000 after the discard).
 pub const LAST_WINDOW_STEPS: usize = 4096;
+/// Commands of a window analysed, after the discard: its latest this many (ten times the
+/// paper's 1,000, the settled attractor). A session held at one load for hours keeps its
+/// memory and the analysis on its own thread bounded, and its column at most ~5,000 points
+/// (an extremum every other step at most), which a page draws at once; left unbounded, a
+/// window of 864,000 steps gave a 2.5 MB column of 144,000 points that froze the browser
+/// drawing it. `Analysis.Bifurcation` of the recording takes all of such a window.
+pub const MAX_WINDOW_STEPS: usize = 10_000;
 
 /// One column of the diagram: a window of constant load.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,8 +48,11 @@ pub struct Window {
     pub steps: usize,
     /// Local maxima then minima of u after the discard, regime, dominant period.
     pub extrema: v1::LoadBranches,
-    /// The last values of u (map tasks), with the map regime.
+    /// The last values of u (map tasks), with the window's attractor.
     pub values: v1::LoadBranches,
+    /// The window's attractor (`regime::classify` of u after the discard), as
+    /// `Analysis.Bifurcation` classifies it.
+    pub attractor: Attractor,
     /// The load has moved on: the window will not change any more.
     pub complete: bool,
 }
@@ -69,6 +80,10 @@ pub struct Diagram {
     pub open: Option<Arc<Window>>,
     /// The most recent analysed window's signal and spectrum.
     pub last: Option<Arc<LastWindow>>,
+    /// The first complete window whose attractor differs from the first kept window's (the
+    /// load the loop was closed at): its load and which attribute changed
+    /// (`regime::first_change`, as `Analysis.Bifurcation`'s `switch_load_n`).
+    pub switch: Option<(f64, Change)>,
     /// Increases with every new snapshot.
     pub revision: u64,
 }
@@ -77,7 +92,29 @@ pub struct Diagram {
 struct Filling {
     load_n: f64,
     first_step: u64,
+    /// Closed-loop steps so far (the discarded ones too).
+    steps: usize,
+    /// Commands after the discard, the latest [`MAX_WINDOW_STEPS`] (up to twice that
+    /// between two trims).
     u_mpa: Vec<f64>,
+}
+
+impl Filling {
+    fn push(&mut self, u_mpa: f64) {
+        self.steps += 1;
+        if self.steps <= LIVE_DISCARD_STEPS {
+            return;
+        }
+        if self.u_mpa.len() == 2 * MAX_WINDOW_STEPS {
+            self.u_mpa.drain(..MAX_WINDOW_STEPS);
+        }
+        self.u_mpa.push(u_mpa);
+    }
+
+    /// The commands analysed: the latest [`MAX_WINDOW_STEPS`] after the discard.
+    fn analysed(&self) -> &[f64] {
+        &self.u_mpa[self.u_mpa.len().saturating_sub(MAX_WINDOW_STEPS)..]
+    }
 }
 
 /// The diagram's owner, inside the session's thread.
@@ -120,11 +157,12 @@ impl LiveWindows {
             self.filling = Some(Filling {
                 load_n,
                 first_step: n,
+                steps: 0,
                 u_mpa: Vec::with_capacity(2048),
             });
         }
         if let Some(f) = self.filling.as_mut() {
-            f.u_mpa.push(u_mpa);
+            f.push(u_mpa);
         }
     }
 
@@ -157,17 +195,18 @@ impl LiveWindows {
     /// The window's branches, or `None` when fewer than 3 steps remain after the discard
     /// (the analysis of a recording skips those windows too).
     fn analyse(&self, f: &Filling, complete: bool) -> Option<(Arc<Window>, Arc<LastWindow>)> {
-        let s = LIVE_DISCARD_STEPS.min(f.u_mpa.len());
-        let u = &f.u_mpa[s..];
+        let u = f.analysed();
         if u.len() < 3 {
             return None;
         }
+        let attractor = regime::classify(u, self.tau_s);
         let window = Window {
             load_n: f.load_n,
             first_step: f.first_step,
-            steps: f.u_mpa.len(),
-            extrema: extrema_branches(f.load_n, u, self.tau_s),
-            values: values_branches(f.load_n, u, 0),
+            steps: f.steps,
+            extrema: extrema_branches(f.load_n, u, self.tau_s, &attractor),
+            values: values_branches(f.load_n, u, 0, &attractor),
+            attractor,
             complete,
         };
         let tail = &u[u.len().saturating_sub(LAST_WINDOW_STEPS)..];
@@ -180,6 +219,9 @@ impl LiveWindows {
     }
 
     fn publish(&mut self) {
+        let attractors: Vec<Attractor> = self.diagram.windows.iter().map(|w| w.attractor.clone()).collect();
+        self.diagram.switch =
+            regime::first_change(&attractors).map(|(i, change)| (self.diagram.windows[i].load_n, change));
         self.diagram.revision += 1;
         self.tx.send_replace(Arc::new(self.diagram.clone()));
     }
@@ -213,6 +255,33 @@ mod tests {
         assert_eq!((open.load_n, open.complete), (105.0, false));
         assert_eq!(d.last.as_ref().map(|l| l.load_n), Some(105.0));
         assert_eq!(d.revision, 2);
+    }
+
+    #[test]
+    fn a_window_held_for_long_is_analysed_over_its_latest_steps_only() {
+        let (mut live, rx) = LiveWindows::new(0.1);
+        // 50,000 steps at one load: a period-2 oscillation, the last 10,000 of them a
+        // period-4 one (what the column shows is the attractor the window ended on).
+        let total = 50_000;
+        for n in 0..total {
+            let late = n >= total - MAX_WINDOW_STEPS as u64;
+            let u = if late {
+                [0.1, 0.3, 0.5, 0.2][(n % 4) as usize]
+            } else {
+                [0.2, 0.4][(n % 2) as usize]
+            };
+            live.push(n, true, u, 100.0);
+        }
+        live.flush();
+        let d = rx.borrow().clone();
+        let open = d.open.clone().expect("published at the phase end");
+        assert_eq!(open.steps, total as usize, "every step counts");
+        let mut ext = open.extrema.values.clone();
+        ext.sort_by(f64::total_cmp);
+        ext.dedup();
+        assert_eq!(ext, vec![0.1, 0.5], "the extrema of the latest steps only");
+        assert!(open.extrema.values.len() <= MAX_WINDOW_STEPS / 2 + 1);
+        assert_eq!(d.last.as_ref().map(|l| l.u_mpa.len()), Some(LAST_WINDOW_STEPS));
     }
 
     #[test]

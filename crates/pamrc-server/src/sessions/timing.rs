@@ -1,6 +1,9 @@
 //! The control timing of a session: per step, the control latency (the last sample of step
 //! n arriving in its zenoh callback → the last command of step n+1 put) and the spread of
-//! the step start times its rigs report, in HDR histograms.
+//! the step start times its rigs report, in HDR histograms; and of the steps the rigs
+//! flagged late, those of the server's making (its latency for that step exceeded half the
+//! command window τ/L, or was not measured) — the others were lost outside the server, to a
+//! rig's clock that published late or to the network, which the rigs log.
 //!
 //! The session's thread writes, readers (GetSession, `/metrics`) compute quantiles, and
 //! neither can hold the other up: the thread appends to a fixed local buffer (no allocation,
@@ -16,7 +19,7 @@ use std::time::Instant;
 
 use hdrhistogram::Histogram;
 use pamrc_proto::v1;
-use pamrc_rig::RemoteRig;
+use pamrc_rig::{RemoteRig, Rig};
 
 /// Highest latency or spread a histogram holds, ns (10 s; longer values count as 10 s).
 const MAX_NS: u64 = 10_000_000_000;
@@ -33,6 +36,7 @@ struct Histograms {
     latency_ns: Histogram<u64>,
     spread_ns: Histogram<u64>,
     late_steps: u64,
+    late_steps_server: u64,
 }
 
 fn histogram() -> Histogram<u64> {
@@ -65,6 +69,7 @@ impl ControlStats {
             start_spread_p99_s: s(spread.value_at_quantile(0.99)),
             start_spread_max_s: s(spread.max()),
             late_steps: h.late_steps,
+            late_steps_server: h.late_steps_server,
         })
     }
 }
@@ -78,6 +83,7 @@ pub struct StepTimer {
     spread_ns: [u64; LOCAL_CAPACITY],
     spreads: usize,
     late_steps: u64,
+    late_steps_server: u64,
     /// The last arrival of the previous step's samples, while steps follow each other.
     prev_arrival: Option<Instant>,
 }
@@ -89,6 +95,7 @@ impl StepTimer {
             latency_ns: histogram(),
             spread_ns: histogram(),
             late_steps: 0,
+            late_steps_server: 0,
         }));
         // Boxed: 16 KiB of buffers, kept off the stack and moved once.
         let timer = Box::new(Self {
@@ -98,6 +105,7 @@ impl StepTimer {
             spread_ns: [0; LOCAL_CAPACITY],
             spreads: 0,
             late_steps: 0,
+            late_steps_server: 0,
             prev_arrival: None,
         });
         (timer, ControlStats(shared))
@@ -127,10 +135,24 @@ impl StepTimer {
                 }
             }
         }
+        let mut latency_ns = None;
         if let (Some(prev), Some(put)) = (self.prev_arrival, put) {
             if let Some(d) = put.checked_duration_since(prev) {
-                self.push_latency(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+                let ns = u64::try_from(d.as_nanos()).unwrap_or(u64::MAX);
+                self.push_latency(ns);
+                latency_ns = Some(ns);
             }
+        }
+        if late > 0 {
+            // Half the narrowest command window τ/L of the rigs, read only for a late step.
+            let half_window_ns = rigs
+                .iter()
+                .map(|r| {
+                    let info = r.info();
+                    info.tau_s / info.subsamples.max(1) as f64 / 2.0 * 1e9
+                })
+                .fold(f64::INFINITY, f64::min);
+            self.late_steps_server += of_the_servers_making(late, latency_ns, half_window_ns);
         }
         if stamped == rigs.len() && stamped > 0 {
             self.push_spread(last_ns - first_ns);
@@ -174,6 +196,7 @@ impl StepTimer {
             h.spread_ns.saturating_record(ns.clamp(1, MAX_NS));
         }
         h.late_steps += std::mem::take(&mut self.late_steps);
+        h.late_steps_server += std::mem::take(&mut self.late_steps_server);
         self.latencies = 0;
         self.spreads = 0;
     }
@@ -184,9 +207,32 @@ impl StepTimer {
     }
 }
 
+/// Of `late` rig-steps flagged late, those of the server's making: all of them unless the
+/// server put the step's commands within half the command window (`half_window_ns`) of the
+/// previous step's last sample — then the command had half the window left for the network,
+/// and the step was lost outside the server. Unmeasured latency counts against the server.
+fn of_the_servers_making(late: u64, latency_ns: Option<u64>, half_window_ns: f64) -> u64 {
+    if latency_ns.is_some_and(|ns| ns as f64 <= half_window_ns) {
+        0
+    } else {
+        late
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn late_steps_are_the_servers_unless_it_answered_within_half_the_window() {
+        // τ = 0.1 s, L = 5: the window is 20 ms, half of it 10 ms.
+        let half = 10e6;
+        assert_eq!(of_the_servers_making(2, Some(900_000), half), 0);
+        assert_eq!(of_the_servers_making(2, Some(10_000_000), half), 0);
+        assert_eq!(of_the_servers_making(2, Some(10_000_001), half), 2);
+        assert_eq!(of_the_servers_making(1, None, half), 1);
+        assert_eq!(of_the_servers_making(0, Some(50_000_000), half), 0);
+    }
 
     #[test]
     fn quantiles_of_recorded_values_within_the_histogram_precision() {

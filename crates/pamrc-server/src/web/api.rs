@@ -251,6 +251,8 @@ pub async fn bifurcation(
         "kind": q.kind.unwrap_or_else(|| "extrema".into()),
         "discard_steps": discard,
         "loads": loads,
+        "switch_load_n": r.switch_load_n,
+        "switch_change": if r.switch_change.is_empty() { None } else { Some(r.switch_change) },
     })))
 }
 

@@ -276,6 +276,14 @@ pub struct Branches {
     pub regime: String,
     /// Dominant period, s (EXTREMA).
     pub dominant_period_s: Option<f64>,
+    /// The attractor's period in steps and seconds (EXTREMA, VALUES; none when static).
+    pub period_steps: Option<f64>,
+    /// The same in seconds.
+    pub period_s: Option<f64>,
+    /// Half the 5-95 % spread of u, MPa.
+    pub amplitude_mpa: f64,
+    /// u rides the clamp (a plateau at its highest or lowest value).
+    pub rides_clamp: bool,
 }
 
 impl From<&v1::LoadBranches> for Branches {
@@ -285,6 +293,10 @@ impl From<&v1::LoadBranches> for Branches {
             values: b.values.clone(),
             regime: b.regime.clone(),
             dominant_period_s: b.dominant_period_s,
+            period_steps: b.period_steps,
+            period_s: b.period_s,
+            amplitude_mpa: b.amplitude_mpa,
+            rides_clamp: b.rides_clamp,
         }
     }
 }
@@ -361,6 +373,11 @@ pub struct DiagramUpdate {
     pub open: Option<DiagramWindow>,
     /// Spectrum and signal of the latest analysed window.
     pub last: Option<LastWindowDto>,
+    /// The first complete window whose attractor differs from the first one's, N (as
+    /// `Analysis.Bifurcation`'s `switch_load_n`).
+    pub switch_load_n: Option<f64>,
+    /// What changed there: kind, branches, period, amplitude or clamp.
+    pub switch_change: Option<String>,
 }
 
 impl DiagramUpdate {
@@ -379,6 +396,8 @@ impl DiagramUpdate {
             total,
             open: d.open.as_ref().map(|w| DiagramWindow::of(total, w)),
             last: d.last.as_deref().map(LastWindowDto::from),
+            switch_load_n: d.switch.map(|(load_n, _)| load_n),
+            switch_change: d.switch.map(|(_, change)| change.to_string()),
         }
     }
 }

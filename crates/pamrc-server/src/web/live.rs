@@ -3,15 +3,25 @@
 //! the client: when the queue is full, the frame is dropped and the next frame delivered
 //! says how many steps this client missed (`skipped`) and in all (`skipped_total`).
 //!
-//! Events: `steps` / `samples` (`{"skipped":K,"skipped_total":T,"frame":{...}}`), `info`
-//! (the session or rig), `diagram` (the live bifurcation diagram's new windows), `overview`,
-//! `end` (the session or rig is gone).
+//! Events: `steps` / `samples`
+//! (`{"skipped":K,"skipped_total":T,"last_n":N,"sent_unix_ms":S,"frame":{...}}`, with the
+//! frame's last step N as the event's id), `info` (the session or rig), `diagram` (the live
+//! bifurcation diagram's new windows), `overview`, `end` (the session or rig is gone).
+//!
+//! A client picks up where it left off: a browser's EventSource that reconnects by itself
+//! sends the last id it saw (`Last-Event-ID`), and a page that fell behind by more than its
+//! buffers could hide (a tab paused in the debugger, a machine that slept: the browser and
+//! the kernel may hold a minute of frames, so the server's queue never fills) drops its
+//! backlog and reconnects with `?since=N`. Either way the first frame it gets counts the
+//! steps after N that it never had as skipped. `sent_unix_ms` (when the frame was queued
+//! for this client) is how a page tells how far behind it is.
 
 use std::convert::Infallible;
 use std::sync::Arc;
 use std::time::Instant;
 
-use axum::extract::{Path, State};
+use axum::extract::{Path, RawQuery, State};
+use axum::http::HeaderMap;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::Extension;
@@ -28,6 +38,7 @@ use super::limits::{
 use super::login::Viewer;
 use super::WebState;
 use crate::metrics::StreamGuard;
+use crate::store::unix_now_ms;
 
 /// A client's queue and what it has been told.
 struct Client {
@@ -57,13 +68,16 @@ impl Client {
                 self.skipped += f.first_n - last - 1;
             }
         }
+        let sent_unix_ms = unix_now_ms();
         let data = format!(
-            r#"{{"skipped":{},"skipped_total":{},"frame":{}}}"#,
+            r#"{{"skipped":{},"skipped_total":{},"last_n":{},"sent_unix_ms":{sent_unix_ms},"frame":{}}}"#,
             self.skipped,
             self.skipped_total + self.skipped,
+            f.last_n,
             f.json
         );
-        match self.tx.try_send(Event::default().event(name).data(data)) {
+        let event = Event::default().event(name).id(f.last_n.to_string()).data(data);
+        match self.tx.try_send(event) {
             Ok(()) => {
                 self.skipped_total += self.skipped;
                 self.skipped = 0;
@@ -110,14 +124,63 @@ fn json<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string(v).unwrap_or_else(|e| format!(r#"{{"error":"{e}"}}"#))
 }
 
+/// The last step a client already has, if it says so: `Last-Event-ID` (sent by the browser
+/// itself when its EventSource reconnects) before `?since=N` (sent by a page that dropped
+/// its backlog; after such a page's own reconnect the header is the newer of the two).
+fn resume_point(headers: &HeaderMap, query: Option<&str>) -> Result<Option<u64>, WebError> {
+    let step = |v: &str, what: &str| {
+        v.trim().parse::<u64>().map(Some).map_err(|_| {
+            WebError::bad_request(format!(
+                "{what} `{v}` is not a step number: give the last step the client has (a whole number), or leave it out to start from the recent frames"
+            ))
+        })
+    };
+    if let Some(id) = headers.get("last-event-id") {
+        let id = id.to_str().map_err(|_| {
+            WebError::bad_request("Last-Event-ID is not text: send the id of the last event received".into())
+        })?;
+        if !id.trim().is_empty() {
+            return step(id, "Last-Event-ID");
+        }
+    }
+    let mut since = None;
+    for pair in query.unwrap_or("").split('&').filter(|p| !p.is_empty()) {
+        match pair.split_once('=') {
+            Some(("since", v)) => since = step(v, "since")?,
+            _ => {
+                return Err(WebError::bad_request(format!(
+                    "`{pair}`: a live stream takes only since=<the last step the client has>"
+                )))
+            }
+        }
+    }
+    Ok(since)
+}
+
+/// What a client that already has the steps up to `since` is sent of the feed's recent
+/// frames: those after it, and the last step it has (the gap after it is counted as skipped
+/// by its first frame). A `since` past every recent frame belongs to an earlier sequence (a
+/// rig's reset restarts its count) and is forgotten.
+fn resume(since: Option<u64>, history: Vec<Arc<Frame>>) -> (Option<u64>, Vec<Arc<Frame>>) {
+    match since {
+        Some(since) if history.last().is_none_or(|f| f.last_n >= since) => {
+            (Some(since), history.into_iter().filter(|f| f.first_n > since).collect())
+        }
+        _ => (None, history),
+    }
+}
+
 /// Hands a new client its snapshot and the feed's recent frames, waiting at most
 /// [`JOIN_TIMEOUT`] for room.
 async fn join(
     c: &mut Client,
     first: Vec<(&'static str, String)>,
     name: &'static str,
-    history: Vec<Arc<Frame>>,
+    since: Option<u64>,
+    feed_history: Vec<Arc<Frame>>,
 ) -> bool {
+    let history;
+    (c.last_n, history) = resume(since, feed_history);
     let deadline = tokio::time::Instant::now() + JOIN_TIMEOUT;
     for (event, data) in first {
         let sent = tokio::time::timeout_at(deadline, c.tx.send(Event::default().event(event).data(data))).await;
@@ -126,6 +189,15 @@ async fn join(
         }
     }
     for f in history {
+        // Room for the frame, while the deadline lasts (this task is the queue's only
+        // sender, so the room is still there for `frame`); after it, frames the client has
+        // no room for are skipped and counted like live ones.
+        if let Ok(room) = tokio::time::timeout_at(deadline, c.tx.reserve()).await {
+            match room {
+                Ok(permit) => drop(permit),
+                Err(_) => return false,
+            }
+        }
         if matches!(c.frame(name, &f), Sent::Gone) {
             return false;
         }
@@ -138,7 +210,10 @@ pub async fn session(
     State(state): State<Arc<WebState>>,
     Extension(viewer): Extension<Viewer>,
     Path(id): Path<String>,
+    headers: HeaderMap,
+    RawQuery(query): RawQuery,
 ) -> Result<Response, WebError> {
+    let since = resume_point(&headers, query.as_deref())?;
     let permit = permit(&state)?;
     let api = &state.api;
     let info = api.sessions.info(&id).map_err(web_error)?;
@@ -171,7 +246,7 @@ pub async fn session(
             ("info", json(&session_dto(&st, &info))),
             ("diagram", json(&DiagramUpdate::of(&snapshot, 0))),
         ];
-        if !join(&mut c, first, "steps", history).await {
+        if !join(&mut c, first, "steps", since, history).await {
             return;
         }
         let mut info_rev = info;
@@ -243,7 +318,10 @@ pub async fn rig(
     State(state): State<Arc<WebState>>,
     Extension(viewer): Extension<Viewer>,
     Path(id): Path<String>,
+    headers: HeaderMap,
+    RawQuery(query): RawQuery,
 ) -> Result<Response, WebError> {
+    let since = resume_point(&headers, query.as_deref())?;
     let permit = permit(&state)?;
     let api = &state.api;
     let rig = rig_state(&state, &id)?;
@@ -265,7 +343,7 @@ pub async fn rig(
             stream: "dashboard_rig",
             state: st.clone(),
         };
-        if !join(&mut c, vec![("info", json(&rig))], "samples", history).await {
+        if !join(&mut c, vec![("info", json(&rig))], "samples", since, history).await {
             return;
         }
         let mut last_info = Instant::now();
@@ -363,4 +441,70 @@ pub async fn overview(
         }
     });
     Ok(sse(rx))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frames(ranges: &[(u64, u64)]) -> Vec<Arc<Frame>> {
+        ranges
+            .iter()
+            .map(|&(first_n, last_n)| {
+                Arc::new(Frame {
+                    first_n,
+                    last_n,
+                    json: "{}".into(),
+                    end: false,
+                })
+            })
+            .collect()
+    }
+
+    fn ranges(fs: &[Arc<Frame>]) -> Vec<(u64, u64)> {
+        fs.iter().map(|f| (f.first_n, f.last_n)).collect()
+    }
+
+    #[test]
+    fn a_client_resumes_after_the_last_step_it_has() {
+        let h = frames(&[(1, 10), (11, 20), (21, 30)]);
+        // Nothing said: every recent frame, no gap counted.
+        let (last, sent) = resume(None, h.clone());
+        assert_eq!((last, ranges(&sent)), (None, vec![(1, 10), (11, 20), (21, 30)]));
+        // Has up to 20: only the frame after it.
+        let (last, sent) = resume(Some(20), h.clone());
+        assert_eq!((last, ranges(&sent)), (Some(20), vec![(21, 30)]));
+        // Has up to 30: nothing to resend; the next live frame follows on.
+        let (last, sent) = resume(Some(30), h.clone());
+        assert_eq!((last, ranges(&sent)), (Some(30), vec![]));
+        // Has only step 0, long before the recent frames: all of them, the gap to be counted.
+        let (last, sent) = resume(Some(0), frames(&[(101, 110)]));
+        assert_eq!((last, ranges(&sent)), (Some(0), vec![(101, 110)]));
+        // A step past every recent frame is of an earlier sequence (the rig was reset).
+        let (last, sent) = resume(Some(500), h);
+        assert_eq!((last, ranges(&sent)), (None, vec![(1, 10), (11, 20), (21, 30)]));
+        // No frame yet: the first live one counts the gap.
+        assert_eq!(resume(Some(7), Vec::new()).0, Some(7));
+    }
+
+    #[test]
+    fn the_resume_point_comes_from_last_event_id_before_since_and_bad_values_say_what_to_fix() {
+        let mut h = HeaderMap::new();
+        assert_eq!(resume_point(&h, None).ok(), Some(None));
+        assert_eq!(resume_point(&h, Some("since=42")).ok(), Some(Some(42)));
+        h.insert("last-event-id", "57".parse().unwrap());
+        assert_eq!(resume_point(&h, Some("since=42")).ok(), Some(Some(57)));
+        h.insert("last-event-id", "".parse().unwrap());
+        assert_eq!(resume_point(&h, Some("since=42")).ok(), Some(Some(42)));
+        let message = |h: &HeaderMap, q| {
+            resume_point(h, q)
+                .err()
+                .map(|e| e.message().to_owned())
+                .unwrap_or_default()
+        };
+        assert!(message(&h, Some("since=-1")).contains("since `-1` is not a step number"));
+        assert!(message(&h, Some("from=3")).contains("takes only since="));
+        h.insert("last-event-id", "abc".parse().unwrap());
+        assert!(message(&h, None).contains("Last-Event-ID `abc` is not a step number"));
+    }
 }

@@ -36,9 +36,9 @@
 
 use super::params::ArmParams;
 use crate::pam::model::{with_fma, Muscle, MM_PER_M};
-use crate::pam::params::{PamParams, ValveLaw};
+use crate::pam::params::PamParams;
 use crate::pam::tanh::{TanhTable, SCALE as TANH_SCALE};
-use crate::pam::twin::{exp_neg_small, flush_tiny, gauss, NoiseStreams, Sensor, SENSOR_COUNT};
+use crate::pam::twin::{flush_tiny, gauss, NoiseStreams, ResistanceDrift, Sensor, Valve, SENSOR_COUNT};
 use crate::pam::PamError;
 
 /// Muscles of the antagonistic arm.
@@ -127,8 +127,7 @@ impl ArmStepOut {
 struct Constants {
     dt_s: f64,
     substeps_per_subsample: usize,
-    fill_decay: f64,
-    exhaust_decay: f64,
+    valve: Valve,
     ou_decay: f64,
     ou_kick_n: f64,
     fast_decay: f64,
@@ -149,8 +148,7 @@ impl Constants {
         Self {
             dt_s: dt,
             substeps_per_subsample: p.substeps_per_subsample(),
-            fill_decay: (-dt / p.fill_tau_s).exp(),
-            exhaust_decay: (-dt / p.exhaust_tau_s).exp(),
+            valve: Valve::new(p),
             ou_decay,
             ou_kick_n: p.load_fluctuation_sigma_n * (1.0 - ou_decay * ou_decay).sqrt(),
             fast_decay: (-dt / p.thickness_fast_tau_s).exp(),
@@ -207,6 +205,8 @@ pub struct ArmTwin {
     length_history_mm: [Vec<f64>; MUSCLES],
     history_head: usize,
     rng: [NoiseStreams; MUSCLES],
+    /// Each muscle's slow drift of the resistance reading (the twin's).
+    drift: [ResistanceDrift; MUSCLES],
     seed: u64,
     seq: u64,
 }
@@ -243,6 +243,7 @@ impl ArmTwin {
                 Self::streams(seed, ArmMuscle::Flexor),
                 Self::streams(seed, ArmMuscle::Extensor),
             ],
+            drift: Default::default(),
             seed,
             seq: 0,
             params,
@@ -349,6 +350,11 @@ impl ArmTwin {
             h.fill(l);
         }
         self.history_head = 0;
+        let [f, e] = &mut self.rng;
+        self.drift = [
+            ResistanceDrift::start(&self.params.muscle, &mut f.resistance_drift),
+            ResistanceDrift::start(&self.params.muscle, &mut e.resistance_drift),
+        ];
         let settle = (self.params.muscle.settle_s / self.k.dt_s).round() as usize;
         with_fma(
             #[inline(always)]
@@ -444,7 +450,6 @@ impl ArmTwin {
         self.state.velocity_rad_per_s = flush_tiny(y[1]);
         let noise = self.params.muscle.noise;
         let m = &self.muscle;
-        let p = &self.params.muscle;
         for i in 0..MUSCLES {
             let ms = &mut self.state.muscles[i];
             let x_start = ms.displacement_m;
@@ -454,23 +459,8 @@ impl ArmTwin {
             let target = m.thickness_mm(m.length_mm(x_start));
             ms.fast_thickness_mm = target + (ms.fast_thickness_mm - target) * self.k.fast_decay;
             ms.slow_thickness_mm = target + (ms.slow_thickness_mm - target) * self.k.slow_decay;
-            // Valve, spec Eq. 5 (and the orifice law of spec 1.5).
-            let (u, pr) = (u_mpa[i], ms.pressure_mpa);
-            let filling = u > pr;
-            let decay = match m.valve {
-                ValveLaw::Linear => {
-                    if filling {
-                        self.k.fill_decay
-                    } else {
-                        self.k.exhaust_decay
-                    }
-                }
-                ValveLaw::Orifice => {
-                    let tau = if filling { p.fill_tau_s } else { p.exhaust_tau_s };
-                    exp_neg_small(h * m.valve_rate_factor(u, pr) / tau)
-                }
-            };
-            ms.pressure_mpa = flush_tiny((u + (pr - u) * decay).max(0.0));
+            // Valve, spec Eq. 5 (the twin's law, `twin::Valve`).
+            ms.pressure_mpa = flush_tiny(self.k.valve.next_pressure_mpa(m, u_mpa[i], ms.pressure_mpa).max(0.0));
             // Load fluctuation, spec Eq. 6 (exact OU update).
             if noise {
                 ms.load_fluctuation_n = ms.load_fluctuation_n * self.k.ou_decay
@@ -509,6 +499,9 @@ impl ArmTwin {
             load += p.load_cell_noise_n * gauss(&mut rng.load_cell);
             resistance += p.resistance_noise_ohm * gauss(&mut rng.resistance);
         }
+        if ResistanceDrift::active(p) {
+            resistance += self.drift[i].read_ohm(p, &mut self.rng[i].resistance_drift);
+        }
         out[Sensor::Pressure.index()] = pressure;
         out[Sensor::Length.index()] = length;
         out[Sensor::Load.index()] = load;
@@ -538,6 +531,9 @@ impl ArmTwin {
                         out.slack[0] |= slack[0];
                         out.slack[1] |= slack[1];
                     }
+                    for d in &mut self.drift {
+                        d.tick(per_subsample as u64);
+                    }
                 }
             },
         );
@@ -554,6 +550,9 @@ impl ArmTwin {
                 }
             },
         );
+        for d in &mut self.drift {
+            d.tick(count as u64);
+        }
     }
 
     /// Mechanical energy now, J: ½ I_j θ̇² + Σ_k [½ m v_k² + ½ k x_k² + U_pre,k(x_k) + ½ k_t
@@ -591,6 +590,7 @@ impl ArmTwin {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pam::ValveLaw;
 
     /// Noise off, the linear valve (a held pressure stays exactly).
     fn quiet() -> ArmParams {
