@@ -68,9 +68,18 @@ fn perturbed_parameters_are_recovered_within_five_percent_at_the_noise_floor() {
     };
     let out = fit(&objective, &defaults, &space, &settings, &NoProgress).expect("the fit runs");
     assert_eq!(out.failed_evaluations, 0, "{:?}", out.first_failure);
+    // What the run measured, for `cargo test -- --nocapture` and the note.
+    eprintln!(
+        "identifiability: loss start {:.6} -> fitted {:.6}, floor {:.6}",
+        start.loss, out.best.loss, floor.loss
+    );
     for (name, _) in PERTURBED {
         let (got, want) = (out.params.get(name).expect("fitted"), truth.get(name).expect("set"));
         let miss = (got / want - 1.0).abs();
+        eprintln!(
+            "identifiability: {name}: true {want:.6}, recovered {got:.6} ({:+.3} %)",
+            100.0 * (got / want - 1.0)
+        );
         assert!(
             miss < RECOVERED,
             "{name}: recovered {got}, true {want} ({:.2} % off; start {})",
