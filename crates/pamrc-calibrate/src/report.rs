@@ -5,8 +5,8 @@
 //!   each part before and after (per-sensor NMSE, or the paper's figures beside the paper's
 //!   values), evaluations, the loss history, the sensitivities and the settings;
 //! - `summary.md`: the same as tables;
-//! - figures: `history.png` (loss against evaluations), `sensitivity.png` (|elasticity|
-//!   of the loss per parameter), and for a recording `fit.png` (recorded against twin for
+//! - figures: `history.png` (loss against evaluations), `sensitivity.png` (per parameter,
+//!   how far it may move before the loss rises 1 %: short bars are well identified), and for a recording `fit.png` (recorded against twin for
 //!   each sensor, before and after), for the paper `table1.png`.
 
 use std::path::{Path, PathBuf};
@@ -147,14 +147,21 @@ pub fn summary_markdown(r: &Report<'_>, title: &str) -> String {
         let p = (r.paper_value)(k).map_or("—".to_string(), fmt);
         s.push_str(&format!("| {k} | {} | {} | {p} |\n", fmt(v), fmt(f)));
     }
-    s.push_str("\nSensitivities (±5% of each fitted value; elasticity = d ln loss / d ln θ):\n\n| parameter | loss at −5% / +5% | elasticity | at a minimum | flat |\n|---|---|---|---|---|\n");
+    s.push_str(
+        "\nSensitivities (the loss with each fitted value moved ±5%; curvature = d² loss / d(ln θ)² over the loss; \
+         ±1% band: how far θ may move before the loss rises 1%, a quadratic through the three losses):\n\n\
+         | parameter | loss at −5% / +5% | elasticity | curvature | ±1% band | at a minimum | flat |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
     for x in r.sensitivities {
         s.push_str(&format!(
-            "| {} | {} / {} | {} | {} | {} |\n",
+            "| {} | {} / {} | {} | {} | {} | {} | {} |\n",
             x.name,
             fmt(x.loss[0]),
             fmt(x.loss[1]),
             fmt(x.elasticity),
+            fmt(x.curvature),
+            x.band_1pct.map_or("—".to_string(), |b| format!("±{:.2} %", 100.0 * b)),
             if x.minimum { "yes" } else { "no" },
             if x.flat { "yes (poorly identified)" } else { "no" }
         ));
@@ -182,13 +189,16 @@ fn common_figures(st: &Staging, r: &Report<'_>) -> Result<(), CalibrateError> {
     plot::stacked_bars(
         &st.path("sensitivity.png"),
         &[Bars {
-            title: "|d ln loss / d ln θ| around the fit".into(),
-            x_label: "parameter".into(),
-            y_label: "|elasticity|".into(),
+            title: "how far each parameter may move before the loss rises 1 %".into(),
+            x_label: "parameter (no bar: not at a minimum)".into(),
+            y_label: "±% of θ".into(),
             categories: r.sensitivities.iter().map(|x| x.name.to_string()).collect(),
             stacks: vec![(
-                "elasticity".into(),
-                r.sensitivities.iter().map(|x| x.elasticity.abs()).collect(),
+                "±1 % band".into(),
+                r.sensitivities
+                    .iter()
+                    .map(|x| x.band_1pct.map_or(0.0, |b| 100.0 * b))
+                    .collect(),
             )],
         }],
         1,
