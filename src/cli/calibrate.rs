@@ -3,6 +3,7 @@
 //! the paper's open-loop figures (Table 1, Fig. 2D), and writes the fitted parameters, the
 //! NMSE before and after, figures and sensitivities into `--out`.
 
+use std::io::IsTerminal as _;
 use std::path::PathBuf;
 use std::sync::Mutex;
 
@@ -94,11 +95,36 @@ pub struct CalibrateArgs {
     ipc_samples: usize,
 }
 
-/// One indicatif bar for the fit's evaluations (hidden when stderr is not a terminal).
-struct Bar(Mutex<Option<ProgressBar>>);
+/// One indicatif bar for the fit's evaluations on a terminal; elsewhere (a log, CI) a line
+/// on stderr at every tenth of the budget, so a batch run says how far it is.
+struct Bar {
+    bar: Mutex<Option<ProgressBar>>,
+    /// Evaluations so far and the budget, for the lines off a terminal.
+    count: Mutex<(u64, u64)>,
+    terminal: bool,
+    started: std::time::Instant,
+}
+
+impl Bar {
+    fn new() -> Self {
+        Self {
+            bar: Mutex::new(None),
+            count: Mutex::new((0, 0)),
+            terminal: std::io::stderr().is_terminal(),
+            started: std::time::Instant::now(),
+        }
+    }
+}
 
 impl Progress for Bar {
     fn start(&self, label: &str, total: u64) {
+        if let Ok(mut c) = self.count.lock() {
+            *c = (0, total);
+        }
+        if !self.terminal {
+            eprintln!("{label}: up to {total} evaluations of the objective");
+            return;
+        }
         let bar = ProgressBar::new(total);
         bar.set_style(
             ProgressStyle::with_template("{prefix:>10} [{bar:40}] {pos}/{len} evaluations {per_sec} eta {eta}")
@@ -106,19 +132,43 @@ impl Progress for Bar {
                 .progress_chars("=> "),
         );
         bar.set_prefix(label.to_string());
-        if let Ok(mut slot) = self.0.lock() {
+        if let Ok(mut slot) = self.bar.lock() {
             *slot = Some(bar);
         }
     }
     fn advance(&self, n: u64) {
-        if let Ok(slot) = self.0.lock() {
+        if !self.terminal {
+            if let Ok(mut c) = self.count.lock() {
+                let (before, total) = *c;
+                c.0 = before + n;
+                let tenth = total.div_ceil(10).max(1);
+                if before / tenth != c.0 / tenth {
+                    eprintln!(
+                        "calibrate: {}/{total} evaluations, {:.0} s",
+                        c.0,
+                        self.started.elapsed().as_secs_f64()
+                    );
+                }
+            }
+            return;
+        }
+        if let Ok(slot) = self.bar.lock() {
             if let Some(b) = slot.as_ref() {
                 b.inc(n);
             }
         }
     }
     fn finish(&self) {
-        if let Ok(mut slot) = self.0.lock() {
+        if !self.terminal {
+            if let Ok(c) = self.count.lock() {
+                eprintln!(
+                    "calibrate: the fit ended after {} evaluations, {:.0} s",
+                    c.0,
+                    self.started.elapsed().as_secs_f64()
+                );
+            }
+        }
+        if let Ok(mut slot) = self.bar.lock() {
             if let Some(b) = slot.take() {
                 b.finish_and_clear();
             }
@@ -167,7 +217,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         starts: args.starts,
         seed: args.seed,
     };
-    let bar = Bar(Mutex::new(None));
+    let bar = Bar::new();
     let started = std::time::Instant::now();
     let written = if args.paper {
         if args.ipc_samples < 1000 {
@@ -220,7 +270,14 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         .find(|p| p.file_name().is_some_and(|n| n == "summary.md"))
         .context("the report has no summary.md")?;
     let text = std::fs::read_to_string(summary)?;
-    let head: String = text.lines().take(3).collect::<Vec<_>>().join("\n");
+    // The summary up to its sensitivities: the objective, the loss before and after, the
+    // fitted values beside their start and bounds, each part before and after.
+    let head: String = text
+        .lines()
+        .take_while(|l| !l.starts_with("Sensitivities"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let head = head.trim_end();
     super::print_stdout(&format!(
         "{head}\ncalibrate done in {:.1} s: {}",
         started.elapsed().as_secs_f64(),
