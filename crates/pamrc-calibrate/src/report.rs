@@ -189,7 +189,7 @@ fn common_figures(st: &Staging, r: &Report<'_>) -> Result<(), CalibrateError> {
     plot::stacked_bars(
         &st.path("sensitivity.png"),
         &[Bars {
-            title: "how far each parameter may move before the loss rises 1 %".into(),
+            title: "how far θ may move before the loss rises 1 %".into(),
             x_label: "parameter (no bar: not at a minimum)".into(),
             y_label: "±% of θ".into(),
             categories: r.sensitivities.iter().map(|x| x.name.to_string()).collect(),
@@ -202,7 +202,8 @@ fn common_figures(st: &Staging, r: &Report<'_>) -> Result<(), CalibrateError> {
             )],
         }],
         1,
-        (160 * r.sensitivities.len().max(3) as u32, 480),
+        // Room for a long parameter name under each bar.
+        (240 * r.sensitivities.len().max(3) as u32, 480),
     )?;
     Ok(())
 }
