@@ -3,20 +3,17 @@
 //! the paper's open-loop figures (Table 1, Fig. 2D), and writes the fitted parameters, the
 //! NMSE before and after, figures and sensitivities into `--out`.
 
-use std::io::IsTerminal as _;
 use std::path::PathBuf;
-use std::sync::Mutex;
 
 use anyhow::{bail, Context as _};
-use indicatif::{ProgressBar, ProgressStyle};
 use pamrc_calibrate::objective::DEFAULT_WARMUP_STEPS;
 use pamrc_calibrate::paper::{self, PaperObjective};
 use pamrc_calibrate::report::{self, Report};
 use pamrc_calibrate::sensitivity::sensitivities;
 use pamrc_calibrate::{fit, FitSettings, FitSpace, Objective, RecordingObjective};
 use pamrc_core::pam::PamParams;
-use pamrc_experiments::Progress;
 
+use super::progress::Bars;
 use super::recording_input::{self, Hints};
 
 /// Arguments of `pamrc calibrate`.
@@ -95,87 +92,6 @@ pub struct CalibrateArgs {
     ipc_samples: usize,
 }
 
-/// One indicatif bar for the fit's evaluations on a terminal; elsewhere (a log, CI) a line
-/// on stderr at every tenth of the budget, so a batch run says how far it is.
-struct Bar {
-    bar: Mutex<Option<ProgressBar>>,
-    /// Evaluations so far and the budget, for the lines off a terminal.
-    count: Mutex<(u64, u64)>,
-    terminal: bool,
-    started: std::time::Instant,
-}
-
-impl Bar {
-    fn new() -> Self {
-        Self {
-            bar: Mutex::new(None),
-            count: Mutex::new((0, 0)),
-            terminal: std::io::stderr().is_terminal(),
-            started: std::time::Instant::now(),
-        }
-    }
-}
-
-impl Progress for Bar {
-    fn start(&self, label: &str, total: u64) {
-        if let Ok(mut c) = self.count.lock() {
-            *c = (0, total);
-        }
-        if !self.terminal {
-            eprintln!("{label}: up to {total} evaluations of the objective");
-            return;
-        }
-        let bar = ProgressBar::new(total);
-        bar.set_style(
-            ProgressStyle::with_template("{prefix:>10} [{bar:40}] {pos}/{len} evaluations {per_sec} eta {eta}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        bar.set_prefix(label.to_string());
-        if let Ok(mut slot) = self.bar.lock() {
-            *slot = Some(bar);
-        }
-    }
-    fn advance(&self, n: u64) {
-        if !self.terminal {
-            if let Ok(mut c) = self.count.lock() {
-                let (before, total) = *c;
-                c.0 = before + n;
-                let tenth = total.div_ceil(10).max(1);
-                if before / tenth != c.0 / tenth {
-                    eprintln!(
-                        "calibrate: {}/{total} evaluations, {:.0} s",
-                        c.0,
-                        self.started.elapsed().as_secs_f64()
-                    );
-                }
-            }
-            return;
-        }
-        if let Ok(slot) = self.bar.lock() {
-            if let Some(b) = slot.as_ref() {
-                b.inc(n);
-            }
-        }
-    }
-    fn finish(&self) {
-        if !self.terminal {
-            if let Ok(c) = self.count.lock() {
-                eprintln!(
-                    "calibrate: the fit ended after {} evaluations, {:.0} s",
-                    c.0,
-                    self.started.elapsed().as_secs_f64()
-                );
-            }
-        }
-        if let Ok(mut slot) = self.bar.lock() {
-            if let Some(b) = slot.take() {
-                b.finish_and_clear();
-            }
-        }
-    }
-}
-
 fn recording(args: &CalibrateArgs) -> anyhow::Result<pamrc_calibrate::Recording> {
     let hints = Hints {
         rig: args.rig.clone(),
@@ -202,6 +118,30 @@ fn recording(args: &CalibrateArgs) -> anyhow::Result<pamrc_calibrate::Recording>
     })
 }
 
+/// Fits, measures the sensitivities around the fit and writes the report with `write`.
+fn fit_and_report<O: Objective>(
+    objective: &O,
+    base: &PamParams,
+    space: &FitSpace,
+    settings: &FitSettings,
+    progress: &Bars,
+    paper_value: &dyn Fn(&str) -> Option<f64>,
+    write: impl FnOnce(&Report<'_>) -> Result<Vec<PathBuf>, pamrc_calibrate::CalibrateError>,
+) -> anyhow::Result<Vec<PathBuf>> {
+    let outcome = fit(objective, base, space, settings, progress)?;
+    let sens = sensitivities(objective, &outcome.params, &outcome.best, space)?;
+    let r = Report {
+        outcome: &outcome,
+        space,
+        base,
+        objective: objective.describe(),
+        settings,
+        sensitivities: &sens,
+        paper_value,
+    };
+    Ok(write(&r)?)
+}
+
 /// Runs the calibration.
 pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     let base = match &args.params {
@@ -217,7 +157,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
         starts: args.starts,
         seed: args.seed,
     };
-    let bar = Bar::new();
+    let bar = Bars::new("evaluations", 10).with_log_lines();
     let started = std::time::Instant::now();
     let written = if args.paper {
         if args.ipc_samples < 1000 {
@@ -231,18 +171,9 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
             ipc_samples: args.ipc_samples,
             ..PaperObjective::default()
         };
-        let outcome = fit(&objective, &base, &space, &settings, &bar)?;
-        let sens = sensitivities(&objective, &outcome.params, &outcome.best, &space)?;
-        let r = Report {
-            outcome: &outcome,
-            space: &space,
-            base: &base,
-            objective: objective.describe(),
-            settings: &settings,
-            sensitivities: &sens,
-            paper_value: &paper::paper_value,
-        };
-        report::write_paper_report(&args.out, &r)?
+        fit_and_report(&objective, &base, &space, &settings, &bar, &paper::paper_value, |r| {
+            report::write_paper_report(&args.out, r)
+        })?
     } else {
         let rec = recording(&args)?;
         let mut objective = RecordingObjective::new(rec);
@@ -252,18 +183,9 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
             .iter()
             .map(|s| report::sensor_named(s))
             .collect::<Result<_, _>>()?;
-        let outcome = fit(&objective, &base, &space, &settings, &bar)?;
-        let sens = sensitivities(&objective, &outcome.params, &outcome.best, &space)?;
-        let r = Report {
-            outcome: &outcome,
-            space: &space,
-            base: &base,
-            objective: objective.describe(),
-            settings: &settings,
-            sensitivities: &sens,
-            paper_value: &|_| None,
-        };
-        report::write_recording_report(&args.out, &r, &objective)?
+        fit_and_report(&objective, &base, &space, &settings, &bar, &|_| None, |r| {
+            report::write_recording_report(&args.out, r, &objective)
+        })?
     };
     let summary = written
         .iter()

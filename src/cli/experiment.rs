@@ -3,12 +3,11 @@
 //! `summary.md` into DIR.
 
 use std::path::PathBuf;
-use std::sync::Mutex;
 
 use super::net::ZenohArgs;
+use super::progress::Bars;
 use super::remote::{ServerRig, ServerTarget};
 use anyhow::Context as _;
-use indicatif::{ProgressBar, ProgressStyle};
 use pamrc_core::pam::PamParams;
 use pamrc_experiments::{self as experiments, ClosedLoopRunner, Context, Progress, RigSource, SharedRig, TwinSource};
 use pamrc_rig::{RemoteOptions, RemoteRig, ZenohMode};
@@ -108,42 +107,6 @@ fn zenoh_rig(id: &str, zenoh: &ZenohArgs) -> anyhow::Result<RemoteRig> {
     }
 }
 
-/// indicatif bars, one per phase; hidden when stderr is not a terminal.
-struct Bars {
-    bar: Mutex<Option<ProgressBar>>,
-}
-
-impl Progress for Bars {
-    fn start(&self, label: &str, total: u64) {
-        let bar = ProgressBar::new(total);
-        bar.set_style(
-            ProgressStyle::with_template("{prefix:>22} [{bar:40}] {pos}/{len} steps {per_sec} eta {eta}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        bar.set_prefix(label.to_string());
-        if let Ok(mut slot) = self.bar.lock() {
-            if let Some(old) = slot.replace(bar) {
-                old.finish_and_clear();
-            }
-        }
-    }
-    fn advance(&self, n: u64) {
-        if let Ok(slot) = self.bar.lock() {
-            if let Some(bar) = slot.as_ref() {
-                bar.inc(n);
-            }
-        }
-    }
-    fn finish(&self) {
-        if let Ok(mut slot) = self.bar.lock() {
-            if let Some(bar) = slot.take() {
-                bar.finish_and_clear();
-            }
-        }
-    }
-}
-
 /// Runs the experiment.
 pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     if args.name == "list" {
@@ -169,7 +132,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         Some(path) => PamParams::load(path)?,
         None => PamParams::default(),
     };
-    let bars = Bars { bar: Mutex::new(None) };
+    let bars = Bars::new("steps", 22);
     if args.server.is_none() && (args.api_key.is_some() || args.ca_cert.is_some()) {
         anyhow::bail!("--api-key and --ca-cert are for --server ADDR");
     }

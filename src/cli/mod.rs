@@ -13,6 +13,7 @@ mod logging;
 mod net;
 mod npy;
 mod params;
+mod progress;
 mod queue;
 mod recording_input;
 mod remote;
