@@ -21,9 +21,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use pamrc_client::{phase, proto, signal, Client, ClientConfig, SessionOptions};
-use pamrc_server::queue::ItemState;
-use pamrc_server::store::queue::{ItemChange, NewItem};
-use pamrc_server::store::Store;
+use pamrc_server::{ItemChange, ItemState, NewItem, StateStore as Store};
 use prost::Message;
 use tokio_stream::StreamExt;
 
@@ -139,7 +137,7 @@ async fn latency(finished: usize, calls: usize) {
             .unwrap();
         let item = client.queue().submit(protocol(1, 200), &["sim-0"], "").await.unwrap();
         let done = item.wait(Duration::from_secs(60)).await.unwrap();
-        pamrc_server::queue::items::encode_results(&done.results)
+        pamrc_server::encode_results(&done.results)
     };
     let t0 = Instant::now();
     {

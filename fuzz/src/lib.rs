@@ -25,11 +25,8 @@ use pamrc_core::rig::{Rig, RigInfo, StepCommand};
 use pamrc_proto::v1;
 use pamrc_rig::core::{RigCore, SafetyConfig};
 use pamrc_rig::TimingMode;
-use pamrc_server::admission::Admit;
-use pamrc_server::error::{ApiError, ApiResult, MAX_STATUS_MESSAGE_BYTES};
-use pamrc_server::limits::Limits;
-use pamrc_server::recording::RecordingStore;
-use pamrc_server::sessions::SessionRequest;
+use pamrc_server::inputs::{Admit, RecordingStore, SessionRequest};
+use pamrc_server::{ApiError, ApiResult, Limits, MAX_STATUS_MESSAGE_BYTES};
 use prost::Message;
 
 #[path = "../../src/cli/npy.rs"]
@@ -98,10 +95,10 @@ fn decoded<M: Message + Default>(bytes: &[u8], f: impl FnOnce(&M) -> ApiResult<(
 /// What the handler of each phase list does after admission: convert every phase for a
 /// session on one or two twins.
 fn phases(phases: &[v1::Phase], l: &Limits) -> ApiResult<()> {
-    pamrc_server::admission::phases(phases, l)?;
+    pamrc_server::inputs::phases(phases, l)?;
     for rigs in rig_infos() {
         for (i, p) in phases.iter().enumerate() {
-            if let Err(e) = pamrc_server::convert::phase(p, i, rigs) {
+            if let Err(e) = pamrc_server::inputs::phase(p, i, rigs) {
                 refused(e);
             }
         }
@@ -133,22 +130,22 @@ pub fn grpc_requests(data: &[u8]) {
         }),
         3 => decoded::<v1::IpcRequest>(bytes, |r| {
             r.admit(l)?;
-            pamrc_server::analysis::ipc_bounded(store(), l, r, &Cancel::never()).map(|_| ())
+            pamrc_server::inputs::ipc_bounded(store(), l, r, &Cancel::never()).map(|_| ())
         }),
         4 => decoded::<v1::BifurcationRequest>(bytes, |r| {
             r.admit(l)?;
-            pamrc_server::analysis::bifurcation_bounded(store(), l, r, &Cancel::never()).map(|_| ())
+            pamrc_server::inputs::bifurcation_bounded(store(), l, r, &Cancel::never()).map(|_| ())
         }),
         5 => decoded::<v1::PutReadoutRequest>(bytes, |r| {
             r.admit(l)?;
             let sensors: Vec<String> = ["pressure", "length", "load", "resistance"].map(String::from).into();
-            pamrc_server::services::readout_from_json(&r.json, &sensors).map(|_| ())
+            pamrc_server::inputs::readout_from_json(&r.json, &sensors).map(|_| ())
         }),
         6 => decoded::<v1::SetSessionLoadRequest>(bytes, |r| {
             r.admit(l)?;
             match &r.load {
                 Some(v1::set_session_load_request::Load::Schedule(s)) => {
-                    pamrc_server::convert::load_schedule(s, [0.0, 400.0]).map(|_| ())
+                    pamrc_server::inputs::load_schedule(s, [0.0, 400.0]).map(|_| ())
                 }
                 _ => Ok(()),
             }
@@ -160,7 +157,7 @@ pub fn grpc_requests(data: &[u8]) {
             r.admit(l)?;
             r.ridge
                 .as_ref()
-                .map(|x| pamrc_server::convert::ridge(Some(x)))
+                .map(|x| pamrc_server::inputs::ridge(Some(x)))
                 .transpose()
                 .map(|_| ())
         }),
@@ -397,7 +394,7 @@ pub fn protocol_json(data: &[u8]) {
         _ => {
             let Ok(text) = std::str::from_utf8(bytes) else { return };
             let sensors: Vec<String> = ["pressure", "length", "load", "resistance"].map(String::from).into();
-            if let Err(e) = pamrc_server::services::readout_from_json(text, &sensors) {
+            if let Err(e) = pamrc_server::inputs::readout_from_json(text, &sensors) {
                 refused(e);
             }
         }

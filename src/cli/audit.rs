@@ -5,9 +5,7 @@ use std::path::PathBuf;
 use std::time::SystemTime;
 
 use anyhow::Context;
-use pamrc_server::admin::code_name;
-use pamrc_server::store::audit::AuditFilter;
-use pamrc_server::store::Store;
+use pamrc_server::{code_name, AuditFilter, StateStore as Store};
 
 /// Arguments of `pamrc audit`.
 #[derive(Debug, clap::Args)]

@@ -6,9 +6,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use pamrc_server::auth::keys::{create_key, rfc3339};
-use pamrc_server::auth::Role;
-use pamrc_server::store::Store;
+use pamrc_server::{create_key, rfc3339, Role, StateStore as Store};
 
 /// Arguments of `pamrc keys`.
 #[derive(Debug, clap::Args)]
@@ -110,7 +108,7 @@ pub fn run(args: KeysArgs) -> anyhow::Result<()> {
             super::print_stdout(&lines.join("\n"))?;
         }
         KeysCommand::Revoke { key } => {
-            let revoked = store.revoke_keys(&key, pamrc_server::store::unix_now_s())?;
+            let revoked = store.revoke_keys(&key, pamrc_server::unix_now_s())?;
             for k in revoked {
                 super::print_stdout(&format!("revoked key {} of `{}` ({})", k.id, k.name, k.role))?;
             }

@@ -98,11 +98,11 @@ pub struct ServeArgs {
     #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
     session_rt_priority: Option<i32>,
     /// Queued items one principal may have at once in the experiment queue.
-    #[arg(long, value_name = "N", default_value_t = server::queue::DEFAULT_MAX_QUEUED_PER_PRINCIPAL,
+    #[arg(long, value_name = "N", default_value_t = server::DEFAULT_MAX_QUEUED_PER_PRINCIPAL,
           value_parser = clap::value_parser!(u32).range(1..))]
     queue_max_queued: u32,
     /// Steps one queue item may take (the sum over its phases).
-    #[arg(long, value_name = "STEPS", default_value_t = server::queue::DEFAULT_MAX_STEPS_PER_ITEM,
+    #[arg(long, value_name = "STEPS", default_value_t = server::DEFAULT_MAX_STEPS_PER_ITEM,
           value_parser = clap::value_parser!(u64).range(1..))]
     queue_max_steps: u64,
     #[command(flatten)]
@@ -273,7 +273,7 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
         None => PamParams::default(),
     };
     let tls = match (&args.tls_cert, &args.tls_key) {
-        (Some(cert), Some(key)) => Some(server::tls::TlsFiles::load(cert, key, args.tls_client_ca.as_deref())?),
+        (Some(cert), Some(key)) => Some(server::TlsFiles::load(cert, key, args.tls_client_ca.as_deref())?),
         _ => None,
     };
     let limits = args.limits.limits();
@@ -287,7 +287,7 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
         max_bytes: (args.retention_max_bytes > 0).then_some(args.retention_max_bytes),
     };
     Ok(ServerConfig {
-        auth: server::auth::AuthOptions {
+        auth: server::AuthOptions {
             insecure_no_auth: args.insecure_no_auth,
         },
         tls,
@@ -301,7 +301,7 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
             ..ZenohOptions::default()
         },
         prefix: args.prefix.clone(),
-        queue: server::queue::QueueOptions {
+        queue: server::QueueOptions {
             max_queued_per_principal: args.queue_max_queued,
             max_steps_per_item: args.queue_max_steps,
         },
@@ -383,9 +383,9 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         }
         let rigs = server.rig_ids();
         let mode = match server.auth_mode() {
-            server::auth::AuthMode::Keys => "API keys",
-            server::auth::AuthMode::SingleUser => "single-user: no keys, every local caller is an admin",
-            server::auth::AuthMode::Insecure => "INSECURE: no keys, every caller is an admin (--insecure-no-auth)",
+            server::AuthMode::Keys => "API keys",
+            server::AuthMode::SingleUser => "single-user: no keys, every local caller is an admin",
+            server::AuthMode::Insecure => "INSECURE: no keys, every caller is an admin (--insecure-no-auth)",
         };
         // Printed when the server is ready: tests and scripts wait for this line.
         super::print_stdout(&format!(

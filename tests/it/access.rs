@@ -694,7 +694,7 @@ fn sigkill_keeps_keys_and_audit_rows_and_the_wal_reads_back() {
         assert_eq!(by_target.len(), 1, "{by_target:?}");
     });
     drop(server);
-    let store = pamrc_server::store::Store::open(dir.path()).unwrap();
+    let store = pamrc_server::StateStore::open(dir.path()).unwrap();
     assert!(store.integrity_ok().unwrap());
     let out = run(&["audit", "--data-dir", &d, "--principal", "lab-c"]);
     let text = String::from_utf8_lossy(&out.stdout);

@@ -7,6 +7,7 @@ mod calibrate;
 mod cli_errors;
 mod deploy;
 mod experiments;
+mod house;
 mod multirig;
 mod queue;
 mod robustness;

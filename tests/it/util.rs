@@ -46,6 +46,8 @@ pub fn f64_at(v: &serde_json::Value, path: &[&str]) -> f64 {
 pub struct ServerProcess {
     child: std::process::Child,
     addr: String,
+    /// The dashboard's address, when it serves one (`--http`).
+    dashboard: Option<String>,
 }
 
 /// How long a server may take to print its address.
@@ -85,7 +87,16 @@ impl ServerProcess {
             .and_then(|rest| rest.split_whitespace().next())
             .unwrap_or_else(|| panic!("unexpected first line: {line}"))
             .to_string();
-        Self { child, addr }
+        let dashboard = line.split_once("dashboard on http://").map(|(_, rest)| {
+            rest.trim_end_matches(|c: char| c == '/' || c.is_whitespace())
+                .to_string()
+        });
+        Self { child, addr, dashboard }
+    }
+
+    /// The dashboard's `host:port`, when the server was started with `--http`.
+    pub fn dashboard(&self) -> Option<String> {
+        self.dashboard.clone()
     }
 
     /// The server's process id.

@@ -511,7 +511,7 @@ async fn session_until_lost(client: &pamrc_client::Client, addr: &str, task: &Va
     let mut stream = match client
         .run_protocol(
             session_options(&ids, task),
-            vec![open_phase(pamrc_server::convert::MAX_PHASE_STEPS)],
+            vec![open_phase(pamrc_server::inputs::MAX_PHASE_STEPS)],
             true,
         )
         .await

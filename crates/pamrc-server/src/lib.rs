@@ -1,75 +1,46 @@
 //! # pamrc-server
 //!
-//! `pamrc serve`: the gRPC service (tonic) over every rig the server sees on zenoh.
+//! `pamrc serve`: the gRPC service (tonic) and the dashboard (axum) over every rig the
+//! server sees on zenoh.
 //!
-//! # Layout
+//! # Layout: four layers, each importing only those below it
 //!
-//! - [`rigs`]: discovery, live status, telemetry fan-out, control grants, leased handles.
-//! - [`sessions`]: one owner thread per session running a [`pamrc_core::session::Engine`].
-//! - [`recording`]: Parquet parts + manifest per recording; crash-safe, streamed reads,
-//!   deletion and retention.
-//! - [`analysis`]: IPC and bifurcation diagrams of recordings (streamed, bounded).
-//! - [`services`]: the tonic services (Rigs, Sessions, Readouts, Analysis, Recordings).
-//! - [`streams`]: rate limits of streams and `StreamSteps` replayed from a recording.
-//! - [`metrics`]: `/metrics` (Prometheus text format) and the tower layer counting RPCs.
-//! - [`web`]: the dashboard (`pamrc serve --http`): axum on the same runtime, pages and
-//!   assets embedded in the binary, live frames over server-sent events.
-//! - [`admin`]: the Admin service (WhoAmI, API keys, the audit log).
-//! - [`auth`]: principals, roles, API keys, the tower layer that authenticates, authorizes
-//!   and audits every call.
-//! - [`acting`]: on whose behalf a handler acts (itself, or an admin for an owner).
-//! - [`access`]: who may see which recording and readout (`private | lab`).
-//! - [`takeover`]: an admin's stop or delete of another's session ends that session's
-//!   streams with a status naming the admin.
-//! - [`queue`]: the experiment queue (Queue service): items in the state store, the
-//!   scheduler task (FIFO per rig, earlier items reserve their rigs), each item run as a
-//!   recorded session of its submitter.
-//! - [`store`]: the state store (SQLite in the data directory: keys, audit log,
-//!   visibility, the queue; migrations), the only module with SQL.
-//! - [`tls`]: the gRPC listener's TLS (rustls, ring), optionally mutual.
-//! - [`convert`]: validated proto → domain conversions at the edge.
-//! - [`error`]: the one mapping of errors to gRPC status codes.
-//! - [`limits`]: every cost limit (named default, reason, `pamrc serve` flag), the caller
-//!   key, the per-caller token bucket and slot counts.
-//! - [`admission`]: the cost bound of each request type, checked before any work.
-//! - [`msgsize`]: the message size of each method, checked before the body is read.
-//! - [`jobs`]: the bounded pool of long work (IPC, analysis, export, resets, training),
-//!   cancellable.
-//! - [`streams`]: server streams that end with the truth (shutdown, session failure).
-//! - [`ids`]: session ids unique across restarts.
+//! ```text
+//! edge    grpc (a file per service, admission, msgsize, auth layer, streams), web, metrics, tls
+//!   |
+//! domain  app (App: the state and the use cases both edges call), queue (behind its Host),
+//!   |     readouts, takeover, access, auth, sessions, analysis, rigs, convert
+//!   |
+//! state   store (SQLite), recording (format, writer, catalog, replay), jobs
+//!   |
+//! base    error (one code, its gRPC and HTTP status), limits, quota, model, clock, files, ids
+//! ```
+//!
+//! - [`base`]: what every layer shares; imports nothing of the crate.
+//! - [`state`]: what the server keeps (the state store, recordings) and the job pool.
+//! - [`domain`]: rigs, sessions, analysis, auth, access, takeovers, the queue, and
+//!   [`domain::App`] with the use cases.
+//! - [`edge`]: the gRPC services, the dashboard, `/metrics`, TLS.
+//! - this file: the composition: [`Server::start`] builds the layers bottom up,
+//!   [`Server::serve`] wires the edges onto a listener.
+//!
+//! `tests/layering.rs` reads every `use crate::…` of this crate and fails on an import
+//! that points up a layer, on a circle between the modules of a layer, and on a tonic
+//! service `impl` outside the gRPC edge.
 //!
 //! **Architecture invariant:** closed loop runs here, next to the rigs: clients start and
 //! steer it, they are never in the loop. **Architecture invariant:** no request panics the
 //! server; every request is validated at the edge. **Architecture invariant:** identity is
 //! the principal the auth layer put in the request (from an API key); no handler reads an
 //! identity header. **Architecture invariant:** every request has a cost bound checked
-//! before work starts ([`admission`], [`msgsize`]); long work runs on [`jobs`], never on the
-//! gRPC executor or a session loop, and stops on cancel and on shutdown.
+//! before work starts (the gRPC edge's admission and message sizes); long work runs on the
+//! job pool, never on the gRPC executor or a session loop, and stops on cancel and on
+//! shutdown.
 
-pub mod admission;
-
-pub mod access;
-pub mod acting;
-pub mod admin;
-pub mod analysis;
-pub mod auth;
-pub mod convert;
-pub mod error;
-pub mod ids;
-pub mod jobs;
-pub mod limits;
-pub mod metrics;
-pub mod msgsize;
-pub mod queue;
-pub mod recording;
-pub mod rigs;
-pub mod services;
-pub mod sessions;
-pub mod store;
-pub mod streams;
-pub mod takeover;
-pub mod tls;
-pub mod web;
+mod base;
+mod domain;
+mod edge;
+mod state;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -80,7 +51,52 @@ use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
 use tokio_util::sync::CancellationToken;
 
-pub use error::{ApiError, ApiResult};
+use base::ids::SessionIds;
+use domain::access::Access;
+use domain::auth::Auth;
+use domain::queue::QueueHandle;
+use domain::rigs::RigHub;
+use domain::sessions::SessionHub;
+use domain::takeover::Takeovers;
+use domain::App;
+use edge::grpc::auth_layer::AuthLayer;
+use edge::grpc::msgsize::MessageSizeLayer;
+use edge::grpc::Api;
+use edge::metrics::{Metrics, RateMeter, RpcMetricsLayer};
+use edge::web::WebState;
+use state::jobs::Jobs;
+use state::recording::RecordingStore;
+use state::store::{Store, StoreHandle};
+
+// The crate's public surface: what `pamrc serve`, the CLI's offline commands (`pamrc keys`,
+// `pamrc audit`), the benchmarks and the fuzz harness use. Everything else is private.
+pub use base::clock::unix_now_s;
+pub use base::error::{ApiError, ApiResult, ErrorCode, MAX_STATUS_MESSAGE_BYTES};
+pub use base::limits::{self, Limits, SHUTDOWN_DRAIN};
+pub use base::model::{AuthMode, ItemState, Role};
+pub use domain::auth::keys::{create_key, rfc3339};
+pub use domain::auth::AuthOptions;
+pub use domain::queue::items::encode_results;
+pub use domain::queue::{QueueOptions, DEFAULT_MAX_QUEUED_PER_PRINCIPAL, DEFAULT_MAX_STEPS_PER_ITEM};
+pub use edge::grpc::code_name;
+pub use edge::tls::TlsFiles;
+pub use state::store::audit::AuditFilter;
+pub use state::store::queue::{ItemChange, NewItem};
+pub use state::store::Store as StateStore;
+
+/// What every request goes through before work starts, for the fuzz harness and the
+/// robustness tests: admission (cost bounds), the proto → domain conversions, the readout
+/// document's check, and the bounded analysis entry points.
+pub mod inputs {
+    pub use crate::base::limits::MAX_PHASE_STEPS;
+    pub use crate::domain::analysis::{bifurcation_bounded, ipc_bounded};
+    pub use crate::domain::convert::{load_schedule, phase, ridge};
+    pub use crate::domain::readouts::readout_from_json;
+    pub use crate::domain::sessions::SessionRequest;
+    pub use crate::edge::grpc::admission::{phases, Admit};
+    pub use crate::state::recording::RecordingStore;
+}
+
 use pamrc_core::pam::arm::ArmParams;
 use pamrc_core::pam::{PamParams, PamTwin};
 use pamrc_proto::v1;
@@ -91,13 +107,8 @@ pub const EMBEDDED_RIGS_TIMEOUT: Duration = Duration::from_secs(10);
 /// HTTP/2 keepalive of client connections.
 pub const KEEPALIVE: Duration = Duration::from_secs(30);
 /// Largest gRPC message any build of the server accepts, bytes; the limits of each method
-/// ([`limits::Limits::message_bytes`]) are far lower by default.
+/// ([`Limits::message_bytes`]) are far lower by default.
 pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
-/// How long requests still open after the shutdown signal may take to finish (unary calls
-/// in flight, whose jobs are cancelled at the signal; streams end at once) before their
-/// connections are closed. With the sessions' stop and the zenoh close, the process is gone
-/// within 2 s of SIGTERM.
-pub const SHUTDOWN_DRAIN: Duration = Duration::from_millis(750);
 /// How often the retention limits are applied to the data directory (and once at start).
 pub const RETENTION_PERIOD: Duration = Duration::from_secs(60);
 
@@ -129,15 +140,15 @@ pub struct ServerConfig {
     /// Their timing.
     pub sim_timing: TimingMode,
     /// Authentication options (`--insecure-no-auth`).
-    pub auth: auth::AuthOptions,
+    pub auth: AuthOptions,
     /// TLS of the gRPC listener (none: plaintext).
-    pub tls: Option<tls::TlsFiles>,
+    pub tls: Option<TlsFiles>,
     /// The cost limits of requests.
-    pub limits: limits::Limits,
+    pub limits: Limits,
     /// Retention of recordings.
     pub retention: Retention,
     /// Limits of the experiment queue.
-    pub queue: queue::QueueOptions,
+    pub queue: QueueOptions,
     /// Interactive sessions with no step and no call for this long expire, freeing their
     /// rigs (`--session-idle-timeout`; none: never).
     pub session_idle_timeout: Option<Duration>,
@@ -163,11 +174,11 @@ impl Default for ServerConfig {
             sim_params: PamParams::default(),
             sim_seed: 0,
             sim_timing: TimingMode::Lockstep,
-            auth: auth::AuthOptions::default(),
+            auth: AuthOptions::default(),
             tls: None,
-            limits: limits::Limits::default(),
+            limits: Limits::default(),
             retention: Retention::default(),
-            queue: queue::QueueOptions::default(),
+            queue: QueueOptions::default(),
             session_idle_timeout: Some(DEFAULT_SESSION_IDLE_TIMEOUT),
             sim_arms: 0,
             session_rt_priority: None,
@@ -177,9 +188,9 @@ impl Default for ServerConfig {
 
 /// The parts of a running server.
 struct Parts {
-    api: services::Api,
-    rates: Arc<metrics::RateMeter>,
-    tls: Option<tls::TlsFiles>,
+    api: Api,
+    rates: Arc<RateMeter>,
+    tls: Option<TlsFiles>,
     _agent: Option<RigAgent>,
     retention: Retention,
 }
@@ -232,7 +243,7 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
         None
     };
     let holder = format!("pamrc-serve@{}", pamrc_rig::remote::default_holder());
-    let rigs = rigs::RigHub::start(session, &config.prefix, &holder)?;
+    let rigs = RigHub::start(session, &config.prefix, &holder)?;
     if let Some(a) = &agent {
         let missing = rigs.wait_for(&a.ids(), EMBEDDED_RIGS_TIMEOUT);
         if !missing.is_empty() {
@@ -241,16 +252,21 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
             )));
         }
     }
-    let store = recording::RecordingStore::open(&config.data_dir)?;
+    let recordings = RecordingStore::open(&config.data_dir)?;
     let limits = Arc::new(config.limits.clone());
-    let jobs = jobs::Jobs::new(&limits)?;
-    let ids = ids::SessionIds::open(&config.data_dir)?;
-    let sessions =
-        sessions::SessionHub::with_limits(rigs.clone(), store.clone(), limits.clone(), jobs.clone(), Some(ids));
+    let jobs = Jobs::new(&limits)?;
+    let ids = SessionIds::open(&config.data_dir)?;
+    let sessions = SessionHub::with_limits(
+        rigs.clone(),
+        recordings.clone(),
+        limits.clone(),
+        jobs.clone(),
+        Some(ids),
+    );
     sessions.set_idle_timeout(config.session_idle_timeout);
     sessions.set_realtime_priority(config.session_rt_priority);
-    let mut state = store::Store::open(&config.data_dir)?;
-    let interrupted = queue::scheduler::recover(&mut state)?;
+    let mut state = Store::open(&config.data_dir)?;
+    let interrupted = domain::queue::scheduler::recover(&mut state)?;
     if interrupted > 0 {
         tracing::warn!(
             interrupted,
@@ -259,31 +275,26 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
     }
     let keys = state.keys()?;
     let visibility = state.recording_visibilities()?;
-    let state = store::StoreHandle::spawn(state)?;
-    let auth = auth::Auth::load(state.clone(), keys, config.auth);
-    let queue = queue::QueueHandle::new(state.clone(), config.queue);
+    let state = StoreHandle::spawn(state)?;
+    let auth = Auth::load(state.clone(), keys, config.auth);
+    let queue = QueueHandle::new(state.clone(), config.queue);
     let shutdown = CancellationToken::new();
-    let rates = metrics::RateMeter::start(sessions.clone(), shutdown.clone());
-    let metrics = metrics::Metrics::new(&sessions, &rigs, &rates);
+    let rates = RateMeter::start(sessions.clone(), shutdown.clone());
+    let metrics = Metrics::new(&sessions, &rigs, &rates, &queue);
+    let app = App {
+        rigs,
+        sessions,
+        recordings,
+        shutdown,
+        auth,
+        access: Access::new(state, visibility),
+        takeovers: Arc::new(Takeovers::default()),
+        limits,
+        jobs,
+        queue,
+    };
     Ok(Parts {
-        api: services::Api {
-            rigs,
-            sessions,
-            store,
-            shutdown,
-            metrics,
-            auth,
-            access: access::Access::new(state, visibility),
-            takeovers: Arc::new(takeover::Takeovers::default()),
-            rate: Arc::new(limits::RateLimiter::new(&limits)),
-            streams: Arc::new(limits::PerCaller::new(
-                "max_streams_per_caller",
-                limits.max_streams_per_caller,
-            )),
-            jobs,
-            limits,
-            queue,
-        },
+        api: Api::new(app, metrics),
         rates,
         tls: config.tls.clone(),
         _agent: agent,
@@ -316,24 +327,24 @@ impl Server {
 
     /// Ids of the rigs seen now.
     pub fn rig_ids(&self) -> Vec<String> {
-        self.parts.api.rigs.ids()
+        self.parts.api.app.rigs.ids()
     }
 
     /// Checks that the server may listen on `addr`: a non-loopback address needs API keys
     /// (or `--insecure-no-auth`). [`Server::serve`] checks it too; call it first to refuse
     /// before announcing the address.
     pub fn check_listener(&self, addr: SocketAddr) -> ApiResult<()> {
-        self.parts.api.auth.check_exposure(addr, self.parts.tls.is_some())
+        self.parts.api.app.auth.check_exposure(addr, self.parts.tls.is_some())
     }
 
     /// Checks that the dashboard may listen on `addr` (as [`Server::check_listener`]).
     pub fn check_http_listener(&self, addr: SocketAddr) -> ApiResult<()> {
-        self.parts.api.auth.check_http_exposure(addr)
+        self.parts.api.app.auth.check_http_exposure(addr)
     }
 
     /// How the server authenticates now.
-    pub fn auth_mode(&self) -> auth::AuthMode {
-        self.parts.api.auth.mode()
+    pub fn auth_mode(&self) -> AuthMode {
+        self.parts.api.app.auth.mode()
     }
 
     /// Serves the API on `listener` until `shutdown` is cancelled; then stops every
@@ -345,40 +356,39 @@ impl Server {
         self.check_listener(addr)?;
         let parts = self.parts;
         let api = parts.api.clone();
-        api.auth.spawn_refresh(shutdown.clone());
-        api.queue.spawn(api.clone());
-        api.spawn_expiry_notices();
+        let app = api.app.clone();
+        app.auth.spawn_refresh(shutdown.clone());
+        app.queue.spawn(app.clone());
+        app.spawn_expiry_notices();
         // The dashboard stops with the server, or when the gRPC server ends by itself.
         let web_stop = shutdown.child_token();
         let web = match self.http {
             Some(listener) => {
-                let state = web::WebState::new(api.clone(), parts.rates.clone())
+                let state = WebState::new(app.clone(), api.metrics.clone(), parts.rates.clone())
                     .map_err(|e| ApiError::Internal(format!("the dashboard cannot start: {}", e.message())))?;
-                Some(tokio::spawn(web::serve(listener, state, web_stop.clone())))
+                Some(tokio::spawn(edge::web::serve(listener, state, web_stop.clone())))
             }
             None => None,
         };
         let (health_reporter, health) = tonic_health::server::health_reporter();
         health_reporter
-            .set_serving::<v1::sessions_server::SessionsServer<services::Api>>()
+            .set_serving::<v1::sessions_server::SessionsServer<Api>>()
+            .await;
+        health_reporter.set_serving::<v1::rigs_server::RigsServer<Api>>().await;
+        health_reporter
+            .set_serving::<v1::readouts_server::ReadoutsServer<Api>>()
             .await;
         health_reporter
-            .set_serving::<v1::rigs_server::RigsServer<services::Api>>()
+            .set_serving::<v1::analysis_server::AnalysisServer<Api>>()
             .await;
         health_reporter
-            .set_serving::<v1::readouts_server::ReadoutsServer<services::Api>>()
+            .set_serving::<v1::recordings_server::RecordingsServer<Api>>()
             .await;
         health_reporter
-            .set_serving::<v1::analysis_server::AnalysisServer<services::Api>>()
+            .set_serving::<v1::admin_server::AdminServer<Api>>()
             .await;
         health_reporter
-            .set_serving::<v1::recordings_server::RecordingsServer<services::Api>>()
-            .await;
-        health_reporter
-            .set_serving::<v1::admin_server::AdminServer<services::Api>>()
-            .await;
-        health_reporter
-            .set_serving::<v1::queue_server::QueueServer<services::Api>>()
+            .set_serving::<v1::queue_server::QueueServer<Api>>()
             .await;
         let reflection = tonic_reflection::server::Builder::configure()
             .register_encoded_file_descriptor_set(pamrc_proto::FILE_DESCRIPTOR_SET)
@@ -395,19 +405,19 @@ impl Server {
         // recording) at once, so that the graceful drain of the gRPC connections below does
         // not wait on streams that would never end.
         let stopping = {
-            let (api, shutdown) = (api.clone(), shutdown.clone());
+            let (app, shutdown) = (app.clone(), shutdown.clone());
             tokio::spawn(async move {
                 shutdown.cancelled().await;
-                api.shutdown.cancel();
-                api.jobs.shutdown();
-                let sessions = api.sessions.clone();
+                app.shutdown.cancel();
+                app.jobs.shutdown();
+                let sessions = app.sessions.clone();
                 tokio::task::spawn_blocking(move || sessions.shutdown()).await
             })
         };
-        let retention = spawn_retention(&api, parts.retention.clone(), shutdown.clone());
+        let retention = spawn_retention(&app, parts.retention.clone(), shutdown.clone());
         // The per-method limits are checked before a body is read (msgsize); the services'
         // decoding limit is the largest of them, as a backstop.
-        let max = api.limits.largest_message_bytes().min(MAX_MESSAGE_BYTES);
+        let max = app.limits.largest_message_bytes().min(MAX_MESSAGE_BYTES);
         let mut builder = tonic::transport::Server::builder();
         if let Some(files) = &parts.tls {
             builder = builder
@@ -417,9 +427,9 @@ impl Server {
         // Outermost first: a caller is authenticated before its message size is looked at.
         let serving = builder
             .http2_keepalive_interval(Some(KEEPALIVE))
-            .layer(metrics::RpcMetricsLayer(api.metrics.clone()))
-            .layer(auth::AuthLayer::new(api.auth.clone()))
-            .layer(msgsize::MessageSizeLayer::new(api.limits.clone()))
+            .layer(RpcMetricsLayer(api.metrics.clone()))
+            .layer(AuthLayer::new(app.auth.clone()))
+            .layer(MessageSizeLayer::new(app.limits.clone()))
             .add_service(health)
             .add_service(reflection)
             .add_service(reflection_v1alpha)
@@ -452,7 +462,7 @@ impl Server {
             // token, so the waiting task goes; the sessions stop below.
             stopping.abort();
         }
-        api.jobs.shutdown();
+        app.jobs.shutdown();
         retention.abort();
         web_stop.cancel();
         if let Some(web) = web {
@@ -463,8 +473,8 @@ impl Server {
                 Ok(Ok(())) => {}
             }
         }
-        let sessions = api.sessions.clone();
-        let rigs = api.rigs.clone();
+        let sessions = app.sessions.clone();
+        let rigs = app.rigs.clone();
         tokio::task::spawn_blocking(move || {
             sessions.shutdown();
             rigs.shutdown();
@@ -472,7 +482,7 @@ impl Server {
         })
         .await
         .map_err(|e| ApiError::Internal(format!("shutdown failed: {e}")))?;
-        if let Err(e) = api.auth.store().flush().await {
+        if let Err(e) = app.auth.store().flush().await {
             tracing::warn!("flushing the audit log: {e}");
         }
         result.map_err(|e| ApiError::Internal(format!("gRPC server: {e}")))
@@ -480,12 +490,8 @@ impl Server {
 }
 
 /// Applies `retention` at start and every [`RETENTION_PERIOD`] until `shutdown`.
-fn spawn_retention(
-    api: &services::Api,
-    retention: Retention,
-    shutdown: CancellationToken,
-) -> tokio::task::JoinHandle<()> {
-    let (store, sessions) = (api.store.clone(), api.sessions.clone());
+fn spawn_retention(app: &App, retention: Retention, shutdown: CancellationToken) -> tokio::task::JoinHandle<()> {
+    let (store, sessions) = (app.recordings.clone(), app.sessions.clone());
     tokio::spawn(async move {
         if retention.max_age.is_none() && retention.max_bytes.is_none() {
             return;

@@ -1,0 +1,74 @@
+//! Files of the data directory: atomic, durable writes and error messages that never show
+//! the server's own paths (issue 24: no server path in any message).
+
+use std::fs;
+use std::io::Write;
+use std::path::Path;
+
+use super::error::{ApiError, ApiResult};
+
+/// `path` as a client may see it: from the `recordings` directory on, else its file name;
+/// never the server's absolute path.
+pub fn shown(path: &Path) -> String {
+    let parts: Vec<_> = path.components().collect();
+    let from = parts
+        .iter()
+        .rposition(|c| c.as_os_str() == "recordings")
+        .unwrap_or(parts.len().saturating_sub(1));
+    parts[from..]
+        .iter()
+        .map(|c| c.as_os_str().to_string_lossy())
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
+/// INTERNAL: `e` happened on the data directory's file `path` (shown as [`shown`]).
+pub fn io_error(path: &Path, e: impl std::fmt::Display) -> ApiError {
+    ApiError::Internal(format!("data file {}: {e}", shown(path)))
+}
+
+/// Makes the entries of `dir` durable (after a rename or a new file in it).
+pub fn fsync_dir(dir: &Path) -> ApiResult<()> {
+    fs::File::open(dir)
+        .and_then(|f| f.sync_all())
+        .map_err(|e| io_error(dir, e))
+}
+
+/// Writes `bytes` to `path` atomically (a temporary file renamed over it) and durably.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> ApiResult<()> {
+    let dir = path.parent().ok_or_else(|| io_error(path, "no parent directory"))?;
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| io_error(path, e))?;
+    tmp.write_all(bytes)
+        .and_then(|()| tmp.as_file().sync_all())
+        .map_err(|e| io_error(path, e))?;
+    tmp.persist(path).map_err(|e| io_error(path, e))?;
+    fsync_dir(dir)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shown_paths_start_at_the_recordings_directory_or_the_file_name() {
+        assert_eq!(
+            shown(Path::new("/srv/pamrc/data/recordings/s1-5/part-0.parquet")),
+            "recordings/s1-5/part-0.parquet"
+        );
+        assert_eq!(shown(Path::new("/srv/pamrc/data/session-ids")), "session-ids");
+    }
+
+    #[test]
+    fn an_atomic_write_replaces_the_file_whole() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("x");
+        write_atomic(&p, b"one").unwrap();
+        write_atomic(&p, b"two").unwrap();
+        assert_eq!(fs::read(&p).unwrap(), b"two");
+        let e = write_atomic(&dir.path().join("missing/x"), b"")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing/x") || e.contains("x"), "{e}");
+        assert!(!e.contains(&dir.path().display().to_string()), "{e}");
+    }
+}

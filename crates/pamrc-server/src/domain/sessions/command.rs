@@ -1,0 +1,58 @@
+//! What the hub says to a session's thread (replies over oneshot), and where a run's
+//! outcome goes.
+
+use tokio::sync::oneshot;
+
+use crate::base::error::{ApiError, ApiResult};
+use pamrc_core::reservoir::{Lambda, Readout};
+use pamrc_core::session::{LoadSchedule, PhaseSpec};
+use pamrc_proto::v1;
+
+/// Where a run's outcome goes.
+pub(super) enum Sink {
+    /// Nobody waits.
+    None,
+    /// `Run { wait }` / `Train`: the phase results when the run ends.
+    Reply(oneshot::Sender<ApiResult<Vec<v1::PhaseResult>>>),
+    /// `RunProtocol`: every event.
+    Protocol {
+        tx: tokio::sync::mpsc::Sender<Result<v1::ProtocolEvent, ApiError>>,
+        steps: bool,
+        state: bool,
+        skipped: u64,
+    },
+}
+
+pub(super) enum Command {
+    Run {
+        phases: Vec<(PhaseSpec, Option<Lambda>)>,
+        sink: Sink,
+        reply: oneshot::Sender<ApiResult<u64>>,
+    },
+    SetMode {
+        closed: bool,
+        reply: oneshot::Sender<ApiResult<u64>>,
+    },
+    SetLoad {
+        schedule: LoadSchedule,
+        reply: oneshot::Sender<ApiResult<u64>>,
+    },
+    /// Schedules per rig (state order; `None`: the rig keeps its load), from one step.
+    SetLoads {
+        loads: Vec<Option<LoadSchedule>>,
+        reply: oneshot::Sender<ApiResult<u64>>,
+    },
+    Stop {
+        reply: oneshot::Sender<()>,
+    },
+    GetReadout {
+        reply: oneshot::Sender<Option<Readout>>,
+    },
+    PutReadout {
+        readout: Readout,
+        reply: oneshot::Sender<ApiResult<()>>,
+    },
+    Shutdown {
+        reply: Option<oneshot::Sender<()>>,
+    },
+}

@@ -1,0 +1,19 @@
+//! # edge: how the world reaches the server
+//!
+//! - [`grpc`]: the tonic services (one file per service), the one preamble of every call,
+//!   admission, message sizes, the auth layer, streams.
+//! - [`web`]: the dashboard (axum on the same runtime): pages, JSON, live streams, login,
+//!   controls.
+//! - [`metrics`]: `/metrics` and the tower layer counting RPCs.
+//! - [`tls`]: the gRPC listener's TLS.
+//!
+//! **Architecture invariant:** the edges only wire: a request is validated and converted,
+//! then a use case of [`crate::domain::App`] (or a read of a hub) answers it, and its
+//! [`crate::base::ApiError`] is mapped once — to a gRPC status by `grpc::status_of`, to an
+//! HTTP answer by `web::api::web_error`, both from the error's one code. Nothing imports
+//! the edge but the composition in `lib.rs`.
+
+pub mod grpc;
+pub mod metrics;
+pub mod tls;
+pub mod web;
