@@ -30,7 +30,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 import pamrc
-from pamrc import LoadSchedule, Phase, Sine
+from pamrc import LoadSchedule, Phase, SessionSettings, Sine
 from pamrc.analysis import window_extrema
 from pamrc.seeds import experiment_run_seed
 
@@ -48,10 +48,10 @@ def protocol() -> List[Phase]:
     """The phases: the paper's sine, trained at 100 N, closed under a load ramp."""
     sine = Sine(amplitude_mpa=0.2, offset_mpa=0.3, period_s=1.2)
     return [
-        Phase.washout(WASHOUT, sine, load=TRAIN_LOAD_N, label="washout"),
-        Phase.collect(COLLECT, sine, offset=WASHOUT, label="collect@100N"),
+        Phase.washout(sine, WASHOUT, load=TRAIN_LOAD_N, label="washout"),
+        Phase.collect(sine, COLLECT, offset=WASHOUT, label="collect@100N"),
         Phase.train(ridge=LAMBDA, label="train"),
-        Phase.open(FORCED, sine, offset=WASHOUT + COLLECT, label="open"),
+        Phase.open(sine, FORCED, offset=WASHOUT + COLLECT, label="open"),
         Phase.closed(
             WINDOW * len(LOADS_N),
             load=LoadSchedule.ramp(LOADS_N[0], LOADS_N[-1], 5.0, every_steps=WINDOW),
@@ -60,19 +60,22 @@ def protocol() -> List[Phase]:
     ]
 
 
-def run(client: pamrc.Client, *, rig: str = "sim-0", seed: int = 7) -> Dict[str, Any]:
-    """Runs the protocol on ``rig`` (recorded) and returns the results (JSON-ready)."""
-    started = time.monotonic()
-    run = client.run_protocol(
-        protocol(),
-        rigs=[rig],
+def settings(rig: str, seed: int) -> SessionSettings:
+    """The session: ``rig`` reset to the seed of the Rust run, tau 0.1 s, 100 N, recorded."""
+    return SessionSettings(
+        [rig],
         reset_seed=experiment_run_seed(seed, RUST_RUN),
         tau_s=TAU_S,
         load_n=TRAIN_LOAD_N,
         ridge=LAMBDA,
         record=True,
-        idle_timeout_s=120.0,
     )
+
+
+def run(client: pamrc.Client, *, rig: str = "sim-0", seed: int = 7) -> Dict[str, Any]:
+    """Runs the protocol on ``rig`` (recorded) and returns the results (JSON-ready)."""
+    started = time.monotonic()
+    run = client.run_protocol(protocol(), settings(rig, seed), idle_timeout_s=120.0)
     with run:
         for event in run:
             if isinstance(event, pamrc.PhaseDone):

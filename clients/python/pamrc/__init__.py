@@ -8,21 +8,29 @@ The gRPC client of ``pamrc serve``::
     with pamrc.Client("127.0.0.1:50051") as client:
         print([r.id for r in client.rigs()])
 
-Modules:
+Modules, from the top of the client down (a module imports only modules below it;
+``tests/test_layers.py`` checks it):
 
-- :mod:`pamrc.client`: :class:`Client` (rigs, grants, sessions, analysis, recordings).
+- :mod:`pamrc.local`: :class:`LocalServer`, a ``pamrc serve`` child process.
+- :mod:`pamrc.client`: :class:`Client`, a facade over the modules below (rigs, grants,
+  sessions, analysis, recordings, the queue, access).
 - :mod:`pamrc.session`: :class:`Session`, :class:`ProtocolRun`, :class:`StepTable`.
 - :mod:`pamrc.queue_api`: :class:`Queue` (``client.queue``), :class:`QueueItem`: the
   experiment queue (submit protocol files, wait for results, watch).
+- :mod:`pamrc.rigs`: the Rigs service: :class:`Grant`, the rig calls of ``Client``.
+- :mod:`pamrc.recording`: :class:`Recording` (Parquet export, pandas).
+- :mod:`pamrc.readouts`, :mod:`pamrc.analysis_service`, :mod:`pamrc.admin`: the Readouts,
+  Analysis and Admin calls.
+- :mod:`pamrc.transport`: :class:`Transport`, the connection: channel, stubs, unary and
+  stream calls, deadlines, metadata and API key, error mapping.
+- :mod:`pamrc.settings`: :class:`SessionSettings`, everything a session is created with.
 - :mod:`pamrc.signals`: :class:`Sine`, :class:`Uniform`, :class:`Logistic`,
   :class:`Rossler`, :class:`Narma2`, :class:`Sequence`, :class:`Constant`.
 - :mod:`pamrc.phases`: :class:`Phase`, :class:`LoadSchedule`, :class:`Target`,
   :class:`Ridge`.
 - :mod:`pamrc.models`: the answers as dataclasses, enums and numpy arrays.
-- :mod:`pamrc.recording`: :class:`Recording` (Parquet export, pandas).
 - :mod:`pamrc.errors`: :class:`PamrcError` and one subclass per gRPC status code.
 - :mod:`pamrc.analysis`: local extrema / bifurcation branches as the Rust side computes them.
-- :mod:`pamrc.local`: :class:`LocalServer`, a ``pamrc serve`` child process.
 - :mod:`pamrc.seeds`: the Rust side's seed derivation, to reproduce its runs.
 - :mod:`pamrc.api`: which method reaches which RPC.
 - :mod:`pamrc.rig_agent`: the hardware rig-agent template. A lab fills in two functions,
@@ -46,8 +54,10 @@ __version__ = "0.1.0"
 _EXPORTS: Dict[str, str] = {
     # client
     "Client": "pamrc.client",
-    "Grant": "pamrc.client",
-    "DEFAULT_TARGET": "pamrc.client",
+    "Grant": "pamrc.rigs",
+    "DEFAULT_TARGET": "pamrc.transport",
+    "Transport": "pamrc.transport",
+    "SessionSettings": "pamrc.settings",
     # the experiment queue
     "Queue": "pamrc.queue_api",
     "QueueItem": "pamrc.queue_api",
@@ -201,6 +211,7 @@ __all__ = [
     "SessionChange",
     "SessionChangeKind",
     "SessionInfo",
+    "SessionSettings",
     "SessionState",
     "Signal",
     "Sine",
@@ -212,6 +223,7 @@ __all__ = [
     "TargetKind",
     "TimingMode",
     "TrainResult",
+    "Transport",
     "Unauthenticated",
     "Unavailable",
     "Uniform",
@@ -224,7 +236,9 @@ __all__ = [
 
 _SUBMODULES = frozenset(
     [
+        "admin",
         "analysis",
+        "analysis_service",
         "api",
         "client",
         "errors",
@@ -232,10 +246,14 @@ _SUBMODULES = frozenset(
         "models",
         "phases",
         "queue_api",
+        "readouts",
         "recording",
+        "rigs",
         "seeds",
         "session",
+        "settings",
         "signals",
+        "transport",
     ]
 )
 
@@ -257,7 +275,7 @@ def __dir__() -> List[str]:
 
 if TYPE_CHECKING:
     from pamrc._stream import Stream
-    from pamrc.client import DEFAULT_TARGET, Client, Grant
+    from pamrc.client import Client
     from pamrc.errors import (
         AlreadyExists,
         Cancelled,
@@ -325,5 +343,8 @@ if TYPE_CHECKING:
         load_protocol,
     )
     from pamrc.recording import Recording
+    from pamrc.rigs import Grant
     from pamrc.session import ProtocolResult, ProtocolRun, Session, StepTable
+    from pamrc.settings import SessionSettings
     from pamrc.signals import Constant, Logistic, Narma2, Rossler, Sequence, Signal, Sine, Uniform
+    from pamrc.transport import DEFAULT_TARGET, Transport

@@ -55,6 +55,7 @@ __all__ = [
     "Role",
     "AuthMode",
     "Visibility",
+    "visibility_of",
     "WhoAmI",
     "KeyInfo",
     "AuditEntry",
@@ -242,6 +243,16 @@ class Visibility(_NamedIntEnum):
     PRIVATE = 1
     #: Every principal of the server.
     LAB = 2
+
+
+def visibility_of(v: Union[str, Visibility]) -> Visibility:
+    """The :class:`Visibility` of ``"private"`` / ``"lab"`` (any case) or of a value."""
+    if isinstance(v, str):
+        try:
+            return Visibility[v.upper()]
+        except KeyError:
+            raise ValueError(f"visibility must be 'private' or 'lab', got {v!r}") from None
+    return Visibility(v)
 
 
 # ----------------------------------------------------------------------------------------

@@ -7,17 +7,21 @@ A protocol is a list of phases that the server runs next to the rigs::
 
     sine = Sine(period_s=1.2)
     protocol = [
-        Phase.washout(1000, sine, load=LoadSchedule.constant(100)),
-        Phase.collect(4000, sine, offset=1000),
+        Phase.washout(sine, 1000, load=LoadSchedule.constant(100)),
+        Phase.collect(sine, 4000, offset=1000),
         Phase.train(ridge=1e-4),
-        Phase.open(1000, sine, offset=5000),
+        Phase.open(sine, 1000, offset=5000),
         Phase.closed(62000, load=LoadSchedule.ramp(100, 250, 5, every_steps=2000)),
     ]
+
+The builders take the signal first, then the steps, as :class:`pamrc.Session`'s methods
+(``session.collect(sine, 4000)``) and the Rust client's do; the old order
+``Phase.collect(4000, sine)`` still works and warns (``DeprecationWarning``).
 
 On a multi-rig session (multi-PAM: the muscles of an arm), ``rig_loads`` gives single rigs
 their own load during a phase; the others follow ``load`` (or keep theirs)::
 
-    Phase.washout(500, sine, load=100, rig_loads={"sim-1": LoadSchedule.ramp(100, 200, 10, 50)})
+    Phase.washout(sine, 500, load=100, rig_loads={"sim-1": LoadSchedule.ramp(100, 200, 10, 50)})
 
 Wherever a signal is asked for, a signal constructor (:class:`pamrc.Sine`, ...), a 1-D
 array of pressures (becomes a :class:`pamrc.Sequence`), or a list with one signal per rig
@@ -26,6 +30,8 @@ is accepted.
 
 from __future__ import annotations
 
+import numbers
+import warnings
 from dataclasses import dataclass
 from typing import Any, Iterable, List, Mapping, Optional, Tuple, Union
 from typing import Sequence as Seq
@@ -49,6 +55,7 @@ __all__ = [
     "Phase",
     "SignalLike",
     "signals_tuple",
+    "as_ridge",
     "ridge_proto",
 ]
 
@@ -200,15 +207,20 @@ class Ridge:
 RidgeLike = Union[Ridge, float, Seq[float], None]
 
 
+def as_ridge(ridge: RidgeLike) -> Optional[Ridge]:
+    """The :class:`Ridge` of ``ridge``: a fixed lambda for a number, a grid for a sequence
+    (``None`` for ``None``)."""
+    if ridge is None or isinstance(ridge, Ridge):
+        return ridge
+    if isinstance(ridge, (int, float, np.floating, np.integer)):
+        return Ridge(lambda_=float(ridge))
+    return Ridge(grid=tuple(float(x) for x in ridge))
+
+
 def ridge_proto(ridge: RidgeLike) -> Optional[pb.RidgeSettings]:
     """``pamrc.v1.RidgeSettings`` of ``ridge`` (``None`` for ``None``)."""
-    if ridge is None:
-        return None
-    if isinstance(ridge, Ridge):
-        return ridge.to_proto()
-    if isinstance(ridge, (int, float, np.floating, np.integer)):
-        return Ridge(lambda_=float(ridge)).to_proto()
-    return Ridge(grid=tuple(float(x) for x in ridge)).to_proto()
+    r = as_ridge(ridge)
+    return None if r is None else r.to_proto()
 
 
 @dataclass(frozen=True)
@@ -237,6 +249,31 @@ class Target:
     def to_proto(self) -> pb.Target:
         """The ``pamrc.v1.Target`` message."""
         return pb.Target(kind=_proto_enum(self.kind), sensor=self.sensor, subsample=int(self.subsample))
+
+
+def _is_count(x: object) -> bool:
+    """Whether ``x`` is a single number (a step count), not a drive."""
+    return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
+
+
+#: The session method of each phase builder (same arguments, same order).
+_SESSION_METHOD = {"washout": "washout", "collect": "collect", "open": "drive"}
+
+
+def _signal_steps(kind: str, signal: Any, steps: Any) -> Tuple[Any, Any]:
+    """``(signal, steps)`` of a builder called as ``Phase.kind(signal, steps)``, or in the
+    deprecated order ``Phase.kind(steps, signal)`` (a ``DeprecationWarning``): a number
+    first and a drive second, or a signal second and none first, can only be that order
+    (a drive is never one number, a step count never a signal)."""
+    if (_is_count(signal) and not _is_count(steps)) or (is_signal(steps) and not is_signal(signal)):
+        warnings.warn(
+            f"Phase.{kind}(steps, signal) is deprecated: give the signal first, Phase.{kind}(signal, steps), "
+            f"the order of Session.{_SESSION_METHOD[kind]}(signal, steps) and of the Rust client's phase builders",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return steps, signal
+    return signal, steps
 
 
 def signals_tuple(signal: Optional[SignalLike]) -> Tuple[Signal, ...]:
@@ -320,8 +357,8 @@ class Phase:
     @classmethod
     def washout(
         cls,
-        steps: int,
         signal: SignalLike,
+        steps: int,
         *,
         offset: int = 0,
         load: Union[LoadSchedule, float, None] = None,
@@ -332,7 +369,8 @@ class Phase:
 
         ``load`` (a :class:`LoadSchedule`, or a constant load in N) applies to every rig
         of the session, ``rig_loads`` (``{rig_id: load}``) to single rigs instead; rigs
-        named by neither keep their load."""
+        named by neither keep their load. (The old order ``washout(steps, signal)`` warns.)"""
+        signal, steps = _signal_steps("washout", signal, steps)
         return cls(
             PhaseKind.WASHOUT,
             steps,
@@ -347,8 +385,8 @@ class Phase:
     @classmethod
     def collect(
         cls,
-        steps: int,
         signal: SignalLike,
+        steps: int,
         *,
         target: Optional[Target] = None,
         offset: int = 0,
@@ -360,6 +398,7 @@ class Phase:
         The default target is teacher forcing (the next input), which reads one more
         value of the signal than ``steps``. ``load`` and ``rig_loads`` as in
         :meth:`washout`."""
+        signal, steps = _signal_steps("collect", signal, steps)
         return cls(
             PhaseKind.COLLECT,
             steps,
@@ -375,20 +414,13 @@ class Phase:
     def train(cls, *, ridge: RidgeLike = None, label: str = "") -> Phase:
         """Fit the readout on everything collected; ``ridge`` overrides the session's
         settings (a lambda, a grid, or a :class:`Ridge`)."""
-        r: Optional[Ridge]
-        if ridge is None or isinstance(ridge, Ridge):
-            r = ridge
-        elif isinstance(ridge, (int, float, np.floating, np.integer)):
-            r = Ridge(lambda_=float(ridge))
-        else:
-            r = Ridge(grid=tuple(float(x) for x in ridge))
-        return cls(PhaseKind.TRAIN, 0, (), 0, None, None, label, r)
+        return cls(PhaseKind.TRAIN, 0, (), 0, None, None, label, as_ridge(ridge))
 
     @classmethod
     def open(
         cls,
-        steps: int,
         signal: SignalLike,
+        steps: int,
         *,
         offset: int = 0,
         load: Union[LoadSchedule, float, None] = None,
@@ -399,6 +431,7 @@ class Phase:
         against the next input is reported: :attr:`pamrc.PhaseResult.nmse`, the mean of
         :attr:`pamrc.PhaseResult.output_nmse`). ``load`` and ``rig_loads`` as in
         :meth:`washout`."""
+        signal, steps = _signal_steps("open", signal, steps)
         return cls(
             PhaseKind.OPEN,
             steps,

@@ -20,19 +20,16 @@ import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, List, Mapping, Optional, Tuple, Union
+from typing import Any, Iterable, List, Mapping, Optional, Tuple, Union
 
 from google.protobuf import json_format, message_factory
 
+from pamrc._stream import Stream
 from pamrc.errors import DeadlineExceeded, InvalidArgument
 from pamrc.models import PhaseResult, _enum, _NamedIntEnum
+from pamrc.recording import Recording
+from pamrc.transport import Transport
 from pamrc.v1 import queue_pb2 as qpb
-from pamrc.v1 import queue_pb2_grpc as qpb_grpc
-
-if TYPE_CHECKING:
-    from pamrc._stream import Stream
-    from pamrc.client import Client
-    from pamrc.recording import Recording
 
 __all__ = [
     "ProtocolFileError",
@@ -248,7 +245,7 @@ class QueueItem:
         """Waits until the item is done, failed, cancelled or interrupted (``Queue.Get``
         polled every ``poll_s``); raises :class:`pamrc.errors.DeadlineExceeded` after
         ``timeout_s`` (default the client's ``wait_timeout_s``)."""
-        limit = self._queue._client.wait_timeout_s if timeout_s is None else timeout_s
+        limit = self._queue.transport.timeout(timeout_s, wait=True)
         deadline = time.monotonic() + limit
         while True:
             self.refresh()
@@ -269,7 +266,7 @@ class QueueItem:
         self.refresh()
         if not self.recording_id:
             raise InvalidArgument(f"{self.item_id} has no recording yet: it has not started")
-        return self._queue._client.recording(self.recording_id)
+        return Recording(self._queue.transport, self.recording_id)
 
     def cancel(self, reason: str = "") -> QueueItem:
         """Cancels it (``Queue.Cancel``)."""
@@ -279,12 +276,12 @@ class QueueItem:
 class Queue:
     """The experiment queue of one server (``client.queue``)."""
 
-    def __init__(self, client: Client) -> None:
-        self._client = client
-        self._stub = qpb_grpc.QueueStub(client._channel)
+    def __init__(self, transport: Transport) -> None:
+        #: The connection.
+        self.transport = transport
 
     def _call(self, name: str, request: Any, timeout_s: Optional[float]) -> Any:
-        return self._client._unary("Queue", name, getattr(self._stub, name), request, timeout_s)
+        return self.transport.unary("Queue", name, request, timeout_s=timeout_s)
 
     def _get(self, item_id: str, timeout_s: Optional[float]) -> qpb.QueueItem:
         item: qpb.QueueItem = self._call("Get", qpb.GetQueueItemRequest(item_id=item_id), timeout_s)
@@ -398,14 +395,13 @@ class Queue:
                 return QueueEvent(kind="rig", rigs=(QueueRig.from_proto(m.rig),))
             return None
 
-        return self._client._stream(
+        return self.transport.stream(
             "Queue",
             "Watch",
-            self._stub.Watch,
             qpb.WatchQueueRequest(after_seq=after_seq),
             convert,
-            timeout_s,
-            idle_timeout_s,
+            timeout_s=timeout_s,
+            idle_timeout_s=idle_timeout_s,
             api="Queue.watch",
         )
 

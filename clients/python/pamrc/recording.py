@@ -6,32 +6,49 @@ the chunks are contiguous and complete, then hands the bytes to pyarrow::
 
     df = client.recording(session.recording_id).to_pandas()
     df.plot(x="n", y="u_mpa")
+
+The calls go through a :class:`pamrc.transport.Transport`; a :class:`Recording` is a
+handle (no call until one of its methods).
 """
 
 from __future__ import annotations
 
 import io
 import os
-from typing import TYPE_CHECKING, Any, Iterator, Optional, Union
+from typing import Any, Iterator, List, Optional, Union
 
+from pamrc import analysis_service
 from pamrc.errors import ProtocolError
-from pamrc.models import IpcResult, RecordingInfo, Visibility
+from pamrc.models import Bifurcation, BifurcationKind, IpcResult, RecordingInfo, Visibility, visibility_of
+from pamrc.transport import Transport
 from pamrc.v1 import service_pb2 as pb
 
-if TYPE_CHECKING:
-    from pamrc.client import Client
-    from pamrc.models import Bifurcation, BifurcationKind
+__all__ = ["Recording", "list_recordings", "set_recording_visibility"]
 
-__all__ = ["Recording"]
+_EXPORT = Transport.method("Recordings", "ExportRecording")
 
-_EXPORT = "/pamrc.v1.Recordings/ExportRecording"
+
+def list_recordings(transport: Transport, *, timeout_s: Optional[float] = None) -> List[RecordingInfo]:
+    """Every recording on the server the caller may see (``Recordings.ListRecordings``)."""
+    resp = transport.unary("Recordings", "ListRecordings", pb.ListRecordingsRequest(), timeout_s=timeout_s)
+    return [RecordingInfo.from_proto(r) for r in resp.recordings]
+
+
+def set_recording_visibility(
+    transport: Transport, recording_id: str, visibility: Union[str, Visibility], *, timeout_s: Optional[float] = None
+) -> RecordingInfo:
+    """Shares a recording with the lab (``"lab"``) or makes it private again
+    (``Recordings.SetRecordingVisibility``)."""
+    v = f"VISIBILITY_{visibility_of(visibility).name}"
+    req = pb.SetRecordingVisibilityRequest(recording_id=recording_id, visibility=v)
+    return RecordingInfo.from_proto(transport.unary("Recordings", "SetRecordingVisibility", req, timeout_s=timeout_s))
 
 
 class Recording:
     """A recording on the server (see :meth:`pamrc.Client.recording`)."""
 
-    def __init__(self, client: Client, recording_id: str) -> None:
-        self._client = client
+    def __init__(self, transport: Transport, recording_id: str) -> None:
+        self._transport = transport
         #: The recording id.
         self.id = recording_id
 
@@ -40,48 +57,34 @@ class Recording:
 
     def info(self, *, timeout_s: Optional[float] = None) -> RecordingInfo:
         """Status, rows flushed, columns and manifest (``Recordings.DescribeRecording``)."""
-        c = self._client
-        resp = c._unary(
-            "Recordings",
-            "DescribeRecording",
-            c._recordings.DescribeRecording,
-            pb.DescribeRecordingRequest(recording_id=self.id),
-            timeout_s,
+        req = pb.DescribeRecordingRequest(recording_id=self.id)
+        return RecordingInfo.from_proto(
+            self._transport.unary("Recordings", "DescribeRecording", req, timeout_s=timeout_s)
         )
-        return RecordingInfo.from_proto(resp)
 
     def set_visibility(self, visibility: Union[str, Visibility], *, timeout_s: Optional[float] = None) -> RecordingInfo:
         """Shares the recording with the lab (``"lab"``) or makes it private
         (``Recordings.SetRecordingVisibility``)."""
-        return self._client.set_recording_visibility(self.id, visibility, timeout_s=timeout_s)
+        return set_recording_visibility(self._transport, self.id, visibility, timeout_s=timeout_s)
 
     def delete(self, *, timeout_s: Optional[float] = None) -> None:
         """Deletes the recording on the server: its owner (or an admin) only, and not while
         its session still writes it (``Recordings.DeleteRecording``)."""
-        c = self._client
-        c._unary(
-            "Recordings",
-            "DeleteRecording",
-            c._recordings.DeleteRecording,
-            pb.DeleteRecordingRequest(recording_id=self.id),
-            timeout_s,
-        )
+        req = pb.DeleteRecordingRequest(recording_id=self.id)
+        self._transport.unary("Recordings", "DeleteRecording", req, timeout_s=timeout_s)
 
     def chunks(self, *, idle_timeout_s: Optional[float] = None, timeout_s: Optional[float] = None) -> Iterator[bytes]:
         """The Parquet file's bytes in the server's chunks, checked to be contiguous and
         to add up to the announced total (``Recordings.ExportRecording``). Raises
         :class:`pamrc.errors.ProtocolError` on a gap or a short file."""
-        c = self._client
-        idle = c.timeout_s if idle_timeout_s is None else idle_timeout_s
-        total_t = c.wait_timeout_s if timeout_s is None else timeout_s
-        stream = c._stream(
+        t = self._transport
+        stream = t.stream(
             "Recordings",
             "ExportRecording",
-            c._recordings.ExportRecording,
             pb.ExportRecordingRequest(recording_id=self.id),
             lambda m: m,
-            total_t,
-            idle,
+            timeout_s=t.timeout(timeout_s, wait=True),
+            idle_timeout_s=t.timeout(idle_timeout_s),
             api="Recording.chunks",
         )
         with stream:
@@ -142,9 +145,11 @@ class Recording:
         return self.to_arrow(**kwargs).to_pandas()
 
     def ipc(self, **kwargs: Any) -> IpcResult:
-        """IPC of the recording's states; arguments as :meth:`pamrc.Client.ipc`."""
-        return self._client.ipc(self.id, **kwargs)
+        """IPC of the recording's states (``Analysis.ComputeIpc``); arguments as
+        :meth:`pamrc.Client.ipc`."""
+        return analysis_service.ipc(self._transport, self.id, **kwargs)
 
     def bifurcation(self, kind: Union[str, BifurcationKind] = "extrema", **kwargs: Any) -> Bifurcation:
-        """Bifurcation diagram of the recording; see :meth:`pamrc.Client.bifurcation`."""
-        return self._client.bifurcation(self.id, kind, **kwargs)
+        """Bifurcation diagram of the recording (``Analysis.Bifurcation``); see
+        :meth:`pamrc.Client.bifurcation`."""
+        return analysis_service.bifurcation(self._transport, self.id, kind, **kwargs)

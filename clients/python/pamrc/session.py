@@ -10,18 +10,24 @@ mode or the load while it runs).
 A wait that runs past its ``timeout_s`` raises :class:`pamrc.errors.DeadlineExceeded`,
 but only the wait ends: the phases keep running on the server. The error says how to stop
 them (:meth:`Session.stop`) or to wait for them again.
+
+A session calls the server through a :class:`pamrc.transport.Transport`; its readout,
+analysis and recording through :mod:`pamrc.readouts`, :mod:`pamrc.analysis_service` and
+:mod:`pamrc.recording`, and it hands back the grants of its rigs through
+:class:`pamrc.rigs.Rigs` (the connection's, so that rigs acquired explicitly stay granted).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Dict, Iterator, List, Mapping, Optional, Tuple, Union, overload
+from typing import Any, Dict, Iterator, List, Optional, Tuple, Union, overload
 
 import numpy as np
 
+from pamrc import analysis_service, readouts
 from pamrc._check import whole
 from pamrc._stream import Stream
-from pamrc.errors import DeadlineExceeded, InvalidArgument, NotFound, PamrcError
+from pamrc.errors import DeadlineExceeded, InvalidArgument, NotFound, PamrcError, ProtocolError
 from pamrc.models import (
     Bifurcation,
     BifurcationKind,
@@ -36,6 +42,7 @@ from pamrc.models import (
     Readout,
     RunResult,
     SessionInfo,
+    SessionState,
     Started,
     StepEvent,
     TrainResult,
@@ -55,13 +62,25 @@ from pamrc.phases import (
     rig_loads_proto,
     rig_loads_tuple,
 )
+from pamrc.readouts import ReadoutLike
+from pamrc.recording import Recording
+from pamrc.rigs import Rigs
+from pamrc.transport import Transport
 from pamrc.v1 import service_pb2 as pb
 
-if TYPE_CHECKING:
-    from pamrc.client import Client
-    from pamrc.recording import Recording
+__all__ = ["Session", "ProtocolRun", "ProtocolResult", "StepTable", "get_session", "list_sessions"]
 
-__all__ = ["Session", "ProtocolRun", "ProtocolResult", "StepTable"]
+
+def get_session(transport: Transport, session_id: str, *, timeout_s: Optional[float] = None) -> SessionInfo:
+    """A session's current info (``Sessions.GetSession``)."""
+    req = pb.GetSessionRequest(session_id=session_id)
+    return SessionInfo.from_proto(transport.unary("Sessions", "GetSession", req, timeout_s=timeout_s))
+
+
+def list_sessions(transport: Transport, *, timeout_s: Optional[float] = None) -> List[SessionInfo]:
+    """Every session on the server (``Sessions.ListSessions``)."""
+    resp = transport.unary("Sessions", "ListSessions", pb.ListSessionsRequest(), timeout_s=timeout_s)
+    return [SessionInfo.from_proto(s) for s in resp.sessions]
 
 
 class Session:
@@ -69,10 +88,14 @@ class Session:
 
     As a context manager the session is deleted (its rigs released, its recording
     finished) when the block ends.
+
+    ``rigs`` is the connection's :class:`pamrc.rigs.Rigs` (which rigs it acquired
+    explicitly: :meth:`delete` leaves those granted); by default one of its own.
     """
 
-    def __init__(self, client: Client, info: SessionInfo) -> None:
-        self._client = client
+    def __init__(self, transport: Transport, info: SessionInfo, *, rigs: Optional[Rigs] = None) -> None:
+        self._transport = transport
+        self._rigs = rigs if rigs is not None else Rigs(transport)
         #: The last :class:`SessionInfo` the server sent (refresh with :meth:`refresh`).
         self.info = info
 
@@ -108,7 +131,7 @@ class Session:
 
     def refresh(self, *, timeout_s: Optional[float] = None) -> SessionInfo:
         """Fetches the session's current info (``Sessions.GetSession``)."""
-        self.info = self._client._get_session(self.id, timeout_s)
+        self.info = get_session(self._transport, self.id, timeout_s=timeout_s)
         return self.info
 
     # -- phases -----------------------------------------------------------------------
@@ -124,10 +147,9 @@ class Session:
         running on the server until they end or :meth:`stop` stops them."""
         ps = [phases] if isinstance(phases, Phase) else list(phases)
         req = pb.RunRequest(session_id=self.id, phases=phases_proto(ps), wait=bool(wait))
-        c = self._client
-        t = timeout_s if timeout_s is not None else (c.wait_timeout_s if wait else c.timeout_s)
+        t = self._transport.timeout(timeout_s, wait=bool(wait))
         try:
-            resp = c._unary("Sessions", "Run", c._sessions.Run, req, t)
+            resp = self._transport.unary("Sessions", "Run", req, timeout_s=t)
         except DeadlineExceeded as e:
             if not wait:
                 raise
@@ -163,7 +185,7 @@ class Session:
         ``load`` applies to every rig, ``rig_loads`` (``{rig_id: load}``) to single rigs
         instead (see :meth:`pamrc.Phase.washout`)."""
         return self.run(
-            Phase.washout(steps, signal, offset=offset, load=load, rig_loads=rig_loads, label=label),
+            Phase.washout(signal, steps, offset=offset, load=load, rig_loads=rig_loads, label=label),
             wait=wait,
             timeout_s=timeout_s,
         )
@@ -183,7 +205,7 @@ class Session:
     ) -> RunResult:
         """Drives open loop with ``signal`` and collects ``(x_n, target)`` rows for
         training; the default target is teacher forcing (the next input)."""
-        phase = Phase.collect(steps, signal, target=target, offset=offset, load=load, rig_loads=rig_loads, label=label)
+        phase = Phase.collect(signal, steps, target=target, offset=offset, load=load, rig_loads=rig_loads, label=label)
         return self.run(phase, wait=wait, timeout_s=timeout_s)
 
     def drive(
@@ -201,7 +223,7 @@ class Session:
         """Drives open loop with ``signal`` for ``steps`` steps (an OPEN phase: with a
         readout, its outputs are computed and streamed)."""
         return self.run(
-            Phase.open(steps, signal, offset=offset, load=load, rig_loads=rig_loads, label=label),
+            Phase.open(signal, steps, offset=offset, load=load, rig_loads=rig_loads, label=label),
             wait=wait,
             timeout_s=timeout_s,
         )
@@ -213,10 +235,9 @@ class Session:
         r = ridge_proto(ridge)
         if r is not None:
             req.ridge.CopyFrom(r)
-        c = self._client
-        t = c.wait_timeout_s if timeout_s is None else timeout_s
+        t = self._transport.timeout(timeout_s, wait=True)
         try:
-            resp = c._unary("Sessions", "Train", c._sessions.Train, req, t)
+            resp = self._transport.unary("Sessions", "Train", req, timeout_s=t)
         except DeadlineExceeded as e:
             raise self._still_running(e, t, "training and the phases queued before it") from None
         return TrainResult.from_proto(resp)
@@ -224,15 +245,8 @@ class Session:
     def set_mode(self, closed: bool, *, timeout_s: Optional[float] = None) -> int:
         """Switches the running phase between open and closed loop from the next step;
         returns that step (``Sessions.SetMode``)."""
-        c = self._client
-        resp = c._unary(
-            "Sessions",
-            "SetMode",
-            c._sessions.SetMode,
-            pb.SetModeRequest(session_id=self.id, closed=bool(closed)),
-            timeout_s,
-        )
-        return int(resp.from_step)
+        req = pb.SetModeRequest(session_id=self.id, closed=bool(closed))
+        return int(self._transport.unary("Sessions", "SetMode", req, timeout_s=timeout_s).from_step)
 
     @overload
     def close_loop(self, steps: None = None, *, timeout_s: Optional[float] = None) -> int: ...
@@ -375,18 +389,14 @@ class Session:
         return self._set_session_load(req, timeout_s)
 
     def _set_session_load(self, req: pb.SetSessionLoadRequest, timeout_s: Optional[float]) -> int:
-        c = self._client
-        resp = c._unary("Sessions", "SetSessionLoad", c._sessions.SetSessionLoad, req, timeout_s)
-        return int(resp.from_step)
+        return int(self._transport.unary("Sessions", "SetSessionLoad", req, timeout_s=timeout_s).from_step)
 
     def stop(self, *, reason: str = "", timeout_s: Optional[float] = None) -> SessionInfo:
         """Stops the running phase and drops the queue; the session stays
         (``Sessions.StopSession``). An admin stopping another principal's session gives its
         owner ``reason`` (the owner's open streams end with it)."""
-        c = self._client
         req = pb.StopSessionRequest(session_id=self.id, reason=reason)
-        resp = c._unary("Sessions", "StopSession", c._sessions.StopSession, req, timeout_s)
-        self.info = SessionInfo.from_proto(resp)
+        self.info = SessionInfo.from_proto(self._transport.unary("Sessions", "StopSession", req, timeout_s=timeout_s))
         return self.info
 
     def delete(self, *, reason: str = "", timeout_s: Optional[float] = None) -> None:
@@ -399,20 +409,9 @@ class Session:
         the session's rigs that it did not acquire explicitly with
         :meth:`pamrc.Client.acquire`; those stay granted.
         """
-        c = self._client
-        c._unary(
-            "Sessions",
-            "DeleteSession",
-            c._sessions.DeleteSession,
-            pb.DeleteSessionRequest(session_id=self.id, reason=reason),
-            timeout_s,
-        )
-        for rig in self.rig_ids:
-            if rig not in c._acquired:
-                try:
-                    c.release(rig, timeout_s=timeout_s)
-                except PamrcError:
-                    pass  # held by someone else by now, or gone: nothing of ours to release
+        req = pb.DeleteSessionRequest(session_id=self.id, reason=reason)
+        self._transport.unary("Sessions", "DeleteSession", req, timeout_s=timeout_s)
+        self._rigs.release_unless_acquired(self.rig_ids, timeout_s=timeout_s)
 
     # -- streams ----------------------------------------------------------------------
 
@@ -437,7 +436,6 @@ class Session:
         without skipping. ``max_rate_hz``: the server sends at most that many live events
         per second and counts the others in :attr:`StepEvent.decimated` (not with
         ``from_step``)."""
-        c = self._client
         rig_ids = self.rig_ids
         req = pb.StreamStepsRequest(
             session_id=self.id, include_state=bool(include_state), include_samples=bool(include_samples)
@@ -446,14 +444,13 @@ class Session:
             req.from_step = int(from_step)
         if max_rate_hz is not None:
             req.max_rate_hz = float(max_rate_hz)
-        return c._stream(
+        return self._transport.stream(
             "Sessions",
             "StreamSteps",
-            c._sessions.StreamSteps,
             req,
             lambda m: StepEvent.from_proto(m, rig_ids),
-            timeout_s,
-            idle_timeout_s,
+            timeout_s=timeout_s,
+            idle_timeout_s=idle_timeout_s,
             api="Session.steps",
         )
 
@@ -474,26 +471,25 @@ class Session:
             stream_steps=bool(stream_steps),
             include_state=bool(include_state),
         )
-        return self._client._run_protocol(req, idle_timeout_s, timeout_s)
+        return ProtocolRun(self._transport, req, idle_timeout_s, timeout_s, rigs=self._rigs)
 
     # -- readout, analysis, recording --------------------------------------------------
 
     def readout(self, *, timeout_s: Optional[float] = None) -> Readout:
         """The trained readout (``Readouts.GetReadout``)."""
-        return self._client.readout(self.id, timeout_s=timeout_s)
+        return readouts.get_readout(self._transport, self.id, timeout_s=timeout_s)
 
     def set_readout_visibility(
         self, visibility: Union[str, Visibility], *, timeout_s: Optional[float] = None
     ) -> Visibility:
         """Shares the readout with the lab (``"lab"``) or makes it private
         (``Readouts.SetReadoutVisibility``); returns the :class:`pamrc.Visibility`."""
-        return self._client.set_readout_visibility(self.id, visibility, timeout_s=timeout_s)
+        return readouts.set_readout_visibility(self._transport, self.id, visibility, timeout_s=timeout_s)
 
-    def put_readout(
-        self, readout: Union[Readout, str, Mapping[str, Any]], *, timeout_s: Optional[float] = None
-    ) -> Readout:
-        """Sets the readout from a document of :meth:`readout` (``Readouts.PutReadout``)."""
-        return self._client.put_readout(self.id, readout, timeout_s=timeout_s)
+    def put_readout(self, readout: ReadoutLike, *, timeout_s: Optional[float] = None) -> Readout:
+        """Sets the readout from a document of :meth:`readout` (a :class:`pamrc.Readout`,
+        its JSON text, or the parsed dict) (``Readouts.PutReadout``)."""
+        return readouts.put_readout(self._transport, self.id, readout, timeout_s=timeout_s)
 
     def _recording_id(self) -> str:
         if not self.info.recording_id:
@@ -504,11 +500,12 @@ class Session:
 
     def recording(self) -> Recording:
         """The session's recording (created with ``record=True``)."""
-        return self._client.recording(self._recording_id())
+        return Recording(self._transport, self._recording_id())
 
     def ipc(self, **kwargs: Any) -> IpcResult:
-        """IPC of this session's recording; arguments as :meth:`pamrc.Client.ipc`."""
-        return self._client.ipc(self._recording_id(), **kwargs)
+        """IPC of this session's recording (``Analysis.ComputeIpc``); arguments as
+        :meth:`pamrc.Client.ipc`."""
+        return analysis_service.ipc(self._transport, self._recording_id(), **kwargs)
 
     def bifurcation(
         self,
@@ -519,9 +516,10 @@ class Session:
         last_steps: int = 0,
         timeout_s: Optional[float] = None,
     ) -> Bifurcation:
-        """Bifurcation diagram of this session's recording; see
+        """Bifurcation diagram of this session's recording (``Analysis.Bifurcation``); see
         :meth:`pamrc.Client.bifurcation`."""
-        return self._client.bifurcation(
+        return analysis_service.bifurcation(
+            self._transport,
             self._recording_id(),
             kind,
             sensor=sensor,
@@ -661,36 +659,45 @@ class ProtocolRun(Iterator[ProtocolEvent]):
     """
 
     def __init__(
-        self, client: Client, req: pb.RunProtocolRequest, idle_timeout_s: Optional[float], timeout_s: Optional[float]
+        self,
+        transport: Transport,
+        req: pb.RunProtocolRequest,
+        idle_timeout_s: Optional[float],
+        timeout_s: Optional[float],
+        *,
+        rigs: Optional[Rigs] = None,
     ) -> None:
-        self._client = client
+        self._transport = transport
+        self._rigs = rigs if rigs is not None else Rigs(transport)
         self._rig_ids: Tuple[str, ...] = tuple(req.session.rig_ids)
         #: The session once the server has said which (``None`` before the first event).
         self.session: Optional[Session] = None
         if req.session_id:
-            self.session = Session(client, _placeholder_info(req.session_id, self._rig_ids))
+            self.session = self._session(_placeholder_info(req.session_id, self._rig_ids))
         #: Phase results received so far.
         self.results: List[PhaseResult] = []
         #: The last progress event.
         self.progress: Optional[Progress] = None
         #: The session's info at the end (``None`` until finished).
         self.finished: Optional[SessionInfo] = None
-        self._stream: Stream[Any] = client._stream(
+        self._stream: Stream[Any] = transport.stream(
             "Sessions",
             "RunProtocol",
-            client._sessions.RunProtocol,
             req,
             lambda m: m,
-            timeout_s,
-            idle_timeout_s,
+            timeout_s=transport.timeout(timeout_s, wait=True),
+            idle_timeout_s=idle_timeout_s,
             api="ProtocolRun",
         )
+
+    def _session(self, info: SessionInfo) -> Session:
+        return Session(self._transport, info, rigs=self._rigs)
 
     def _handle(self, m: pb.ProtocolEvent) -> Optional[ProtocolEvent]:
         ev = protocol_event_from_proto(m, self._rig_ids)
         if isinstance(ev, Started):
             self._rig_ids = ev.session.rig_ids
-            self.session = Session(self._client, ev.session)
+            self.session = self._session(ev.session)
         elif isinstance(ev, Progress):
             self.progress = ev
         elif isinstance(ev, PhaseDone):
@@ -700,7 +707,7 @@ class ProtocolRun(Iterator[ProtocolEvent]):
             if self.session is not None:
                 self.session.info = ev.session
             else:
-                self.session = Session(self._client, ev.session)
+                self.session = self._session(ev.session)
         return ev
 
     def __iter__(self) -> ProtocolRun:
@@ -743,11 +750,9 @@ class ProtocolRun(Iterator[ProtocolEvent]):
                 continue
             self._handle(m)
         if self.finished is None:
-            from pamrc.errors import ProtocolError
-
             raise ProtocolError(
                 "ProtocolRun.wait: the protocol's stream ended without a 'finished' event",
-                method="/pamrc.v1.Sessions/RunProtocol",
+                method=Transport.method("Sessions", "RunProtocol"),
             )
         return ProtocolResult(
             session=self.finished,
@@ -782,8 +787,6 @@ class ProtocolRun(Iterator[ProtocolEvent]):
 
 
 def _placeholder_info(session_id: str, rig_ids: Tuple[str, ...]) -> SessionInfo:
-    from pamrc.models import SessionState
-
     return SessionInfo(
         session_id=session_id,
         owner="",

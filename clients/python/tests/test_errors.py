@@ -88,8 +88,8 @@ def test_the_clients_own_messages_name_python_methods_not_rpcs():
             pass
 
     with pamrc.Client(f"127.0.0.1:{free_port()}") as c:
-        c._stream = lambda *args, **kwargs: EndedStream()  # no server: the stream is faked
-        run = c.run_protocol([pamrc.Phase.washout(10, pamrc.Sine())], "sim-0")
+        c.transport.stream = lambda *args, **kwargs: EndedStream()  # no server: the stream is faked
+        run = c.run_protocol([pamrc.Phase.washout(pamrc.Sine(), 10)], "sim-0")
         with pytest.raises(pamrc.ProtocolError) as ei:
             run.wait()
     assert str(ei.value).startswith("ProtocolRun.wait: ") and "RunProtocol" not in str(ei.value)

@@ -54,7 +54,7 @@ def run_steps(session, phase, *, n_events, on_event=None, until=None):
 
 def test_phase_rig_loads_become_rig_load_messages_and_round_trip():
     ramp = LoadSchedule.ramp(100, 200, 10, 50)
-    p = Phase.washout(100, SINE, load=120, rig_loads={"arm-0/flexor": ramp, "arm-0/extensor": 150})
+    p = Phase.washout(SINE, 100, load=120, rig_loads={"arm-0/flexor": ramp, "arm-0/extensor": 150})
     m = p.to_proto()
     assert m.load.start_n == 120.0
     assert [(r.rig_id, r.schedule.start_n, r.schedule.stop_n, r.schedule.every_steps) for r in m.rig_loads] == [
@@ -67,25 +67,25 @@ def test_phase_rig_loads_become_rig_load_messages_and_round_trip():
     assert p.load_of("arm-0/extensor") == LoadSchedule.constant(150)
     assert p.load_of("arm-1/flexor") == LoadSchedule.constant(120)  # follows `load`
     for build in (
-        lambda: Phase.collect(10, SINE, rig_loads={"a": 1.0}),
-        lambda: Phase.open(10, SINE, rig_loads={"a": 1.0}),
+        lambda: Phase.collect(SINE, 10, rig_loads={"a": 1.0}),
+        lambda: Phase.open(SINE, 10, rig_loads={"a": 1.0}),
         lambda: Phase.closed(10, rig_loads={"a": 1.0}),
     ):
         assert [r.rig_id for r in build().to_proto().rig_loads] == ["a"]
-    assert not Phase.washout(10, SINE).to_proto().rig_loads  # none unless given
+    assert not Phase.washout(SINE, 10).to_proto().rig_loads  # none unless given
 
 
 def test_bad_rig_loads_are_refused_before_any_call():
     with pytest.raises(pamrc.InvalidArgument, match="rig id"):
-        Phase.washout(10, SINE, rig_loads={"": 100.0})
+        Phase.washout(SINE, 10, rig_loads={"": 100.0})
     with pytest.raises(TypeError, match=r"rig_loads\['sim-1'\] must be a load in N or a pamrc.LoadSchedule"):
-        Phase.washout(10, SINE, rig_loads={"sim-1": "heavy"})
+        Phase.washout(SINE, 10, rig_loads={"sim-1": "heavy"})
     with pytest.raises(TypeError, match="maps rig ids to loads"):
-        Phase.washout(10, SINE, rig_loads=[("sim-1", 100.0)])
+        Phase.washout(SINE, 10, rig_loads=[("sim-1", 100.0)])
     with pytest.raises(pamrc.InvalidArgument, match="twice"):
         Phase(PhaseKind.WASHOUT, 10, rig_loads=(("a", LoadSchedule.constant(1)), ("a", LoadSchedule.constant(2))))
     with pytest.raises(pamrc.InvalidArgument, match="every_steps"):
-        Phase.washout(10, SINE, rig_loads={"sim-1": LoadSchedule(100, 200, 5, 0)})
+        Phase.washout(SINE, 10, rig_loads={"sim-1": LoadSchedule(100, 200, 5, 0)})
 
 
 def test_rig_sensors_and_clamps_become_one_rig_settings_entry_per_rig():
@@ -150,7 +150,7 @@ def test_rigs_set_load_on_one_rig_of_a_session_changes_that_rig_only(client, rig
                 at.append(client.set_load(rig1, 200.0))
 
         got, first = run_steps(
-            s, Phase.washout(100_000, SINE), n_events=0, on_event=set_rig1, until=lambda e: at and e.n >= at[0] + 50
+            s, Phase.washout(SINE, 100_000), n_events=0, on_event=set_rig1, until=lambda e: at and e.n >= at[0] + 50
         )
         (from_step,) = at
         loads = loads_by_step(got, first)
@@ -175,7 +175,7 @@ def test_a_phase_with_rig_loads_gives_the_rigs_different_loads(client, rig_ids):
     rig0, rig1 = rig_ids
     with client.create_session(rig_ids, reset_seed=1, load_n=100.0) as s:
         ramp = LoadSchedule.ramp(150.0, 180.0, 10.0, 20)
-        phase = Phase.washout(100_000, SINE, load=120.0, rig_loads={rig1: ramp})
+        phase = Phase.washout(SINE, 100_000, load=120.0, rig_loads={rig1: ramp})
         got, first = run_steps(s, phase, n_events=100)
         loads = loads_by_step(got, first)
         for n, (l0, l1) in loads.items():
@@ -183,8 +183,8 @@ def test_a_phase_with_rig_loads_gives_the_rigs_different_loads(client, rig_ids):
             assert l1 == pytest.approx(ramp.load_at(n - first)), n  # its own schedule, from the phase's start
         assert {v[1] for v in loads.values()} == {150.0, 160.0, 170.0, 180.0}
         # A phase naming only rig 0 leaves rig 1 at its load (no `load` for the rest).
-        res = s.run(Phase.washout(30, SINE, rig_loads={rig0: 130.0}))
-        got, first = run_steps(s, Phase.washout(100_000, SINE), n_events=10)
+        res = s.run(Phase.washout(SINE, 30, rig_loads={rig0: 130.0}))
+        got, first = run_steps(s, Phase.washout(SINE, 100_000), n_events=10)
         assert res.results[0].steps == 30
         assert set(loads_by_step(got, first).values()) == {(130.0, 180.0)}
 
@@ -204,7 +204,7 @@ def test_session_load_of_single_rigs(client, rig_ids):
 
         got, first = run_steps(
             s,
-            Phase.washout(100_000, SINE),
+            Phase.washout(SINE, 100_000),
             n_events=0,
             on_event=change,
             until=lambda e: "sched" in at and e.n >= at["sched"] + 30,
@@ -222,7 +222,7 @@ def test_session_load_of_single_rigs(client, rig_ids):
                 assert l1 == min(160.0 + 10.0 * ((n - both) // 20), 180.0), n  # untouched by the later rig-0 change
         # Every rig again: the old call keeps its meaning.
         s.set_load(100.0)
-        got, first = run_steps(s, Phase.washout(100_000, SINE), n_events=5)
+        got, first = run_steps(s, Phase.washout(SINE, 100_000), n_events=5)
         assert set(loads_by_step(got, first).values()) == {(100.0, 100.0)}
 
 
@@ -247,7 +247,7 @@ def test_per_rig_sensors_and_clamps_are_reported_back(client, rig_ids):
         assert i.settings_of(rig1) == i.rig_settings[1]
         assert s.refresh().rig_settings == i.rig_settings  # GetSession too
         with s.steps(include_state=True, idle_timeout_s=STREAM_IDLE_S) as steps:
-            s.run(Phase.washout(3, SINE))
+            s.run(Phase.washout(SINE, 3))
             e = next(steps)
         assert e.state is not None and e.state.shape == (i.state_dim,)
     # Without per-rig settings every rig reports the session's.
@@ -260,8 +260,8 @@ def test_per_rig_clamp_bounds_that_rigs_closed_loop_commands(client, rig_ids):
     rig0, rig1 = rig_ids
     run = client.run_protocol(
         [
-            Phase.washout(200, SINES),
-            Phase.collect(1500, SINES, offset=200),
+            Phase.washout(SINES, 200),
+            Phase.collect(SINES, 1500, offset=200),
             Phase.train(ridge=1e-4),
             Phase.closed(300, label="cl"),
         ],
@@ -310,7 +310,7 @@ def test_bad_per_rig_input_is_an_invalid_argument_naming_the_rig(client, rig_ids
     with pytest.raises(pamrc.InvalidArgument, match=f"rig {rig0} has no sensor `smell`"):
         client.create_session(rig_ids, rig_sensors={rig0: ["smell"]})
     with pytest.raises(pamrc.InvalidArgument, match="rig_settings names rig `ghost`"):
-        client.run_protocol([Phase.washout(10, SINE)], rig_ids, rig_clamps={"ghost": (0.1, 0.4)}).wait()
+        client.run_protocol([Phase.washout(SINE, 10)], rig_ids, rig_clamps={"ghost": (0.1, 0.4)}).wait()
     with client.create_session(rig_ids, load_n=100.0) as s:
         with pytest.raises(pamrc.InvalidArgument, match="rig_loads names rig `ghost`, which is not in the session"):
             s.washout(SINE, 10, rig_loads={"ghost": 150.0})
@@ -331,5 +331,5 @@ def test_bad_per_rig_input_is_an_invalid_argument_naming_the_rig(client, rig_ids
         with pytest.raises(
             pamrc.InvalidArgument, match="give either load .every rig. or rig_loads .single rigs., not both"
         ):
-            client._unary("Sessions", "SetSessionLoad", client._sessions.SetSessionLoad, req, None)
+            client.transport.unary("Sessions", "SetSessionLoad", req)
         assert s.refresh().steps == 0  # nothing ran

@@ -62,7 +62,7 @@ def test_a_recorded_sessions_own_analysis_handles(client, rig_ids):
 
 def test_protocol_result_lookup_and_detach(client, rig_ids):
     res = client.run_protocol(
-        [Phase.washout(100, Sine(), label="w"), Phase.collect(300, Sine(), offset=100, label="c"), Phase.train()],
+        [Phase.washout(Sine(), 100, label="w"), Phase.collect(Sine(), 300, offset=100, label="c"), Phase.train()],
         rigs=rig_ids[0],
         reset_seed=1,
         idle_timeout_s=STREAM_IDLE_S,
@@ -72,7 +72,7 @@ def test_protocol_result_lookup_and_detach(client, rig_ids):
         res.phase("nope")
     s = client.session(res.session.session_id)
     run = s.run_protocol(
-        [Phase.washout(200_000, Sine(), load=LoadSchedule.constant(120))], idle_timeout_s=STREAM_IDLE_S
+        [Phase.washout(Sine(), 200_000, load=LoadSchedule.constant(120))], idle_timeout_s=STREAM_IDLE_S
     )
     assert isinstance(next(run), pamrc.Started)
     run.detach()  # the protocol goes on without us

@@ -18,7 +18,7 @@ def recorded(client, rig_ids):
     with client.create_session(rig_ids[0], record=True, reset_seed=2, tau_s=0.1, load_n=100.0) as s:
         assert s.recording_id
         with s.steps(idle_timeout_s=STREAM_IDLE_S) as steps:
-            s.run([Phase.washout(300, Sine(), label="sine"), Phase.open(400, Uniform(0.1, 0.5, seed=3), label="noise")])
+            s.run([Phase.washout(Sine(), 300, label="sine"), Phase.open(Uniform(0.1, 0.5, seed=3), 400, label="noise")])
             u = [e.u_mpa[0] for _, e in zip(range(700), steps)]
         rid = s.recording_id
     return rid, np.asarray(u)
@@ -96,10 +96,10 @@ def test_ipc_of_uploaded_states(client):
 def test_bifurcation_of_a_closed_loop_load_sweep(client, rig_ids):
     sine = Sine()
     phases = [
-        Phase.washout(300, sine),
-        Phase.collect(1500, sine, offset=300),
+        Phase.washout(sine, 300),
+        Phase.collect(sine, 1500, offset=300),
         Phase.train(ridge=1e-4),
-        Phase.open(300, sine, offset=1800),
+        Phase.open(sine, 300, offset=1800),
         Phase.closed(3 * 600, load=LoadSchedule.ramp(100, 110, 5, every_steps=600)),
     ]
     res = client.run_protocol(

@@ -131,7 +131,7 @@ def test_a_protocol_whose_phase_is_rejected_at_its_start_ends_with_the_error(cli
     # Regression: the stream used to stay open after `started`.
     with client.create_session(rig_ids[0]) as s:
         with pytest.raises(pamrc.FailedPrecondition, match="train"):
-            s.run_protocol([Phase.washout(10, SINE), Phase.closed(10)], idle_timeout_s=10.0).wait()
+            s.run_protocol([Phase.washout(SINE, 10), Phase.closed(10)], idle_timeout_s=10.0).wait()
 
 
 def test_session_info_says_when_the_loop_is_closed(client, rig_ids):
@@ -347,10 +347,10 @@ def test_two_rig_session_has_one_output_per_rig(client, rig_ids):
 
 def test_run_protocol_streams_events_in_order(client, rig_ids):
     phases = [
-        Phase.washout(100, SINE, label="w"),
-        Phase.collect(500, SINE, offset=100, label="c"),
+        Phase.washout(SINE, 100, label="w"),
+        Phase.collect(SINE, 500, offset=100, label="c"),
         Phase.train(ridge=1e-4, label="t"),
-        Phase.open(100, SINE, offset=600, label="o"),
+        Phase.open(SINE, 100, offset=600, label="o"),
         Phase.closed(200, label="cl"),
     ]
     run = client.run_protocol(
@@ -381,7 +381,7 @@ def test_run_protocol_streams_events_in_order(client, rig_ids):
 def test_run_protocol_on_an_existing_session_and_wait(client, rig_ids):
     with trained(client, rig_ids[1]) as s:
         res = s.run_protocol(
-            [Phase.open(100, SINE, offset=1200), Phase.closed(100)], idle_timeout_s=STREAM_IDLE_S
+            [Phase.open(SINE, 100, offset=1200), Phase.closed(100)], idle_timeout_s=STREAM_IDLE_S
         ).wait()
         assert res.session.session_id == s.id and res.session.steps == 1400
         assert [r.kind for r in res.results] == [PhaseKind.OPEN, PhaseKind.CLOSED] and res.steps is None
@@ -391,7 +391,7 @@ def test_run_protocol_on_an_existing_session_and_wait(client, rig_ids):
 
 def test_run_protocol_wait_collects_a_step_table(client, rig_ids):
     run = client.run_protocol(
-        [Phase.washout(50, SINE, label="w"), Phase.collect(60, SINE, offset=50, label="c")],
+        [Phase.washout(SINE, 50, label="w"), Phase.collect(SINE, 60, offset=50, label="c")],
         rigs=rig_ids[0],
         reset_seed=1,
         stream_steps=True,
@@ -413,7 +413,7 @@ def test_run_protocol_wait_collects_a_step_table(client, rig_ids):
 
 
 def test_leaving_a_protocol_early_stops_it(client, rig_ids):
-    run = client.run_protocol([Phase.washout(800_000, SINE)], rigs=rig_ids[0], idle_timeout_s=STREAM_IDLE_S)
+    run = client.run_protocol([Phase.washout(SINE, 800_000)], rigs=rig_ids[0], idle_timeout_s=STREAM_IDLE_S)
     with run:
         started = next(run)
         assert isinstance(started, pamrc.Started)
@@ -429,7 +429,7 @@ def test_leaving_a_protocol_early_stops_it(client, rig_ids):
 
 
 def test_the_finished_event_has_the_sessions_final_state(client, rig_ids):
-    res = client.run_protocol([Phase.washout(100, SINE)], rigs=rig_ids[0], idle_timeout_s=STREAM_IDLE_S).wait()
+    res = client.run_protocol([Phase.washout(SINE, 100)], rigs=rig_ids[0], idle_timeout_s=STREAM_IDLE_S).wait()
     client.session(res.session.session_id).delete()
     assert res.session.state is SessionState.IDLE and res.session.queued_phases == 0 and res.session.steps == 100
 
@@ -467,7 +467,7 @@ def test_a_wait_past_its_timeout_says_the_phase_keeps_running(client, rig_ids):
 
 
 def test_a_protocol_stream_past_its_deadline_says_the_protocol_keeps_running(client, rig_ids):
-    run = client.run_protocol([Phase.washout(800_000, SINE)], rigs=rig_ids[0], timeout_s=1.5)
+    run = client.run_protocol([Phase.washout(SINE, 800_000)], rigs=rig_ids[0], timeout_s=1.5)
     try:
         with pytest.raises(pamrc.DeadlineExceeded) as ei:
             run.wait()

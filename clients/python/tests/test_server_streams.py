@@ -47,7 +47,7 @@ def test_steps_from_a_recorded_step_replay_then_go_live_without_gap(client, rig_
         # the stream is read until it has (the recorder flushes every second, so a read
         # that starts a second late finds ~14,000 more steps on disk).
         with s.steps(from_step=500, include_state=True, idle_timeout_s=STREAM_IDLE_S) as steps:
-            s.run([Phase.washout(200_000, Uniform(0.0, 0.5, seed=3))], wait=False)
+            s.run([Phase.washout(Uniform(0.0, 0.5, seed=3), 200_000)], wait=False)
             n = 500
             live = 0
             for e in steps:
@@ -73,7 +73,7 @@ def test_max_rate_hz_decimates_and_bad_rates_are_refused(client, rig_ids):
     try:
         samples = client.stream_samples(rig_ids[0], max_rate_hz=20, idle_timeout_s=STREAM_IDLE_S)
         with samples, s.steps(max_rate_hz=20, idle_timeout_s=STREAM_IDLE_S) as steps:
-            s.run([Phase.washout(100_000, Uniform(0.0, 0.5, seed=3))], wait=False)
+            s.run([Phase.washout(Uniform(0.0, 0.5, seed=3), 100_000)], wait=False)
             got = [next(steps) for _ in range(6)]
             assert sum(e.decimated for e in got[1:]) > 0
             for a, b in zip(got, got[1:]):

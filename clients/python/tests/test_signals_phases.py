@@ -120,22 +120,22 @@ def test_ridge_settings():
 
 def test_phase_builders_fill_the_message():
     sine = Sine()
-    w = Phase.washout(1000, sine, load=100, label="w").to_proto()
+    w = Phase.washout(sine, 1000, load=100, label="w").to_proto()
     assert (w.kind, w.steps, w.signal_offset, w.label) == (pb.PHASE_KIND_WASHOUT, 1000, 0, "w")
     assert w.HasField("load") and w.load.start_n == 100 and w.load.every_steps == 0
     assert not w.HasField("ridge")
 
-    c = Phase.collect(4000, sine, offset=1000).to_proto()
+    c = Phase.collect(sine, 4000, offset=1000).to_proto()
     assert c.kind == pb.PHASE_KIND_COLLECT and c.signal_offset == 1000
     assert c.target.kind == pb.TARGET_KIND_NEXT_INPUT and not c.HasField("load")
-    s = Phase.collect(10, sine, target=Target.sensor_at("length", 2)).to_proto()
+    s = Phase.collect(sine, 10, target=Target.sensor_at("length", 2)).to_proto()
     assert (s.target.kind, s.target.sensor, s.target.subsample) == (pb.TARGET_KIND_SENSOR, "length", 2)
 
     t = Phase.train(ridge=1e-6).to_proto()
     assert t.kind == pb.PHASE_KIND_TRAIN and t.steps == 0 and getattr(t.ridge, "lambda") == 1e-6
     assert not Phase.train().to_proto().HasField("ridge")
 
-    o = Phase.open(1000, sine, offset=5000).to_proto()
+    o = Phase.open(sine, 1000, offset=5000).to_proto()
     assert o.kind == pb.PHASE_KIND_OPEN and len(o.signals) == 1
 
     cl = Phase.closed(62000, load=LoadSchedule.ramp(100, 250, 5, 2000)).to_proto()
@@ -143,7 +143,7 @@ def test_phase_builders_fill_the_message():
 
 
 def test_phase_round_trips():
-    p = Phase.collect(7, [Sine(), Uniform(seed=3)], target=Target.sensor_at("load"), offset=2, load=90, label="x")
+    p = Phase.collect([Sine(), Uniform(seed=3)], 7, target=Target.sensor_at("load"), offset=2, load=90, label="x")
     back = Phase.from_proto(pb.Phase.FromString(p.to_proto().SerializeToString()))
     assert back == p
     assert back.kind is PhaseKind.COLLECT and back.target is not None and back.target.kind is TargetKind.SENSOR
@@ -157,11 +157,11 @@ def test_phases_proto_rejects_other_objects():
 @pytest.mark.parametrize(
     "build, words",
     [
-        (lambda: Phase.open(-5, Sine()), ["steps", "-5", ">= 1"]),
-        (lambda: Phase.washout(0, Sine()), ["steps", "0", ">= 1"]),
-        (lambda: Phase.collect(2.5, Sine()), ["steps", "2.5", "whole number"]),
+        (lambda: Phase.open(Sine(), -5), ["steps", "-5", ">= 1"]),
+        (lambda: Phase.washout(Sine(), 0), ["steps", "0", ">= 1"]),
+        (lambda: Phase.collect(Sine(), 2.5), ["steps", "2.5", "whole number"]),
         (lambda: Phase.closed(2**64), ["steps", str(2**64), "2**64 - 1"]),
-        (lambda: Phase.open(10, Sine(), offset=-1), ["offset", "-1", ">= 0"]),
+        (lambda: Phase.open(Sine(), 10, offset=-1), ["offset", "-1", ">= 0"]),
         (lambda: LoadSchedule(100, 200, 5, -1), ["every_steps", "-1", ">= 0"]),
         (lambda: LoadSchedule(100, 200, 5), ["every_steps", ">= 1", "step_n"]),  # a ramp that never steps
         (lambda: LoadSchedule.ramp(100, 200, 5, 0), ["every_steps", ">= 1"]),
@@ -179,12 +179,12 @@ def test_whole_numbers_out_of_range_are_refused_naming_the_argument(build, words
 
 
 def test_whole_numbers_in_range_pass_and_are_normalised():
-    assert Phase.open(1e4, Sine()).steps == 10_000 and isinstance(Phase.open(1e4, Sine()).steps, int)
-    assert Phase.open(np.int64(5), Sine(), offset=np.uint64(3)).to_proto().signal_offset == 3
+    assert Phase.open(Sine(), 1e4).steps == 10_000 and isinstance(Phase.open(Sine(), 1e4).steps, int)
+    assert Phase.open(Sine(), np.int64(5), offset=np.uint64(3)).to_proto().signal_offset == 3
     assert Phase.train().steps == 0
     assert LoadSchedule(120).every_steps == 0 and LoadSchedule(120, 200, 0.0, 0).load_at(10) == 120
     with pytest.raises(TypeError, match="steps"):
-        Phase.open("5", Sine())  # type: ignore[arg-type]
+        Phase.open(Sine(), "5")  # type: ignore[arg-type]
 
 
 def test_enums_print_as_their_names_and_still_equal_their_numbers():
