@@ -28,6 +28,9 @@ from _extras import require_matplotlib  # examples/_extras.py
 import pamrc
 
 HISTORY_STEPS = 150
+#: Off-screen, the longest wait for the first sample, s: a guard against a rig that never
+#: steps (on a busy machine the driver's first step can take seconds).
+FIRST_SAMPLE_WAIT_S = 60.0
 
 
 def drive(client: pamrc.Client, rig: str, stop: threading.Event, tau_s: float) -> None:
@@ -87,9 +90,13 @@ def main(argv: Optional[List[str]] = None) -> int:
         with client.stream_samples([args.rig]) as stream:
 
             def update(_frame: int) -> Sequence[Any]:
-                # Take whatever arrived since the last frame, without blocking the GUI
-                # (off-screen, wait up to 1 s for the frame's first sample).
-                wait = 1.0 if args.frames else (0.05 if not history else 0.0)
+                # Take whatever arrived since the last frame, without blocking the GUI.
+                # Off-screen (--frames), wait for the frame's first sample: up to 1 s, and
+                # for the very first one as long as the rig needs to take its first step.
+                if args.frames:
+                    wait = 1.0 if history else FIRST_SAMPLE_WAIT_S
+                else:
+                    wait = 0.05 if not history else 0.0
                 while True:
                     s = stream.poll(wait)
                     if s is None:

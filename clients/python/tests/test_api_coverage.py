@@ -12,7 +12,7 @@ from __future__ import annotations
 import inspect
 
 import numpy as np
-from util import STREAM_IDLE_S
+from util import LONG_PHASE_STEPS, STREAM_IDLE_S
 
 import pamrc
 from pamrc.api import RPC_API, SERVICES, service_methods
@@ -90,7 +90,7 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
     check("/pamrc.v1.Sessions/Run", sess.collect, sine, 500)
     check("/pamrc.v1.Sessions/Train", sess.train)
     with check("/pamrc.v1.Sessions/StreamSteps", sess.steps, idle_timeout_s=STREAM_IDLE_S) as steps:
-        first = sess.drive(sine, 100_000, offset=500, wait=False).first_step
+        first = sess.drive(sine, LONG_PHASE_STEPS, offset=500, wait=False).first_step
         next(e for e in steps if e.n >= first)
         check("/pamrc.v1.Sessions/SetMode", sess.close_loop)
         check("/pamrc.v1.Sessions/SetSessionLoad", sess.set_load, 105.0)

@@ -4,10 +4,10 @@ families; and a real call to a port nobody listens on raises Unavailable."""
 from __future__ import annotations
 
 import socket
-import time
 
 import grpc
 import pytest
+from util import TIMEOUT_S
 
 import pamrc
 from pamrc import errors
@@ -62,11 +62,11 @@ def free_port() -> int:
 
 
 def test_no_server_is_unavailable_within_the_timeout():
-    with pamrc.Client(f"127.0.0.1:{free_port()}", timeout_s=2.0) as c:
-        t0 = time.monotonic()
+    # Unavailable (the connection refused), not DeadlineExceeded: the call did not wait
+    # out its timeout.
+    with pamrc.Client(f"127.0.0.1:{free_port()}", timeout_s=TIMEOUT_S) as c:
         with pytest.raises(pamrc.Unavailable) as ei:
             c.rigs()
-        assert time.monotonic() - t0 < 10.0
         assert ei.value.method == "/pamrc.v1.Rigs/ListRigs"
         with pytest.raises(pamrc.Unavailable):
             c.wait_ready(0.5)

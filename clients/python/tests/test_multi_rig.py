@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from util import STREAM_IDLE_S
+from util import LONG_PHASE_STEPS, STREAM_IDLE_S
 
 import pamrc
 from pamrc import LoadSchedule, Phase, PhaseKind, Sine
@@ -33,7 +33,10 @@ def run_steps(session, phase, *, n_events, on_event=None, until=None):
 
     The simulated rigs step in lockstep, faster than the stream is read: a change made at
     an event applies from a later step (the one the call returns), so ``until`` waits for
-    it."""
+    it, by step number. A reader that falls behind by more than the server's buffer (4096
+    steps) skips steps: a test that needs every step of a phase runs a phase shorter than
+    that and reads all of it (``n_events`` = its steps); one that acts while the phase
+    runs gives it ``LONG_PHASE_STEPS`` and waits for the step numbers it means."""
     got = []
     with session.steps(idle_timeout_s=STREAM_IDLE_S) as steps:
         first = session.run(phase, wait=False).first_step
@@ -150,7 +153,11 @@ def test_rigs_set_load_on_one_rig_of_a_session_changes_that_rig_only(client, rig
                 at.append(client.set_load(rig1, 200.0))
 
         got, first = run_steps(
-            s, Phase.washout(SINE, 100_000), n_events=0, on_event=set_rig1, until=lambda e: at and e.n >= at[0] + 50
+            s,
+            Phase.washout(SINE, LONG_PHASE_STEPS),
+            n_events=0,
+            on_event=set_rig1,
+            until=lambda e: at and e.n >= at[0] + 50,
         )
         (from_step,) = at
         loads = loads_by_step(got, first)
@@ -175,8 +182,10 @@ def test_a_phase_with_rig_loads_gives_the_rigs_different_loads(client, rig_ids):
     rig0, rig1 = rig_ids
     with client.create_session(rig_ids, reset_seed=1, load_n=100.0) as s:
         ramp = LoadSchedule.ramp(150.0, 180.0, 10.0, 20)
-        phase = Phase.washout(SINE, 100_000, load=120.0, rig_loads={rig1: ramp})
+        # 100 steps, all read: the ramp's every value is seen, none skipped.
+        phase = Phase.washout(SINE, 100, load=120.0, rig_loads={rig1: ramp})
         got, first = run_steps(s, phase, n_events=100)
+        assert [e.n for e in got] == list(range(first, first + 100))
         loads = loads_by_step(got, first)
         for n, (l0, l1) in loads.items():
             assert l0 == pytest.approx(120.0), n  # `load`: the rig not named
@@ -184,12 +193,17 @@ def test_a_phase_with_rig_loads_gives_the_rigs_different_loads(client, rig_ids):
         assert {v[1] for v in loads.values()} == {150.0, 160.0, 170.0, 180.0}
         # A phase naming only rig 0 leaves rig 1 at its load (no `load` for the rest).
         res = s.run(Phase.washout(SINE, 30, rig_loads={rig0: 130.0}))
-        got, first = run_steps(s, Phase.washout(SINE, 100_000), n_events=10)
+        got, first = run_steps(s, Phase.washout(SINE, 10), n_events=10)
         assert res.results[0].steps == 30
         assert set(loads_by_step(got, first).values()) == {(130.0, 180.0)}
 
 
 def test_session_load_of_single_rigs(client, rig_ids):
+    # Regression: the changes were made at the 10th, 40th and 90th event read, and the
+    # events are read ahead of the consumer: on a busy machine two changes fell on the
+    # same session step (`assert 111 < 111`). Each change now waits until the stream has
+    # shown steps from the previous change's step on, so the three apply from steps in
+    # order, with steps of each setting between them.
     rig0, rig1 = rig_ids
     with client.create_session(rig_ids, reset_seed=1, load_n=100.0) as s:
         at = {}
@@ -197,14 +211,14 @@ def test_session_load_of_single_rigs(client, rig_ids):
         def change(i, e):
             if i == 10:
                 at["one"] = s.set_load(150.0, rig=rig1)
-            if i == 40:
+            elif "one" in at and "both" not in at and e.n >= at["one"] + 30:
                 at["both"] = s.set_rig_loads({rig0: 110.0, rig1: LoadSchedule.ramp(160.0, 180.0, 10.0, 20)})
-            if i == 90:
+            elif "both" in at and "sched" not in at and e.n >= at["both"] + 50:
                 at["sched"] = s.schedule_load(120.0, rig=rig0)
 
         got, first = run_steps(
             s,
-            Phase.washout(SINE, 100_000),
+            Phase.washout(SINE, LONG_PHASE_STEPS),
             n_events=0,
             on_event=change,
             until=lambda e: "sched" in at and e.n >= at["sched"] + 30,
@@ -222,7 +236,7 @@ def test_session_load_of_single_rigs(client, rig_ids):
                 assert l1 == min(160.0 + 10.0 * ((n - both) // 20), 180.0), n  # untouched by the later rig-0 change
         # Every rig again: the old call keeps its meaning.
         s.set_load(100.0)
-        got, first = run_steps(s, Phase.washout(SINE, 100_000), n_events=5)
+        got, first = run_steps(s, Phase.washout(SINE, 5), n_events=5)
         assert set(loads_by_step(got, first).values()) == {(100.0, 100.0)}
 
 

@@ -15,7 +15,9 @@ import zenoh
 from pamrc import rig_agent
 from pamrc.v1 import rig_pb2 as pb
 
-TIMEOUT_S = 5.0
+#: Longest wait for a reply or a message; it only guards against hanging (a busy machine
+#: may take seconds to schedule a zenoh callback).
+TIMEOUT_S = 30.0
 
 
 def free_port() -> int:

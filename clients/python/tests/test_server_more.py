@@ -4,11 +4,9 @@ server's outputs, protocol helpers (detach, phase lookup), stream helpers."""
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
-from util import STREAM_IDLE_S
+from util import LONG_PHASE_STEPS, STREAM_IDLE_S
 
 import pamrc
 from pamrc import LoadSchedule, Phase, PhaseKind, SessionState, Sine, Uniform
@@ -72,11 +70,15 @@ def test_protocol_result_lookup_and_detach(client, rig_ids):
         res.phase("nope")
     s = client.session(res.session.session_id)
     run = s.run_protocol(
-        [Phase.washout(Sine(), 200_000, load=LoadSchedule.constant(120))], idle_timeout_s=STREAM_IDLE_S
+        [Phase.washout(Sine(), LONG_PHASE_STEPS, load=LoadSchedule.constant(120))], idle_timeout_s=STREAM_IDLE_S
     )
     assert isinstance(next(run), pamrc.Started)
     run.detach()  # the protocol goes on without us
-    time.sleep(0.5)
+    # It keeps stepping after the stream closed: steps well past the detach come.
+    detached_at = s.refresh().steps
+    with s.steps(idle_timeout_s=STREAM_IDLE_S) as steps:
+        e = next(x for x in steps if x.n >= detached_at + 1000)
+    assert e.phase_kind is PhaseKind.WASHOUT
     assert s.refresh().state is SessionState.RUNNING and not run.done
     s.stop()
     s.delete()

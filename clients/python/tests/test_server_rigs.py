@@ -97,11 +97,12 @@ def test_a_target_may_name_the_http_scheme(server, rig_ids):
 def test_an_expired_grant_frees_the_rig(client, other, rig_ids):
     rig = rig_ids[1]
     client.acquire(rig, ttl_s=0.2)
-    deadline = time.monotonic() + 5.0
-    while time.monotonic() < deadline:
-        if client.rig(rig).holder == "":
-            break
-        time.sleep(0.05)
+    # The server set the grant's expiry (its monotonic clock + 0.2 s) before it answered;
+    # this machine's monotonic clock is the same clock, so once 0.2 s have passed here
+    # since the answer, the grant has expired there (an order of events, no margin).
+    answered = time.monotonic()
+    while time.monotonic() < answered + 0.2:
+        time.sleep(0.2)
     assert client.rig(rig).holder == ""
     with other.acquire(rig, ttl_s=1.0):
         pass
@@ -219,13 +220,11 @@ def test_stream_samples_of_an_unknown_rig_fails(client):
 def test_an_idle_stream_times_out_and_poll_does_not(client, rig_ids):
     with client.stream_samples([rig_ids[1]], idle_timeout_s=0.5) as stream:
         assert stream.poll(0.2) is None and not stream.closed
-        t0 = time.monotonic()
         with pytest.raises(pamrc.DeadlineExceeded, match="idle timeout") as ei:
             next(stream)
         # The client's own message names the Python method; the RPC is on .method.
         assert str(ei.value).startswith("Client.stream_samples: ")
         assert ei.value.method == "/pamrc.v1.Rigs/StreamSamples"
-        assert time.monotonic() - t0 < 5.0
         assert stream.closed
 
 

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from util import STREAM_IDLE_S
+from util import LONG_PHASE_STEPS, STREAM_IDLE_S, wait_for
 
 import pamrc
 from pamrc import Phase, PhaseKind, Sequence, SessionState, Sine, Target, Uniform
@@ -15,18 +15,14 @@ from pamrc import Phase, PhaseKind, Sequence, SessionState, Sine, Target, Unifor
 SINE = Sine(0.2, 0.3, 1.2)
 
 
-def settled(session, timeout_s=5.0):
-    """The session's info once it is not RUNNING. Needed after a waited Run/Train: the
-    server replies before it publishes the session's new info (a race, see the report), so
-    an immediate GetSession may still say RUNNING with the phase queued."""
-    import time
-
-    deadline = time.monotonic() + timeout_s
-    info = session.refresh()
-    while info.state is SessionState.RUNNING and time.monotonic() < deadline:
-        time.sleep(0.02)
-        info = session.refresh()
-    return info
+def settled(session):
+    """The session's info once it is not RUNNING (polled; the deadline only guards against
+    hanging). After a waited Run/Train the server publishes the info before it replies, so
+    this normally returns at the first GetSession."""
+    return wait_for(
+        lambda: (lambda i: i if i.state is not SessionState.RUNNING else None)(session.refresh()),
+        f"session {session.id} to leave RUNNING",
+    )
 
 
 def trained(client, rig, *, wash=200, collect=1000, **kw):
@@ -139,25 +135,16 @@ def test_session_info_says_when_the_loop_is_closed(client, rig_ids):
     with trained(client, rig_ids[0]) as s:
         assert not s.refresh().closed_loop
         with s.steps(idle_timeout_s=STREAM_IDLE_S) as steps:
-            first = s.close_loop(100_000, wait=False).first_step
+            first = s.close_loop(LONG_PHASE_STEPS, wait=False).first_step
             e = next(x for x in steps if x.n >= first + 10)
             assert e.closed
+            # The session publishes its info right after the step that switched the mode,
+            # so once the stream shows a later step, the info says so.
             assert s.refresh().closed_loop
-            s.open_loop()
-            assert not settled_flag(s, closed=False).closed_loop
+            back = s.open_loop()
+            e = next(x for x in steps if x.n > back)
+            assert not e.closed and not s.refresh().closed_loop
         s.stop()
-
-
-def settled_flag(session, closed, timeout_s=5.0):
-    """The session's info once its closed_loop flag is ``closed`` (it follows the steps)."""
-    import time
-
-    deadline = time.monotonic() + timeout_s
-    info = session.refresh()
-    while info.closed_loop != closed and time.monotonic() < deadline:
-        time.sleep(0.01)
-        info = session.refresh()
-    return info
 
 
 def test_bad_phases_are_invalid_arguments_with_the_servers_message(client, rig_ids):
@@ -217,11 +204,15 @@ def test_unknown_session_is_not_found(client):
 
 
 def test_steps_stream_mode_switch_and_stop(client, rig_ids):
-    with trained(client, rig_ids[0]) as s:
-        with s.steps(include_state=True, idle_timeout_s=STREAM_IDLE_S) as steps:
-            queued = s.drive(SINE, 100_000, offset=1200, wait=False, label="long")
-            first = queued.first_step
-            assert queued.session.state is SessionState.RUNNING
+    # Every step, none skipped however slowly this reads: the session records, and the
+    # stream starts at the phase's first step (from_step: the recorded steps, then the
+    # live ones, without a gap). A live stream would skip steps once the lockstep twin
+    # runs more than its buffer ahead of this reader.
+    with trained(client, rig_ids[0], record=True) as s:
+        queued = s.drive(SINE, LONG_PHASE_STEPS, offset=1200, wait=False, label="long")
+        first = queued.first_step
+        assert queued.session.state is SessionState.RUNNING
+        with s.steps(from_step=first, include_state=True, idle_timeout_s=STREAM_IDLE_S) as steps:
             seen = []
             switched_at = None
             back_at = None
@@ -239,10 +230,11 @@ def test_steps_stream_mode_switch_and_stop(client, rig_ids):
                     break
             info = s.stop()
         assert info.state is SessionState.IDLE and info.queued_phases == 0
-        assert info.steps < first + 100_000
+        assert info.steps < first + LONG_PHASE_STEPS
         assert switched_at is not None and back_at is not None and switched_at < back_at
         by_n = {e.n: e for e in seen}
-        assert [e.n for e in seen] == list(range(first, first + len(seen)))  # none skipped here
+        assert [e.n for e in seen] == list(range(first, first + len(seen)))  # none skipped
+        assert all(e.skipped == 0 for e in seen)
         assert all(e.phase == "long" and e.phase_kind is PhaseKind.OPEN for e in seen)
         assert all(not by_n[n].closed for n in by_n if n < switched_at)
         assert all(by_n[n].closed for n in by_n if switched_at <= n < back_at)
@@ -269,20 +261,23 @@ def test_steps_stream_with_samples(client, rig_ids):
 def test_session_load_set_and_scheduled(client, rig_ids):
     with client.create_session(rig_ids[0], reset_seed=1, load_n=100.0) as s:
         with s.steps(idle_timeout_s=STREAM_IDLE_S) as steps:
-            first = s.washout(SINE, 100_000, wait=False).first_step
+            first = s.washout(SINE, LONG_PHASE_STEPS, wait=False).first_step
             got = []
             set_at = sched_at = None
+            # Each change waits until the stream shows steps from the previous one's step
+            # on (the events are read ahead of this loop: counting them is no clock).
             for e in steps:
                 if e.n < first:
                     continue
                 got.append(e)
                 if len(got) == 20:
                     set_at = s.set_load(150.0)
-                if len(got) == 60:
+                elif set_at is not None and sched_at is None and e.n >= set_at + 40:
                     sched_at = s.schedule_load(160.0, 180.0, 10.0, 30)
-                if len(got) == 200:
+                elif sched_at is not None and e.n >= sched_at + 100:
                     break
             s.stop()
+        assert set_at is not None and sched_at is not None and first < set_at < sched_at
         load = {e.n: e.load_n[0] for e in got}
         assert all(load[n] == pytest.approx(100.0) for n in load if n < set_at)
         assert all(load[n] == pytest.approx(150.0) for n in load if set_at <= n < sched_at)
@@ -418,13 +413,8 @@ def test_leaving_a_protocol_early_stops_it(client, rig_ids):
         started = next(run)
         assert isinstance(started, pamrc.Started)
     s = client.session(started.session.session_id)
-    for _ in range(100):
-        if s.refresh().state is not SessionState.RUNNING:
-            break
-        import time
-
-        time.sleep(0.05)
-    assert s.info.state is not SessionState.RUNNING and s.info.steps < 800_000
+    # Leaving the block stopped it (StopSession, answered once the phases are dropped).
+    assert s.refresh().state is not SessionState.RUNNING and s.info.steps < 800_000
     s.delete()
 
 
@@ -455,10 +445,16 @@ def test_out_of_range_numbers_are_value_errors_sent_nowhere(client, rig_ids):
         assert s.refresh().steps == 0
 
 
+#: Steps queued ahead of a wait that is to run out: the most a session takes
+#: (``limits::MAX_QUEUED_STEPS`` is 4,000,000), minutes of the lockstep twin.
+AHEAD = [Phase.washout(SINE, LONG_PHASE_STEPS)] * 3
+
+
 def test_a_wait_past_its_timeout_says_the_phase_keeps_running(client, rig_ids):
     with client.create_session(rig_ids[0]) as s:
+        s.run(AHEAD, wait=False)  # so the phases outlast the wait and the check after it
         with pytest.raises(pamrc.DeadlineExceeded) as ei:
-            s.drive(Sine(), 800_000, timeout_s=1.0)
+            s.drive(Sine(), LONG_PHASE_STEPS, timeout_s=1.0)
         msg = str(ei.value)
         assert "keep running on the server" in msg and "session.stop()" in msg and s.id in msg
         assert ei.value.method == "/pamrc.v1.Sessions/Run"
@@ -467,7 +463,7 @@ def test_a_wait_past_its_timeout_says_the_phase_keeps_running(client, rig_ids):
 
 
 def test_a_protocol_stream_past_its_deadline_says_the_protocol_keeps_running(client, rig_ids):
-    run = client.run_protocol([Phase.washout(SINE, 800_000)], rigs=rig_ids[0], timeout_s=1.5)
+    run = client.run_protocol([*AHEAD, Phase.washout(SINE, LONG_PHASE_STEPS)], rigs=rig_ids[0], timeout_s=1.5)
     try:
         with pytest.raises(pamrc.DeadlineExceeded) as ei:
             run.wait()

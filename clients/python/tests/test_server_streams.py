@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from util import STREAM_IDLE_S
+from util import LONG_PHASE_STEPS, STREAM_IDLE_S
 
 import pamrc
 from pamrc import Phase, SessionChangeKind, Uniform
@@ -47,6 +47,7 @@ def test_steps_from_a_recorded_step_replay_then_go_live_without_gap(client, rig_
         # the stream is read until it has (the recorder flushes every second, so a read
         # that starts a second late finds ~14,000 more steps on disk).
         with s.steps(from_step=500, include_state=True, idle_timeout_s=STREAM_IDLE_S) as steps:
+            before_ns = time.time_ns()
             s.run([Phase.washout(Uniform(0.0, 0.5, seed=3), 200_000)], wait=False)
             n = 500
             live = 0
@@ -58,7 +59,9 @@ def test_steps_from_a_recorded_step_replay_then_go_live_without_gap(client, rig_
                     assert e.replayed and e.server_time_unix_ns == 0
                 if not e.replayed:
                     live += 1
-                    assert abs(time.time_ns() - e.server_time_unix_ns) < 10e9
+                    # The server's clock at the step: after the run was queued, before
+                    # this read (one machine, one clock; an order, not a duration).
+                    assert before_ns <= e.server_time_unix_ns <= time.time_ns()
                 n += 1
                 if live == 1000 or n == 202_000:
                     break
@@ -68,17 +71,29 @@ def test_steps_from_a_recorded_step_replay_then_go_live_without_gap(client, rig_
         s.delete()
 
 
+def until_decimated(stream, limit=100):
+    """The events of ``stream`` up to the first one that says the server left some out
+    (``decimated > 0``). The lockstep twin steps far faster than the rate asked, so one
+    soon comes; ``limit`` only guards against reading forever."""
+    got = []
+    for e in stream:
+        got.append(e)
+        if e.decimated > 0 or len(got) == limit:
+            break
+    return got
+
+
 def test_max_rate_hz_decimates_and_bad_rates_are_refused(client, rig_ids):
     s = client.create_session(rig_ids[0], reset_seed=1)
     try:
         samples = client.stream_samples(rig_ids[0], max_rate_hz=20, idle_timeout_s=STREAM_IDLE_S)
         with samples, s.steps(max_rate_hz=20, idle_timeout_s=STREAM_IDLE_S) as steps:
-            s.run([Phase.washout(Uniform(0.0, 0.5, seed=3), 100_000)], wait=False)
-            got = [next(steps) for _ in range(6)]
-            assert sum(e.decimated for e in got[1:]) > 0
+            s.run([Phase.washout(Uniform(0.0, 0.5, seed=3), LONG_PHASE_STEPS)], wait=False)
+            got = until_decimated(steps)
+            assert got[-1].decimated > 0
             for a, b in zip(got, got[1:]):
-                assert b.n == a.n + 1 + b.decimated + b.skipped
-            x = [next(samples) for _ in range(3)]
+                assert b.n == a.n + 1 + b.decimated + b.skipped  # every step sent or counted
+            x = until_decimated(samples)
             assert x[-1].decimated > 0 and x[-1].server_time_unix_ns >= x[0].server_time_unix_ns > 0
         s.stop()
         with pytest.raises(pamrc.InvalidArgument, match="max_rate_hz"):

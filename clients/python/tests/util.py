@@ -1,5 +1,12 @@
-"""Constants shared by the server tests (imported as ``util``: pytest puts tests/ on
-sys.path)."""
+"""Constants and helpers shared by the server tests (imported as ``util``: pytest puts
+tests/ on sys.path)."""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, TypeVar
+
+T = TypeVar("T")
 
 #: Deadline of every unary call in the tests, s.
 TIMEOUT_S = 30.0
@@ -7,3 +14,22 @@ TIMEOUT_S = 30.0
 STREAM_IDLE_S = 30.0
 #: Deadline of calls that wait for phases to end in the tests, s.
 WAIT_TIMEOUT_S = 300.0
+#: The longest phase the server takes (``limits::MAX_PHASE_STEPS``, a day at tau = 0.1 s):
+#: a phase that a test stops itself once it has seen what it waits for. The simulated rigs
+#: step in lockstep, as fast as the machine allows, so a phase of a fixed length could end
+#: before a test acts on it; this one outlasts any wait of a test.
+LONG_PHASE_STEPS = 864_000
+
+
+def wait_for(condition: Callable[[], T], what: str, timeout_s: float = TIMEOUT_S, poll_s: float = 0.02) -> T:
+    """Polls ``condition`` until it returns a true value, and returns it. The deadline
+    only guards against hanging: past it, an ``AssertionError`` names ``what`` was waited
+    for."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() >= deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        time.sleep(poll_s)
