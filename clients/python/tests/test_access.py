@@ -205,10 +205,10 @@ def test_tls_with_a_ca_file_and_the_failures_say_what_is_wrong(pamrc_bin, tmp_pa
         with srv.client(timeout_s=TIMEOUT_S) as c:
             assert c.whoami().tls, "the CA from PAMRC_CA_CERT"
         monkeypatch.delenv("PAMRC_CA_CERT")
-        with pamrc.Client(f"http://{srv.address}", timeout_s=5.0) as c:
+        with pamrc.Client(f"http://{srv.address}", timeout_s=TIMEOUT_S) as c:
             with pytest.raises(pamrc.Unavailable, match="requires TLS"):
                 c.rigs()
-        with srv.client(root_certificates=other_ca, timeout_s=5.0) as c:
+        with srv.client(root_certificates=other_ca, timeout_s=TIMEOUT_S) as c:
             with pytest.raises(pamrc.Unavailable, match="not signed by the CA"):
                 c.rigs()
 
@@ -219,7 +219,7 @@ def test_mutual_tls_refuses_a_client_without_a_certificate(pamrc_bin, tmp_path, 
     monkeypatch.delenv("PAMRC_CA_CERT", raising=False)
     args = ["--tls-cert", str(cert), "--tls-key", str(key), "--tls-client-ca", str(client_ca)]
     with LocalServer(sim=1, binary=pamrc_bin, args=args) as srv:
-        with srv.client(root_certificates=ca, timeout_s=5.0) as c:
+        with srv.client(root_certificates=ca, timeout_s=TIMEOUT_S) as c:
             with pytest.raises(pamrc.Unavailable):
                 c.rigs()
         with srv.client(

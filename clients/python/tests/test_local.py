@@ -50,7 +50,7 @@ def _script(tmp_path: Path, body: str) -> Path:
 def test_a_server_that_exits_is_reported_with_its_output(tmp_path):
     exe = _script(tmp_path, "import sys; print('bad flag --sim', file=sys.stderr); sys.exit(2)")
     with pytest.raises(ServerStartError) as ei:
-        LocalServer(binary=exe, startup_timeout_s=10).start()
+        LocalServer(binary=exe, startup_timeout_s=60).start()
     assert "exited with 2" in str(ei.value) and "bad flag --sim" in str(ei.value)
 
 
@@ -68,7 +68,7 @@ def test_the_address_is_read_from_stdout(tmp_path):
     exe = _script(
         tmp_path, "import time; print('pamrc serve listening on 127.0.0.1:45678', flush=True); time.sleep(30)"
     )
-    with LocalServer(binary=exe, startup_timeout_s=10) as server:
+    with LocalServer(binary=exe, startup_timeout_s=60) as server:
         assert server.address == "127.0.0.1:45678" and server.running
         assert server.argv[1:5] == ["serve", "--sim", "1", "--grpc"] and "--data-dir" in server.argv
         data = server.data_dir
@@ -113,7 +113,7 @@ def test_repr_shows_the_address_and_the_pid(tmp_path):
     exe = _script(
         tmp_path, "import time; print('pamrc serve listening on 127.0.0.1:45679', flush=True); time.sleep(30)"
     )
-    server = LocalServer(binary=exe, startup_timeout_s=10)
+    server = LocalServer(binary=exe, startup_timeout_s=60)
     assert repr(server) == "LocalServer(address='', pid=None, not started)"
     with server:
         assert server.pid is not None and server.proc is not None and server.pid == server.proc.pid

@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from util import STREAM_IDLE_S
+from util import STREAM_IDLE_S, TIMEOUT_S
 
 import pamrc
 from pamrc import RigChangeKind, RigKind, TimingMode
@@ -80,7 +80,7 @@ def test_grant_ttl_is_checked_before_the_call_and_none_is_the_default(client, ri
 
 def test_a_target_may_name_the_http_scheme(server, rig_ids):
     for target in (f"http://{server.address}", f"HTTP://{server.address}/"):
-        with pamrc.Client(target, timeout_s=10.0) as c:
+        with pamrc.Client(target, timeout_s=TIMEOUT_S) as c:
             assert sorted(r.id for r in c.rigs()) == rig_ids
             assert c.target == target
     with pytest.raises(ValueError, match="no URL path"):
@@ -90,7 +90,7 @@ def test_a_target_may_name_the_http_scheme(server, rig_ids):
     with pytest.raises(ValueError, match="https://"):
         pamrc.Client(f"http://{server.address}", credentials=grpc.ssl_channel_credentials())
     # https:// is TLS (the plaintext server cannot answer it); the channel is made lazily.
-    with pamrc.Client(f"https://{server.address}", timeout_s=2.0) as c, pytest.raises(pamrc.Unavailable):
+    with pamrc.Client(f"https://{server.address}", timeout_s=TIMEOUT_S) as c, pytest.raises(pamrc.Unavailable):
         c.rigs()
 
 

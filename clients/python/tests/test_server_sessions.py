@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from util import LONG_PHASE_STEPS, STREAM_IDLE_S, wait_for
+from util import LONG_PHASE_STEPS, STREAM_IDLE_S, TIMEOUT_S, wait_for
 
 import pamrc
 from pamrc import Phase, PhaseKind, Sequence, SessionState, Sine, Target, Uniform
@@ -116,7 +116,7 @@ def test_closed_loop_before_training_is_a_failed_precondition(client, rig_ids):
     # Regression: a phase rejected when it starts used to leave Run(wait) unanswered.
     with client.create_session(rig_ids[0]) as s:
         with pytest.raises(pamrc.FailedPrecondition, match="train"):
-            s.close_loop(10, timeout_s=10.0)
+            s.close_loop(10, timeout_s=TIMEOUT_S)
         info = s.refresh()
         assert info.state is SessionState.FAILED and "train" in info.error and info.queued_phases == 0
         s.washout(SINE, 10)  # the session goes on
@@ -127,7 +127,7 @@ def test_a_protocol_whose_phase_is_rejected_at_its_start_ends_with_the_error(cli
     # Regression: the stream used to stay open after `started`.
     with client.create_session(rig_ids[0]) as s:
         with pytest.raises(pamrc.FailedPrecondition, match="train"):
-            s.run_protocol([Phase.washout(SINE, 10), Phase.closed(10)], idle_timeout_s=10.0).wait()
+            s.run_protocol([Phase.washout(SINE, 10), Phase.closed(10)], idle_timeout_s=STREAM_IDLE_S).wait()
 
 
 def test_session_info_says_when_the_loop_is_closed(client, rig_ids):
