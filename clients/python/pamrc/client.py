@@ -61,12 +61,20 @@ from pamrc.models import (
     Visibility,
     WhoAmI,
 )
-from pamrc.phases import Phase, phases_proto
+from pamrc.phases import Phase
 from pamrc.queue_api import Queue
 from pamrc.readouts import ReadoutLike
 from pamrc.recording import Recording, list_recordings, set_recording_visibility
 from pamrc.rigs import GRANT_TTL_RANGE_S, Grant, Rigs
-from pamrc.session import ProtocolRun, Session, get_session, list_sessions
+from pamrc.session import (
+    ProtocolRun,
+    Session,
+    create_session,
+    get_session,
+    list_sessions,
+    run_protocol,
+    watch_sessions,
+)
 from pamrc.settings import RigsLike, SessionSettings, rig_settings_proto, session_request, settings_of
 from pamrc.transport import (
     API_KEY_ENV,
@@ -80,7 +88,6 @@ from pamrc.transport import (
     Transport,
     default_client_id,
 )
-from pamrc.v1 import service_pb2 as pb
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack
@@ -352,9 +359,8 @@ class Client:
 
         The session is deleted when its ``with`` block ends.
         """
-        req = settings_of(rigs, settings, "create_session").to_proto()
-        resp = self.transport.unary("Sessions", "CreateSession", req, timeout_s=timeout_s)
-        return Session(self.transport, SessionInfo.from_proto(resp), rigs=self._rigs)
+        s = settings_of(rigs, settings, "create_session")
+        return create_session(self.transport, s, rigs=self._rigs, timeout_s=timeout_s)
 
     def session(self, session_id: str, *, timeout_s: Optional[float] = None) -> Session:
         """A handle on an existing session (``Sessions.GetSession``)."""
@@ -370,15 +376,7 @@ class Client:
         """Session state changes (``Sessions.WatchSessions``): the current sessions first
         (:attr:`SessionChangeKind.PRESENT`), then every creation, phase start and end, mode
         switch, stop, failure and deletion, each with the session after the change."""
-        return self.transport.stream(
-            "Sessions",
-            "WatchSessions",
-            pb.WatchSessionsRequest(),
-            SessionChange.from_proto,
-            timeout_s=timeout_s,
-            idle_timeout_s=idle_timeout_s,
-            api="Client.watch_sessions",
-        )
+        return watch_sessions(self.transport, idle_timeout_s=idle_timeout_s, timeout_s=timeout_s)
 
     def run_protocol(
         self,
@@ -397,11 +395,16 @@ class Client:
         ``stream_steps``) every step (``Sessions.RunProtocol``). Iterate the returned
         :class:`pamrc.ProtocolRun`, or call its ``wait()``. The session stays on the
         server after the protocol; ``run.session`` is a handle on it."""
-        req = pb.RunProtocolRequest(
-            phases=phases_proto(phases), stream_steps=bool(stream_steps), include_state=bool(include_state)
+        return run_protocol(
+            self.transport,
+            phases,
+            settings_of(rigs, settings, "run_protocol"),
+            stream_steps=stream_steps,
+            include_state=include_state,
+            idle_timeout_s=idle_timeout_s,
+            timeout_s=timeout_s,
+            rigs=self._rigs,
         )
-        req.session.CopyFrom(settings_of(rigs, settings, "run_protocol").to_proto())
-        return ProtocolRun(self.transport, req, idle_timeout_s, timeout_s, rigs=self._rigs)
 
     # -- Analysis ---------------------------------------------------------------------
 

@@ -20,7 +20,7 @@ analysis and recording through :mod:`pamrc.readouts`, :mod:`pamrc.analysis_servi
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Dict, Iterator, List, Optional, Tuple, Union, overload
+from typing import Any, Dict, Iterable, Iterator, List, Optional, Tuple, Union, overload
 
 import numpy as np
 
@@ -41,6 +41,7 @@ from pamrc.models import (
     ProtocolEvent,
     Readout,
     RunResult,
+    SessionChange,
     SessionInfo,
     SessionState,
     Started,
@@ -65,10 +66,50 @@ from pamrc.phases import (
 from pamrc.readouts import ReadoutLike
 from pamrc.recording import Recording
 from pamrc.rigs import Rigs
+from pamrc.settings import SessionSettings
 from pamrc.transport import Transport
 from pamrc.v1 import service_pb2 as pb
 
-__all__ = ["Session", "ProtocolRun", "ProtocolResult", "StepTable", "get_session", "list_sessions"]
+__all__ = [
+    "Session",
+    "ProtocolRun",
+    "ProtocolResult",
+    "StepTable",
+    "create_session",
+    "get_session",
+    "list_sessions",
+    "watch_sessions",
+    "run_protocol",
+]
+
+
+def create_session(
+    transport: Transport, settings: SessionSettings, *, rigs: Optional[Rigs] = None, timeout_s: Optional[float] = None
+) -> Session:
+    """Creates a session with ``settings`` (``Sessions.CreateSession``); ``rigs`` as in
+    :class:`Session`."""
+    resp = transport.unary("Sessions", "CreateSession", settings.to_proto(), timeout_s=timeout_s)
+    return Session(transport, SessionInfo.from_proto(resp), rigs=rigs)
+
+
+def run_protocol(
+    transport: Transport,
+    phases: Iterable[Phase],
+    settings: SessionSettings,
+    *,
+    stream_steps: bool = False,
+    include_state: bool = False,
+    idle_timeout_s: Optional[float] = None,
+    timeout_s: Optional[float] = None,
+    rigs: Optional[Rigs] = None,
+) -> ProtocolRun:
+    """Runs ``phases`` server-side on a new session with ``settings``
+    (``Sessions.RunProtocol``; arguments as :meth:`pamrc.Client.run_protocol`)."""
+    req = pb.RunProtocolRequest(
+        phases=phases_proto(phases), stream_steps=bool(stream_steps), include_state=bool(include_state)
+    )
+    req.session.CopyFrom(settings.to_proto())
+    return ProtocolRun(transport, req, idle_timeout_s, timeout_s, rigs=rigs)
 
 
 def get_session(transport: Transport, session_id: str, *, timeout_s: Optional[float] = None) -> SessionInfo:
@@ -81,6 +122,21 @@ def list_sessions(transport: Transport, *, timeout_s: Optional[float] = None) ->
     """Every session on the server (``Sessions.ListSessions``)."""
     resp = transport.unary("Sessions", "ListSessions", pb.ListSessionsRequest(), timeout_s=timeout_s)
     return [SessionInfo.from_proto(s) for s in resp.sessions]
+
+
+def watch_sessions(
+    transport: Transport, *, idle_timeout_s: Optional[float] = None, timeout_s: Optional[float] = None
+) -> Stream[SessionChange]:
+    """Session state changes, the current sessions first (``Sessions.WatchSessions``)."""
+    return transport.stream(
+        "Sessions",
+        "WatchSessions",
+        pb.WatchSessionsRequest(),
+        SessionChange.from_proto,
+        timeout_s=timeout_s,
+        idle_timeout_s=idle_timeout_s,
+        api="Client.watch_sessions",
+    )
 
 
 class Session:
