@@ -445,14 +445,14 @@ def test_out_of_range_numbers_are_value_errors_sent_nowhere(client, rig_ids):
         assert s.refresh().steps == 0
 
 
-#: Steps queued ahead of a wait that is to run out: the most a session takes
-#: (``limits::MAX_QUEUED_STEPS`` is 4,000,000), minutes of the lockstep twin.
-AHEAD = [Phase.washout(SINE, LONG_PHASE_STEPS)] * 3
+#: Two of the longest phases: 1,728,000 steps, within what one request may ask
+#: (``limits::MAX_REQUEST_STEPS``, 2,000,000), a minute or more of the lockstep twin.
+TWO_LONG = [Phase.washout(SINE, LONG_PHASE_STEPS)] * 2
 
 
 def test_a_wait_past_its_timeout_says_the_phase_keeps_running(client, rig_ids):
     with client.create_session(rig_ids[0]) as s:
-        s.run(AHEAD, wait=False)  # so the phases outlast the wait and the check after it
+        s.run(TWO_LONG, wait=False)  # queued ahead, so the phases outlast the wait and the check after it
         with pytest.raises(pamrc.DeadlineExceeded) as ei:
             s.drive(Sine(), LONG_PHASE_STEPS, timeout_s=1.0)
         msg = str(ei.value)
@@ -463,7 +463,7 @@ def test_a_wait_past_its_timeout_says_the_phase_keeps_running(client, rig_ids):
 
 
 def test_a_protocol_stream_past_its_deadline_says_the_protocol_keeps_running(client, rig_ids):
-    run = client.run_protocol([*AHEAD, Phase.washout(SINE, LONG_PHASE_STEPS)], rigs=rig_ids[0], timeout_s=1.5)
+    run = client.run_protocol(TWO_LONG, rigs=rig_ids[0], timeout_s=1.5)
     try:
         with pytest.raises(pamrc.DeadlineExceeded) as ei:
             run.wait()
