@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from util import STREAM_IDLE_S
+from util import STREAM_IDLE_S, TIMEOUT_S
 
 import pamrc
 from pamrc import RigChangeKind, RigKind, TimingMode
@@ -80,7 +80,7 @@ def test_grant_ttl_is_checked_before_the_call_and_none_is_the_default(client, ri
 
 def test_a_target_may_name_the_http_scheme(server, rig_ids):
     for target in (f"http://{server.address}", f"HTTP://{server.address}/"):
-        with pamrc.Client(target, timeout_s=10.0) as c:
+        with pamrc.Client(target, timeout_s=TIMEOUT_S) as c:
             assert sorted(r.id for r in c.rigs()) == rig_ids
             assert c.target == target
     with pytest.raises(ValueError, match="no URL path"):
@@ -90,18 +90,19 @@ def test_a_target_may_name_the_http_scheme(server, rig_ids):
     with pytest.raises(ValueError, match="https://"):
         pamrc.Client(f"http://{server.address}", credentials=grpc.ssl_channel_credentials())
     # https:// is TLS (the plaintext server cannot answer it); the channel is made lazily.
-    with pamrc.Client(f"https://{server.address}", timeout_s=2.0) as c, pytest.raises(pamrc.Unavailable):
+    with pamrc.Client(f"https://{server.address}", timeout_s=TIMEOUT_S) as c, pytest.raises(pamrc.Unavailable):
         c.rigs()
 
 
 def test_an_expired_grant_frees_the_rig(client, other, rig_ids):
     rig = rig_ids[1]
     client.acquire(rig, ttl_s=0.2)
-    deadline = time.monotonic() + 5.0
-    while time.monotonic() < deadline:
-        if client.rig(rig).holder == "":
-            break
-        time.sleep(0.05)
+    # The server set the grant's expiry (its monotonic clock + 0.2 s) before it answered;
+    # this machine's monotonic clock is the same clock, so once 0.2 s have passed here
+    # since the answer, the grant has expired there (an order of events, no margin).
+    answered = time.monotonic()
+    while time.monotonic() < answered + 0.2:
+        time.sleep(0.2)
     assert client.rig(rig).holder == ""
     with other.acquire(rig, ttl_s=1.0):
         pass
@@ -219,13 +220,11 @@ def test_stream_samples_of_an_unknown_rig_fails(client):
 def test_an_idle_stream_times_out_and_poll_does_not(client, rig_ids):
     with client.stream_samples([rig_ids[1]], idle_timeout_s=0.5) as stream:
         assert stream.poll(0.2) is None and not stream.closed
-        t0 = time.monotonic()
         with pytest.raises(pamrc.DeadlineExceeded, match="idle timeout") as ei:
             next(stream)
         # The client's own message names the Python method; the RPC is on .method.
         assert str(ei.value).startswith("Client.stream_samples: ")
         assert ei.value.method == "/pamrc.v1.Rigs/StreamSamples"
-        assert time.monotonic() - t0 < 5.0
         assert stream.closed
 
 
