@@ -40,8 +40,8 @@ def out(**kv: Any) -> None:
 
 def training(sine: Sine) -> List[Phase]:
     return [
-        Phase.washout(1000, sine, load=100.0, label="washout@100N"),
-        Phase.collect(4000, sine, offset=1000, label="collect@100N"),
+        Phase.washout(sine, 1000, load=100.0, label="washout@100N"),
+        Phase.collect(sine, 4000, offset=1000, label="collect@100N"),
         Phase.train(ridge=1e-4, label="train"),
     ]
 
