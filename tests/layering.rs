@@ -356,6 +356,8 @@ fn server_sources() -> Vec<(std::path::PathBuf, String)> {
 /// and why; empty when it holds.
 fn layering_violations(files: &[(std::path::PathBuf, String)]) -> Vec<String> {
     let layer_of = |m: &[String]| m.first().and_then(|l| SERVER_LAYERS.iter().position(|x| x == l));
+    let impl_re = regex::Regex::new(r"impl[ \t]+(?:[A-Za-z0-9_:]+::)?[a-z_]+_server::[A-Z][A-Za-z0-9_]*[ \t]+for")
+        .expect("a valid pattern");
     let mut out = Vec::new();
     // (layer, module) -> modules of the same layer it uses, with one place each.
     let mut graph: std::collections::BTreeMap<(String, String), std::collections::BTreeMap<String, String>> =
@@ -398,9 +400,6 @@ fn layering_violations(files: &[(std::path::PathBuf, String)]) -> Vec<String> {
             }
         }
         if !rel.starts_with("edge/grpc") && text.contains("_server::") {
-            let impl_re =
-                regex::Regex::new(r"impl[ \t]+(?:[A-Za-z0-9_:]+::)?[a-z_]+_server::[A-Z][A-Za-z0-9_]*[ \t]+for")
-                    .expect("a valid pattern");
             for (n, line) in code_only(text).lines().enumerate() {
                 if impl_re.is_match(line) {
                     out.push(format!(

@@ -22,9 +22,37 @@ pub fn shown(path: &Path) -> String {
         .join("/")
 }
 
-/// INTERNAL: `e` happened on the data directory's file `path` (shown as [`shown`]).
+/// `message` with every absolute path in it shown as [`shown`] shows it: the OS's and the
+/// libraries' errors name the files they failed on (tempfile adds `at path "/srv/…"`), and
+/// a client must never learn the server's own paths.
+pub fn scrub_paths(message: &str) -> String {
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    while let Some(i) = rest.find('/') {
+        let starts_token = rest[..i]
+            .chars()
+            .next_back()
+            .is_none_or(|c| c.is_whitespace() || matches!(c, '"' | '\'' | '(' | '=' | '`'));
+        out.push_str(&rest[..i]);
+        if !starts_token {
+            out.push('/');
+            rest = &rest[i + 1..];
+            continue;
+        }
+        let end = rest[i..]
+            .find(|c: char| c.is_whitespace() || matches!(c, '"' | '\'' | ')' | '`' | ','))
+            .map_or(rest.len(), |n| i + n);
+        out.push_str(&shown(Path::new(&rest[i..end])));
+        rest = &rest[end..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// INTERNAL: `e` happened on the data directory's file `path` (shown as [`shown`], and any
+/// path in `e` too).
 pub fn io_error(path: &Path, e: impl std::fmt::Display) -> ApiError {
-    ApiError::Internal(format!("data file {}: {e}", shown(path)))
+    ApiError::Internal(format!("data file {}: {}", shown(path), scrub_paths(&e.to_string())))
 }
 
 /// Makes the entries of `dir` durable (after a rename or a new file in it).
@@ -56,6 +84,19 @@ mod tests {
             "recordings/s1-5/part-0.parquet"
         );
         assert_eq!(shown(Path::new("/srv/pamrc/data/session-ids")), "session-ids");
+    }
+
+    #[test]
+    fn absolute_paths_in_messages_are_cut_to_what_a_client_may_see() {
+        assert_eq!(
+            scrub_paths("No such file or directory (os error 2) at path \"/srv/d/recordings/s1-5/.tmpX\""),
+            "No such file or directory (os error 2) at path \"recordings/s1-5/.tmpX\""
+        );
+        assert_eq!(
+            scrub_paths("open /srv/d/state.sqlite3: denied"),
+            "open state.sqlite3: denied"
+        );
+        assert_eq!(scrub_paths("1/2 of a/b, ok"), "1/2 of a/b, ok");
     }
 
     #[test]

@@ -81,7 +81,11 @@ pub(super) fn dir_bytes(dir: &Path) -> u64 {
 /// INTERNAL: `e` happened on recording file `path` (shown from the `recordings` directory
 /// on, never the server's own path).
 pub(super) fn io(path: &Path, e: impl std::fmt::Display) -> ApiError {
-    ApiError::Internal(format!("recording file {}: {e}", files::shown(path)))
+    ApiError::Internal(format!(
+        "recording file {}: {}",
+        files::shown(path),
+        files::scrub_paths(&e.to_string())
+    ))
 }
 
 /// Makes the entries of `dir` durable.

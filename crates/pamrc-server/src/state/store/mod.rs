@@ -286,7 +286,9 @@ impl From<StoreError> for crate::base::ApiError {
             StoreError::Closed => {
                 ApiError::Unavailable("the state store is closed: the server is shutting down".into())
             }
-            other => ApiError::Internal(other.to_string()),
+            // SQLite and the OS name the database's path: a client sees it from the data
+            // directory on.
+            other => ApiError::Internal(crate::base::files::scrub_paths(&other.to_string())),
         }
     }
 }
