@@ -58,6 +58,7 @@ fn the_dashboards_diagram_of_a_recording_obeys_the_servers_analysis_limits() {
         let grpc = client
             .bifurcation(proto::BifurcationRequest {
                 recording_id: id.clone(),
+                kind: proto::BifurcationKind::Extrema as i32,
                 ..Default::default()
             })
             .await
