@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Runs every check of the project: formatting, lints, the Rust test suite (unit, property,
-# integration and the experiments' acceptance checks, in release mode) and the Python suite.
+# integration, the namespace lab, the experiments' acceptance checks and the fuzz targets'
+# committed inputs, in release mode, under cargo-nextest), the Python suite and the
+# dashboard in a headless browser. No test asserts a timing or a rate (benches/ has those).
 # This is the README's test command; .ci/run calls it on a fresh clone.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,6 +27,13 @@ fi
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
+
+# The Rust tests run under cargo-nextest (below); a fresh machine gets it from crates.io. Not
+# with the clippy wrapper of the workspace build that follows (its crates are not ours).
+if ! cargo nextest --version >/dev/null 2>&1; then
+  step "install cargo-nextest"
+  cargo install --locked cargo-nextest
+fi
 
 # Clippy runs as the compiler of the workspace's own crates while their tests build (what
 # `cargo clippy` does under `cargo check`, here with code generation), so the dependencies are
@@ -70,35 +79,16 @@ fi
 step "build every target with clippy (warnings are errors)"
 cargo test --workspace --release --all-targets --no-run
 
-step "cargo test (release)"
-cargo test --workspace --release
-
-# ---- fuzz smoke (issue 12: robustness) -------------------------------------------------
-# Every fuzz target of fuzz/ (cargo-fuzz, libFuzzer) for 30 s, from its committed corpus and
-# the inputs of crashes found and fixed (fuzz/regressions). The fuzz crate is a workspace of
-# its own, built in a target directory of its own (every dependency instrumented);
-# RUSTC_BOOTSTRAP=1 lets the stable toolchain use libFuzzer's -Z flags. New corpus entries go
-# to a temporary directory, never into the repository. tests/ROBUSTNESS.md has the long runs.
-step "fuzz smoke: 30 s per target"
-if ! cargo fuzz --version >/dev/null 2>&1; then
-  cargo install --locked --quiet cargo-fuzz
-fi
-fuzz_target_dir="${CARGO_TARGET_DIR:-$PWD/target}/fuzz"
-fuzz_tmp="$(mktemp -d)"
-for target in grpc_requests rig_payloads params_json npy_input protocol_json; do
-  mkdir -p "$fuzz_tmp/$target" "fuzz/corpus/$target" "fuzz/regressions/$target"
-  if ! (cd fuzz && env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS RUSTC_BOOTSTRAP=1 CARGO_TARGET_DIR="$fuzz_target_dir" \
-    cargo fuzz run --sanitizer none "$target" "$fuzz_tmp/$target" "corpus/$target" "regressions/$target" -- \
-    -max_total_time=30 -timeout=10 -rss_limit_mb=2048 -artifact_prefix="$fuzz_tmp/$target-" -print_final_stats=1 \
-    >"$fuzz_tmp/$target.log" 2>&1); then
-    tail -n 40 "$fuzz_tmp/$target.log" >&2
-    echo "fuzz target $target failed; its inputs are in $fuzz_tmp" >&2
-    exit 1
-  fi
-  grep -E "^stat::(number_of_executed_units|peak_rss_mb|new_units_added)" "$fuzz_tmp/$target.log" | sed "s/^/  $target /"
-done
-rm -rf "$fuzz_tmp"
-# ---- end of fuzz smoke -------------------------------------------------------------------
+# ---- the Rust tests: cargo-nextest, each test a process of its own, several at once -----
+# tests/nextest.toml: how many at once, the longest first, a hang guard per test. The same
+# environment as the build above (the clippy wrapper included), so nothing is rebuilt. The
+# fuzz targets' committed corpora and regressions replay here too, as ordinary tests of
+# crates/pamrc-fuzz (the time-boxed libFuzzer runs are scripts/fuzz.sh, not part of this).
+step "cargo nextest run (release; unit, property, integration, lab, fuzz replay)"
+cargo nextest run --workspace --release --config-file tests/nextest.toml
+# nextest does not run doctests: cargo's harness does (the client's examples compile).
+step "doctests"
+cargo test --workspace --release --doc
 
 if [ -d clients/python ] && [ -f clients/python/pyproject.toml ]; then
   step "python client"

@@ -174,6 +174,8 @@ fn max_rate_hz_decimates_steps_and_samples_and_counts_what_it_leaves_out() {
             .create_session(SessionOptions::new(&["sim-0"]).reset(5, 0.1, 100.0))
             .await
             .unwrap();
+        // Before the streams open: the server passes their first events after this.
+        let opened = std::time::Instant::now();
         let mut steps = s
             .steps_with(StepsOptions {
                 max_rate_hz: Some(10.0),
@@ -185,19 +187,23 @@ fn max_rate_hz_decimates_steps_and_samples_and_counts_what_it_leaves_out() {
         s.run(vec![phase::washout(signal::uniform(0.0, 0.5, 9), 200_000)], false)
             .await
             .unwrap();
-        let started = std::time::Instant::now();
-        let (mut events, mut accounted, mut first, mut last) = (0u64, 0u64, None, 0u64);
-        while started.elapsed() < Duration::from_secs(2) {
+        let events = 20u64;
+        let (mut accounted, mut decimated, mut first, mut last, mut time) = (0u64, 0u64, None, 0u64, 0u64);
+        for _ in 0..events {
             let e = next(&mut steps).await;
-            let age_ms = now_ns().saturating_sub(e.server_time_unix_ns) / 1_000_000;
-            assert!(age_ms < 5_000, "a step's server time is recent ({age_ms} ms)");
+            assert!(
+                e.server_time_unix_ns >= time,
+                "server times go forward: {} after {time}",
+                e.server_time_unix_ns
+            );
+            time = e.server_time_unix_ns;
             if first.is_none() {
                 first = Some(e.n);
             } else {
                 accounted += 1 + e.decimated + e.skipped;
+                decimated += e.decimated;
             }
             last = e.n;
-            events += 1;
         }
         let first = first.unwrap();
         assert_eq!(
@@ -205,8 +211,15 @@ fn max_rate_hz_decimates_steps_and_samples_and_counts_what_it_leaves_out() {
             last - first,
             "every step between the first and the last is accounted for"
         );
-        assert!(events <= 2 * 10 + 3, "{events} events in 2 s at 10 Hz");
-        assert!(last - first > 1000, "the session ran on ({} steps)", last - first);
+        assert!(decimated > 0, "steps were left out and counted");
+        // At most one event per 100 ms: the server passed the 20 events at least 19 × 100 ms
+        // apart, all after the streams opened (a lower bound, which load can only lengthen).
+        let took = opened.elapsed();
+        assert!(
+            took >= Duration::from_millis(100) * (events as u32 - 1),
+            "{events} events at 10 Hz in {took:?}"
+        );
+        println!("{events} events at 10 Hz in {took:?}: steps {first}..={last}, {decimated} decimated");
         let a = next(&mut samples).await;
         let b = next(&mut samples).await;
         assert!(b.decimated > 0 && b.server_time_unix_ns >= a.server_time_unix_ns);

@@ -1,7 +1,14 @@
 //! Link faults on the rigs' links (5 % loss, 20 ms ± 5 ms on what the rig hosts send, by
-//! `tc netem` or its user-space equivalent, see [`crate::netem`]): a lockstep experiment
-//! still gives bit-identical results, only slower; a realtime rig reports late steps, and
-//! they are the ones the session saw.
+//! `tc netem` or its user-space equivalent, see [`crate::netem`]): a lockstep session still
+//! takes bit for bit the steps of the same session on a twin in process, only slower; a
+//! realtime rig reports late steps, and they are the ones the session saw.
+//!
+//! The lockstep check is a session of [`LOCKSTEP_STEPS`] steps, every one streamed with its
+//! state and raw samples and compared by digest, not a whole experiment: each lockstep step
+//! waits for the delayed link (a 9,300-step experiment over it took 5-8 minutes of waiting).
+//! That a whole experiment across the lab's hosts equals the in-process run is
+//! `secure::the_lab_profile_runs_experiments_across_hosts_and_denies_strangers`, over clean
+//! links; both go through the same `RemoteRig`, whose lockstep exactness the faults test.
 
 use std::collections::BTreeSet;
 use std::time::Duration;
@@ -14,6 +21,8 @@ use crate::setup::{self, ConfigDir, ROUTER, SERVER};
 
 /// Steps of the realtime session (τ = 0.1 s: about 20 s).
 const REALTIME_STEPS: u64 = 200;
+/// Steps of the lockstep session over the faulty link (each at least the link's 20 ms).
+const LOCKSTEP_STEPS: u64 = 1500;
 
 fn seqs(v: &serde_json::Value) -> Vec<u64> {
     v.as_array().unwrap().iter().map(|s| s.as_u64().unwrap()).collect()
@@ -22,7 +31,6 @@ fn seqs(v: &serde_json::Value) -> Vec<u64> {
 #[test]
 fn lossy_slow_links_keep_lockstep_exact_and_realtime_honest() {
     crate::lab_or_skip!();
-    let _serial = crate::serial();
     let faulty = |name| HostSpec {
         name,
         faults: Some(Faults::LAB),
@@ -46,29 +54,34 @@ fn lossy_slow_links_keep_lockstep_exact_and_realtime_honest() {
         assert_eq!(s["reached"], true, "{rig} never appeared: {s}");
     }
 
-    // Lockstep: the same results.json as in process, however slow the link.
-    let out = tempfile::tempdir().unwrap();
-    let url = format!("http://{SERVER}");
-    let (remote, took) = setup::experiment(
-        &lab,
-        "client",
-        "bifurcation-open",
-        &out.path().join("server"),
-        &[
-            "--server",
-            &url,
-            "--server-rig",
-            "rig-a",
-            "--api-key",
-            &setup::probe_key(&config),
-        ],
-    );
-    let local = setup::in_process("bifurcation-open", &out.path().join("local"));
-    setup::assert_same_results(&remote, &local);
+    // Lockstep: the same steps as in process, however slow and lossy the link. The same
+    // session (rigs reset to seed 7, the same open-loop phase) on rig-a through the lab's
+    // server, and on the in-process twin of a single-user server on the client host.
+    let local_data = tempfile::tempdir().unwrap();
+    let (_local, local_addr) = setup::start_local_server(&lab, "client", local_data.path());
+    let session = |server: &str, rig: &str, no_key: bool| {
+        json!({"kind": "session-run", "server": server, "rigs": [rig], "steps": LOCKSTEP_STEPS,
+               "reset_seed": 7, "no_key": no_key, "delete": true})
+    };
+    let remote = setup::run_probe(&lab, &config, "client", session(SERVER, "rig-a", false), Duration::from_secs(600));
+    let local = setup::run_probe(&lab, &config, "client", session(&local_addr, "sim-0", true), Duration::from_secs(300));
+    for (what, run) in [("over the faulty link", &remote), ("in process", &local)] {
+        assert_eq!(run["steps"], LOCKSTEP_STEPS, "{what}: {run}");
+        assert_eq!(run["skipped"], 0, "{what}: {run}");
+        assert_eq!(run["finished"]["error"], "", "{what}: {run}");
+    }
     let (frames, dropped) = lab.relay_counts();
     eprintln!(
-        "bifurcation-open over the faulty link: {took:?} (in process: {} s); user-space relay: {frames} frames, {dropped} dropped",
-        local["elapsed_s"]
+        "{LOCKSTEP_STEPS} lockstep steps over the faulty link in {} s (in process: {} s); user-space relay: {frames} frames, {dropped} dropped",
+        remote["elapsed_s"], local["elapsed_s"]
+    );
+    assert_eq!(
+        remote["digest"], local["digest"],
+        "the lockstep steps over the faulty link differ from the same steps in process"
+    );
+    assert_eq!(
+        remote["seqs"], local["seqs"],
+        "the rigs' step numbers (from the reset on) are the same"
     );
 
     // Realtime: a dashboard records every sample rig-b publishes, with its late flag.

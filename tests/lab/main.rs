@@ -4,6 +4,11 @@
 //! and access control, `serve.toml`, the systemd units' command lines, certificates from
 //! `pamrc certs`. They need root (CI runs as root) and skip with a message elsewhere.
 //!
+//! Labs are independent (their namespaces, devices and `/etc/netns` entries are named after
+//! the test process and a counter, the LAN exists only inside them), so the tests run beside
+//! each other and beside the other test binaries; none asserts how fast anything happened
+//! (that is what a loaded machine changes), only what happened, each wait with a hang guard.
+//!
 //! - [`secure`]: the experiment through the server from a fifth host equals the in-process
 //!   run; strangers cannot connect; another rig's certificate cannot command, forge or
 //!   lease rig-a; each denial observed.
@@ -25,10 +30,3 @@ mod restart;
 mod secure;
 mod serve_config;
 mod setup;
-
-/// One lab at a time: each runs a router, a server and several agents, and the timing
-/// promises (a lost rig reported within 2 s) are about the software, not a starved CPU.
-pub fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
-}

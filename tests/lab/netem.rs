@@ -143,8 +143,32 @@ impl Ord for Due {
     }
 }
 
+/// SCHED_FIFO priority of the relay threads: they are the wire, and a wire does not wait for
+/// a core. At normal priority, on a machine loaded by other work, a relay thread that waits
+/// a second for a core holds every frame of the link for that second, and the lab's zenoh
+/// links (1 s lease) drop the rig: a fault the machine made, not the link the test means.
+/// The lab runs as root, so the priority is granted; where it is not, the relay runs as a
+/// normal thread.
+const RELAY_RT_PRIORITY: libc::c_int = 20;
+
+/// Raises the calling thread to SCHED_FIFO [`RELAY_RT_PRIORITY`]; false if refused.
+fn realtime_thread() -> bool {
+    let param = libc::sched_param {
+        sched_priority: RELAY_RT_PRIORITY,
+    };
+    // SAFETY: sched_setscheduler(2) on the calling thread (pid 0) with a valid policy and a
+    // parameter that lives for the call.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
+}
+
 /// Copies frames from `src` to `dst` with `faults` until `stop`.
 fn relay(mut src: File, mut dst: File, faults: Faults, seed: u64, stop: &AtomicBool, counts: &RelayCounts) {
+    if !realtime_thread() {
+        eprintln!(
+            "the fault relay runs as a normal thread (SCHED_FIFO refused: {})",
+            std::io::Error::last_os_error()
+        );
+    }
     // The named random stream of this direction of the link.
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let mut queue = BinaryHeap::new();

@@ -484,11 +484,52 @@ async fn server_samples(client: &pamrc_client::Client, task: &Value) {
 
 /// The session options of `task`: its `rigs`, and its `sensors` when given (default: the
 /// server's, all four; a Python template agent has no `resistance`).
+/// With `reset_seed`, the rigs are reset first (seed, τ = 0.1 s, 100 N): a twin's steps are
+/// then a function of the seed and the commands alone, whichever twin it is.
 fn session_options(rigs: &[&str], task: &Value) -> pamrc_client::SessionOptions {
-    let options = pamrc_client::SessionOptions::new(rigs);
+    let mut options = pamrc_client::SessionOptions::new(rigs);
+    if let Some(seed) = task["reset_seed"].as_u64() {
+        options = options.reset(seed, 0.1, 100.0);
+    }
     match task["sensors"].as_array() {
         Some(list) => options.sensors(&list.iter().filter_map(Value::as_str).collect::<Vec<_>>()),
         None => options,
+    }
+}
+
+/// A digest of what a session's steps carry: for each streamed step, its index, commands,
+/// state and the raw samples' applied pressure, load and sensor values, as bits (FNV-1a, 64
+/// bits). Equal digests: the same steps, bit for bit.
+#[derive(Debug, Clone, Copy)]
+struct Digest(u64);
+
+impl Digest {
+    fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+
+    fn word(&mut self, w: u64) {
+        for b in w.to_le_bytes() {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+
+    fn floats(&mut self, v: &[f64]) {
+        self.word(v.len() as u64);
+        for x in v {
+            self.word(x.to_bits());
+        }
+    }
+
+    fn step(&mut self, e: &v1::StepEvent) {
+        self.word(e.n);
+        self.floats(&e.u_mpa);
+        self.floats(&e.state);
+        for m in &e.samples {
+            self.word(m.seq);
+            self.floats(&[m.applied_pressure_mpa, m.load_n]);
+            self.floats(&m.values);
+        }
     }
 }
 
@@ -569,8 +610,9 @@ async fn session_until_lost(client: &pamrc_client::Client, addr: &str, task: &Va
 }
 
 /// Runs `steps` open-loop steps on `rigs` through RunProtocol with every step streamed
-/// with its raw samples (unless `stream` is false: progress only); reports how many steps
-/// were flagged late and which, and how long the run took.
+/// with its state and raw samples (unless `stream` is false: progress only); reports how
+/// many steps were flagged late and which, a digest of the steps, and how long the run
+/// took.
 async fn session_run(addr: &str, task: &Value) {
     use tokio_stream::StreamExt as _;
     let rigs: Vec<String> = task["rigs"]
@@ -586,9 +628,11 @@ async fn session_run(addr: &str, task: &Value) {
         .connect()
         .await
         .expect("connect");
+    // A server in single-user mode (`no_key`) knows no keys: the probe sends none.
     let bearer: Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>> =
         std::env::var(pamrc_client::API_KEY_ENV)
             .ok()
+            .filter(|_| !task["no_key"].as_bool().unwrap_or(false))
             .map(|k| format!("Bearer {k}").parse().expect("an API key is ASCII"));
     let mut sessions =
         v1::sessions_client::SessionsClient::with_interceptor(channel, move |mut r: tonic::Request<()>| {
@@ -619,6 +663,7 @@ async fn session_run(addr: &str, task: &Value) {
         }
     };
     let (mut n, mut late, mut seqs, mut skipped) = (0u64, Vec::new(), Vec::new(), 0u64);
+    let mut digest = Digest::new();
     let mut state = Value::Null;
     let mut session_id = String::new();
     while let Ok(Some(event)) = tokio::time::timeout(Duration::from_secs(60), stream.next()).await {
@@ -627,6 +672,7 @@ async fn session_run(addr: &str, task: &Value) {
             Ok(Some(v1::protocol_event::Event::Step(s))) => {
                 n += 1;
                 skipped += s.skipped;
+                digest.step(&s);
                 for m in &s.samples {
                     seqs.push(m.seq);
                     if m.late {
@@ -671,6 +717,7 @@ async fn session_run(addr: &str, task: &Value) {
         "skipped": skipped,
         "seqs": seqs,
         "late_seqs": late,
+        "digest": format!("{:016x}", digest.0),
         "finished": state,
         "elapsed_s": started.elapsed().as_secs_f64(),
     }));

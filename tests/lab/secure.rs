@@ -29,7 +29,6 @@ fn with(mut task: Value, tls: Value) -> Value {
 #[test]
 fn the_lab_profile_runs_experiments_across_hosts_and_denies_strangers() {
     crate::lab_or_skip!();
-    let _serial = crate::serial();
     let lab = Lab::new(["router", "server", "rig-a", "rig-b", "client", "rogue"].map(HostSpec::from)).expect("lab");
     let config = ConfigDir::new();
     let data = tempfile::tempdir().unwrap();

@@ -11,7 +11,6 @@ use crate::setup::{self, ConfigDir};
 #[test]
 fn serve_starts_from_the_documented_sample() {
     crate::lab_or_skip!();
-    let _serial = crate::serial();
     let lab = Lab::new(["router", "server", "rig-a", "client"].map(HostSpec::from)).expect("lab");
     let config = ConfigDir::new();
     let data = tempfile::tempdir().unwrap();

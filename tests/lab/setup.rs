@@ -181,6 +181,29 @@ pub fn start_server(lab: &Lab, config: &ConfigDir, data: &Path) -> Proc {
     p
 }
 
+/// A single-user `pamrc serve --sim 1` on lab host `host`, listening on its loopback (no
+/// network between it and a client on the same host), data in `data`: its gRPC address.
+/// The reference a lab run is compared with: its twin `sim-0` is the same model as the lab's
+/// rigs, in process.
+pub fn start_local_server(lab: &Lab, host: &str, data: &Path) -> (Proc, String) {
+    let data = data.to_str().expect("utf-8 path");
+    let cmd = lab.command(
+        host,
+        pamrc(),
+        &["serve", "--grpc", "127.0.0.1:0", "--sim", "1", "--data-dir", data],
+    );
+    let p = Proc::spawn(&format!("pamrc serve --sim 1 on {host}"), cmd);
+    let line = p.expect_line(START, |s, l| {
+        s == Stream::Out && l.starts_with("pamrc serve listening on")
+    });
+    let addr = line
+        .strip_prefix("pamrc serve listening on ")
+        .and_then(|rest| rest.split_whitespace().next())
+        .unwrap_or_else(|| panic!("unexpected first line: {line}"))
+        .to_string();
+    (p, addr)
+}
+
 /// Simulated rig `id` (pamrc-rig-sim@ID), with `extra` arguments.
 pub fn start_rig_sim(lab: &Lab, config: &ConfigDir, host: &str, id: &str, extra: &[&str]) -> Proc {
     let p = start_unit(lab, config, host, "pamrc-rig-sim@.service", id, extra);

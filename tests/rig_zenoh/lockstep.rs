@@ -97,7 +97,7 @@ fn count_serves_independent_twins_seeded_in_order() {
     let (session, ep) = listening_controller();
     let _rig = rig_sim(&ep, &["--id", "many", "--count", "3", "--seed", "5"]);
     wait_alive(&session, &["many-0", "many-1", "many-2"]);
-    let ids = pamrc_rig::list_rigs(&session, "pamrc", Duration::from_secs(1)).unwrap();
+    let ids = pamrc_rig::list_rigs(&session, "pamrc", Duration::from_secs(10)).unwrap();
     assert_eq!(ids, vec!["many-0", "many-1", "many-2"]);
     for (i, id) in ids.iter().enumerate() {
         let mut remote = RemoteRig::connect(&session, id, &RemoteOptions::default()).unwrap();

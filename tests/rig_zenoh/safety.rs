@@ -15,7 +15,11 @@ use zenoh::Wait;
 
 use crate::util::{bits, endpoint, free_port, listening_controller, pamrc, rig_sim, wait_alive, ChildGuard};
 
-const WAIT: Duration = Duration::from_secs(5);
+/// A hang guard on each awaited status or reply.
+const WAIT: Duration = Duration::from_secs(20);
+/// The short leases of the expiry tests: long enough that a loaded machine renews in time
+/// (a renewal is one query away), short enough that waiting out an expiry costs little.
+const LEASE_TTL_MS: u32 = 1500;
 
 fn status_subscriber(session: &zenoh::Session, t: &RigTopics) -> Subscriber<FifoChannelHandler<Sample>> {
     session.declare_subscriber(t.status()).wait().unwrap()
@@ -45,7 +49,7 @@ fn lease_query(session: &zenoh::Session, t: &RigTopics, req: &v1::LeaseRequest) 
     let replies = session
         .get(t.lease())
         .payload(req.encode_to_vec())
-        .timeout(Duration::from_secs(1))
+        .timeout(WAIT)
         .wait()
         .unwrap();
     let reply = replies.recv_timeout(WAIT).unwrap().expect("lease reply");
@@ -213,11 +217,11 @@ fn a_lease_expires_after_its_ttl_unless_renewed() {
         action: v1::LeaseAction::Acquire as i32,
         holder: holder.into(),
         lease_id: 0,
-        ttl_ms: 300,
+        ttl_ms: LEASE_TTL_MS,
     };
     let first = lease_query(&session, &t, &acquire("raw-a"));
     assert!(first.granted, "{}", first.reason);
-    assert_eq!(first.ttl_ms, 300);
+    assert_eq!(first.ttl_ms, LEASE_TTL_MS);
     let refused = lease_query(&session, &t, &acquire("raw-b"));
     assert!(!refused.granted);
     assert_eq!(refused.holder, "raw-a");
@@ -226,7 +230,7 @@ fn a_lease_expires_after_its_ttl_unless_renewed() {
         action: v1::LeaseAction::Renew as i32,
         holder: "raw-a".into(),
         lease_id: first.lease_id,
-        ttl_ms: 300,
+        ttl_ms: LEASE_TTL_MS,
     };
     assert!(lease_query(&session, &t, &renew).granted);
     // ...then, left alone, it expires (reported on status) and another controller gets it.
@@ -258,7 +262,7 @@ fn a_controller_whose_lease_was_lost_gets_a_lease_error() {
     wait_alive(&session, &["lost-lease-0"]);
     let t = RigTopics::new("pamrc", "lost-lease-0").unwrap();
     let opts = RemoteOptions {
-        lease_ttl_ms: 300,
+        lease_ttl_ms: LEASE_TTL_MS,
         ..RemoteOptions::default()
     };
     let mut remote = RemoteRig::connect(&session, "lost-lease-0", &opts).unwrap();
@@ -274,7 +278,8 @@ fn a_controller_whose_lease_was_lost_gets_a_lease_error() {
     let started = Instant::now();
     let err = loop {
         match remote.step(&StepCommand::pressure(0.3)) {
-            Ok(_) => assert!(started.elapsed() < Duration::from_secs(2), "lease loss not noticed"),
+            // A hang guard: the rig's unleased-command status tells the controller at once.
+            Ok(_) => assert!(started.elapsed() < Duration::from_secs(30), "lease loss not noticed"),
             Err(e) => break e,
         }
     };

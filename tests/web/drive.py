@@ -5,7 +5,7 @@ Each command prints JSON lines on stdout (one object per line) and exits, except
 its end. Used by ``dashboard.test.mjs`` and ``benches/dashboard.mjs``.
 
     python drive.py sweep TARGET RIG            # experiment A's protocol, load ramp 100 -> 125 N, recorded
-    python drive.py long TARGET RIG STEPS       # a trained closed loop of STEPS steps (not recorded)
+    python drive.py long TARGET RIG STEPS [record]  # a trained closed loop of STEPS steps (recorded if "record")
     python drive.py bifurcation TARGET REC      # Analysis.Bifurcation (EXTREMA, discard 1000)
     python drive.py session TARGET SESSION      # GetSession: steps, state
     python drive.py metrics URL TARGET SESSION  # /metrics parsed; the session's step counter and its steps
@@ -72,17 +72,17 @@ def sweep(target: str, rig: str) -> None:
 MAX_PHASE_STEPS = 864_000
 
 
-def long(target: str, rig: str, steps: int) -> None:
+def long(target: str, rig: str, steps: int, record: bool = False) -> None:
     sine = Sine(amplitude_mpa=0.2, offset_mpa=0.3, period_s=1.2)
     with pamrc.Client(target, client_id="dashboard-load") as c:
-        s = c.create_session(rig, reset_seed=11, tau_s=TAU_S, load_n=100.0)
+        s = c.create_session(rig, reset_seed=11, tau_s=TAU_S, load_n=100.0, record=record)
         s.run(training(sine), wait=True)
         phases = []
         while steps > 0:
             phases.append(Phase.closed(min(steps, MAX_PHASE_STEPS), label="closed-long"))
             steps -= MAX_PHASE_STEPS
         s.run(phases, wait=False)
-        out(session=s.id)
+        out(session=s.id, recording=s.recording_id if record else None)
 
 
 def bifurcation(target: str, recording: str) -> None:
@@ -171,7 +171,7 @@ def main(argv: List[str]) -> int:
     if cmd == "sweep":
         sweep(*rest)
     elif cmd == "long":
-        long(rest[0], rest[1], int(rest[2]))
+        long(rest[0], rest[1], int(rest[2]), record=rest[3:4] == ["record"])
     elif cmd == "bifurcation":
         bifurcation(*rest)
     elif cmd == "session":

@@ -191,7 +191,7 @@ export function sseClient(httpUrl, path, { onEvent, headers = {} } = {}) {
       const v = JSON.parse(data.join('\n'));
       if (onEvent) onEvent(event, v, recvNs);
       if (event === 'steps' || event === 'samples') {
-        state.frames.push({ recvNs, id, skipped: v.skipped, skippedTotal: v.skipped_total, lastN: v.last_n, first: v.frame.first_n, last: v.frame.last_n, t0: BigInt(v.frame.t0_ns || 0) });
+        state.frames.push({ recvNs, id, skipped: v.skipped, skippedTotal: v.skipped_total, lastN: v.last_n, sentMs: v.sent_unix_ms, first: v.frame.first_n, last: v.frame.last_n, t0: BigInt(v.frame.t0_ns || 0) });
       }
     }
   });
@@ -203,6 +203,18 @@ export function sseClient(httpUrl, path, { onEvent, headers = {} } = {}) {
     resume() { sock.resume(); },
     close() { sock.destroy(); },
   };
+}
+
+/**
+ * The value of counter `name` with label `stream` on the server's `/metrics` (OpenMetrics
+ * text), 0 when absent.
+ */
+export async function streamCounter(httpUrl, name, stream) {
+  const r = await fetch(`${httpUrl}/metrics`);
+  if (!r.ok) throw new Error(`/metrics: ${r.status}`);
+  const text = await r.text();
+  const line = text.split('\n').find((l) => l.startsWith(`${name}{`) && l.includes(`stream="${stream}"`));
+  return line ? Number(line.trim().split(/\s+/).at(-1)) : 0;
 }
 
 /** Reads a JSON file, or null. */

@@ -1,6 +1,8 @@
-//! The bodies of the fuzz targets, one function per target (the files under `fuzz_targets/`
-//! call them), so that a crash found by the fuzzer replays from a unit test too. Each one
-//! states what must hold for any bytes:
+//! The bodies of pamrc's fuzz targets, one function per target. The cargo-fuzz targets of
+//! `fuzz/` (a workspace of its own, instrumented; `scripts/fuzz.sh` runs them) call them, and
+//! this crate's tests, an ordinary `cargo test` of the main workspace, replay every input
+//! committed under `fuzz/corpus/<target>/` and `fuzz/regressions/<target>/` through the very
+//! same functions. Each one states what must hold for any bytes:
 //!
 //! - [`grpc_requests`]: every request message of the gRPC API, decoded, admitted
 //!   (`pamrc_server::admission`) and converted/validated the way its handler does (the
@@ -25,14 +27,20 @@ use pamrc_core::rig::{Rig, RigInfo, StepCommand};
 use pamrc_proto::v1;
 use pamrc_rig::core::{RigCore, SafetyConfig};
 use pamrc_rig::TimingMode;
-use pamrc_server::admission::Admit;
+use prost::Message;
+
+// Everything the harness takes from the server, in one place (its modules move; only these
+// lines follow them).
+use pamrc_server::admission::{phases as admit_phases, Admit};
+use pamrc_server::analysis::{bifurcation_bounded, ipc_bounded};
+use pamrc_server::convert::{load_schedule, phase as convert_phase, ridge as convert_ridge};
 use pamrc_server::error::{ApiError, ApiResult, MAX_STATUS_MESSAGE_BYTES};
 use pamrc_server::limits::Limits;
 use pamrc_server::recording::RecordingStore;
+use pamrc_server::services::readout_from_json;
 use pamrc_server::sessions::SessionRequest;
-use prost::Message;
 
-#[path = "../../src/cli/npy.rs"]
+#[path = "../../../src/cli/npy.rs"]
 #[allow(dead_code, reason = "the binary's module, built here for its reader")]
 mod npy;
 
@@ -98,10 +106,10 @@ fn decoded<M: Message + Default>(bytes: &[u8], f: impl FnOnce(&M) -> ApiResult<(
 /// What the handler of each phase list does after admission: convert every phase for a
 /// session on one or two twins.
 fn phases(phases: &[v1::Phase], l: &Limits) -> ApiResult<()> {
-    pamrc_server::admission::phases(phases, l)?;
+    admit_phases(phases, l)?;
     for rigs in rig_infos() {
         for (i, p) in phases.iter().enumerate() {
-            if let Err(e) = pamrc_server::convert::phase(p, i, rigs) {
+            if let Err(e) = convert_phase(p, i, rigs) {
                 refused(e);
             }
         }
@@ -133,22 +141,22 @@ pub fn grpc_requests(data: &[u8]) {
         }),
         3 => decoded::<v1::IpcRequest>(bytes, |r| {
             r.admit(l)?;
-            pamrc_server::analysis::ipc_bounded(store(), l, r, &Cancel::never()).map(|_| ())
+            ipc_bounded(store(), l, r, &Cancel::never()).map(|_| ())
         }),
         4 => decoded::<v1::BifurcationRequest>(bytes, |r| {
             r.admit(l)?;
-            pamrc_server::analysis::bifurcation_bounded(store(), l, r, &Cancel::never()).map(|_| ())
+            bifurcation_bounded(store(), l, r, &Cancel::never()).map(|_| ())
         }),
         5 => decoded::<v1::PutReadoutRequest>(bytes, |r| {
             r.admit(l)?;
             let sensors: Vec<String> = ["pressure", "length", "load", "resistance"].map(String::from).into();
-            pamrc_server::services::readout_from_json(&r.json, &sensors).map(|_| ())
+            readout_from_json(&r.json, &sensors).map(|_| ())
         }),
         6 => decoded::<v1::SetSessionLoadRequest>(bytes, |r| {
             r.admit(l)?;
             match &r.load {
                 Some(v1::set_session_load_request::Load::Schedule(s)) => {
-                    pamrc_server::convert::load_schedule(s, [0.0, 400.0]).map(|_| ())
+                    load_schedule(s, [0.0, 400.0]).map(|_| ())
                 }
                 _ => Ok(()),
             }
@@ -160,7 +168,7 @@ pub fn grpc_requests(data: &[u8]) {
             r.admit(l)?;
             r.ridge
                 .as_ref()
-                .map(|x| pamrc_server::convert::ridge(Some(x)))
+                .map(|x| convert_ridge(Some(x)))
                 .transpose()
                 .map(|_| ())
         }),
@@ -397,32 +405,123 @@ pub fn protocol_json(data: &[u8]) {
         _ => {
             let Ok(text) = std::str::from_utf8(bytes) else { return };
             let sensors: Vec<String> = ["pressure", "length", "load", "resistance"].map(String::from).into();
-            if let Err(e) = pamrc_server::services::readout_from_json(text, &sensors) {
+            if let Err(e) = readout_from_json(text, &sensors) {
                 refused(e);
             }
         }
     }
 }
 
+/// The body of a fuzz target: any bytes in, a panic on a broken property.
+pub type Body = fn(&[u8]);
+
+/// The fuzz targets by name (the directory names under `fuzz/corpus/` and `fuzz/regressions/`,
+/// and the binaries of `fuzz/fuzz_targets/`), with their bodies.
+pub const TARGETS: [(&str, Body); 5] = [
+    ("grpc_requests", grpc_requests),
+    ("rig_payloads", rig_payloads),
+    ("params_json", params_json),
+    ("npy_input", npy_input),
+    ("protocol_json", protocol_json),
+];
+
 #[cfg(test)]
 mod tests {
-    //! Every input under `regressions/<target>/` (crashes the fuzzer found, fixed since)
-    //! replays without a panic.
-    use std::path::Path;
+    //! Every committed input of every target, the corpus (`fuzz/corpus/<target>/`: what the
+    //! fuzzer explored, minimized) and the regressions (`fuzz/regressions/<target>/`: crashes
+    //! it found, fixed since), replays through the target's body without a panic. A test per
+    //! target, so a failure names it; the file that failed is named in the panic.
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-    fn replay(target: &str, f: fn(&[u8])) {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("regressions").join(target);
-        for entry in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
-            f(&std::fs::read(entry.path()).expect("a regression input"));
+    use std::path::{Path, PathBuf};
+
+    fn fuzz_dir() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz")
+    }
+
+    /// The files under `fuzz/KIND/TARGET/`, sorted (none if it does not exist).
+    fn inputs(kind: &str, target: &str) -> Vec<PathBuf> {
+        let dir = fuzz_dir().join(kind).join(target);
+        let mut files: Vec<PathBuf> = match std::fs::read_dir(&dir) {
+            Ok(entries) => entries.map(|e| e.unwrap().path()).filter(|p| p.is_file()).collect(),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+            Err(e) => panic!("{}: {e}", dir.display()),
+        };
+        files.sort();
+        files
+    }
+
+    fn replay(target: &str) {
+        let (_, body) = super::TARGETS.iter().find(|(n, _)| *n == target).unwrap();
+        let corpus = inputs("corpus", target);
+        let regressions = inputs("regressions", target);
+        // A target whose corpus went missing would replay nothing and pass: each has one.
+        assert!(
+            !corpus.is_empty(),
+            "fuzz/corpus/{target}/ holds no input (scripts/fuzz.sh {target} makes one)"
+        );
+        for file in corpus.iter().chain(&regressions) {
+            let data = std::fs::read(file).unwrap();
+            let ok = std::panic::catch_unwind(|| body(&data));
+            assert!(ok.is_ok(), "{target} panicked on {}", file.display());
         }
+        println!(
+            "{target}: {} corpus and {} regression inputs replayed",
+            corpus.len(),
+            regressions.len()
+        );
     }
 
     #[test]
-    fn regressions_replay() {
-        replay("grpc_requests", super::grpc_requests);
-        replay("rig_payloads", super::rig_payloads);
-        replay("params_json", super::params_json);
-        replay("npy_input", super::npy_input);
-        replay("protocol_json", super::protocol_json);
+    fn grpc_requests_replays_its_corpus_and_regressions() {
+        replay("grpc_requests");
+    }
+
+    #[test]
+    fn rig_payloads_replays_its_corpus_and_regressions() {
+        replay("rig_payloads");
+    }
+
+    #[test]
+    fn params_json_replays_its_corpus_and_regressions() {
+        replay("params_json");
+    }
+
+    #[test]
+    fn npy_input_replays_its_corpus_and_regressions() {
+        replay("npy_input");
+    }
+
+    #[test]
+    fn protocol_json_replays_its_corpus_and_regressions() {
+        replay("protocol_json");
+    }
+
+    /// Every directory of inputs belongs to a target of [`super::TARGETS`] and of
+    /// `fuzz/Cargo.toml` (a misspelt one would never be replayed).
+    #[test]
+    fn every_input_directory_and_fuzz_binary_is_a_known_target() {
+        let known: Vec<&str> = super::TARGETS.iter().map(|(n, _)| *n).collect();
+        for kind in ["corpus", "regressions"] {
+            let Ok(entries) = std::fs::read_dir(fuzz_dir().join(kind)) else {
+                continue;
+            };
+            for e in entries {
+                let name = e.unwrap().file_name().into_string().unwrap();
+                assert!(known.contains(&name.as_str()), "fuzz/{kind}/{name} is no target: {known:?}");
+            }
+        }
+        let manifest = std::fs::read_to_string(fuzz_dir().join("Cargo.toml")).unwrap();
+        for name in &known {
+            assert!(
+                manifest.contains(&format!("name = \"{name}\"")),
+                "fuzz/Cargo.toml has no binary {name}"
+            );
+            let body = std::fs::read_to_string(fuzz_dir().join("fuzz_targets").join(format!("{name}.rs"))).unwrap();
+            assert!(
+                body.contains(&format!("pamrc_fuzz::{name}(")),
+                "fuzz/fuzz_targets/{name}.rs does not call pamrc_fuzz::{name}"
+            );
+        }
     }
 }
