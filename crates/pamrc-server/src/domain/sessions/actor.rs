@@ -691,6 +691,9 @@ impl Actor {
     }
 
     fn abort_all(&mut self, e: ApiError) {
+        // A caller told of the stop reads timing that includes the last step taken (the
+        // timer hands its buffer over every FLUSH_EVERY steps, and at a phase's end).
+        self.timer.flush_now();
         if let Some(t) = self.training.take() {
             t.cancel.cancel();
         }
