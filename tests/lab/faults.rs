@@ -63,8 +63,20 @@ fn lossy_slow_links_keep_lockstep_exact_and_realtime_honest() {
         json!({"kind": "session-run", "server": server, "rigs": [rig], "steps": LOCKSTEP_STEPS,
                "reset_seed": 7, "no_key": no_key, "delete": true})
     };
-    let remote = setup::run_probe(&lab, &config, "client", session(SERVER, "rig-a", false), Duration::from_secs(600));
-    let local = setup::run_probe(&lab, &config, "client", session(&local_addr, "sim-0", true), Duration::from_secs(300));
+    let remote = setup::run_probe(
+        &lab,
+        &config,
+        "client",
+        session(SERVER, "rig-a", false),
+        Duration::from_secs(600),
+    );
+    let local = setup::run_probe(
+        &lab,
+        &config,
+        "client",
+        session(&local_addr, "sim-0", true),
+        Duration::from_secs(300),
+    );
     for (what, run) in [("over the faulty link", &remote), ("in process", &local)] {
         assert_eq!(run["steps"], LOCKSTEP_STEPS, "{what}: {run}");
         assert_eq!(run["skipped"], 0, "{what}: {run}");

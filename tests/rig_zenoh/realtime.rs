@@ -72,7 +72,10 @@ fn realtime_closed_loop_follows_the_rigs_clock_and_every_late_step_is_flagged_an
         "steps {first}..={last} at τ = {tau} s took only {elapsed} s"
     );
     let passed_over: BTreeSet<u64> = (first..=last).filter(|n| !seen.contains(n)).collect();
-    assert!(!passed_over.is_empty(), "the rig waited for a stalled controller: {seen:?}");
+    assert!(
+        !passed_over.is_empty(),
+        "the rig waited for a stalled controller: {seen:?}"
+    );
     // Release the lease, then collect every sample the rig published before it.
     let released_at = remote.lease_id();
     remote.release().unwrap();

@@ -499,7 +499,10 @@ mod tests {
             };
             for e in entries {
                 let name = e.unwrap().file_name().into_string().unwrap();
-                assert!(known.contains(&name.as_str()), "fuzz/{kind}/{name} is no target: {known:?}");
+                assert!(
+                    known.contains(&name.as_str()),
+                    "fuzz/{kind}/{name} is no target: {known:?}"
+                );
             }
         }
         let manifest = std::fs::read_to_string(fuzz_dir().join("Cargo.toml")).unwrap();
