@@ -129,6 +129,45 @@ async fn call_raw(channel: &Channel, method: &str, streaming: bool, headers: &[(
     }
 }
 
+/// Calls `method` with `body` as its request message (no key: a single-user server); the
+/// status it ends with (OK for a stream that opened).
+async fn call_with_body(channel: &Channel, method: &str, streaming: bool, body: &[u8]) -> Status {
+    let mut grpc = tonic::client::Grpc::new(channel.clone());
+    grpc.ready().await.unwrap();
+    let mut req = Request::new(body.to_vec());
+    req.set_timeout(ITEM);
+    let path = PathAndQuery::from_str(method).unwrap();
+    let result = if streaming {
+        grpc.server_streaming(req, path, Raw).await.map(|_| ())
+    } else {
+        grpc.unary(req, path, Raw).await.map(|_| ())
+    };
+    result.err().unwrap_or_else(|| Status::ok(""))
+}
+
+/// tonic answered a request it could not decode INTERNAL ("failed to decode Protobuf
+/// message"): the bytes are the client's, so INVALID_ARGUMENT, on every method.
+#[test]
+fn undecodable_requests_are_invalid_argument_on_every_method() {
+    let server = ServerProcess::start(&["--sim", "1"]);
+    rt().block_on(async {
+        let channel = Channel::from_shared(server.url()).unwrap().connect().await.unwrap();
+        // A field tag that never ends (a varint of continuation bytes), and a length-
+        // delimited field 1 that claims more bytes than follow.
+        for body in [&[0xff_u8, 0xff, 0xff][..], &[0x0a, 0x7f, 0x01][..]] {
+            for (method, streaming) in methods() {
+                let st = call_with_body(&channel, &method, streaming, body).await;
+                assert_eq!(st.code(), Code::InvalidArgument, "{method} with {body:02x?}: {st:?}");
+                assert!(
+                    st.message().contains("not a valid message"),
+                    "{method}: {}",
+                    st.message()
+                );
+            }
+        }
+    });
+}
+
 /// Every method of the pamrc services in the descriptors: (path, server-streaming).
 fn methods() -> Vec<(String, bool)> {
     let set = prost_types::FileDescriptorSet::decode(pamrc_proto::FILE_DESCRIPTOR_SET).unwrap();
@@ -370,6 +409,9 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
         assert!(!rec.is_empty());
         assert!(b.recordings().await.unwrap().iter().all(|r| r.recording_id != rec));
         denied("B describes", b.recording(&rec).await);
+        // Deleting it says nothing of its state (that A's session is writing it) to B.
+        let m = denied("B deletes A's live recording", b.delete_recording(&rec).await);
+        assert!(!m.contains("being written"), "ownership before state: {m}");
         denied(
             "B shares A's recording",
             b.set_recording_visibility(&rec, proto::Visibility::Lab).await,
@@ -391,7 +433,23 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
         let adm = admin.session(s.id()).await.unwrap();
         adm.set_load(120.0).await.unwrap();
         let mut watch = admin.watch_rigs().await.unwrap();
+        let mut changes = admin.watch_sessions().await.unwrap();
         adm.stop_with_reason("rig maintenance").await.unwrap();
+        // Watchers of the sessions are told who stopped it, not only that StopSession ran.
+        let stopped = tokio::time::timeout(ITEM, async {
+            loop {
+                let c = changes.next().await.unwrap().unwrap();
+                if c.kind == proto::SessionChangeKind::Stopped as i32 {
+                    return c;
+                }
+            }
+        })
+        .await
+        .expect("WatchSessions reports the stop");
+        assert_eq!(
+            stopped.detail, "stopped by admin `root` (the session is `lab-a`'s): rig maintenance",
+            "{stopped:?}"
+        );
         let end = tokio::time::timeout(ITEM, async {
             loop {
                 match a_steps.next().await {
@@ -407,6 +465,20 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
         for needle in ["`root`", "stopped", "lab-a", "rig maintenance"] {
             assert!(end.message().contains(needle), "`{}` names {needle}", end.message());
         }
+        // The owner watches the stopped session again and runs on it: the takeover notice
+        // was for the streams open at the stop, not for every later one.
+        let mut again = s.steps(false).await.unwrap();
+        s.run(vec![phase::washout(signal::constant(0.3), 20)], false)
+            .await
+            .unwrap();
+        let first = tokio::time::timeout(ITEM, again.next())
+            .await
+            .expect("a step of the owner's new run")
+            .expect("the new stream is open");
+        assert!(
+            first.is_ok(),
+            "the owner's new stream ended with the old notice: {first:?}"
+        );
         adm.delete_with_reason("done").await.unwrap();
         assert_eq!(a.session(s.id()).await.unwrap_err().code(), Some(Code::NotFound));
 

@@ -34,6 +34,24 @@ impl Acting {
             },
         }
     }
+
+    /// What a session's watchers are told of a stop by this caller: who stopped it (an
+    /// admin's stop of another's session names the admin and the owner), and the reason
+    /// given, if any.
+    pub fn stopped_by(&self, reason: &str) -> String {
+        let who = match &self.takeover_of {
+            Some(owner) => format!(
+                "stopped by admin `{}` (the session is `{owner}`'s)",
+                self.principal.name()
+            ),
+            None => format!("stopped by `{}`", self.principal.name()),
+        };
+        if reason.trim().is_empty() {
+            who
+        } else {
+            format!("{who}: {}", reason.trim())
+        }
+    }
 }
 
 impl App {
@@ -55,5 +73,23 @@ impl App {
             None
         };
         Acting::of(p, holder)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::base::model::Role;
+
+    #[test]
+    fn a_stop_names_who_stopped_it() {
+        let ana = Arc::new(Principal::of_key("ana", Role::Operator, "k1", None));
+        let ops = Arc::new(Principal::of_key("ops", Role::Admin, "k2", None));
+        assert_eq!(Acting::of(ana.clone(), None).stopped_by(""), "stopped by `ana`");
+        assert_eq!(
+            Acting::of(ops, Some("ana".into())).stopped_by(" rig maintenance "),
+            "stopped by admin `ops` (the session is `ana`'s): rig maintenance"
+        );
+        assert_eq!(Acting::of(ana, Some("ana".into())).stopped_by(""), "stopped by `ana`");
     }
 }

@@ -47,7 +47,8 @@ impl Host for App {
     }
 
     async fn stop_session(&self, owner: &str, session: &str) -> ApiResult<()> {
-        self.sessions.stop(session, owner).await.map(|_| ())
+        let why = "stopped by the experiment queue (its item was cancelled)".to_string();
+        self.sessions.stop(session, owner, why).await.map(|_| ())
     }
 
     async fn end_session(&self, owner: &str, session: &str) -> ApiResult<()> {

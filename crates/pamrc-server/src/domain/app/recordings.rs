@@ -94,8 +94,19 @@ impl App {
         Ok(info)
     }
 
-    /// Deletes finished recording `id` of `p` (an admin's key may delete anyone's).
+    /// Deletes finished recording `id` of `p` (an admin's key may delete anyone's). Who may
+    /// is settled before anything else is said: of a recording `p` may not see, nothing
+    /// (whether it is being written, whether it is finished) is told but that it is private.
     pub async fn delete_recording(&self, p: &Principal, id: &str) -> ApiResult<()> {
+        let info = self.readable_recording(p, id).await?;
+        let mine = info.owner == p.name() || (info.owner.is_empty() && p.sees_everything());
+        if !mine && !p.overrides_owners() {
+            return Err(ApiError::PermissionDenied(format!(
+                "recording {id} belongs to `{}`, not {}: only its owner (or an admin) deletes it",
+                info.owner,
+                p.describe()
+            )));
+        }
         if self.sessions.records_into(id) {
             return Err(ApiError::FailedPrecondition(format!(
                 "recording {id} is being written by its session; delete the session first (Sessions.DeleteSession)"

@@ -74,7 +74,7 @@ impl App {
     /// dashboard's stop); an admin's stop of another's session is announced to its streams.
     pub async fn stop_session(&self, acting: &Acting, id: &str, reason: &str) -> ApiResult<v1::SessionInfo> {
         self.announce_takeover(acting, id, "stopped", reason);
-        self.sessions.stop(id, &acting.name).await
+        self.sessions.stop(id, &acting.name, acting.stopped_by(reason)).await
     }
 
     /// Stops and removes session `id` (`Sessions.DeleteSession`); its recording is finished,

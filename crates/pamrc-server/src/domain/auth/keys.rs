@@ -97,15 +97,17 @@ pub fn parse(key: &str) -> Option<&str> {
 }
 
 /// Checks a principal name: 1 to [`MAX_NAME_LEN`] of `A-Z a-z 0-9 . _ @ -`.
+/// A name begins with a letter or digit: the audit log writes `-` for a call without a key,
+/// and a principal called `-` (or `.`, `@x`) could not be told from it but by its key id.
 pub fn check_name(name: &str) -> StoreResult<()> {
-    let ok = !name.is_empty()
-        && name.len() <= MAX_NAME_LEN
+    let ok = name.len() <= MAX_NAME_LEN
+        && name.as_bytes().first().is_some_and(u8::is_ascii_alphanumeric)
         && name.bytes().all(|b| b.is_ascii_alphanumeric() || b"._@-".contains(&b));
     if ok {
         Ok(())
     } else {
         Err(StoreError::Invalid(format!(
-            "`{name}` is not a principal name: use 1 to {MAX_NAME_LEN} of the characters A-Z a-z 0-9 . _ @ -"
+            "`{name}` is not a principal name: use 1 to {MAX_NAME_LEN} of the characters A-Z a-z 0-9 . _ @ -, beginning with a letter or digit (the audit log writes `-` for calls without a key)"
         )))
     }
 }
@@ -366,6 +368,12 @@ mod tests {
         ));
         assert_eq!(cache.check("hello", 0), Err(KeyRefusal::Malformed));
         assert!(check_name("a b").is_err() && check_name("").is_err() && check_name("lab-a@host.x").is_ok());
+        // What the audit log writes for a call without a key is nobody's name.
+        for name in ["-", ".", "@lab", "-x", "_"] {
+            let e = check_name(name).unwrap_err().to_string();
+            assert!(e.contains("beginning with a letter or digit"), "{name}: {e}");
+        }
+        assert!(check_name("7lab").is_ok());
     }
 
     #[test]

@@ -298,9 +298,9 @@ impl Actor {
             Command::SetLoads { loads, reply } => {
                 let _ = reply.send(self.engine.set_loads(&loads).map_err(ApiError::from));
             }
-            Command::Stop { reply } => {
-                self.abort_all(ApiError::FailedPrecondition(format!("session {} was stopped", self.id)));
-                self.announce(v1::SessionChangeKind::Stopped, None, "stopped by StopSession".into());
+            Command::Stop { why, reply } => {
+                self.abort_all(ApiError::FailedPrecondition(format!("session {} was {why}", self.id)));
+                self.announce(v1::SessionChangeKind::Stopped, None, why);
                 let _ = reply.send(());
             }
             Command::GetReadout { reply } => {

@@ -43,6 +43,8 @@ pub(super) enum Command {
         reply: oneshot::Sender<ApiResult<u64>>,
     },
     Stop {
+        /// Who stopped it and why, for WatchSessions (`stopped by admin `ops` for `ana`: ...`).
+        why: String,
         reply: oneshot::Sender<()>,
     },
     GetReadout {

@@ -510,10 +510,11 @@ impl SessionHub {
         self.set_loads(id, client, loads).await
     }
 
-    /// Stops the running phase and the queue.
-    pub async fn stop(&self, id: &str, client: &str) -> ApiResult<v1::SessionInfo> {
+    /// Stops the running phase and the queue; `why` (who stopped it, e.g. `stopped by
+    /// `ana``) is what WatchSessions and the session's callers are told.
+    pub async fn stop(&self, id: &str, client: &str, why: String) -> ApiResult<v1::SessionInfo> {
         let (reply, rx) = oneshot::channel();
-        self.send(id, client, Command::Stop { reply })?;
+        self.send(id, client, Command::Stop { why, reply })?;
         rx.await.map_err(|_| stopped(id))?;
         self.info(id)
     }

@@ -4,6 +4,9 @@
 //! method's limit ([`Limits::message_bytes`]: small for control calls, large only for the
 //! calls that upload data). Nothing of an oversized message is buffered; the services'
 //! own decoding limit (the largest of all) stays behind as a backstop.
+//!
+//! The same layer turns tonic's INTERNAL for a request it cannot decode (garbage, a body that
+//! ends inside its frame) into INVALID_ARGUMENT: the bytes are the client's ([`malformed_request`]).
 
 use std::pin::Pin;
 use std::sync::Arc;
@@ -124,8 +127,34 @@ where
                 rest,
                 inner: body,
             });
-            inner.call(http::Request::from_parts(parts, body)).await
+            let response = inner.call(http::Request::from_parts(parts, body)).await?;
+            Ok(malformed_request(&path, response))
         })
+    }
+}
+
+/// What tonic answers when it cannot decode a request message: INTERNAL (tonic-prost maps
+/// prost's `DecodeError` so in both directions; a body that ends inside a frame, or has no
+/// frame, likewise). On the server those bytes are the client's, so the answer is
+/// INVALID_ARGUMENT, saying what to fix. Compression-flag errors stay INTERNAL, as the
+/// gRPC compression spec requires.
+fn is_malformed_request(message: &str) -> bool {
+    message.starts_with("failed to decode Protobuf message")
+        || message == "Unexpected EOF decoding stream."
+        || message == "Missing request message."
+}
+
+/// `response`, or INVALID_ARGUMENT if it is tonic's refusal of an undecodable request.
+fn malformed_request(path: &str, response: http::Response<Body>) -> http::Response<Body> {
+    match Status::from_header_map(response.headers()) {
+        Some(status) if status.code() == tonic::Code::Internal && is_malformed_request(status.message()) => {
+            Status::invalid_argument(format!(
+                "the request to {path} is not a valid message of its type ({}): send one complete gRPC frame holding a message encoded from pamrc's protos (crates/pamrc-proto/proto)",
+                status.message()
+            ))
+            .into_http()
+        }
+        _ => response,
     }
 }
 
@@ -167,5 +196,42 @@ impl HttpBody for Prefixed {
 
     fn size_hint(&self) -> SizeHint {
         SizeHint::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn undecodable_requests_become_invalid_argument_and_nothing_else_does() {
+        let path = "/pamrc.v1.Sessions/GetSession";
+        for m in [
+            "failed to decode Protobuf message: buffer underflow",
+            "Unexpected EOF decoding stream.",
+            "Missing request message.",
+        ] {
+            let r = malformed_request(path, Status::internal(m).into_http());
+            let st = Status::from_header_map(r.headers()).unwrap();
+            assert_eq!(st.code(), tonic::Code::InvalidArgument, "{m}");
+            assert!(
+                st.message().contains(path) && st.message().contains(m),
+                "{}",
+                st.message()
+            );
+        }
+        for st in [
+            Status::internal(
+                "protocol error: received message with compressed-flag but no grpc-encoding was specified",
+            ),
+            Status::internal("the store failed"),
+            Status::not_found("failed to decode Protobuf message"),
+        ] {
+            let code = st.code();
+            let r = malformed_request(path, st.into_http());
+            assert_eq!(Status::from_header_map(r.headers()).unwrap().code(), code);
+        }
+        let ok = http::Response::new(Body::empty());
+        assert!(Status::from_header_map(malformed_request(path, ok).headers()).is_none());
     }
 }

@@ -139,15 +139,18 @@ pin_project_lite::pin_project! {
 }
 
 impl<S> EndOnTakeover<S> {
-    /// `inner`, ended by the message `rx` receives.
+    /// `inner`, ended by the next message `rx` receives: a takeover announced before the
+    /// stream opened (an admin stopped the session, and its owner watches it again) is
+    /// not this stream's.
     pub fn new(inner: S, mut rx: watch::Receiver<Option<String>>) -> Self {
+        rx.mark_unchanged();
         let end: BoxFuture<String> = Box::pin(async move {
             loop {
-                if let Some(m) = rx.borrow_and_update().clone() {
-                    return m;
-                }
                 if rx.changed().await.is_err() {
                     return std::future::pending().await;
+                }
+                if let Some(m) = rx.borrow_and_update().clone() {
+                    return m;
                 }
             }
         });
