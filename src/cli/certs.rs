@@ -86,6 +86,10 @@ struct AclArgs {
     /// Key prefix of the rig protocol.
     #[arg(long, default_value = pamrc_rig::topics::DEFAULT_PREFIX)]
     prefix: String,
+    /// Write the block into this router configuration (JSON5) in place of its
+    /// `access_control`, instead of printing it; the rest of the file is kept as it is.
+    #[arg(long, value_name = "FILE")]
+    write: Option<PathBuf>,
 }
 
 /// Runs `pamrc certs ...`.
@@ -328,8 +332,19 @@ fn acl(args: &AclArgs) -> anyhow::Result<()> {
             args.dir.display()
         );
     }
-    let block = serde_json::to_string_pretty(&lab.access_control()?)?;
+    let value = lab.access_control()?;
+    let block = serde_json::to_string_pretty(&value)?;
     let list = |v: &[String]| if v.is_empty() { "none".to_string() } else { v.join(", ") };
+    if let Some(file) = &args.write {
+        write_access_control(file, &block, &value)?;
+        return super::print_stdout(&format!(
+            "wrote the access control of rigs {}; servers {}; observers {} into {}: restart the router (systemctl restart pamrc-router)",
+            list(&lab.rigs),
+            list(&lab.servers),
+            list(&lab.observers),
+            file.display()
+        ));
+    }
     super::print_stdout(&format!(
         "// The lab router's access control for {}: rigs {}; servers {}; observers {}.\n// Put it in place of the `access_control` block of the router's configuration\n// (deploy/zenoh-lab-secure-router.json5) and restart the router.\naccess_control: {block},",
         args.dir.display(),
@@ -337,4 +352,122 @@ fn acl(args: &AclArgs) -> anyhow::Result<()> {
         list(&lab.servers),
         list(&lab.observers),
     ))
+}
+
+/// Replaces the value of the top-level `access_control` of the JSON5 router configuration
+/// `file` with `block` (the JSON of `value`), keeping every other byte; checks the result
+/// with zenoh's own parser before it replaces the file (atomically, same permissions).
+fn write_access_control(file: &Path, block: &str, value: &serde_json::Value) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+    zenoh::Config::from_json5(&text)
+        .map_err(|e| anyhow::anyhow!("{} is not a zenoh configuration: {e}", file.display()))?;
+    let (start, end) = top_level_value(&text, "access_control").ok_or_else(|| {
+        anyhow::anyhow!(
+            "{} has no top-level `access_control: {{...}}` block to replace: add `access_control: {{}},` to it (deploy/zenoh-lab-secure-router.json5 has one)",
+            file.display()
+        )
+    })?;
+    let indented = block.replace('\n', "\n  ");
+    let new = format!("{}{indented}{}", &text[..start], &text[end..]);
+    let config = zenoh::Config::from_json5(&new)
+        .map_err(|e| anyhow::anyhow!("the new {} does not parse (nothing was written): {e}", file.display()))?;
+    // Read back through zenoh on both sides alike (it fills in defaults).
+    let read_back = |c: &zenoh::Config| -> Option<serde_json::Value> {
+        serde_json::from_str(&c.get_json("access_control").ok()?).ok()
+    };
+    let mut expected = zenoh::Config::default();
+    expected
+        .insert_json5("access_control", &value.to_string())
+        .map_err(|e| anyhow::anyhow!("the generated access control does not parse: {e}"))?;
+    if read_back(&config).is_none() || read_back(&config) != read_back(&expected) {
+        bail!(
+            "the access control read back from the new {} differs from the generated one (nothing was written)",
+            file.display()
+        );
+    }
+    let tmp = file.with_extension("json5.tmp");
+    std::fs::write(&tmp, &new).with_context(|| format!("cannot write {}", tmp.display()))?;
+    if let Ok(meta) = std::fs::metadata(file) {
+        let _ = std::fs::set_permissions(&tmp, meta.permissions());
+    }
+    std::fs::rename(&tmp, file).with_context(|| format!("cannot replace {}", file.display()))?;
+    Ok(())
+}
+
+/// The byte range of the `{...}` value of top-level key `key` in JSON5 `text` (strings and
+/// comments skipped), if there is one.
+fn top_level_value(text: &str, key: &str) -> Option<(usize, usize)> {
+    let b = text.as_bytes();
+    let (mut i, mut depth) = (0usize, 0usize);
+    let mut value_start: Option<usize> = None;
+    let mut expect_value = false;
+    while i < b.len() {
+        match b[i] {
+            b'/' if b.get(i + 1) == Some(&b'/') => {
+                while i < b.len() && b[i] != b'\n' {
+                    i += 1;
+                }
+                continue;
+            }
+            b'/' if b.get(i + 1) == Some(&b'*') => {
+                i += 2;
+                while i + 1 < b.len() && !(b[i] == b'*' && b[i + 1] == b'/') {
+                    i += 1;
+                }
+                i += 2;
+                continue;
+            }
+            q @ (b'"' | b'\'') => {
+                let open = i;
+                i += 1;
+                while i < b.len() && b[i] != q {
+                    if b[i] == b'\\' {
+                        i += 1;
+                    }
+                    i += 1;
+                }
+                // A quoted key at the top level.
+                if depth == 1 && &text[open + 1..i.min(b.len())] == key && after_colon(b, i + 1) {
+                    expect_value = true;
+                }
+            }
+            b'{' | b'[' => {
+                if expect_value && depth == 1 && b[i] == b'{' {
+                    value_start = Some(i);
+                }
+                expect_value = false;
+                depth += 1;
+            }
+            b'}' | b']' => {
+                depth = depth.saturating_sub(1);
+                if depth == 1 {
+                    if let Some(start) = value_start {
+                        return Some((start, i + 1));
+                    }
+                }
+            }
+            c if depth == 1 && (c.is_ascii_alphabetic() || c == b'_') => {
+                let open = i;
+                while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
+                    i += 1;
+                }
+                if &text[open..i] == key && after_colon(b, i) {
+                    expect_value = true;
+                }
+                continue;
+            }
+            c if !c.is_ascii_whitespace() && c != b':' => expect_value = false,
+            _ => {}
+        }
+        i += 1;
+    }
+    None
+}
+
+/// Whether the next non-blank byte from `i` is a colon.
+fn after_colon(b: &[u8], mut i: usize) -> bool {
+    while i < b.len() && b[i].is_ascii_whitespace() {
+        i += 1;
+    }
+    b.get(i) == Some(&b':')
 }

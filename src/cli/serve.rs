@@ -109,6 +109,45 @@ pub struct ServeArgs {
     pub log: LogArgs,
     #[command(flatten)]
     limits: LimitArgs,
+    #[command(flatten)]
+    connections: ConnectionArgs,
+}
+
+/// The connection budgets of both listeners (pamrc_server::limits has the reason of each
+/// default). The process raises its open-file limit to the hard limit at start; the
+/// listeners' maxima are lowered to fit it (a third of what is not reserved for the
+/// dashboard, two thirds for gRPC).
+#[derive(Debug, clap::Args)]
+#[command(next_help_heading = "Connection budgets")]
+pub struct ConnectionArgs {
+    /// Open connections of the gRPC listener.
+    #[arg(long, default_value_t = lim::MAX_GRPC_CONNECTIONS)]
+    max_grpc_connections: usize,
+    /// Open connections of the dashboard listener (--http).
+    #[arg(long, default_value_t = lim::MAX_HTTP_CONNECTIONS)]
+    max_http_connections: usize,
+    /// Open connections of one peer address, on each listener.
+    #[arg(long, default_value_t = lim::MAX_CONNECTIONS_PER_PEER)]
+    max_connections_per_peer: usize,
+    /// Seconds a connection has to send its request head (dashboard) or first bytes
+    /// (gRPC); also how long an idle dashboard connection stays open.
+    #[arg(long, default_value_t = lim::HEADER_TIMEOUT_S)]
+    header_timeout_s: f64,
+    /// Concurrent HTTP/2 streams of one gRPC connection.
+    #[arg(long, default_value_t = lim::MAX_STREAMS_PER_CONNECTION)]
+    max_streams_per_connection: u32,
+}
+
+impl ConnectionArgs {
+    fn limits(&self) -> lim::ConnectionLimits {
+        lim::ConnectionLimits {
+            max_grpc_connections: self.max_grpc_connections,
+            max_http_connections: self.max_http_connections,
+            max_connections_per_peer: self.max_connections_per_peer,
+            header_timeout_s: self.header_timeout_s,
+            max_streams_per_connection: self.max_streams_per_connection,
+        }
+    }
 }
 
 /// The cost limits of requests (pamrc_server::limits has the reason of each default).
@@ -278,6 +317,8 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
     };
     let limits = args.limits.limits();
     limits.check().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let connections = args.connections.limits();
+    connections.check().map_err(|e| anyhow::anyhow!("{e}"))?;
     let hours = args.retention_max_age_h;
     if !(hours.is_finite() && hours >= 0.0) {
         anyhow::bail!("--retention-max-age-h must be a finite number of hours >= 0, got {hours}");
@@ -315,6 +356,7 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
             SimMode::Realtime => TimingMode::Realtime,
         },
         limits,
+        connections,
         retention,
         sim_arms: args.sim_arm,
     })
@@ -349,6 +391,8 @@ pub fn cancel_on_signals(token: CancellationToken) {
 /// Runs the server.
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let config = config(&args)?;
+    // Before anything opens a file: the connection budget is made from this limit.
+    server::raise_fd_limit();
     let rt = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     rt.block_on(async move {
         let shutdown = CancellationToken::new();

@@ -17,9 +17,9 @@ use tonic::{Code, Request, Status};
 use super::util::{run, ServerProcess};
 
 /// Deadline of one awaited item in these tests.
-const ITEM: Duration = Duration::from_secs(30);
+pub(super) const ITEM: Duration = Duration::from_secs(30);
 
-fn rt() -> tokio::runtime::Runtime {
+pub(super) fn rt() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -28,7 +28,7 @@ fn rt() -> tokio::runtime::Runtime {
 }
 
 /// `pamrc keys add NAME --role ROLE [extra] --data-dir DIR`: the key it prints.
-fn add_key(dir: &Path, name: &str, role: &str, extra: &[&str]) -> String {
+pub(super) fn add_key(dir: &Path, name: &str, role: &str, extra: &[&str]) -> String {
     let mut args = vec!["keys", "add", name, "--role", role, "--data-dir", dir.to_str().unwrap()];
     args.extend_from_slice(extra);
     let out = run(&args);
@@ -38,7 +38,7 @@ fn add_key(dir: &Path, name: &str, role: &str, extra: &[&str]) -> String {
     key
 }
 
-async fn keyed(server: &ServerProcess, key: &str, label: &str) -> Client {
+pub(super) async fn keyed(server: &ServerProcess, key: &str, label: &str) -> Client {
     Client::connect_with(
         ClientConfig::new(&server.url())
             .without_env()
@@ -71,9 +71,9 @@ fn keyed_server(sim: &str) -> (tempfile::TempDir, Keys, ServerProcess) {
 
 /// Bytes in, bytes out: any method with any request.
 #[derive(Debug, Clone, Copy, Default)]
-struct Raw;
+pub(super) struct Raw;
 #[derive(Debug, Clone, Copy, Default)]
-struct RawCoder;
+pub(super) struct RawCoder;
 
 impl Codec for Raw {
     type Encode = Vec<u8>;

@@ -196,3 +196,79 @@ fn systemd_units_pass_systemd_analyze_verify() {
         );
     }
 }
+
+#[test]
+fn every_unit_raises_the_open_file_limit() {
+    // systemd's default soft limit (1,024) is what one slowloris peer exhausted.
+    for entry in std::fs::read_dir(repo("deploy/systemd")).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let line = text.lines().find(|l| l.starts_with("LimitNOFILE="));
+        let n: u64 = line
+            .and_then(|l| l["LimitNOFILE=".len()..].trim().parse().ok())
+            .unwrap_or_else(|| panic!("{} sets no numeric LimitNOFILE", path.display()));
+        assert!(n >= 8192, "{}: LimitNOFILE={n}", path.display());
+    }
+}
+
+#[test]
+fn certs_acl_write_puts_the_generated_block_into_the_router_profile_and_keeps_the_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let in_dir = |args: &[&str]| {
+        let out = pamrc().current_dir(d).args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    // The example lab of deploy/README.md.
+    in_dir(&["certs", "init", "pki"]);
+    for (name, role) in [
+        ("rig-a", "rig"),
+        ("rig-b", "rig"),
+        ("lab-server", "server"),
+        ("dashboard", "observer"),
+    ] {
+        in_dir(&["certs", "issue", "pki", name, "--role", role]);
+    }
+    let shipped = std::fs::read_to_string(repo("deploy/zenoh-lab-secure-router.json5")).unwrap();
+    // A profile whose block is stale: an empty one.
+    let start = shipped.find("access_control:").unwrap();
+    let profile = d.join("router.json5");
+    let stale = format!("{}access_control: {{}},\n}}\n", &shipped[..start]);
+    std::fs::write(&profile, &stale).unwrap();
+    let said = in_dir(&["certs", "acl", "pki", "--write", "router.json5"]);
+    assert!(
+        said.contains("restart the router") && said.contains("rig-a, rig-b"),
+        "{said}"
+    );
+    let written = std::fs::read_to_string(&profile).unwrap();
+    assert_eq!(
+        &written[..start],
+        &shipped[..start],
+        "the text before the block is kept"
+    );
+    // Through zenoh's parser: what the shipped profile (for this same lab) holds.
+    let read = |p: &Path| {
+        let c = pamrc_rig::session::config_from_file(p).unwrap();
+        serde_json::from_str::<serde_json::Value>(&c.get_json("access_control").unwrap()).unwrap()
+    };
+    assert_eq!(read(&profile), read(&repo("deploy/zenoh-lab-secure-router.json5")));
+    // Idempotent, and a file without a block is refused with what to add.
+    in_dir(&["certs", "acl", "pki", "--write", "router.json5"]);
+    assert_eq!(std::fs::read_to_string(&profile).unwrap(), written);
+    std::fs::write(d.join("bare.json5"), "{ mode: \"router\" }\n").unwrap();
+    let out = pamrc()
+        .current_dir(d)
+        .args(["certs", "acl", "pki", "--write", "bare.json5"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("add `access_control: {}"),
+        "{err}"
+    );
+}

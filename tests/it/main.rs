@@ -5,6 +5,7 @@
 mod access;
 mod calibrate;
 mod cli_errors;
+mod connections;
 mod deploy;
 mod experiments;
 mod house;

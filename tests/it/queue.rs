@@ -294,6 +294,19 @@ fn owners_cancel_admins_move_and_cancel_running_items_observers_only_watch() {
             Code::PermissionDenied,
         )
         .await;
+        // An unknown item is NOT_FOUND on Move as on Get and Cancel.
+        expect_code(
+            "move an unknown item",
+            admin.queue().move_item("q987654", 0).await,
+            Code::NotFound,
+        )
+        .await;
+        expect_code(
+            "cancel an unknown item",
+            admin.queue().cancel("q987654", "").await,
+            Code::NotFound,
+        )
+        .await;
         let moved = admin.queue().move_item(b2.id(), 0).await.unwrap();
         assert_eq!(moved.position, 1);
         let order: Vec<String> = admin

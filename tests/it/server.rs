@@ -452,6 +452,7 @@ fn bad_requests_get_the_right_code_and_message() {
             ("switch with nothing running", code(s.set_mode(true).await.map(|_| ())), Code::FailedPrecondition, "no phase is running"),
             ("readout before training", code(s.readout().await.map(|_| ())), Code::FailedPrecondition, "no readout"),
             ("readout of the wrong width", code(s.put_readout(r#"{"format":"pamrc.readout.v1","readout":{"dim":3,"outputs":1,"weights":[0,0,0],"bias":[0],"lambda":0,"n_train":0},"rigs":["sim-0"],"sensors":["pressure","length","load","resistance"],"subsamples":5,"clamp_mpa":[0,0.5]}"#).await.map(|_| ())), Code::InvalidArgument, "needs 1 x 20"),
+            ("readout of another L", code(s.put_readout(r#"{"format":"pamrc.readout.v1","readout":{"dim":20,"outputs":1,"weights":[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0],"bias":[0],"lambda":0,"n_train":0},"rigs":["sim-0"],"sensors":["pressure","length","load","resistance"],"subsamples":7,"clamp_mpa":[0,0.5]}"#).await.map(|_| ())), Code::InvalidArgument, "L = 7"),
             ("readout that is not JSON", code(s.put_readout("{").await.map(|_| ())), Code::InvalidArgument, "not valid JSON"),
             ("someone else's session", code(b.session(s.id()).await.unwrap().stop().await.map(|_| ())), Code::PermissionDenied, "belongs to alice"),
             ("unknown session", code(a.session("s999").await.map(|_| ())), Code::NotFound, "no session `s999`"),

@@ -56,6 +56,32 @@ const SERVER_START: std::time::Duration = std::time::Duration::from_secs(60);
 impl ServerProcess {
     /// Starts `pamrc serve --grpc 127.0.0.1:0` with `args` and waits for its address line.
     pub fn start(args: &[&str]) -> Self {
+        Self::start_with(args, |_| {})
+    }
+
+    /// As [`ServerProcess::start`], under an open-file limit of `nofile` (soft and hard).
+    pub fn start_with_fd_limit(args: &[&str], nofile: u64) -> Self {
+        Self::start_with(args, move |cmd| {
+            use std::os::unix::process::CommandExt;
+            let lim = libc::rlimit {
+                rlim_cur: nofile,
+                rlim_max: nofile,
+            };
+            // SAFETY: setrlimit between fork and exec touches no memory but `lim`, a copy.
+            unsafe {
+                cmd.pre_exec(move || {
+                    if libc::setrlimit(libc::RLIMIT_NOFILE, &lim) == 0 {
+                        Ok(())
+                    } else {
+                        Err(std::io::Error::last_os_error())
+                    }
+                });
+            }
+        })
+    }
+
+    /// As [`ServerProcess::start`], with `configure` applied to the command first.
+    pub fn start_with(args: &[&str], configure: impl FnOnce(&mut Command)) -> Self {
         use std::io::{BufRead, BufReader};
         let mut all: Vec<&str> = vec!["serve", "--grpc", "127.0.0.1:0"];
         let has_data_dir = args.contains(&"--data-dir");
@@ -65,7 +91,9 @@ impl ServerProcess {
             all.extend(["--data-dir", tmp.to_str().expect("utf-8")]);
         }
         all.extend_from_slice(args);
-        let mut child = pamrc()
+        let mut cmd = pamrc();
+        configure(&mut cmd);
+        let mut child = cmd
             .args(&all)
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::inherit())
@@ -123,6 +151,11 @@ impl ServerProcess {
             std::thread::sleep(std::time::Duration::from_millis(10));
         }
         None
+    }
+
+    /// The gRPC listener's `host:port`.
+    pub fn addr(&self) -> &str {
+        &self.addr
     }
 
     /// `http://ADDR`.
@@ -194,4 +227,9 @@ pub async fn next<T>(s: &mut tonic::Streaming<T>) -> T {
         .expect("a stream item in time")
         .expect("stream open")
         .expect("no error")
+}
+
+/// Open file descriptors of process `pid` (Linux `/proc`).
+pub fn open_fds(pid: u32) -> usize {
+    std::fs::read_dir(format!("/proc/{pid}/fd")).map_or(0, Iterator::count)
 }

@@ -15,6 +15,7 @@
 //! - [`restart`]: the router killed mid-session, then restarted.
 //! - [`faults`]: loss and delay on the rigs' links (netem, or its user-space equivalent).
 //! - [`serve_config`]: `pamrc serve --config deploy/serve.toml` as documented.
+//! - [`walkthrough`]: deploy/README.md's "A lab, step by step", run from the doc's own commands.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 #![allow(
     clippy::disallowed_methods,
@@ -30,3 +31,4 @@ mod restart;
 mod secure;
 mod serve_config;
 mod setup;
+mod walkthrough;

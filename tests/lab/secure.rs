@@ -45,6 +45,12 @@ fn the_lab_profile_runs_experiments_across_hosts_and_denies_strangers() {
     // certificate from another CA. The control: a dashboard's certificate connects.
     let none = connect(&lab, &config, json!({"ca": "pki/ca.crt"}));
     assert_eq!(none["opened"], false, "no client certificate: {none}");
+    // ...and is told why, not only that nothing answered.
+    let why = none["error"].as_str().unwrap_or_default();
+    assert!(
+        why.contains("no certificate of its own") && why.contains("--zenoh-tls-cert"),
+        "no client certificate: {why}"
+    );
     let tcp = connect(&lab, &config, json!({"endpoint": "tcp/router.lab:7447"}));
     assert_eq!(tcp["opened"], false, "plain TCP: {tcp}");
     let foreign = connect(
@@ -261,4 +267,30 @@ fn rogue_rig(lab: &Lab, config: &ConfigDir, id: &str, cert: &[&str]) -> crate::p
     let p = crate::proc::Proc::spawn(&format!("rogue rig {id}"), cmd);
     p.expect_line(setup::START, |_, l| l.contains("pamrc rig sim: serving"));
     p
+}
+
+/// An arm's muscles are two rigs under one id (`arm-1/flexor`, `arm-1/extensor`), served by
+/// one process under one certificate (`rig:arm-1`): the access control of that certificate
+/// covers both, so an arm runs on the secure lab network.
+#[test]
+fn an_arm_runs_on_the_secure_lab_network_under_its_one_certificate() {
+    crate::lab_or_skip!();
+    let lab = Lab::new(["router", "server", "rig-a", "client"].map(HostSpec::from)).expect("lab");
+    let config = ConfigDir::new();
+    let data = tempfile::tempdir().unwrap();
+    let _router = setup::start_router(&lab, &config);
+    let _arm = setup::start_rig_sim(&lab, &config, "rig-a", "arm-1", &["--arm", "antagonistic"]);
+    let _server = setup::start_server(&lab, &config, data.path());
+    for rig in ["arm-1/flexor", "arm-1/extensor"] {
+        let s = setup::rig_state(&lab, &config, rig, true, 30.0);
+        assert_eq!(s["reached"], true, "{rig} never appeared on the server: {s}");
+    }
+    let run = setup::run_probe(
+        &lab,
+        &config,
+        "client",
+        json!({"kind": "session-run", "server": SERVER, "rigs": ["arm-1/flexor", "arm-1/extensor"], "steps": 200, "delete": true}),
+        Duration::from_secs(300),
+    );
+    assert_eq!(run["steps"], 200, "a session on both muscles of the arm: {run}");
 }

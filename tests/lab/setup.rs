@@ -72,7 +72,8 @@ pub fn probe_key(config: &ConfigDir) -> String {
 
 /// The lab's configuration directory: `deploy/`'s files and a PKI with the names of the
 /// lab profile (router lab-router for router.lab, server lab-server, rigs rig-a and rig-b,
-/// observer dashboard), plus a foreign CA with a rig-a certificate of its own.
+/// observer dashboard) and an arm `arm-1`, the profile's access control written for them,
+/// plus a foreign CA with a rig-a certificate of its own.
 pub struct ConfigDir {
     /// The directory (like /etc/pamrc).
     pub dir: tempfile::TempDir,
@@ -105,6 +106,11 @@ impl ConfigDir {
             pamrc_in(p, &["certs", "issue", "pki", rig, "--role", "rig"]);
         }
         pamrc_in(p, &["certs", "issue", "pki", "dashboard", "--role", "observer"]);
+        // An arm served by one process under one certificate (its muscles arm-1/flexor and
+        // arm-1/extensor), and the profile's access control written for every certificate
+        // above, as deploy/README.md step 3 does (`pamrc certs acl pki --write`).
+        pamrc_in(p, &["certs", "issue", "pki", "arm-1", "--role", "rig"]);
+        pamrc_in(p, &["certs", "acl", "pki", "--write", "zenoh-lab-secure-router.json5"]);
         // Someone else's CA, with a certificate that claims to be rig-a.
         pamrc_in(p, &["certs", "init", "foreign-pki"]);
         pamrc_in(p, &["certs", "issue", "foreign-pki", "rig-a", "--role", "rig"]);

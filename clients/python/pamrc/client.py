@@ -116,9 +116,9 @@ class Client:
 
     Args:
         target: ``host:port`` of the server's gRPC endpoint; ``http://host:port`` (the
-            Rust CLI's form) is the same. ``https://host:port`` connects over TLS (with
-            ``credentials``, default the system's root certificates), e.g. through a
-            TLS-terminating proxy: ``pamrc serve`` itself speaks plaintext.
+            Rust CLI's form) is the same. ``https://host:port`` connects over TLS
+            (``pamrc serve --tls-cert``), checked against ``root_certificates`` or
+            ``PAMRC_CA_CERT`` (or ``credentials``).
         client_id: a display label (sent as ``x-pamrc-client``); on a local server without
             keys also the caller's name; default :func:`default_client_id`.
         api_key: the API key of a shared server (``pamrc_<id>_<secret>``); default the

@@ -100,6 +100,46 @@ fn rule(id: &str, flows: &[&str], messages: &[&str], key_exprs: &[String]) -> Va
 const INGRESS: &[&str] = &["ingress"];
 const EGRESS: &[&str] = &["egress"];
 
+/// The keys of one rig certificate: its rig id's and its members' (`ID/*/samples`, ...),
+/// two key expressions each.
+struct Own(RigTopics);
+
+impl Own {
+    fn both(k: String) -> [String; 2] {
+        let member = match k.rsplit_once('/') {
+            Some((head, last)) => format!("{head}/*/{last}"),
+            None => k.clone(),
+        };
+        [k, member]
+    }
+    fn samples(&self) -> [String; 2] {
+        Self::both(self.0.samples())
+    }
+    fn status(&self) -> [String; 2] {
+        Self::both(self.0.status())
+    }
+    fn alive(&self) -> [String; 2] {
+        Self::both(self.0.alive())
+    }
+    fn info(&self) -> [String; 2] {
+        Self::both(self.0.info())
+    }
+    fn lease(&self) -> [String; 2] {
+        Self::both(self.0.lease())
+    }
+    fn reset(&self) -> [String; 2] {
+        Self::both(self.0.reset())
+    }
+    fn command(&self) -> [String; 2] {
+        Self::both(self.0.command())
+    }
+}
+
+/// The key expressions of several [`Own`] pairs, flat.
+fn keys<const N: usize>(pairs: [[String; 2]; N]) -> Vec<String> {
+    pairs.into_iter().flatten().collect()
+}
+
 impl LabAcl {
     /// The `access_control` block (enabled, default deny) for these nodes, as JSON that
     /// zenoh's configuration accepts under `access_control`.
@@ -109,35 +149,41 @@ impl LabAcl {
         let mut policies = Vec::new();
 
         for rig in &self.rigs {
-            // One chunk: the id is also the certificate's common name (`rig:rig-a`). The
-            // muscles of an arm (`arm-1/flexor`) are not entries of their own yet.
+            // One chunk: the id is also the certificate's common name (`rig:rig-a`). Its
+            // rules cover the members under it too: an arm served as `arm-1` (one process,
+            // one certificate) runs its muscles `arm-1/flexor` and `arm-1/extensor`.
             topics::check_name(rig)?;
-            let t = RigTopics::new(&self.prefix, rig)?;
+            let t = Own(RigTopics::new(&self.prefix, rig)?);
             let id = |what: &str| format!("rig/{rig}/{what}");
             let mine = [
                 // Its telemetry: what every controller and dashboard reads.
-                rule(&id("publish"), INGRESS, &["put"], &[t.samples(), t.status()]),
+                rule(&id("publish"), INGRESS, &["put"], &keys([t.samples(), t.status()])),
                 // Its presence: a rig can only say that it itself is alive.
-                rule(&id("presence"), INGRESS, &["liveliness_token"], &[t.alive()]),
+                rule(&id("presence"), INGRESS, &["liveliness_token"], &keys([t.alive()])),
                 // Its queryables, and its answers on them.
                 rule(
                     &id("serve"),
                     INGRESS,
                     &["declare_queryable", "reply"],
-                    &[t.info(), t.lease(), t.reset()],
+                    &keys([t.info(), t.lease(), t.reset()]),
                 ),
                 // Its command subscription, and the commands themselves on the way to it.
-                rule(&id("listen"), INGRESS, &["declare_subscriber"], &[t.command()]),
-                rule(&id("commanded"), EGRESS, &["put"], &[t.command()]),
+                rule(&id("listen"), INGRESS, &["declare_subscriber"], &keys([t.command()])),
+                rule(&id("commanded"), EGRESS, &["put"], &keys([t.command()])),
                 // The queries on its own queryables reach it.
-                rule(&id("queried"), EGRESS, &["query"], &[t.info(), t.lease(), t.reset()]),
+                rule(
+                    &id("queried"),
+                    EGRESS,
+                    &["query"],
+                    &keys([t.info(), t.lease(), t.reset()]),
+                ),
                 // Its publishers learn who subscribes to its samples and status (zenoh
                 // sends a publication only where a subscriber is declared).
                 rule(
                     &id("matching"),
                     EGRESS,
                     &["declare_subscriber"],
-                    &[t.samples(), t.status()],
+                    &keys([t.samples(), t.status()]),
                 ),
             ];
             policies.push(json!({
@@ -345,6 +391,30 @@ mod tests {
         }
         assert_eq!(acl["default_permission"], "deny");
         assert_eq!(acl["enabled"], true);
+    }
+
+    #[test]
+    fn a_rig_certificate_covers_the_members_under_its_id_and_nobody_else_s() {
+        let l = LabAcl {
+            prefix: "pamrc".into(),
+            rigs: vec!["arm-1".into(), "rig-a".into()],
+            servers: vec!["s".into()],
+            observers: vec![],
+        };
+        let acl = l.access_control().unwrap();
+        let arm = allowed(&acl, "rig/arm-1");
+        // The arm's process (certificate rig:arm-1) publishes and serves for its muscles.
+        assert!(has(&arm, "ingress", "put", "pamrc/rigs/arm-1/*/samples"));
+        assert!(has(&arm, "ingress", "liveliness_token", "pamrc/rigs/arm-1/*/alive"));
+        assert!(has(&arm, "egress", "put", "pamrc/rigs/arm-1/*/command"));
+        assert!(has(&arm, "ingress", "put", "pamrc/rigs/arm-1/samples"));
+        // Nothing of another rig, nor of a rig whose id merely starts alike.
+        assert!(
+            arm.iter().all(|(_, _, k)| k.starts_with("pamrc/rigs/arm-1/")),
+            "{arm:?}"
+        );
+        let a = allowed(&acl, "rig/rig-a");
+        assert!(a.iter().all(|(_, _, k)| k.starts_with("pamrc/rigs/rig-a/")), "{a:?}");
     }
 
     #[test]

@@ -360,7 +360,17 @@ impl ZenohOptions {
 
     /// Opens a session (blocking; retries `connect` endpoints up to the connect timeout).
     pub fn open(&self) -> Result<Session, NetError> {
-        open(self.config()?)
+        let config = self.config()?;
+        let tls_without_identity = self.tls.as_ref().is_some_and(|t| t.identity.is_none())
+            && self.connect.iter().any(|e| e.starts_with("tls/"));
+        zenoh::open(config).wait().map_err(|e| {
+            let hint = if tls_without_identity {
+                "this node has no certificate of its own, and a router that requires client certificates (mutual TLS, as the lab profile does) refuses it during the handshake: give it --zenoh-tls-cert and --zenoh-tls-key (pamrc certs issue); otherwise, is a router listening at the endpoint?"
+            } else {
+                "is a rig, server or router listening at the endpoint to connect to?"
+            };
+            NetError::Open(format!("{} ({hint})", zenoh_reason(&e)))
+        })
     }
 }
 

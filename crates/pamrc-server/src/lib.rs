@@ -48,7 +48,6 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
 use tokio_util::sync::CancellationToken;
 
 use base::ids::SessionIds;
@@ -72,12 +71,13 @@ use state::store::{Store, StoreHandle};
 // `pamrc audit`), the benchmarks and the fuzz harness use. Everything else is private.
 pub use base::clock::unix_now_s;
 pub use base::error::{ApiError, ApiResult, ErrorCode, MAX_STATUS_MESSAGE_BYTES};
-pub use base::limits::{self, Limits, SHUTDOWN_DRAIN};
+pub use base::limits::{self, ConnectionLimits, Limits, SHUTDOWN_DRAIN};
 pub use base::model::{AuthMode, ItemState, Role};
 pub use domain::auth::keys::{create_key, rfc3339};
 pub use domain::auth::AuthOptions;
 pub use domain::queue::items::encode_results;
 pub use domain::queue::{QueueOptions, DEFAULT_MAX_QUEUED_PER_PRINCIPAL, DEFAULT_MAX_STEPS_PER_ITEM};
+pub use edge::conn::raise_fd_limit;
 pub use edge::grpc::code_name;
 pub use edge::tls::TlsFiles;
 pub use state::store::audit::AuditFilter;
@@ -106,6 +106,9 @@ use pamrc_rig::{topics::DEFAULT_PREFIX, AgentOptions, Rig, RigAgent, TimingMode,
 pub const EMBEDDED_RIGS_TIMEOUT: Duration = Duration::from_secs(10);
 /// HTTP/2 keepalive of client connections.
 pub const KEEPALIVE: Duration = Duration::from_secs(30);
+/// How long a keepalive ping may go unanswered before the connection is closed (a peer
+/// gone without a FIN: its streams and slots are freed).
+pub const KEEPALIVE_TIMEOUT: Duration = Duration::from_secs(20);
 /// Largest gRPC message any build of the server accepts, bytes; the limits of each method
 /// ([`Limits::message_bytes`]) are far lower by default.
 pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
@@ -145,6 +148,8 @@ pub struct ServerConfig {
     pub tls: Option<TlsFiles>,
     /// The cost limits of requests.
     pub limits: Limits,
+    /// The connection budgets of both listeners.
+    pub connections: ConnectionLimits,
     /// Retention of recordings.
     pub retention: Retention,
     /// Limits of the experiment queue.
@@ -177,6 +182,7 @@ impl Default for ServerConfig {
             auth: AuthOptions::default(),
             tls: None,
             limits: Limits::default(),
+            connections: ConnectionLimits::default(),
             retention: Retention::default(),
             queue: QueueOptions::default(),
             session_idle_timeout: Some(DEFAULT_SESSION_IDLE_TIMEOUT),
@@ -193,10 +199,12 @@ struct Parts {
     tls: Option<TlsFiles>,
     _agent: Option<RigAgent>,
     retention: Retention,
+    connections: ConnectionLimits,
 }
 
 fn build(config: &ServerConfig) -> ApiResult<Parts> {
     config.limits.check().map_err(ApiError::InvalidArgument)?;
+    config.connections.check().map_err(ApiError::InvalidArgument)?;
     let session = config.zenoh.open()?;
     if config.sim_arms > 0 && config.sim_timing == TimingMode::Realtime {
         return Err(ApiError::InvalidArgument(
@@ -299,6 +307,7 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
         tls: config.tls.clone(),
         _agent: agent,
         retention: config.retention.clone(),
+        connections: config.connections.clone(),
     })
 }
 
@@ -357,6 +366,18 @@ impl Server {
         let parts = self.parts;
         let api = parts.api.clone();
         let app = api.app.clone();
+        // Connections are bounded before any request is read: per listener (within the
+        // open-file limit, so that neither listener can starve the other) and per peer.
+        let budget = parts.connections.budget(edge::conn::fd_limit());
+        tracing::info!(
+            "connection budget: {} gRPC, {} dashboard, {} per peer address on each (open-file limit {})",
+            budget.grpc,
+            budget.http,
+            budget.per_peer,
+            budget.fd_limit
+        );
+        let grpc_budget =
+            edge::conn::Budget::new("grpc", budget.grpc, budget.per_peer, api.metrics.connections("grpc"));
         app.auth.spawn_refresh(shutdown.clone());
         app.queue.spawn(app.clone());
         app.spawn_expiry_notices();
@@ -366,7 +387,16 @@ impl Server {
             Some(listener) => {
                 let state = WebState::new(app.clone(), api.metrics.clone(), parts.rates.clone())
                     .map_err(|e| ApiError::Internal(format!("the dashboard cannot start: {}", e.message())))?;
-                Some(tokio::spawn(edge::web::serve(listener, state, web_stop.clone())))
+                let http_budget =
+                    edge::conn::Budget::new("http", budget.http, budget.per_peer, api.metrics.connections("http"));
+                let limits = parts.connections.clone();
+                Some(tokio::spawn(edge::web::serve(
+                    listener,
+                    state,
+                    http_budget,
+                    limits,
+                    web_stop.clone(),
+                )))
             }
             None => None,
         };
@@ -421,12 +451,17 @@ impl Server {
         let mut builder = tonic::transport::Server::builder();
         if let Some(files) = &parts.tls {
             builder = builder
-                .tls_config(files.server_config())
+                // A TLS handshake is bounded like an HTTP/2 preface.
+                .tls_config(files.server_config().timeout(parts.connections.header_timeout()))
                 .map_err(|e| ApiError::InvalidArgument(format!("TLS: {e}")))?;
         }
         // Outermost first: a caller is authenticated before its message size is looked at.
+        let conns = &parts.connections;
         let serving = builder
             .http2_keepalive_interval(Some(KEEPALIVE))
+            .http2_keepalive_timeout(Some(KEEPALIVE_TIMEOUT))
+            .max_concurrent_streams(conns.max_streams_per_connection)
+            .http2_max_header_list_size(limits::MAX_HEADER_LIST_BYTES)
             .layer(RpcMetricsLayer(api.metrics.clone()))
             .layer(AuthLayer::new(app.auth.clone()))
             .layer(MessageSizeLayer::new(app.limits.clone()))
@@ -440,7 +475,10 @@ impl Server {
             .add_service(v1::readouts_server::ReadoutsServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::analysis_server::AnalysisServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::recordings_server::RecordingsServer::new(api.clone()).max_decoding_message_size(max))
-            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown.cancelled());
+            .serve_with_incoming_shutdown(
+                edge::conn::grpc_incoming(listener, grpc_budget, conns),
+                shutdown.cancelled(),
+            );
         tokio::pin!(serving);
         let drain_deadline = async {
             shutdown.cancelled().await;

@@ -100,6 +100,121 @@ pub const MAX_QUEUED_JOBS: usize = 64;
 /// caller; each holds a task and a bounded buffer.
 pub const MAX_STREAMS_PER_CALLER: usize = 64;
 
+// ---- connection budgets (both listeners) ------------------------------------------------
+// A connection costs a file descriptor and its buffers before any request is read, so the
+// request limits above cannot bound it: these do, per listener and per peer address.
+
+/// Open connections of the gRPC listener (each an fd and ~100 kB of HTTP/2 buffers; a lab
+/// has tens of clients). The fd budget may lower it ([`ConnectionLimits::budget`]).
+pub const MAX_GRPC_CONNECTIONS: usize = 4096;
+/// Open connections of the dashboard listener (a browser opens up to 6 per origin: ~170
+/// viewers). The fd budget may lower it.
+pub const MAX_HTTP_CONNECTIONS: usize = 1024;
+/// Open connections of one peer address on each listener: a browser holds up to 6, a
+/// client process 1-2; a lab behind one NAT address may need more (raise it there).
+pub const MAX_CONNECTIONS_PER_PEER: usize = 128;
+/// A connection's request head (HTTP/1.1) or first bytes (the HTTP/2 preface, a TLS
+/// ClientHello) must arrive within this, s; also how long an idle dashboard connection is
+/// kept (hyper times both alike; browsers and Node close theirs sooner). A slowloris (a byte
+/// every few seconds) is cut after it; hyper's own default, nginx's is 60 s.
+pub const HEADER_TIMEOUT_S: f64 = 30.0;
+/// Concurrent HTTP/2 streams of one gRPC connection (each a task; a client's open streams
+/// are also bounded per caller by [`MAX_STREAMS_PER_CALLER`]).
+pub const MAX_STREAMS_PER_CONNECTION: u32 = 256;
+/// Bytes of request headers of one gRPC call (HTTP/2 header list): a key is 50 bytes, so
+/// this admits any honest call and lets an oversized `authorization` reach the auth layer,
+/// which refuses that one call (UNAUTHENTICATED) instead of hyper's 431 or GOAWAY.
+pub const MAX_HEADER_LIST_BYTES: u32 = 256 << 10;
+/// File descriptors kept out of the connection budget for everything else the process
+/// opens: recordings, the state store, zenoh's sockets, logs (at most a quarter of the limit).
+pub const RESERVED_FDS: u64 = 256;
+
+/// The connection budgets of one server; [`ConnectionLimits::default`] is the constants above.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConnectionLimits {
+    /// [`MAX_GRPC_CONNECTIONS`].
+    pub max_grpc_connections: usize,
+    /// [`MAX_HTTP_CONNECTIONS`].
+    pub max_http_connections: usize,
+    /// [`MAX_CONNECTIONS_PER_PEER`].
+    pub max_connections_per_peer: usize,
+    /// [`HEADER_TIMEOUT_S`].
+    pub header_timeout_s: f64,
+    /// [`MAX_STREAMS_PER_CONNECTION`].
+    pub max_streams_per_connection: u32,
+}
+
+impl Default for ConnectionLimits {
+    fn default() -> Self {
+        Self {
+            max_grpc_connections: MAX_GRPC_CONNECTIONS,
+            max_http_connections: MAX_HTTP_CONNECTIONS,
+            max_connections_per_peer: MAX_CONNECTIONS_PER_PEER,
+            header_timeout_s: HEADER_TIMEOUT_S,
+            max_streams_per_connection: MAX_STREAMS_PER_CONNECTION,
+        }
+    }
+}
+
+/// What the listeners may hold at once, after the process's file-descriptor limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConnectionBudget {
+    /// Open connections of the gRPC listener.
+    pub grpc: usize,
+    /// Open connections of the dashboard listener.
+    pub http: usize,
+    /// Open connections of one peer address, on each listener.
+    pub per_peer: usize,
+    /// The fd limit the budget was made for.
+    pub fd_limit: u64,
+}
+
+impl ConnectionLimits {
+    /// Checks the limits themselves.
+    pub fn check(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("max_grpc_connections", self.max_grpc_connections as u64),
+            ("max_http_connections", self.max_http_connections as u64),
+            ("max_connections_per_peer", self.max_connections_per_peer as u64),
+            ("max_streams_per_connection", u64::from(self.max_streams_per_connection)),
+        ] {
+            if v == 0 {
+                return Err(format!("limit {name} must be at least 1"));
+            }
+        }
+        let t = self.header_timeout_s;
+        if !(t.is_finite() && (0.1..=3600.0).contains(&t)) {
+            return Err(format!(
+                "limit header_timeout_s must be between 0.1 and 3600 s, got {t}"
+            ));
+        }
+        Ok(())
+    }
+
+    /// The header timeout as a duration.
+    pub fn header_timeout(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.header_timeout_s)
+    }
+
+    /// The budget under a limit of `fd_limit` open files: [`RESERVED_FDS`] (at most a quarter
+    /// of the limit) stay for the rest of the process; of the remainder, the dashboard gets at
+    /// most a third and gRPC at most the other two thirds, so neither listener can take the
+    /// descriptors the other needs, and both together cannot take the process's own.
+    pub fn budget(&self, fd_limit: u64) -> ConnectionBudget {
+        let reserve = RESERVED_FDS.min(fd_limit / 4);
+        let free = fd_limit.saturating_sub(reserve);
+        let share = |part: u64| usize::try_from(part).unwrap_or(usize::MAX).max(1);
+        let http = self.max_http_connections.min(share(free / 3));
+        let grpc = self.max_grpc_connections.min(share(free - free / 3));
+        ConnectionBudget {
+            grpc,
+            http,
+            per_peer: self.max_connections_per_peer,
+            fd_limit,
+        }
+    }
+}
+
 /// The limits of one server; [`Limits::default`] is the constants above.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Limits {
@@ -344,5 +459,38 @@ mod tests {
         }
         .check()
         .is_err());
+    }
+
+    #[test]
+    fn the_fd_budget_keeps_a_reserve_and_never_lets_one_listener_take_the_other_s_share() {
+        let l = ConnectionLimits::default();
+        l.check().unwrap();
+        // The systemd default soft limit: 256 reserved, 256 for HTTP, 512 for gRPC.
+        let b = l.budget(1024);
+        assert_eq!((b.grpc, b.http, b.per_peer), (512, 256, MAX_CONNECTIONS_PER_PEER));
+        assert!(b.grpc + b.http + 256 <= 1024);
+        // A large limit: the configured maxima.
+        let b = l.budget(1 << 20);
+        assert_eq!((b.grpc, b.http), (MAX_GRPC_CONNECTIONS, MAX_HTTP_CONNECTIONS));
+        // A tiny one: a quarter reserved, still at least one each.
+        let b = l.budget(8);
+        assert_eq!((b.grpc, b.http), (4, 2));
+        assert_eq!(l.budget(0).grpc, 1);
+        for bad in [0.0, f64::NAN, 1e9] {
+            let e = ConnectionLimits {
+                header_timeout_s: bad,
+                ..l.clone()
+            }
+            .check()
+            .unwrap_err();
+            assert!(e.contains("header_timeout_s"), "{e}");
+        }
+        let e = ConnectionLimits {
+            max_connections_per_peer: 0,
+            ..l
+        }
+        .check()
+        .unwrap_err();
+        assert!(e.contains("max_connections_per_peer"), "{e}");
     }
 }

@@ -197,6 +197,104 @@ impl PerCaller {
     }
 }
 
+/// Failed authentications one peer address may make in a burst (then [`AUTH_FAILURES_PER_S`]).
+pub const AUTH_FAILURE_BURST: f64 = 10.0;
+/// Failed authentications per second a peer address is allowed after its burst: a person
+/// mistyping a key is never held up; a key scan is held to 3,600 tries an hour.
+pub const AUTH_FAILURES_PER_S: f64 = 1.0;
+/// How often the throttled attempts of one peer are written as one aggregate line.
+pub const THROTTLE_REPORT_INTERVAL: Duration = Duration::from_secs(10);
+
+#[derive(Debug, Clone, Copy)]
+struct FailureBucket {
+    tokens: f64,
+    at: Instant,
+    /// Throttled attempts not yet reported, and when the last report went out.
+    unreported: u64,
+    reported: Option<Instant>,
+}
+
+/// Failed authentications per peer address (dashboard logins, gRPC calls with a bad key):
+/// a token bucket of failures. While a peer's bucket is empty its credentials are not even
+/// checked; its attempts are counted and reported as one aggregate per interval instead
+/// of one audit row each.
+#[derive(Debug)]
+pub struct FailureThrottle {
+    peers: Mutex<HashMap<String, FailureBucket>>,
+}
+
+impl Default for FailureThrottle {
+    fn default() -> Self {
+        Self {
+            peers: Mutex::new(HashMap::new()),
+        }
+    }
+}
+
+impl FailureThrottle {
+    fn refill(b: &mut FailureBucket, now: Instant) {
+        let dt = now.saturating_duration_since(b.at).as_secs_f64();
+        b.tokens = (b.tokens + dt * AUTH_FAILURES_PER_S).min(AUTH_FAILURE_BURST);
+        b.at = now;
+    }
+
+    /// Whether `peer` may present a credential at `now`; `Err(wait)` while it must wait.
+    pub fn admit(&self, peer: &str, now: Instant) -> Result<(), Duration> {
+        let mut peers = self.peers.lock().unwrap_or_else(PoisonError::into_inner);
+        let Some(b) = peers.get_mut(peer) else {
+            return Ok(());
+        };
+        Self::refill(b, now);
+        if b.tokens >= 1.0 {
+            Ok(())
+        } else {
+            Err(Duration::from_secs_f64((1.0 - b.tokens) / AUTH_FAILURES_PER_S))
+        }
+    }
+
+    /// A failed authentication of `peer` at `now`.
+    pub fn failed(&self, peer: &str, now: Instant) {
+        let mut peers = self.peers.lock().unwrap_or_else(PoisonError::into_inner);
+        if peers.len() >= MAX_TRACKED_CALLERS && !peers.contains_key(peer) {
+            peers.retain(|_, b| {
+                Self::refill(b, now);
+                b.tokens < AUTH_FAILURE_BURST || b.unreported > 0
+            });
+        }
+        let b = peers.entry(peer.to_string()).or_insert(FailureBucket {
+            tokens: AUTH_FAILURE_BURST,
+            at: now,
+            unreported: 0,
+            reported: None,
+        });
+        Self::refill(b, now);
+        b.tokens = (b.tokens - 1.0).max(0.0);
+    }
+
+    /// Counts a throttled attempt of `peer`; `Some(count)` of those not yet reported when a
+    /// report is due (the first at once, then at most one per [`THROTTLE_REPORT_INTERVAL`]).
+    pub fn throttled(&self, peer: &str, now: Instant) -> Option<u64> {
+        let mut peers = self.peers.lock().unwrap_or_else(PoisonError::into_inner);
+        let b = peers.get_mut(peer)?;
+        b.unreported += 1;
+        let due = b
+            .reported
+            .is_none_or(|at| now.saturating_duration_since(at) >= THROTTLE_REPORT_INTERVAL);
+        due.then(|| {
+            b.reported = Some(now);
+            std::mem::take(&mut b.unreported)
+        })
+    }
+
+    /// What a throttled peer is told.
+    pub fn message(wait: Duration) -> String {
+        format!(
+            "too many failed authentications from your address ({AUTH_FAILURE_BURST} in a burst, then {AUTH_FAILURES_PER_S} per second): retry in {:.1} s with a valid key",
+            wait.as_secs_f64().max(0.1)
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,5 +330,30 @@ mod tests {
         drop(a);
         assert!(p.take("x", "open streams").is_ok());
         assert_eq!(p.held("y"), 0);
+    }
+
+    #[test]
+    fn failed_authentications_are_throttled_per_peer_and_reported_in_aggregate() {
+        let t = FailureThrottle::default();
+        let t0 = Instant::now();
+        for _ in 0..10 {
+            assert!(t.admit("10.0.0.1", t0).is_ok());
+            t.failed("10.0.0.1", t0);
+        }
+        let wait = t.admit("10.0.0.1", t0).unwrap_err();
+        assert!(
+            wait > Duration::from_millis(900) && wait <= Duration::from_secs(1),
+            "{wait:?}"
+        );
+        // Another peer is not held up.
+        assert!(t.admit("10.0.0.2", t0).is_ok());
+        // The first throttled attempt is reported, the next ones only after the interval.
+        assert_eq!(t.throttled("10.0.0.1", t0), Some(1));
+        assert_eq!(t.throttled("10.0.0.1", t0), None);
+        assert_eq!(t.throttled("10.0.0.1", t0 + Duration::from_millis(10)), None);
+        assert_eq!(t.throttled("10.0.0.1", t0 + THROTTLE_REPORT_INTERVAL), Some(3));
+        // A second later, one more try.
+        assert!(t.admit("10.0.0.1", t0 + Duration::from_secs(1)).is_ok());
+        assert!(FailureThrottle::message(wait).contains("retry in"));
     }
 }

@@ -40,12 +40,18 @@ pub const READOUT_FORMAT: &str = "pamrc.readout.v1";
 
 /// The readout of a `PutReadout` document for a session on `sensors`, validated.
 pub fn readout_from_json(json: &str, sensors: &[String]) -> ApiResult<Readout> {
-    readout_for_rigs(json, sensors, &[])
+    readout_for_rigs(json, sensors, &[], None)
 }
 
 /// The readout of a `PutReadout` document for a session on `sensors` whose rigs use
-/// `rig_sensors` each (empty: every rig the session's `sensors`), validated.
-pub fn readout_for_rigs(json: &str, sensors: &[String], rig_sensors: &[Vec<String>]) -> ApiResult<Readout> {
+/// `rig_sensors` each (empty: every rig the session's `sensors`) and take `subsamples` (L)
+/// samples per step (none: not checked), validated.
+pub fn readout_for_rigs(
+    json: &str,
+    sensors: &[String],
+    rig_sensors: &[Vec<String>],
+    subsamples: Option<usize>,
+) -> ApiResult<Readout> {
     let doc: ReadoutDoc = serde_json::from_str(json).map_err(|e| {
         ApiError::InvalidArgument(format!(
             "the readout document is not valid JSON of {READOUT_FORMAT}: {e}"
@@ -69,6 +75,12 @@ pub fn readout_for_rigs(json: &str, sensors: &[String], rig_sensors: &[Vec<Strin
             "the readout was trained on per-rig sensors {} but the session's rigs use {:?}",
             clip(&format!("{:?}", doc.rig_sensors)),
             rig_sensors
+        )));
+    }
+    if let Some(l) = subsamples.filter(|l| *l != doc.subsamples) {
+        return Err(ApiError::InvalidArgument(format!(
+            "the readout was trained with L = {} subsamples per step but the session's rigs take L = {l}: train it on a session like this one",
+            doc.subsamples
         )));
     }
     let ro = Readout::from_weights(doc.readout.dim, doc.readout.weights.clone(), doc.readout.bias.clone())?;
@@ -95,7 +107,8 @@ pub fn document_json(info: &v1::SessionInfo, subsamples: usize, readout: &Readou
     serde_json::to_string_pretty(&doc).map_err(|e| ApiError::Internal(format!("writing the readout document: {e}")))
 }
 
-/// The readout of a `PutReadout` document for session `info`, validated against it.
-pub fn readout_for_session(json: &str, info: &v1::SessionInfo) -> ApiResult<Readout> {
-    readout_for_rigs(json, &info.sensors, &rig_sensors_of(info))
+/// The readout of a `PutReadout` document for session `info`, whose rigs take `subsamples`
+/// (L) samples per step, validated against it.
+pub fn readout_for_session(json: &str, info: &v1::SessionInfo, subsamples: usize) -> ApiResult<Readout> {
+    readout_for_rigs(json, &info.sensors, &rig_sensors_of(info), Some(subsamples))
 }

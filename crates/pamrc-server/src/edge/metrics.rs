@@ -65,6 +65,8 @@ pub struct Metrics {
     rpc_seconds: Family<Labels, Histogram>,
     stream_skipped: Family<Labels, Counter>,
     open_streams: Family<Labels, Gauge>,
+    connections_open: Family<Labels, Gauge>,
+    connections_refused: Family<Labels, Counter>,
 }
 
 fn rpc_histogram() -> Histogram {
@@ -102,6 +104,18 @@ impl Metrics {
             stream_skipped.clone(),
         );
         registry.register("open_streams", "Streams open now, by stream kind", open_streams.clone());
+        let connections_open = Family::<Labels, Gauge>::default();
+        let connections_refused = Family::<Labels, Counter>::default();
+        registry.register(
+            "connections_open",
+            "Connections open now, by listener (grpc, http)",
+            connections_open.clone(),
+        );
+        registry.register(
+            "connections_refused",
+            "Connections closed at accept because the listener or the peer address held its budget, by listener",
+            connections_refused.clone(),
+        );
         for kind in STREAM_KINDS {
             let labels = vec![("stream", kind.to_string())];
             let _ = stream_skipped.get_or_create(&labels);
@@ -119,7 +133,18 @@ impl Metrics {
             rpc_seconds,
             stream_skipped,
             open_streams,
+            connections_open,
+            connections_refused,
         })
+    }
+
+    /// The open-connections gauge and refusals counter of `listener` (`grpc`, `http`).
+    pub fn connections(&self, listener: &str) -> (Gauge, Counter) {
+        let labels = vec![("listener", listener.to_string())];
+        (
+            self.connections_open.get_or_create(&labels).clone(),
+            self.connections_refused.get_or_create(&labels).clone(),
+        )
     }
 
     /// The text exposition of every metric.

@@ -6,6 +6,8 @@
 //!   controls.
 //! - [`metrics`]: `/metrics` and the tower layer counting RPCs.
 //! - [`tls`]: the gRPC listener's TLS.
+//! - [`conn`]: the connection budgets of both listeners (per listener within the fd limit,
+//!   per peer, first bytes within the header timeout) and the fd limit itself.
 //!
 //! **Architecture invariant:** the edges only wire: a request is validated and converted,
 //! then a use case of [`crate::domain::App`] (or a read of a hub) answers it, and its
@@ -13,6 +15,7 @@
 //! HTTP answer by `web::api::web_error`, both from the error's one code. Nothing imports
 //! the edge but the composition in `lib.rs`.
 
+pub mod conn;
 pub mod grpc;
 pub mod metrics;
 pub mod tls;

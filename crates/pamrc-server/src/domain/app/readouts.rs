@@ -40,7 +40,8 @@ impl App {
     pub async fn put_readout(&self, acting: &Acting, id: &str, json: String) -> ApiResult<v1::ReadoutDocument> {
         self.check_owner(id, &acting.name)?;
         let info = self.sessions.info(id)?;
-        let ro = readouts::readout_for_session(&json, &info)?;
+        let subsamples = self.sessions.rig_infos(id)?.first().map_or(0, |i| i.subsamples);
+        let ro = readouts::readout_for_session(&json, &info, subsamples)?;
         self.sessions.put_readout(id, &acting.name, ro.clone()).await?;
         Ok(v1::ReadoutDocument {
             json,

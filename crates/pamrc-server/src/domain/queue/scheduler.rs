@@ -587,6 +587,14 @@ impl<H: Host> Scheduler<H> {
             .index(id)
             .filter(|i| self.active[*i].row.state == ItemState::Queued)
         else {
+            // One code per condition, as Get and Cancel: an unknown item is NOT_FOUND.
+            let known = self.index(id).is_some() || self.handle.store.call(move |s| s.queue_get(id)).await?.is_some();
+            if !known {
+                return Err(ApiError::NotFound(format!(
+                    "no queue item {} (Queue.List lists them)",
+                    item_name(id)
+                )));
+            }
             return Err(ApiError::FailedPrecondition(format!(
                 "{} is not queued: only queued items can be moved (Queue.List shows their states)",
                 item_name(id)

@@ -293,10 +293,17 @@ impl SessionHub {
             }
         }
         let infos: Vec<RigInfo> = rigs.iter().map(|r| r.info().clone()).collect();
+        // No sensors named: the rigs' own (those of the first rig that every rig has), so
+        // that a rig without, say, a resistance sensor runs with what it has.
+        let sensors = if req.sensors.is_empty() {
+            request::common_sensors(&infos)
+        } else {
+            req.sensors.clone()
+        };
         let engine = Engine::new(
             &infos,
             EngineConfig {
-                sensors: req.sensors.clone(),
+                sensors: sensors.clone(),
                 clamp_mpa: req.clamp_mpa,
                 lambda: req.lambda.clone(),
                 per_rig: req.per_rig.clone(),
@@ -323,7 +330,7 @@ impl SessionHub {
             let settings = serde_json::json!({
                 "owner": client,
                 "rigs": infos,
-                "sensors": req.sensors,
+                "sensors": sensors,
                 "clamp_mpa": req.clamp_mpa,
                 "rig_settings": (0..infos.len()).map(|k| serde_json::json!({
                     "rig": req.rig_ids[k],

@@ -9,9 +9,6 @@ use pamrc_core::session::RigSettings;
 use pamrc_proto::v1;
 use pamrc_rig::RigReset;
 
-/// The default sensors of a session: all four of the twin.
-pub const DEFAULT_SENSORS: [&str; 4] = ["pressure", "length", "load", "resistance"];
-
 /// A validated session request.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SessionRequest {
@@ -78,6 +75,20 @@ fn per_rig_settings(r: &v1::CreateSessionRequest) -> ApiResult<Vec<RigSettings>>
     Ok(per_rig)
 }
 
+/// The sensors of a session that names none: those of the first rig that every rig of
+/// the session has, in the first rig's order (for the paper's rigs: pressure, length, load, resistance).
+pub fn common_sensors(infos: &[pamrc_core::rig::RigInfo]) -> Vec<String> {
+    let Some(first) = infos.first() else {
+        return Vec::new();
+    };
+    first
+        .sensors
+        .iter()
+        .map(|s| s.name.clone())
+        .filter(|name| infos.iter().all(|i| i.sensors.iter().any(|s| &s.name == name)))
+        .collect()
+}
+
 impl SessionRequest {
     /// Validates a proto request.
     pub fn from_proto(r: &v1::CreateSessionRequest) -> ApiResult<Self> {
@@ -86,11 +97,8 @@ impl SessionRequest {
                 "rig_ids is empty: name at least one rig (Rigs.ListRigs)".into(),
             ));
         }
-        let sensors: Vec<String> = if r.sensors.is_empty() {
-            DEFAULT_SENSORS.iter().map(|s| s.to_string()).collect()
-        } else {
-            r.sensors.clone()
-        };
+        // Empty: the rigs' own sensors, settled when the rigs are known (`common_sensors`).
+        let sensors: Vec<String> = r.sensors.clone();
         let clamp_mpa = clamp_range(r.clamp_min_mpa, r.clamp_max_mpa, PAPER_CLAMP_MPA, "")?;
         // 0 (the proto default) keeps the rig's τ and load; anything else follows the
         // reset rule of `Rigs.ResetRig` (whether or not the rigs are reset).

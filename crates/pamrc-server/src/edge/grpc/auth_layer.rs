@@ -26,6 +26,7 @@ use super::rules::{self, Rule};
 use crate::base::clock::{unix_now_ms, unix_now_s};
 use crate::base::error::ApiError;
 use crate::base::model::{AuthMode, Principal};
+use crate::base::quota::FailureThrottle;
 use crate::domain::auth::{how_to_get_a_key, Auth, ROLE_HELD_HEADER, ROLE_NEEDED_HEADER};
 use crate::state::store::audit::AuditEntry;
 
@@ -63,12 +64,16 @@ impl AuditNote {
 #[derive(Clone, Debug)]
 pub struct AuthLayer {
     auth: Arc<Auth>,
+    failures: Arc<FailureThrottle>,
 }
 
 impl AuthLayer {
     /// A layer checking calls with `auth`.
     pub fn new(auth: Arc<Auth>) -> Self {
-        Self { auth }
+        Self {
+            auth,
+            failures: Arc::default(),
+        }
     }
 }
 
@@ -79,6 +84,7 @@ impl<S> Layer<S> for AuthLayer {
         AuthService {
             inner,
             auth: self.auth.clone(),
+            failures: self.failures.clone(),
         }
     }
 }
@@ -88,6 +94,21 @@ impl<S> Layer<S> for AuthLayer {
 pub struct AuthService<S> {
     inner: S,
     auth: Arc<Auth>,
+    /// Failed authentications per peer address.
+    failures: Arc<FailureThrottle>,
+}
+
+/// The peer address of a call (plaintext or TLS), as a string for the throttle.
+fn peer_of<B>(req: &http::Request<B>) -> String {
+    use tonic::transport::server::{TcpConnectInfo, TlsConnectInfo};
+    let ext = req.extensions();
+    ext.get::<TcpConnectInfo>()
+        .and_then(TcpConnectInfo::remote_addr)
+        .or_else(|| {
+            ext.get::<TlsConnectInfo<TcpConnectInfo>>()
+                .and_then(|c| c.get_ref().remote_addr())
+        })
+        .map_or_else(|| "unknown".to_string(), |a| a.ip().to_string())
 }
 
 type BoxFuture<T> = Pin<Box<dyn Future<Output = T> + Send + 'static>>;
@@ -114,6 +135,12 @@ pub fn role_denied(rule: &Rule, p: &Principal) -> Status {
     )
 }
 
+/// Longest `authorization` value looked at, bytes (`Bearer ` and a key are ~60). The
+/// HTTP/2 header list itself may be much larger ([`crate::limits::MAX_HEADER_LIST_BYTES`]),
+/// so that an oversized credential is this call's UNAUTHENTICATED, not the connection's
+/// GOAWAY.
+pub const MAX_CREDENTIAL_BYTES: usize = 1024;
+
 /// The caller of a call with `headers`: in keys mode the principal of its
 /// `authorization: Bearer <key>` (UNAUTHENTICATED without one, or with another form), else
 /// the local caller its `x-pamrc-client` names.
@@ -125,6 +152,14 @@ pub fn authenticate(auth: &Auth, headers: &HeaderMap) -> Result<Arc<Principal>, 
     let Some(value) = headers.get(AUTHORIZATION) else {
         return Err(auth.missing_key());
     };
+    // Refused before it is parsed, compared or logged: an honest key is ~50 bytes.
+    if value.len() > MAX_CREDENTIAL_BYTES {
+        return Err(ApiError::Unauthenticated(format!(
+            "the authorization metadata is {} bytes, more than any pamrc key ({MAX_CREDENTIAL_BYTES}): {}",
+            value.len(),
+            how_to_get_a_key()
+        )));
+    }
     let text = value.to_str().map_err(|_| {
         ApiError::Unauthenticated(format!(
             "the authorization metadata is not ASCII text: {}",
@@ -189,9 +224,38 @@ where
         let auth = self.auth.clone();
         let rule = rules::rule(&path);
         let mutates = rule.is_some_and(|r| r.mutates);
+        // A peer with too many failed authentications: refused before its key is looked
+        // at, and audited as one aggregate row per interval, not a row per call.
+        let (peer, now) = (peer_of(&req), std::time::Instant::now());
+        if auth.mode() == AuthMode::Keys {
+            if let Err(wait) = self.failures.admit(&peer, now) {
+                let report = self.failures.throttled(&peer, now);
+                return Box::pin(async move {
+                    let status = Status::unauthenticated(FailureThrottle::message(wait));
+                    if let Some(n) = report {
+                        tracing::warn!(%peer, throttled = n, "{n} call(s) of {peer} refused unchecked after too many failed authentications");
+                        auth.store()
+                            .audit(AuditEntry {
+                                time_unix_ms: unix_now_ms(),
+                                principal: "-".into(),
+                                key_id: None,
+                                method: path,
+                                targets: vec![format!("{n} throttled call(s) from {peer}")],
+                                code: Code::Unauthenticated as i32,
+                            })
+                            .await;
+                    }
+                    Ok(status.into_http::<tonic::body::Body>().map(|_| AuthBody::empty()))
+                });
+            }
+        }
         let principal = match admit(&auth, &path, rule, req.headers()) {
             Ok(p) => p,
             Err(status) => {
+                // A wrong credential counts; a missing one is no guess.
+                if status.code() == Code::Unauthenticated && req.headers().contains_key(AUTHORIZATION) {
+                    self.failures.failed(&peer, now);
+                }
                 return Box::pin(async move {
                     if mutates {
                         let p = authenticate(&auth, req.headers()).ok();

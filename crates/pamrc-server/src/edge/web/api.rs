@@ -84,6 +84,14 @@ impl WebError {
         &self.message
     }
 
+    /// 429 (too many failed logins from the peer's address).
+    pub fn too_many(message: String) -> Self {
+        Self {
+            status: StatusCode::TOO_MANY_REQUESTS,
+            message,
+        }
+    }
+
     /// 503 (a limit of the dashboard).
     pub fn busy(message: String) -> Self {
         Self {

@@ -30,6 +30,9 @@ pub const SEND_BUFFER_BYTES: usize = 64 * 1024;
 pub const MAX_LIVE_CLIENTS: usize = 256;
 /// Comment lines keep idle streams open through proxies.
 pub const KEEP_ALIVE: Duration = Duration::from_secs(15);
+/// Bytes of one request head (request line and headers; hyper's buffer): a dashboard
+/// request has well under 4 kB; a session cookie is 64 bytes.
+pub const MAX_REQUEST_HEAD_BYTES: usize = 64 * 1024;
 /// How long open requests may run after the shutdown signal (live streams end at once).
 pub const HTTP_DRAIN: Duration = Duration::from_secs(2);
 /// How long joining a live stream may wait to hand a new client its history and snapshot.

@@ -28,6 +28,7 @@ use axum::Extension;
 use tokio::sync::{broadcast, mpsc, OwnedSemaphorePermit};
 use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::StreamExt;
+use tokio_util::sync::CancellationToken;
 
 use super::api::{overview_of, session_dto, web_error, WebError};
 use super::dto::{self, DiagramUpdate};
@@ -113,8 +114,14 @@ fn permit(state: &WebState) -> Result<OwnedSemaphorePermit, WebError> {
     })
 }
 
-fn sse(rx: mpsc::Receiver<Event>) -> Response {
-    let stream = ReceiverStream::new(rx).map(Ok::<_, Infallible>);
+/// The response of a live stream: the events of `rx`, until `ended` (the server stops, the
+/// viewer's key is revoked or expires). The response itself ends on `ended`, whatever the
+/// task that feeds `rx` is waiting on, so a revoked viewer's stream closes at once.
+fn sse(rx: mpsc::Receiver<Event>, ended: CancellationToken) -> Response {
+    let stream = futures::StreamExt::take_until(
+        ReceiverStream::new(rx).map(Ok::<_, Infallible>),
+        ended.cancelled_owned(),
+    );
     Sse::new(stream)
         .keep_alive(KeepAlive::new().interval(KEEP_ALIVE))
         .into_response()
@@ -227,6 +234,7 @@ pub async fn session(
     let st = state.clone();
     // Ends with the server, and with the viewer's key (revoked, expired).
     let ended = viewer.ended(&state);
+    let ended_response = ended.clone();
     tokio::spawn(async move {
         // The key watcher of `ended` goes with the stream.
         let _held = (permit, guard, ended.clone().drop_guard());
@@ -310,7 +318,7 @@ pub async fn session(
             }
         }
     });
-    Ok(sse(rx))
+    Ok(sse(rx, ended_response))
 }
 
 /// `GET /api/rigs/{id}/events`: the rig's samples (decimated) and status.
@@ -331,6 +339,7 @@ pub async fn rig(
     let st = state.clone();
     // Ends with the server, and with the viewer's key (revoked, expired).
     let ended = viewer.ended(&state);
+    let ended_response = ended.clone();
     tokio::spawn(async move {
         // The key watcher of `ended` goes with the stream.
         let _held = (permit, guard, ended.clone().drop_guard());
@@ -372,7 +381,7 @@ pub async fn rig(
             }
         }
     });
-    Ok(sse(rx))
+    Ok(sse(rx, ended_response))
 }
 
 /// The info is re-sent on the ticker while a rate is shown (steps/s moves without a change).
@@ -403,6 +412,7 @@ pub async fn overview(
     let st = state.clone();
     // Ends with the server, and with the viewer's key (revoked, expired).
     let ended = viewer.ended(&state);
+    let ended_response = ended.clone();
     tokio::spawn(async move {
         // The key watcher of `ended` goes with the stream.
         let _held = (permit, guard, ended.clone().drop_guard());
@@ -440,7 +450,7 @@ pub async fn overview(
             }
         }
     });
-    Ok(sse(rx))
+    Ok(sse(rx, ended_response))
 }
 
 #[cfg(test)]

@@ -17,14 +17,15 @@
 //! request's extensions, so handlers never read a cookie.
 
 use std::collections::HashMap;
+use std::net::SocketAddr;
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
-use axum::extract::{Request, State};
+use axum::extract::{ConnectInfo, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
-use axum::Json;
+use axum::{Extension, Json};
 use ring::rand::{SecureRandom, SystemRandom};
 use serde::Deserialize;
 use tokio_util::sync::CancellationToken;
@@ -34,6 +35,7 @@ use super::limits::{LOGIN_TTL, MAX_LOGINS};
 use super::WebState;
 use crate::base::clock::{unix_now_ms, unix_now_s};
 use crate::base::model::{AuthMode, Principal, Role, Via};
+use crate::base::quota::FailureThrottle;
 use crate::domain::auth::keys::base62;
 use crate::state::store::audit::AuditEntry;
 
@@ -259,6 +261,7 @@ pub async fn audit(state: &WebState, who: Option<&Principal>, action: &str, targ
         StatusCode::NOT_FOUND => tonic::Code::NotFound,
         StatusCode::CONFLICT => tonic::Code::FailedPrecondition,
         StatusCode::SERVICE_UNAVAILABLE => tonic::Code::Unavailable,
+        StatusCode::TOO_MANY_REQUESTS => tonic::Code::ResourceExhausted,
         _ => tonic::Code::Internal,
     };
     state
@@ -327,10 +330,37 @@ fn set_cookie(value: &str, max_age_s: u64) -> Result<HeaderValue, WebError> {
 
 /// `POST /api/login` with `{"api_key": "pamrc_..."}`: a session cookie for the key's
 /// principal.
-pub async fn login(State(state): State<Arc<WebState>>, headers: HeaderMap, body: axum::body::Bytes) -> Response {
+///
+/// Failed logins are throttled per peer address ([`FailureThrottle`]): past the burst, a
+/// peer's attempts get 429 without their key being looked at, and are audited as one
+/// aggregate row per interval, not one row each.
+pub async fn login(
+    State(state): State<Arc<WebState>>,
+    peer: Option<Extension<ConnectInfo<SocketAddr>>>,
+    headers: HeaderMap,
+    body: axum::body::Bytes,
+) -> Response {
+    let peer = peer.map_or_else(|| "unknown".to_string(), |Extension(ConnectInfo(a))| a.ip().to_string());
+    let now = Instant::now();
+    if let Err(wait) = state.login_failures.admit(&peer, now) {
+        if let Some(n) = state.login_failures.throttled(&peer, now) {
+            tracing::warn!(%peer, throttled = n, "dashboard: {n} login attempt(s) of {peer} refused unchecked after too many failed logins");
+            let note = vec![format!("{n} throttled login attempt(s) from {peer}")];
+            audit(&state, None, "Login", note, StatusCode::TOO_MANY_REQUESTS).await;
+        }
+        let mut r = WebError::too_many(FailureThrottle::message(wait)).into_response();
+        let secs = wait.as_secs().max(1).to_string();
+        if let Ok(v) = HeaderValue::from_str(&secs) {
+            r.headers_mut().insert(header::RETRY_AFTER, v);
+        }
+        return r;
+    }
     match login_inner(&state, &headers, &body).await {
         Ok(r) => r,
         Err((who, e)) => {
+            if e.status() == StatusCode::UNAUTHORIZED {
+                state.login_failures.failed(&peer, now);
+            }
             audit(&state, who.as_deref(), "Login", Vec::new(), e.status()).await;
             e.into_response()
         }

@@ -36,7 +36,6 @@ pub mod limits;
 pub mod live;
 pub mod login;
 
-use std::future::IntoFuture;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Instant;
@@ -47,7 +46,9 @@ use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
 use tokio_util::sync::CancellationToken;
 
+use crate::base::limits::ConnectionLimits;
 use crate::domain::App;
+use crate::edge::conn::{self, Budget};
 use crate::edge::metrics::{Metrics, RateMeter};
 
 /// Everything a handler reaches, behind one `Arc`.
@@ -68,6 +69,8 @@ pub struct WebState {
     pub listen: controls::Listen,
     /// Logins of a server with API keys.
     pub logins: login::Logins,
+    /// Failed logins per peer address.
+    pub login_failures: crate::base::quota::FailureThrottle,
     /// Ends every live stream (server shutdown).
     pub stop: CancellationToken,
 }
@@ -84,6 +87,7 @@ impl WebState {
             started: Instant::now(),
             listen: controls::Listen::default(),
             logins: login::Logins::new()?,
+            login_failures: crate::base::quota::FailureThrottle::default(),
             stop: CancellationToken::new(),
         }))
     }
@@ -137,35 +141,70 @@ pub fn router(state: Arc<WebState>) -> Router {
 
 /// Serves the dashboard on `listener` until `shutdown` is cancelled; live streams end at
 /// once then, and open requests get [`limits::HTTP_DRAIN`] to finish.
-pub async fn serve(listener: TcpListener, state: Arc<WebState>, shutdown: CancellationToken) -> std::io::Result<()> {
+///
+/// Its own accept loop (not `axum::serve`): every connection takes a slot of `budget` (one
+/// over it gets a 503 that names the limit, and is closed), and its request heads must
+/// arrive within the header timeout of `conns` (hyper's timer: a slowloris, or an idle
+/// keep-alive connection, is closed after it).
+pub async fn serve(
+    listener: TcpListener,
+    state: Arc<WebState>,
+    budget: Arc<Budget>,
+    conns: ConnectionLimits,
+    shutdown: CancellationToken,
+) -> std::io::Result<()> {
     let local: SocketAddr = listener.local_addr()?;
     state.listen.set(local);
     let app = router(state.clone());
-    let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
+    let mut http = hyper::server::conn::http1::Builder::new();
+    http.timer(hyper_util::rt::TokioTimer::new())
+        .header_read_timeout(conns.header_timeout())
+        .max_buf_size(limits::MAX_REQUEST_HEAD_BYTES);
+    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
+    loop {
+        let (io, peer) = tokio::select! {
+            () = shutdown.cancelled() => break,
+            accepted = conn::accept(&listener, &budget, None, refuse) => accepted,
+        };
         // Small socket buffers: a client that stops reading fills them in well under a
         // second, so its stream notices and skips instead of piling up megabytes of stale
         // frames in the kernel.
-        let sock = socket2::SockRef::from(&*tcp);
-        if let Err(e) = sock.set_send_buffer_size(limits::SEND_BUFFER_BYTES) {
+        if let Err(e) = socket2::SockRef::from(io.tcp()).set_send_buffer_size(limits::SEND_BUFFER_BYTES) {
             tracing::debug!("dashboard: cannot set the send buffer: {e}");
         }
-        let _ = tcp.set_nodelay(true);
-    });
-    let stop = state.stop.clone();
-    let graceful = shutdown.clone();
-    let serving = axum::serve(listener, app).with_graceful_shutdown(async move {
-        graceful.cancelled().await;
-        stop.cancel();
-    });
-    let drain = async {
-        shutdown.cancelled().await;
-        tokio::time::sleep(limits::HTTP_DRAIN).await;
-    };
+        let app = app.clone();
+        let service = hyper::service::service_fn(move |mut req: hyper::Request<hyper::body::Incoming>| {
+            // The peer's address for the handlers (login throttling).
+            req.extensions_mut().insert(axum::extract::ConnectInfo(peer));
+            tower::ServiceExt::oneshot(app.clone(), req.map(axum::body::Body::new))
+        });
+        let connection = http.serve_connection(hyper_util::rt::TokioIo::new(io), service);
+        let connection = graceful.watch(connection);
+        tokio::spawn(async move {
+            if let Err(e) = connection.await {
+                tracing::debug!("dashboard connection of {peer}: {e}");
+            }
+        });
+    }
+    // Stop accepting (the listener goes), end the live streams, and let open requests finish.
+    drop(listener);
+    state.stop.cancel();
     tokio::select! {
-        r = serving.into_future() => r,
-        () = drain => {
+        () = graceful.shutdown() => {}
+        () = tokio::time::sleep(limits::HTTP_DRAIN) => {
             tracing::warn!("dashboard requests still open {:?} after the shutdown signal; closing them", limits::HTTP_DRAIN);
-            Ok(())
         }
     }
+    Ok(())
+}
+
+/// Answers a connection over the budget with a 503 that says which limit, then closes it;
+/// the write never waits (the socket's buffer takes it or the answer is dropped).
+fn refuse(tcp: tokio::net::TcpStream, why: conn::Refusal) {
+    let body = why.message("http");
+    let answer = format!(
+        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: text/plain; charset=utf-8\r\nretry-after: 5\r\nconnection: close\r\ncontent-length: {}\r\n\r\n{body}",
+        body.len()
+    );
+    let _ = tcp.try_write(answer.as_bytes());
 }
