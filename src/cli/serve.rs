@@ -211,7 +211,7 @@ pub struct LimitArgs {
     /// Message size of control calls, bytes.
     #[arg(long, default_value_t = lim::MAX_CONTROL_MESSAGE_BYTES)]
     max_control_message_bytes: usize,
-    /// Message size of Run/RunProtocol, bytes.
+    /// Message size of Run/RunProtocol and Queue.Submit, bytes.
     #[arg(long, default_value_t = lim::MAX_RUN_MESSAGE_BYTES)]
     max_run_message_bytes: usize,
     /// Message size of ComputeIpc (uploads), bytes.

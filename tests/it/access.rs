@@ -408,13 +408,38 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
         let rec = s.refresh().await.unwrap().recording_id;
         assert!(!rec.is_empty());
         assert!(b.recordings().await.unwrap().iter().all(|r| r.recording_id != rec));
-        denied("B describes", b.recording(&rec).await);
-        // Deleting it says nothing of its state (that A's session is writing it) to B.
-        let m = denied("B deletes A's live recording", b.delete_recording(&rec).await);
-        assert!(!m.contains("being written"), "ownership before state: {m}");
-        denied(
+        // To B it does not exist: every call on it gets what an unknown id gets, word for
+        // word (with the id), so neither its existence, nor its owner, nor its state (that
+        // A's session is writing it) leaks.
+        let last = if rec.ends_with('x') { 'y' } else { 'x' };
+        let unknown = format!("{}{last}", &rec[..rec.len() - 1]);
+        let same = |what: &str, theirs: pamrc_client::Result<()>, none: pamrc_client::Result<()>| {
+            let (t, n) = (theirs.unwrap_err(), none.unwrap_err());
+            assert_eq!(t.code(), Some(Code::NotFound), "{what}: {t}");
+            assert_eq!(
+                t.to_string().replace(&rec, "ID"),
+                n.to_string().replace(&unknown, "ID"),
+                "{what}"
+            );
+        };
+        same(
+            "B describes",
+            b.recording(&rec).await.map(|_| ()),
+            b.recording(&unknown).await.map(|_| ()),
+        );
+        same(
+            "B deletes A's live recording",
+            b.delete_recording(&rec).await,
+            b.delete_recording(&unknown).await,
+        );
+        same(
             "B shares A's recording",
-            b.set_recording_visibility(&rec, proto::Visibility::Lab).await,
+            b.set_recording_visibility(&rec, proto::Visibility::Lab)
+                .await
+                .map(|_| ()),
+            b.set_recording_visibility(&unknown, proto::Visibility::Lab)
+                .await
+                .map(|_| ()),
         );
         let info = a.set_recording_visibility(&rec, proto::Visibility::Lab).await.unwrap();
         assert_eq!(

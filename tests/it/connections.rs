@@ -7,7 +7,6 @@
 use std::str::FromStr;
 use std::time::Duration;
 
-use pamrc_client::SessionOptions;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tokio::time::timeout;
@@ -227,9 +226,9 @@ fn an_oversized_credential_is_this_call_s_unauthenticated_not_the_connection_s_e
                 status.message()
             );
         }
-        // The valid stream lives on: a lease of the rig reaches it.
+        // The valid stream lives on: a grant of the rig reaches it.
         let admin = keyed(&server, &admin_key, "root").await;
-        let _session = admin.create_session(SessionOptions::new(&["sim-0"])).await.unwrap();
+        admin.acquire("sim-0", 0).await.unwrap();
         let granted = timeout(ITEM, watch.message())
             .await
             .expect("an update within the hang guard");

@@ -251,6 +251,36 @@ fn owners_cancel_admins_move_and_cancel_running_items_observers_only_watch() {
             Code::PermissionDenied,
         )
         .await;
+        // (Before the watch below opens: its transitions are counted.)
+        // Checked at Submit, not hours later when the item runs: a sensor the rig lacks...
+        let mut colour = protocol(9, 100);
+        if let Some(s) = colour.session.as_mut() {
+            s.sensors = vec!["colour".into()];
+        }
+        let e = expect_code(
+            "a sensor the rig lacks",
+            a.queue().submit(colour, &["sim-0"], "").await,
+            Code::InvalidArgument,
+        )
+        .await;
+        assert!(e.contains("no sensor `colour`"), "{e}");
+        // ...while an ordinary protocol driving the rig with a recorded input sequence of
+        // 20,000 values (156 kB, beyond the 64 KB of control calls) is admitted.
+        let recorded: Vec<f64> = (0..20_000).map(|i| 0.3 + 0.1 * (f64::from(i) * 0.05).sin()).collect();
+        let long = proto::Protocol {
+            session: Some(SessionOptions::new(&[]).request),
+            phases: vec![pamrc_client::phase::washout(
+                pamrc_client::signal::sequence(recorded),
+                20_000,
+            )],
+            label: "recorded".into(),
+            description: String::new(),
+        };
+        let queued = a.queue().submit(long, &["sim-0"], "recorded").await.unwrap();
+        a.queue()
+            .cancel(&queued.item.item_id, "only its admission was tested")
+            .await
+            .unwrap();
         let mut watch = observer.queue().watch(0).await.unwrap();
         let a1 = a.queue().submit(protocol(1, 100), &["sim-0"], "a1").await.unwrap();
         let a2 = a.queue().submit(protocol(2, 100), &["sim-0"], "a2").await.unwrap();
@@ -259,7 +289,11 @@ fn owners_cancel_admins_move_and_cancel_running_items_observers_only_watch() {
         let b2 = b.queue().submit(protocol(4, 200_000), &["sim-0"], "b2").await.unwrap();
         assert_eq!((a1.position, a2.position, b1.position, b2.position), (1, 2, 3, 4));
         // The observer lists and watches but cannot submit.
-        let listed = observer.queue().list(proto::ListQueueRequest::default()).await.unwrap();
+        let queued_only = proto::ListQueueRequest {
+            states: vec![proto::QueueItemState::Queued as i32],
+            ..Default::default()
+        };
+        let listed = observer.queue().list(queued_only).await.unwrap();
         assert_eq!(listed.items.len(), 4);
         let e = expect_code(
             "an observer submits",

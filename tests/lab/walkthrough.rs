@@ -12,7 +12,9 @@
 //! filesystem (`/etc/pamrc`, `/var/lib/pamrc`, `/usr/local/bin`, `/etc/systemd/system`,
 //! `/opt/pamrc`, `/tmp`): the test never writes the machine's /etc, /var, /usr or /opt
 //! (every command is checked for an unmapped system path before it runs, and the real paths
-//! are compared before and after the walk).
+//! are compared before and after the walk). The doc's `pamrc` service user exists only
+//! inside the hosts (passwd and group lines that `ip netns exec` binds over the machine's),
+//! so its ownerships, `runuser -u pamrc` and the units' `User=` work as written.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -125,8 +127,8 @@ const PLACES: &[(&str, usize, Place, &str)] = &[
     (
         "6.",
         2,
-        Place::Not("\"By hand, the same agent is\": the command line of the unit of the block before, which is not run either (no hardware)"),
-        "",
+        Place::Not("the command line of the unit of the block before, which is not run either (no hardware)"),
+        "\"By hand, the same agent is\"",
     ),
     ("7.", 0, Place::On(&["dashboard"]), "a user's machine: the dashboard host"),
 ];
@@ -329,9 +331,9 @@ const SUBSTITUTIONS: &[Sub] = &[
     },
     Sub {
         on: None,
-        when: When::Starts("pamrc keys add "),
+        when: When::Has("pamrc keys add "),
         then: Then::Key,
-        why: "runs as written; the key it prints is kept for step 7 (\"hand it to alice\")",
+        why: "runs as written (as the pamrc user, by runuser); the key it prints is kept for step 7 (\"hand it to alice\")",
     },
     Sub {
         on: None,
@@ -837,7 +839,12 @@ impl<'a> Walk<'a> {
         };
         eprintln!("walkthrough [{at}] $ {raw}");
         if text != raw.trim() {
-            eprintln!("  as: {text}");
+            // The key stays out of the log.
+            let shown = match &self.key {
+                Some(k) => text.replace(k.as_str(), "pamrc_(step 4's key)"),
+                None => text.clone(),
+            };
+            eprintln!("  as: {shown}");
         }
         match action {
             Some((Then::Skip, why)) => eprintln!("  not run: {why}"),
@@ -1003,13 +1010,6 @@ impl<'a> Walk<'a> {
         assert!(!exec.contains('$'), "{file}: a variable the unit does not set: {exec}");
         let (exec, _) = self.rewrite(host, &exec);
         let exec = self.mapped(host, &exec);
-        eprintln!(
-            "  unit {file}: in {dir}, {} {exec}",
-            env.iter()
-                .map(|(k, v)| format!("{k}={v}"))
-                .collect::<Vec<_>>()
-                .join(" ")
-        );
         let mut argv: Vec<String> = Vec::new();
         if let Some(user) = values("User").pop() {
             let group = values("Group").pop().unwrap_or_else(|| user.clone());
@@ -1025,6 +1025,14 @@ impl<'a> Walk<'a> {
             );
         }
         argv.extend(exec.split_whitespace().map(String::from));
+        eprintln!(
+            "  unit {file}: in {dir}, {} {}",
+            env.iter()
+                .map(|(k, v)| format!("{k}={v}"))
+                .collect::<Vec<_>>()
+                .join(" "),
+            argv.join(" ")
+        );
         let args: Vec<&str> = argv[1..].iter().map(String::as_str).collect();
         let mut cmd = self.lab.command(host, &argv[0], &args);
         cmd.env_clear().envs(&env).current_dir(&dir);
@@ -1168,6 +1176,7 @@ fn the_deploy_readme_lab_walkthrough_is_green() {
     setup::assert_same_results(&remote, &local);
     // The dashboard connected with the same environment and drew its frames.
     let drew = walk.output_of("examples/dashboard.py");
+    eprintln!("walkthrough: the dashboard: {drew:?}");
     assert!(
         drew.iter().any(|l| l.starts_with("drew 3 frames")),
         "the dashboard's output: {drew:?}"

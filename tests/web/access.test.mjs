@@ -12,6 +12,9 @@ import { join } from 'node:path';
 
 import { HERE, startServer, driveAs, pamrc, browsers, until, sleep } from './lib.mjs';
 
+// The hang guard of a wait that must end (never a figure: those are printed).
+const GUARD_MS = 60_000;
+
 const OUT = process.env.PAMRC_WEB_OUT || join(HERE, 'out');
 
 let server;
@@ -167,21 +170,43 @@ test('a dashboard with keys: login, observer without controls, forged requests r
   assert.match(audit, /pamrc\.dashboard\/Login/);
   assert.match(audit, /PERMISSION_DENIED|PermissionDenied|\b7\b/);
 
-  // A revoked key's login ends: its requests get 401 and its live stream ends.
-  const stream = await fetch(`${server.http}/api/overview/events`, { headers: { cookie: oscar.header, accept: 'text/event-stream' } });
-  assert.equal(stream.status, 200);
-  const reader = stream.body.getReader();
-  await reader.read();
+  // A revoked key's login ends: its requests get 401 and every live stream of it ends
+  // (overview, a session's, a rig's), whatever each was waiting on.
+  const readers = [];
+  for (const path of ['/api/overview/events', `/api/sessions/${olgas}/events`, '/api/rigs/sim-1/events']) {
+    const stream = await fetch(`${server.http}${path}`, { headers: { cookie: oscar.header, accept: 'text/event-stream' } });
+    assert.equal(stream.status, 200, path);
+    const reader = stream.body.getReader();
+    await reader.read();
+    readers.push([path, reader]);
+  }
   pamrc('keys', 'revoke', 'oscar', '--data-dir', data);
   const t0 = Date.now();
-  const ended = await Promise.race([
-    (async () => { for (;;) { const { done } = await reader.read(); if (done) return true; } })(),
-    sleep(5_000).then(() => false),
-  ]);
-  assert.ok(ended, "the revoked observer's live stream ended");
-  console.log(`revoked observer's stream ended after ${Date.now() - t0} ms`);
+  for (const [path, reader] of readers) {
+    const ended = await Promise.race([
+      (async () => { for (;;) { const { done } = await reader.read(); if (done) return true; } })(),
+      sleep(GUARD_MS).then(() => false),
+    ]);
+    assert.ok(ended, `the revoked observer's live stream ${path} ended`);
+    console.log(`revoked observer's stream ${path} ended after ${Date.now() - t0} ms`);
+  }
   const after = await api('/api/overview', { cookie: oscar.header });
   assert.equal(after.status, 401);
   assert.match((await after.json()).error, /revoked/);
+  // Failed logins are throttled per address: past the burst a try gets 429 with
+  // Retry-After and its key is not even looked at (a valid one neither), and the audit log
+  // gets one aggregate row for the throttled tries, not one row each. (Last in this test:
+  // every login here comes from 127.0.0.1.)
+  let throttled = null;
+  for (let i = 0; i < 40 && !throttled; i++) {
+    const r = await api('/api/login', { method: 'POST', body: { api_key: `pamrc_AAAAAAAA_wrong${i}` } });
+    if (r.status === 429) throttled = r;
+    else assert.equal(r.status, 401, `failed login ${i}`);
+  }
+  assert.ok(throttled, 'failed logins from one address are throttled');
+  assert.ok(Number(throttled.headers.get('retry-after')) >= 1, 'Retry-After');
+  assert.match((await throttled.json()).error, /too many failed authentications/);
+  assert.equal((await api('/api/login', { method: 'POST', body: { api_key: keys.olga } })).status, 429, 'a throttled address waits, even with a valid key');
+  assert.match(pamrc('audit', '--data-dir', data), /throttled login attempt/);
   for (const u of [oscar, olga, ada]) await u.ctx.close();
 });

@@ -104,8 +104,13 @@ def test_another_operators_session_is_theirs_an_admin_takes_over_and_results_sta
             assert e.value.needed_role == "" and "lab-a" in str(e.value)
         rec = s.refresh().recording_id
         assert rec not in [r.recording_id for r in b.recordings()]
-        with pytest.raises(pamrc.PermissionDenied):
+        # To B it does not exist: the same answer as an unknown id (no existence leak).
+        with pytest.raises(pamrc.NotFound) as e:
             b.recording(rec).info()
+        unknown = rec[:-1] + ("y" if rec.endswith("x") else "x")
+        with pytest.raises(pamrc.NotFound) as e_unknown:
+            b.recording(unknown).info()
+        assert str(e.value).replace(rec, "ID") == str(e_unknown.value).replace(unknown, "ID")
         info = s.recording().set_visibility("lab")
         assert (info.owner, info.visibility, info.path) == ("lab-a", pamrc.Visibility.LAB, "")
         assert b.recording(rec).info().owner == "lab-a"

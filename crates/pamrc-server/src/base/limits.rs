@@ -72,7 +72,8 @@ pub const MAX_STATE_DIM: usize = 512;
 pub const MAX_SESSIONS: usize = 256;
 /// Message size of control calls (everything that carries no data), bytes.
 pub const MAX_CONTROL_MESSAGE_BYTES: usize = 64 << 10;
-/// Message size of Run/RunProtocol (explicit sequences: up to MAX_SIGNAL_VALUES doubles).
+/// Message size of Run/RunProtocol and Queue.Submit (explicit sequences: up to
+/// MAX_SIGNAL_VALUES doubles).
 pub const MAX_RUN_MESSAGE_BYTES: usize = 40 << 20;
 /// Message size of ComputeIpc (uploaded states and input: up to MAX_UPLOAD_VALUES doubles
 /// each).
@@ -365,7 +366,11 @@ impl Limits {
     /// The message size limit of gRPC method `path` (`/pamrc.v1.Service/Method`), bytes.
     pub fn message_bytes(&self, path: &str) -> usize {
         match path {
-            "/pamrc.v1.Sessions/Run" | "/pamrc.v1.Sessions/RunProtocol" => self.max_run_message_bytes,
+            // A queued protocol carries what RunProtocol does (explicit sequences as long as
+            // the step limits allow); its cost is bounded by the same admission.
+            "/pamrc.v1.Sessions/Run" | "/pamrc.v1.Sessions/RunProtocol" | "/pamrc.v1.Queue/Submit" => {
+                self.max_run_message_bytes
+            }
             "/pamrc.v1.Analysis/ComputeIpc" => self.max_upload_message_bytes,
             "/pamrc.v1.Readouts/PutReadout" => self.max_readout_message_bytes,
             _ => self.max_control_message_bytes,

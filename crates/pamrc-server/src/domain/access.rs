@@ -95,14 +95,16 @@ impl Access {
             .remove(session);
     }
 
-    /// Checks that `p` may read recording `info`; fills in its visibility.
+    /// Checks that `p` may read recording `info`; fills in its visibility. A recording `p`
+    /// may not see is answered as one that does not exist (the same code and message): its
+    /// existence, owner and state are not `p`'s to learn.
     pub fn check_recording(&self, p: &Principal, info: &mut v1::RecordingInfo) -> ApiResult<()> {
         let v = self.recording(&info.recording_id);
         info.visibility = v.to_proto() as i32;
         if may_see(p, &info.owner, v) {
             Ok(())
         } else {
-            Err(private_to(&format!("recording {}", info.recording_id), &info.owner, p))
+            Err(crate::state::recording::not_found(&info.recording_id))
         }
     }
 }

@@ -79,8 +79,8 @@ impl App {
         id: &str,
         v: Visibility,
     ) -> ApiResult<v1::RecordingInfo> {
-        let (store, rid) = (self.recordings.clone(), id.to_string());
-        let mut info = blocking(move || store.describe(&rid)).await?;
+        // Of a recording `p` may not see, nothing is said but what an unknown id gets.
+        let mut info = self.readable_recording(p, id).await?;
         let mine = info.owner == p.name() || (info.owner.is_empty() && p.sees_everything());
         if !mine && !p.overrides_owners() {
             return Err(ApiError::PermissionDenied(format!(
@@ -96,7 +96,7 @@ impl App {
 
     /// Deletes finished recording `id` of `p` (an admin's key may delete anyone's). Who may
     /// is settled before anything else is said: of a recording `p` may not see, nothing
-    /// (whether it is being written, whether it is finished) is told but that it is private.
+    /// (whether it exists, whether it is being written) is told: it is answered as an unknown id.
     pub async fn delete_recording(&self, p: &Principal, id: &str) -> ApiResult<()> {
         let info = self.readable_recording(p, id).await?;
         let mine = info.owner == p.name() || (info.owner.is_empty() && p.sees_everything());

@@ -274,6 +274,37 @@ impl SessionHub {
         }
     }
 
+    /// The engine a session of `req` on rigs `infos` gets, and its sensors: what a session
+    /// checks of its settings against its rigs (sensors each rig has, clamp within their
+    /// limits, the state dimension), also what `Queue.Submit` checks before an item waits.
+    pub fn engine_for(&self, req: &SessionRequest, infos: &[RigInfo]) -> ApiResult<(Engine, Vec<String>)> {
+        // No sensors named: the rigs' own (those of the first rig that every rig has), so
+        // that a rig without, say, a resistance sensor runs with what it has.
+        let sensors = if req.sensors.is_empty() {
+            request::common_sensors(infos)
+        } else {
+            req.sensors.clone()
+        };
+        let engine = Engine::new(
+            infos,
+            EngineConfig {
+                sensors: sensors.clone(),
+                clamp_mpa: req.clamp_mpa,
+                lambda: req.lambda.clone(),
+                per_rig: req.per_rig.clone(),
+            },
+        )?;
+        if engine.dim() > self.limits.max_state_dim {
+            return Err(over(
+                "state dimension (sensors x L x rigs)",
+                engine.dim(),
+                "max_state_dim",
+                self.limits.max_state_dim,
+            ));
+        }
+        Ok((engine, sensors))
+    }
+
     fn start(
         &self,
         client: &str,
@@ -293,30 +324,7 @@ impl SessionHub {
             }
         }
         let infos: Vec<RigInfo> = rigs.iter().map(|r| r.info().clone()).collect();
-        // No sensors named: the rigs' own (those of the first rig that every rig has), so
-        // that a rig without, say, a resistance sensor runs with what it has.
-        let sensors = if req.sensors.is_empty() {
-            request::common_sensors(&infos)
-        } else {
-            req.sensors.clone()
-        };
-        let engine = Engine::new(
-            &infos,
-            EngineConfig {
-                sensors: sensors.clone(),
-                clamp_mpa: req.clamp_mpa,
-                lambda: req.lambda.clone(),
-                per_rig: req.per_rig.clone(),
-            },
-        )?;
-        if engine.dim() > self.limits.max_state_dim {
-            return Err(over(
-                "state dimension (sensors x L x rigs)",
-                engine.dim(),
-                "max_state_dim",
-                self.limits.max_state_dim,
-            ));
-        }
+        let (engine, sensors) = self.engine_for(req, &infos)?;
         let recorder = if req.record {
             let layout = Layout {
                 rigs: req.rig_ids.clone(),

@@ -65,7 +65,10 @@ impl Api {
             .collect::<ApiResult<Vec<_>>>()?;
         settings.rig_ids = rigs.clone();
         settings.record = true;
-        SessionRequest::from_proto(&settings)?;
+        let request = SessionRequest::from_proto(&settings)?;
+        // Everything the session would refuse when the item runs, refused now: sensors the
+        // rigs do not have, a clamp beyond their limits, a state dimension over the limit.
+        self.app.sessions.engine_for(&request, &infos)?;
         Visibility::from_proto(settings.visibility)?;
         if protocol.phases.is_empty() {
             return Err(ApiError::InvalidArgument(

@@ -108,8 +108,7 @@ impl RecordingStore {
 
     pub(super) fn manifest(&self, id: &str) -> ApiResult<Manifest> {
         let p = self.path(id)?.join("manifest.json");
-        let text = fs::read_to_string(&p)
-            .map_err(|_| ApiError::NotFound(format!("no recording `{id}`; Recordings.ListRecordings lists them")))?;
+        let text = fs::read_to_string(&p).map_err(|_| not_found(id))?;
         serde_json::from_str(&text).map_err(|e| io(&p, e))
     }
 
@@ -356,4 +355,10 @@ impl RecordingStore {
         }
         Ok(deleted)
     }
+}
+
+/// The answer for a recording that does not exist, and the same for one the caller may not
+/// see (`domain::access`): the two cannot be told apart.
+pub fn not_found(id: &str) -> ApiError {
+    ApiError::NotFound(format!("no recording `{id}`; Recordings.ListRecordings lists them"))
 }
