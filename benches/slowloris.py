@@ -7,8 +7,8 @@ For each binary: `pamrc serve --sim 1 --http 127.0.0.1:0` under an open-file lim
 `--nofile` (soft and hard, the systemd default), then `--connections` TCP connections to
 the dashboard from one peer (127.0.0.1), each sending the start of a request head and then
 one header line every few seconds (a slowloris). While they are held, 200 gRPC health
-checks, each on a new connection (what fails when the descriptors are gone), with a 5 s
-deadline. Printed per binary: connections the server still holds after the flood (the
+checks, each on a new connection (what fails when the descriptors are gone), with a 2 s
+deadline (after 20 failures in a row the rest count as failed). Printed per binary: connections the server still holds after the flood (the
 others were closed by it), file descriptors of the process, health checks failed, and the
 health latency p50/p99. Loopback only; every wait bounded.
 
@@ -28,6 +28,10 @@ import time
 import grpc
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
+#: Deadline of one health check, s; after FAILS_IN_A_ROW failures in a row the rest count as
+#: failed (a server whose gRPC side is down would otherwise keep the run for minutes).
+HEALTH_DEADLINE_S = 2
+FAILS_IN_A_ROW = 20
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
@@ -58,7 +62,7 @@ def health_once(grpc_addr):
     try:
         with grpc.insecure_channel(grpc_addr, options=[("grpc.use_local_subchannel_pool", 1)]) as ch:
             stub = health_pb2_grpc.HealthStub(ch)
-            stub.Check(health_pb2.HealthCheckRequest(service=""), timeout=5)
+            stub.Check(health_pb2.HealthCheckRequest(service=""), timeout=HEALTH_DEADLINE_S)
         return time.perf_counter() - t0, True
     except grpc.RpcError:
         return time.perf_counter() - t0, False
@@ -104,13 +108,18 @@ def run(binary, connections, nofile):
             except OSError:
                 continue
         fds_flood = fds(p.pid)
-        lat, failed = [], 0
-        for _ in range(200):
+        lat, failed, in_a_row = [], 0, 0
+        for i in range(200):
+            if in_a_row >= FAILS_IN_A_ROW:
+                failed += 200 - i
+                break
             dt, ok = health_once(grpc_addr)
             if ok:
                 lat.append(dt)
+                in_a_row = 0
             else:
                 failed += 1
+                in_a_row += 1
         for s in socks:
             s.close()
         p.terminate()
