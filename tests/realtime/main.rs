@@ -210,10 +210,10 @@ async fn wait_online(client: &Client, ids: &[&str]) {
 /// publishes a step's samples until after the next boundary, and continued before that next
 /// step's samples are due. Then the session cannot have sent the command of that next step
 /// in time (it sends it on the samples the stall held back), so the rig takes it late; the
-/// session then commands it, late, and waits for its samples. A stall whose measured start
-/// and end (a loaded machine may wake the staller late) miss those windows proves nothing
-/// and is repeated. Each effective stall is a late step that the rig flags, the session
-/// counts and the observer sees. Whether the server is blamed for none of them (its own
+/// session then commands it, late, and waits for its samples. Stalls are repeated until the
+/// session has counted a late step (at most 30); the test's own estimate of which stalls met
+/// those windows is a figure, since a SIGSTOP takes effect some time after kill(2) returns.
+/// Every late step is one the rig flags, the session counts and the observer sees. Whether the server is blamed for none of them (its own
 /// latency for those steps is its usual fraction of a millisecond, far below half the 20 ms
 /// command window, unless the machine stalls the server too) is printed, a figure.
 #[test]
@@ -267,9 +267,14 @@ fn a_rig_host_that_stalls_makes_late_steps_that_are_flagged_and_counted() {
         // τ = 0.1 s and L = 5 (the defaults): boundaries on the wall clock's grid of 100 ms,
         // each step's samples published 80 ms after its boundary.
         let (tau_ns, publish_ns) = (100_000_000u64, 80_000_000u64);
-        let wanted = 3;
-        let (mut effective, mut tried) = (0u64, 0u64);
-        while effective < wanted && tried < 30 {
+        // Until the session has counted a late step (what the test is about), at most 30
+        // stalls. Whether a stall lands across a publish and the next boundary is estimated
+        // from the test's own clock (`effective`, reported); a SIGSTOP takes effect some
+        // time after kill(2) returns, on a busy machine later, so that estimate is a figure,
+        // never an assertion (one run in a loaded suite counted 2 late steps for 3
+        // "effective" stalls).
+        let (mut effective, mut tried, mut late_now) = (0u64, 0u64, 0u64);
+        while late_now == 0 && tried < 30 {
             tried += 1;
             // Aim the stop 30 ms after a boundary and the continue 140 ms after it.
             let phase = now_unix_ns() % tau_ns;
@@ -292,6 +297,7 @@ fn a_rig_host_that_stalls_makes_late_steps_that_are_flagged_and_counted() {
             }
             // Let the rig and the session settle into their rhythm again.
             tokio::time::sleep(Duration::from_millis(500)).await;
+            late_now = s.refresh().await.unwrap().control.map_or(0, |c| c.late_steps);
         }
         s.stop().await.unwrap();
         let info = s.refresh().await.unwrap();
@@ -306,11 +312,9 @@ fn a_rig_host_that_stalls_makes_late_steps_that_are_flagged_and_counted() {
             c.latency_max_s * 1e3,
             loadavg(),
         ));
-        assert!(effective > 0, "no stall of {tried} met its windows: the machine did not run the staller in time");
         assert!(
-            c.late_steps >= effective,
-            "each effective stall makes a late step the session counts: {} late for {effective} stalls",
-            c.late_steps
+            c.late_steps > 0,
+            "none of {tried} stalls of 110 ms across a publish made a late step the session counts"
         );
         assert!(c.late_steps_server <= c.late_steps);
         assert_eq!(first, 0, "the observer, subscribed before the run, starts at step 0");

@@ -307,20 +307,26 @@ pub fn grpc_incoming(
     })
 }
 
+/// The open-file limits (soft, hard) of the process, if they can be read.
+#[cfg(unix)]
+fn nofile() -> Option<libc::rlimit> {
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes one rlimit struct we own.
+    (unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } == 0).then_some(lim)
+}
+
 /// Raises the soft limit of open files to the hard limit; returns the soft limit now in
 /// force (what the connection budget is made for). Never fails: when the limit cannot be
 /// read it returns 1024 (the common default), and a refusal to raise leaves it as it was.
 pub fn raise_fd_limit() -> u64 {
     #[cfg(unix)]
     {
-        let mut lim = libc::rlimit {
-            rlim_cur: 0,
-            rlim_max: 0,
-        };
-        // SAFETY: getrlimit writes one rlimit struct we own.
-        if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
+        let Some(mut lim) = nofile() else {
             return 1024;
-        }
+        };
         if lim.rlim_cur < lim.rlim_max {
             let raised = libc::rlimit {
                 rlim_cur: lim.rlim_max,
@@ -350,15 +356,7 @@ pub fn raise_fd_limit() -> u64 {
 pub fn fd_limit() -> u64 {
     #[cfg(unix)]
     {
-        let mut lim = libc::rlimit {
-            rlim_cur: 0,
-            rlim_max: 0,
-        };
-        // SAFETY: getrlimit writes one rlimit struct we own.
-        if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
-            return 1024;
-        }
-        lim.rlim_cur
+        nofile().map_or(1024, |l| l.rlim_cur)
     }
     #[cfg(not(unix))]
     {
