@@ -345,6 +345,20 @@ async fn reflection_v1alpha(channel: &Channel) -> Vec<String> {
     }
 }
 
+/// The first message of `stream` that `wanted` accepts, within the hang guard.
+async fn first_where<T>(stream: &mut tonic::Streaming<T>, wanted: impl Fn(&T) -> bool) -> T {
+    tokio::time::timeout(ITEM, async {
+        loop {
+            let m = stream.next().await.expect("the stream is open").expect("a message");
+            if wanted(&m) {
+                return m;
+            }
+        }
+    })
+    .await
+    .expect("the message within the hang guard")
+}
+
 fn denied<T: std::fmt::Debug>(what: &str, r: pamrc_client::Result<T>) -> String {
     match r {
         Err(e) if e.code() == Some(Code::PermissionDenied) => e.to_string(),
@@ -461,16 +475,7 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
         let mut changes = admin.watch_sessions().await.unwrap();
         adm.stop_with_reason("rig maintenance").await.unwrap();
         // Watchers of the sessions are told who stopped it, not only that StopSession ran.
-        let stopped = tokio::time::timeout(ITEM, async {
-            loop {
-                let c = changes.next().await.unwrap().unwrap();
-                if c.kind == proto::SessionChangeKind::Stopped as i32 {
-                    return c;
-                }
-            }
-        })
-        .await
-        .expect("WatchSessions reports the stop");
+        let stopped = first_where(&mut changes, |c| c.kind == proto::SessionChangeKind::Stopped as i32).await;
         assert_eq!(
             stopped.detail, "stopped by admin `root` (the session is `lab-a`'s): rig maintenance",
             "{stopped:?}"
@@ -509,16 +514,7 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
 
         // ... and force-release A's grant; watchers are told who and why.
         admin.release_with_reason("sim-1", "A's script hung").await.unwrap();
-        let change = tokio::time::timeout(ITEM, async {
-            loop {
-                let c = watch.next().await.unwrap().unwrap();
-                if c.kind == proto::RigChangeKind::Released as i32 {
-                    return c;
-                }
-            }
-        })
-        .await
-        .unwrap();
+        let change = first_where(&mut watch, |c| c.kind == proto::RigChangeKind::Released as i32).await;
         assert!(
             change.reason.contains("admin `root`") && change.reason.contains("lab-a"),
             "{}",

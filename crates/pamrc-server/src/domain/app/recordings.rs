@@ -81,14 +81,7 @@ impl App {
     ) -> ApiResult<v1::RecordingInfo> {
         // Of a recording `p` may not see, nothing is said but what an unknown id gets.
         let mut info = self.readable_recording(p, id).await?;
-        let mine = info.owner == p.name() || (info.owner.is_empty() && p.sees_everything());
-        if !mine && !p.overrides_owners() {
-            return Err(ApiError::PermissionDenied(format!(
-                "recording {id} belongs to `{}`, not {}: only its owner (or an admin) shares it",
-                info.owner,
-                p.describe()
-            )));
-        }
+        check_owner(p, &info, "shares")?;
         self.access.set_recording(id, v, p.name()).await?;
         info.visibility = v.to_proto() as i32;
         Ok(info)
@@ -99,14 +92,7 @@ impl App {
     /// (whether it exists, whether it is being written) is told: it is answered as an unknown id.
     pub async fn delete_recording(&self, p: &Principal, id: &str) -> ApiResult<()> {
         let info = self.readable_recording(p, id).await?;
-        let mine = info.owner == p.name() || (info.owner.is_empty() && p.sees_everything());
-        if !mine && !p.overrides_owners() {
-            return Err(ApiError::PermissionDenied(format!(
-                "recording {id} belongs to `{}`, not {}: only its owner (or an admin) deletes it",
-                info.owner,
-                p.describe()
-            )));
-        }
+        check_owner(p, &info, "deletes")?;
         if self.sessions.records_into(id) {
             return Err(ApiError::FailedPrecondition(format!(
                 "recording {id} is being written by its session; delete the session first (Sessions.DeleteSession)"
@@ -120,4 +106,18 @@ impl App {
         );
         blocking(move || store.delete(&id, &client, admin)).await
     }
+}
+
+/// That `p` owns recording `info` (or is an admin): what sharing and deleting it need.
+fn check_owner(p: &Principal, info: &v1::RecordingInfo, verb: &str) -> ApiResult<()> {
+    let mine = info.owner == p.name() || (info.owner.is_empty() && p.sees_everything());
+    if mine || p.overrides_owners() {
+        return Ok(());
+    }
+    Err(ApiError::PermissionDenied(format!(
+        "recording {} belongs to `{}`, not {}: only its owner (or an admin) {verb} it",
+        info.recording_id,
+        info.owner,
+        p.describe()
+    )))
 }
