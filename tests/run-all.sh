@@ -87,40 +87,70 @@ step "build every target with clippy (warnings are errors)"
 cargo test --workspace --release --no-run
 cargo test --workspace --release --benches --no-run
 
+# ---- the client-side suites, beside the Rust tests ----------------------------------------
+# The Python suite and the dashboard's browser tests drive real server processes and mostly
+# wait on them, as most of nextest's tests do: they run in the background while nextest runs
+# (the build above made the `pamrc` binary they start), each writing its log to the target
+# directory, printed here when they end. None asserts a timing, so sharing the cores makes
+# the run shorter, never red.
+logs="${CARGO_TARGET_DIR:-$PWD/target}/run-all"
+mkdir -p "$logs"
+clients() {
+  local status=0
+  if [ -d clients/python ] && [ -f clients/python/pyproject.toml ]; then
+    echo "==> python client (clients/python: pytest)"
+    # pytest exit code 5 ("no tests collected") must fail the run.
+    (cd clients/python && python3 -m pytest -q) || status=1
+  fi
+  # ---- dashboard (issue 14): end-to-end in a real headless browser ------------------------
+  # Debian's Chromium, driven by playwright-core from npm (pinned in
+  # tests/web/package-lock.json; playwright's own browser download is not used), against a
+  # real `pamrc serve --sim 2 --http` whose sessions the Python client drives
+  # (tests/web/drive.py). Screenshots: tests/web/out/.
+  if [ -f tests/web/package.json ]; then
+    echo "==> dashboard in headless Chromium (tests/web)"
+    (cd tests/web && npm ci --no-audit --no-fund --silent && node --test --test-concurrency=1) || status=1
+  fi
+  return $status
+}
+if [ -f tests/web/package.json ] && [ ! -x /usr/bin/chromium ]; then
+  if [ "$(id -u)" = 0 ]; then
+    step "install chromium for the dashboard tests"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+  else
+    echo "the dashboard tests need Debian's chromium: apt-get install chromium" >&2
+    exit 1
+  fi
+fi
+step "python client and dashboard, in the background (log: $logs/clients.log)"
+# In a process group of its own (monitor mode while it starts), so that a run stopped early
+# (Ctrl-C, a failed step) takes the background suites and their servers with it.
+set -m
+clients >"$logs/clients.log" 2>&1 &
+clients_pid=$!
+set +m
+trap 'kill -- -$clients_pid 2>/dev/null || true' EXIT
+
 # ---- the Rust tests: cargo-nextest, each test a process of its own, several at once -----
 # tests/nextest.toml: how many at once, the longest first, a hang guard per test. The same
 # environment as the build above (the clippy wrapper included), so nothing is rebuilt. The
 # fuzz targets' committed corpora and regressions replay here too, as ordinary tests of
 # crates/pamrc-fuzz (the time-boxed libFuzzer runs are scripts/fuzz.sh, not part of this).
+rust=0
 step "cargo nextest run (release; unit, property, integration, lab, fuzz replay)"
-cargo nextest run --workspace --release --config-file tests/nextest.toml
+cargo nextest run --workspace --release --config-file tests/nextest.toml || rust=1
 # nextest does not run doctests: cargo's harness does (the client's examples compile).
 step "doctests"
-cargo test --workspace --release --doc
+cargo test --workspace --release --doc || rust=1
 
-if [ -d clients/python ] && [ -f clients/python/pyproject.toml ]; then
-  step "python client"
-  # pytest exit code 5 ("no tests collected") must fail the run.
-  (cd clients/python && python3 -m pytest -q)
+step "waiting for the python client and dashboard suites"
+client=0
+wait $clients_pid || client=1
+trap - EXIT
+cat "$logs/clients.log"
+if [ $rust != 0 ] || [ $client != 0 ]; then
+  step "FAILED:$([ $rust != 0 ] && echo ' the Rust tests (above the python log)')$([ $client != 0 ] && echo ' the python client or dashboard suite (its log above)')"
+  exit 1
 fi
-
-# ---- dashboard (issue 14): end-to-end in a real headless browser --------------------------
-# Debian's Chromium, driven by playwright-core from npm (pinned in tests/web/package-lock.json;
-# playwright's own browser download is not used), against a real `pamrc serve --sim 2 --http`
-# whose sessions the Python client drives (tests/web/drive.py). Screenshots: tests/web/out/.
-if [ -f tests/web/package.json ]; then
-  step "dashboard in headless Chromium (tests/web)"
-  if [ ! -x /usr/bin/chromium ]; then
-    if [ "$(id -u)" = 0 ]; then
-      apt-get update -qq
-      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
-    else
-      echo "the dashboard tests need Debian's chromium: apt-get install chromium" >&2
-      exit 1
-    fi
-  fi
-  (cd tests/web && npm ci --no-audit --no-fund --silent && node --test --test-concurrency=1)
-fi
-# ---- end of the dashboard block -------------------------------------------------------------
-
 step "all checks passed"

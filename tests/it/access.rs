@@ -533,6 +533,240 @@ fn operator_b_cannot_touch_operator_a_an_admin_can_and_a_is_told_who_took_over()
     });
 }
 
+/// Every method of the descriptors whose request has a top-level string field `field`:
+/// (path, server-streaming, the field's number).
+fn methods_with_string_field(field: &str) -> Vec<(String, bool, u32)> {
+    use prost_types::field_descriptor_proto::Type;
+    let set = prost_types::FileDescriptorSet::decode(pamrc_proto::FILE_DESCRIPTOR_SET).unwrap();
+    let message = |full: &str| {
+        set.file.iter().find_map(|f| {
+            f.message_type
+                .iter()
+                .find(|m| format!(".{}.{}", f.package(), m.name()) == full)
+        })
+    };
+    let mut out = Vec::new();
+    for f in &set.file {
+        for s in &f.service {
+            for m in &s.method {
+                let input = message(m.input_type()).unwrap_or_else(|| panic!("{} is in the set", m.input_type()));
+                if let Some(fd) = input
+                    .field
+                    .iter()
+                    .find(|fd| fd.name() == field && fd.r#type() == Type::String)
+                {
+                    out.push((
+                        format!("/{}.{}/{}", f.package(), s.name(), m.name()),
+                        m.server_streaming(),
+                        fd.number() as u32,
+                    ));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Calls `method` with a request whose only field `number` is the string `value`, with the
+/// key `key`; the status it ends with: a unary call's, a stream's first error (or OK when
+/// its first message arrives or it ends cleanly).
+async fn call_with_id(channel: &Channel, key: &str, method: &str, streaming: bool, number: u32, value: &str) -> Status {
+    let mut body = Vec::new();
+    prost::encoding::string::encode(number, &value.to_string(), &mut body);
+    let mut grpc = tonic::client::Grpc::new(channel.clone());
+    grpc.ready().await.unwrap();
+    let mut req = Request::new(body);
+    req.metadata_mut()
+        .insert("authorization", format!("Bearer {key}").parse().unwrap());
+    req.set_timeout(ITEM);
+    let path = PathAndQuery::from_str(method).unwrap();
+    if streaming {
+        match grpc.server_streaming(req, path, Raw).await {
+            Err(st) => st,
+            Ok(r) => match tokio::time::timeout(ITEM, r.into_inner().next()).await {
+                Err(_) => panic!("{method}: no first message or status in {ITEM:?}"),
+                Ok(Some(Err(st))) => st,
+                Ok(Some(Ok(_)) | None) => Status::ok(""),
+            },
+        }
+    } else {
+        grpc.unary(req, path, Raw).await.err().unwrap_or_else(|| Status::ok(""))
+    }
+}
+
+/// One HTTP/1.1 request to the dashboard at `addr`: the status and the body.
+fn http(addr: &str, method: &str, path: &str, headers: &[(&str, &str)], body: &str) -> (u16, String) {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).expect("the dashboard accepts");
+    s.set_read_timeout(Some(ITEM)).unwrap();
+    let mut req = format!(
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n",
+        body.len()
+    );
+    for (k, v) in headers {
+        req.push_str(&format!("{k}: {v}\r\n"));
+    }
+    req.push_str("\r\n");
+    req.push_str(body);
+    s.write_all(req.as_bytes()).unwrap();
+    let mut text = String::new();
+    s.read_to_string(&mut text).expect("the dashboard answers");
+    let status = text
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or_else(|| panic!("{text:?}"));
+    (status, text)
+}
+
+/// The dashboard's session cookie for `key` (`POST /api/login`).
+fn login_cookie(addr: &str, key: &str) -> String {
+    let (status, text) = http(
+        addr,
+        "POST",
+        "/api/login",
+        &[("Content-Type", "application/json")],
+        &format!(r#"{{"api_key": "{key}"}}"#),
+    );
+    assert_eq!(status, 200, "{text}");
+    let line = text
+        .lines()
+        .find(|l| l.to_ascii_lowercase().starts_with("set-cookie:"))
+        .unwrap_or_else(|| panic!("no cookie in {text}"));
+    line.split_once(':')
+        .unwrap()
+        .1
+        .trim()
+        .split(';')
+        .next()
+        .unwrap()
+        .to_string()
+}
+
+/// Issue 24 item 4: to a caller who may not see a recording, *every* gRPC method that takes
+/// a recording id (found in the descriptors, so a new one is walked too) and every dashboard
+/// route with one answers exactly as for an id that does not exist: the same code and the
+/// same words (with the id). A live recording (its session still writing it) and a
+/// finished one; operator B and an observer; the owner's own calls succeed, so the walk is
+/// not of a server that answers everyone NOT_FOUND.
+#[test]
+fn a_private_recording_is_answered_as_an_unknown_id_by_every_method_and_route() {
+    let dir = tempfile::tempdir().unwrap();
+    let (op_a, op_b, observer) = (
+        add_key(dir.path(), "lab-a", "operator", &[]),
+        add_key(dir.path(), "lab-b", "operator", &[]),
+        add_key(dir.path(), "watcher", "observer", &[]),
+    );
+    let server = ServerProcess::start(&[
+        "--sim",
+        "1",
+        "--data-dir",
+        dir.path().to_str().unwrap(),
+        "--http",
+        "127.0.0.1:0",
+    ]);
+    let web = server.dashboard().expect("the dashboard's address");
+    let methods = methods_with_string_field("recording_id");
+    let names: Vec<&str> = methods.iter().map(|(m, _, _)| m.rsplit('/').next().unwrap()).collect();
+    for expected in [
+        "DescribeRecording",
+        "ExportRecording",
+        "DeleteRecording",
+        "SetRecordingVisibility",
+        "Bifurcation",
+        "ComputeIpc",
+    ] {
+        assert!(names.contains(&expected), "{expected} takes a recording id: {names:?}");
+    }
+    rt().block_on(async {
+        let a = keyed(&server, &op_a, "lab-a").await;
+        // A finished recording (its session deleted) and a live one (its session idle, the
+        // recording still open).
+        let finished = {
+            let s = a
+                .create_session(SessionOptions::new(&["sim-0"]).record(true))
+                .await
+                .unwrap();
+            s.run(vec![phase::washout(signal::sine(0.2, 0.3, 1.2), 200)], true)
+                .await
+                .unwrap();
+            let id = s.refresh().await.unwrap().recording_id;
+            s.delete().await.unwrap();
+            id
+        };
+        let live = a
+            .create_session(SessionOptions::new(&["sim-0"]).record(true))
+            .await
+            .unwrap();
+        live.run(vec![phase::washout(signal::sine(0.2, 0.3, 1.2), 200)], true)
+            .await
+            .unwrap();
+        let live_id = live.refresh().await.unwrap().recording_id;
+        let channel = Channel::from_shared(server.url()).unwrap().connect().await.unwrap();
+        let mut walked = 0;
+        for rec in [&finished, &live_id] {
+            assert!(!rec.is_empty());
+            // The owner sees it (the walk below is not of a server that hides everything).
+            assert_eq!(a.recording(rec).await.unwrap().owner, "lab-a");
+            let unknown: String = rec.chars().map(|c| if c.is_ascii_digit() { '9' } else { c }).collect();
+            assert_ne!(&unknown, rec);
+            for (who, key) in [("operator B", &op_b), ("observer", &observer)] {
+                for (method, streaming, number) in &methods {
+                    let theirs = call_with_id(&channel, key, method, *streaming, *number, rec).await;
+                    let none = call_with_id(&channel, key, method, *streaming, *number, &unknown).await;
+                    let what = format!(
+                        "{method} as {who} on A's {rec}: {:?} {}",
+                        theirs.code(),
+                        theirs.message()
+                    );
+                    assert_ne!(theirs.code(), Code::Ok, "{what}");
+                    assert_eq!(
+                        theirs.code(),
+                        none.code(),
+                        "{what}; unknown id: {:?} {}",
+                        none.code(),
+                        none.message()
+                    );
+                    assert_eq!(
+                        theirs.message().replace(rec.as_str(), "ID"),
+                        none.message().replace(&unknown, "ID"),
+                        "{what}"
+                    );
+                    if who == "operator B" && rec == &finished {
+                        eprintln!(
+                            "  {method}: {:?} {}",
+                            theirs.code(),
+                            theirs.message().replace(rec.as_str(), "ID")
+                        );
+                    }
+                    walked += 1;
+                }
+                // The dashboard's routes of a recording.
+                let cookie = login_cookie(&web, key);
+                let listed = http(&web, "GET", "/api/recordings", &[("Cookie", &cookie)], "");
+                assert_eq!(listed.0, 200, "{}", listed.1);
+                assert!(
+                    !listed.1.contains(rec.as_str()),
+                    "{who} lists A's private {rec}: {}",
+                    listed.1
+                );
+                for route in ["/api/recordings/ID/bifurcation", "/recordings/ID/download"] {
+                    let get = |id: &str| {
+                        let (status, text) = http(&web, "GET", &route.replace("ID", id), &[("Cookie", &cookie)], "");
+                        let body = text.split_once("\r\n\r\n").map_or("", |(_, b)| b).replace(id, "ID");
+                        (status, body)
+                    };
+                    let (theirs, none) = (get(rec), get(&unknown));
+                    assert_eq!(theirs, none, "{route} as {who} on A's {rec}");
+                    assert_eq!(theirs.0, 404, "{route} as {who}: {}", theirs.1);
+                    walked += 1;
+                }
+            }
+        }
+        eprintln!("a private recording: {walked} calls and routes answered as an unknown id");
+    });
+}
+
 #[test]
 fn impersonation_through_any_header_gains_nothing() {
     let (_dir, keys, server) = keyed_server("1");

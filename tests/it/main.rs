@@ -6,6 +6,7 @@ mod access;
 mod calibrate;
 mod cli_errors;
 mod connections;
+mod dashboard;
 mod deploy;
 mod experiments;
 mod house;

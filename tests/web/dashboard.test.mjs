@@ -77,6 +77,19 @@ test('a protocol from the Python client shows on its session page, and the diagr
   // Five load windows complete: 100, 105, 110, 115, 120 N.
   await page.waitForFunction(() => window.__pamrc.diagram.windows.length >= 5, null, { timeout: 120_000 });
   const live = (await pageState(page)).diagram.windows.slice(0, 5);
+  // The Load panel follows the load per step: its axis spans the loads drawn (a 100 -> 125 N
+  // sweep), not 0 to 200 N, where 5 N steps drew as one flat line. Waits until it draws two
+  // loads (an axis of one load is 5 N tall), then reads the axis uPlot drew.
+  await page.waitForFunction(() => {
+    const r = document.getElementById('p-load').dataset.range;
+    if (!r) return false;
+    const [lo, hi] = r.split(',').map(Number);
+    return hi - lo >= 10;
+  }, null, { timeout: GUARD_MS });
+  const [lo, hi] = (await page.getAttribute('#p-load', 'data-range')).split(',').map(Number);
+  const held = await page.evaluate(() => window.__pamrc.loadsDrawn());
+  assert.ok(lo > 90 && hi < 140, `the load axis ${lo}..${hi} N spans the sweep's loads (the panel holds ${JSON.stringify(held)})`);
+  await page.locator('#p-load').screenshot({ path: join(OUT, 'session-load.png') });
   // The recording holds those windows within a second (the recorder's flush interval).
   const lastStep = live[4].first_step + live[4].steps;
   await until('the recording to hold the five windows', async () => {

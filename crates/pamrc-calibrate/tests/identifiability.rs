@@ -70,8 +70,8 @@ fn perturbed_parameters_are_recovered_within_five_percent_at_the_noise_floor() {
     assert_eq!(out.failed_evaluations, 0, "{:?}", out.first_failure);
     // What the run measured, for `cargo test -- --nocapture` and the note.
     eprintln!(
-        "identifiability: loss start {:.6} -> fitted {:.6}, floor {:.6}",
-        start.loss, out.best.loss, floor.loss
+        "identifiability: loss start {:.6} -> fitted {:.6}, floor {:.6} ({} evaluations)",
+        start.loss, out.best.loss, floor.loss, out.evaluations
     );
     for (name, _) in PERTURBED {
         let (got, want) = (out.params.get(name).expect("fitted"), truth.get(name).expect("set"));

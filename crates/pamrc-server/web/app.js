@@ -185,6 +185,13 @@ function makePlot(el, opts, data) {
   return p;
 }
 
+// A y range around the data (not from 0), padded by a tenth of its span and at least 2.5.
+function loadRange(u, lo, hi) {
+  if (lo === null || hi === null || !isFinite(lo) || !isFinite(hi)) return [0, 1];
+  const pad = Math.max((hi - lo) * 0.1, 2.5);
+  return [lo - pad, hi + pad];
+}
+
 function lineSeries(label, stroke, extra) {
   return { label, stroke, width: 1.5, points: { show: false }, spanGaps: false, ...extra };
 }
@@ -514,18 +521,27 @@ function renderSession(id) {
   );
   S.diagram = { windows: [], open: null, last: null, revision: 0 };
   const ring = new Ring(5, SESSION_POINTS);
+  // For tests: the range of the loads the Load panel holds.
+  S.loadsDrawn = () => {
+    const ys = ring.cols[4].filter((v) => v !== null && isFinite(v));
+    return { min: Math.min(...ys), max: Math.max(...ys), points: ys.length };
+  };
   const pSeries = makePlot(document.getElementById('p-series'), {
     height: 280,
     scales: { x: { time: false } },
     axes: [{ label: 'step n' }, { label: 'MPa' }],
     series: [{ label: 'n' }, lineSeries('u\u2099 (MPa)', COLORS.u), lineSeries('\u0177\u2099', COLORS.y), lineSeries('target', COLORS.target, { dash: [4, 3] })],
   }, [[], [], [], []]);
-  const pLoad = makePlot(document.getElementById('p-load'), {
+  // The load's own range (uPlot's default starts a positive axis at 0: a 100 -> 125 N sweep
+  // drew as a flat line), at least 5 N tall; the range drawn is on the element for tests.
+  const loadEl = document.getElementById('p-load');
+  const pLoad = makePlot(loadEl, {
     height: 140,
-    scales: { x: { time: false } },
+    scales: { x: { time: false }, y: { range: loadRange } },
     axes: [{ label: 'step n' }, { label: 'N' }],
-    series: [{ label: 'n' }, lineSeries('load (N)', COLORS.load)],
+    series: [{ label: 'n' }, lineSeries('load (N)', COLORS.load, { paths: uPlot.paths.stepped({ align: 1 }) })],
     legend: { show: false },
+    hooks: { setScale: [(u, key) => { if (key === 'y') loadEl.dataset.range = `${u.scales.y.min},${u.scales.y.max}`; }] },
   }, [[], []]);
   const pDiagram = makePlot(document.getElementById('p-diagram'), {
     height: 320,

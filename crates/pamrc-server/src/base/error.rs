@@ -11,6 +11,8 @@ use pamrc_core::session::SessionError;
 use pamrc_proto::ProtoError;
 use pamrc_rig::{NetError, RigError};
 
+use super::redact::scrub_paths;
+
 /// An API error; the message says what to fix.
 #[derive(Debug, Error, Clone, PartialEq)]
 #[non_exhaustive]
@@ -159,9 +161,11 @@ impl ApiError {
         }
     }
 
-    /// What it says, cut to [`MAX_STATUS_MESSAGE_BYTES`] at a character boundary.
+    /// What it says, as a client may see it: every absolute path cut to what a client may
+    /// see ([`scrub_paths`]: the OS's errors name the server's files), then cut to
+    /// [`MAX_STATUS_MESSAGE_BYTES`] at a character boundary. Both edges send only this.
     pub fn message(&self) -> String {
-        bounded(self.to_string())
+        bounded(scrub_paths(&self.to_string()))
     }
 }
 
@@ -251,6 +255,21 @@ pub type ApiResult<T> = Result<T, ApiError>;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn no_message_shows_a_server_path() {
+        // What "Too many open files" looked like on a recorded CreateSession (issue 24).
+        let e = ApiError::Internal(
+            "creating /srv/pamrc/data/recordings/s1-5/part-0.parquet: Too many open files (os error 24)".into(),
+        );
+        assert_eq!(
+            e.message(),
+            "creating recordings/s1-5/part-0.parquet: Too many open files (os error 24)"
+        );
+        // Rig ids with a slash (an arm's muscles) are not paths.
+        let e = ApiError::NotFound("no rig arm-1/flexor".into());
+        assert_eq!(e.message(), "no rig arm-1/flexor");
+    }
 
     #[test]
     fn long_messages_are_cut_at_a_char_boundary() {

@@ -7,7 +7,8 @@
 //! - [`model`]: the shared model types: [`Principal`], [`Role`], scopes, [`Visibility`],
 //!   [`ItemState`], session state names.
 //! - [`clock`]: the wall clock in the units stored and sent.
-//! - [`files`]: atomic, durable writes; messages without server paths.
+//! - [`files`]: atomic, durable writes of the data directory.
+//! - [`redact`]: messages without the server's paths.
 //! - [`ids`]: session ids unique across restarts.
 //!
 //! **Architecture invariant:** nothing here imports `state`, `domain` or `edge`
@@ -20,6 +21,7 @@ pub mod ids;
 pub mod limits;
 pub mod model;
 pub mod quota;
+pub mod redact;
 
 pub use error::ApiError;
 pub use model::{ItemState, Principal, Role, Visibility};

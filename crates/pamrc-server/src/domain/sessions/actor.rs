@@ -55,6 +55,8 @@ pub(super) struct Actor {
     pub(super) recorder: Option<Recorder>,
     pub(super) info: watch::Sender<v1::SessionInfo>,
     pub(super) steps: broadcast::Sender<Arc<v1::StepEvent>>,
+    /// The last steps, for a page opened later.
+    pub(super) recent: super::RecentSteps,
     pub(super) queue: VecDeque<QueuedPhase>,
     pub(super) runs: BTreeMap<u64, RunState>,
     pub(super) next_run: u64,
@@ -498,16 +500,32 @@ impl Actor {
                 ..
             })
         );
+        // Every step, for a page opened later: what its frames draw, nothing more.
+        let light = v1::StepEvent {
+            n: out.n,
+            phase: label.to_string(),
+            phase_kind: phase_kind_proto(kind) as i32,
+            closed: out.closed,
+            u_mpa: out.u_mpa.clone(),
+            y_hat: out.y_hat.clone(),
+            target: out.target.clone(),
+            load_n: out.load_n.clone(),
+            state: Vec::new(),
+            samples: Vec::new(),
+            skipped: 0,
+            server_time_unix_ns: crate::base::clock::unix_now_ns(),
+            decimated: 0,
+            replayed: false,
+        };
+        {
+            let mut recent = self.recent.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            if recent.len() == super::RECENT_STEPS {
+                recent.pop_front();
+            }
+            recent.push_back(Arc::new(light.clone()));
+        }
         if self.steps.receiver_count() > 0 || wants_protocol {
             let event = v1::StepEvent {
-                n: out.n,
-                phase: label.to_string(),
-                phase_kind: phase_kind_proto(kind) as i32,
-                closed: out.closed,
-                u_mpa: out.u_mpa.clone(),
-                y_hat: out.y_hat.clone(),
-                target: out.target.clone(),
-                load_n: out.load_n.clone(),
                 state: out.state.clone(),
                 samples: out
                     .samples
@@ -519,10 +537,7 @@ impl Actor {
                         m
                     })
                     .collect(),
-                skipped: 0,
-                server_time_unix_ns: crate::base::clock::unix_now_ns(),
-                decimated: 0,
-                replayed: false,
+                ..light
             };
             if let Some(RunState {
                 sink:

@@ -48,6 +48,12 @@ use pamrc_rig::{Rig, RigInfo, RigReset};
 
 /// Step events kept for observers that read slowly.
 pub const STEP_BUFFER: usize = 4096;
+/// Last steps of a session kept for a page that opens it later (an idle session's page
+/// shows where it stopped, issue 24): the steps without their reservoir state and sensor
+/// samples, about 200 bytes each, 0.4 MB per session at most.
+pub const RECENT_STEPS: usize = 2000;
+/// The last [`RECENT_STEPS`] steps of a session, oldest first (state and samples empty).
+pub(crate) type RecentSteps = Arc<Mutex<VecDeque<Arc<v1::StepEvent>>>>;
 /// Protocol events in flight to a RunProtocol client (steps beyond it are skipped).
 pub const PROTOCOL_BUFFER: usize = 65_536;
 /// Steps between progress events and session-info updates.
@@ -82,6 +88,7 @@ struct Handle {
     tx: Sender<Command>,
     info: watch::Receiver<v1::SessionInfo>,
     steps: broadcast::Sender<Arc<v1::StepEvent>>,
+    recent: RecentSteps,
     thread: Option<JoinHandle<()>>,
     live: Arc<Live>,
     /// Why the session failed for good (rig lost, storage full, ...); every stream of it
@@ -196,6 +203,7 @@ impl SessionHub {
             Ok((engine, recorder, infos)) => {
                 let (info_tx, info_rx) = watch::channel(v1::SessionInfo::default());
                 let (steps, _) = broadcast::channel(STEP_BUFFER);
+                let recent: RecentSteps = Arc::new(Mutex::new(VecDeque::with_capacity(RECENT_STEPS)));
                 let (tx, rx) = mpsc::channel();
                 let live = Arc::new(Live::default());
                 let (ended_tx, ended) = watch::channel(None);
@@ -212,6 +220,7 @@ impl SessionHub {
                     recorder,
                     info: info_tx,
                     steps: steps.clone(),
+                    recent: recent.clone(),
                     queue: VecDeque::new(),
                     runs: BTreeMap::new(),
                     next_run: 0,
@@ -252,6 +261,7 @@ impl SessionHub {
                         tx,
                         info: info_rx,
                         steps,
+                        recent,
                         thread: Some(thread),
                         live,
                         ended,
@@ -424,9 +434,15 @@ impl SessionHub {
         self.with(id, None, |h| Ok(h.diagram.clone()))
     }
 
-    /// Step events of session `id`.
-    pub fn subscribe(&self, id: &str) -> ApiResult<broadcast::Receiver<Arc<v1::StepEvent>>> {
-        self.with(id, None, |h| Ok(h.steps.subscribe()))
+    /// Step events of session `id` from now on, and its last [`RECENT_STEPS`] steps (without
+    /// state and samples) before them; a step may be in both (subscribed first, so none is
+    /// in neither): the receiver's events up to the last recent step's `n` are repeats.
+    pub fn subscribe_with_recent(&self, id: &str) -> ApiResult<(StepReceiver, Vec<Arc<v1::StepEvent>>)> {
+        self.with(id, None, |h| {
+            let rx = h.steps.subscribe();
+            let recent = h.recent.lock().unwrap_or_else(PoisonError::into_inner);
+            Ok((rx, recent.iter().cloned().collect()))
+        })
     }
 
     /// Queues phases; returns the first step index once queued.

@@ -104,8 +104,19 @@ impl Feeds {
     /// The feed of session `id` (started if nobody watches it yet).
     pub fn session(&self, sessions: &Arc<SessionHub>, id: &str, metrics: &Arc<Metrics>) -> ApiResult<Arc<Feed>> {
         get_or_start(&self.sessions, id, |feed, stop| {
-            let rx = sessions.subscribe(id)?;
-            tokio::spawn(session_feed(rx, feed, stop, metrics.clone()));
+            // A page opened on an idle session shows where it stopped: the feed starts with
+            // the session's last steps as its history (frames of SEED_STEPS_PER_FRAME
+            // steps), then goes on with the live ones after them.
+            let (rx, recent) = sessions.subscribe_with_recent(id)?;
+            let seeded = recent.last().map(|e| e.n);
+            if let Some(f) = feed.upgrade() {
+                for chunk in recent.chunks(SEED_STEPS_PER_FRAME) {
+                    if let Some(frame) = steps_frame(chunk, false) {
+                        f.publish(frame);
+                    }
+                }
+            }
+            tokio::spawn(session_feed(rx, feed, stop, metrics.clone(), seeded));
             Ok(())
         })
     }
@@ -237,11 +248,18 @@ fn steps_frame(events: &[Arc<v1::StepEvent>], end: bool) -> Option<Frame> {
     })
 }
 
+/// Steps per frame of a feed's first history (a session's recent steps): each frame is
+/// drawn whole ([`SESSION_POINTS_PER_FRAME`] points at most), so the recent steps show at
+/// full resolution, as many frames as [`HISTORY_FRAMES`] keeps.
+const SEED_STEPS_PER_FRAME: usize = SESSION_POINTS_PER_FRAME;
+
+/// Frames of the session's steps after `seeded` (the last step its history already has).
 async fn session_feed(
     mut rx: broadcast::Receiver<Arc<v1::StepEvent>>,
     feed: Weak<Feed>,
     stop: CancellationToken,
     metrics: Arc<Metrics>,
+    seeded: Option<u64>,
 ) {
     let mut tick = tokio::time::interval(FRAME_INTERVAL);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
@@ -251,7 +269,10 @@ async fn session_feed(
             () = stop.cancelled() => return,
         }
         let mut lost = 0;
-        let (events, closed) = drain(&mut rx, &mut lost);
+        let (mut events, closed) = drain(&mut rx, &mut lost);
+        if let Some(last) = seeded {
+            events.retain(|e| e.n > last);
+        }
         metrics.skipped("dashboard_feed", lost);
         let Some(feed) = feed.upgrade() else { return };
         if let Some(frame) = steps_frame(&events, closed) {

@@ -34,7 +34,6 @@ use std::path::Path;
 use std::time::Duration;
 
 use crate::base::error::{ApiError, ApiResult};
-use crate::base::files;
 
 pub use catalog::{not_found, stream_file, RecordingStore};
 pub use format::{Layout, Manifest, Row, Status};
@@ -83,8 +82,8 @@ pub(super) fn dir_bytes(dir: &Path) -> u64 {
 pub(super) fn io(path: &Path, e: impl std::fmt::Display) -> ApiError {
     ApiError::Internal(format!(
         "recording file {}: {}",
-        files::shown(path),
-        files::scrub_paths(&e.to_string())
+        crate::base::redact::shown(path),
+        crate::base::redact::scrub_paths(&e.to_string())
     ))
 }
 
@@ -170,7 +169,7 @@ mod tests {
         assert!(store.describe("../etc").is_err());
         assert!(info.path.is_empty(), "no server path in a response");
         assert_eq!(
-            files::shown(Path::new("/srv/data/recordings/s1-2/parts/p")),
+            crate::base::redact::shown(Path::new("/srv/data/recordings/s1-2/parts/p")),
             "recordings/s1-2/parts/p"
         );
     }

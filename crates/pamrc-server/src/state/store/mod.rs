@@ -288,7 +288,7 @@ impl From<StoreError> for crate::base::ApiError {
             }
             // SQLite and the OS name the database's path: a client sees it from the data
             // directory on.
-            other => ApiError::Internal(crate::base::files::scrub_paths(&other.to_string())),
+            other => ApiError::Internal(crate::base::redact::scrub_paths(&other.to_string())),
         }
     }
 }

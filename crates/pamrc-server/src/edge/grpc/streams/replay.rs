@@ -18,6 +18,7 @@ use tokio_util::sync::CancellationToken;
 use tonic::Status;
 
 use crate::base::error::{ApiError, ApiResult};
+use crate::edge::grpc::status_of;
 use crate::edge::metrics::Metrics;
 use crate::state::recording::{RecordingStore, ReplayCursor};
 use pamrc_proto::v1;
@@ -229,7 +230,9 @@ pub fn replay_then_live(
                 }
                 Err(e) => {
                     let _ = tx
-                        .send(Err(Status::internal(format!("reading the recording failed: {e}"))))
+                        .send(Err(status_of(ApiError::Internal(format!(
+                            "reading the recording failed: {e}"
+                        )))))
                         .await;
                     return;
                 }
