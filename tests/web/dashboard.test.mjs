@@ -77,18 +77,20 @@ test('a protocol from the Python client shows on its session page, and the diagr
   // Five load windows complete: 100, 105, 110, 115, 120 N.
   await page.waitForFunction(() => window.__pamrc.diagram.windows.length >= 5, null, { timeout: 120_000 });
   const live = (await pageState(page)).diagram.windows.slice(0, 5);
-  // The Load panel follows the load per step: its axis spans the loads drawn (a 100 -> 125 N
-  // sweep), not 0 to 200 N, where 5 N steps drew as one flat line. Waits until it draws two
-  // loads (an axis of one load is 5 N tall), then reads the axis uPlot drew.
+  // The Load panel follows the load per step over the diagram's windows: its axis spans the
+  // loads of the five columns (100 ... 120 N), not 0 to 200 N (where 5 N steps drew as one
+  // flat line), and not only the last few seconds of steps (all at 125 N by then). Waits
+  // until uPlot has drawn the columns' loads (an axis of 100 ... 120 N is 25 N tall).
   await page.waitForFunction(() => {
     const r = document.getElementById('p-load').dataset.range;
     if (!r) return false;
     const [lo, hi] = r.split(',').map(Number);
-    return hi - lo >= 10;
+    return hi - lo >= 25;
   }, null, { timeout: GUARD_MS });
   const [lo, hi] = (await page.getAttribute('#p-load', 'data-range')).split(',').map(Number);
   const held = await page.evaluate(() => window.__pamrc.loadsDrawn());
-  assert.ok(lo > 90 && hi < 140, `the load axis ${lo}..${hi} N spans the sweep's loads (the panel holds ${JSON.stringify(held)})`);
+  assert.ok(held.min <= 100 && held.max >= 120, `the panel holds the columns' loads: ${JSON.stringify(held)}`);
+  assert.ok(lo > 90 && lo <= 100 && hi >= 120 && hi < 140, `the load axis ${lo}..${hi} N spans the sweep's loads (the panel holds ${JSON.stringify(held)})`);
   await page.locator('#p-load').screenshot({ path: join(OUT, 'session-load.png') });
   // The recording holds those windows within a second (the recorder's flush interval).
   const lastStep = live[4].first_step + live[4].steps;

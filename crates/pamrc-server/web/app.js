@@ -498,7 +498,7 @@ function renderSession(id) {
     h('div', { class: 'notice hidden', id: 'skip-note' }),
     h('div', { class: 'card', id: 'ses-controls-card', style: 'display:none' }, h('h2', {}, 'Controls'), h('div', { class: 'controls', id: 'ses-controls' })),
     h('div', { class: 'card' }, h('h2', {}, 'Command u\u2099, readout \u0177\u2099 and target'), h('p', { class: 'hint', id: 'series-hint' }, 'Waiting for steps: the plot fills as the session runs.'), h('div', { class: 'plot', id: 'p-series' })),
-    h('div', { class: 'card' }, h('h2', {}, 'Load'), h('div', { class: 'plot', id: 'p-load' })),
+    h('div', { class: 'card' }, h('h2', {}, 'Load'), h('p', { class: 'hint' }, 'The load of every closed-loop window of the diagram below (from its first step to its last), then of the steps in the plot above.'), h('div', { class: 'plot', id: 'p-load' })),
     h(
       'div',
       { class: 'card' },
@@ -521,9 +521,27 @@ function renderSession(id) {
   );
   S.diagram = { windows: [], open: null, last: null, revision: 0 };
   const ring = new Ring(5, SESSION_POINTS);
+  // The Load panel: each closed-loop window of the diagram as its first and last step (the
+  // diagram's columns over the whole session, so its loads show whatever the steps plot
+  // still holds), then the recent steps' own loads; one point per step number.
+  const loadSeries = () => {
+    const at = new Map();
+    const ws = S.diagram.windows.concat(S.diagram.open ? [S.diagram.open] : []);
+    // After a window, a gap (the line breaks) until the next window or step the page has:
+    // the window being filled is not published until it completes.
+    for (const w of ws) at.set(w.first_step + Math.max(w.steps, 1), null);
+    for (const w of ws) {
+      at.set(w.first_step, w.load_n);
+      if (w.steps > 1) at.set(w.first_step + w.steps - 1, w.load_n);
+    }
+    const [xs, ls] = [ring.cols[0], ring.cols[4]];
+    for (let i = 0; i < xs.length; i++) if (ls[i] !== null && isFinite(ls[i])) at.set(xs[i], ls[i]);
+    const ns = [...at.keys()].sort((a, b) => a - b);
+    return [ns, ns.map((n) => at.get(n))];
+  };
   // For tests: the range of the loads the Load panel holds.
   S.loadsDrawn = () => {
-    const ys = ring.cols[4].filter((v) => v !== null && isFinite(v));
+    const ys = loadSeries()[1].filter((v) => v !== null);
     return { min: Math.min(...ys), max: Math.max(...ys), points: ys.length };
   };
   const pSeries = makePlot(document.getElementById('p-series'), {
@@ -671,7 +689,7 @@ function renderSession(id) {
       }
       scheduleDraw(() => {
         pSeries.setData(ring.cols.slice(0, 4));
-        pLoad.setData([ring.cols[0], ring.cols[4]]);
+        pLoad.setData(loadSeries());
       });
     },
     diagram: (d) => {
@@ -685,6 +703,8 @@ function renderSession(id) {
       if (d.last) D.last = d.last;
       D.revision = d.revision;
       drawDiagram();
+      // Once per window: drawn now (a scheduled draw would replace the steps' pending one).
+      pLoad.setData(loadSeries());
     },
     end: (e) => {
       setConn(false, 'session ended');
