@@ -20,8 +20,13 @@ pub struct LogArgs {
     pub log_format: LogFormat,
 }
 
-/// The default filter: warnings, without zenoh's routing chatter.
-const DEFAULT_FILTER: &str = "warn,zenoh::net::routing::hat=error";
+/// The default filter: warnings, without zenoh's routing chatter. The router's broker
+/// bookkeeping is off: when the access control denies a node's declarations (a certificate
+/// of another role, issue 24), zenoh lets the node's undeclarations through to "be rejected
+/// by the routing logic", which logs each as an ERROR ("Unknown id", "Unknown token",
+/// "Unknown subscriber") — five unexplained errors per denied node, none of them a fault.
+/// `PAMRC_LOG=warn,zenoh::net::routing::hat=error` shows them again.
+const DEFAULT_FILTER: &str = "warn,zenoh::net::routing::hat=error,zenoh::net::routing::hat::broker=off";
 
 /// Installs the global subscriber (once; later calls do nothing).
 pub fn init(format: LogFormat) {

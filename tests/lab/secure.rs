@@ -32,7 +32,7 @@ fn the_lab_profile_runs_experiments_across_hosts_and_denies_strangers() {
     let lab = Lab::new(["router", "server", "rig-a", "rig-b", "client", "rogue"].map(HostSpec::from)).expect("lab");
     let config = ConfigDir::new();
     let data = tempfile::tempdir().unwrap();
-    let _router = setup::start_router(&lab, &config);
+    let router = setup::start_router(&lab, &config);
     let mut rig_a = setup::start_rig_sim(&lab, &config, "rig-a", "rig-a", &[]);
     let mut rig_b = setup::start_rig_agent(&lab, &config, "rig-b", "rig-b", &["--mode", "lockstep"]);
     let mut server = setup::start_server(&lab, &config, data.path());
@@ -245,6 +245,15 @@ fn the_lab_profile_runs_experiments_across_hosts_and_denies_strangers() {
     fake_a.terminate(Duration::from_secs(10));
     own_b.terminate(Duration::from_secs(10));
     assert!(server.running(), "the server ran throughout\n{}", server.tail());
+    // The router denied the rogue's declarations without an error of its own in the log
+    // (zenoh's bookkeeping of the undeclarations it never accepted logged five ERRORs per
+    // denied node; src/cli/logging.rs).
+    let log = router.tail();
+    assert!(
+        !log.lines()
+            .any(|l| l.contains("\"level\":\"ERROR\"") || l.contains(" ERROR ")),
+        "the router logged errors for the denied nodes:\n{log}"
+    );
 }
 
 /// `pamrc rig sim --id ID` on the rogue host with the certificate flags `cert`.
