@@ -14,7 +14,7 @@ use tonic::codegen::http::uri::PathAndQuery;
 use tonic::transport::Channel;
 use tonic::{Code, Request, Status};
 
-use super::util::{run, ServerProcess};
+use super::util::{http, run, ServerProcess};
 
 /// Deadline of one awaited item in these tests.
 pub(super) const ITEM: Duration = Duration::from_secs(30);
@@ -594,31 +594,6 @@ async fn call_with_id(channel: &Channel, key: &str, method: &str, streaming: boo
     }
 }
 
-/// One HTTP/1.1 request to the dashboard at `addr`: the status and the body.
-fn http(addr: &str, method: &str, path: &str, headers: &[(&str, &str)], body: &str) -> (u16, String) {
-    use std::io::{Read, Write};
-    let mut s = std::net::TcpStream::connect(addr).expect("the dashboard accepts");
-    s.set_read_timeout(Some(ITEM)).unwrap();
-    let mut req = format!(
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n",
-        body.len()
-    );
-    for (k, v) in headers {
-        req.push_str(&format!("{k}: {v}\r\n"));
-    }
-    req.push_str("\r\n");
-    req.push_str(body);
-    s.write_all(req.as_bytes()).unwrap();
-    let mut text = String::new();
-    s.read_to_string(&mut text).expect("the dashboard answers");
-    let status = text
-        .split_whitespace()
-        .nth(1)
-        .and_then(|c| c.parse().ok())
-        .unwrap_or_else(|| panic!("{text:?}"));
-    (status, text)
-}
-
 /// The dashboard's session cookie for `key` (`POST /api/login`).
 fn login_cookie(addr: &str, key: &str) -> String {
     let (status, text) = http(
@@ -753,7 +728,7 @@ fn a_private_recording_is_answered_as_an_unknown_id_by_every_method_and_route() 
                 for route in ["/api/recordings/ID/bifurcation", "/recordings/ID/download"] {
                     let get = |id: &str| {
                         let (status, text) = http(&web, "GET", &route.replace("ID", id), &[("Cookie", &cookie)], "");
-                        let body = text.split_once("\r\n\r\n").map_or("", |(_, b)| b).replace(id, "ID");
+                        let body = super::util::body_of(&text).replace(id, "ID");
                         (status, body)
                     };
                     let (theirs, none) = (get(rec), get(&unknown));

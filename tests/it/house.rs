@@ -4,7 +4,6 @@
 //! `unknown` on `/metrics` and the dashboard; a rig reset's τ and load had two rules with
 //! two messages.
 
-use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 
 use pamrc_client::{phase, proto, signal, Client, SessionOptions};
@@ -17,18 +16,8 @@ const EVENT: Duration = Duration::from_secs(60);
 
 /// `GET path` of the dashboard at `addr` (HTTP/1.1, one request): the status and the body.
 fn http_get(addr: &str, path: &str) -> (u16, String) {
-    let mut s = std::net::TcpStream::connect(addr).expect("the dashboard accepts");
-    s.set_read_timeout(Some(EVENT)).expect("a read timeout");
-    write!(s, "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n").expect("the request goes out");
-    let mut text = String::new();
-    s.read_to_string(&mut text).expect("the dashboard answers");
-    let status = text
-        .split_whitespace()
-        .nth(1)
-        .and_then(|c| c.parse().ok())
-        .unwrap_or_else(|| panic!("no status line in {text:?}"));
-    let body = text.split_once("\r\n\r\n").map_or("", |(_, b)| b).to_string();
-    (status, body)
+    let (status, text) = super::util::http(addr, "GET", path, &[], "");
+    (status, super::util::body_of(&text).to_string())
 }
 
 /// A recorded session of 300 steps on sim-0; returns its recording id.
