@@ -655,9 +655,8 @@ fn a_private_recording_is_answered_as_an_unknown_id_by_every_method_and_route() 
     }
     rt().block_on(async {
         let a = keyed(&server, &op_a, "lab-a").await;
-        // A finished recording (its session deleted) and a live one (its session idle, the
-        // recording still open).
-        let finished = {
+        // A recorded session of A's that ran 200 steps, and its recording's id.
+        let recorded = || async {
             let s = a
                 .create_session(SessionOptions::new(&["sim-0"]).record(true))
                 .await
@@ -666,17 +665,13 @@ fn a_private_recording_is_answered_as_an_unknown_id_by_every_method_and_route() 
                 .await
                 .unwrap();
             let id = s.refresh().await.unwrap().recording_id;
-            s.delete().await.unwrap();
-            id
+            (s, id)
         };
-        let live = a
-            .create_session(SessionOptions::new(&["sim-0"]).record(true))
-            .await
-            .unwrap();
-        live.run(vec![phase::washout(signal::sine(0.2, 0.3, 1.2), 200)], true)
-            .await
-            .unwrap();
-        let live_id = live.refresh().await.unwrap().recording_id;
+        // A finished recording (its session deleted) and a live one (its session idle, the
+        // recording still open).
+        let (done, finished) = recorded().await;
+        done.delete().await.unwrap();
+        let (_live, live_id) = recorded().await;
         let channel = Channel::from_shared(server.url()).unwrap().connect().await.unwrap();
         let mut walked = 0;
         for rec in [&finished, &live_id] {

@@ -500,8 +500,9 @@ impl Actor {
                 ..
             })
         );
-        // Every step, for a page opened later: what its frames draw, nothing more.
-        let light = v1::StepEvent {
+        // Every step, for a page opened later: what its frames draw, nothing more (shared
+        // with the ring; the full event below is built only for its receivers).
+        let light = Arc::new(v1::StepEvent {
             n: out.n,
             phase: label.to_string(),
             phase_kind: phase_kind_proto(kind) as i32,
@@ -516,13 +517,13 @@ impl Actor {
             server_time_unix_ns: crate::base::clock::unix_now_ns(),
             decimated: 0,
             replayed: false,
-        };
+        });
         {
             let mut recent = self.recent.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
             if recent.len() == super::RECENT_STEPS {
                 recent.pop_front();
             }
-            recent.push_back(Arc::new(light.clone()));
+            recent.push_back(light.clone());
         }
         if self.steps.receiver_count() > 0 || wants_protocol {
             let event = v1::StepEvent {
@@ -537,7 +538,7 @@ impl Actor {
                         m
                     })
                     .collect(),
-                ..light
+                ..(*light).clone()
             };
             if let Some(RunState {
                 sink:
