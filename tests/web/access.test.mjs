@@ -10,7 +10,7 @@ import { mkdirSync, mkdtempSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 
-import { HERE, startServer, driveAs, pamrc, browsers, until, sleep } from './lib.mjs';
+import { HERE, startServer, driveAs, pamrc, browsers, until, sleep, shown } from './lib.mjs';
 
 // The hang guard of a wait that must end (never a figure: those are printed).
 const GUARD_MS = 60_000;
@@ -53,10 +53,10 @@ async function loginPage(name) {
   const ctx = await chromium.newContext({ viewport: { width: 1360, height: 900 } });
   const page = await ctx.newPage();
   await page.goto(`${server.http}/`);
-  await page.waitForSelector('#login-form', { timeout: 15_000 });
+  await page.waitForSelector('#login-form', { timeout: GUARD_MS });
   await page.fill('#login-key', keys[name]);
-  await Promise.all([page.waitForNavigation({ timeout: 15_000 }), page.click('#login-submit')]);
-  await page.waitForFunction(() => window.__pamrc.page === 'overview' && window.__pamrc.overview, null, { timeout: 15_000 });
+  await Promise.all([page.waitForNavigation({ timeout: GUARD_MS }), page.click('#login-submit')]);
+  await page.waitForFunction(() => window.__pamrc.page === 'overview' && window.__pamrc.overview, null, { timeout: GUARD_MS });
   const cookies = await ctx.cookies();
   const cookie = cookies.find((c) => c.name === 'pamrc_session');
   assert.ok(cookie, `${name}: a session cookie`);
@@ -96,12 +96,12 @@ test('a dashboard with keys: login, observer without controls, forged requests r
 
   // Its session and rig pages have no controls.
   await oscar.page.goto(`${server.http}/sessions/${olgas}`);
-  await oscar.page.waitForFunction(() => window.__pamrc.info && window.__pamrc.frames > 2, null, { timeout: 20_000 });
+  await oscar.page.waitForFunction(() => window.__pamrc.info && window.__pamrc.frames > 2, null, { timeout: GUARD_MS });
   assert.equal(await oscar.page.locator('#ses-controls button').count(), 0, 'no control buttons for an observer');
   assert.equal(await oscar.page.isVisible('#ses-controls-card'), false);
   await oscar.page.screenshot({ path: join(OUT, 'observer-session.png'), fullPage: true });
   await oscar.page.goto(`${server.http}/rigs/sim-0`);
-  await oscar.page.waitForFunction(() => window.__pamrc.info && window.__pamrc.info.holder, null, { timeout: 20_000 });
+  await oscar.page.waitForFunction(() => window.__pamrc.info && window.__pamrc.info.holder, null, { timeout: GUARD_MS });
   assert.equal(await oscar.page.locator('#rig-controls button, #rig-controls input').count(), 0, 'no load control for an observer');
 
   // Forged control requests: the observer's own cookie and token, no token at all, another
@@ -130,7 +130,7 @@ test('a dashboard with keys: login, observer without controls, forged requests r
 
   // An operator has controls on its own session, none on another's (and 403 if forged).
   await olga.page.goto(`${server.http}/sessions/${ottos}`);
-  await olga.page.waitForFunction(() => window.__pamrc.info && window.__pamrc.frames > 2, null, { timeout: 20_000 });
+  await olga.page.waitForFunction(() => window.__pamrc.info && window.__pamrc.frames > 2, null, { timeout: GUARD_MS });
   assert.equal(await olga.page.locator('#ses-controls button').count(), 0, "no controls on another operator's session");
   const intrude = await api(`/api/sessions/${ottos}/stop`, { method: 'POST', body: {}, cookie: olga.header, csrf: olga.who.csrf_token });
   assert.equal(intrude.status, 403);
@@ -138,30 +138,30 @@ test('a dashboard with keys: login, observer without controls, forged requests r
 
   // Her own rig's load, through the page.
   await olga.page.goto(`${server.http}/rigs/sim-0`);
-  await olga.page.waitForSelector('#rig-load-set', { timeout: 20_000 });
+  await olga.page.waitForSelector('#rig-load-set', { timeout: GUARD_MS });
   await olga.page.fill('#rig-load-n', '150');
   await olga.page.click('#rig-load-set');
-  await olga.page.waitForFunction(() => /from step/.test(document.getElementById('rig-load-note').textContent), null, { timeout: 10_000 });
-  await until('the load of sim-0 to be 150 N', async () => Math.abs((await (await api('/api/rigs/sim-0', { cookie: olga.header })).json()).load_n - 150) < 1e-9, 10_000, 100);
+  await olga.page.waitForFunction(() => /from step/.test(document.getElementById('rig-load-note').textContent), null, { timeout: GUARD_MS });
+  await until('the load of sim-0 to be 150 N', async () => Math.abs((await (await api('/api/rigs/sim-0', { cookie: olga.header })).json()).load_n - 150) < 1e-9, GUARD_MS, 100);
 
   // Her own session: switch to open loop, then stop it, with the page's buttons.
   await olga.page.goto(`${server.http}/sessions/${olgas}`);
-  await olga.page.waitForSelector('#ses-controls button', { timeout: 20_000 });
+  await shown(olga.page, '#ses-controls button', GUARD_MS, join(OUT, 'operator-session-failed.png'));
   await olga.page.screenshot({ path: join(OUT, 'operator-session.png'), fullPage: true });
   await olga.page.click('text=Open the loop');
-  await until('olga\'s session in open loop', async () => (await sessionState(olgas, olga.header)).mode === 'open', 10_000, 100);
+  await until('olga\'s session in open loop', async () => (await sessionState(olgas, olga.header)).mode === 'open', GUARD_MS, 100);
   await olga.page.click('text=Stop the session');
-  await until('olga\'s session to stop', async () => (await sessionState(olgas, olga.header)).state === 'idle', 10_000, 100);
+  await until('olga\'s session to stop', async () => (await sessionState(olgas, olga.header)).state === 'idle', GUARD_MS, 100);
 
   // An admin acts on anyone's: otto's session to open loop, then stopped.
   const ada = await loginPage('ada');
   assert.equal(ada.who.role, 'admin');
   await ada.page.goto(`${server.http}/sessions/${ottos}`);
-  await ada.page.waitForSelector('#ses-controls button', { timeout: 20_000 });
+  await shown(ada.page, '#ses-controls button', GUARD_MS, join(OUT, 'admin-session-failed.png'));
   await ada.page.click('text=Open the loop');
-  await until('otto\'s session in open loop', async () => (await sessionState(ottos, ada.header)).mode === 'open', 10_000, 100);
+  await until('otto\'s session in open loop', async () => (await sessionState(ottos, ada.header)).mode === 'open', GUARD_MS, 100);
   await ada.page.click('text=Stop the session');
-  await until('otto\'s session to stop', async () => (await sessionState(ottos, ada.header)).state === 'idle', 10_000, 100);
+  await until('otto\'s session to stop', async () => (await sessionState(ottos, ada.header)).state === 'idle', GUARD_MS, 100);
 
   // Every control is in the audit log, refusals with their code.
   const audit = pamrc('audit', '--data-dir', data);

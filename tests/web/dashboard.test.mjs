@@ -51,7 +51,7 @@ const pageState = (page) => page.evaluate(() => JSON.parse(JSON.stringify(window
 test('the overview lists both rigs', async () => {
   const page = await ctx.newPage();
   await page.goto(`${server.http}/`);
-  await page.waitForSelector('tr[data-rig="sim-1"]', { timeout: 10_000 });
+  await page.waitForSelector('tr[data-rig="sim-1"]', { timeout: GUARD_MS });
   const rigs = await page.$$eval('tr[data-rig]', (rows) => rows.map((r) => r.dataset.rig));
   assert.deepEqual(rigs.sort(), ['sim-0', 'sim-1']);
   const online = await page.$$eval('tr[data-rig] .pill.online', (p) => p.length);
@@ -66,11 +66,11 @@ test('a protocol from the Python client shows on its session page, and the diagr
   const { session, recording } = started;
   const page = await ctx.newPage();
   await page.goto(`${server.http}/sessions/${session}`);
-  await page.waitForFunction(() => window.__pamrc.info && window.__pamrc.info.state === 'running', null, { timeout: 20_000 });
+  await page.waitForFunction(() => window.__pamrc.info && window.__pamrc.info.state === 'running', null, { timeout: GUARD_MS });
 
   // The plot keeps receiving points (100 more after the first), read from the page's own
   // state; how many per second is the machine's business.
-  await page.waitForFunction(() => window.__pamrc.points > 0, null, { timeout: 20_000 });
+  await page.waitForFunction(() => window.__pamrc.points > 0, null, { timeout: GUARD_MS });
   const p0 = (await pageState(page)).points;
   await page.waitForFunction((p) => window.__pamrc.points >= p + 100, p0, { timeout: GUARD_MS });
 
@@ -98,7 +98,7 @@ test('a protocol from the Python client shows on its session page, and the diagr
     const recs = await getJSON(`${server.http}/api/recordings`);
     const r = recs.find((x) => x.id === recording);
     return r && r.rows >= lastStep;
-  }, 20_000, 200);
+  }, GUARD_MS, 200);
   const [{ loads }] = drive('bifurcation', server.grpc, recording);
   assert.ok(loads.length >= 5, `Analysis.Bifurcation has ${loads.length} loads`);
   assert.deepEqual(live.map((w) => w.load_n), [100, 105, 110, 115, 120]);
@@ -149,17 +149,17 @@ test('a paused tab and a client that stops reading skip steps, are told exactly 
   await until(`session ${session} to close its loop`, async () => (await getJSON(url(session))).phase === 'closed-long', 60_000, 200);
   // A healthy live client throughout: its frames carry the server's clock (sent_unix_ms).
   const healthy = sseClient(server.http, `/api/sessions/${session}/events`);
-  await until('frames on the healthy client', () => healthy.state.frames.length > 5, 10_000);
+  await until('frames on the healthy client', () => healthy.state.frames.length > 5, GUARD_MS);
 
   // The stalled ones: a tab whose JavaScript is paused in the debugger, and a raw client
   // that stops reading its socket.
   const page = await ctx.newPage();
   await page.goto(`${server.http}/sessions/${session}`);
-  await page.waitForFunction(() => window.__pamrc.frames > 5, null, { timeout: 20_000 });
+  await page.waitForFunction(() => window.__pamrc.frames > 5, null, { timeout: GUARD_MS });
   const cdp = await page.context().newCDPSession(page);
   await cdp.send('Debugger.enable');
   const stalled = sseClient(server.http, `/api/sessions/${session}/events`);
-  await until('frames on the raw client', () => stalled.state.frames.length > 5, 10_000);
+  await until('frames on the raw client', () => stalled.state.frames.length > 5, GUARD_MS);
   const skippedBefore = await streamCounter(server.http, 'pamrc_stream_skipped_total', 'dashboard_session');
   const seenBefore = stalled.state.frames.length;
   const lastBefore = stalled.state.frames.at(-1).last;
@@ -168,7 +168,7 @@ test('a paused tab and a client that stops reading skip steps, are told exactly 
   let paused = false;
   cdp.once('Debugger.paused', () => { paused = true; });
   await cdp.send('Debugger.pause');
-  await until('the tab to stop in the debugger', () => paused, 10_000, 20);
+  await until('the tab to stop in the debugger', () => paused, GUARD_MS, 20);
   const pausedMs = healthy.state.frames.at(-1).sentMs;
   const framesAtPause = healthy.state.frames.length;
   const stepsAtPause = (await getJSON(url(session))).steps;
@@ -263,7 +263,7 @@ test('the overview lists the experiment queue: a held item, its position, its ri
   try {
     const page = await ctx.newPage();
     await page.goto(`${server.http}/`);
-    const row = await page.waitForSelector(`tr[data-queue-item="${item}"]`, { timeout: 10_000 });
+    const row = await page.waitForSelector(`tr[data-queue-item="${item}"]`, { timeout: GUARD_MS });
     const text = await row.innerText();
     assert.match(text, /queued/);
     assert.match(text, /held by the dashboard test/);
@@ -280,5 +280,5 @@ test('the overview lists the experiment queue: a held item, its position, its ri
   await until('the cancelled item to leave the overview', async () => {
     const o = await getJSON(`${server.http}/api/overview`);
     return !o.queue.items.some((i) => i.id === item);
-  }, 10_000, 200);
+  }, GUARD_MS, 200);
 });

@@ -40,6 +40,38 @@ export async function until(what, pred, ms, everyMs = 100) {
 }
 
 /**
+ * Waits up to `ms` for `selector` to be visible on `page` (its first match). On a timeout the
+ * error says what the page showed: whether the first match is displayed and its box, the
+ * page's frames and errors, and whether the page answered at all (a page whose main thread
+ * does not answer in 5 s is named so); a screenshot goes to `shot` when given.
+ */
+export async function shown(page, selector, ms, shot) {
+  try {
+    return await page.waitForSelector(selector, { timeout: ms });
+  } catch (e) {
+    const probe = page.evaluate((sel) => {
+      const el = document.querySelector(sel);
+      const box = el ? el.getBoundingClientRect() : null;
+      const hiddenBy = [];
+      for (let a = el; a; a = a.parentElement) if (getComputedStyle(a).display === 'none') hiddenBy.push(a.id || a.tagName);
+      const P = window.__pamrc || {};
+      return {
+        matches: document.querySelectorAll(sel).length,
+        box: box && [box.x, box.y, box.width, box.height].map(Math.round),
+        hiddenBy,
+        checkVisibility: el ? el.checkVisibility() : null,
+        visibilityState: document.visibilityState,
+        page: P.page, frames: P.frames, points: P.points, connected: P.connected, lagMs: P.lagMs, resyncs: P.resyncs,
+        errors: (P.errors || []).slice(-5),
+      };
+    }, selector);
+    const diag = await Promise.race([probe.catch((x) => `evaluate failed: ${x.message}`), sleep(5000).then(() => 'the page did not answer in 5 s (its main thread busy)')]);
+    if (shot) await Promise.race([page.screenshot({ path: shot, fullPage: true }).catch(() => {}), sleep(5000)]);
+    throw new Error(`${selector} not visible after ${ms} ms; the page: ${JSON.stringify(diag)}`, { cause: e });
+  }
+}
+
+/**
  * `pamrc serve --grpc 127.0.0.1:0 --http 127.0.0.1:0 ARGS`, with its addresses read back
  * from the line it prints when ready.
  */
