@@ -130,7 +130,8 @@ const PLACES: &[(&str, usize, Place, &str)] = &[
         Place::Not("the command line of the unit of the block before, which is not run either (no hardware)"),
         "\"By hand, the same agent is\"",
     ),
-    ("7.", 0, Place::On(&["dashboard"]), "a user's machine: the dashboard host"),
+    ("7.", 0, Place::Admin, "\"From the administrator's machine to a user's\""),
+    ("7.", 1, Place::On(&["dashboard"]), "\"on the user's machine\": the dashboard host"),
 ];
 
 /// How rig-a's lines of a [`Place::AsRigA`] block read on another host, in this order
@@ -153,8 +154,6 @@ enum When {
     Path(&'static str),
     /// Before the first command (the layout the doc describes in prose).
     Layout,
-    /// Before the first command of step N.
-    Before(&'static str),
     /// After the last command of step N.
     After(&'static str),
 }
@@ -182,10 +181,9 @@ enum Then {
     Key,
     /// Runs in the background, waited for at the end of its block.
     Background,
-    /// The hooks of [`When::Layout`], [`When::Before`] and [`When::After`].
+    /// The hooks of [`When::Layout`] and [`When::After`].
     Binary,
     Checkout,
-    UserCa,
     WaitRigs,
 }
 
@@ -303,7 +301,7 @@ const SUBSTITUTIONS: &[Sub] = &[
         on: None,
         when: When::Starts("scp "),
         then: Then::Scp,
-        why: "no ssh between the hosts: `scp FILES root@HOST.lab:/tmp/`, run on the administrator's machine, copies the files into that host's /tmp",
+        why: "no ssh between the hosts: `scp FILES USER@HOST.lab:/tmp/`, run on the administrator's machine, copies the files into that host's /tmp",
     },
     Sub {
         on: None,
@@ -353,12 +351,6 @@ const SUBSTITUTIONS: &[Sub] = &[
         when: When::After("6."),
         then: Then::WaitRigs,
         why: "the rigs serve before the server has seen them: the test waits (at most a minute) until the server lists rig-a and rig-b online, asked from the dashboard host with step 4's key, as a user looks before starting an experiment",
-    },
-    Sub {
-        on: None,
-        when: When::Before("7."),
-        then: Then::UserCa,
-        why: "the doc's table gives users' machines pki/ca.crt (\"anywhere\") and step 7 reads it from $HOME/lab/ca.crt: the test copies it there from the administrator's pki/",
     },
 ];
 
@@ -632,12 +624,6 @@ impl<'a> Walk<'a> {
                     std::os::unix::fs::symlink(setup::repo().join("clients"), home.join("clients"))
                         .expect("link clients/");
                 }
-            }
-            Then::UserCa => {
-                let lab_dir = self.dir("dashboard").join("home/lab");
-                std::fs::create_dir_all(&lab_dir).expect("$HOME/lab");
-                std::fs::copy(self.dir(ADMIN).join("home/pki/ca.crt"), lab_dir.join("ca.crt"))
-                    .expect("the administrator's pki/ca.crt (step 1)");
             }
             Then::WaitRigs => {
                 let ca = self.dir("dashboard").join("etc/pamrc/pki/ca.crt");
@@ -1142,7 +1128,6 @@ fn the_deploy_readme_lab_walkthrough_is_green() {
             if let Some(prev) = step.take() {
                 walk.hooks(|w| matches!(w, When::After(s) if *s == prev));
             }
-            walk.hooks(|w| matches!(w, When::Before(s) if *s == b.step));
             step = Some(b.step.clone());
         }
         let (place, words) = place_of(b);

@@ -138,6 +138,26 @@ test('/metrics parses as Prometheus text and its step counter matches the sessio
   assert.equal(health.rigs_online, 2);
 });
 
+test("an idle session's page opens on its last steps and their loads", async () => {
+  // The sweep's session has ended its protocol (idle, not deleted): a page opened now shows
+  // where it stopped, not an empty plot waiting for steps that will not come.
+  const done = await sweep.next((l) => l.finished, 180_000);
+  const { session } = sweep.lines.find((l) => l.session);
+  const page = await ctx.newPage();
+  await page.goto(`${server.http}/sessions/${session}`);
+  await page.waitForFunction(() => window.__pamrc.info && window.__pamrc.info.state === 'idle' && window.__pamrc.points > 0, null, { timeout: GUARD_MS });
+  // Its last steps arrive as they are, up to the very last one.
+  await page.waitForFunction((last) => window.__pamrc.lastN === last, done.steps - 1, { timeout: GUARD_MS });
+  const st = await pageState(page);
+  assert.equal(st.info.steps, done.steps);
+  assert.ok(st.points >= 100, `the page holds the session's recent steps, not one point: ${st.points}`);
+  const held = await page.evaluate(() => window.__pamrc.loadsDrawn());
+  assert.ok(held.points > 0 && held.min >= 100 && held.max <= 250, `the Load panel draws the sweep's loads: ${JSON.stringify(held)}`);
+  assert.ok(!/Waiting for steps/.test(await page.textContent('#series-hint')), 'the steps plot is not waiting for steps');
+  await page.screenshot({ path: join(OUT, 'session-idle.png'), fullPage: true });
+  await page.close();
+});
+
 test('a paused tab and a client that stops reading skip steps, are told exactly how many, and the session and its recorder miss none', async () => {
   // The sweep's session ends first, and goes (freeing sim-0).
   await sweep.next((l) => l.finished, 180_000);
