@@ -151,6 +151,8 @@ test("an idle session's page opens on its last steps and their loads", async () 
   const st = await pageState(page);
   assert.equal(st.info.steps, done.steps);
   assert.ok(st.points >= 100, `the page holds the session's recent steps, not one point: ${st.points}`);
+  // The Load figure is the last step's, not a dash.
+  await page.waitForFunction(() => /^\d+\.\d N$/.test(document.querySelector('#ses-stats .stat:nth-child(3) .v').textContent), null, { timeout: GUARD_MS });
   const held = await page.evaluate(() => window.__pamrc.loadsDrawn());
   assert.ok(held.points > 0 && held.min >= 100 && held.max <= 250, `the Load panel draws the sweep's loads: ${JSON.stringify(held)}`);
   assert.ok(!/Waiting for steps/.test(await page.textContent('#series-hint')), 'the steps plot is not waiting for steps');

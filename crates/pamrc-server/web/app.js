@@ -639,6 +639,7 @@ function renderSession(id) {
     const lastLoad = S.diagram.open || S.diagram.windows[S.diagram.windows.length - 1];
     const load = last && last.load.length && last.load[0].length ? last.load[0][last.load[0].length - 1] : lastLoad ? lastLoad.load_n : null;
     const nmse = s.last_train ? s.last_train.train_nmse : null;
+    S.loadShown = load;
     document.getElementById('ses-stats').replaceChildren(
       stat('Steps', fmtInt(s.steps)),
       stat('Steps/s', s.steps_per_s === null ? '–' : fmtInt(Math.round(s.steps_per_s))),
@@ -680,6 +681,10 @@ function renderSession(id) {
       S.frames += 1;
       if (!f.n.length) return;
       S.lastFrame = f;
+      // The Load figure follows the steps (an idle session's info, sent once, comes before
+      // its last steps).
+      const lastLoad = f.load.length && f.load[0].length ? f.load[0][f.load[0].length - 1] : null;
+      if (S.info && lastLoad !== null && lastLoad !== S.loadShown) drawInfo(S.info);
       for (let i = 0; i < f.n.length; i++) {
         ring.push([f.n[i], f.u[0] ? f.u[0][i] : null, f.y[0] ? f.y[0][i] : null, f.target[0] ? f.target[0][i] : null, f.load[0] ? f.load[0][i] : null]);
       }
