@@ -1,18 +1,22 @@
 //! The reservoir-computing core (paper Eq. 1-8, 14-15, 18; spec 2, 4, 5): input signals,
 //! time-multiplexing, the streaming ridge readout, open / teacher-forced / closed loop,
-//! metrics, and the ESN and physical-model baselines.
+//! metrics, and the ESN and physical-model baselines; the regime of a closed-loop window
+//! ([`regime`]), how the paper reads each experiment's load sweep ([`switch`]), and the
+//! largest Lyapunov exponent and return map of a window ([`lyapunov`]).
 //!
 //! **Architecture invariant:** `reservoir` knows nothing of networks; it drives any
 //! [`crate::rig::Rig`].
 
 pub mod drive;
 pub mod esn;
+pub mod lyapunov;
 pub mod metrics;
 pub mod multiplex;
 pub mod physical;
 pub mod regime;
 pub mod ridge;
 pub mod signals;
+pub mod switch;
 
 pub use drive::{clamp_command, Drive, ReservoirLoop, StepRecord, PAPER_CLAMP_MPA};
 pub use multiplex::Multiplexer;

@@ -60,10 +60,11 @@ pub const MAX_PEAK_BINS: f64 = 4.0;
 /// oscillation is periodic (a noisy limit cycle of the twin holds about 0.9; the logistic
 /// map at a = 3.7 about 0.4).
 pub const PERIODIC_CONCENTRATION: f64 = 0.7;
-/// A step within this of the window's extreme, repeated, sits on a plateau, MPa.
+/// A step within this of the window's extreme sits at it, MPa.
 pub const PLATEAU_TOLERANCE_MPA: f64 = 1e-9;
-/// A window rides the clamp when at least this share of its steps sits on a plateau at its
-/// highest or lowest value (commands held at u_min or u_max).
+/// A window rides the clamp when at least this share of its steps sits at its highest or
+/// lowest value, that value held more than once (commands held at u_min or u_max, or an
+/// exact alternation between them).
 pub const CLAMP_SHARE: f64 = 0.1;
 /// Periods that differ by more than this fraction are different attractors (the twin's
 /// window-to-window scatter at a fixed load is a few percent).
@@ -270,16 +271,21 @@ pub fn spectral_concentration(u: &[f64]) -> (f64, Option<f64>) {
     best
 }
 
-/// Share of the steps of `u` on a plateau at its highest or lowest value.
+/// Share of the steps of `u` at its highest or lowest value, counting an extreme only when
+/// `u` takes it more than once. Under the twin's (and a rig's) noise the commands are
+/// continuous, so only the clamp (paper Eq. 6) repeats a value exactly: a plateau at u_max,
+/// and also an exact two-value alternation u_min ↔ u_max, which never holds a value on two
+/// consecutive steps (issue 25: experiment C's period 2 at 0 ↔ 0.5 MPa rides the clamp).
 fn plateau_share(u: &[f64], lo: f64, hi: f64) -> f64 {
-    let on = |i: usize, edge: f64| (u[i] - edge).abs() <= PLATEAU_TOLERANCE_MPA;
+    let at = |v: f64, edge: f64| (v - edge).abs() <= PLATEAU_TOLERANCE_MPA;
     let mut count = 0usize;
-    for i in 0..u.len() {
-        for edge in [lo, hi] {
-            if on(i, edge) && ((i > 0 && on(i - 1, edge)) || (i + 1 < u.len() && on(i + 1, edge))) {
-                count += 1;
-                break;
-            }
+    for edge in [lo, hi] {
+        let n = u.iter().filter(|&&v| at(v, edge)).count();
+        if n >= 2 {
+            count += n;
+        }
+        if hi - lo <= PLATEAU_TOLERANCE_MPA {
+            break;
         }
     }
     count as f64 / u.len() as f64
@@ -455,6 +461,28 @@ mod tests {
         let b = classify(&sine(12.0 * 1.07, 0.2, 1000), 0.1);
         assert!(!b.rides_clamp);
         assert_eq!(a.differs_from(&b), Some(Change::Clamp));
+    }
+
+    #[test]
+    fn an_exact_alternation_at_the_clamp_rides_it() {
+        // Issue 25: C's period 2 at 0 ↔ 0.5 MPa holds no value on two consecutive steps.
+        let rail: Vec<f64> = (0..1000).map(|n| if n % 2 == 0 { 0.0 } else { 0.5 }).collect();
+        let a = classify(&rail, 0.2);
+        assert_eq!(a.regime, Regime::Periodic(2));
+        assert!(a.rides_clamp, "{a:?}");
+        assert!((a.clamp_share - 1.0).abs() < 1e-12);
+        // Rail at the top only, a free value below: half the steps ride the clamp.
+        let top: Vec<f64> = (0..1000)
+            .map(|n| if n % 2 == 0 { 0.5 } else { 0.2 + 1e-6 * n as f64 })
+            .collect();
+        let b = classify(&top, 0.2);
+        assert!(b.rides_clamp && (b.clamp_share - 0.5).abs() < 1e-12, "{b:?}");
+        // A free period 2 under noise repeats no value: it does not.
+        let free = jitter(logistic(3.2, 1000), 0.005, 12);
+        let c = classify(&free, 0.2);
+        assert_eq!(c.regime, Regime::Periodic(2));
+        assert!(!c.rides_clamp && c.clamp_share < 0.01, "{c:?}");
+        assert_eq!(a.differs_from(&c), Some(Change::Amplitude), "±0.25 against ±0.06 MPa");
     }
 
     #[test]

@@ -9,6 +9,14 @@
 //! without a second pass.
 //!
 //! The "+1" bias of paper Eq. 3 is the readout's intercept; it is not penalised.
+//!
+//! **λ and the number of rows.** On z-scored features the diagonal of XᵀX is N (the rows
+//! fitted), so an absolute λ ([`Lambda::Fixed`]) means less and less as N grows: λ = 1e-4 on
+//! 4,000 rows is λ/N = 2.5e-8, no regularisation at all. [`Lambda::PerRow`] and
+//! [`Lambda::ValidatePerRow`] give λ per row: Eq. 5 is solved with λ = λ'·N, i.e. it penalises
+//! the weights against the *mean* squared error (XᵀX/N + λ'I), so λ' means the same for any
+//! training length (issue 25). The absolute forms keep their meaning (the server's `Train`,
+//! `paper-v1` results).
 
 use faer::linalg::matmul::{
     self,
@@ -40,6 +48,10 @@ pub const DEFAULT_LAMBDA: f64 = 1e-4;
 pub const LAMBDA_GRID: [f64; 9] = [1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1e0];
 /// Fraction of a training block held out to choose λ (spec 2: the last 10%).
 pub const VALIDATION_FRACTION: f64 = 0.1;
+/// λ' per row (λ = λ'·N): the decade grid of the closed-loop experiments, 10⁻⁸ … 10⁰
+/// (issue 25). 10⁻⁸ is the old absolute default 1e-4 on ~10⁴ rows; 10⁰ weighs the penalty
+/// like the whole mean squared error of a unit-variance feature.
+pub const LAMBDA_PER_ROW_GRID: [f64; 9] = [1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1e0];
 
 /// How λ is set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -49,6 +61,11 @@ pub enum Lambda {
     Fixed(f64),
     /// The candidate with the lowest NMSE on the validation block; then refit on all data.
     Validate(Vec<f64>),
+    /// λ' per row: Eq. 5 with λ = λ'·N, N the rows fitted (see the module doc).
+    PerRow(f64),
+    /// [`Lambda::Validate`] over per-row candidates: each fitted on the fit block with
+    /// λ'·N_fit, the best refitted on all rows with λ'·N.
+    ValidatePerRow(Vec<f64>),
 }
 
 impl Lambda {
@@ -56,6 +73,25 @@ impl Lambda {
     pub fn grid() -> Self {
         Lambda::Validate(LAMBDA_GRID.to_vec())
     }
+
+    /// Validation over [`LAMBDA_PER_ROW_GRID`].
+    pub fn per_row_grid() -> Self {
+        Lambda::ValidatePerRow(LAMBDA_PER_ROW_GRID.to_vec())
+    }
+
+    /// λ' per row of a per-row setting: the value of [`Lambda::PerRow`], none otherwise.
+    pub fn per_row(&self) -> Option<f64> {
+        match self {
+            Lambda::PerRow(l) => Some(*l),
+            _ => None,
+        }
+    }
+}
+
+/// The absolute λ of Eq. 5 for λ' per row on `rows` rows: λ'·N. The one product every path
+/// uses (in-process training and the λ a server's `Train` is sent), so both give the same bits.
+pub fn lambda_from_per_row(per_row: f64, rows: u64) -> f64 {
+    per_row * rows as f64
 }
 
 /// Streaming augmented Gram matrix of [x − s, 1, y − t].
@@ -310,10 +346,12 @@ pub struct RidgeData {
 /// A trained readout plus what training measured.
 #[derive(Debug, Clone)]
 pub struct Trained {
-    /// The readout.
+    /// The readout (its `lambda` is the absolute λ of Eq. 5 it was solved with).
     pub readout: Readout,
     /// NMSE on the validation block at the chosen λ (before the refit), if validated.
     pub validation_nmse: Option<f64>,
+    /// λ' per row, when λ was given per row ([`Lambda::PerRow`], [`Lambda::ValidatePerRow`]).
+    pub lambda_per_row: Option<f64>,
 }
 
 impl RidgeData {
@@ -356,8 +394,9 @@ impl RidgeData {
         self.fit.count() + self.validation.as_ref().map_or(0, Gram::count)
     }
 
-    /// Trains the readout. With [`Lambda::Validate`], each candidate is fitted on the fit
-    /// block and scored on the validation block; the best is refitted on both.
+    /// Trains the readout. With [`Lambda::Validate`] (or [`Lambda::ValidatePerRow`]), each
+    /// candidate is fitted on the fit block and scored on the validation block; the best is
+    /// refitted on both.
     pub fn train(&mut self, lambda: &Lambda) -> Result<Trained, ReservoirError> {
         let dim = self.fit.dim;
         let outputs = self.fit.outputs;
@@ -367,38 +406,47 @@ impl RidgeData {
             Some(v) => &g_fit + v,
             None => g_fit.clone(),
         };
-        let (chosen, validation_nmse) = match lambda {
-            Lambda::Fixed(l) => {
-                if !(l.is_finite() && *l >= 0.0) {
-                    return Err(ReservoirError::Training(format!(
-                        "lambda must be finite and >= 0, got {l}"
-                    )));
-                }
-                (*l, None)
+        let rows_all = self.count();
+        let rows_fit = self.fit.count();
+        let check = |l: f64| {
+            if l.is_finite() && l >= 0.0 {
+                Ok(l)
+            } else {
+                Err(ReservoirError::Training(format!("lambda must be finite and >= 0, got {l}")))
             }
+        };
+        let validate = |candidates: &[f64], per_row: bool| -> Result<(f64, f64), ReservoirError> {
+            let g_val = g_val.as_ref().ok_or_else(|| {
+                ReservoirError::Training("choosing lambda needs a validation block; none was collected".into())
+            })?;
+            if candidates.is_empty() || candidates.iter().any(|l| !(l.is_finite() && *l >= 0.0)) {
+                return Err(ReservoirError::Training(
+                    "lambda candidates must be a non-empty list of finite values >= 0".into(),
+                ));
+            }
+            let mut best: Option<(f64, f64)> = None;
+            for &l in candidates {
+                let abs = if per_row { lambda_from_per_row(l, rows_fit) } else { l };
+                let Ok(sol) = solve(&g_fit, dim, outputs, abs) else {
+                    continue;
+                };
+                let e = nmse_on(g_val, dim, outputs, &sol);
+                if e.is_finite() && best.is_none_or(|(_, be)| e < be) {
+                    best = Some((l, e));
+                }
+            }
+            best.ok_or_else(|| ReservoirError::Training("no lambda candidate gave a finite validation error".into()))
+        };
+        let (chosen, validation_nmse, lambda_per_row) = match lambda {
+            Lambda::Fixed(l) => (check(*l)?, None, None),
+            Lambda::PerRow(l) => (lambda_from_per_row(check(*l)?, rows_all), None, Some(*l)),
             Lambda::Validate(candidates) => {
-                let g_val = g_val.as_ref().ok_or_else(|| {
-                    ReservoirError::Training("choosing lambda needs a validation block; none was collected".into())
-                })?;
-                if candidates.is_empty() || candidates.iter().any(|l| !(l.is_finite() && *l >= 0.0)) {
-                    return Err(ReservoirError::Training(
-                        "lambda candidates must be a non-empty list of finite values >= 0".into(),
-                    ));
-                }
-                let mut best: Option<(f64, f64)> = None;
-                for &l in candidates {
-                    let Ok(sol) = solve(&g_fit, dim, outputs, l) else {
-                        continue;
-                    };
-                    let e = nmse_on(g_val, dim, outputs, &sol);
-                    if e.is_finite() && best.is_none_or(|(_, be)| e < be) {
-                        best = Some((l, e));
-                    }
-                }
-                let (l, e) = best.ok_or_else(|| {
-                    ReservoirError::Training("no lambda candidate gave a finite validation error".into())
-                })?;
-                (l, Some(e))
+                let (l, e) = validate(candidates, false)?;
+                (l, Some(e), None)
+            }
+            Lambda::ValidatePerRow(candidates) => {
+                let (l, e) = validate(candidates, true)?;
+                (lambda_from_per_row(l, rows_all), Some(e), Some(l))
             }
         };
         let sol = solve(&g_all, dim, outputs, chosen)?;
@@ -421,7 +469,32 @@ impl RidgeData {
                 n_train: self.count(),
             },
             validation_nmse,
+            lambda_per_row,
         })
+    }
+}
+
+impl RidgeData {
+    /// The validation NMSE (Eq. 8, mean over outputs) of each λ' per row: fitted on the fit
+    /// block with λ'·N_fit, scored on the validation block; `None` where the fit fails or no
+    /// validation block was collected. What [`Lambda::ValidatePerRow`] compares.
+    pub fn validation_nmse_per_row(&mut self, per_row: &[f64]) -> Vec<Option<f64>> {
+        let dim = self.fit.dim;
+        let outputs = self.fit.outputs;
+        let rows_fit = self.fit.count();
+        let g_fit = self.fit.symmetric();
+        let Some(g_val) = self.validation.as_mut().map(Gram::symmetric) else {
+            return vec![None; per_row.len()];
+        };
+        per_row
+            .iter()
+            .map(|&l| {
+                solve(&g_fit, dim, outputs, lambda_from_per_row(l, rows_fit))
+                    .ok()
+                    .map(|sol| nmse_on(&g_val, dim, outputs, &sol))
+                    .filter(|e| e.is_finite())
+            })
+            .collect()
     }
 }
 
@@ -612,6 +685,84 @@ mod tests {
         assert!((r.predict(&[10.0, 5.0]) - 31.0).abs() < 1e-6);
     }
 
+    fn noisy_rows(n: usize, seed: u64) -> Vec<([f64; 3], f64)> {
+        let mut rng = noise::stream(seed, "test/ridge-per-row");
+        (0..n)
+            .map(|_| {
+                let x = [rng.random::<f64>(), 10.0 + rng.random::<f64>(), rng.random::<f64>()];
+                let y = 2.0 * x[0] - x[1] + 0.5 * x[2] + 0.1 * rng.random::<f64>();
+                (x, y)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn per_row_lambda_is_lambda_times_the_rows() {
+        let rows = noisy_rows(500, 1);
+        let mut a = RidgeData::new(3, 1);
+        let mut b = RidgeData::new(3, 1);
+        for (x, y) in &rows {
+            a.push(x, &[*y]);
+            b.push(x, &[*y]);
+        }
+        let per_row = a.train(&Lambda::PerRow(1e-2)).unwrap();
+        let fixed = b.train(&Lambda::Fixed(1e-2 * 500.0)).unwrap();
+        assert_eq!(per_row.readout, fixed.readout, "the same bits as the absolute λ'·N");
+        assert_eq!(per_row.readout.lambda, 5.0);
+        assert_eq!(per_row.lambda_per_row, Some(1e-2));
+        assert_eq!(fixed.lambda_per_row, None);
+    }
+
+    #[test]
+    fn per_row_lambda_means_the_same_for_any_number_of_rows() {
+        // The same data twice: XᵀX and Xᵀy double, so λ = λ'·N doubles with them and the
+        // weights are unchanged; an absolute λ is worth half as much on the doubled data.
+        let rows = noisy_rows(300, 2);
+        let fit = |times: usize, lambda: &Lambda| {
+            let mut d = RidgeData::new(3, 1);
+            for _ in 0..times {
+                for (x, y) in &rows {
+                    d.push(x, &[*y]);
+                }
+            }
+            d.train(lambda).unwrap().readout
+        };
+        let (once, twice) = (fit(1, &Lambda::PerRow(0.1)), fit(2, &Lambda::PerRow(0.1)));
+        for (a, b) in once.weights.iter().zip(&twice.weights) {
+            assert!((a - b).abs() < 1e-12 * (1.0 + a.abs()), "{a} vs {b}");
+        }
+        let (once, twice) = (fit(1, &Lambda::Fixed(30.0)), fit(2, &Lambda::Fixed(30.0)));
+        assert!(
+            (once.weights[0] - twice.weights[0]).abs() > 1e-3,
+            "an absolute λ's effect depends on N: {} vs {}",
+            once.weights[0],
+            twice.weights[0]
+        );
+    }
+
+    #[test]
+    fn validation_per_row_picks_from_its_grid_and_says_so() {
+        let rows = noisy_rows(1000, 3);
+        let mut d = RidgeData::new(3, 1);
+        for (i, (x, y)) in rows.iter().enumerate() {
+            d.push_split(i, rows.len(), x, &[*y]);
+        }
+        let scores = d.validation_nmse_per_row(&LAMBDA_PER_ROW_GRID);
+        assert!(scores.iter().all(Option::is_some));
+        let t = d.train(&Lambda::per_row_grid()).unwrap();
+        let best = LAMBDA_PER_ROW_GRID
+            .iter()
+            .zip(&scores)
+            .min_by(|a, b| a.1.unwrap().total_cmp(&b.1.unwrap()))
+            .unwrap();
+        assert_eq!(t.lambda_per_row, Some(*best.0));
+        assert_eq!(t.validation_nmse, *best.1);
+        assert_eq!(t.readout.lambda, best.0 * 1000.0);
+        // Heavy regularisation loses the fit.
+        assert!(scores[8].unwrap() > scores[0].unwrap());
+        assert!(RidgeData::new(3, 1).validation_nmse_per_row(&[1e-3]) == vec![None]);
+    }
+
     #[test]
     fn empty_and_bad_inputs_are_errors() {
         let mut data = RidgeData::new(2, 1);
@@ -619,6 +770,8 @@ mod tests {
         data.push(&[1.0, 2.0], &[1.0]);
         assert!(data.train(&Lambda::grid()).is_err());
         assert!(data.train(&Lambda::Fixed(f64::NAN)).is_err());
+        assert!(data.train(&Lambda::PerRow(-1.0)).is_err());
+        assert!(data.train(&Lambda::ValidatePerRow(vec![])).is_err());
         assert!(Readout::from_weights(2, vec![1.0], vec![0.0]).is_err());
     }
 }
