@@ -1,6 +1,7 @@
 //! `pamrc experiment NAME --out DIR [--seed N] [--params SET|F]`: runs one of the paper's
 //! experiments (or `all`) on the in-process twin and writes `results.json`, figures and
-//! `summary.md` into DIR.
+//! `summary.md` into DIR. The closed-loop experiments take their readout settings (sensors,
+//! λ) and sweep as flags; `bifurcation-sensitivity` takes its grid.
 
 use std::path::PathBuf;
 
@@ -9,7 +10,13 @@ use super::progress::Bars;
 use super::remote::{ServerRig, ServerTarget};
 use anyhow::Context as _;
 use pamrc_core::pam::PamParams;
-use pamrc_experiments::{self as experiments, ClosedLoopRunner, Context, Progress, RigSource, SharedRig, TwinSource};
+use pamrc_experiments::bifurcation_closed::{ClosedOptions, Protocol};
+use pamrc_experiments::lambda_rule::LambdaSetting;
+use pamrc_experiments::protocol::SensorSet;
+use pamrc_experiments::sensitivity::GridOptions;
+use pamrc_experiments::{
+    self as experiments, ClosedLoopRunner, Context, Options, Progress, RigSource, SharedRig, TwinSource,
+};
 use pamrc_rig::{RemoteOptions, RemoteRig, ZenohMode};
 
 /// Arguments of `pamrc experiment`.
@@ -52,6 +59,126 @@ pub struct ExperimentArgs {
     /// --seed (into OUT/seeds/seedN/). `none`: --seed alone.
     #[arg(long, value_name = "SEEDS", default_value = "7,8,9,10,11", value_parser = parse_seeds)]
     range_seeds: Seeds,
+    /// Closed-loop experiments: the sensors of the state (`all`, `pressure+resistance`,
+    /// `no-load`).
+    #[arg(long, value_name = "SET", default_value = "all", value_parser = parse_sensor_set)]
+    sensors: SensorSet,
+    /// Closed-loop experiments: ridge λ' per row (λ = λ'·N on z-scored features) instead
+    /// of the λ rule.
+    #[arg(long, value_name = "L", conflicts_with = "lambda_abs", value_parser = parse_lambda)]
+    lambda_per_row: Option<f64>,
+    /// Closed-loop experiments: an absolute ridge λ (the experiments before issue 25 used
+    /// 1e-4) instead of the λ rule.
+    #[arg(long, value_name = "L", value_parser = parse_lambda)]
+    lambda_abs: Option<f64>,
+    /// The λ rule's candidates λ' per row (default: the decade grid 1e-8 … 1).
+    #[arg(long, value_name = "L,L,...", value_parser = parse_lambdas)]
+    lambda_candidates: Option<Lambdas>,
+    /// Closed-loop experiments: the load sweep START:STOP:STEP, N.
+    #[arg(long, value_name = "START:STOP:STEP", default_value = "100:250:5", value_parser = parse_sweep)]
+    sweep: Sweep,
+    /// Closed-loop experiments: no down-sweep after the up-sweep.
+    #[arg(long)]
+    no_down_sweep: bool,
+    /// `bifurcation-sensitivity` (alone; `all` uses --range-seeds): its seeds.
+    #[arg(long, value_name = "SEEDS", default_value = "7,8,9,10,11", value_parser = parse_seeds)]
+    grid_seeds: Seeds,
+    /// `bifurcation-sensitivity`: its sensor sets.
+    #[arg(long, value_name = "SET,...", default_value = "all,pressure+resistance,no-load", value_parser = parse_sensor_sets)]
+    grid_sensors: SensorSets,
+    /// `bifurcation-sensitivity`: its λ' per row (default: the decade grid 1e-8 … 1).
+    #[arg(long, value_name = "L,L,...", value_parser = parse_lambdas)]
+    grid_lambdas: Option<Lambdas>,
+    /// `bifurcation-sensitivity`: its protocols (letters, e.g. `A,D`).
+    #[arg(long, value_name = "A,B,C,D", default_value = "A,B,C,D", value_parser = parse_protocols)]
+    grid_protocols: Protocols,
+    /// `bifurcation-sensitivity`: do not run the λ rule for every cell's seed and sensors.
+    #[arg(long)]
+    grid_no_rule: bool,
+    /// With `all`: experiments to leave out (e.g. `bifurcation-sensitivity`).
+    #[arg(long, value_name = "NAME,...", value_delimiter = ',')]
+    skip: Vec<String>,
+}
+
+/// λ values.
+#[derive(Debug, Clone)]
+struct Lambdas(Vec<f64>);
+
+fn parse_lambda(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number (e.g. 1e-2)"))?;
+    if !(v.is_finite() && v >= 0.0) {
+        return Err(format!("λ must be finite and >= 0, got {s}"));
+    }
+    Ok(v)
+}
+
+fn parse_lambdas(s: &str) -> Result<Lambdas, String> {
+    let v: Vec<f64> = s.split(',').map(parse_lambda).collect::<Result<_, _>>()?;
+    if v.is_empty() {
+        return Err("give at least one λ".into());
+    }
+    Ok(Lambdas(v))
+}
+
+fn parse_sensor_set(s: &str) -> Result<SensorSet, String> {
+    SensorSet::from_name(s.trim()).ok_or_else(|| {
+        format!(
+            "`{s}` is no sensor set; use one of {}",
+            SensorSet::ALL_SETS.map(SensorSet::name).join(", ")
+        )
+    })
+}
+
+/// Sensor sets.
+#[derive(Debug, Clone)]
+struct SensorSets(Vec<SensorSet>);
+
+fn parse_sensor_sets(s: &str) -> Result<SensorSets, String> {
+    Ok(SensorSets(s.split(',').map(parse_sensor_set).collect::<Result<_, _>>()?))
+}
+
+/// Protocols of the grid.
+#[derive(Debug, Clone)]
+struct Protocols(Vec<Protocol>);
+
+fn parse_protocols(s: &str) -> Result<Protocols, String> {
+    let v = s
+        .split(',')
+        .map(|x| {
+            Protocol::FIG7
+                .into_iter()
+                .find(|p| p.letter().eq_ignore_ascii_case(x.trim()))
+                .ok_or_else(|| format!("`{x}` is no protocol; use letters of A, B, C, D"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Protocols(v))
+}
+
+/// A load sweep.
+#[derive(Debug, Clone)]
+struct Sweep(Vec<f64>);
+
+/// Most windows a sweep may have (the paper's has 31).
+const MAX_SWEEP_WINDOWS: usize = 1000;
+
+fn parse_sweep(s: &str) -> Result<Sweep, String> {
+    let bad = || format!("`{s}` is not START:STOP:STEP in N (e.g. 100:250:5)");
+    let parts: Vec<f64> = s
+        .split(':')
+        .map(|x| x.trim().parse::<f64>().map_err(|_| bad()))
+        .collect::<Result<_, _>>()?;
+    let [start, stop, step] = parts[..] else { return Err(bad()) };
+    if !(start.is_finite() && stop.is_finite() && step.is_finite() && step > 0.0 && stop > start) {
+        return Err(format!("{s}: give START < STOP and a STEP > 0, finite"));
+    }
+    let n = ((stop - start) / step).round() as usize + 1;
+    if n > MAX_SWEEP_WINDOWS {
+        return Err(format!("{s}: {n} windows, at most {MAX_SWEEP_WINDOWS}"));
+    }
+    Ok(Sweep(pamrc_experiments::bifurcation_open::loads(start, stop, step)))
 }
 
 /// A list of seeds (`7,8,9`, `7-11`, or `none`).
@@ -166,11 +293,35 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         progress: &bars,
         server: target.as_ref().map(|t| t as &dyn ClosedLoopRunner),
     };
+    let defaults = ClosedOptions::default();
+    let closed = ClosedOptions {
+        sensors: args.sensors,
+        lambda: match (args.lambda_per_row, args.lambda_abs) {
+            (Some(l), _) => LambdaSetting::PerRow(l),
+            (None, Some(l)) => LambdaSetting::Absolute(l),
+            (None, None) => LambdaSetting::Rule,
+        },
+        candidates: args.lambda_candidates.map_or(defaults.candidates, |l| l.0),
+        sweep_n: args.sweep.0,
+        down_sweep: !args.no_down_sweep,
+    };
+    let grid_defaults = GridOptions::default();
+    let opts = Options {
+        closed,
+        grid: GridOptions {
+            seeds: args.grid_seeds.0,
+            sensor_sets: args.grid_sensors.0,
+            lambdas: args.grid_lambdas.map_or(grid_defaults.lambdas, |l| l.0),
+            protocols: args.grid_protocols.0,
+            rule: !args.grid_no_rule,
+        },
+        skip: args.skip,
+    };
     let started = std::time::Instant::now();
     // The seeds' range reruns experiments: only on the in-process twin (a rig elsewhere is
     // one rig, its time is booked).
     let range: &[u64] = if in_process { &args.range_seeds.0 } else { &[] };
-    experiments::run_with_seeds(&args.name, &ctx, &args.out, range)
+    experiments::run_with_options(&args.name, &ctx, &args.out, range, &opts)
         .with_context(|| format!("experiment {}", args.name))?;
     bars.finish();
     super::print_stdout(&format!(

@@ -1,9 +1,12 @@
 //! Experiments through a `pamrc serve` server.
 //!
-//! - The closed-loop bifurcation protocols (A–D) run **server-side**: their phases go to
+//! - The closed-loop bifurcation protocols (A–D, S6) run **server-side**: their phases go to
 //!   `Sessions.RunProtocol` (targets generated here exactly as in process and sent as
 //!   sequences), the session records, and the analysis reads the recording. The numbers equal
-//!   the in-process run's.
+//!   the in-process run's. Their λ, when the λ rule chooses it, is chosen first on the
+//!   server's rig stepped from here (the rule's own run, as in process), then sent as the
+//!   absolute λ'·N the in-process training uses; the down-sweep is not run through a server
+//!   (`Analysis.Bifurcation` reads one sweep per recording).
 //! - Every other experiment steps a server-granted rig through `Rigs.StepRig` behind the
 //!   [`Rig`] trait ([`ServerRig`]); the experiment's loop runs in this process.
 
@@ -14,7 +17,7 @@ use pamrc_client::{phase, proto as cproto, signal, Client, ClientConfig, Session
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use tokio_stream::StreamExt;
 
-use pamrc_experiments::bifurcation_closed::{self, Protocol, WINDOW};
+use pamrc_experiments::bifurcation_closed::{self, ClosedOptions, Protocol, TrainingRecord, WINDOW};
 use pamrc_experiments::protocol::ClosedLoopSettings;
 use pamrc_experiments::{ClosedLoopRunner, Context, ExperimentError, Outcome, Progress, Staging};
 use pamrc_proto::v1;
@@ -27,9 +30,25 @@ fn remote_err(e: impl std::fmt::Display) -> ExperimentError {
     ExperimentError::Invalid(format!("server: {e}"))
 }
 
-/// The phases of closed-loop protocol `p`: per training block a washout at its load and a
-/// collect, then train, the forced steps of the last block, and the load sweep.
-pub fn closed_protocol(p: Protocol, seed: u64) -> Result<Vec<cproto::Phase>, ExperimentError> {
+/// The load schedule of a sweep: (start, stop, step), N. A server ramps by a constant step.
+pub fn ramp_of(sweep_n: &[f64]) -> Result<(f64, f64, f64), ExperimentError> {
+    let (first, last) = match sweep_n {
+        [a, .., b] => (*a, *b),
+        _ => return Err(remote_err("a sweep needs at least two loads")),
+    };
+    let step = sweep_n[1] - sweep_n[0];
+    if step == 0.0 || sweep_n.windows(2).any(|w| ((w[1] - w[0]) - step).abs() > 1e-9) {
+        return Err(remote_err(format!(
+            "a sweep through a server must step by a constant load, got {sweep_n:?}"
+        )));
+    }
+    Ok((first, last, step))
+}
+
+/// The phases of closed-loop protocol `p` over the sweep `sweep_n`: per training block a
+/// washout at its load and a collect, then train, the forced steps of the last block, and
+/// the load sweep.
+pub fn closed_protocol(p: Protocol, seed: u64, sweep_n: &[f64]) -> Result<Vec<cproto::Phase>, ExperimentError> {
     let s = ClosedLoopSettings::default();
     let blocks = p.blocks();
     let mut phases = Vec::new();
@@ -57,9 +76,10 @@ pub fn closed_protocol(p: Protocol, seed: u64) -> Result<Vec<cproto::Phase>, Exp
         ),
         "forced",
     ));
-    let n = (bifurcation_closed::sweep().len() * WINDOW) as u64;
+    let (start, stop, step) = ramp_of(sweep_n)?;
+    let n = (sweep_n.len() * WINDOW) as u64;
     phases.push(phase::label(
-        phase::ramp(phase::closed(n), 100.0, 250.0, 5.0, WINDOW as u64),
+        phase::ramp(phase::closed(n), start, stop, step, WINDOW as u64),
         "closed-sweep",
     ));
     Ok(phases)
@@ -102,21 +122,25 @@ pub struct RemoteRun {
 }
 
 /// Runs closed-loop protocol `p` on `rig` of the server `client` talks to, seeded like the
-/// in-process run of `ctx`; progress goes to `progress`.
+/// in-process run of `ctx`, with the sensors and sweep of `opts` and the absolute ridge
+/// `lambda`; progress goes to `progress`.
 pub async fn run_closed_protocol(
     client: &Client,
     rig: &str,
     p: Protocol,
     ctx: &Context<'_>,
     progress: &dyn Progress,
+    opts: &ClosedOptions,
+    lambda: f64,
 ) -> Result<RemoteRun, ExperimentError> {
     let reset = ctx.run_seed(p.name());
     let first_load = p.blocks().first().map_or(100.0, |b| b.1);
     let options = SessionOptions::new(&[rig])
         .record(true)
         .reset(reset, p.tau_s(), first_load)
-        .lambda(1e-4);
-    let phases = closed_protocol(p, ctx.seed)?;
+        .sensors(opts.sensors.sensors())
+        .lambda(lambda);
+    let phases = closed_protocol(p, ctx.seed, &opts.sweep_n)?;
     let total: u64 = phases.iter().map(|x| x.steps).sum();
     progress.start(p.name(), total);
     let mut events = client.run_protocol(options, phases, false).await.map_err(remote_err)?;
@@ -190,34 +214,60 @@ impl ServerTarget {
 }
 
 impl ClosedLoopRunner for ServerTarget {
-    fn run_closed(&self, p: Protocol, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
-        closed_through_server(self.config(), &self.rig, p, ctx, st)
+    fn run_closed(
+        &self,
+        p: Protocol,
+        ctx: &Context<'_>,
+        st: &Staging,
+        opts: &ClosedOptions,
+    ) -> Result<Outcome, ExperimentError> {
+        closed_through_server(self.config(), &self.rig, p, ctx, st, opts)
     }
 }
 
 /// Runs closed-loop protocol `p` through the server of `config` (address, API key, TLS)
-/// and analyses it into `st`.
+/// with the readout settings and sweep of `opts`, and analyses it into `st`. The λ rule (if
+/// λ is not set) runs first, on `ctx`'s rigs: the server's rig stepped from here.
 pub fn closed_through_server(
     config: ClientConfig,
     rig: &str,
     p: Protocol,
     ctx: &Context<'_>,
     st: &Staging,
+    opts: &ClosedOptions,
 ) -> Result<Outcome, ExperimentError> {
+    opts.check()?;
+    let (lambda, choice) = bifurcation_closed::resolve_lambda(ctx, p, opts)?;
+    let absolute = bifurcation_closed::absolute_lambda(p, &lambda)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .map_err(remote_err)?;
     let run = rt.block_on(async {
         let client = Client::connect_with(config).await.map_err(remote_err)?;
-        run_closed_protocol(&client, rig, p, ctx, ctx.progress).await
+        run_closed_protocol(&client, rig, p, ctx, ctx.progress, opts, absolute).await
     })?;
     st.write("recording.parquet", &run.parquet)?;
     let s = ClosedLoopSettings::default();
-    let n_train = (p.blocks().len() * s.train) as u64;
-    let mut outcome = bifurcation_closed::analyse(st, p, &run.u, 1e-4, n_train)?;
+    let training = TrainingRecord {
+        lambda: absolute,
+        lambda_per_row: lambda.per_row(),
+        n_train: (p.blocks().len() * s.train) as u64,
+        sensors: opts.sensors,
+        lambda_setting: opts.lambda.name(),
+        lambda_choice: choice,
+    };
+    let up_only = ClosedOptions {
+        down_sweep: false,
+        ..opts.clone()
+    };
+    let mut outcome = bifurcation_closed::analyse_with(st, p, &run.u, None, &training, &up_only)?;
     if let serde_json::Value::Object(m) = &mut outcome.results {
         m.insert("recording_id".into(), run.recording_id.into());
+        m.insert(
+            "down_sweep_note".into(),
+            "not run through a server: Analysis.Bifurcation reads one sweep per recording".into(),
+        );
     }
     Ok(outcome)
 }

@@ -1,23 +1,37 @@
 //! Bifurcation embedding in closed loop (paper Fig. 7, spec 4): train at one or two loads,
 //! close the loop at 100 N, then raise the load by 5 N every 2000 steps up to 250 N; in each
-//! window discard 1000 steps and classify the rest.
+//! window discard 1000 steps and classify the rest. Then the same loop sweeps back down,
+//! 250 → 100 N (hysteresis, issue 25).
 //!
 //! - A: sine T = 1.2 s trained at 100 N.
 //! - B: sines T = 1.2 s at 100 N and T = 2.4 s at 250 N, one readout on both blocks.
 //! - C: logistic map a = 3.7 at 100 N (τ = 0.2 s).
 //! - D: logistic map a = 3.55 at 100 N (τ = 0.2 s).
+//! - `embed-both-sides` (Supplementary Fig. S6): chaos (a = 3.7) at 100 N and the period-4
+//!   orbit (a = 3.5) at 250 N in one readout: "this switching can be turned off by explicit
+//!   training on both sides of the bifurcation" (paper, experiment B), here for a chaotic and
+//!   a periodic attractor.
+//!
+//! Each sweep is read by the experiment's own rule ([`pamrc_core::reservoir::switch`]) and by
+//! the generic one (`switch_load_n`: the first window whose attractor differs from the
+//! trained load's). The readout's sensors and λ are settings ([`ClosedOptions`]); the default
+//! λ comes from the rule of [`super::lambda_rule`].
 
-use serde_json::json;
+use serde::Serialize;
+
+mod analysis;
+
+pub use analysis::{analyse, analyse_with, read, ChaosEvidence, SweepReading, TrainingRecord};
 
 use super::bifurcation_open::loads;
 use super::embed::closed_loop;
-use super::output::{fmt, Comparison};
-use super::plot::{self, Panel, Series};
-use super::protocol::{self, ClosedLoopSettings, ForcedBlock};
-use super::{Context, ExperimentError, Outcome, Staging};
-use pamrc_core::reservoir::metrics::{delay_coordinates, local_extrema, welch};
-use pamrc_core::reservoir::regime::{self, Attractor, Regime};
-use pamrc_core::reservoir::{Drive, RidgeData, Signal};
+use super::lambda_rule::{self, LambdaChoice, LambdaSetting};
+use super::protocol::{self, ClosedLoopSettings, ForcedBlock, SensorSet};
+use super::{Context, ExperimentError, Outcome, Progress, Staging};
+use pamrc_core::reservoir::regime::{self, Attractor};
+use pamrc_core::reservoir::ridge::{lambda_from_per_row, LAMBDA_PER_ROW_GRID};
+use pamrc_core::reservoir::switch::SwitchRule;
+use pamrc_core::reservoir::{Drive, Lambda, RidgeData, Signal, Trained};
 
 /// Steps per load window [P].
 pub const WINDOW: usize = 2000;
@@ -25,9 +39,11 @@ pub const WINDOW: usize = 2000;
 pub const DISCARD: usize = 1000;
 /// Steps of a window shown in the map bifurcation diagram [P].
 pub const MAP_LAST: usize = 500;
+/// The absolute λ of the experiments before issue 25 (spec 2's default).
+pub const LEGACY_LAMBDA: f64 = 1e-4;
 
-/// Which protocol of Fig. 7.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which protocol of Fig. 7 (or Supplementary Fig. S6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Protocol {
     /// Sine at 100 N.
     A,
@@ -37,9 +53,14 @@ pub enum Protocol {
     C,
     /// Logistic a = 3.55.
     D,
+    /// Chaos at 100 N and period 4 at 250 N in one readout (Fig. S6).
+    BothSides,
 }
 
 impl Protocol {
+    /// The four protocols of Fig. 7.
+    pub const FIG7: [Protocol; 4] = [Protocol::A, Protocol::B, Protocol::C, Protocol::D];
+
     /// Experiment name.
     pub fn name(self) -> &'static str {
         match self {
@@ -47,12 +68,24 @@ impl Protocol {
             Protocol::B => "bifurcation-closed-b",
             Protocol::C => "bifurcation-closed-c",
             Protocol::D => "bifurcation-closed-d",
+            Protocol::BothSides => "embed-both-sides",
+        }
+    }
+
+    /// One letter (or `S6`).
+    pub fn letter(self) -> &'static str {
+        match self {
+            Protocol::A => "A",
+            Protocol::B => "B",
+            Protocol::C => "C",
+            Protocol::D => "D",
+            Protocol::BothSides => "S6",
         }
     }
 
     /// Logistic (map) task.
     pub fn is_map(self) -> bool {
-        matches!(self, Protocol::C | Protocol::D)
+        matches!(self, Protocol::C | Protocol::D | Protocol::BothSides)
     }
 
     /// τ, s.
@@ -83,6 +116,18 @@ impl Protocol {
             Protocol::B => vec![(sine(2.4), 250.0), (sine(1.2), 100.0)],
             Protocol::C => vec![(logistic(3.7), 100.0)],
             Protocol::D => vec![(logistic(3.55), 100.0)],
+            Protocol::BothSides => vec![(logistic(3.5), 250.0), (logistic(3.7), 100.0)],
+        }
+    }
+
+    /// How the paper reads this protocol's sweep.
+    pub fn rule(self) -> SwitchRule {
+        match self {
+            Protocol::A => SwitchRule::AbruptChange,
+            Protocol::B => SwitchRule::FrequencyInterpolation,
+            Protocol::C => SwitchRule::FirstPeriodTwo,
+            Protocol::D => SwitchRule::ChaosAfterPeriodFour,
+            Protocol::BothSides => SwitchRule::FirstChange,
         }
     }
 
@@ -93,19 +138,145 @@ impl Protocol {
             Protocol::B => "none (frequency interpolates)",
             Protocol::C => "170 (chaos → period 2)",
             Protocol::D => "200 (period 4 → chaos)",
+            Protocol::BothSides => "— (Fig. S6 not available)",
         }
     }
 }
 
-/// Runs protocol `p`.
-pub fn run(ctx: &Context<'_>, st: &Staging, p: Protocol) -> Result<Outcome, ExperimentError> {
-    let settings = ClosedLoopSettings::default();
+/// The readout settings and the sweep of a closed-loop protocol (issue 25).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClosedOptions {
+    /// Sensors of the closed-loop state.
+    pub sensors: SensorSet,
+    /// How λ is set.
+    pub lambda: LambdaSetting,
+    /// The rule's candidates λ' per row.
+    pub candidates: Vec<f64>,
+    /// Loads of the up-sweep, N, in order (the down-sweep runs them backwards).
+    pub sweep_n: Vec<f64>,
+    /// Run the down-sweep after the up-sweep.
+    pub down_sweep: bool,
+}
+
+impl Default for ClosedOptions {
+    fn default() -> Self {
+        Self {
+            sensors: SensorSet::All,
+            lambda: LambdaSetting::Rule,
+            candidates: LAMBDA_PER_ROW_GRID.to_vec(),
+            sweep_n: sweep(),
+            down_sweep: true,
+        }
+    }
+}
+
+impl ClosedOptions {
+    /// The options of the experiments before issue 25: all sensors, λ = 1e-4 absolute,
+    /// the paper's sweep, no down-sweep.
+    pub fn legacy() -> Self {
+        Self {
+            lambda: LambdaSetting::Absolute(LEGACY_LAMBDA),
+            down_sweep: false,
+            ..Self::default()
+        }
+    }
+
+    /// The teacher-forcing sizes and the state of these options.
+    pub fn settings(&self) -> ClosedLoopSettings {
+        ClosedLoopSettings {
+            sensors: self.sensors.sensors().iter().map(|s| s.to_string()).collect(),
+            ..ClosedLoopSettings::default()
+        }
+    }
+
+    /// Checks the options.
+    pub fn check(&self) -> Result<(), ExperimentError> {
+        if self.sweep_n.len() < 2 || self.sweep_n.iter().any(|f| !f.is_finite()) {
+            return Err(ExperimentError::Invalid(format!(
+                "a sweep needs at least two finite loads, got {:?}",
+                self.sweep_n
+            )));
+        }
+        let bad = |l: f64| !(l.is_finite() && l >= 0.0);
+        match self.lambda {
+            LambdaSetting::PerRow(l) | LambdaSetting::Absolute(l) if bad(l) => {
+                return Err(ExperimentError::Invalid(format!("lambda must be finite and >= 0, got {l}")));
+            }
+            LambdaSetting::Rule if self.candidates.is_empty() || self.candidates.iter().any(|l| bad(*l)) => {
+                return Err(ExperimentError::Invalid(
+                    "the λ rule needs a non-empty list of finite candidates >= 0".into(),
+                ));
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// The load sweep of every protocol: 100 → 250 N by 5 N.
+pub fn sweep() -> Vec<f64> {
+    loads(100.0, 250.0, 5.0)
+}
+
+/// A protocol's closed-loop commands: the up-sweep, and the down-sweep when it ran.
+#[derive(Debug, Clone)]
+pub struct SweepRun {
+    /// u_n over the up-sweep, one window of [`WINDOW`] steps per load.
+    pub up: Vec<f64>,
+    /// u_n over the down-sweep (the loads backwards), if run.
+    pub down: Option<Vec<f64>>,
+    /// The trained readout.
+    pub trained: Trained,
+    /// The trained targets' attractors (last 1000 trained steps of each block).
+    pub targets: Vec<(f64, Attractor)>,
+}
+
+/// Steps of one [`simulate`] run.
+pub fn simulate_steps(p: Protocol, opts: &ClosedOptions) -> usize {
+    let s = opts.settings();
+    let sweeps = if opts.down_sweep { 2 } else { 1 };
+    p.blocks().len() * (s.wash + s.train) + s.forced + sweeps * opts.sweep_n.len() * WINDOW
+}
+
+/// The attractor of a stretch of a target signal. A noise-free target repeats its values
+/// exactly, which the classifier reads as riding a clamp; a target is no closed loop and has
+/// none, so its clamp share is 0.
+pub fn target_attractor(u: &[f64], tau_s: f64) -> Attractor {
+    let mut a = regime::classify(u, tau_s);
+    a.clamp_share = 0.0;
+    a.rides_clamp = false;
+    a
+}
+
+/// The targets' attractors of protocol `p` (the last 1000 trained steps of each block).
+pub fn target_attractors(p: Protocol, seed: u64) -> Result<Vec<(f64, Attractor)>, ExperimentError> {
+    let s = ClosedLoopSettings::default();
+    let kept = WINDOW - DISCARD;
+    let end = s.wash + s.train;
+    p.blocks()
+        .iter()
+        .map(|(signal, load)| {
+            let series = signal.generate(end + 1, p.tau_s(), seed)?;
+            Ok((*load, target_attractor(&series.pressure_mpa[end - kept..end], p.tau_s())))
+        })
+        .collect()
+}
+
+/// Teacher forcing on every block, training with `lambda`, the forced steps, the up-sweep
+/// and (with `opts.down_sweep`) the down-sweep, on the run `p.name()` of `ctx` (so the same
+/// seed gives the same muscle whatever the settings). Advances `progress` only.
+pub fn simulate(
+    ctx: &Context<'_>,
+    p: Protocol,
+    opts: &ClosedOptions,
+    lambda: &Lambda,
+    progress: &dyn Progress,
+) -> Result<SweepRun, ExperimentError> {
+    let ctx = Context { progress, ..*ctx };
+    let settings = opts.settings();
     let tau = p.tau_s();
     let blocks = p.blocks();
-    let sweep = loads(100.0, 250.0, 5.0);
-    let total = blocks.len() * (settings.wash + settings.train) + settings.forced + sweep.len() * WINDOW;
-    ctx.progress.start(p.name(), total as u64);
-
+    let sweep = &opts.sweep_n;
     let mut rig = ctx.rig(p.name(), tau, blocks[0].1)?;
     let mut lp = settings.new_loop(rig.as_ref())?;
     let mut data = RidgeData::new(lp.multiplexer().dim(), 1);
@@ -117,17 +288,10 @@ pub fn run(ctx: &Context<'_>, st: &Staging, p: Protocol) -> Result<Outcome, Expe
             train: settings.train,
             load_n: Some(*load),
         };
-        protocol::collect_teacher_forced(
-            &mut lp,
-            rig.as_mut(),
-            &series.pressure_mpa,
-            block,
-            &mut data,
-            ctx.progress,
-        )?;
+        protocol::collect_teacher_forced(&mut lp, rig.as_mut(), &series.pressure_mpa, block, &mut data, progress)?;
         last_series = Some(series);
     }
-    let trained = data.train(&settings.lambda)?;
+    let trained = data.train(lambda)?;
     lp.set_readout(trained.readout.clone())?;
     let series = last_series.ok_or_else(|| ExperimentError::Invalid("no training block".into()))?;
     let offset = settings.wash + settings.train;
@@ -135,323 +299,133 @@ pub fn run(ctx: &Context<'_>, st: &Staging, p: Protocol) -> Result<Outcome, Expe
         &mut lp,
         rig.as_mut(),
         settings.forced,
-        ctx.progress,
+        progress,
         |i| Drive::Open(series.pressure_mpa[offset + i]),
         |_| None,
         |_, _, _| Ok(()),
     )?;
-    let (_, u) = closed_loop(&mut lp, rig.as_mut(), sweep.len() * WINDOW, ctx, |i| {
+    let (_, up) = closed_loop(&mut lp, rig.as_mut(), sweep.len() * WINDOW, &ctx, |i| {
         (i % WINDOW == 0).then(|| sweep[i / WINDOW])
     })?;
-    drop(rig);
-    ctx.progress.finish();
-    analyse(st, p, &u, trained.readout.lambda, trained.readout.n_train)
-}
-
-/// The load sweep of every protocol: 100 → 250 N by 5 N.
-pub fn sweep() -> Vec<f64> {
-    loads(100.0, 250.0, 5.0)
-}
-
-/// Results, summary and figure from the closed-loop commands `u` of the sweep (31 windows
-/// of [`WINDOW`] steps); shared by the in-process run and runs through a server.
-pub fn analyse(st: &Staging, p: Protocol, u: &[f64], lambda: f64, n_train: u64) -> Result<Outcome, ExperimentError> {
-    let settings = ClosedLoopSettings::default();
-    let tau = p.tau_s();
-    let blocks = p.blocks();
-    let sweep = sweep();
-    if u.len() < sweep.len() * WINDOW {
-        return Err(ExperimentError::Invalid(format!(
-            "the sweep needs {} closed-loop steps, got {}",
-            sweep.len() * WINDOW,
-            u.len()
-        )));
-    }
-    let mut branches = Vec::with_capacity(sweep.len());
-    let mut attractors: Vec<Attractor> = Vec::with_capacity(sweep.len());
-    let mut periods = Vec::with_capacity(sweep.len());
-    for w in 0..sweep.len() {
-        let kept = &u[w * WINDOW + DISCARD..(w + 1) * WINDOW];
-        attractors.push(regime::classify(kept, tau));
-        if p.is_map() {
-            let last = &kept[kept.len() - MAP_LAST..];
-            branches.push(last.to_vec());
-            periods.push(None);
-        } else {
-            let (mx, mn) = local_extrema(kept);
-            branches.push(mx.into_iter().chain(mn).collect::<Vec<f64>>());
-            periods.push(welch(kept, tau).dominant_period_s());
-        }
-    }
-    let regimes: Vec<Regime> = attractors.iter().map(|a| a.regime).collect();
-    let trained_regime = regimes[0];
-    // The switch (issue 17): the first load whose attractor differs from the trained load's
-    // in kind, branches, period, amplitude or clamp riding; and, for comparison, the first
-    // load whose label alone differs.
-    let change = regime::first_change(&attractors);
-    let switch = change.map(|(i, _)| sweep[i]);
-    let switch_reason =
-        change.map(|(i, c)| format!("{c}: {} → {}", attractors[0].describe(), attractors[i].describe()));
-    let label_switch = regimes.iter().position(|r| *r != trained_regime).map(|i| sweep[i]);
-
-    figures(st, p, &sweep, &branches, &periods, u, tau)?;
-
-    let mut summary = vec![
-        Comparison::new(
-            "attractor at the trained load (100 N)",
-            attractors[0].describe(),
-            "as trained",
-            "",
-        ),
-        Comparison::new(
-            "first load whose attractor differs (N)",
-            fmt(switch, 0),
-            p.paper_switch(),
-            &format!(
-                "fidelity target ±15 N; {}",
-                switch_reason.as_deref().unwrap_or("no change up to 250 N")
-            ),
-        ),
-        Comparison::new(
-            "first load with another regime label (N)",
-            fmt(label_switch, 0),
-            p.paper_switch(),
-            "label only (static / periodic:K / chaotic)",
-        ),
-    ];
-    let mut extra = json!(null);
-    if p == Protocol::B {
-        // Paper: the frequency interpolates linearly between the trained loads.
-        let pts: Vec<(f64, f64)> = sweep
-            .iter()
-            .zip(&periods)
-            .filter_map(|(&f, p)| p.map(|p| (f, p)))
-            .collect();
-        let r2 = linear_r2(&pts);
-        let at = |f: f64| {
-            sweep
-                .iter()
-                .position(|&x| (x - f).abs() < 1e-9)
-                .and_then(|i| periods[i])
-        };
-        summary.push(Comparison::new(
-            "dominant period at 100 / 175 / 250 N (s)",
-            format!("{} / {} / {}", fmt(at(100.0), 2), fmt(at(175.0), 2), fmt(at(250.0), 2)),
-            "1.2 / ≈1.8 / 2.4",
-            "fidelity target",
-        ));
-        summary.push(Comparison::new(
-            "R² of a linear fit of period vs load",
-            fmt(r2, 3),
-            "≈ 1 (linear interpolation)",
-            "fidelity target",
-        ));
-        let mono = monotonicity(&pts);
-        summary.push(Comparison::new(
-            "period rises monotonically over 100–250 N",
-            format!(
-                "{} ({} drops > {:.0}% between neighbouring loads; Spearman ρ {})",
-                if mono.monotonic { "yes" } else { "no" },
-                mono.drops,
-                100.0 * MONOTONE_SLACK,
-                fmt(mono.spearman, 2)
-            ),
-            "yes (1.2 → 2.4 s)",
-            "fidelity target",
-        ));
-        extra = json!({
-            "period_vs_load_linear_r2": r2,
-            "monotonic": mono.monotonic,
-            "drops": mono.drops,
-            "spearman_rho": mono.spearman,
-        });
-    }
-    let results = json!({
-        "loads_n": sweep,
-        "branches": branches,
-        "regime": regimes,
-        "attractors": attractors,
-        "dominant_period_s": if p.is_map() { json!(null) } else { json!(periods) },
-        "switch_load_n": switch,
-        "switch_change": change.map(|(_, c)| c),
-        "switch_reason": switch_reason,
-        "label_switch_load_n": label_switch,
-        "trained_regime": trained_regime,
-        "interpolation": extra,
-        "training": { "lambda": lambda, "n_train": n_train },
-        "settings": {
-            "blocks": blocks.iter().map(|(s, f)| json!({ "signal": s, "load_n": f })).collect::<Vec<_>>(),
-            "tau_s": tau,
-            "sensors": settings.sensors,
-            "wash": settings.wash, "train": settings.train, "forced": settings.forced,
-            "window_steps": WINDOW, "discard_steps": DISCARD,
-            "clamp_mpa": settings.clamp_mpa,
-        },
-    });
-    Ok(Outcome {
-        results,
-        summary,
-        notes: String::new(),
+    let down = if opts.down_sweep {
+        let n = sweep.len();
+        let (_, d) = closed_loop(&mut lp, rig.as_mut(), n * WINDOW, &ctx, |i| {
+            (i % WINDOW == 0).then(|| sweep[n - 1 - i / WINDOW])
+        })?;
+        Some(d)
+    } else {
+        None
+    };
+    Ok(SweepRun {
+        up,
+        down,
+        trained,
+        targets: target_attractors(p, ctx.seed)?,
     })
 }
 
-/// A period may fall by this fraction between neighbouring loads and still count as
-/// rising monotonically (the window-to-window scatter of the twin's closed-loop period).
-pub const MONOTONE_SLACK: f64 = 0.05;
-
-/// How monotonically the period rises with the load.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Monotonicity {
-    /// No drop beyond [`MONOTONE_SLACK`] between neighbouring loads, and the last period
-    /// above the first.
-    pub monotonic: bool,
-    /// Drops beyond the slack.
-    pub drops: usize,
-    /// Spearman rank correlation of period and load.
-    pub spearman: Option<f64>,
-}
-
-/// [`Monotonicity`] of (load, period) points in load order.
-pub fn monotonicity(pts: &[(f64, f64)]) -> Monotonicity {
-    let drops = pts
-        .windows(2)
-        .filter(|w| w[1].1 < w[0].1 * (1.0 - MONOTONE_SLACK))
-        .count();
-    let rises = match (pts.first(), pts.last()) {
-        (Some(a), Some(b)) => b.1 > a.1,
-        _ => false,
-    };
-    let ranks = |v: Vec<f64>| -> Vec<f64> {
-        let mut idx: Vec<usize> = (0..v.len()).collect();
-        idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
-        let mut r = vec![0.0; v.len()];
-        for (rank, &i) in idx.iter().enumerate() {
-            r[i] = rank as f64;
-        }
-        r
-    };
-    let rx = ranks(pts.iter().map(|p| p.0).collect());
-    let ry = ranks(pts.iter().map(|p| p.1).collect());
-    let pairs: Vec<(f64, f64)> = rx.into_iter().zip(ry).collect();
-    let spearman = linear_r2(&pairs).map(|r2| {
-        let n = pairs.len() as f64;
-        let (mx, my) = (
-            pairs.iter().map(|p| p.0).sum::<f64>() / n,
-            pairs.iter().map(|p| p.1).sum::<f64>() / n,
-        );
-        let sign = pairs.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>().signum();
-        sign * r2.sqrt()
-    });
-    Monotonicity {
-        monotonic: drops == 0 && rises && pts.len() >= 2,
-        drops,
-        spearman,
-    }
-}
-
-/// Coefficient of determination of a least-squares line through `pts`.
-fn linear_r2(pts: &[(f64, f64)]) -> Option<f64> {
-    if pts.len() < 3 {
-        return None;
-    }
-    let n = pts.len() as f64;
-    let (mx, my) = (
-        pts.iter().map(|p| p.0).sum::<f64>() / n,
-        pts.iter().map(|p| p.1).sum::<f64>() / n,
-    );
-    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    let syy: f64 = pts.iter().map(|p| (p.1 - my).powi(2)).sum();
-    (sxx > 0.0 && syy > 0.0).then(|| sxy * sxy / (sxx * syy))
-}
-
-fn figures(
-    st: &Staging,
+/// The λ of Eq. 5 for `setting` (and the rule's choice when it chose).
+pub fn resolve_lambda(
+    ctx: &Context<'_>,
     p: Protocol,
-    sweep: &[f64],
-    branches: &[Vec<f64>],
-    periods: &[Option<f64>],
-    u: &[f64],
-    tau: f64,
-) -> Result<(), ExperimentError> {
-    let pts: Vec<(f64, f64)> = sweep
-        .iter()
-        .zip(branches)
-        .flat_map(|(&f, b)| b.iter().map(move |&v| (f, v)))
-        .collect();
-    let what = if p.is_map() {
-        "u_n, last 500 steps of each window"
-    } else {
-        "local extrema of u_n"
-    };
-    let mut panels = vec![Panel::new(
-        &format!("{}: closed-loop bifurcation diagram ({what})", p.name()),
-        "load F0 (N)",
-        "u (MPa)",
-    )
-    .with(Series::points("", pts, 0, 1))];
-    if p.is_map() {
-        for (c, f) in [100.0, 175.0, 250.0].iter().enumerate() {
-            if let Some(i) = sweep.iter().position(|x| (x - f).abs() < 1e-9) {
-                panels.push(
-                    Panel::new(&format!("return map at {f:.0} N"), "u_n (MPa)", "u_n+1 (MPa)").with(Series::points(
-                        "",
-                        delay_coordinates(&branches[i], 1),
-                        c,
-                        2,
-                    )),
-                );
-            }
+    opts: &ClosedOptions,
+) -> Result<(Lambda, Option<LambdaChoice>), ExperimentError> {
+    Ok(match opts.lambda {
+        LambdaSetting::Rule => {
+            let choice = lambda_rule::choose(ctx, p, opts)?;
+            (Lambda::PerRow(choice.per_row), Some(choice))
         }
-    } else {
-        panels.push(
-            Panel::new("dominant period of the closed loop", "load F0 (N)", "period (s)").with(Series::line(
-                "",
-                sweep
-                    .iter()
-                    .zip(periods)
-                    .filter_map(|(&f, p)| p.map(|p| (f, p)))
-                    .collect(),
-                1,
-            )),
-        );
-        let show = 300;
-        panels.push(
-            Panel::new("closed-loop command at 100 N (first 300 steps)", "t (s)", "u (MPa)").with(Series::line(
-                "",
-                u.iter()
-                    .take(show)
-                    .enumerate()
-                    .map(|(i, &v)| (i as f64 * tau, v))
-                    .collect(),
-                2,
-            )),
-        );
+        LambdaSetting::PerRow(l) => (Lambda::PerRow(l), None),
+        LambdaSetting::Absolute(l) => (Lambda::Fixed(l), None),
+    })
+}
+
+/// The absolute λ a server's `Train` must be sent to train what [`simulate`] trains with
+/// `lambda` on protocol `p` (the same bits: [`lambda_from_per_row`] on the rows).
+pub fn absolute_lambda(p: Protocol, lambda: &Lambda) -> Result<f64, ExperimentError> {
+    let rows = (p.blocks().len() * ClosedLoopSettings::default().train) as u64;
+    match lambda {
+        Lambda::Fixed(l) => Ok(*l),
+        Lambda::PerRow(l) => Ok(lambda_from_per_row(*l, rows)),
+        other => Err(ExperimentError::Invalid(format!(
+            "a closed-loop protocol trains with one λ, not {other:?}"
+        ))),
     }
-    plot::render(&st.path("bifurcation.png"), &panels, 1, (1100, 420))?;
-    Ok(())
+}
+
+/// Runs protocol `p` with the default options.
+pub fn run(ctx: &Context<'_>, st: &Staging, p: Protocol) -> Result<Outcome, ExperimentError> {
+    run_with(ctx, st, p, &ClosedOptions::default())
+}
+
+/// Runs protocol `p` with `opts`: λ (by the rule, unless set), the sweeps, the analysis.
+pub fn run_with(ctx: &Context<'_>, st: &Staging, p: Protocol, opts: &ClosedOptions) -> Result<Outcome, ExperimentError> {
+    opts.check()?;
+    let rule_steps = if opts.lambda == LambdaSetting::Rule {
+        lambda_rule::steps(p, opts)
+    } else {
+        0
+    };
+    ctx.progress.start(p.name(), (rule_steps + simulate_steps(p, opts)) as u64);
+    let (lambda, choice) = resolve_lambda(ctx, p, opts)?;
+    let run = simulate(ctx, p, opts, &lambda, ctx.progress)?;
+    ctx.progress.finish();
+    let training = TrainingRecord {
+        lambda: run.trained.readout.lambda,
+        lambda_per_row: run.trained.lambda_per_row,
+        n_train: run.trained.readout.n_train,
+        sensors: opts.sensors,
+        lambda_setting: opts.lambda.name(),
+        lambda_choice: choice,
+    };
+    analyse_with(st, p, &run.up, run.down.as_deref(), &training, opts)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pamrc_core::reservoir::regime::Regime;
 
     #[test]
-    fn monotonicity_allows_scatter_not_drops() {
-        let rising: Vec<(f64, f64)> = (0..31)
-            .map(|i| (100.0 + 5.0 * i as f64, 1.2 + 0.04 * i as f64))
-            .collect();
-        let m = monotonicity(&rising);
-        assert!(m.monotonic && m.drops == 0);
-        assert!((m.spearman.unwrap() - 1.0).abs() < 1e-12);
-        let mut scatter = rising.clone();
-        scatter[10].1 -= 0.03; // 2% below its neighbour: within the slack
-        assert!(monotonicity(&scatter).monotonic);
-        let mut jump = rising.clone();
-        jump[20].1 = 1.0;
-        let m = monotonicity(&jump);
-        assert!(!m.monotonic && m.drops == 1);
-        let flat: Vec<(f64, f64)> = (0..31).map(|i| (100.0 + 5.0 * i as f64, 1.2)).collect();
-        assert!(!monotonicity(&flat).monotonic, "a flat period does not rise");
+    fn options_are_checked() {
+        assert!(ClosedOptions::default().check().is_ok());
+        let bad = ClosedOptions {
+            lambda: LambdaSetting::PerRow(f64::NAN),
+            ..ClosedOptions::default()
+        };
+        assert!(bad.check().is_err());
+        let none = ClosedOptions {
+            candidates: Vec::new(),
+            ..ClosedOptions::default()
+        };
+        assert!(none.check().is_err());
+        let short = ClosedOptions {
+            sweep_n: vec![100.0],
+            ..ClosedOptions::default()
+        };
+        assert!(short.check().is_err());
+    }
+
+    #[test]
+    fn a_per_row_lambda_sent_to_a_server_is_the_product_simulate_uses() {
+        assert_eq!(absolute_lambda(Protocol::A, &Lambda::PerRow(1e-2)).unwrap(), 1e-2 * 4000.0);
+        assert_eq!(absolute_lambda(Protocol::B, &Lambda::PerRow(1e-2)).unwrap(), 1e-2 * 8000.0);
+        assert_eq!(absolute_lambda(Protocol::C, &Lambda::Fixed(1e-4)).unwrap(), 1e-4);
+        assert!(absolute_lambda(Protocol::C, &Lambda::grid()).is_err());
+    }
+
+    #[test]
+    fn targets_are_what_was_trained() {
+        let a = target_attractors(Protocol::A, 7).unwrap();
+        assert_eq!(a[0].1.regime, Regime::Periodic(1));
+        assert!((a[0].1.period_s.unwrap() - 1.2).abs() < 0.02);
+        let d = target_attractors(Protocol::D, 7).unwrap();
+        assert_eq!(d[0].1.regime, Regime::Periodic(4));
+        let c = target_attractors(Protocol::C, 7).unwrap();
+        assert_eq!(c[0].1.regime, Regime::Chaotic);
+        let s6 = target_attractors(Protocol::BothSides, 7).unwrap();
+        assert_eq!(s6.len(), 2);
+        assert_eq!((s6[0].0, s6[0].1.regime), (250.0, Regime::Periodic(4)));
+        assert_eq!((s6[1].0, s6[1].1.regime), (100.0, Regime::Chaotic));
     }
 }

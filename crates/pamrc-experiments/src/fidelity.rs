@@ -1,8 +1,11 @@
-//! The twin's fidelity figures (issue 17) over several seeds: Table 1's IPC totals, Fig. 2D's
-//! split and merge, and the closed-loop switching loads of Fig. 7 (A, C, D) and the period's
-//! rise for B, each beside the paper's value with the seeds' median and range. Robustness
-//! matters more than one lucky seed, so `pamrc experiment all` reruns the experiments behind
-//! these figures at the other seeds of [`DEFAULT_SEEDS`] and reports them in `summary.md`.
+//! The twin's fidelity figures (issue 17) and the closed-loop targets (issue 25) over several
+//! seeds: Table 1's IPC totals, Fig. 2D's split and merge, and the switches of Fig. 7 read as
+//! the paper reads them (A's abrupt change and the state after it, B's frequency
+//! interpolation, C's first period 2, D's first chaos with its Lyapunov exponent and return
+//! map, the down-sweep), each beside the paper's value with every seed's value, the median
+//! and range, and the seeds that meet the target. Robustness matters more than one lucky
+//! seed, so `pamrc experiment all` reruns the experiments behind these figures at the other
+//! seeds of [`DEFAULT_SEEDS`] and reports them in `summary.md`.
 
 use std::collections::BTreeMap;
 
@@ -21,6 +24,21 @@ pub const EXPERIMENTS: [&str; 6] = [
     "bifurcation-closed-d",
 ];
 
+/// What a figure's value is and how its target is judged.
+#[derive(Debug, Clone, Copy)]
+pub enum Target {
+    /// A number and whether it meets the target.
+    Number(fn(f64) -> bool),
+    /// A number reported beside the paper, no target.
+    Reported,
+    /// A yes/no that must be yes.
+    Yes,
+    /// A yes/no reported.
+    YesNo,
+    /// A word (e.g. the state after A's switch).
+    Text,
+}
+
 /// One figure: where it is read from and what the paper found.
 #[derive(Debug, Clone, Copy)]
 pub struct Figure {
@@ -32,117 +50,266 @@ pub struct Figure {
     pub experiment: &'static str,
     /// The JSON path in that document.
     pub path: &'static [&'static str],
-    /// The paper's value.
-    pub paper: f64,
+    /// The paper's value, in words.
+    pub paper: &'static str,
     /// The issue's target, in words.
     pub target: &'static str,
-    /// Whether the target is met by a value.
-    pub met: fn(f64) -> bool,
+    /// How it is judged.
+    pub judge: Target,
 }
 
 fn within(x: f64, paper: f64, tol: f64) -> bool {
     (x - paper).abs() <= tol
 }
 
-/// Every figure of issue 17, in the order of its table.
-pub const FIGURES: [Figure; 10] = [
+/// Every figure of issues 17 and 25, in the order of the table: Table 1, Fig. 2D, then the
+/// closed-loop targets of issue 25 (each switch by the paper's reading of its experiment,
+/// [`pamrc_core::reservoir::switch`]), then what is reported beside them.
+pub const FIGURES: [Figure; 27] = [
     Figure {
         key: "ipc_all",
         label: "IPC, all 20 variables",
         experiment: "ipc-table",
         path: &["table", "all", "total"],
-        paper: 9.861,
+        paper: "9.861",
         target: "≥ 9.0",
-        met: |x| x >= 9.0,
+        judge: Target::Number(|x| x >= 9.0),
     },
     Figure {
         key: "ipc_pressure",
         label: "IPC, pressure",
         experiment: "ipc-table",
         path: &["table", "pressure", "total"],
-        paper: 0.993,
+        paper: "0.993",
         target: "±0.03",
-        met: |x| within(x, 0.993, 0.03),
+        judge: Target::Number(|x| within(x, 0.993, 0.03)),
     },
     Figure {
         key: "ipc_length",
         label: "IPC, length",
         experiment: "ipc-table",
         path: &["table", "length", "total"],
-        paper: 0.975,
+        paper: "0.975",
         target: "±0.03",
-        met: |x| within(x, 0.975, 0.03),
+        judge: Target::Number(|x| within(x, 0.975, 0.03)),
     },
     Figure {
         key: "ipc_resistance",
         label: "IPC, resistance",
         experiment: "ipc-table",
         path: &["table", "resistance", "total"],
-        paper: 0.943,
+        paper: "0.943",
         target: "±0.03",
-        met: |x| within(x, 0.943, 0.03),
+        judge: Target::Number(|x| within(x, 0.943, 0.03)),
     },
     Figure {
         key: "ipc_load",
         label: "IPC, load",
         experiment: "ipc-table",
         path: &["table", "load", "total"],
-        paper: 0.0037,
+        paper: "0.0037",
         target: "±0.03",
-        met: |x| within(x, 0.0037, 0.03),
+        judge: Target::Number(|x| within(x, 0.0037, 0.03)),
     },
     Figure {
         key: "open_split_n",
         label: "Fig. 2D: minima split (N)",
         experiment: "bifurcation-open",
         path: &["split_load_n"],
-        paper: 160.0,
-        target: "holds (existing check)",
-        met: |x| within(x, 160.0, 15.0),
+        paper: "160",
+        target: "±15 N",
+        judge: Target::Number(|x| within(x, 160.0, 15.0)),
     },
     Figure {
         key: "open_merge_n",
         label: "Fig. 2D: minima merge (N)",
         experiment: "bifurcation-open",
         path: &["merge_load_n"],
-        paper: 220.0,
-        target: "holds (existing check)",
-        met: |x| within(x, 220.0, 15.0),
+        paper: "220",
+        target: "±15 N",
+        judge: Target::Number(|x| within(x, 220.0, 15.0)),
     },
     Figure {
         key: "a_switch_n",
-        label: "A: limit cycle collapses (N)",
+        label: "A: first abrupt change between neighbouring loads (N)",
         experiment: "bifurcation-closed-a",
-        path: &["switch_load_n"],
-        paper: 200.0,
+        path: &["paper_switch_load_n"],
+        paper: "200",
         target: "±15 N",
-        met: |x| within(x, 200.0, 15.0),
+        judge: Target::Number(|x| within(x, 200.0, 15.0)),
+    },
+    Figure {
+        key: "a_after",
+        label: "A: state after the switch",
+        experiment: "bifurcation-closed-a",
+        path: &["readings", "after_state"],
+        paper: "nearly static",
+        target: "reported",
+        judge: Target::Text,
+    },
+    Figure {
+        key: "a_drift_period",
+        label: "A: period drift before the switch (%)",
+        experiment: "bifurcation-closed-a",
+        path: &["readings", "drift", "period_change"],
+        paper: "continuous change",
+        target: "reported",
+        judge: Target::Reported,
+    },
+    Figure {
+        key: "a_drift_amplitude",
+        label: "A: amplitude drift before the switch (%)",
+        experiment: "bifurcation-closed-a",
+        path: &["readings", "drift", "amplitude_change"],
+        paper: "continuous change",
+        target: "reported",
+        judge: Target::Reported,
+    },
+    Figure {
+        key: "b_r2",
+        label: "B: R² of frequency vs load (sustained windows)",
+        experiment: "bifurcation-closed-b",
+        path: &["interpolation", "frequency_r2"],
+        paper: "≈ 1 (linear)",
+        target: "≥ 0.9",
+        judge: Target::Number(|x| x >= 0.9),
+    },
+    Figure {
+        key: "b_monotonic",
+        label: "B: frequency monotone in the load",
+        experiment: "bifurcation-closed-b",
+        path: &["interpolation", "monotonic"],
+        paper: "yes",
+        target: "yes",
+        judge: Target::Yes,
+    },
+    Figure {
+        key: "b_sustained_250",
+        label: "B: 250 N cycle sustained (≥ 50 % of trained)",
+        experiment: "bifurcation-closed-b",
+        path: &["interpolation", "sustained_at_last_load"],
+        paper: "yes",
+        target: "yes",
+        judge: Target::Yes,
     },
     Figure {
         key: "c_switch_n",
-        label: "C: chaos → period 2 (N)",
+        label: "C: first period-2 window (N)",
         experiment: "bifurcation-closed-c",
-        path: &["switch_load_n"],
-        paper: 170.0,
+        path: &["paper_switch_load_n"],
+        paper: "170",
         target: "±15 N",
-        met: |x| within(x, 170.0, 15.0),
+        judge: Target::Number(|x| within(x, 170.0, 15.0)),
+    },
+    Figure {
+        key: "c_intermittent",
+        label: "C: period 2 intermittent",
+        experiment: "bifurcation-closed-c",
+        path: &["readings", "intermittent"],
+        paper: "yes",
+        target: "reported",
+        judge: Target::YesNo,
     },
     Figure {
         key: "d_switch_n",
-        label: "D: period 4 → chaos (N)",
+        label: "D: first chaotic window after period 4 (N)",
         experiment: "bifurcation-closed-d",
-        path: &["switch_load_n"],
-        paper: 200.0,
+        path: &["paper_switch_load_n"],
+        paper: "200",
         target: "±15 N",
-        met: |x| within(x, 200.0, 15.0),
+        judge: Target::Number(|x| within(x, 200.0, 15.0)),
+    },
+    Figure {
+        key: "d_lyapunov",
+        label: "D: largest Lyapunov exponent there (per step)",
+        experiment: "bifurcation-closed-d",
+        path: &["readings", "chaos", "lyapunov", "per_step"],
+        paper: "chaos",
+        target: "> 0",
+        judge: Target::Number(|x| x > 0.0),
+    },
+    Figure {
+        key: "d_cubic",
+        label: "D: return map cubic-like",
+        experiment: "bifurcation-closed-d",
+        path: &["readings", "chaos", "return_map", "cubic_like"],
+        paper: "yes",
+        target: "reported",
+        judge: Target::YesNo,
+    },
+    Figure {
+        key: "d_near_fixed_point",
+        label: "D: share of points near the unstable fixed point (uniform 0.10)",
+        experiment: "bifurcation-closed-d",
+        path: &["readings", "chaos", "return_map", "near_fixed_point_share"],
+        paper: "a hole",
+        target: "reported",
+        judge: Target::Reported,
+    },
+    Figure {
+        key: "a_down_n",
+        label: "A: switch on the down-sweep (N)",
+        experiment: "bifurcation-closed-a",
+        path: &["down_sweep", "paper_switch_load_n"],
+        paper: "—",
+        target: "reported",
+        judge: Target::Reported,
+    },
+    Figure {
+        key: "c_down_n",
+        label: "C: switch on the down-sweep (N)",
+        experiment: "bifurcation-closed-c",
+        path: &["down_sweep", "paper_switch_load_n"],
+        paper: "—",
+        target: "reported",
+        judge: Target::Reported,
+    },
+    Figure {
+        key: "d_down_n",
+        label: "D: switch on the down-sweep (N)",
+        experiment: "bifurcation-closed-d",
+        path: &["down_sweep", "paper_switch_load_n"],
+        paper: "—",
+        target: "reported",
+        judge: Target::Reported,
+    },
+    Figure {
+        key: "a_lambda",
+        label: "A: λ' per row by the rule",
+        experiment: "bifurcation-closed-a",
+        path: &["training", "lambda_per_row"],
+        paper: "not stated",
+        target: "reported",
+        judge: Target::Reported,
+    },
+    Figure {
+        key: "b_lambda",
+        label: "B: λ' per row by the rule",
+        experiment: "bifurcation-closed-b",
+        path: &["training", "lambda_per_row"],
+        paper: "not stated",
+        target: "reported",
+        judge: Target::Reported,
+    },
+    Figure {
+        key: "c_lambda",
+        label: "C: λ' per row by the rule",
+        experiment: "bifurcation-closed-c",
+        path: &["training", "lambda_per_row"],
+        paper: "not stated",
+        target: "reported",
+        judge: Target::Reported,
+    },
+    Figure {
+        key: "d_lambda",
+        label: "D: λ' per row by the rule",
+        experiment: "bifurcation-closed-d",
+        path: &["training", "lambda_per_row"],
+        paper: "not stated",
+        target: "reported",
+        judge: Target::Reported,
     },
 ];
-
-/// B's figures: the period rises monotonically with the load (a yes/no per seed) and the
-/// linear R² of period against load.
-pub const B_MONOTONIC_PATH: [&str; 2] = ["interpolation", "monotonic"];
-/// See [`B_MONOTONIC_PATH`].
-pub const B_R2_PATH: [&str; 2] = ["interpolation", "period_vs_load_linear_r2"];
 
 fn at<'v>(v: &'v Value, path: &[&str]) -> &'v Value {
     path.iter().fold(v, |cur, k| &cur[*k])
@@ -167,8 +334,29 @@ pub fn median_range(values: &[f64]) -> Option<(f64, f64, f64)> {
 fn fmt(x: f64) -> String {
     if x.abs() >= 10.0 {
         format!("{x:.0}")
+    } else if x != 0.0 && x.abs() < 1e-3 {
+        format!("{x:.0e}")
     } else {
         format!("{x:.3}")
+    }
+}
+
+/// A cell of the table: the value at one seed, in words.
+fn cell(f: &Figure, v: &Value) -> String {
+    let pct = f.key.starts_with("a_drift");
+    match (f.judge, v) {
+        (_, Value::Null) => "none".to_string(),
+        (Target::Yes | Target::YesNo, Value::Bool(b)) => (if *b { "yes" } else { "no" }).to_string(),
+        (_, Value::String(s)) => s.clone(),
+        (_, v) => v.as_f64().map_or_else(|| v.to_string(), |x| if pct { format!("{:+.1}", 100.0 * x) } else { fmt(x) }),
+    }
+}
+
+fn met_at(f: &Figure, v: &Value) -> Option<bool> {
+    match f.judge {
+        Target::Number(ok) => Some(v.as_f64().is_some_and(ok)),
+        Target::Yes => Some(v.as_bool() == Some(true)),
+        Target::Reported | Target::YesNo | Target::Text => None,
     }
 }
 
@@ -178,11 +366,13 @@ pub fn report(per_seed: &BTreeMap<u64, BTreeMap<String, Value>>) -> (Value, Stri
     let seeds: Vec<u64> = per_seed.keys().copied().collect();
     let mut doc = serde_json::Map::new();
     let mut md = format!(
-        "## Fidelity figures over seeds {} (issue 17)\n\n\
-         Each figure at every seed; median and range over the seeds. A switching load is the \
-         first load whose attractor differs from the trained load's \
-         (`pamrc_core::reservoir::regime`); \"none\" means no change up to 250 N.\n\n\
-         | figure | paper | target | {} | median (range) | met at |\n|---|---|---|{}---|---|\n",
+        "## Fidelity figures and the targets over seeds {} (issues 17 and 25)\n\n\
+         Each figure at every seed; median and range over the seeds; **met** counts the seeds \
+         that meet the target. Each closed-loop switch is read by its experiment's rule \
+         (`pamrc_core::reservoir::switch`, the paper's sentence quoted there and in each \
+         experiment's section); \"none\" means no switch up to 250 N. The readout's λ comes \
+         from the λ rule (`pamrc_experiments::lambda_rule`), the same for A–D.\n\n\
+         | figure | paper | target | {} | median (range) | met |\n|---|---|---|{}---|---|\n",
         seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(", "),
         seeds
             .iter()
@@ -192,95 +382,60 @@ pub fn report(per_seed: &BTreeMap<u64, BTreeMap<String, Value>>) -> (Value, Stri
         "---|".repeat(seeds.len())
     );
     for f in &FIGURES {
-        let values: Vec<Option<f64>> = per_seed
+        let values: Vec<Value> = per_seed
             .values()
-            .map(|runs| runs.get(f.experiment).and_then(|v| at(v, f.path).as_f64()))
+            .map(|runs| runs.get(f.experiment).map_or(Value::Null, |v| at(v, f.path).clone()))
             .collect();
-        let finite: Vec<f64> = values.iter().flatten().copied().collect();
-        let stats = median_range(&finite);
-        let met = finite.iter().filter(|x| (f.met)(**x)).count();
+        let numbers: Vec<f64> = values.iter().filter_map(Value::as_f64).collect();
+        let stats = if matches!(f.judge, Target::Number(_) | Target::Reported) {
+            median_range(&numbers)
+        } else {
+            None
+        };
+        let mets: Vec<Option<bool>> = values.iter().map(|v| met_at(f, v)).collect();
+        let met = mets.iter().filter(|m| **m == Some(true)).count();
+        let judged = mets.iter().any(Option::is_some);
+        let pct = f.key.starts_with("a_drift");
+        let show = |x: f64| if pct { format!("{:+.1}", 100.0 * x) } else { fmt(x) };
+        let summary_cell = match (stats, f.judge) {
+            (Some((m, lo, hi)), _) if lo == hi => show(m),
+            (Some((m, lo, hi)), _) => format!("{} ({}–{})", show(m), show(lo), show(hi)),
+            (None, Target::Yes | Target::YesNo) => format!(
+                "{}/{} yes",
+                values.iter().filter(|v| v.as_bool() == Some(true)).count(),
+                seeds.len()
+            ),
+            _ => "—".to_string(),
+        };
         md.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {met}/{} |\n",
+            "| {} | {} | {} | {} | {} | {} |\n",
             f.label,
-            fmt(f.paper),
+            f.paper,
             f.target,
-            values
-                .iter()
-                .map(|v| v.map_or("none".to_string(), fmt))
-                .collect::<Vec<_>>()
-                .join(" | "),
-            stats.map_or("—".to_string(), |(m, lo, hi)| format!(
-                "{} ({}–{})",
-                fmt(m),
-                fmt(lo),
-                fmt(hi)
-            )),
-            seeds.len()
+            values.iter().map(|v| cell(f, v)).collect::<Vec<_>>().join(" | "),
+            summary_cell,
+            if judged {
+                format!("{met}/{}", seeds.len())
+            } else {
+                "—".to_string()
+            }
         ));
         doc.insert(
             f.key.to_string(),
             json!({
+                "label": f.label,
                 "paper": f.paper,
                 "target": f.target,
                 "values": values,
+                "met_per_seed": mets,
                 "median": stats.map(|s| s.0),
                 "min": stats.map(|s| s.1),
                 "max": stats.map(|s| s.2),
-                "met": met,
+                "met": if judged { json!(met) } else { json!(null) },
             }),
         );
     }
-    let mono: Vec<Option<bool>> = per_seed
-        .values()
-        .map(|runs| {
-            runs.get("bifurcation-closed-b")
-                .and_then(|v| at(v, &B_MONOTONIC_PATH).as_bool())
-        })
-        .collect();
-    let r2: Vec<Option<f64>> = per_seed
-        .values()
-        .map(|runs| {
-            runs.get("bifurcation-closed-b")
-                .and_then(|v| at(v, &B_R2_PATH).as_f64())
-        })
-        .collect();
-    let yes = mono.iter().filter(|m| **m == Some(true)).count();
-    md.push_str(&format!(
-        "| B: period rises monotonically 100–250 N | yes (1.2 → 2.4 s) | monotonic | {} | {yes}/{} seeds | {yes}/{} |\n",
-        mono.iter()
-            .map(|m| match m {
-                Some(true) => "yes",
-                Some(false) => "no",
-                None => "n/a",
-            })
-            .collect::<Vec<_>>()
-            .join(" | "),
-        seeds.len(),
-        seeds.len()
-    ));
-    let r2_finite: Vec<f64> = r2.iter().flatten().copied().collect();
-    let r2_stats = median_range(&r2_finite);
-    md.push_str(&format!(
-        "| B: linear R² of period vs load | ≈ 1 | reported | {} | {} | — |\n\n",
-        r2.iter()
-            .map(|v| v.map_or("n/a".to_string(), fmt))
-            .collect::<Vec<_>>()
-            .join(" | "),
-        r2_stats.map_or("—".to_string(), |(m, lo, hi)| format!(
-            "{} ({}–{})",
-            fmt(m),
-            fmt(lo),
-            fmt(hi)
-        )),
-    ));
-    doc.insert(
-        "b_monotonic".into(),
-        json!({ "paper": "yes", "values": mono, "met": yes }),
-    );
-    doc.insert(
-        "b_linear_r2".into(),
-        json!({ "paper": 1.0, "values": r2, "median": r2_stats.map(|s| s.0), "min": r2_stats.map(|s| s.1), "max": r2_stats.map(|s| s.2) }),
-    );
+    md.push('\n');
     doc.insert("seeds".into(), json!(seeds));
     md.push_str(CALIBRATION_RECORD);
     (Value::Object(doc), md)
@@ -329,12 +484,15 @@ mod tests {
         let run = |a: f64, ipc: f64, mono: bool| {
             let mut m = BTreeMap::new();
             m.insert("ipc-table".to_string(), json!({ "table": { "all": { "total": ipc } } }));
-            m.insert("bifurcation-closed-a".to_string(), json!({ "switch_load_n": a }));
+            m.insert(
+                "bifurcation-closed-a".to_string(),
+                json!({ "paper_switch_load_n": a, "readings": { "after_state": "rail oscillation" } }),
+            );
             m.insert(
                 "bifurcation-closed-b".to_string(),
-                json!({ "interpolation": { "monotonic": mono, "period_vs_load_linear_r2": 0.5 } }),
+                json!({ "interpolation": { "monotonic": mono, "frequency_r2": 0.95 } }),
             );
-            m.insert("bifurcation-closed-c".to_string(), json!({ "switch_load_n": null }));
+            m.insert("bifurcation-closed-c".to_string(), json!({ "paper_switch_load_n": null }));
             m
         };
         let mut per_seed = BTreeMap::new();
@@ -344,13 +502,18 @@ mod tests {
         let (doc, md) = report(&per_seed);
         assert_eq!(doc["a_switch_n"]["median"], json!(205.0));
         assert_eq!(doc["a_switch_n"]["met"], json!(2));
+        assert_eq!(doc["a_switch_n"]["met_per_seed"], json!([true, false, true]));
         assert_eq!(doc["ipc_all"]["met"], json!(2));
         assert_eq!(doc["c_switch_n"]["values"], json!([null, null, null]));
         assert_eq!(doc["b_monotonic"]["met"], json!(2));
+        assert_eq!(doc["b_r2"]["met"], json!(3));
+        assert_eq!(doc["a_after"]["met"], json!(null), "reported, not judged");
         assert!(
-            md.contains("| A: limit cycle collapses (N) | 200 | ±15 N | 205 | 240 | 190 | 205 (190–240) | 2/3 |"),
+            md.contains("| A: first abrupt change between neighbouring loads (N) | 200 | ±15 N | 205 | 240 | 190 | 205 (190–240) | 2/3 |"),
             "{md}"
         );
+        assert!(md.contains("| rail oscillation | rail oscillation | rail oscillation |"), "{md}");
+        assert!(md.contains("| B: frequency monotone in the load | yes | yes | yes | no | yes | 2/3 yes | 2/3 |"), "{md}");
         assert!(md.contains("none | none | none"), "{md}");
     }
 }

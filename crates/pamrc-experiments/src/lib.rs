@@ -7,8 +7,10 @@
 //!
 //! # Layout
 //!
-//! - [`bifurcation_open`], [`length_emulation`], [`narma2`], [`embed`],
-//!   [`bifurcation_closed`], [`ipc_table`], [`ipc_load`]: one module per experiment.
+//! - [`bifurcation_open`], [`sensor_responses`], [`length_emulation`], [`narma2`],
+//!   [`embed`], [`bifurcation_closed`] (Fig. 7 A–D and Fig. S6), [`sensitivity`],
+//!   [`ipc_table`], [`ipc_load`], [`ipc_conditions`]: one module per experiment.
+//! - [`lambda_rule`]: the closed loop's readout settings and the rule that chooses λ.
 //! - [`arm`]: the antagonistic arm and multi-muscle reservoirs (issue 16, spec 8):
 //!   `arm-limit-cycle`, `arm-rossler`, `arm-bifurcation`.
 //! - [`protocol`]: stepping, teacher-forced collection and training, the paper's
@@ -28,13 +30,17 @@ pub mod bifurcation_closed;
 pub mod bifurcation_open;
 pub mod embed;
 pub mod fidelity;
+pub mod ipc_conditions;
 pub mod ipc_load;
 pub mod ipc_table;
+pub mod lambda_rule;
 pub mod length_emulation;
 pub mod narma2;
 pub mod output;
 pub mod plot;
 pub mod protocol;
+pub mod sensitivity;
+pub mod sensor_responses;
 
 use std::path::Path;
 use std::sync::Mutex;
@@ -246,17 +252,31 @@ impl Progress for NoProgress {
     fn finish(&self) {}
 }
 
-/// Runs the closed-loop protocols (A–D) somewhere other than this process, e.g. server-side
-/// through a `pamrc serve` server, and analyses them into `st` as
-/// [`bifurcation_closed::analyse`] does.
+/// Runs the closed-loop protocols (A–D, S6) somewhere other than this process, e.g.
+/// server-side through a `pamrc serve` server, and analyses them into `st` as
+/// [`bifurcation_closed::analyse_with`] does.
 pub trait ClosedLoopRunner: Sync {
-    /// Runs protocol `p` with the context's seed and writes its outputs into `st`.
+    /// Runs protocol `p` with the context's seed and the readout settings and sweep of
+    /// `opts`, and writes its outputs into `st`.
     fn run_closed(
         &self,
         p: bifurcation_closed::Protocol,
         ctx: &Context<'_>,
         st: &Staging,
+        opts: &bifurcation_closed::ClosedOptions,
     ) -> Result<Outcome, ExperimentError>;
+}
+
+/// Settings of a run beyond the context: the closed-loop experiments' readout and sweep,
+/// the sensitivity grid, and which experiments `all` skips.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Options {
+    /// Readout settings and sweep of the closed-loop protocols.
+    pub closed: bifurcation_closed::ClosedOptions,
+    /// The sensitivity grid.
+    pub grid: sensitivity::GridOptions,
+    /// Experiments `all` leaves out.
+    pub skip: Vec<String>,
 }
 
 /// Everything an experiment needs besides its own settings.
@@ -314,8 +334,9 @@ pub struct Outcome {
 }
 
 /// Names accepted by [`run`], in the order `all` runs them.
-pub const NAMES: [&str; 17] = [
+pub const NAMES: [&str; 21] = [
     "bifurcation-open",
+    "sensor-responses",
     "length-emulation",
     "narma2",
     "embed-sine",
@@ -325,8 +346,11 @@ pub const NAMES: [&str; 17] = [
     "bifurcation-closed-b",
     "bifurcation-closed-c",
     "bifurcation-closed-d",
+    "embed-both-sides",
+    "bifurcation-sensitivity",
     "ipc-table",
     "ipc-load",
+    "ipc-conditions",
     "arm-limit-cycle",
     "arm-rossler",
     "arm-bifurcation",
@@ -347,8 +371,12 @@ fn title(name: &str) -> &'static str {
         "bifurcation-closed-b" => "Closed-loop bifurcation B: sines at 100 N and 250 N (Fig. 7B)",
         "bifurcation-closed-c" => "Closed-loop bifurcation C: logistic a = 3.7 (Fig. 7C)",
         "bifurcation-closed-d" => "Closed-loop bifurcation D: logistic a = 3.55 (Fig. 7D)",
+        "embed-both-sides" => "Chaos and a periodic orbit in the same weights (Supplementary Fig. S6)",
+        "bifurcation-sensitivity" => "How the closed-loop switches depend on the readout settings (issue 25)",
+        "sensor-responses" => "The four sensors' responses to the base sine (Fig. 1C)",
         "ipc-table" => "Information processing capacity of the sensors (Table 1)",
         "ipc-load" => "IPC against the load (Fig. 4)",
+        "ipc-conditions" => "IPC against input interval, input magnitude and equilibrium length (Supplementary Figs. S1–S3)",
         "arm-limit-cycle" => "Arm: joint-angle limit cycle with both muscles in closed loop (issue 16, spec 8)",
         "arm-rossler" => "Rössler with 1, 2, 3 muscles and the arm (issue 16; paper Fig. 6 for one)",
         "arm-bifurcation" => "Arm: bifurcation of the joint angle under one muscle's load (issue 16)",
@@ -356,27 +384,37 @@ fn title(name: &str) -> &'static str {
     }
 }
 
-fn closed(ctx: &Context<'_>, st: &Staging, p: bifurcation_closed::Protocol) -> Result<Outcome, ExperimentError> {
+fn closed(
+    ctx: &Context<'_>,
+    st: &Staging,
+    p: bifurcation_closed::Protocol,
+    opts: &Options,
+) -> Result<Outcome, ExperimentError> {
     match ctx.server {
-        Some(runner) => runner.run_closed(p, ctx, st),
-        None => bifurcation_closed::run(ctx, st, p),
+        Some(runner) => runner.run_closed(p, ctx, st, &opts.closed),
+        None => bifurcation_closed::run_with(ctx, st, p, &opts.closed),
     }
 }
 
-fn run_one(name: &str, ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> {
+fn run_one(name: &str, ctx: &Context<'_>, st: &Staging, opts: &Options) -> Result<Outcome, ExperimentError> {
+    use bifurcation_closed::Protocol;
     match name {
         "bifurcation-open" => bifurcation_open::run(ctx, st),
+        "sensor-responses" => sensor_responses::run(ctx, st),
         "length-emulation" => length_emulation::run(ctx, st),
         "narma2" => narma2::run(ctx, st),
         "embed-sine" => embed::run(ctx, st, embed::Target::Sine),
         "embed-logistic" => embed::run(ctx, st, embed::Target::Logistic),
         "embed-rossler" => embed::run(ctx, st, embed::Target::Rossler),
-        "bifurcation-closed-a" => closed(ctx, st, bifurcation_closed::Protocol::A),
-        "bifurcation-closed-b" => closed(ctx, st, bifurcation_closed::Protocol::B),
-        "bifurcation-closed-c" => closed(ctx, st, bifurcation_closed::Protocol::C),
-        "bifurcation-closed-d" => closed(ctx, st, bifurcation_closed::Protocol::D),
+        "bifurcation-closed-a" => closed(ctx, st, Protocol::A, opts),
+        "bifurcation-closed-b" => closed(ctx, st, Protocol::B, opts),
+        "bifurcation-closed-c" => closed(ctx, st, Protocol::C, opts),
+        "bifurcation-closed-d" => closed(ctx, st, Protocol::D, opts),
+        "embed-both-sides" => closed(ctx, st, Protocol::BothSides, opts),
+        "bifurcation-sensitivity" => sensitivity::run(ctx, st, &opts.closed, &opts.grid),
         "ipc-table" => ipc_table::run(ctx, st),
         "ipc-load" => ipc_load::run(ctx, st),
+        "ipc-conditions" => ipc_conditions::run(ctx, st),
         "arm-limit-cycle" => arm::limit_cycle::run(ctx, st),
         "arm-rossler" => arm::rossler::run(ctx, st),
         "arm-bifurcation" => arm::bifurcation::run(ctx, st),
@@ -399,15 +437,30 @@ pub fn run_with_seeds(
     out: &Path,
     range_seeds: &[u64],
 ) -> Result<Value, ExperimentError> {
+    run_with_options(name, ctx, out, range_seeds, &Options::default())
+}
+
+/// [`run_with_seeds`] with the settings of `opts` (closed-loop readout and sweep, the
+/// sensitivity grid, experiments `all` skips).
+pub fn run_with_options(
+    name: &str,
+    ctx: &Context<'_>,
+    out: &Path,
+    range_seeds: &[u64],
+    opts: &Options,
+) -> Result<Value, ExperimentError> {
     if !NAMES.contains(&name) || name == "list" {
         return Err(ExperimentError::Unknown(name.to_string()));
     }
+    if let Some(bad) = opts.skip.iter().find(|s| !NAMES.contains(&s.as_str()) || matches!(s.as_str(), "all" | "list")) {
+        return Err(ExperimentError::Unknown(bad.clone()));
+    }
     if name == "all" {
-        return run_all(ctx, out, range_seeds);
+        return run_all(ctx, out, range_seeds, opts);
     }
     let started = std::time::Instant::now();
     let st = Staging::new(out)?;
-    let mut outcome = run_one(name, ctx, &st)?;
+    let mut outcome = run_one(name, ctx, &st, opts)?;
     if let Value::Object(map) = &mut outcome.results {
         map.insert("experiment".into(), Value::from(name));
         map.insert("seed".into(), Value::from(ctx.seed));
@@ -424,10 +477,9 @@ pub fn run_with_seeds(
         }
         map.insert("elapsed_s".into(), Value::from(started.elapsed().as_secs_f64()));
     }
-    st.write(
-        "summary.md",
-        output::summary_markdown(title(name), &outcome.summary).as_bytes(),
-    )?;
+    let mut md = output::summary_markdown(title(name), &outcome.summary);
+    md.push_str(&outcome.notes);
+    st.write("summary.md", md.as_bytes())?;
     st.write_json("results.json", &outcome.results)?;
     st.commit()?;
     Ok(outcome.results)
@@ -439,7 +491,7 @@ fn params_set_json(p: &PamParams) -> Value {
     serde_json::json!({ "name": info.name, "sha256": info.sha256 })
 }
 
-fn run_all(ctx: &Context<'_>, out: &Path, range_seeds: &[u64]) -> Result<Value, ExperimentError> {
+fn run_all(ctx: &Context<'_>, out: &Path, range_seeds: &[u64], opts: &Options) -> Result<Value, ExperimentError> {
     let started = std::time::Instant::now();
     let mut index = serde_json::Map::new();
     let mut summary = String::from("# pamrc: the paper's experiments, measured\n\n");
@@ -459,9 +511,17 @@ fn run_all(ctx: &Context<'_>, out: &Path, range_seeds: &[u64]) -> Result<Value, 
     let header_len = summary.len();
     let mut per_seed: std::collections::BTreeMap<u64, std::collections::BTreeMap<String, Value>> =
         std::collections::BTreeMap::new();
-    for name in NAMES.iter().filter(|n| !matches!(**n, "all" | "list")) {
+    // The sensitivity grid runs over the same seeds as the fidelity figures.
+    let mut all_opts = opts.clone();
+    if !range_seeds.is_empty() {
+        all_opts.grid.seeds = range_seeds.to_vec();
+    }
+    for name in NAMES
+        .iter()
+        .filter(|n| !matches!(**n, "all" | "list") && !opts.skip.iter().any(|s| s == *n))
+    {
         let dir = out.join(name);
-        let results = run(name, ctx, &dir)?;
+        let results = run_with_options(name, ctx, &dir, &[], &all_opts)?;
         if fidelity::EXPERIMENTS.contains(name) {
             per_seed
                 .entry(ctx.seed)
@@ -481,9 +541,9 @@ fn run_all(ctx: &Context<'_>, out: &Path, range_seeds: &[u64]) -> Result<Value, 
     }
     for &seed in range_seeds.iter().filter(|s| **s != ctx.seed) {
         let at_seed = Context { seed, ..*ctx };
-        for name in fidelity::EXPERIMENTS {
+        for name in fidelity::EXPERIMENTS.iter().filter(|n| !opts.skip.iter().any(|s| s == *n)) {
             let dir = out.join("seeds").join(format!("seed{seed}")).join(name);
-            let results = run(name, &at_seed, &dir)?;
+            let results = run_with_options(name, &at_seed, &dir, &[], &all_opts)?;
             per_seed.entry(seed).or_default().insert(name.to_string(), results);
         }
     }

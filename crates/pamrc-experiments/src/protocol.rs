@@ -13,6 +13,47 @@ use super::{ExperimentError, Progress};
 /// All four sensors of the twin, the state of the paper's closed-loop tasks (20 variables).
 pub const ALL_SENSORS: [&str; 4] = ["pressure", "length", "load", "resistance"];
 
+/// The sensor sets the closed-loop experiments compare (issue 25: the paper does not say
+/// which sensors feed its closed loop; its IPC uses all four, its length emulation pressure
+/// and resistance with and without the load).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum SensorSet {
+    /// Pressure, length, load and resistance (20 variables).
+    All,
+    /// Pressure and resistance (10 variables).
+    PressureResistance,
+    /// Every sensor but the load cell: pressure, length, resistance (15 variables).
+    NoLoad,
+}
+
+impl SensorSet {
+    /// Every set, in table order.
+    pub const ALL_SETS: [SensorSet; 3] = [SensorSet::All, SensorSet::PressureResistance, SensorSet::NoLoad];
+
+    /// The sensors of the set.
+    pub fn sensors(self) -> &'static [&'static str] {
+        match self {
+            SensorSet::All => &ALL_SENSORS,
+            SensorSet::PressureResistance => &["pressure", "resistance"],
+            SensorSet::NoLoad => &["pressure", "length", "resistance"],
+        }
+    }
+
+    /// Its name on the command line and in `results.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorSet::All => "all",
+            SensorSet::PressureResistance => "pressure+resistance",
+            SensorSet::NoLoad => "no-load",
+        }
+    }
+
+    /// The set of that name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL_SETS.into_iter().find(|s| s.name() == name)
+    }
+}
+
 /// Steps between progress updates.
 const PROGRESS_EVERY: usize = 250;
 
