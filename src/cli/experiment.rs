@@ -95,9 +95,13 @@ pub struct ExperimentArgs {
     /// `bifurcation-sensitivity`: do not run the λ rule for every cell's seed and sensors.
     #[arg(long)]
     grid_no_rule: bool,
-    /// With `all`: experiments to leave out (e.g. `bifurcation-sensitivity`).
+    /// With `all`: experiments to leave out.
     #[arg(long, value_name = "NAME,...", value_delimiter = ',')]
     skip: Vec<String>,
+    /// With `all`: also run these (`bifurcation-sensitivity`, the grid, is left out of `all`
+    /// unless named here: it takes most of an hour on two cores).
+    #[arg(long, value_name = "NAME,...", value_delimiter = ',')]
+    with: Vec<String>,
 }
 
 /// λ values.
@@ -316,6 +320,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
             rule: !args.grid_no_rule,
         },
         skip: args.skip,
+        with: args.with,
     };
     let started = std::time::Instant::now();
     // The seeds' range reruns experiments: only on the in-process twin (a rig elsewhere is

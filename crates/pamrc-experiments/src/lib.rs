@@ -277,7 +277,14 @@ pub struct Options {
     pub grid: sensitivity::GridOptions,
     /// Experiments `all` leaves out.
     pub skip: Vec<String>,
+    /// Experiments of [`OPT_IN`] `all` runs too.
+    pub with: Vec<String>,
 }
+
+/// Experiments `all` runs only when asked ([`Options::with`]): the sensitivity grid takes
+/// about 4,900 CPU-seconds (540 closed-loop sweeps and 60 runs of the λ rule), the rest of
+/// `all` a few hundred.
+pub const OPT_IN: [&str; 1] = ["bifurcation-sensitivity"];
 
 /// Everything an experiment needs besides its own settings.
 pub struct Context<'a> {
@@ -452,7 +459,12 @@ pub fn run_with_options(
     if !NAMES.contains(&name) || name == "list" {
         return Err(ExperimentError::Unknown(name.to_string()));
     }
-    if let Some(bad) = opts.skip.iter().find(|s| !NAMES.contains(&s.as_str()) || matches!(s.as_str(), "all" | "list")) {
+    if let Some(bad) = opts
+        .skip
+        .iter()
+        .chain(&opts.with)
+        .find(|s| !NAMES.contains(&s.as_str()) || matches!(s.as_str(), "all" | "list"))
+    {
         return Err(ExperimentError::Unknown(bad.clone()));
     }
     if name == "all" {
@@ -516,10 +528,12 @@ fn run_all(ctx: &Context<'_>, out: &Path, range_seeds: &[u64], opts: &Options) -
     if !range_seeds.is_empty() {
         all_opts.grid.seeds = range_seeds.to_vec();
     }
-    for name in NAMES
-        .iter()
-        .filter(|n| !matches!(**n, "all" | "list") && !opts.skip.iter().any(|s| s == *n))
-    {
+    let runs_in_all = |n: &&&str| {
+        !matches!(**n, "all" | "list")
+            && !opts.skip.iter().any(|s| s == **n)
+            && (!OPT_IN.contains(*n) || opts.with.iter().any(|s| s == **n))
+    };
+    for name in NAMES.iter().filter(runs_in_all) {
         let dir = out.join(name);
         let results = run_with_options(name, ctx, &dir, &[], &all_opts)?;
         if fidelity::EXPERIMENTS.contains(name) {
@@ -539,13 +553,20 @@ fn run_all(ctx: &Context<'_>, out: &Path, range_seeds: &[u64], opts: &Options) -
         })?;
         summary.push_str(&part);
     }
-    for &seed in range_seeds.iter().filter(|s| **s != ctx.seed) {
+    // The other seeds' runs are independent: in parallel (rayon) when the rigs allow.
+    let others: Vec<u64> = range_seeds.iter().copied().filter(|s| *s != ctx.seed).collect();
+    let at_seeds = ctx.map_runs(&others, |&seed| {
         let at_seed = Context { seed, ..*ctx };
+        let mut runs = std::collections::BTreeMap::new();
         for name in fidelity::EXPERIMENTS.iter().filter(|n| !opts.skip.iter().any(|s| s == *n)) {
             let dir = out.join("seeds").join(format!("seed{seed}")).join(name);
             let results = run_with_options(name, &at_seed, &dir, &[], &all_opts)?;
-            per_seed.entry(seed).or_default().insert(name.to_string(), results);
+            runs.insert(name.to_string(), results);
         }
+        Ok((seed, runs))
+    })?;
+    for (seed, runs) in at_seeds {
+        per_seed.entry(seed).or_default().extend(runs);
     }
     let (fidelity_doc, fidelity_md) = fidelity::report(&per_seed);
     // The figures first, after the header: they are what a reader of the twin's fidelity

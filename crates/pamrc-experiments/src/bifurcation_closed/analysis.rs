@@ -195,7 +195,11 @@ pub fn analyse_with(
             &format!("switch by the paper's reading `{}` (N), up-sweep", p.rule()),
             fmt(upr.paper_switch.load_n, 0),
             p.paper_switch(),
-            &format!("fidelity target ±15 N; {}", upr.paper_switch.reason),
+            &if p == Protocol::BothSides {
+                upr.paper_switch.reason.clone()
+            } else {
+                format!("fidelity target ±15 N; {}", upr.paper_switch.reason)
+            },
         ),
     ];
     if let Some(d) = &downr {
