@@ -141,7 +141,9 @@ fn parse_sensor_set(s: &str) -> Result<SensorSet, String> {
 struct SensorSets(Vec<SensorSet>);
 
 fn parse_sensor_sets(s: &str) -> Result<SensorSets, String> {
-    Ok(SensorSets(s.split(',').map(parse_sensor_set).collect::<Result<_, _>>()?))
+    Ok(SensorSets(
+        s.split(',').map(parse_sensor_set).collect::<Result<_, _>>()?,
+    ))
 }
 
 /// Protocols of the grid.
@@ -174,7 +176,9 @@ fn parse_sweep(s: &str) -> Result<Sweep, String> {
         .split(':')
         .map(|x| x.trim().parse::<f64>().map_err(|_| bad()))
         .collect::<Result<_, _>>()?;
-    let [start, stop, step] = parts[..] else { return Err(bad()) };
+    let [start, stop, step] = parts[..] else {
+        return Err(bad());
+    };
     if !(start.is_finite() && stop.is_finite() && step.is_finite() && step > 0.0 && stop > start) {
         return Err(format!("{s}: give START < STOP and a STEP > 0, finite"));
     }

@@ -194,7 +194,10 @@ fn the_closed_loop_switches_are_read_by_each_experiments_rule() {
     assert_eq!(a["down_sweep"]["regime"].as_array().unwrap().len(), 4);
     let t = &a["training"];
     assert_eq!(t["lambda_setting"], "rule");
-    assert_eq!(strings(&a["settings"]["sensors"]), ["pressure", "length", "load", "resistance"]);
+    assert_eq!(
+        strings(&a["settings"]["sensors"]),
+        ["pressure", "length", "load", "resistance"]
+    );
     let cands = t["lambda_choice"]["candidates"].as_array().unwrap();
     assert_eq!(cands.len(), 2);
     let held: Vec<&serde_json::Value> = cands.iter().filter(|c| c["held"] == true).collect();
@@ -207,7 +210,10 @@ fn the_closed_loop_switches_are_read_by_each_experiments_rule() {
         })
         .unwrap();
     assert_eq!(t["lambda_per_row"], best["per_row"], "the rule's pick: {cands:?}");
-    assert_eq!(t["lambda_choice"]["held"], serde_json::json!(!pool.is_empty() && best["held"] == true));
+    assert_eq!(
+        t["lambda_choice"]["held"],
+        serde_json::json!(!pool.is_empty() && best["held"] == true)
+    );
     // λ = λ'·N on the 4000 training rows.
     assert_eq!(f64_at(t, &["lambda"]), f64_at(t, &["lambda_per_row"]) * 4000.0);
     for c in cands {
@@ -228,14 +234,24 @@ fn the_closed_loop_switches_are_read_by_each_experiments_rule() {
     }
     assert!(dir.path().join("a").join("bifurcation.png").exists());
     let md = std::fs::read_to_string(dir.path().join("a").join("summary.md")).unwrap();
-    assert!(md.contains("`abrupt_change`") && md.contains("readout: sensors"), "{md}");
+    assert!(
+        md.contains("`abrupt_change`") && md.contains("readout: sensors"),
+        "{md}"
+    );
 
     // C, pressure and resistance alone, λ' by hand: the first period-2 window after the
     // trained one, recomputed from the regimes it wrote.
     let c = experiment_with(
         "bifurcation-closed-c",
         &dir.path().join("c"),
-        &["--sweep", "100:250:50", "--sensors", "pressure+resistance", "--lambda-per-row", "1e-3"],
+        &[
+            "--sweep",
+            "100:250:50",
+            "--sensors",
+            "pressure+resistance",
+            "--lambda-per-row",
+            "1e-3",
+        ],
     );
     assert_eq!(strings(&c["settings"]["sensors"]), ["pressure", "resistance"]);
     assert_eq!(c["settings"]["sensor_set"], "pressure+resistance");
@@ -244,7 +260,9 @@ fn the_closed_loop_switches_are_read_by_each_experiments_rule() {
     assert!(c["training"]["lambda_choice"].is_null());
     let regimes = strings(&c["regime"]);
     let loads = numbers(&c["loads_n"]);
-    let first_p2 = (1..regimes.len()).find(|&i| regimes[i] == "periodic:2").map(|i| loads[i]);
+    let first_p2 = (1..regimes.len())
+        .find(|&i| regimes[i] == "periodic:2")
+        .map(|i| loads[i]);
     assert_eq!(c["paper_switch_load_n"].as_f64(), first_p2, "{regimes:?}");
     assert!(c["readings"]["intermittent"].is_boolean());
     assert_eq!(c["lyapunov_per_step"].as_array().unwrap().len(), 4);
@@ -288,7 +306,12 @@ fn b_reads_frequency_and_the_sustained_cycles() {
     // λ' on both blocks' 8000 rows.
     assert_eq!(f64_at(&b, &["training", "lambda"]), 1e-2 * 8000.0);
     let i = &b["interpolation"];
-    let sustained: Vec<bool> = i["sustained"].as_array().unwrap().iter().map(|v| v.as_bool().unwrap()).collect();
+    let sustained: Vec<bool> = i["sustained"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_bool().unwrap())
+        .collect();
     let amps: Vec<f64> = b["attractors"]
         .as_array()
         .unwrap()
@@ -364,10 +387,21 @@ fn the_sensitivity_grid_and_the_both_sides_embedding_write_their_rows() {
     let b = experiment_with(
         "embed-both-sides",
         &dir.path().join("b"),
-        &["--sweep", "100:250:150", "--lambda-candidates", "1e-4,1e-2", "--no-down-sweep"],
+        &[
+            "--sweep",
+            "100:250:150",
+            "--lambda-candidates",
+            "1e-4,1e-2",
+            "--no-down-sweep",
+        ],
     );
     let c = &b["training"]["lambda_choice"]["candidates"][0];
-    let loads: Vec<f64> = c["holds"].as_array().unwrap().iter().map(|h| h["load_n"].as_f64().unwrap()).collect();
+    let loads: Vec<f64> = c["holds"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| h["load_n"].as_f64().unwrap())
+        .collect();
     assert_eq!(loads, vec![250.0, 100.0]);
     assert_eq!(c["holds"][0]["target"]["regime"], "periodic:4");
     assert_eq!(c["holds"][1]["target"]["regime"], "chaotic");

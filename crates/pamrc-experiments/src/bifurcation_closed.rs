@@ -200,7 +200,9 @@ impl ClosedOptions {
         let bad = |l: f64| !(l.is_finite() && l >= 0.0);
         match self.lambda {
             LambdaSetting::PerRow(l) | LambdaSetting::Absolute(l) if bad(l) => {
-                return Err(ExperimentError::Invalid(format!("lambda must be finite and >= 0, got {l}")));
+                return Err(ExperimentError::Invalid(format!(
+                    "lambda must be finite and >= 0, got {l}"
+                )));
             }
             LambdaSetting::Rule if self.candidates.is_empty() || self.candidates.iter().any(|l| bad(*l)) => {
                 return Err(ExperimentError::Invalid(
@@ -257,7 +259,10 @@ pub fn target_attractors(p: Protocol, seed: u64) -> Result<Vec<(f64, Attractor)>
         .iter()
         .map(|(signal, load)| {
             let series = signal.generate(end + 1, p.tau_s(), seed)?;
-            Ok((*load, target_attractor(&series.pressure_mpa[end - kept..end], p.tau_s())))
+            Ok((
+                *load,
+                target_attractor(&series.pressure_mpa[end - kept..end], p.tau_s()),
+            ))
         })
         .collect()
 }
@@ -359,14 +364,20 @@ pub fn run(ctx: &Context<'_>, st: &Staging, p: Protocol) -> Result<Outcome, Expe
 }
 
 /// Runs protocol `p` with `opts`: λ (by the rule, unless set), the sweeps, the analysis.
-pub fn run_with(ctx: &Context<'_>, st: &Staging, p: Protocol, opts: &ClosedOptions) -> Result<Outcome, ExperimentError> {
+pub fn run_with(
+    ctx: &Context<'_>,
+    st: &Staging,
+    p: Protocol,
+    opts: &ClosedOptions,
+) -> Result<Outcome, ExperimentError> {
     opts.check()?;
     let rule_steps = if opts.lambda == LambdaSetting::Rule {
         lambda_rule::steps(p, opts)
     } else {
         0
     };
-    ctx.progress.start(p.name(), (rule_steps + simulate_steps(p, opts)) as u64);
+    ctx.progress
+        .start(p.name(), (rule_steps + simulate_steps(p, opts)) as u64);
     let (lambda, choice) = resolve_lambda(ctx, p, opts)?;
     let run = simulate(ctx, p, opts, &lambda, ctx.progress)?;
     ctx.progress.finish();
@@ -408,8 +419,14 @@ mod tests {
 
     #[test]
     fn a_per_row_lambda_sent_to_a_server_is_the_product_simulate_uses() {
-        assert_eq!(absolute_lambda(Protocol::A, &Lambda::PerRow(1e-2)).unwrap(), 1e-2 * 4000.0);
-        assert_eq!(absolute_lambda(Protocol::B, &Lambda::PerRow(1e-2)).unwrap(), 1e-2 * 8000.0);
+        assert_eq!(
+            absolute_lambda(Protocol::A, &Lambda::PerRow(1e-2)).unwrap(),
+            1e-2 * 4000.0
+        );
+        assert_eq!(
+            absolute_lambda(Protocol::B, &Lambda::PerRow(1e-2)).unwrap(),
+            1e-2 * 8000.0
+        );
         assert_eq!(absolute_lambda(Protocol::C, &Lambda::Fixed(1e-4)).unwrap(), 1e-4);
         assert!(absolute_lambda(Protocol::C, &Lambda::grid()).is_err());
     }

@@ -348,7 +348,10 @@ fn cell(f: &Figure, v: &Value) -> String {
         (_, Value::Null) => "none".to_string(),
         (Target::Yes | Target::YesNo, Value::Bool(b)) => (if *b { "yes" } else { "no" }).to_string(),
         (_, Value::String(s)) => s.clone(),
-        (_, v) => v.as_f64().map_or_else(|| v.to_string(), |x| if pct { format!("{:+.1}", 100.0 * x) } else { fmt(x) }),
+        (_, v) => v.as_f64().map_or_else(
+            || v.to_string(),
+            |x| if pct { format!("{:+.1}", 100.0 * x) } else { fmt(x) },
+        ),
     }
 }
 
@@ -492,7 +495,10 @@ mod tests {
                 "bifurcation-closed-b".to_string(),
                 json!({ "interpolation": { "monotonic": mono, "frequency_r2": 0.95 } }),
             );
-            m.insert("bifurcation-closed-c".to_string(), json!({ "paper_switch_load_n": null }));
+            m.insert(
+                "bifurcation-closed-c".to_string(),
+                json!({ "paper_switch_load_n": null }),
+            );
             m
         };
         let mut per_seed = BTreeMap::new();
@@ -512,8 +518,14 @@ mod tests {
             md.contains("| A: first abrupt change between neighbouring loads (N) | 200 | ±15 N | 205 | 240 | 190 | 205 (190–240) | 2/3 |"),
             "{md}"
         );
-        assert!(md.contains("| rail oscillation | rail oscillation | rail oscillation |"), "{md}");
-        assert!(md.contains("| B: frequency monotone in the load | yes | yes | yes | no | yes | 2/3 yes | 2/3 |"), "{md}");
+        assert!(
+            md.contains("| rail oscillation | rail oscillation | rail oscillation |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| B: frequency monotone in the load | yes | yes | yes | no | yes | 2/3 yes | 2/3 |"),
+            "{md}"
+        );
         assert!(md.contains("none | none | none"), "{md}");
     }
 }

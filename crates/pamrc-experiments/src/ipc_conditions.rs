@@ -5,9 +5,11 @@
 //! - S1: the input interval τ (the controller);
 //! - S2: the input magnitude A of Eq. 1, u_n = A ζ_n + B with B = 0.3 MPa (the controller);
 //! - S3: the equilibrium length l₀ of the muscle (the body). The twin's l₀ is where the
-//!   Schulte force's strain is zero and the wall is thickest (spec 1.3, 1.7); the spring's
-//!   rest length l_n stays, so a longer l₀ moves the muscle's working point to the
-//!   compression side of the resistance peak. Needs the in-process twin (its parameters).
+//!   Schulte force's strain is zero and the wall is thickest (spec 1.3, 1.7); the outer
+//!   diameter of paper Eq. 12 moves with it (a line in l − l₀ with the paper's slope, so the
+//!   wall at l₀ is the 108 mm muscle's), and the spring's rest length l_n stays, so a longer
+//!   l₀ moves the muscle's working point at 100 N to the compression side of the resistance
+//!   peak. Needs the in-process twin (its parameters).
 //!
 //! S4 (temperature) is not made: the twin has no stated temperature dependence (its slow
 //! resistance drift, `resistance_drift_sigma_ohm`, stands for temperature among other
@@ -89,6 +91,10 @@ fn record(ctx: &Context<'_>, run: &str, c: Condition) -> Result<IpcRecording, Ex
                     )
                 })?
                 .clone();
+            // The same tube at its own equilibrium: the outer diameter of paper Eq. 12 as a
+            // line in l − l₀ (its slope kept, its value at l₀ the 108 mm muscle's), so the
+            // wall at l₀ is as thick as the paper's.
+            params.outer_diameter_intercept_mm += params.outer_diameter_slope * (params.equilibrium_length_mm - l0);
             params.equilibrium_length_mm = l0;
             params.tau_s = c.tau_s;
             params.initial_load_n = LOAD_N;
@@ -221,7 +227,9 @@ pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> 
             .filter(|((i, _), _)| *i == si)
             .map(|(_, r)| r)
             .collect();
-        let get = |row: &Vec<(&'static str, IpcReport)>, set: &str| row.iter().find(|(n, _)| *n == set).map(|(_, r)| r.clone());
+        let get = |row: &Vec<(&'static str, IpcReport)>, set: &str| {
+            row.iter().find(|(n, _)| *n == set).map(|(_, r)| r.clone())
+        };
         let mut by_set = serde_json::Map::new();
         for set in SETS {
             let reps: Vec<IpcReport> = rows.iter().filter_map(|r| get(r, set)).collect();

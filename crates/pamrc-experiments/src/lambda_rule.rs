@@ -107,7 +107,9 @@ pub fn steps(p: Protocol, opts: &ClosedOptions) -> usize {
 /// Chooses λ' for protocol `p` by the rule of this module, on its own run of `ctx`'s rigs.
 pub fn choose(ctx: &Context<'_>, p: Protocol, opts: &ClosedOptions) -> Result<LambdaChoice, ExperimentError> {
     if opts.candidates.is_empty() {
-        return Err(ExperimentError::Invalid("the λ rule needs at least one candidate λ'".into()));
+        return Err(ExperimentError::Invalid(
+            "the λ rule needs at least one candidate λ'".into(),
+        ));
     }
     let settings = opts.settings();
     let tau = p.tau_s();

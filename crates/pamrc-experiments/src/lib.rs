@@ -383,7 +383,9 @@ fn title(name: &str) -> &'static str {
         "sensor-responses" => "The four sensors' responses to the base sine (Fig. 1C)",
         "ipc-table" => "Information processing capacity of the sensors (Table 1)",
         "ipc-load" => "IPC against the load (Fig. 4)",
-        "ipc-conditions" => "IPC against input interval, input magnitude and equilibrium length (Supplementary Figs. S1–S3)",
+        "ipc-conditions" => {
+            "IPC against input interval, input magnitude and equilibrium length (Supplementary Figs. S1–S3)"
+        }
         "arm-limit-cycle" => "Arm: joint-angle limit cycle with both muscles in closed loop (issue 16, spec 8)",
         "arm-rossler" => "Rössler with 1, 2, 3 muscles and the arm (issue 16; paper Fig. 6 for one)",
         "arm-bifurcation" => "Arm: bifurcation of the joint angle under one muscle's load (issue 16)",
@@ -558,7 +560,10 @@ fn run_all(ctx: &Context<'_>, out: &Path, range_seeds: &[u64], opts: &Options) -
     let at_seeds = ctx.map_runs(&others, |&seed| {
         let at_seed = Context { seed, ..*ctx };
         let mut runs = std::collections::BTreeMap::new();
-        for name in fidelity::EXPERIMENTS.iter().filter(|n| !opts.skip.iter().any(|s| s == *n)) {
+        for name in fidelity::EXPERIMENTS
+            .iter()
+            .filter(|n| !opts.skip.iter().any(|s| s == *n))
+        {
             let dir = out.join("seeds").join(format!("seed{seed}")).join(name);
             let results = run_with_options(name, &at_seed, &dir, &[], &all_opts)?;
             runs.insert(name.to_string(), results);

@@ -163,7 +163,12 @@ pub struct RulePick {
 }
 
 /// Runs `bifurcation-sensitivity`.
-pub fn run(ctx: &Context<'_>, st: &Staging, closed: &ClosedOptions, grid: &GridOptions) -> Result<Outcome, ExperimentError> {
+pub fn run(
+    ctx: &Context<'_>,
+    st: &Staging,
+    closed: &ClosedOptions,
+    grid: &GridOptions,
+) -> Result<Outcome, ExperimentError> {
     closed.check()?;
     if grid.seeds.is_empty() || grid.sensor_sets.is_empty() || grid.lambdas.is_empty() || grid.protocols.is_empty() {
         return Err(ExperimentError::Invalid(
@@ -220,7 +225,12 @@ pub fn run(ctx: &Context<'_>, st: &Staging, closed: &ClosedOptions, grid: &GridO
 
     let notes = tables(grid, &cells, &picks);
     figure(st, grid, &cells)?;
-    let met = |p: Protocol| cells.iter().filter(|c| c.protocol == p.letter() && target_met(p, c)).count();
+    let met = |p: Protocol| {
+        cells
+            .iter()
+            .filter(|c| c.protocol == p.letter() && target_met(p, c))
+            .count()
+    };
     let summary = grid
         .protocols
         .iter()
@@ -264,7 +274,10 @@ fn cell_text(p: Protocol, cs: &[&Cell]) -> String {
         )
     } else {
         let loads: Vec<f64> = cs.iter().filter_map(|c| c.switch_load_n).collect();
-        let none = cs.iter().filter(|c| c.switch_load_n.is_none() && c.error.is_none()).count();
+        let none = cs
+            .iter()
+            .filter(|c| c.switch_load_n.is_none() && c.error.is_none())
+            .count();
         format!(
             "{}{}",
             median_range(&loads).map_or("—".into(), |(m, lo, hi)| if lo == hi {
@@ -272,12 +285,20 @@ fn cell_text(p: Protocol, cs: &[&Cell]) -> String {
             } else {
                 format!("{m:.0} ({lo:.0}–{hi:.0})")
             }),
-            if none > 0 { format!(", {none}× none") } else { String::new() }
+            if none > 0 {
+                format!(", {none}× none")
+            } else {
+                String::new()
+            }
         )
     };
     format!(
         "{body}; **{met}/{n}**{}",
-        if errors > 0 { format!(", {errors} failed") } else { String::new() }
+        if errors > 0 {
+            format!(", {errors} failed")
+        } else {
+            String::new()
+        }
     )
 }
 
@@ -295,7 +316,11 @@ fn tables(grid: &GridOptions, cells: &[Cell], picks: &[RulePick]) -> String {
             "**{}** (`{}`)\n\n| sensors | {} |\n|---|{}\n",
             p.letter(),
             p.rule(),
-            grid.lambdas.iter().map(|l| format!("λ' {l:e}")).collect::<Vec<_>>().join(" | "),
+            grid.lambdas
+                .iter()
+                .map(|l| format!("λ' {l:e}"))
+                .collect::<Vec<_>>()
+                .join(" | "),
             "---|".repeat(grid.lambdas.len())
         ));
         for &set in &grid.sensor_sets {
@@ -372,12 +397,19 @@ fn figure(st: &Staging, grid: &GridOptions, cells: &[Cell]) -> Result<(), Experi
                 .iter()
                 .filter(|c| c.protocol == p.letter() && c.sensors == set.name())
                 .collect();
-            let pts: Vec<(f64, f64)> = mine.iter().filter_map(|c| value(c).map(|v| (c.lambda_per_row, v))).collect();
+            let pts: Vec<(f64, f64)> = mine
+                .iter()
+                .filter_map(|c| value(c).map(|v| (c.lambda_per_row, v)))
+                .collect();
             let medians: Vec<(f64, f64)> = grid
                 .lambdas
                 .iter()
                 .filter_map(|&l| {
-                    let v: Vec<f64> = mine.iter().filter(|c| c.lambda_per_row == l).filter_map(|c| value(c)).collect();
+                    let v: Vec<f64> = mine
+                        .iter()
+                        .filter(|c| c.lambda_per_row == l)
+                        .filter_map(|c| value(c))
+                        .collect();
                     median_range(&v).map(|(m, _, _)| (l, m))
                 })
                 .collect();
@@ -425,7 +457,11 @@ mod tests {
         assert!(target_met(Protocol::B, &b));
         b.sustained_at_last = Some(false);
         assert!(!target_met(Protocol::B, &b));
-        let cells = [c(Protocol::A, Some(190.0)), c(Protocol::A, Some(200.0)), c(Protocol::A, None)];
+        let cells = [
+            c(Protocol::A, Some(190.0)),
+            c(Protocol::A, Some(200.0)),
+            c(Protocol::A, None),
+        ];
         let refs: Vec<&Cell> = cells.iter().collect();
         assert_eq!(cell_text(Protocol::A, &refs), "195 (190–200), 1× none; **2/3**");
     }

@@ -194,9 +194,16 @@ pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> 
         .iter()
         .enumerate()
         .map(|(m, name)| {
-            Panel::new(&format!("{name} (every sub-sample)"), "t (s)", &format!("{name} ({})", units[m])).with(
-                Series::line("", fine[m].iter().copied().filter(|(t, _)| *t <= show).collect(), m),
+            Panel::new(
+                &format!("{name} (every sub-sample)"),
+                "t (s)",
+                &format!("{name} ({})", units[m]),
             )
+            .with(Series::line(
+                "",
+                fine[m].iter().copied().filter(|(t, _)| *t <= show).collect(),
+                m,
+            ))
         })
         .collect();
     let cmd: Vec<(f64, f64)> = command
@@ -209,12 +216,16 @@ pub fn run(ctx: &Context<'_>, st: &Staging) -> Result<Outcome, ExperimentError> 
     for name in ["length", "resistance"] {
         if let Some(m) = ALL_SENSORS.iter().position(|s| *s == name) {
             panels.push(
-                Panel::new(&format!("{name} against the command"), "u_n (MPa)", &format!("{name} ({})", units[m]))
-                    .with(Series::line(
-                        "",
-                        command.iter().copied().zip(end_of_step[m].iter().copied()).collect(),
-                        m,
-                    )),
+                Panel::new(
+                    &format!("{name} against the command"),
+                    "u_n (MPa)",
+                    &format!("{name} ({})", units[m]),
+                )
+                .with(Series::line(
+                    "",
+                    command.iter().copied().zip(end_of_step[m].iter().copied()).collect(),
+                    m,
+                )),
             );
         }
     }
@@ -237,11 +248,15 @@ mod tests {
     #[test]
     fn loop_area_of_a_line_is_zero_and_of_a_lagged_sine_is_pi_over_4() {
         let n = 12 * 50;
-        let x: Vec<f64> = (0..n).map(|i| (i as f64 * std::f64::consts::TAU / 12.0).sin()).collect();
+        let x: Vec<f64> = (0..n)
+            .map(|i| (i as f64 * std::f64::consts::TAU / 12.0).sin())
+            .collect();
         assert!(loop_area(&x, &x, 12).abs() < 1e-12);
         // y lags x by a quarter period: a circle of area π (sampled at 12 points: 3) over
         // ranges 2 × 2.
-        let y: Vec<f64> = (0..n).map(|i| -(i as f64 * std::f64::consts::TAU / 12.0).cos()).collect();
+        let y: Vec<f64> = (0..n)
+            .map(|i| -(i as f64 * std::f64::consts::TAU / 12.0).cos())
+            .collect();
         let a = loop_area(&x, &y, 12);
         assert!((a.abs() - 3.0 / 4.0).abs() < 1e-9, "{a}");
         assert!((correlation(&x, &x) - 1.0).abs() < 1e-12);

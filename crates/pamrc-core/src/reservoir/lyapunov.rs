@@ -86,7 +86,9 @@ impl Lyapunov {
 #[non_exhaustive]
 pub enum LyapunovError {
     /// Too few points for the embedding, the Theiler window and the horizon.
-    #[error("a series of {got} values is too short for Rosenstein's method with these settings (needs at least {need})")]
+    #[error(
+        "a series of {got} values is too short for Rosenstein's method with these settings (needs at least {need})"
+    )]
     TooShort {
         /// Values given.
         got: usize,
@@ -374,7 +376,11 @@ mod tests {
         let y = logistic(4.0, 0.3, 1000, 100);
         let l = rosenstein(&y, &RosensteinParams::MAP).unwrap();
         let ln2 = std::f64::consts::LN_2;
-        assert!((l.per_step - ln2).abs() < 0.1 * ln2, "λ₁ = {} (ln 2 = {ln2})", l.per_step);
+        assert!(
+            (l.per_step - ln2).abs() < 0.1 * ln2,
+            "λ₁ = {} (ln 2 = {ln2})",
+            l.per_step
+        );
         assert!(l.pairs > 900);
         assert!((l.per_second(0.2) - l.per_step / 0.2).abs() < 1e-12);
     }
@@ -391,7 +397,11 @@ mod tests {
             .collect();
         let l = rosenstein(&u, &RosensteinParams::MAP).unwrap();
         assert!(l.per_step > 0.0);
-        assert!((l.per_step - exact).abs() < 0.25 * exact, "λ₁ = {} vs {exact}", l.per_step);
+        assert!(
+            (l.per_step - exact).abs() < 0.25 * exact,
+            "λ₁ = {} vs {exact}",
+            l.per_step
+        );
     }
 
     #[test]
@@ -434,7 +444,10 @@ mod tests {
             fit_to: 1,
             ..RosensteinParams::MAP
         };
-        assert!(matches!(rosenstein(&logistic(4.0, 0.3, 200, 10), &bad), Err(LyapunovError::Settings(_))));
+        assert!(matches!(
+            rosenstein(&logistic(4.0, 0.3, 200, 10), &bad),
+            Err(LyapunovError::Settings(_))
+        ));
     }
 
     #[test]
@@ -471,7 +484,9 @@ mod tests {
         let y = logistic(3.7, 0.3, 1000, 100);
         let rm = return_map(&y).unwrap();
         let p = rm.unstable_fixed_point_mpa.unwrap();
-        let (lo, hi) = y[..999].iter().fold((1.0f64, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+        let (lo, hi) = y[..999]
+            .iter()
+            .fold((1.0f64, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
         let band = NEAR_FIXED_POINT_FRACTION * (hi - lo);
         let share = y[..999].iter().filter(|v| (**v - p).abs() <= band).count() as f64 / 999.0;
         assert!((rm.near_fixed_point_share.unwrap() - share).abs() < 1e-12);

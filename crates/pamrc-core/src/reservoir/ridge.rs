@@ -412,7 +412,9 @@ impl RidgeData {
             if l.is_finite() && l >= 0.0 {
                 Ok(l)
             } else {
-                Err(ReservoirError::Training(format!("lambda must be finite and >= 0, got {l}")))
+                Err(ReservoirError::Training(format!(
+                    "lambda must be finite and >= 0, got {l}"
+                )))
             }
         };
         let validate = |candidates: &[f64], per_row: bool| -> Result<(f64, f64), ReservoirError> {

@@ -234,7 +234,11 @@ pub fn abrupt_change(loads: &[f64], windows: &[Attractor]) -> AbruptChange {
         before: hit.map(|(i, _)| windows[i - 1].clone()),
         after: hit.map(|(i, _)| windows[i].clone()),
         after_state: hit.map(|(i, _)| AfterState::of(&windows[i], &windows[i - 1])),
-        drift: if n == 0 { None } else { drift(loads, windows, last_before) },
+        drift: if n == 0 {
+            None
+        } else {
+            drift(loads, windows, last_before)
+        },
     }
 }
 
@@ -499,7 +503,12 @@ pub struct SwitchReading {
 /// Reads the windows `windows` at `loads` (load order) by `rule`. `trained_amplitude_mpa` is
 /// the trained targets' amplitude ([`frequency_interpolation`] only; the first window's
 /// amplitude when `None`).
-pub fn read(rule: SwitchRule, loads: &[f64], windows: &[Attractor], trained_amplitude_mpa: Option<f64>) -> SwitchReading {
+pub fn read(
+    rule: SwitchRule,
+    loads: &[f64],
+    windows: &[Attractor],
+    trained_amplitude_mpa: Option<f64>,
+) -> SwitchReading {
     let describe = |i: Option<usize>| i.and_then(|i| windows.get(i)).map(Attractor::describe);
     let none = "no switch up to the last load".to_string();
     match rule {
@@ -605,7 +614,9 @@ mod tests {
 
     fn jitter(v: Vec<f64>, amount: f64, seed: u64) -> Vec<f64> {
         let mut rng = noise::stream(seed, "test/switch");
-        v.into_iter().map(|x| x + amount * (rng.random::<f64>() - 0.5)).collect()
+        v.into_iter()
+            .map(|x| x + amount * (rng.random::<f64>() - 0.5))
+            .collect()
     }
 
     fn sine(period_steps: f64, amplitude: f64, n: usize) -> Vec<f64> {
@@ -647,7 +658,11 @@ mod tests {
             })
             .collect();
         let generic = regime::first_change(&windows).unwrap();
-        assert!(loads[generic.0] < 190.0, "the generic rule fires on the drift at {}", loads[generic.0]);
+        assert!(
+            loads[generic.0] < 190.0,
+            "the generic rule fires on the drift at {}",
+            loads[generic.0]
+        );
         let a = abrupt_change(&loads, &windows);
         assert_eq!(a.load_n, Some(195.0));
         assert_eq!(a.change, Some(Change::Kind));
@@ -781,7 +796,10 @@ mod tests {
             })
             .collect();
         let c = first_period_two(&loads, &rail);
-        assert_eq!((c.load_n, c.first_rides_clamp, c.intermittent), (Some(190.0), Some(true), false));
+        assert_eq!(
+            (c.load_n, c.first_rides_clamp, c.intermittent),
+            (Some(190.0), Some(true), false)
+        );
     }
 
     #[test]
@@ -818,7 +836,10 @@ mod tests {
             .collect();
         let d = chaos_after_period_four(&loads, &chaos);
         assert_eq!((d.period_four_index, d.load_n), (None, None));
-        assert_eq!(read(SwitchRule::ChaosAfterPeriodFour, &loads, &chaos, None).reason, "no window is period 4");
+        assert_eq!(
+            read(SwitchRule::ChaosAfterPeriodFour, &loads, &chaos, None).reason,
+            "no window is period 4"
+        );
     }
 
     #[test]
@@ -835,7 +856,12 @@ mod tests {
         // The generic rule is first_change's.
         let loads = sweep();
         let w: Vec<Attractor> = (0..31)
-            .map(|i| classify(&jitter(sine(12.0, if i < 10 { 0.2 } else { 0.05 }, 1000), 0.004, i), 0.1))
+            .map(|i| {
+                classify(
+                    &jitter(sine(12.0, if i < 10 { 0.2 } else { 0.05 }, 1000), 0.004, i),
+                    0.1,
+                )
+            })
             .collect();
         let r = read(SwitchRule::FirstChange, &loads, &w, None);
         assert_eq!(r.load_n, Some(150.0));

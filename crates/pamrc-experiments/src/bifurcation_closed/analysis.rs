@@ -6,10 +6,10 @@ use serde::Serialize;
 use serde_json::json;
 
 use super::{target_attractors, ClosedOptions, Protocol, DISCARD, MAP_LAST, WINDOW};
+use crate::lambda_rule::LambdaChoice;
 use crate::output::{fmt, Comparison};
 use crate::plot::{self, Panel, Series};
 use crate::protocol::SensorSet;
-use crate::lambda_rule::LambdaChoice;
 use crate::{ExperimentError, Outcome, Staging};
 use pamrc_core::reservoir::lyapunov::{self, Lyapunov, ReturnMap, RosensteinParams};
 use pamrc_core::reservoir::metrics::{delay_coordinates, local_extrema, welch};
@@ -83,7 +83,11 @@ pub fn read(p: Protocol, loads: &[f64], u: &[f64], trained_amplitude: f64) -> Sw
         if p.is_map() {
             branches.push(kept[kept.len() - MAP_LAST..].to_vec());
             periods.push(None);
-            lyap.push(lyapunov::rosenstein(kept, &RosensteinParams::MAP).ok().map(|l| l.per_step));
+            lyap.push(
+                lyapunov::rosenstein(kept, &RosensteinParams::MAP)
+                    .ok()
+                    .map(|l| l.per_step),
+            );
         } else {
             let (mx, mn) = local_extrema(kept);
             branches.push(mx.into_iter().chain(mn).collect::<Vec<f64>>());
@@ -234,7 +238,11 @@ pub fn analyse_with(
         &match &training.lambda_choice {
             Some(c) => format!(
                 "λ rule{}: {} of {} candidates hold the trained attractor{}",
-                if c.held { "" } else { " (none held: best validation NMSE)" },
+                if c.held {
+                    ""
+                } else {
+                    " (none held: best validation NMSE)"
+                },
                 c.candidates.iter().filter(|c| c.held).count(),
                 c.candidates.len(),
                 if c.held { "" } else { "; see results.json" }
@@ -373,7 +381,11 @@ pub fn analyse_with(
                 "170 N, intermittent",
                 &format!(
                     "period-2 loads: {}",
-                    c.loads_n.iter().map(|f| format!("{f:.0}")).collect::<Vec<_>>().join(", ")
+                    c.loads_n
+                        .iter()
+                        .map(|f| format!("{f:.0}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ),
             ));
             extra = json!({ "intermittent": c.intermittent, "period_two_loads_n": c.loads_n, "first_rides_clamp": c.first_rides_clamp });
@@ -411,7 +423,11 @@ pub fn analyse_with(
                         fmt(rm.and_then(|r| r.unstable_fixed_point_mpa), 3),
                         fmt(rm.and_then(|r| r.fixed_point_slope), 2),
                         rm.map_or(0.1, |r| r.uniform_share),
-                        if rm.and_then(|r| r.hole) == Some(true) { ": a hole" } else { "" }
+                        if rm.and_then(|r| r.hole) == Some(true) {
+                            ": a hole"
+                        } else {
+                            ""
+                        }
                     ),
                     "a hole at the fixed point",
                     "",
@@ -603,7 +619,11 @@ fn figures(
             if let Some(r) = r {
                 amp = amp.with(Series::line(
                     label,
-                    r.loads_n.iter().zip(&r.attractors).map(|(&f, a)| (f, a.amplitude_mpa)).collect(),
+                    r.loads_n
+                        .iter()
+                        .zip(&r.attractors)
+                        .map(|(&f, a)| (f, a.amplitude_mpa))
+                        .collect(),
                     c,
                 ));
             }
@@ -625,4 +645,3 @@ fn figures(
     plot::render(&st.path("bifurcation.png"), &panels, 2, (700, 420))?;
     Ok(())
 }
-
