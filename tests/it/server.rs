@@ -93,10 +93,41 @@ fn experiment_a_through_a_server_process_matches_in_process() {
         .collect();
     assert_eq!(regimes, expected, "the server's regime of each window");
     assert_eq!(serde_json::json!(diagram.switch_load_n), a["switch_load_n"]);
+    assert_eq!(diagram.switch_rule, "first_change", "the default rule");
     assert!(diagram
         .loads
         .iter()
         .all(|l| l.amplitude_mpa >= 0.0 && l.spectral_concentration <= 1.0 + 1e-12));
+    // Read by experiment A's own rule (the paper's reading of Fig. 7A), the server finds the
+    // experiment's switch: the same functions on the same windows.
+    let (by_rule, unknown) = rt().block_on(async {
+        let client = Client::connect(&server.url(), "analyst").await.unwrap();
+        let id = client.recordings().await.unwrap()[0].recording_id.clone();
+        let request = |rule: &str| proto::BifurcationRequest {
+            recording_id: id.clone(),
+            kind: proto::BifurcationKind::Extrema as i32,
+            discard_steps: pamrc_experiments::bifurcation_closed::DISCARD as u64,
+            switch_rule: rule.into(),
+            ..Default::default()
+        };
+        let by_rule = client.bifurcation(request(a["rule"].as_str().unwrap())).await.unwrap();
+        let unknown = client.bifurcation(request("first_collapse")).await.unwrap_err();
+        (by_rule, unknown)
+    });
+    assert_eq!(by_rule.switch_rule, "abrupt_change");
+    assert_eq!(
+        serde_json::json!(by_rule.switch_load_n),
+        a["paper_switch_load_n"],
+        "{}",
+        by_rule.switch_reason
+    );
+    let detail: serde_json::Value = serde_json::from_str(&by_rule.switch_detail_json).unwrap();
+    assert!(detail["abrupt_change"].is_object(), "the rule's whole result: {detail}");
+    assert_eq!(unknown.code(), Some(Code::InvalidArgument), "{unknown}");
+    assert!(
+        unknown.to_string().contains("use one of first_change, abrupt_change, frequency_interpolation, first_period_two, chaos_after_period_four"),
+        "{unknown}"
+    );
 }
 
 #[test]

@@ -114,6 +114,11 @@ test('a protocol from the Python client shows on its session page, and the diagr
     assert.equal(w.extrema.amplitude_mpa, b.amplitude_mpa, `amplitude at ${b.load_n} N`);
     assert.equal(w.extrema.rides_clamp, b.rides_clamp, `clamp at ${b.load_n} N`);
   }
+  // Under the diagram, the switch read by each of the paper's rules (Fig. 7A-D and the
+  // generic first change): one row per rule, in the server's order, each saying what it found.
+  const rules = await page.$$eval('#diag-switches tr[data-rule]', (rows) => rows.map((r) => [r.dataset.rule, r.cells[2].textContent]));
+  assert.deepEqual(rules.map(([r]) => r), ['first_change', 'abrupt_change', 'frequency_interpolation', 'first_period_two', 'chaos_after_period_four']);
+  assert.ok(rules.every(([, why]) => why.length > 0), `every rule says what it found: ${JSON.stringify(rules)}`);
   // What the page drew: the five columns' points, plus the open window's if any.
   const drawn = await page.evaluate(() => window.__pamrc.diagram.windows.slice(0, 5).reduce((a, w) => a + w.extrema.values.length, 0));
   assert.equal(drawn, loads.slice(0, 5).reduce((a, l) => a + l.values.length, 0));

@@ -98,6 +98,8 @@ def bifurcation(
     sensor: str = "",
     discard_steps: int = 0,
     last_steps: int = 0,
+    switch_rule: str = "",
+    trained_amplitude_mpa: float = 0.0,
     timeout_s: Optional[float] = None,
 ) -> Bifurcation:
     """Bifurcation diagram of a recording (``Analysis.Bifurcation``; arguments as
@@ -109,6 +111,8 @@ def bifurcation(
         sensor=sensor,
         discard_steps=whole("discard_steps", discard_steps),
         last_steps=whole("last_steps", last_steps, note="0: the server's default"),
+        switch_rule=switch_rule,
+        trained_amplitude_mpa=trained_amplitude_mpa,
     )
     resp = transport.unary("Analysis", "Bifurcation", req, timeout_s=timeout_s, wait=True)
     return Bifurcation.from_proto(resp)

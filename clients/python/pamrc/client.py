@@ -464,6 +464,8 @@ class Client:
         sensor: str = "",
         discard_steps: int = 0,
         last_steps: int = 0,
+        switch_rule: str = "",
+        trained_amplitude_mpa: float = 0.0,
         timeout_s: Optional[float] = None,
     ) -> Bifurcation:
         """Bifurcation diagram of a recording: per load, the local minima of a sensor
@@ -475,6 +477,13 @@ class Client:
             sensor: MINIMA: the sensor of rig 0 (default ``"resistance"``).
             discard_steps: steps discarded after every load change.
             last_steps: VALUES: how many last steps per load.
+            switch_rule: how the switch is read: ``"first_change"`` (default), or the
+                paper's rule of an experiment of Fig. 7: ``"abrupt_change"`` (A),
+                ``"frequency_interpolation"`` (B), ``"first_period_two"`` (C),
+                ``"chaos_after_period_four"`` (D).
+            trained_amplitude_mpa: ``"frequency_interpolation"``: the trained cycle's
+                amplitude, MPa (a window sustains a cycle at half of it); 0: the first
+                window's.
         """
         return analysis_service.bifurcation(
             self.transport,
@@ -483,6 +492,8 @@ class Client:
             sensor=sensor,
             discard_steps=discard_steps,
             last_steps=last_steps,
+            switch_rule=switch_rule,
+            trained_amplitude_mpa=trained_amplitude_mpa,
             timeout_s=timeout_s,
         )
 

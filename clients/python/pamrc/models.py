@@ -1048,6 +1048,12 @@ class Bifurcation:
     #: (kind, branches, period, amplitude or clamp riding), and which attribute changed.
     switch_load_n: Optional[float] = None
     switch_change: str = ""
+    #: The rule that read the switch (``first_change``, ``abrupt_change`` (Fig. 7A),
+    #: ``frequency_interpolation`` (7B), ``first_period_two`` (7C),
+    #: ``chaos_after_period_four`` (7D)), one line on what it found, and its whole result.
+    switch_rule: str = "first_change"
+    switch_reason: str = ""
+    switch_detail: Any = None
 
     def __iter__(self) -> Any:
         return iter(self.loads)
@@ -1087,6 +1093,9 @@ class Bifurcation:
             tuple(LoadBranch.from_proto(b) for b in m.loads),
             switch_load_n=m.switch_load_n if m.HasField("switch_load_n") else None,
             switch_change=m.switch_change,
+            switch_rule=m.switch_rule or "first_change",
+            switch_reason=m.switch_reason,
+            switch_detail=json.loads(m.switch_detail_json) if m.switch_detail_json else None,
         )
 
 

@@ -55,6 +55,22 @@ const switchText = (load, change) =>
   load === null || load === undefined
     ? 'The attractor is the same at every load so far (no switch).'
     : `Switch: at ${fmt(load, 1)} N the attractor differs from the first window's (${change}).`;
+// The switch rules of pamrc_core::reservoir::switch (Analysis.Bifurcation's switch_rule),
+// with what each reads.
+const SWITCH_RULES = {
+  first_change: 'first change (any attribute)',
+  abrupt_change: 'Fig. 7A: first abrupt change',
+  frequency_interpolation: 'Fig. 7B: frequency interpolated',
+  first_period_two: 'Fig. 7C: first period 2',
+  chaos_after_period_four: 'Fig. 7D: chaos after period 4',
+};
+// One row per rule: its name, its switching load and what it found (the paper's sentence
+// on hover).
+const switchTable = (switches) =>
+  h('table', { class: 'switches' },
+    h('thead', {}, h('tr', {}, h('th', {}, 'Rule'), h('th', { class: 'num' }, 'Switch (N)'), h('th', {}, 'What it found'))),
+    h('tbody', {}, switches.map((w) => h('tr', { 'data-rule': w.rule, title: `The paper: ${w.paper}` },
+      h('td', {}, SWITCH_RULES[w.rule] || w.rule), h('td', { class: 'num' }, fmt(w.load_n, 1)), h('td', {}, w.reason)))));
 const pill = (text, cls) => h('span', { class: `pill ${cls || text}` }, text);
 const link = (href, text) => h('a', { href }, text);
 
@@ -511,6 +527,8 @@ function renderSession(id) {
       h('div', { class: 'plot', id: 'p-diagram' }),
       h('h2', { style: 'margin-top:14px' }, 'Dominant period per load'),
       h('div', { class: 'plot', id: 'p-period' }),
+      h('h2', { style: 'margin-top:14px' }, 'The switch, read by each of the paper\u2019s rules'),
+      h('div', { id: 'diag-switches' }, h('p', { class: 'hint' }, 'Once two load windows are complete.')),
     ),
     h(
       'div',
@@ -610,6 +628,7 @@ function renderSession(id) {
       (d.open ? `, the ${fmt(d.open.load_n, 1)} N window as far as it went` : '') +
       '. One column per load window of the closed loop, after its first 1,000 steps; a column appears when the load moves on (paper Fig. 7). ' +
       (d.windows.length > 1 ? switchText(d.switch_load_n, d.switch_change) : '');
+    if (d.windows.length > 1 && d.switches && d.switches.length) document.getElementById('diag-switches').replaceChildren(switchTable(d.switches));
     if (d.last) {
       const f = d.last.frequency_hz.slice(1);
       const p = d.last.power.slice(1).map((x) => (x > 0 ? x : null));
@@ -701,6 +720,7 @@ function renderSession(id) {
       const D = S.diagram;
       D.switch_load_n = d.switch_load_n;
       D.switch_change = d.switch_change;
+      D.switches = d.switches;
       // Windows arrive once each; a reconnect resends them all.
       for (const w of d.windows) D.windows[w.index] = w;
       D.windows = D.windows.filter(Boolean);
@@ -762,6 +782,7 @@ async function renderRecordings() {
 async function renderRecording(id) {
   const root = app();
   let kind = 'extrema';
+  let rule = 'first_change';
   root.replaceChildren(
     h('p', { class: 'sub' }, link('/recordings', '← Recordings')),
     h('h1', {}, `Recording ${id}`),
@@ -774,6 +795,9 @@ async function renderRecording(id) {
         h('div', { class: 'seg', id: 'kind-seg' },
           ...['extrema', 'values', 'minima'].map((k) => h('button', { 'data-kind': k, class: k === kind ? 'on' : '', onclick: () => show(k) }, { extrema: 'local extrema of u', values: 'last values of u', minima: 'minima of resistance' }[k])))),
       h('p', { class: 'hint', id: 'rc-hint' }, 'Analysis.Bifurcation of the recording: closed-loop rows grouped by load, the first 1,000 steps of each load dropped.'),
+      h('label', { class: 'hint' }, 'Read the switch by ',
+        h('select', { id: 'rc-rule', onchange: (ev) => { rule = ev.target.value; show(kind); } },
+          ...Object.entries(SWITCH_RULES).map(([k, v]) => h('option', { value: k }, v)))),
       h('div', { class: 'plot', id: 'p-rdiag' }),
       h('h2', { style: 'margin-top:14px' }, 'Dominant period per load'),
       h('div', { class: 'plot', id: 'p-rperiod' }),
@@ -802,7 +826,7 @@ async function renderRecording(id) {
     kind = k;
     document.querySelectorAll('#kind-seg button').forEach((b) => b.classList.toggle('on', b.dataset.kind === k));
     try {
-      const d = await getJSON(`/api/recordings/${encodeURIComponent(id)}/bifurcation?kind=${k}`);
+      const d = await getJSON(`/api/recordings/${encodeURIComponent(id)}/bifurcation?kind=${k}&rule=${rule}`);
       S.recordingDiagram = d;
       const xs = [];
       const ys = [];
@@ -813,7 +837,10 @@ async function renderRecording(id) {
       document.getElementById('rc-table').replaceChildren(
         d.loads.length
           ? h('div', {},
-              h('p', { class: 'hint', id: 'rc-switch' }, switchText(d.switch_load_n, d.switch_change)),
+              h('p', { class: 'hint', id: 'rc-switch', title: d.switch_rule === 'first_change' ? '' : `${SWITCH_RULES[d.switch_rule]}: ${d.switch_reason}` },
+                d.switch_rule === 'first_change' || !d.switch_rule
+                  ? switchText(d.switch_load_n, d.switch_change)
+                  : `${SWITCH_RULES[d.switch_rule]}: ${d.switch_load_n === null ? 'no switch' : `at ${fmt(d.switch_load_n, 1)} N`}. ${d.switch_reason}.`),
               h('table', {}, h('thead', {}, h('tr', {}, h('th', { class: 'num' }, 'Load (N)'), h('th', {}, 'Regime'), h('th', { class: 'num' }, 'Period (steps)'), h('th', { class: 'num' }, 'Period (s)'), h('th', { class: 'num' }, 'Amplitude (MPa)'), h('th', {}, 'Clamp'), h('th', { class: 'num' }, 'Dominant period (s)'), h('th', { class: 'num' }, 'Values'))),
                 h('tbody', {}, d.loads.map((l) => h('tr', { class: l.load_n === d.switch_load_n ? 'switch' : '' }, h('td', { class: 'num' }, fmt(l.load_n, 1)), h('td', {}, l.regime || '–'), h('td', { class: 'num' }, fmt(l.period_steps, 2)), h('td', { class: 'num' }, fmt(l.period_s, 3)), h('td', { class: 'num' }, fmt(l.amplitude_mpa, 3)), h('td', {}, l.regime ? (l.rides_clamp ? 'rides it' : 'free') : '–'), h('td', { class: 'num' }, fmt(l.dominant_period_s, 3)), h('td', { class: 'num' }, l.values.length))))))
           : h('div', { class: 'empty' }, 'No load window with enough steps (each needs more than 1,000 closed-loop steps at one load).'),

@@ -850,18 +850,22 @@ class IpcResponse(_message.Message):
     def __init__(self, json: _Optional[str] = ..., total: _Optional[float] = ..., rank: _Optional[int] = ...) -> None: ...
 
 class BifurcationRequest(_message.Message):
-    __slots__ = ("recording_id", "kind", "sensor", "discard_steps", "last_steps")
+    __slots__ = ("recording_id", "kind", "sensor", "discard_steps", "last_steps", "switch_rule", "trained_amplitude_mpa")
     RECORDING_ID_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
     SENSOR_FIELD_NUMBER: _ClassVar[int]
     DISCARD_STEPS_FIELD_NUMBER: _ClassVar[int]
     LAST_STEPS_FIELD_NUMBER: _ClassVar[int]
+    SWITCH_RULE_FIELD_NUMBER: _ClassVar[int]
+    TRAINED_AMPLITUDE_MPA_FIELD_NUMBER: _ClassVar[int]
     recording_id: str
     kind: BifurcationKind
     sensor: str
     discard_steps: int
     last_steps: int
-    def __init__(self, recording_id: _Optional[str] = ..., kind: _Optional[_Union[BifurcationKind, str]] = ..., sensor: _Optional[str] = ..., discard_steps: _Optional[int] = ..., last_steps: _Optional[int] = ...) -> None: ...
+    switch_rule: str
+    trained_amplitude_mpa: float
+    def __init__(self, recording_id: _Optional[str] = ..., kind: _Optional[_Union[BifurcationKind, str]] = ..., sensor: _Optional[str] = ..., discard_steps: _Optional[int] = ..., last_steps: _Optional[int] = ..., switch_rule: _Optional[str] = ..., trained_amplitude_mpa: _Optional[float] = ...) -> None: ...
 
 class LoadBranches(_message.Message):
     __slots__ = ("load_n", "values", "regime", "dominant_period_s", "period_steps", "period_s", "amplitude_mpa", "rides_clamp", "clamp_share", "spectral_concentration")
@@ -888,14 +892,20 @@ class LoadBranches(_message.Message):
     def __init__(self, load_n: _Optional[float] = ..., values: _Optional[_Iterable[float]] = ..., regime: _Optional[str] = ..., dominant_period_s: _Optional[float] = ..., period_steps: _Optional[float] = ..., period_s: _Optional[float] = ..., amplitude_mpa: _Optional[float] = ..., rides_clamp: _Optional[bool] = ..., clamp_share: _Optional[float] = ..., spectral_concentration: _Optional[float] = ...) -> None: ...
 
 class BifurcationResponse(_message.Message):
-    __slots__ = ("loads", "switch_load_n", "switch_change")
+    __slots__ = ("loads", "switch_load_n", "switch_change", "switch_rule", "switch_reason", "switch_detail_json")
     LOADS_FIELD_NUMBER: _ClassVar[int]
     SWITCH_LOAD_N_FIELD_NUMBER: _ClassVar[int]
     SWITCH_CHANGE_FIELD_NUMBER: _ClassVar[int]
+    SWITCH_RULE_FIELD_NUMBER: _ClassVar[int]
+    SWITCH_REASON_FIELD_NUMBER: _ClassVar[int]
+    SWITCH_DETAIL_JSON_FIELD_NUMBER: _ClassVar[int]
     loads: _containers.RepeatedCompositeFieldContainer[LoadBranches]
     switch_load_n: float
     switch_change: str
-    def __init__(self, loads: _Optional[_Iterable[_Union[LoadBranches, _Mapping]]] = ..., switch_load_n: _Optional[float] = ..., switch_change: _Optional[str] = ...) -> None: ...
+    switch_rule: str
+    switch_reason: str
+    switch_detail_json: str
+    def __init__(self, loads: _Optional[_Iterable[_Union[LoadBranches, _Mapping]]] = ..., switch_load_n: _Optional[float] = ..., switch_change: _Optional[str] = ..., switch_rule: _Optional[str] = ..., switch_reason: _Optional[str] = ..., switch_detail_json: _Optional[str] = ...) -> None: ...
 
 class SetRecordingVisibilityRequest(_message.Message):
     __slots__ = ("recording_id", "visibility")

@@ -225,7 +225,9 @@ fn polyfit(x: &[f64], y: &[f64], deg: usize) -> Option<(Vec<f64>, f64)> {
     let n = x.len();
     let mx = x.iter().sum::<f64>() / n as f64;
     let sx = (x.iter().map(|v| (v - mx).powi(2)).sum::<f64>() / n as f64).sqrt();
-    if !(sx > 1e-12 * (1.0 + mx.abs())) || n <= deg + 1 {
+    // A NaN spread is no spread (not fitted either).
+    let spread = sx.is_finite() && sx > 1e-12 * (1.0 + mx.abs());
+    if !spread || n <= deg + 1 {
         return None;
     }
     let a = nalgebra::DMatrix::from_fn(n, deg + 1, |i, j| ((x[i] - mx) / sx).powi(j as i32));

@@ -229,10 +229,10 @@ pub fn analyse_with(
     summary.push(Comparison::new(
         "readout: sensors, λ' per row (λ)",
         format!(
-            "{}, {} ({})",
+            "{}, {} ({:e})",
             training.sensors.name(),
             training.lambda_per_row.map_or("—".into(), |l| format!("{l:e}")),
-            format!("{:e}", training.lambda)
+            training.lambda
         ),
         "not stated",
         &match &training.lambda_choice {

@@ -19,6 +19,7 @@ use pamrc_core::cancel::Cancel;
 use pamrc_core::ipc::{self, InputDistribution, IpcParams, ThresholdRule};
 use pamrc_core::reservoir::metrics::{local_extrema, local_minima, welch, MinimaSettings};
 use pamrc_core::reservoir::regime::{self, Attractor};
+use pamrc_core::reservoir::switch::{self, SwitchRule};
 use pamrc_proto::v1;
 
 /// Largest uploaded state matrix, values (the server's own limit, `max_upload_values`, is
@@ -228,6 +229,7 @@ pub fn bifurcation_bounded(
     r: &v1::BifurcationRequest,
     cancel: &Cancel,
 ) -> ApiResult<v1::BifurcationResponse> {
+    let (rule, trained) = switch_settings(r)?;
     let m = store.manifest_of(&r.recording_id)?;
     let kind = v1::BifurcationKind::try_from(r.kind).unwrap_or(v1::BifurcationKind::Unspecified);
     if kind == v1::BifurcationKind::Unspecified {
@@ -282,13 +284,15 @@ pub fn bifurcation_bounded(
     let keep_rows = WINDOW_ROWS;
     let discard = r.discard_steps as usize;
     let mut loads = Vec::new();
-    let mut attractors: Vec<Attractor> = Vec::new();
+    // Each classified window's attractor with its load (a window too short to classify has
+    // none: the switch rules see the classified ones, in load order of the sweep).
+    let mut attractors: Vec<(f64, Attractor)> = Vec::new();
     let mut values_out: u64 = 0;
     let mut window: Option<Window> = None;
     let mut finish = |w: Window, loads: &mut Vec<v1::LoadBranches>| -> ApiResult<()> {
         let entry = window_branches(kind, &w, discard, last, tau, l)?;
         if let Some((e, attractor)) = entry {
-            attractors.extend(attractor);
+            attractors.extend(attractor.map(|a| (e.load_n, a)));
             values_out += e.values.len() as u64;
             if values_out > limits.max_analysis_values {
                 return Err(over(
@@ -349,13 +353,50 @@ pub fn bifurcation_bounded(
     if let Some(w) = window.take() {
         finish(w, &mut loads)?;
     }
-    // The switch: the first window whose attractor differs from the first window's (the
-    // load the loop was closed at), as the experiments report it.
-    let change = regime::first_change(&attractors);
+    // The switch, read by the request's rule (by default the first window whose attractor
+    // differs from the first window's, the load the loop was closed at), with the functions
+    // the experiments use.
+    let (window_loads, windows): (Vec<f64>, Vec<Attractor>) = attractors.into_iter().unzip();
+    let reading = switch::read(rule, &window_loads, &windows, trained);
+    let switch_change = match &reading.detail {
+        switch::SwitchDetail::FirstChange(c) => c.as_ref().map(ToString::to_string),
+        switch::SwitchDetail::AbruptChange(a) => a.change.as_ref().map(ToString::to_string),
+        _ => None,
+    };
     Ok(v1::BifurcationResponse {
-        switch_load_n: change.map(|(i, _)| loads[i].load_n),
-        switch_change: change.map_or(String::new(), |(_, c)| c.to_string()),
+        switch_load_n: reading.load_n,
+        switch_change: switch_change.unwrap_or_default(),
+        switch_rule: rule.name().to_string(),
+        switch_reason: reading.reason.clone(),
+        switch_detail_json: serde_json::to_string(&reading.detail).map_err(|e| ApiError::Internal(e.to_string()))?,
         loads,
+    })
+}
+
+/// The request's switch rule (empty: `first_change`) and trained amplitude, MPa (0: none,
+/// the first window's is taken), or an error that says what to send.
+pub fn switch_settings(r: &v1::BifurcationRequest) -> ApiResult<(SwitchRule, Option<f64>)> {
+    let a = r.trained_amplitude_mpa;
+    if !(a.is_finite() && a >= 0.0) {
+        return Err(ApiError::InvalidArgument(format!(
+            "trained_amplitude_mpa = {a}: give the trained cycle's amplitude in MPa (>= 0; 0 for the first window's)"
+        )));
+    }
+    Ok((switch_rule(&r.switch_rule)?, (a > 0.0).then_some(a)))
+}
+
+/// The switch rule named `name` (empty: `first_change`), or an error that lists them.
+fn switch_rule(name: &str) -> ApiResult<SwitchRule> {
+    if name.is_empty() {
+        return Ok(SwitchRule::FirstChange);
+    }
+    SwitchRule::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = SwitchRule::ALL.iter().map(|r| r.name()).collect();
+        ApiError::InvalidArgument(format!(
+            "switch_rule `{}`: use one of {} (empty for first_change)",
+            clip(name),
+            names.join(", ")
+        ))
     })
 }
 

@@ -17,6 +17,7 @@ use tokio::sync::watch;
 use crate::domain::analysis::{extrema_branches, values_branches};
 use pamrc_core::reservoir::metrics::{welch, Spectrum};
 use pamrc_core::reservoir::regime::{self, Attractor, Change};
+use pamrc_core::reservoir::switch::{self, SwitchReading, SwitchRule};
 use pamrc_proto::v1;
 
 /// Steps dropped at the start of each load window before its extrema are taken: the
@@ -84,6 +85,11 @@ pub struct Diagram {
     /// load the loop was closed at): its load and which attribute changed
     /// (`regime::first_change`, as `Analysis.Bifurcation`'s `switch_load_n`).
     pub switch: Option<(f64, Change)>,
+    /// The complete windows read by every switch rule (`switch::read`, in
+    /// [`SwitchRule::ALL`]'s order, the trained amplitude taken as the first window's): the
+    /// paper's reading of each of Fig. 7's experiments, as `Analysis.Bifurcation` gives it
+    /// with that `switch_rule`.
+    pub readings: Arc<Vec<SwitchReading>>,
     /// Increases with every new snapshot.
     pub revision: u64,
 }
@@ -222,6 +228,13 @@ impl LiveWindows {
         let attractors: Vec<Attractor> = self.diagram.windows.iter().map(|w| w.attractor.clone()).collect();
         self.diagram.switch =
             regime::first_change(&attractors).map(|(i, change)| (self.diagram.windows[i].load_n, change));
+        let loads: Vec<f64> = self.diagram.windows.iter().map(|w| w.load_n).collect();
+        self.diagram.readings = Arc::new(
+            SwitchRule::ALL
+                .iter()
+                .map(|&rule| switch::read(rule, &loads, &attractors, None))
+                .collect(),
+        );
         self.diagram.revision += 1;
         self.tx.send_replace(Arc::new(self.diagram.clone()));
     }

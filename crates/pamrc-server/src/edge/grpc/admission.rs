@@ -329,6 +329,7 @@ impl Admit for v1::BifurcationRequest {
     fn admit(&self, l: &Limits) -> ApiResult<()> {
         id("recording_id", &self.recording_id, l)?;
         id("sensor", &self.sensor, l)?;
+        crate::domain::analysis::switch_settings(self)?;
         if self.last_steps > l.max_analysis_values {
             return Err(over(
                 "last_steps",

@@ -203,10 +203,14 @@ pub struct DiagramQuery {
     last_steps: Option<u64>,
     /// MINIMA: the sensor.
     sensor: Option<String>,
+    /// How the switch is read (`Analysis.Bifurcation`'s `switch_rule`; default first_change).
+    rule: Option<String>,
+    /// frequency_interpolation: the trained cycle's amplitude, MPa.
+    trained_amplitude_mpa: Option<f64>,
 }
 
-/// `GET /api/recordings/{id}/bifurcation?kind=extrema&discard_steps=1000`: exactly what
-/// `Analysis.Bifurcation` answers.
+/// `GET /api/recordings/{id}/bifurcation?kind=extrema&discard_steps=1000&rule=abrupt_change`:
+/// exactly what `Analysis.Bifurcation` answers.
 pub async fn bifurcation(
     State(state): State<Arc<WebState>>,
     Extension(viewer): Extension<Viewer>,
@@ -230,6 +234,8 @@ pub async fn bifurcation(
         sensor: q.sensor.unwrap_or_default(),
         discard_steps: discard,
         last_steps: q.last_steps.unwrap_or(0),
+        switch_rule: q.rule.unwrap_or_default(),
+        trained_amplitude_mpa: q.trained_amplitude_mpa.unwrap_or(0.0),
     };
     let r = state
         .app
@@ -242,6 +248,9 @@ pub async fn bifurcation(
         "loads": loads,
         "switch_load_n": r.switch_load_n,
         "switch_change": if r.switch_change.is_empty() { None } else { Some(r.switch_change) },
+        "switch_rule": r.switch_rule,
+        "switch_reason": r.switch_reason,
+        "switch_detail": serde_json::from_str::<serde_json::Value>(&r.switch_detail_json).unwrap_or(serde_json::Value::Null),
     })))
 }
 

@@ -5,6 +5,7 @@ use serde::Serialize;
 
 use crate::base::model::{session_state_name, ItemState};
 use crate::domain::sessions::live::{Diagram, LastWindow, Window};
+use pamrc_core::reservoir::switch::SwitchReading;
 use pamrc_proto::v1;
 
 /// A sensor channel.
@@ -367,6 +368,32 @@ pub struct DiagramUpdate {
     pub switch_load_n: Option<f64>,
     /// What changed there: kind, branches, period, amplitude or clamp.
     pub switch_change: Option<String>,
+    /// The windows read by each of the paper's switch rules (Fig. 7A-D), first_change first.
+    pub switches: Vec<SwitchDto>,
+}
+
+/// One switch rule's reading of the windows (`pamrc_core::reservoir::switch::read`).
+#[derive(Debug, Clone, Serialize)]
+pub struct SwitchDto {
+    /// The rule's name (`abrupt_change`, ...), as `Analysis.Bifurcation`'s `switch_rule`.
+    pub rule: &'static str,
+    /// The paper's sentence the rule implements.
+    pub paper: &'static str,
+    /// Its switching load, N.
+    pub load_n: Option<f64>,
+    /// What changed into what, or what the rule found.
+    pub reason: String,
+}
+
+impl From<&SwitchReading> for SwitchDto {
+    fn from(r: &SwitchReading) -> Self {
+        Self {
+            rule: r.rule.name(),
+            paper: r.rule.paper_sentence(),
+            load_n: r.load_n,
+            reason: r.reason.clone(),
+        }
+    }
 }
 
 impl DiagramUpdate {
@@ -387,6 +414,7 @@ impl DiagramUpdate {
             last: d.last.as_deref().map(LastWindowDto::from),
             switch_load_n: d.switch.map(|(load_n, _)| load_n),
             switch_change: d.switch.map(|(_, change)| change.to_string()),
+            switches: d.readings.iter().map(SwitchDto::from).collect(),
         }
     }
 }
