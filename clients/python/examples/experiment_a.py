@@ -8,8 +8,10 @@ steps of each 2000-step window discarded: the limit cycle the readout embedded, 
 it collapses.
 
 The whole protocol is one ``RunProtocol`` call; the client only watches. The rig is reset
-to the seed ``pamrc experiment bifurcation-closed-a --seed 7`` uses, so the numbers are the
-Rust experiment's, bit for bit.
+to the seed ``pamrc experiment bifurcation-closed-a --seed 7 --lambda-abs 1e-4`` uses, so the
+numbers are the Rust experiment's, bit for bit. (Without ``--lambda-abs`` the Rust experiment
+chooses its λ by the λ rule of ``pamrc_experiments::lambda_rule``; this example keeps the
+fixed λ.)
 
     python examples/experiment_a.py                      # starts its own `pamrc serve --sim 1`
     python examples/experiment_a.py --server 127.0.0.1:50051 --out a.png

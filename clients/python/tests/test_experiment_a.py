@@ -39,7 +39,19 @@ def load_example(name: str):
 def rust_results(pamrc_bin, tmp_path_factory):
     out = tmp_path_factory.mktemp("rust-a")
     subprocess.run(
-        [str(pamrc_bin), "experiment", "bifurcation-closed-a", "--seed", "7", "--out", str(out)],
+        # The example trains with its fixed λ (the Rust experiment's default λ comes from
+        # the λ rule of issue 25; --lambda-abs gives it the example's).
+        [
+            str(pamrc_bin),
+            "experiment",
+            "bifurcation-closed-a",
+            "--seed",
+            "7",
+            "--lambda-abs",
+            repr(load_example("experiment_a").LAMBDA),
+            "--out",
+            str(out),
+        ],
         check=True,
         capture_output=True,
         timeout=600,

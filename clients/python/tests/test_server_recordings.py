@@ -138,7 +138,9 @@ def test_bifurcation_of_a_closed_loop_load_sweep(client, rig_ids):
         read = client.bifurcation(rid, "extrema", discard_steps=300, switch_rule=rule)
         assert read.switch_rule == rule and read.switch_reason, read
         assert rule in read.switch_detail, read.switch_detail
-    b = client.bifurcation(rid, "extrema", discard_steps=300, switch_rule="frequency_interpolation", trained_amplitude_mpa=0.2)
+    b = client.bifurcation(
+        rid, "extrema", discard_steps=300, switch_rule="frequency_interpolation", trained_amplitude_mpa=0.2
+    )
     assert len(b.switch_detail["frequency_interpolation"]["sustained"]) == 3, b.switch_detail
     with pytest.raises(pamrc.InvalidArgument, match="use one of first_change, abrupt_change"):
         client.bifurcation(rid, "extrema", switch_rule="first_collapse")
