@@ -232,12 +232,13 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         let periods = outcome.results["dominant_period_s"].as_array().cloned().unwrap_or_default();
         let at = |i: usize| periods.get(i).and_then(serde_json::Value::as_f64);
         super::print_stdout(&format!(
-            "pamrc demo: experiment A through the server in {:.1} s\n  training NMSE {}\n  closed-loop period at 100 / 150 / 200 N: {} / {} / {} s\n  first load with another regime: {} N (paper: 200 N)\n  wrote {}/bifurcation.png, results.json, summary.md, recording.parquet ({} rows of recording {recording})",
+            "pamrc demo: experiment A through the server in {:.1} s\n  training NMSE {}\n  closed-loop period at 100 / 150 / 200 N: {} / {} / {} s\n  switch by the paper's reading of Fig. 7A (the first abrupt change): {} N (paper: 200 N); first load whose attractor differs at all: {} N\n  wrote {}/bifurcation.png, results.json, summary.md, recording.parquet ({} rows of recording {recording})",
             started.elapsed().as_secs_f64(),
             output::fmt(train_nmse, 4),
             output::fmt(at(0), 2),
             output::fmt(at(10), 2),
             output::fmt(at(20), 2),
+            output::fmt(outcome.results["paper_switch_load_n"].as_f64(), 0),
             output::fmt(outcome.results["switch_load_n"].as_f64(), 0),
             args.out.display(),
             u.len() + 6000,
