@@ -20,17 +20,15 @@
 //! surrogate threshold adapts to T), degree ≤ 5. Every sensor alone (s_{n+1,0}) and all 20
 //! multiplexed variables, as in Table 1.
 
-use faer::Mat;
 use serde_json::json;
 
-use super::ipc_table::{capacities, IpcRecording, MAX_DEGREE, SETS, WASH};
+use super::ipc_table::{capacities, record_sets, IpcRecording, MAX_DEGREE, SETS, WASH};
 use super::output::{fmt, Comparison};
 use super::plot::{self, Panel, Series};
-use super::protocol::{self, ALL_SENSORS};
 use super::{Context, ExperimentError, Outcome, Staging};
 use pamrc_core::ipc::IpcReport;
 use pamrc_core::pam::PamTwin;
-use pamrc_core::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, PAPER_CLAMP_MPA};
+use pamrc_core::reservoir::Signal;
 use pamrc_core::rig::{Rig, RigReset};
 
 /// Steps used for each IPC after the washout.
@@ -101,49 +99,7 @@ fn record(ctx: &Context<'_>, run: &str, c: Condition) -> Result<IpcRecording, Ex
             Box::new(PamTwin::new("sim", params, reset.seed)?)
         }
     };
-    let mux = Multiplexer::new(rig.info(), &ALL_SENSORS)?;
-    let dim = mux.dim();
-    let m = ALL_SENSORS.len();
-    let mut lp = ReservoirLoop::new(mux, PAPER_CLAMP_MPA)?;
-    let mut all = Mat::<f64>::zeros(n, dim);
-    let mut single = Mat::<f64>::zeros(n, m);
-    protocol::drive(
-        &mut lp,
-        rig.as_mut(),
-        n + 1,
-        ctx.progress,
-        |i| Drive::Open(series.pressure_mpa[i]),
-        |_| None,
-        |i, _, x| {
-            if i < n {
-                for (j, &v) in x.iter().enumerate() {
-                    all[(i, j)] = v;
-                }
-            }
-            if i >= 1 {
-                for j in 0..m {
-                    single[(i - 1, j)] = x[j];
-                }
-            }
-            Ok(())
-        },
-    )?;
-    let mut sets = Vec::with_capacity(SETS.len());
-    for name in SETS {
-        if name == "all" {
-            sets.push((name, all.clone()));
-        } else {
-            let col = ALL_SENSORS
-                .iter()
-                .position(|s| *s == name)
-                .ok_or_else(|| ExperimentError::Invalid(format!("no sensor {name}")))?;
-            sets.push((name, Mat::from_fn(n, 1, |i, _| single[(i, col)])));
-        }
-    }
-    Ok(IpcRecording {
-        input: series.raw[..n].to_vec(),
-        sets,
-    })
+    record_sets(ctx, rig.as_mut(), &series, n)
 }
 
 /// One sweep of Figs. S1–S3.

@@ -12,7 +12,8 @@ use super::plot::{self, Bars};
 use super::protocol::{self, ALL_SENSORS};
 use super::{Context, ExperimentError, Outcome, Staging};
 use pamrc_core::ipc::{self, InputDistribution, IpcParams, IpcReport};
-use pamrc_core::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, PAPER_CLAMP_MPA};
+use pamrc_core::reservoir::{Drive, Multiplexer, ReservoirLoop, Signal, SignalSeries, PAPER_CLAMP_MPA};
+use pamrc_core::rig::Rig;
 
 /// Washout steps [A].
 pub const WASH: usize = 1000;
@@ -71,6 +72,18 @@ pub fn record_samples(
     // One step more: the single-sensor value of step n is sample 0 of step n + 1.
     let series = signal.generate(n + 1, tau_s, ctx.seed)?;
     let mut rig = ctx.rig(run, tau_s, load_n)?;
+    record_sets(ctx, rig.as_mut(), &series, n)
+}
+
+/// Drives `rig` open loop with the first `n + 1` pressures of `series` and records the five
+/// state sets of Table 1 (the 20 variables, and each sensor's value at one step later: the
+/// single-sensor value of step n is sample 0 of step n + 1) with the input ζ of the rows.
+pub fn record_sets(
+    ctx: &Context<'_>,
+    rig: &mut dyn Rig,
+    series: &SignalSeries,
+    n: usize,
+) -> Result<IpcRecording, ExperimentError> {
     let mux = Multiplexer::new(rig.info(), &ALL_SENSORS)?;
     let dim = mux.dim();
     let m = ALL_SENSORS.len();
@@ -79,7 +92,7 @@ pub fn record_samples(
     let mut single = Mat::<f64>::zeros(n, m);
     protocol::drive(
         &mut lp,
-        rig.as_mut(),
+        rig,
         n + 1,
         ctx.progress,
         |i| Drive::Open(series.pressure_mpa[i]),
