@@ -99,7 +99,7 @@ test('a dashboard with keys: login, observer without controls, forged requests r
   await oscar.page.waitForFunction(() => window.__pamrc.info && window.__pamrc.frames > 2, null, { timeout: GUARD_MS });
   assert.equal(await oscar.page.locator('#ses-controls button').count(), 0, 'no control buttons for an observer');
   assert.equal(await oscar.page.isVisible('#ses-controls-card'), false);
-  await oscar.page.screenshot({ path: join(OUT, 'observer-session.png'), fullPage: true });
+  await oscar.page.screenshot({ path: join(OUT, 'observer-session.png'), fullPage: true, timeout: GUARD_MS });
   await oscar.page.goto(`${server.http}/rigs/sim-0`);
   await oscar.page.waitForFunction(() => window.__pamrc.info && window.__pamrc.info.holder, null, { timeout: GUARD_MS });
   assert.equal(await oscar.page.locator('#rig-controls button, #rig-controls input').count(), 0, 'no load control for an observer');
@@ -147,7 +147,7 @@ test('a dashboard with keys: login, observer without controls, forged requests r
   // Her own session: switch to open loop, then stop it, with the page's buttons.
   await olga.page.goto(`${server.http}/sessions/${olgas}`);
   await shown(olga.page, '#ses-controls button', GUARD_MS, join(OUT, 'operator-session-failed.png'));
-  await olga.page.screenshot({ path: join(OUT, 'operator-session.png'), fullPage: true });
+  await olga.page.screenshot({ path: join(OUT, 'operator-session.png'), fullPage: true, timeout: GUARD_MS });
   await olga.page.click('text=Open the loop');
   await until('olga\'s session in open loop', async () => (await sessionState(olgas, olga.header)).mode === 'open', GUARD_MS, 100);
   await olga.page.click('text=Stop the session');

@@ -56,7 +56,7 @@ test('the overview lists both rigs', async () => {
   assert.deepEqual(rigs.sort(), ['sim-0', 'sim-1']);
   const online = await page.$$eval('tr[data-rig] .pill.online', (p) => p.length);
   assert.equal(online, 2, 'both rigs show as online');
-  await page.screenshot({ path: join(OUT, 'overview.png'), fullPage: true });
+  await page.screenshot({ path: join(OUT, 'overview.png'), fullPage: true, timeout: GUARD_MS });
   await page.close();
 });
 
@@ -91,7 +91,7 @@ test('a protocol from the Python client shows on its session page, and the diagr
   const held = await page.evaluate(() => window.__pamrc.loadsDrawn());
   assert.ok(held.min <= 100 && held.max >= 120, `the panel holds the columns' loads: ${JSON.stringify(held)}`);
   assert.ok(lo > 90 && lo <= 100 && hi >= 120 && hi < 140, `the load axis ${lo}..${hi} N spans the sweep's loads (the panel holds ${JSON.stringify(held)})`);
-  await page.locator('#p-load').screenshot({ path: join(OUT, 'session-load.png') });
+  await page.locator('#p-load').screenshot({ path: join(OUT, 'session-load.png'), timeout: GUARD_MS });
   // The recording holds those windows within a second (the recorder's flush interval).
   const lastStep = live[4].first_step + live[4].steps;
   await until('the recording to hold the five windows', async () => {
@@ -123,7 +123,7 @@ test('a protocol from the Python client shows on its session page, and the diagr
   const drawn = await page.evaluate(() => window.__pamrc.diagram.windows.slice(0, 5).reduce((a, w) => a + w.extrema.values.length, 0));
   assert.equal(drawn, loads.slice(0, 5).reduce((a, l) => a + l.values.length, 0));
   await page.waitForTimeout(500);
-  await page.screenshot({ path: join(OUT, 'session.png'), fullPage: true });
+  await page.screenshot({ path: join(OUT, 'session.png'), fullPage: true, timeout: GUARD_MS });
   await page.close();
 });
 
@@ -161,7 +161,7 @@ test("an idle session's page opens on its last steps and their loads", async () 
   const held = await page.evaluate(() => window.__pamrc.loadsDrawn());
   assert.ok(held.points > 0 && held.min >= 100 && held.max <= 250, `the Load panel draws the sweep's loads: ${JSON.stringify(held)}`);
   assert.ok(!/Waiting for steps/.test(await page.textContent('#series-hint')), 'the steps plot is not waiting for steps');
-  await page.screenshot({ path: join(OUT, 'session-idle.png'), fullPage: true });
+  await page.screenshot({ path: join(OUT, 'session-idle.png'), fullPage: true, timeout: GUARD_MS });
   await page.close();
 });
 
@@ -226,7 +226,7 @@ test('a paused tab and a client that stops reading skip steps, are told exactly 
   await page.waitForFunction(() => window.__pamrc.lagMs < 1000, null, { timeout: GUARD_MS });
   const st = await pageState(page);
   const note = await page.textContent('#skip-note');
-  await page.screenshot({ path: join(OUT, 'session-after-stall.png'), fullPage: true });
+  await page.screenshot({ path: join(OUT, 'session-after-stall.png'), fullPage: true, timeout: GUARD_MS });
   console.log(`stall: session steps ${stepsAtPause} -> ${stepsAtResume}; raw client told it skipped ${told.skipped} steps; paused tab told it skipped ${st.skippedTotal} (rejoined the present ${st.resyncs} times, now ${st.lagMs} ms behind); healthy client skipped ${healthy.state.frames.at(-1).skippedTotal}`);
   assert.ok(told.skipped > 0, `the stalled client missed ${told.skipped} steps`);
   assert.match(note, /skipped [\d,]+ steps/);
@@ -299,7 +299,7 @@ test('the overview lists the experiment queue: a held item, its position, its ri
     assert.match(card, /sim-1: paused by an admin \(1 queued\)/);
     const o = await getJSON(`${server.http}/api/overview`);
     assert.equal(o.queue.items.find((i) => i.id === item).state, 'queued');
-    await page.screenshot({ path: join(OUT, 'overview-queue.png'), fullPage: true });
+    await page.screenshot({ path: join(OUT, 'overview-queue.png'), fullPage: true, timeout: GUARD_MS });
     await page.close();
   } finally {
     drive('queue-release', server.grpc, 'sim-1', item);

@@ -195,7 +195,8 @@ function plotWidth(el) {
 }
 
 function makePlot(el, opts, data) {
-  const p = new uPlot({ width: plotWidth(el), height: opts.height || 260, ...opts }, data, el);
+  const hooks = { ...opts.hooks, drawSeries: [...((opts.hooks && opts.hooks.drawSeries) || []), drawBars] };
+  const p = new uPlot({ width: plotWidth(el), height: opts.height || 260, ...opts, hooks }, data, el);
   const ro = new ResizeObserver(() => p.setSize({ width: plotWidth(el), height: opts.height || 260 }));
   ro.observe(el);
   return p;
@@ -209,7 +210,66 @@ function loadRange(u, lo, hi) {
 }
 
 function lineSeries(label, stroke, extra) {
-  return { label, stroke, width: 1.5, points: { show: false }, spanGaps: false, ...extra };
+  return { label, stroke, width: 1.5, points: { show: false }, spanGaps: false, paths: envelopePaths, ...extra };
+}
+
+// A line through more points than its plot has pixel columns (a closed loop that swings
+// between its extremes every step: 4,000 steps across 1,200 pixels) is drawn as what it
+// covers: per pixel column, one bar from the least to the greatest value there and the last
+// value of the column before, as thick as the line; points more than a column apart (steps
+// the page skipped) are joined by a line. Stroked as one path, its thousands of full-height
+// crossings cost a browser without a GPU 130-400 ms a redraw and kept its main thread busy
+// all the time; the bars, filled rectangle by rectangle (drawBars, a plot's drawSeries
+// hook), cost 5-15 ms (benches/dashboard_page.mjs). Thinner data is stroked as the line
+// itself. uPlot calls this as the series' `paths` when the data or scales change.
+const linePaths = uPlot.paths.linear();
+function envelopePaths(u, seriesIdx, idx0, idx1) {
+  const series = u.series[seriesIdx];
+  series._bars = null;
+  if (idx1 - idx0 + 1 <= u.bbox.width) return linePaths(u, seriesIdx, idx0, idx1);
+  const xs = u.data[0];
+  const ys = u.data[seriesIdx];
+  const bars = [];
+  const joins = new Path2D();
+  let col = null;
+  let lo = 0;
+  let hi = 0;
+  let last = 0;
+  const bar = () => { if (col !== null) bars.push(col, lo, hi); };
+  for (let i = idx0; i <= idx1; i++) {
+    if (ys[i] === null || ys[i] === undefined) { bar(); col = null; continue; }
+    const x = Math.round(u.valToPos(xs[i], 'x', true));
+    const y = u.valToPos(ys[i], series.scale, true);
+    if (x === col) { lo = Math.min(lo, y); hi = Math.max(hi, y); last = y; continue; }
+    bar();
+    // From the last value of the column before: up to it in this column's bar (the next
+    // column), or along a line (further on).
+    const from = col === null || x - col > 1 ? y : last;
+    if (col !== null && x - col > 1) { joins.moveTo(col, last); joins.lineTo(x, y); }
+    col = x;
+    lo = Math.min(from, y);
+    hi = Math.max(from, y);
+    last = y;
+  }
+  bar();
+  series._bars = bars;
+  return { stroke: joins, fill: null, clip: null, band: null, gaps: null, flags: 0 };
+}
+
+// Draws the bars envelopePaths left on a series, clipped to the plotting area.
+function drawBars(u, seriesIdx) {
+  const series = u.series[seriesIdx];
+  const bars = series._bars;
+  if (!bars || !series.show) return;
+  const { ctx, bbox } = u;
+  const thickPx = Math.max(1, series.width * devicePixelRatio);
+  ctx.save();
+  ctx.beginPath();
+  ctx.rect(bbox.left, bbox.top, bbox.width, bbox.height);
+  ctx.clip();
+  ctx.fillStyle = typeof series.stroke === 'function' ? series.stroke(u, seriesIdx) : series.stroke;
+  for (let k = 0; k < bars.length; k += 3) ctx.fillRect(bars[k], bars[k + 1] - thickPx / 2, 1, bars[k + 2] - bars[k + 1] + thickPx);
+  ctx.restore();
 }
 
 function dotSeries(label, fill, size = 4) {
@@ -223,14 +283,20 @@ function scatter(xs, ys) {
 }
 
 // A rolling buffer of columns.
+// The last `max` rows of a table, column by column (as uPlot takes them): it holds up to a
+// quarter more between trims, so a push costs O(1) amortised (a trim on every push moved
+// the whole table each time: an eighth of a session page's main thread).
 class Ring {
   constructor(cols, max) {
     this.cols = Array.from({ length: cols }, () => []);
     this.max = max;
   }
   push(row) {
-    row.forEach((v, i) => this.cols[i].push(v));
-    const extra = this.cols[0].length - this.max;
+    for (let i = 0; i < row.length; i++) this.cols[i].push(row[i]);
+    if (this.cols[0].length > this.max + (this.max >> 2)) this.trimTo(this.max);
+  }
+  trimTo(n) {
+    const extra = this.cols[0].length - n;
     if (extra > 0) this.cols.forEach((c) => c.splice(0, extra));
   }
   trimX(minX) {
@@ -488,19 +554,28 @@ function noteSkipped(m) {
   }
 }
 
+// The live plots are redrawn at most every DRAW_INTERVAL_MS, with the newest data (what
+// arrived in between is drawn together). Redrawn on every animation frame, a session page
+// watching a loop that runs as fast as the twin goes kept a whole core busy painting its
+// canvases (benches/dashboard_page.mjs measures it), and a browser without a GPU then had no
+// time left for anything else: a screenshot of it took over 30 s.
+const DRAW_INTERVAL_MS = 200;
 let drawQueued = false;
+let lastDrawMs = -Infinity;
 function scheduleDraw(fn) {
   S.pendingDraw = fn;
   if (drawQueued) return;
   drawQueued = true;
-  requestAnimationFrame(() => {
+  const run = () => {
     drawQueued = false;
+    lastDrawMs = performance.now();
     const f = S.pendingDraw;
     S.pendingDraw = null;
     if (f) f();
-  });
-  // A hidden tab gets no animation frames: draw on a timer instead.
-  if (document.hidden) setTimeout(() => { if (S.pendingDraw) { const f = S.pendingDraw; S.pendingDraw = null; drawQueued = false; f(); } }, 250);
+  };
+  const waitMs = Math.max(0, lastDrawMs + DRAW_INTERVAL_MS - performance.now());
+  // A hidden tab gets no animation frames: it draws on the timer alone.
+  setTimeout(() => (document.hidden ? run() : requestAnimationFrame(run)), waitMs);
 }
 
 function renderSession(id) {
@@ -712,6 +787,7 @@ function renderSession(id) {
         document.getElementById('series-hint').textContent = 'The last few thousand steps since this page opened (decimated on the server). In closed loop the readout\u2019s output, clamped, is the next command.';
       }
       scheduleDraw(() => {
+        ring.trimTo(SESSION_POINTS);
         pSeries.setData(ring.cols.slice(0, 4));
         pLoad.setData(loadSeries());
       });
