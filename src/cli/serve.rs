@@ -136,6 +136,10 @@ pub struct ConnectionArgs {
     /// Concurrent HTTP/2 streams of one gRPC connection.
     #[arg(long, default_value_t = lim::MAX_STREAMS_PER_CONNECTION)]
     max_streams_per_connection: u32,
+    /// Seconds a gRPC connection with no call in flight stays open (keepalive pings are
+    /// not calls).
+    #[arg(long, default_value_t = lim::GRPC_IDLE_TIMEOUT_S)]
+    grpc_idle_timeout_s: f64,
 }
 
 impl ConnectionArgs {
@@ -146,6 +150,7 @@ impl ConnectionArgs {
             max_connections_per_peer: self.max_connections_per_peer,
             header_timeout_s: self.header_timeout_s,
             max_streams_per_connection: self.max_streams_per_connection,
+            grpc_idle_timeout_s: self.grpc_idle_timeout_s,
         }
     }
 }

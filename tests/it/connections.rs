@@ -1,7 +1,8 @@
 //! Connection budgets against a real server process (loopback only, bounded in count and
 //! time): a slowloris on the dashboard under a lowered open-file limit leaves the gRPC API
 //! serving; one peer cannot hold more gRPC connections than its share; a connection that
-//! says nothing is cut after the header timeout; an oversized credential is that call's
+//! says nothing is cut after the header timeout; one without a call is closed after the
+//! idle timeout, one with an open stream is not; an oversized credential is that call's
 //! UNAUTHENTICATED, not the connection's end.
 
 use std::str::FromStr;
@@ -15,7 +16,7 @@ use tonic::transport::Channel;
 use tonic::{Code, Request};
 
 use super::access::{add_key, keyed, rt, Raw, ITEM};
-use super::util::{open_fds, ServerProcess};
+use super::util::{body_of, http, open_fds, ServerProcess};
 
 /// The open-file limit the dashboard test runs the server under.
 const NOFILE: u64 = 512;
@@ -189,6 +190,68 @@ fn a_grpc_connection_that_says_too_little_is_cut_after_the_header_timeout() {
         assert!(closed.is_ok(), "the silent connection is still open after {ITEM:?}");
         // A real client on the same server is not affected.
         assert_eq!(health(&server.url()).await.unwrap(), 1);
+    });
+}
+
+/// The gRPC listener's open connections, read from the server's `/metrics`.
+fn grpc_connections_open(dashboard: &str) -> Option<u64> {
+    let (status, text) = http(dashboard, "GET", "/metrics", &[], "");
+    assert_eq!(status, 200, "{text}");
+    body_of(&text)
+        .lines()
+        .find_map(|l| l.strip_prefix("pamrc_connections_open{listener=\"grpc\"} "))
+        .and_then(|v| v.trim().parse().ok())
+}
+
+#[test]
+fn a_grpc_connection_without_a_call_is_closed_after_the_idle_timeout_and_one_with_a_stream_is_not() {
+    let server = ServerProcess::start(&["--sim", "1", "--http", "127.0.0.1:0", "--grpc-idle-timeout-s", "1"]);
+    let dashboard = server.dashboard().expect("the dashboard's address");
+    rt().block_on(async {
+        // One client makes a call and then none; it answers the server's keepalive pings,
+        // so nothing but the idle timeout closes its connection.
+        let idle = pamrc_client::Client::connect(&server.url(), "idle").await.unwrap();
+        assert_eq!(idle.rigs().await.unwrap().len(), 1);
+        // Another holds a WatchRigs stream open on its own connection, and makes no call.
+        let channel = Channel::from_shared(server.url()).unwrap().connect().await.unwrap();
+        let mut grpc = tonic::client::Grpc::new(channel);
+        grpc.ready().await.unwrap();
+        let path = PathAndQuery::from_str("/pamrc.v1.Rigs/WatchRigs").unwrap();
+        let mut watch = grpc
+            .server_streaming(Request::new(Vec::new()), path, Raw)
+            .await
+            .unwrap()
+            .into_inner();
+        let snapshot = timeout(ITEM, watch.message())
+            .await
+            .expect("the snapshot within the hang guard");
+        assert!(matches!(snapshot, Ok(Some(_))), "{snapshot:?}");
+        // The server closes the idle connection (an event of the server's, read from its
+        // metrics: the watcher's connection is the one left).
+        let deadline = tokio::time::Instant::now() + ITEM;
+        loop {
+            let open = grpc_connections_open(&dashboard);
+            if open == Some(1) {
+                break;
+            }
+            assert!(
+                tokio::time::Instant::now() < deadline,
+                "the idle connection is still open after {ITEM:?} (grpc connections open: {open:?})"
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        // Its client's next call reconnects; the watcher's stream was never cut: the grant
+        // that call makes reaches it.
+        idle.acquire("sim-0", 0)
+            .await
+            .expect("the idle client's next call reconnects");
+        let granted = timeout(ITEM, watch.message())
+            .await
+            .expect("an update within the hang guard");
+        assert!(
+            matches!(granted, Ok(Some(_))),
+            "the stream's connection was closed as idle: {granted:?}"
+        );
     });
 }
 

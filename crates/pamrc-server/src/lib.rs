@@ -457,11 +457,13 @@ impl Server {
         }
         // Outermost first: a caller is authenticated before its message size is looked at.
         let conns = &parts.connections;
+        let idle_connections = edge::idle::Connections::new();
         let serving = builder
             .http2_keepalive_interval(Some(KEEPALIVE))
             .http2_keepalive_timeout(Some(KEEPALIVE_TIMEOUT))
             .max_concurrent_streams(conns.max_streams_per_connection)
             .http2_max_header_list_size(limits::MAX_HEADER_LIST_BYTES)
+            .layer(edge::idle::IdleLayer(idle_connections.clone()))
             .layer(RpcMetricsLayer(api.metrics.clone()))
             .layer(AuthLayer::new(app.auth.clone()))
             .layer(MessageSizeLayer::new(app.limits.clone()))
@@ -476,7 +478,7 @@ impl Server {
             .add_service(v1::analysis_server::AnalysisServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::recordings_server::RecordingsServer::new(api.clone()).max_decoding_message_size(max))
             .serve_with_incoming_shutdown(
-                edge::conn::grpc_incoming(listener, grpc_budget, conns),
+                edge::conn::grpc_incoming(listener, grpc_budget, idle_connections, conns),
                 shutdown.cancelled(),
             );
         tokio::pin!(serving);

@@ -119,6 +119,11 @@ pub const MAX_CONNECTIONS_PER_PEER: usize = 128;
 /// kept (hyper times both alike; browsers and Node close theirs sooner). A slowloris (a byte
 /// every few seconds) is cut after it; hyper's own default, nginx's is 60 s.
 pub const HEADER_TIMEOUT_S: f64 = 30.0;
+/// A gRPC connection with no call in flight for this long is closed, s: a client that
+/// opened connections and walked away gives their descriptors back (its channel reconnects
+/// on its next call). The server's keepalive pings do not count as calls; grpc-go and
+/// envoy offer the same (`MaxConnectionIdle`, `idle_timeout`), envoy's default is 1 h.
+pub const GRPC_IDLE_TIMEOUT_S: f64 = 300.0;
 /// Concurrent HTTP/2 streams of one gRPC connection (each a task; a client's open streams
 /// are also bounded per caller by [`MAX_STREAMS_PER_CALLER`]).
 pub const MAX_STREAMS_PER_CONNECTION: u32 = 256;
@@ -143,6 +148,8 @@ pub struct ConnectionLimits {
     pub header_timeout_s: f64,
     /// [`MAX_STREAMS_PER_CONNECTION`].
     pub max_streams_per_connection: u32,
+    /// [`GRPC_IDLE_TIMEOUT_S`].
+    pub grpc_idle_timeout_s: f64,
 }
 
 impl Default for ConnectionLimits {
@@ -153,6 +160,7 @@ impl Default for ConnectionLimits {
             max_connections_per_peer: MAX_CONNECTIONS_PER_PEER,
             header_timeout_s: HEADER_TIMEOUT_S,
             max_streams_per_connection: MAX_STREAMS_PER_CONNECTION,
+            grpc_idle_timeout_s: GRPC_IDLE_TIMEOUT_S,
         }
     }
 }
@@ -189,7 +197,18 @@ impl ConnectionLimits {
                 "limit header_timeout_s must be between 0.1 and 3600 s, got {t}"
             ));
         }
+        let t = self.grpc_idle_timeout_s;
+        if !(t.is_finite() && (0.1..=86_400.0).contains(&t)) {
+            return Err(format!(
+                "limit grpc_idle_timeout_s must be between 0.1 and 86400 s (a day), got {t}"
+            ));
+        }
         Ok(())
+    }
+
+    /// The gRPC idle timeout as a duration.
+    pub fn grpc_idle_timeout(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.grpc_idle_timeout_s)
     }
 
     /// The header timeout as a duration.
@@ -489,6 +508,13 @@ mod tests {
             .check()
             .unwrap_err();
             assert!(e.contains("header_timeout_s"), "{e}");
+            let e = ConnectionLimits {
+                grpc_idle_timeout_s: bad,
+                ..l.clone()
+            }
+            .check()
+            .unwrap_err();
+            assert!(e.contains("grpc_idle_timeout_s"), "{e}");
         }
         let e = ConnectionLimits {
             max_connections_per_peer: 0,

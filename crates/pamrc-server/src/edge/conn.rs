@@ -3,6 +3,9 @@
 //! process's file-descriptor limit by [`ConnectionLimits::budget`]), and how long a
 //! connection may take to say anything.
 //!
+//! A gRPC connection with no call in flight for the idle timeout is closed too
+//! ([`crate::edge::idle`] tells which).
+//!
 //! A connection over its budget is accepted and closed at once (the dashboard's gets a 503
 //! that says which limit), so the kernel's backlog never fills with it and the descriptor
 //! is back immediately. Refusals are logged as one aggregate line per peer and interval,
@@ -28,6 +31,7 @@ use prometheus_client::metrics::counter::Counter;
 use prometheus_client::metrics::gauge::Gauge;
 
 use crate::base::limits::ConnectionLimits;
+use crate::edge::idle::{Connections, Registration};
 
 /// Bytes a gRPC connection must have sent within the header timeout: the HTTP/2 client
 /// preface (RFC 9113 §3.4) is 24, a TLS ClientHello more.
@@ -193,6 +197,14 @@ pub struct Budgeted {
     _slot: Slot,
     /// Bytes still owed before the deadline, and the deadline; none once they came.
     first: Option<(usize, Pin<Box<tokio::time::Sleep>>)>,
+    /// The idle timeout (gRPC): the connection's activity and its timer.
+    idle: Option<IdleWatch>,
+}
+
+struct IdleWatch {
+    registration: Registration,
+    timeout: Duration,
+    sleep: Pin<Box<tokio::time::Sleep>>,
 }
 
 impl Budgeted {
@@ -201,7 +213,19 @@ impl Budgeted {
             io,
             _slot: slot,
             first: first_bytes.map(|d| (FIRST_BYTES, Box::pin(tokio::time::sleep(d)))),
+            idle: None,
         }
+    }
+
+    /// Closes the connection once it had no call in flight for `timeout` (`registration`
+    /// is where [`crate::edge::idle::IdleLayer`] counts its calls).
+    fn with_idle_timeout(mut self, registration: Registration, timeout: Duration) -> Self {
+        self.idle = Some(IdleWatch {
+            registration,
+            timeout,
+            sleep: Box::pin(tokio::time::sleep(timeout)),
+        });
+        self
     }
 }
 
@@ -217,8 +241,8 @@ impl AsyncRead for Budgeted {
         let this = &mut *self;
         let before = buf.filled().len();
         let r = Pin::new(&mut this.io).poll_read(cx, buf);
+        let got = buf.filled().len() - before;
         if let Some((owed, deadline)) = &mut this.first {
-            let got = buf.filled().len() - before;
             *owed = owed.saturating_sub(got);
             if *owed == 0 {
                 this.first = None;
@@ -227,6 +251,27 @@ impl AsyncRead for Budgeted {
                     std::io::ErrorKind::TimedOut,
                     "the connection sent too little within the header timeout (a slow client, or a slowloris): closed",
                 )));
+            }
+        }
+        if let Some(w) = &mut this.idle {
+            let activity = w.registration.activity();
+            if got > 0 {
+                activity.read();
+            }
+            if r.is_pending() {
+                activity.register_reader(cx);
+                if let Some(at) = activity.idle_deadline(w.timeout) {
+                    let at = tokio::time::Instant::from_std(at);
+                    if w.sleep.deadline() != at {
+                        w.sleep.as_mut().reset(at);
+                    }
+                    if w.sleep.as_mut().poll(cx).is_ready() {
+                        return Poll::Ready(Err(std::io::Error::new(
+                            std::io::ErrorKind::TimedOut,
+                            "no call on the connection for the idle timeout (grpc_idle_timeout_s): closed",
+                        )));
+                    }
+                }
             }
         }
         r
@@ -294,16 +339,23 @@ pub async fn accept(
 }
 
 /// The incoming connections of the gRPC listener, within `budget`, each owing its first
-/// bytes within the header timeout of `limits`.
+/// bytes within the header timeout of `limits` and closed after its idle timeout without a
+/// call (counted in `connections` by [`crate::edge::idle::IdleLayer`]).
 pub fn grpc_incoming(
     listener: TcpListener,
     budget: Arc<Budget>,
+    connections: Arc<Connections>,
     limits: &ConnectionLimits,
 ) -> impl futures::Stream<Item = std::io::Result<Budgeted>> {
     let first = limits.header_timeout();
-    futures::stream::unfold((listener, budget), move |(listener, budget)| async move {
-        let (io, _) = accept(&listener, &budget, Some(first), |tcp, _| drop(tcp)).await;
-        Some((Ok(io), (listener, budget)))
+    let idle_timeout = limits.grpc_idle_timeout();
+    futures::stream::unfold((listener, budget), move |(listener, budget)| {
+        let connections = Arc::clone(&connections);
+        async move {
+            let (io, peer) = accept(&listener, &budget, Some(first), |tcp, _| drop(tcp)).await;
+            let io = io.with_idle_timeout(connections.open(peer), idle_timeout);
+            Some((Ok(io), (listener, budget)))
+        }
     })
 }
 

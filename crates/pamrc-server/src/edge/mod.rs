@@ -8,6 +8,8 @@
 //! - [`tls`]: the gRPC listener's TLS.
 //! - [`conn`]: the connection budgets of both listeners (per listener within the fd limit,
 //!   per peer, first bytes within the header timeout) and the fd limit itself.
+//! - [`idle`]: which gRPC connections have no call in flight, and for how long (the idle
+//!   timeout that [`conn`] applies).
 //!
 //! **Architecture invariant:** the edges only wire: a request is validated and converted,
 //! then a use case of [`crate::domain::App`] (or a read of a hub) answers it, and its
@@ -17,6 +19,7 @@
 
 pub mod conn;
 pub mod grpc;
+pub mod idle;
 pub mod metrics;
 pub mod tls;
 pub mod web;
