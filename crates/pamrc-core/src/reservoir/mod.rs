@@ -1,8 +1,9 @@
 //! The reservoir-computing core (paper Eq. 1-8, 14-15, 18; spec 2, 4, 5): input signals,
-//! time-multiplexing, the streaming ridge readout, open / teacher-forced / closed loop,
-//! metrics, and the ESN and physical-model baselines; the regime of a closed-loop window
-//! ([`regime`]), how the paper reads each experiment's load sweep ([`switch`]), and the
-//! largest Lyapunov exponent and return map of a window ([`lyapunov`]).
+//! time-multiplexing, the streaming ridge readout, online readout learning (RLS, LMS,
+//! FORCE: [`online`]), open / teacher-forced / closed loop, metrics, and the ESN and
+//! physical-model baselines; the regime of a closed-loop window ([`regime`]), how the paper
+//! reads each experiment's load sweep ([`switch`]), and the largest Lyapunov exponent and
+//! return map of a window ([`lyapunov`]).
 //!
 //! **Architecture invariant:** `reservoir` knows nothing of networks; it drives any
 //! [`crate::rig::Rig`].
@@ -12,6 +13,7 @@ pub mod esn;
 pub mod lyapunov;
 pub mod metrics;
 pub mod multiplex;
+pub mod online;
 pub mod physical;
 pub mod regime;
 pub mod ridge;
@@ -20,6 +22,7 @@ pub mod switch;
 
 pub use drive::{clamp_command, Drive, ReservoirLoop, StepRecord, PAPER_CLAMP_MPA};
 pub use multiplex::Multiplexer;
+pub use online::{Intercept, Learner, LmsParams, OnlineError, OnlineLearner, RlsParams, Update, UpdateCost};
 pub use ridge::{Lambda, Readout, RidgeData, Trained};
 pub use signals::{Signal, SignalSeries};
 

@@ -7,9 +7,10 @@
 
 use serde::Serialize;
 
-use super::phase::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
+use super::phase::{LoadSchedule, OnlineSpec, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
 use super::SessionError;
 use crate::cancel::Cancel;
+use crate::reservoir::online::{Learner, OnlineLearner, Update};
 use crate::reservoir::ridge::Gram;
 use crate::reservoir::{clamp_command, Lambda, Multiplexer, Readout, RidgeData, Trained};
 use crate::rig::{Rig, RigInfo, StepCommand, StepSamples, StepStart};
@@ -99,6 +100,12 @@ pub struct StepOutcome {
     pub state: Vec<f64>,
     /// Raw samples per rig.
     pub samples: Vec<StepSamples>,
+    /// Version of the readout after the step: 0 before any readout, then one more at every
+    /// change (set, trained, or one online update).
+    pub readout_version: u64,
+    /// The online update made at the end of the step, if the phase learns online and this
+    /// step updates (its weight change norm, a-priori error norm and the learner's count).
+    pub online: Option<Update>,
 }
 
 /// What training measured.
@@ -179,6 +186,14 @@ pub struct Engine {
     load_override: Vec<Option<(LoadSchedule, u64)>>,
     /// The target of the rows collected so far (None: none collected).
     training_target: Option<TargetSpec>,
+    /// M, sensor channels of each rig's samples (for sensor targets of online phases).
+    sensor_counts: Vec<usize>,
+    /// The running phase's online learning setting.
+    online: Option<OnlineSpec>,
+    /// The learner of the last online phase (kept for a phase that resumes it).
+    learner: Option<OnlineLearner>,
+    /// Changes of the readout so far (see [`StepOutcome::readout_version`]).
+    readout_version: u64,
 }
 
 impl Engine {
@@ -244,6 +259,10 @@ impl Engine {
             mode_override: None,
             load_override: vec![None; k],
             training_target: None,
+            sensor_counts: rigs.iter().map(|r| r.sensors.len()).collect(),
+            online: None,
+            learner: None,
+            readout_version: 0,
             config,
         })
     }
@@ -301,7 +320,30 @@ impl Engine {
         }
         self.last_y_hat = (self.n > 0).then(|| readout.predict_all(&self.state));
         self.readout = Some(readout);
+        self.readout_version += 1;
         Ok(())
+    }
+
+    /// Version of the readout: 0 before any, then one more at every change (set, trained,
+    /// or an online update). With [`Engine::steps`] it names a snapshot of the weights.
+    pub fn readout_version(&self) -> u64 {
+        self.readout_version
+    }
+
+    /// The running phase's online learning setting, if it learns online.
+    pub fn online(&self) -> Option<&OnlineSpec> {
+        self.online.as_ref()
+    }
+
+    /// The learner of the running or last online phase (its P and update count).
+    pub fn online_learner(&self) -> Option<&OnlineLearner> {
+        self.learner.as_ref()
+    }
+
+    /// Multiply-adds per step that `spec` costs on this session's state (D) and outputs (K):
+    /// see [`OnlineSpec::multiply_adds_per_step`].
+    pub fn online_multiply_adds_per_step(&self, spec: &OnlineSpec) -> f64 {
+        spec.multiply_adds_per_step(self.dim, self.outputs())
     }
 
     /// Switches open/closed from the next step until the running phase ends.
@@ -358,14 +400,25 @@ impl Engine {
     }
 
     /// Call when a new phase starts: clears the mode override, and a phase with its own
-    /// load schedule replaces a load override.
+    /// load schedule replaces a load override. The phase does not learn online (see
+    /// [`Engine::begin_phase_online`]).
     pub fn begin_phase(&mut self, phase: &PhaseSpec) -> Result<(), SessionError> {
+        self.begin_phase_online(phase, None)
+    }
+
+    /// [`Engine::begin_phase`] for a phase that may learn online: with `online`, the readout
+    /// is updated by its learner at the end of the phase's updating steps (an OPEN phase
+    /// without a readout starts from zero weights). Nothing changes if it is refused.
+    pub fn begin_phase_online(&mut self, phase: &PhaseSpec, online: Option<&OnlineSpec>) -> Result<(), SessionError> {
         phase.check(&self.each_limits)?;
         if phase.kind == PhaseKind::Closed && self.last_y_hat.is_none() {
             return Err(SessionError::Precondition(format!(
                 "phase {}: closed loop needs a trained readout and at least one step with it; collect, train and run an open or collect step first",
                 phase.label
             )));
+        }
+        if let Some(spec) = online {
+            self.check_online(phase, spec)?;
         }
         if phase.kind == PhaseKind::Collect {
             self.check_training_target(phase)?;
@@ -375,10 +428,64 @@ impl Engine {
             }
             self.training_target = Some(phase.target);
         }
+        self.online = None;
+        if let Some(spec) = online {
+            let resumed = self.learner.take().filter(|_| spec.resume);
+            let learner = match resumed {
+                Some(l) => l,
+                None => OnlineLearner::new(spec.learner, self.dim, self.outputs())?,
+            };
+            self.learner = Some(learner);
+            if self.readout.is_none() {
+                let k = self.outputs();
+                self.set_readout(Readout::from_weights(self.dim, vec![0.0; self.dim * k], vec![0.0; k])?)?;
+            }
+            self.online = Some(spec.clone());
+        }
         self.mode_override = None;
         for (k, slot) in self.load_override.iter_mut().enumerate() {
             if phase.sets_load_of(k) {
                 *slot = None;
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks `spec` for `phase` on this session: its settings ([`OnlineSpec::check`]), a
+    /// sensor target within every rig's samples, and a learner to resume if it resumes.
+    pub fn check_online(&self, phase: &PhaseSpec, spec: &OnlineSpec) -> Result<(), SessionError> {
+        let label = &phase.label;
+        spec.check(phase)
+            .map_err(|e| SessionError::Invalid(format!("phase {label}: {e}")))?;
+        if let TargetSpec::Sensor { column, subsample } = phase.target {
+            for (r, (mux, &m)) in self.muxes.iter().zip(&self.sensor_counts).enumerate() {
+                if column >= m || subsample >= mux.subsamples {
+                    return Err(SessionError::Invalid(format!(
+                        "phase {label}: online learning: target sensor column {column} at sub-sample {subsample} is outside rig {r}'s {m} sensors x {} sub-samples",
+                        mux.subsamples
+                    )));
+                }
+            }
+        }
+        if spec.resume {
+            let same = |a: &Learner, b: &Learner| match (a, b) {
+                (Learner::Lms(p), Learner::Lms(q)) => p == q,
+                _ => a.rls().is_some() && a.rls() == b.rls(),
+            };
+            match &self.learner {
+                Some(l) if same(l.learner(), &spec.learner) => {}
+                Some(l) => {
+                    return Err(SessionError::Invalid(format!(
+                        "phase {label}: online learning: resume asks for the previous learner, but it was {:?} and this phase asks for {:?}; give the same settings or resume = false",
+                        l.learner(),
+                        spec.learner
+                    )))
+                }
+                None => {
+                    return Err(SessionError::Invalid(format!(
+                        "phase {label}: online learning: resume = true but no earlier phase learned online; set resume = false"
+                    )))
+                }
             }
         }
         Ok(())
@@ -488,6 +595,15 @@ impl Engine {
             (PhaseKind::Collect | PhaseKind::Open | PhaseKind::Closed, TargetSpec::NextInput) => {
                 (0..k).filter_map(|r| phase.input(r, i + 1)).collect()
             }
+            // Only an online phase has a use for a sensor target outside COLLECT.
+            (PhaseKind::Open | PhaseKind::Closed, TargetSpec::Sensor { column, subsample })
+                if self.online.is_some() =>
+            {
+                samples
+                    .iter()
+                    .filter_map(|s| s.values.get(subsample * s.sensors + column).copied())
+                    .collect()
+            }
             _ => Vec::new(),
         };
         if phase.kind == PhaseKind::Collect {
@@ -505,6 +621,19 @@ impl Engine {
             *last = clamp_command(cmd, clamp, clamp[0]);
         }
         self.last_y_hat = y_hat.clone();
+        // Online learning at the step boundary, after the output (and in closed loop after
+        // the next command was taken from it): ŷ_n used the weights before this update.
+        let updates = self.online.as_ref().is_some_and(|spec| spec.updates_at(i, phase.steps));
+        let online = updates.then(|| self.update_online(phase, i, &target));
+        let online = match online.transpose() {
+            Ok(u) => u,
+            Err(e) => {
+                // The step ran: count it, stop learning for the rest of the phase.
+                self.n += 1;
+                self.online = None;
+                return Err(e);
+            }
+        };
         let outcome = StepOutcome {
             n: self.n,
             phase_step: i,
@@ -515,9 +644,41 @@ impl Engine {
             load_n: self.loads_n.clone(),
             state: self.state.clone(),
             samples,
+            readout_version: self.readout_version,
+            online,
         };
         self.n += 1;
         Ok(outcome)
+    }
+
+    /// One online update of the readout with the current state and `target`.
+    fn update_online(&mut self, phase: &PhaseSpec, i: u64, target: &[f64]) -> Result<Update, SessionError> {
+        let k = self.outputs();
+        if target.len() != k {
+            return Err(SessionError::Invalid(format!(
+                "phase {}: online learning has no target for step {i} ({} of {k} values)",
+                phase.label,
+                target.len()
+            )));
+        }
+        let (Some(readout), Some(learner)) = (self.readout.as_mut(), self.learner.as_mut()) else {
+            return Err(SessionError::Precondition(format!(
+                "phase {}: online learning needs a readout and a learner; begin the phase with begin_phase_online",
+                phase.label
+            )));
+        };
+        let update = learner.update(readout, &self.state, target).map_err(|e| {
+            let e = SessionError::from(e);
+            match e {
+                SessionError::Precondition(m) => {
+                    SessionError::Precondition(format!("phase {}, step {i}: {m}", phase.label))
+                }
+                SessionError::Invalid(m) => SessionError::Invalid(format!("phase {}, step {i}: {m}", phase.label)),
+                other => other,
+            }
+        })?;
+        self.readout_version += 1;
+        Ok(update)
     }
 }
 
@@ -525,6 +686,8 @@ impl Engine {
 mod tests {
     use super::*;
     use crate::pam::PamTwin;
+    use crate::reservoir::metrics::nmse;
+    use crate::reservoir::online::{Intercept, LmsParams, RlsParams};
     use crate::reservoir::Signal;
 
     const ALL_SENSORS: [&str; 4] = ["pressure", "length", "load", "resistance"];
@@ -742,5 +905,212 @@ mod tests {
         }
         assert_eq!(e.training_target(), Some(sensor));
         e.train(None).unwrap();
+    }
+
+    fn rls(forgetting_factor: f64, alpha: f64) -> RlsParams {
+        RlsParams {
+            forgetting_factor,
+            alpha,
+            intercept: Intercept::Joint,
+        }
+    }
+
+    /// Washout and a teacher-forced OPEN phase that learns by RLS from no readout at all.
+    fn learn_open(twin: &mut PamTwin, e: &mut Engine, s: &[f64], steps: u64) -> Vec<StepOutcome> {
+        let wash = PhaseSpec::new(PhaseKind::Washout, 100, "w").with_signal(s.to_vec(), 0);
+        e.begin_phase(&wash).unwrap();
+        for i in 0..wash.steps {
+            e.step(&mut [&mut *twin], &wash, i).unwrap();
+        }
+        let open = PhaseSpec::new(PhaseKind::Open, steps, "rls").with_signal(s.to_vec(), 100);
+        let spec = OnlineSpec::new(Learner::Rls(rls(1.0, 1e-2)));
+        e.begin_phase_online(&open, Some(&spec)).unwrap();
+        (0..open.steps)
+            .map(|i| e.step(&mut [&mut *twin], &open, i).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn rls_in_an_open_phase_learns_the_teacher_forced_readout_and_versions_it() {
+        let mut twin = PamTwin::with_defaults(3);
+        let mut e = Engine::new(&[twin.info().clone()], config()).unwrap();
+        let s = Signal::paper_sine().generate(3000, 0.1, 0).unwrap().pressure_mpa;
+        assert_eq!(e.readout_version(), 0);
+        let outs = learn_open(&mut twin, &mut e, &s, 1000);
+        // The zero readout set at the phase's start is version 1, then one per update.
+        for (i, o) in outs.iter().enumerate() {
+            let u = o.online.expect("every step updates");
+            assert_eq!(u.updates, i as u64 + 1);
+            assert_eq!(o.readout_version, i as u64 + 2);
+            assert!(u.weight_change_norm.is_finite() && u.prior_error_norm.is_finite());
+            assert_eq!(o.target.len(), 1);
+        }
+        assert_eq!(e.online_learner().unwrap().updates(), 1000);
+        assert_eq!(e.readout().unwrap().n_train, 1000);
+        // The weights settle: the late changes are small against the early ones.
+        let change = |r: std::ops::Range<usize>| {
+            outs[r]
+                .iter()
+                .map(|o| o.online.unwrap().weight_change_norm)
+                .sum::<f64>()
+        };
+        assert!(
+            change(900..1000) < 0.05 * change(0..100),
+            "{} {}",
+            change(0..100),
+            change(900..1000)
+        );
+        // The learned readout predicts the next input on fresh steps, without learning.
+        let test = PhaseSpec::new(PhaseKind::Open, 300, "test").with_signal(s.clone(), 1100);
+        e.begin_phase(&test).unwrap();
+        assert!(e.online().is_none());
+        let (mut y, mut t) = (Vec::new(), Vec::new());
+        for i in 0..test.steps {
+            let o = e.step(&mut [&mut twin], &test, i).unwrap();
+            assert!(o.online.is_none());
+            assert_eq!(o.readout_version, 1001);
+            y.push(o.y_hat[0]);
+            t.push(o.target[0]);
+        }
+        let err = nmse(&y, &t);
+        assert!(err < 0.05, "NMSE of the RLS readout {err}");
+    }
+
+    #[test]
+    fn updates_follow_every_k_and_the_window() {
+        let mut twin = PamTwin::with_defaults(4);
+        let mut e = Engine::new(&[twin.info().clone()], config()).unwrap();
+        let s = Signal::paper_sine().generate(200, 0.1, 0).unwrap().pressure_mpa;
+        let open = PhaseSpec::new(PhaseKind::Open, 40, "o").with_signal(s, 0);
+        let spec = OnlineSpec::new(Learner::Lms(LmsParams::default()))
+            .every(3)
+            .window(5, Some(20));
+        assert_eq!(spec.updates_in(40), 5);
+        e.begin_phase_online(&open, Some(&spec)).unwrap();
+        let mut updated = Vec::new();
+        for i in 0..open.steps {
+            if e.step(&mut [&mut twin], &open, i).unwrap().online.is_some() {
+                updated.push(i);
+            }
+        }
+        assert_eq!(updated, vec![5, 8, 11, 14, 17]);
+        assert_eq!(e.online_learner().unwrap().updates(), 5);
+        assert_eq!(e.readout_version(), 6);
+    }
+
+    #[test]
+    fn bad_online_settings_are_refused_naming_the_field_and_change_nothing() {
+        let mut twin = PamTwin::with_defaults(5);
+        let mut e = Engine::new(&[twin.info().clone()], config()).unwrap();
+        let s = Signal::paper_sine().generate(300, 0.1, 0).unwrap().pressure_mpa;
+        let open = PhaseSpec::new(PhaseKind::Open, 100, "o").with_signal(s.clone(), 0);
+        let refused = |e: &mut Engine, phase: &PhaseSpec, spec: OnlineSpec| {
+            let msg = e.begin_phase_online(phase, Some(&spec)).unwrap_err().to_string();
+            assert!(
+                e.online().is_none() && e.readout().is_none() && e.readout_version() == 0,
+                "{msg}"
+            );
+            msg
+        };
+        let r = |l, a| Learner::Rls(rls(l, a));
+        assert!(refused(&mut e, &open, OnlineSpec::new(r(1.5, 1.0))).contains("forgetting_factor = 1.5"));
+        assert!(refused(&mut e, &open, OnlineSpec::new(r(1.0, 0.0))).contains("alpha = 0"));
+        let lms = Learner::Lms(LmsParams {
+            learning_rate: -1.0,
+            ..LmsParams::default()
+        });
+        assert!(refused(&mut e, &open, OnlineSpec::new(lms)).contains("learning_rate"));
+        assert!(refused(&mut e, &open, OnlineSpec::new(r(1.0, 1.0)).every(0)).contains("every_steps"));
+        assert!(refused(&mut e, &open, OnlineSpec::new(r(1.0, 1.0)).window(50, Some(50))).contains("start_step"));
+        assert!(refused(&mut e, &open, OnlineSpec::new(r(1.0, 1.0)).window(0, Some(101))).contains("stop_step"));
+        assert!(refused(&mut e, &open, OnlineSpec::new(Learner::Force(rls(1.0, 1.0)))).contains("learner = force"));
+        assert!(refused(&mut e, &open, OnlineSpec::new(r(1.0, 1.0)).resumed()).contains("resume"));
+        // The next-input target needs the signal one step past the last update.
+        let exact = PhaseSpec::new(PhaseKind::Open, 300, "o").with_signal(s.clone(), 0);
+        assert!(refused(&mut e, &exact, OnlineSpec::new(r(1.0, 1.0))).contains("target = next_input"));
+        assert!(e
+            .begin_phase_online(&exact, Some(&OnlineSpec::new(r(1.0, 1.0)).window(0, Some(299))))
+            .is_ok());
+        let sensor = open.clone().with_target(TargetSpec::Sensor {
+            column: 9,
+            subsample: 0,
+        });
+        let mut e = Engine::new(&[twin.info().clone()], config()).unwrap();
+        assert!(refused(&mut e, &sensor, OnlineSpec::new(r(1.0, 1.0))).contains("column 9"));
+        let collect = PhaseSpec::new(PhaseKind::Collect, 10, "c").with_signal(s.clone(), 0);
+        assert!(refused(&mut e, &collect, OnlineSpec::new(r(1.0, 1.0))).contains("phase = collect"));
+        // A CLOSED phase learns by FORCE only.
+        let mut e = Engine::new(&[twin.info().clone()], config()).unwrap();
+        learn_open(&mut twin, &mut e, &s, 150);
+        let closed = PhaseSpec::new(PhaseKind::Closed, 20, "z").with_signal(s.clone(), 0);
+        let v = e.readout_version();
+        let msg = e
+            .begin_phase_online(&closed, Some(&OnlineSpec::new(r(1.0, 1.0))))
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("learner = rls") && msg.contains("force"), "{msg}");
+        let other = OnlineSpec::new(Learner::Force(rls(1.0, 2.0))).resumed();
+        let msg = e.begin_phase_online(&closed, Some(&other)).unwrap_err().to_string();
+        assert!(msg.contains("resume"), "{msg}");
+        assert_eq!(e.readout_version(), v);
+        // A learner that diverges is reported as a failed step, counted, and learning stops.
+        let sensor_open = PhaseSpec::new(PhaseKind::Open, 20, "s")
+            .with_signal(s, 0)
+            .with_target(TargetSpec::Sensor {
+                column: 2,
+                subsample: 0,
+            });
+        e.begin_phase_online(
+            &sensor_open,
+            Some(&OnlineSpec::new(Learner::Lms(LmsParams {
+                learning_rate: 1e300,
+                normalised: false,
+                fit_intercept: true,
+            }))),
+        )
+        .unwrap();
+        let n = e.steps();
+        let err = e.step(&mut [&mut twin], &sensor_open, 0).unwrap_err().to_string();
+        assert!(err.contains("step 0") && err.contains("non-finite"), "{err}");
+        assert_eq!(e.steps(), n + 1);
+        assert!(e.online().is_none());
+        assert!(e.step(&mut [&mut twin], &sensor_open, 1).unwrap().online.is_none());
+    }
+
+    #[test]
+    fn force_resumes_the_open_phase_learner_and_keeps_the_closed_loop_on_its_target() {
+        // RLS teacher-forced on the paper's sine at 100 N, then the loop closed at 120 N (the
+        // muscle changed under the readout): the same closed phase from the same state, once
+        // with the readout frozen, once learning by FORCE (resuming the open phase's P).
+        let mut twin = PamTwin::with_defaults(6);
+        let mut e = Engine::new(&[twin.info().clone()], config()).unwrap();
+        let s = Signal::paper_sine().generate(6000, 0.1, 0).unwrap().pressure_mpa;
+        learn_open(&mut twin, &mut e, &s, 1000);
+        let closed = PhaseSpec::new(PhaseKind::Closed, 2000, "z")
+            .with_signal(s.clone(), 1100)
+            .with_load(LoadSchedule::constant(120.0));
+        let run = |mut twin: PamTwin, mut e: Engine, online: Option<OnlineSpec>| {
+            e.begin_phase_online(&closed, online.as_ref()).unwrap();
+            let (mut y, mut t, mut versions) = (Vec::new(), Vec::new(), Vec::new());
+            for i in 0..closed.steps {
+                let o = e.step(&mut [&mut twin], &closed, i).unwrap();
+                assert!(o.closed);
+                y.push(o.y_hat[0]);
+                t.push(o.target[0]);
+                versions.push(o.readout_version);
+            }
+            (y, t, versions, e)
+        };
+        let (y0, t0, v0, _) = run(twin.clone(), e.clone(), None);
+        let force = OnlineSpec::new(Learner::Force(rls(1.0, 1e-2))).resumed();
+        let (y1, t1, v1, e1) = run(twin, e, Some(force));
+        assert!(v0.iter().all(|v| *v == 1001));
+        assert_eq!(v1.last(), Some(&3001));
+        assert_eq!(e1.online_learner().unwrap().updates(), 3000);
+        let late = 1500..2000;
+        let frozen = nmse(&y0[late.clone()], &t0[late.clone()]);
+        let learning = nmse(&y1[late.clone()], &t1[late]);
+        eprintln!("closed loop at 120 N, NMSE of the last 500 steps: frozen readout {frozen:.4}, FORCE {learning:.4}");
+        assert!(learning < 0.5 * frozen, "FORCE {learning} vs frozen {frozen}");
     }
 }

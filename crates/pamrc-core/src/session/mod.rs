@@ -1,7 +1,8 @@
 //! Reservoir sessions on one or more rigs, as a synchronous engine: phases (washout,
 //! collect, train, open, closed) with signals and load schedules, multi-PAM states (the
 //! rigs' multiplexed sensors side by side, one output per rig), open/closed switching and
-//! load changes at any step boundary.
+//! load changes at any step boundary, and readouts that keep learning online during a phase
+//! (RLS/LMS teacher-forced, FORCE in closed loop; [`OnlineSpec`]), versioned step by step.
 //!
 //! **Architecture invariant:** `session` knows nothing of networks; the gRPC service drives
 //! an [`Engine`] on a thread of its own, experiments can drive one in process. The
@@ -15,7 +16,7 @@ pub use engine::{
     check_target_mix, Engine, EngineConfig, RigSettings, StepOutcome, TrainReport, TrainingJob, TrainingOutcome,
     MAX_STATE_DIM,
 };
-pub use phase::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
+pub use phase::{LoadSchedule, OnlineSpec, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
 
 use thiserror::Error;
 

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::SessionError;
+use crate::reservoir::online::{Learner, OnlineError, UpdateCost};
 use crate::rig::RigInfo;
 
 /// What a rig accepts (or every rig of a session: the intersection of their limits).
@@ -321,6 +322,183 @@ impl PhaseSpec {
             }
         }
         Ok(())
+    }
+}
+
+/// Online learning during an OPEN or CLOSED phase: the readout keeps learning while the
+/// phase runs (RLS or LMS teacher-forced in an OPEN phase, FORCE in a CLOSED one). The
+/// target is the phase's own ([`PhaseSpec::target`]): with [`TargetSpec::NextInput`] the
+/// phase's signal read one step ahead, p*_{n+1} (in a CLOSED phase the signal is the target
+/// only; it drives nothing), with [`TargetSpec::Sensor`] that sensor of each rig.
+///
+/// The update of step i happens after the step's output ŷ_n (and in closed loop after the
+/// next command was taken from it), at the step boundary: ŷ_n uses the weights before the
+/// update, as in Sussillo & Abbott 2009.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OnlineSpec {
+    /// The learner and its settings.
+    pub learner: Learner,
+    /// Update every k-th step of the window (k >= 1).
+    pub every_steps: u64,
+    /// First phase step that updates.
+    pub start_step: u64,
+    /// Phase step where the updates stop (exclusive); `None`: the phase's end.
+    pub stop_step: Option<u64>,
+    /// Continue the previous online phase's learner state (P, its update count) instead
+    /// of starting from P₀ = I/α; the learner settings must be the same (RLS may resume as
+    /// FORCE and back: the same rule).
+    pub resume: bool,
+}
+
+impl OnlineSpec {
+    /// Updates at every step of the whole phase, from a fresh learner.
+    pub fn new(learner: Learner) -> Self {
+        Self {
+            learner,
+            every_steps: 1,
+            start_step: 0,
+            stop_step: None,
+            resume: false,
+        }
+    }
+
+    /// Updates every `k` steps.
+    pub fn every(mut self, k: u64) -> Self {
+        self.every_steps = k;
+        self
+    }
+
+    /// Updates from phase step `start` to `stop` (exclusive; `None`: the phase's end).
+    pub fn window(mut self, start: u64, stop: Option<u64>) -> Self {
+        self.start_step = start;
+        self.stop_step = stop;
+        self
+    }
+
+    /// Continues the previous online phase's learner.
+    pub fn resumed(mut self) -> Self {
+        self.resume = true;
+        self
+    }
+
+    /// The phase step where the updates stop, for a phase of `steps` steps.
+    pub fn stop_in(&self, steps: u64) -> u64 {
+        self.stop_step.unwrap_or(steps)
+    }
+
+    /// Whether phase step `i` of a phase of `steps` steps updates.
+    #[inline]
+    pub fn updates_at(&self, i: u64, steps: u64) -> bool {
+        i >= self.start_step && i < self.stop_in(steps) && (i - self.start_step) % self.every_steps.max(1) == 0
+    }
+
+    /// Updates the setting makes in a phase of `steps` steps.
+    pub fn updates_in(&self, steps: u64) -> u64 {
+        let stop = self.stop_in(steps).min(steps);
+        if stop <= self.start_step {
+            return 0;
+        }
+        (stop - self.start_step).div_ceil(self.every_steps.max(1))
+    }
+
+    /// The cost of one update for a D-dimensional state and K outputs.
+    pub fn update_cost(&self, dim: usize, outputs: usize) -> UpdateCost {
+        self.learner.update_cost(dim, outputs)
+    }
+
+    /// Multiply-adds per step of the update window, averaged (one update's cost / k): what a
+    /// server multiplies by its step rate (1/τ) to bound the learning's CPU per second.
+    pub fn multiply_adds_per_step(&self, dim: usize, outputs: usize) -> f64 {
+        self.update_cost(dim, outputs).multiply_adds as f64 / self.every_steps.max(1) as f64
+    }
+
+    /// Checks the setting against `phase`: the learner's numbers, every_steps >= 1, the
+    /// window inside the phase, the learner fit for the phase's kind (RLS, LMS in OPEN;
+    /// FORCE in CLOSED), and a target for every updating step. Each error names its field.
+    pub fn check(&self, phase: &PhaseSpec) -> Result<(), OnlineError> {
+        self.learner.check()?;
+        if self.every_steps == 0 {
+            return Err(OnlineError::setting(
+                "every_steps",
+                0,
+                "update every k >= 1 steps (1: every step)",
+            ));
+        }
+        let stop = self.stop_in(phase.steps);
+        if self.start_step >= stop {
+            return Err(OnlineError::setting(
+                "start_step",
+                self.start_step,
+                format!("the updates must start before they stop (stop_step {stop}); use start_step < stop_step"),
+            ));
+        }
+        if stop > phase.steps {
+            return Err(OnlineError::setting(
+                "stop_step",
+                stop,
+                format!(
+                    "the phase has {} steps; use stop_step <= {} or leave it unset for the phase's end",
+                    phase.steps, phase.steps
+                ),
+            ));
+        }
+        match (phase.kind, &self.learner) {
+            (PhaseKind::Open, Learner::Rls(_) | Learner::Lms(_)) | (PhaseKind::Closed, Learner::Force(_)) => {}
+            (PhaseKind::Open, Learner::Force(_)) => {
+                return Err(OnlineError::setting(
+                    "learner",
+                    "force",
+                    "FORCE learns while the loop is closed on the readout: use it in a CLOSED phase, or rls/lms in an OPEN one",
+                ))
+            }
+            (PhaseKind::Closed, l) => {
+                return Err(OnlineError::setting(
+                    "learner",
+                    l.name(),
+                    "in a CLOSED phase the readout learns from its own fed-back output: that is FORCE (the RLS rule); choose learner force",
+                ))
+            }
+            (kind, _) => {
+                return Err(OnlineError::setting(
+                    "phase",
+                    format!("{kind:?}").to_lowercase(),
+                    "online learning runs in OPEN (teacher-forced) or CLOSED (FORCE) phases",
+                ))
+            }
+        }
+        if phase.target == TargetSpec::NextInput {
+            // The last update, at step stop − 1, reads the signal at offset + stop.
+            let need = usize::try_from(stop)
+                .ok()
+                .and_then(|s| phase.offset.checked_add(s))
+                .and_then(|s| s.checked_add(1));
+            let short = match need {
+                None => true,
+                Some(need) => phase.signals.is_empty() || phase.signals.iter().any(|s| s.len() < need),
+            };
+            if short {
+                return Err(OnlineError::setting(
+                    "target",
+                    "next_input",
+                    format!(
+                        "the next-input target of the updates up to step {stop} needs a signal of at least offset {} + {stop} + 1 values in the phase (in a CLOSED phase, the target cycle)",
+                        phase.offset
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl From<OnlineError> for SessionError {
+    /// Settings and shapes are the request's fault (Invalid); a learner that diverged
+    /// while running needs a new readout or settings (Precondition).
+    fn from(e: OnlineError) -> Self {
+        match e {
+            OnlineError::Diverged(_) => SessionError::Precondition(e.to_string()),
+            other => SessionError::Invalid(other.to_string()),
+        }
     }
 }
 
