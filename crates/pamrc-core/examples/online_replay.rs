@@ -105,8 +105,8 @@ fn pass(a: &Args, xs: &[f64], ys: &[f64], mut out: Option<&mut Vec<f64>>) -> Res
         bias_before.copy_from_slice(&r.bias);
         l.update(&mut r, x, y).map_err(|e| e.to_string())?;
         // ReservoirPy's partial_fit output: the new weights, the intercept before its update.
-        for c in 0..k {
-            let v = r.predict_output(x, c) - r.bias[c] + bias_before[c];
+        for (c, before) in bias_before.iter().enumerate() {
+            let v = r.predict_output(x, c) - r.bias[c] + before;
             match out.as_deref_mut() {
                 Some(out) => out.push(v),
                 None => sink += v,

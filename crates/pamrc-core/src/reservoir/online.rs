@@ -342,6 +342,14 @@ pub struct OnlineLearner {
     /// Length of φ: D + 1 with a joint intercept, else D.
     n: usize,
     rls: Option<Ud>,
+    /// c of the standardisation z = (x − c)/s (empty: raw units).
+    centre: Vec<f64>,
+    /// s.
+    scale: Vec<f64>,
+    /// 1/s.
+    inv_scale: Vec<f64>,
+    /// The step in raw units (standardised learners).
+    raw_step: Vec<f64>,
     /// φ_n.
     phi: Vec<f64>,
     /// e_n (K).
@@ -475,6 +483,10 @@ impl OnlineLearner {
             n,
             rls,
             phi: vec![0.0; n],
+            centre: Vec::new(),
+            scale: Vec::new(),
+            inv_scale: Vec::new(),
+            raw_step: Vec::new(),
             err: vec![0.0; outputs],
             updates: 0,
             failed: None,
@@ -592,52 +604,75 @@ impl OnlineLearner {
                 "the readout's output is not finite (error norm² {err2}); restore a readout"
             )));
         }
-        self.phi[..d].copy_from_slice(state);
         let joint = self.n > d;
+        if self.centre.is_empty() {
+            self.phi[..d].copy_from_slice(state);
+        } else {
+            for (((p, x), c), s) in self.phi.iter_mut().zip(state).zip(&self.centre).zip(&self.inv_scale) {
+                *p = (x - c) * s;
+            }
+        }
         if joint {
             self.phi[d] = 1.0;
         }
-        let change2 = if let Some(ud) = &mut self.rls {
+        // The step of the coefficients in the learner's coordinates, θ ← θ − step eᵀ.
+        let mut mean_rate = None;
+        let step: &[f64] = if let Some(ud) = &mut self.rls {
             // P and the gain g first; an error there changes nothing.
             ud.update(&self.phi)?;
-            // θ ← θ − g eᵀ, ‖g eᵀ‖_F = ‖g‖‖e‖; the running-mean intercept adds (e/S)².
-            let g2: f64 = ud.b.iter().map(|v| v * v).sum();
-            let weight_of_mean = ud.forgetting * ud.error_mean_weight + 1.0;
-            let mean_rate = (ud.intercept == Intercept::ErrorMean).then(|| 1.0 / weight_of_mean);
-            let change2 = g2 * err2 + mean_rate.map_or(0.0, |r| r * r * err2);
-            if !change2.is_finite() {
-                return Err(self.fail(change2));
+            if ud.intercept == Intercept::ErrorMean {
+                mean_rate = Some(ud.forgetting * ud.error_mean_weight + 1.0);
             }
-            apply_step(readout, &ud.b, &self.err, d, joint);
-            if let Some(r) = mean_rate {
-                // ReservoirPy 0.4.2 `RLS._learning_step`: S ← λS + 1, b ← b − e/S.
-                ud.error_mean_weight = weight_of_mean;
-                for (b, e) in readout.bias.iter_mut().zip(&self.err) {
-                    *b -= e * r;
-                }
-            }
-            change2
+            &ud.b
         } else if let Learner::Lms(p) = self.learner {
             let phi2: f64 = self.phi.iter().map(|v| v * v).sum();
-            let step = match (p.normalised, phi2 > 0.0) {
+            let rate = match (p.normalised, phi2 > 0.0) {
                 (false, _) => p.learning_rate,
                 (true, true) => p.learning_rate / phi2,
                 // φ = 0 (no intercept, a zero state): nothing to learn from.
                 (true, false) => 0.0,
             };
-            // θ ← θ − μ φ eᵀ (NLMS: μ/‖φ‖²); ‖μ φ eᵀ‖_F = μ‖φ‖‖e‖.
-            let change2 = step * step * phi2 * err2;
-            if !change2.is_finite() {
-                return Err(self.fail(change2));
-            }
+            // LMS: step = μφ (NLMS: μφ/‖φ‖²).
             for v in &mut self.phi {
-                *v *= step;
+                *v *= rate;
             }
-            apply_step(readout, &self.phi, &self.err, d, joint);
-            change2
+            &self.phi
         } else {
-            0.0
+            &self.phi[..0]
         };
+        // Back to raw units: θ_raw = Aᵀθ_z for z = A[x; 1] (see `standardised`).
+        let raw: &[f64] = if self.centre.is_empty() {
+            step
+        } else {
+            let mut shift = 0.0;
+            for (j, (r, (g, s))) in self
+                .raw_step
+                .iter_mut()
+                .zip(step.iter().zip(&self.inv_scale))
+                .enumerate()
+            {
+                *r = g * s;
+                shift += self.centre[j] * *r;
+            }
+            self.raw_step[d] = step[d] - shift;
+            &self.raw_step
+        };
+        // ‖step eᵀ‖_F = ‖step‖‖e‖; the running-mean intercept adds (e/S)².
+        let step2: f64 = raw.iter().map(|v| v * v).sum();
+        let change2 = step2 * err2 + mean_rate.map_or(0.0, |s| err2 / (s * s));
+        if !change2.is_finite() {
+            return Err(self.fail(change2));
+        }
+        if !raw.is_empty() {
+            apply_step(readout, raw, &self.err, d, joint);
+        }
+        if let (Some(s), Some(ud)) = (mean_rate, self.rls.as_mut()) {
+            // ReservoirPy 0.4.2 `RLS._learning_step`: S ← λS + 1, b ← b − e/S.
+            ud.error_mean_weight = s;
+            for (b, e) in readout.bias.iter_mut().zip(&self.err) {
+                *b -= e / s;
+            }
+        }
         self.updates += 1;
         readout.n_train += 1;
         Ok(Update {
@@ -645,6 +680,54 @@ impl OnlineLearner {
             prior_error_norm: err2.sqrt(),
             updates: self.updates,
         })
+    }
+
+    /// Learns in standard units: z = (x − c)/s with fixed centre c and scale s (D values
+    /// each; s > 0), as the ridge fit z-scores its features (spec 2). P₀ = I/α then holds in
+    /// those units, which makes α mean the same for a pressure in MPa and a length in mm; the
+    /// readout stays in raw units: with θ_z = [w_z; b_z], w_j = w_z,j/s_j and
+    /// b = b_z − Σⱼ w_z,j c_j/s_j (θ_raw = Aᵀθ_z for z = A[x; 1]). Needs the intercept
+    /// learned jointly (centring moves it).
+    pub fn standardised(mut self, centre: &[f64], scale: &[f64]) -> Result<Self, OnlineError> {
+        let d = self.dim;
+        if self.n == d {
+            return Err(OnlineError::setting(
+                "standardise",
+                true,
+                "centring the state moves the intercept: learn it jointly (intercept = joint, or fit_intercept for LMS), or do not standardise",
+            ));
+        }
+        if centre.len() != d || scale.len() != d {
+            return Err(OnlineError::Shape(format!(
+                "standardising {d} state values takes {d} centres and scales, got {} and {}",
+                centre.len(),
+                scale.len()
+            )));
+        }
+        if let Some((j, s)) = scale.iter().enumerate().find(|(_, s)| !(s.is_finite() && **s > 0.0)) {
+            return Err(OnlineError::setting(
+                "standardise",
+                format!("scale {j} = {s}"),
+                "every scale must be finite and > 0",
+            ));
+        }
+        if let Some((j, c)) = centre.iter().enumerate().find(|(_, c)| !c.is_finite()) {
+            return Err(OnlineError::setting(
+                "standardise",
+                format!("centre {j} = {c}"),
+                "every centre must be finite",
+            ));
+        }
+        self.centre = centre.to_vec();
+        self.scale = scale.to_vec();
+        self.inv_scale = scale.iter().map(|s| 1.0 / s).collect();
+        self.raw_step = vec![0.0; self.n];
+        Ok(self)
+    }
+
+    /// The centre and scale of [`OnlineLearner::standardised`], if it standardises.
+    pub fn standardisation(&self) -> Option<(&[f64], &[f64])> {
+        (!self.centre.is_empty()).then_some((self.centre.as_slice(), self.scale.as_slice()))
     }
 }
 

@@ -348,6 +348,12 @@ pub struct OnlineSpec {
     /// of starting from P₀ = I/α; the learner settings must be the same (RLS may resume as
     /// FORCE and back: the same rule).
     pub resume: bool,
+    /// Learn in standard units (the default): each state value centred and scaled by the
+    /// mean and standard deviation of the session's states before the phase (spec 2's
+    /// z-scoring, as the ridge fit), so that P₀ = I/α and a learning rate mean the same for
+    /// a pressure in MPa and a resistance in Ω. The readout stays in raw units. Off: the
+    /// learner works on the raw state (as ReservoirPy does).
+    pub standardise: bool,
 }
 
 impl OnlineSpec {
@@ -359,7 +365,14 @@ impl OnlineSpec {
             start_step: 0,
             stop_step: None,
             resume: false,
+            standardise: true,
         }
+    }
+
+    /// Learns on the raw state, not in standard units (see [`OnlineSpec::standardise`]).
+    pub fn raw_units(mut self) -> Self {
+        self.standardise = false;
+        self
     }
 
     /// Updates every `k` steps.
@@ -417,6 +430,17 @@ impl OnlineSpec {
     /// FORCE in CLOSED), and a target for every updating step. Each error names its field.
     pub fn check(&self, phase: &PhaseSpec) -> Result<(), OnlineError> {
         self.learner.check()?;
+        let joint = match &self.learner {
+            Learner::Rls(p) | Learner::Force(p) => p.intercept == crate::reservoir::online::Intercept::Joint,
+            Learner::Lms(p) => p.fit_intercept,
+        };
+        if self.standardise && !joint {
+            return Err(OnlineError::setting(
+                "standardise",
+                true,
+                "centring the state moves the intercept: learn it jointly (intercept = joint, or fit_intercept for LMS), or set standardise = false",
+            ));
+        }
         if self.every_steps == 0 {
             return Err(OnlineError::setting(
                 "every_steps",

@@ -191,6 +191,62 @@ fn rls_at_forgetting_one_equals_the_batch_ridge_fit() {
 }
 
 #[test]
+fn standardised_rls_is_the_ridge_fit_in_standard_units_mapped_back_to_raw_units() {
+    // z = (x − c)/s; RLS on [z; 1] gives θ_z = (αI + Φ_zᵀΦ_z)⁻¹Φ_zᵀY, and the readout holds
+    // w = w_z/s, b = b_z − Σ w_z c/s: the same outputs as θ_z on z.
+    let (xs, ys) = stream(8, 500, 4, 2, 0.05);
+    let centre = [0.1, 0.4, 0.5, 1.0];
+    let scale = [0.6, 0.9, 1.5, 2.0];
+    let alpha = 0.5;
+    let mut r = zero_readout(4, 2);
+    let mut l = OnlineLearner::new(rls(1.0, alpha), 4, 2)
+        .unwrap()
+        .standardised(&centre, &scale)
+        .unwrap();
+    for (x, y) in xs.iter().zip(&ys) {
+        l.update(&mut r, x, y).unwrap();
+    }
+    let zs: Vec<Vec<f64>> = xs
+        .iter()
+        .map(|x| {
+            x.iter()
+                .zip(centre.iter().zip(&scale))
+                .map(|(v, (c, s))| (v - c) / s)
+                .collect()
+        })
+        .collect();
+    let want = weighted_ridge(&zs, &ys, 1.0, alpha);
+    for (c, wz) in want.iter().enumerate() {
+        let w: Vec<f64> = (0..4).map(|j| wz[j] / scale[j]).collect();
+        let b = wz[4] - (0..4).map(|j| wz[j] * centre[j] / scale[j]).sum::<f64>();
+        let mut raw = w;
+        raw.push(b);
+        let e = rel_norm(&theta(&r, c), &raw);
+        assert!(e < 1e-9, "output {c}: relative {e:e}");
+    }
+    assert_eq!(l.standardisation().unwrap().1, scale.as_slice());
+    // Refused: a scale of 0, a centre that is not finite, no joint intercept.
+    let fresh = || OnlineLearner::new(rls(1.0, 1.0), 2, 1).unwrap();
+    assert_eq!(
+        fresh().standardised(&[0.0, 0.0], &[1.0, 0.0]).unwrap_err().field(),
+        Some("standardise")
+    );
+    assert_eq!(
+        fresh().standardised(&[f64::NAN, 0.0], &[1.0, 1.0]).unwrap_err().field(),
+        Some("standardise")
+    );
+    assert!(matches!(
+        fresh().standardised(&[0.0], &[1.0]),
+        Err(OnlineError::Shape(_))
+    ));
+    let rpy = OnlineLearner::new(Learner::Rls(RlsParams::reservoirpy(1.0, 1.0, true)), 2, 1).unwrap();
+    assert_eq!(
+        rpy.standardised(&[0.0, 0.0], &[1.0, 1.0]).unwrap_err().field(),
+        Some("standardise")
+    );
+}
+
+#[test]
 fn rls_with_forgetting_equals_the_exponentially_weighted_ridge_fit() {
     let (xs, ys) = stream(2, 400, 5, 1, 0.1);
     for lambda in [0.99, 0.9] {
