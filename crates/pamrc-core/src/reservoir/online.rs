@@ -9,7 +9,10 @@
 //!   Eq. 3, whose weight is the readout's intercept; [`Intercept`] says how it is learned);
 //! - the error is the a-priori error e_n = ŷ_n − y_n, ŷ_n = W_{n−1} x_n + b_{n−1}: the output
 //!   the readout produced (and, in closed loop, fed back) before the update;
-//! - one update per call, after the output: the weights of step n+1 are W_n.
+//! - one update per call, after the output: the weights of step n+1 are W_n;
+//! - raw sensor units by default, as ReservoirPy; [`OnlineLearner::standardised`] learns in
+//!   standard units z = (x − c)/s instead (the session's default, [`crate::session::OnlineSpec`]),
+//!   where P₀ = I/α means the same for every sensor, and still updates the raw-unit readout.
 //!
 //! # RLS in factored form
 //!

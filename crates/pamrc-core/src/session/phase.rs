@@ -339,21 +339,34 @@ pub struct OnlineSpec {
     /// The learner and its settings.
     pub learner: Learner,
     /// Update every k-th step of the window (k >= 1).
+    #[serde(default = "one")]
     pub every_steps: u64,
     /// First phase step that updates.
+    #[serde(default)]
     pub start_step: u64,
     /// Phase step where the updates stop (exclusive); `None`: the phase's end.
+    #[serde(default)]
     pub stop_step: Option<u64>,
     /// Continue the previous online phase's learner state (P, its update count) instead
     /// of starting from P₀ = I/α; the learner settings must be the same (RLS may resume as
     /// FORCE and back: the same rule).
+    #[serde(default)]
     pub resume: bool,
     /// Learn in standard units (the default): each state value centred and scaled by the
     /// mean and standard deviation of the session's states before the phase (spec 2's
     /// z-scoring, as the ridge fit), so that P₀ = I/α and a learning rate mean the same for
     /// a pressure in MPa and a resistance in Ω. The readout stays in raw units. Off: the
     /// learner works on the raw state (as ReservoirPy does).
+    #[serde(default = "yes")]
     pub standardise: bool,
+}
+
+fn one() -> u64 {
+    1
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl OnlineSpec {
@@ -587,5 +600,20 @@ mod tests {
             assert!(e.contains("beyond") || e.contains("needs"), "{e}");
             assert_eq!(p.input(0, 2), None);
         }
+    }
+
+    #[test]
+    fn online_settings_read_from_json_with_their_defaults() {
+        let spec: OnlineSpec = serde_json::from_str(
+            r#"{"learner": {"learner": "force", "forgetting_factor": 0.999, "alpha": 1.0}, "every_steps": 2}"#,
+        )
+        .unwrap();
+        assert_eq!(spec.every_steps, 2);
+        assert_eq!((spec.start_step, spec.stop_step, spec.resume, spec.standardise), (0, None, false, true));
+        let p = spec.learner.rls().unwrap();
+        assert_eq!((p.forgetting_factor, p.alpha), (0.999, 1.0));
+        assert_eq!(p.intercept, crate::reservoir::online::Intercept::Joint);
+        assert_eq!(serde_json::from_str::<OnlineSpec>(&serde_json::to_string(&spec).unwrap()).unwrap(), spec);
+        assert!(serde_json::from_str::<OnlineSpec>(r#"{"learner": {"learner": "sgd"}}"#).is_err());
     }
 }
