@@ -210,6 +210,16 @@ pub struct LimitArgs {
     /// State dimension of a session (sensors x L x rigs).
     #[arg(long, default_value_t = lim::MAX_STATE_DIM)]
     max_state_dim: usize,
+    /// Online readout learning of a phase, multiply-adds per second at the rigs' step rate
+    /// 1/tau (an RLS update costs O(D^2)).
+    #[arg(long, default_value_t = lim::MAX_ONLINE_WORK_PER_S)]
+    max_online_work_per_s: f64,
+    /// Readout snapshots a session keeps (GetReadout version).
+    #[arg(long, default_value_t = lim::MAX_READOUT_SNAPSHOTS)]
+    max_readout_snapshots: usize,
+    /// An online phase keeps a readout snapshot every this many steps.
+    #[arg(long, default_value_t = lim::READOUT_SNAPSHOT_EVERY_STEPS)]
+    readout_snapshot_every_steps: u64,
     /// Sessions of the server.
     #[arg(long, default_value_t = lim::MAX_SESSIONS)]
     max_sessions: usize,
@@ -270,6 +280,9 @@ impl LimitArgs {
             max_label_len: self.max_label_len,
             max_rigs_per_session: self.max_rigs_per_session,
             max_state_dim: self.max_state_dim,
+            max_online_work_per_s: self.max_online_work_per_s,
+            max_readout_snapshots: self.max_readout_snapshots,
+            readout_snapshot_every_steps: self.readout_snapshot_every_steps,
             max_sessions: self.max_sessions,
             max_control_message_bytes: self.max_control_message_bytes,
             max_run_message_bytes: self.max_run_message_bytes,

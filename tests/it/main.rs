@@ -11,6 +11,7 @@ mod deploy;
 mod experiments;
 mod house;
 mod multirig;
+mod online;
 mod queue;
 mod robustness;
 mod server;

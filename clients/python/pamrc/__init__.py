@@ -11,6 +11,9 @@ The gRPC client of ``pamrc serve``::
 Modules, from the top of the client down (a module imports only modules below it;
 ``tests/test_layers.py`` checks it):
 
+- :mod:`pamrc.reservoirpy`: ReservoirPy 0.4.2 interop (the ``reservoirpy`` extra):
+  :class:`pamrc.reservoirpy.PamNode`, a pneumatic artificial muscle as a ReservoirPy node
+  (``pam >> Ridge(ridge=1e-6)``), and pamrc's ridge convention in ReservoirPy terms.
 - :mod:`pamrc.local`: :class:`LocalServer`, a ``pamrc serve`` child process.
 - :mod:`pamrc.client`: :class:`Client`, a facade over the modules below (rigs, grants,
   sessions, analysis, recordings, the queue, access).
@@ -27,7 +30,7 @@ Modules, from the top of the client down (a module imports only modules below it
 - :mod:`pamrc.signals`: :class:`Sine`, :class:`Uniform`, :class:`Logistic`,
   :class:`Rossler`, :class:`Narma2`, :class:`Sequence`, :class:`Constant`.
 - :mod:`pamrc.phases`: :class:`Phase`, :class:`LoadSchedule`, :class:`Target`,
-  :class:`Ridge`.
+  :class:`Ridge`, :class:`Online` (online readout learning: RLS, LMS, FORCE).
 - :mod:`pamrc.models`: the answers as dataclasses, enums and numpy arrays.
 - :mod:`pamrc.errors`: :class:`PamrcError` and one subclass per gRPC status code.
 - :mod:`pamrc.analysis`: local extrema / bifurcation branches as the Rust side computes them.
@@ -87,12 +90,15 @@ _EXPORTS: Dict[str, str] = {
     "LoadSchedule": "pamrc.phases",
     "Target": "pamrc.phases",
     "Ridge": "pamrc.phases",
+    "Online": "pamrc.phases",
     # models
     "RigKind": "pamrc.models",
     "TimingMode": "pamrc.models",
     "RigChangeKind": "pamrc.models",
     "PhaseKind": "pamrc.models",
     "TargetKind": "pamrc.models",
+    "OnlineLearnerKind": "pamrc.models",
+    "OnlineIntercept": "pamrc.models",
     "SessionState": "pamrc.models",
     "SessionChangeKind": "pamrc.models",
     "SessionChange": "pamrc.models",
@@ -172,6 +178,9 @@ __all__ = [
     "Logistic",
     "Narma2",
     "NotFound",
+    "Online",
+    "OnlineIntercept",
+    "OnlineLearnerKind",
     "PamrcError",
     "PermissionDenied",
     "Phase",
@@ -248,6 +257,7 @@ _SUBMODULES = frozenset(
         "queue_api",
         "readouts",
         "recording",
+        "reservoirpy",
         "rigs",
         "seeds",
         "session",
@@ -302,6 +312,8 @@ if TYPE_CHECKING:
         IpcResult,
         KeyInfo,
         LoadBranch,
+        OnlineIntercept,
+        OnlineLearnerKind,
         PhaseDone,
         PhaseKind,
         PhaseResult,
@@ -332,7 +344,7 @@ if TYPE_CHECKING:
         Visibility,
         WhoAmI,
     )
-    from pamrc.phases import LoadSchedule, Phase, Ridge, Target
+    from pamrc.phases import LoadSchedule, Online, Phase, Ridge, Target
     from pamrc.queue_api import (
         ProtocolFileError,
         Queue,

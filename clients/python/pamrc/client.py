@@ -499,9 +499,10 @@ class Client:
 
     # -- Readouts (by session id) -----------------------------------------------------
 
-    def readout(self, session_id: str, *, timeout_s: Optional[float] = None) -> Readout:
-        """The trained readout of a session (``Readouts.GetReadout``)."""
-        return readouts.get_readout(self.transport, session_id, timeout_s=timeout_s)
+    def readout(self, session_id: str, version: Optional[int] = None, *, timeout_s: Optional[float] = None) -> Readout:
+        """The readout of a session (``Readouts.GetReadout``): the current one, or a kept
+        snapshot ``version`` (see :meth:`pamrc.Session.readout`)."""
+        return readouts.get_readout(self.transport, session_id, version=version, timeout_s=timeout_s)
 
     def put_readout(self, session_id: str, readout: ReadoutLike, *, timeout_s: Optional[float] = None) -> Readout:
         """Sets a session's readout from a document of :meth:`readout` (a

@@ -26,6 +26,8 @@ __all__ = [
     "RigChangeKind",
     "PhaseKind",
     "TargetKind",
+    "OnlineLearnerKind",
+    "OnlineIntercept",
     "SessionState",
     "SessionChangeKind",
     "BifurcationKind",
@@ -154,6 +156,33 @@ class TargetKind(_NamedIntEnum):
     NEXT_INPUT = 1
     #: A sensor of each rig at a sub-sample of the same step.
     SENSOR = 2
+
+
+class OnlineLearnerKind(_NamedIntEnum):
+    """How a phase's readout learns online (``pamrc.v1.OnlineLearnerKind``)."""
+
+    UNSPECIFIED = 0
+    #: Recursive least squares with a forgetting factor (teacher forced: OPEN phases).
+    RLS = 1
+    #: Least mean squares, plain or normalised (OPEN phases).
+    LMS = 2
+    #: FORCE (Sussillo & Abbott 2009): the RLS rule while the loop is closed on the
+    #: readout's own output (CLOSED phases).
+    FORCE = 3
+
+
+class OnlineIntercept(_NamedIntEnum):
+    """How RLS and FORCE learn the intercept (``pamrc.v1.OnlineIntercept``)."""
+
+    #: The server's default, :attr:`JOINT`.
+    UNSPECIFIED = 0
+    #: The weight of a constant regressor 1, learned with the weights (at forgetting
+    #: factor 1: the batch ridge fit on ``[X, 1]``, every coefficient regularised by alpha).
+    JOINT = 1
+    #: ReservoirPy 0.4.2's RLS rule: the intercept follows the errors' running mean.
+    ERROR_MEAN = 2
+    #: Not learned.
+    FIXED = 3
 
 
 class SessionState(_NamedIntEnum):
@@ -715,6 +744,11 @@ class PhaseResult:
     #: The NMSE per output (one per rig, in ``rig_ids`` order) when :attr:`nmse` is
     #: set; empty otherwise.
     output_nmse: FloatArray = field(default_factory=lambda: np.zeros(0))
+    #: A phase that learned online: the updates it made (0 otherwise).
+    online_updates: int = 0
+    #: A phase that learned online: the readout version at its end (0 otherwise); a
+    #: version to ask :meth:`pamrc.Session.readout` for.
+    readout_version: int = 0
 
     @classmethod
     def from_proto(cls, m: pb.PhaseResult) -> PhaseResult:
@@ -728,6 +762,8 @@ class PhaseResult:
             train=TrainResult.from_proto(m.train) if m.HasField("train") else None,
             nmse=m.nmse if m.HasField("nmse") else None,
             output_nmse=_array(m.output_nmse),
+            online_updates=m.online_updates,
+            readout_version=m.readout_version,
         )
 
 
@@ -809,6 +845,14 @@ class StepEvent:
     decimated: int = 0
     #: Read back from the recording (``steps(from_step=...)``), not live.
     replayed: bool = False
+    #: Version of the readout after the step: 0 before any, one more at every change (set,
+    #: trained, or one online update); with :attr:`n` it names a snapshot
+    #: (:meth:`pamrc.Session.readout`). 0 on replayed steps (a recording keeps no versions).
+    readout_version: int = 0
+    #: The online update made at this step, if any: ``|W_new - W_old|`` (Frobenius norm,
+    #: intercepts included, in the readout's units: MPa per state unit); ``None`` on steps
+    #: that did not update.
+    weight_change_norm: Optional[float] = None
 
     @classmethod
     def from_proto(cls, m: pb.StepEvent, rig_ids: Tuple[str, ...] = ()) -> StepEvent:
@@ -831,6 +875,8 @@ class StepEvent:
             server_time_unix_ns=m.server_time_unix_ns,
             decimated=m.decimated,
             replayed=m.replayed,
+            readout_version=m.readout_version,
+            weight_change_norm=m.weight_change_norm if m.HasField("weight_change_norm") else None,
         )
 
 
@@ -895,6 +941,10 @@ def protocol_event_from_proto(m: pb.ProtocolEvent, rig_ids: Tuple[str, ...] = ()
 # ----------------------------------------------------------------------------------------
 
 
+#: Format tag of readout documents (``pamrc.readout.v1``).
+READOUT_FORMAT = "pamrc.readout.v1"
+
+
 @dataclass(frozen=True, eq=False)
 class Readout:
     """A trained readout with its metadata (``pamrc.v1.ReadoutDocument``).
@@ -902,6 +952,11 @@ class Readout:
     :attr:`json` is the server's document, unchanged: give it (or this object) back to
     :meth:`pamrc.Session.put_readout` to reuse the readout. :attr:`document` is the same,
     parsed.
+
+    The readout is ``y = W x + b`` in raw units: ``x`` the state x_n (the sensors' own
+    units: MPa, N, mm, ...), ``y`` the outputs (MPa for the next-input target).
+    :meth:`to_reservoirpy` and :meth:`from_reservoirpy` convert it to and from a fitted
+    ``reservoirpy.nodes.Ridge``.
     """
 
     json: str
@@ -914,6 +969,14 @@ class Readout:
     #: The principal that owns it (the session's owner).
     owner: str = ""
     visibility: Visibility = Visibility.PRIVATE
+    #: Its version (:attr:`StepEvent.readout_version`: one more at every change of the
+    #: session's readout; 0 in a document made here, by :meth:`from_weights`).
+    version: int = 0
+    #: The session step it was taken after.
+    step: int = 0
+    #: The versions the session keeps a snapshot of, oldest first: what
+    #: ``session.readout(version=...)`` can return.
+    kept_versions: Tuple[int, ...] = ()
 
     def _find(self, key: str) -> Any:
         """``key`` at the top of the document or in a nested ``readout`` object."""
@@ -940,6 +1003,132 @@ class Readout:
         x = np.asarray(states, dtype=np.float64)
         return x @ self.weights.T + self.bias
 
+    def to_reservoirpy(self, *, name: Optional[str] = None) -> Any:
+        """A fitted ``reservoirpy.nodes.Ridge`` (ReservoirPy 0.4.2) computing the same
+        outputs: ``Wout`` = :attr:`weights` transposed (D x K), ``bias`` = :attr:`bias`
+        (K,), ``ridge`` = :attr:`lambda_`. It runs at once (``node.run(states)``); fitting
+        it again refits with ReservoirPy's own convention (raw states, see
+        :mod:`pamrc.reservoirpy`). Needs the ``reservoirpy`` extra
+        (``pip install "pamrc[reservoirpy]"``)."""
+        try:
+            from reservoirpy.nodes import Ridge as RpyRidge
+        except ImportError as e:
+            raise ImportError('Readout.to_reservoirpy needs ReservoirPy 0.4.2: pip install "pamrc[reservoirpy]"') from e
+        node = RpyRidge(ridge=float(self.lambda_), Wout=self.weights.T.copy(), bias=self.bias.copy(), name=name)
+        node.initialize(np.zeros((self.state_dim,)))
+        return node
+
+    @classmethod
+    def from_reservoirpy(
+        cls,
+        node: Any,
+        like: Optional[Readout] = None,
+        *,
+        rigs: Optional[List[str]] = None,
+        sensors: Optional[List[str]] = None,
+        subsamples: Optional[int] = None,
+        clamp_mpa: Optional[Tuple[float, float]] = None,
+        rig_sensors: Optional[List[List[str]]] = None,
+    ) -> Readout:
+        """The readout of a fitted ReservoirPy node with ``Wout`` (D x K) and ``bias``
+        (``reservoirpy.nodes.Ridge``, ``RLS``, ``LMS``), as a document
+        :meth:`pamrc.Session.put_readout` takes. The session's part of the document (rigs,
+        sensors, L, clamp range) comes from ``like`` (e.g. ``session.readout()`` of the
+        session, or of one like it) or from the keywords (see :meth:`from_weights`)."""
+        wout = getattr(node, "Wout", None)
+        if wout is None or callable(wout):
+            raise ValueError(
+                f"{node!r} has no fitted Wout: fit it first (node.fit(states, targets)), or give a node with weights"
+            )
+        w = np.atleast_2d(np.asarray(wout, dtype=np.float64))
+        raw_bias = getattr(node, "bias", None)
+        b = np.zeros(w.shape[1]) if raw_bias is None or callable(raw_bias) else np.asarray(raw_bias, dtype=np.float64)
+        return cls.from_weights(
+            w.T,
+            b.reshape(-1),
+            like,
+            rigs=rigs,
+            sensors=sensors,
+            subsamples=subsamples,
+            clamp_mpa=clamp_mpa,
+            rig_sensors=rig_sensors,
+            lambda_=float(getattr(node, "ridge", 0.0) or 0.0),
+        )
+
+    @classmethod
+    def from_weights(
+        cls,
+        weights: npt.ArrayLike,
+        bias: npt.ArrayLike,
+        like: Optional[Readout] = None,
+        *,
+        rigs: Optional[List[str]] = None,
+        sensors: Optional[List[str]] = None,
+        subsamples: Optional[int] = None,
+        clamp_mpa: Optional[Tuple[float, float]] = None,
+        rig_sensors: Optional[List[List[str]]] = None,
+        lambda_: float = 0.0,
+        n_train: int = 0,
+    ) -> Readout:
+        """A readout document (``pamrc.readout.v1``) of explicit ``weights`` (K x D) and
+        ``bias`` (K,), for :meth:`pamrc.Session.put_readout`.
+
+        The server checks the document against the session it is put on: its ``sensors``
+        (and ``rig_sensors``), and ``subsamples`` (L) must be the session's. Take them from
+        ``like`` (a :class:`Readout` of that session or of one like it), or give them: the
+        keywords replace ``like``'s. Raises :class:`ValueError` on shapes that do not fit
+        (K x D weights, K intercepts) or non-finite values, and when ``sensors`` or
+        ``subsamples`` are given by neither."""
+        w = np.asarray(weights, dtype=np.float64)
+        if w.ndim == 1:
+            w = w[None, :]
+        b = np.asarray(bias, dtype=np.float64).reshape(-1)
+        if w.ndim != 2 or w.shape[0] != b.shape[0] or w.shape[0] == 0:
+            raise ValueError(f"weights must be K x D and bias K values; got weights {w.shape} and bias {b.shape}")
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
+            raise ValueError("weights and bias must be finite")
+        k, d = w.shape
+        base: Dict[str, Any] = dict(like.document) if like is not None else {"format": READOUT_FORMAT}
+        base.pop("readout", None)
+        for key, value in (
+            ("rigs", rigs),
+            ("sensors", sensors),
+            ("subsamples", subsamples),
+            ("clamp_mpa", list(clamp_mpa) if clamp_mpa is not None else None),
+            ("rig_sensors", rig_sensors),
+        ):
+            if value is not None:
+                base[key] = list(value) if isinstance(value, (list, tuple)) else value
+        missing = [key for key in ("sensors", "subsamples") if key not in base]
+        if missing:
+            raise ValueError(
+                f"the readout document needs {missing}: pass like=session.readout() (a readout of the session, or "
+                "of one like it) or give them as keywords"
+            )
+        base.setdefault("format", READOUT_FORMAT)
+        base.setdefault("owner", like.owner if like is not None else "")
+        base.setdefault("rigs", [])
+        base.setdefault("clamp_mpa", [0.0, 0.5])
+        if not base.get("rig_sensors"):
+            base.pop("rig_sensors", None)
+        base["readout"] = {
+            "dim": d,
+            "outputs": k,
+            "weights": [float(v) for v in w.reshape(-1)],
+            "bias": [float(v) for v in b],
+            "lambda": float(lambda_),
+            "n_train": int(n_train),
+        }
+        return cls(
+            json=json.dumps(base),
+            state_dim=d,
+            outputs=k,
+            lambda_=float(lambda_),
+            document=base,
+            owner=str(base.get("owner", "")),
+            visibility=like.visibility if like is not None else Visibility.PRIVATE,
+        )
+
     @classmethod
     def from_proto(cls, m: pb.ReadoutDocument) -> Readout:
         """From ``pamrc.v1.ReadoutDocument``."""
@@ -955,6 +1144,9 @@ class Readout:
             document=doc if isinstance(doc, dict) else {"value": doc},
             owner=m.owner,
             visibility=_enum(Visibility, m.visibility),
+            version=m.version,
+            step=m.step,
+            kept_versions=tuple(m.kept_versions),
         )
 
 

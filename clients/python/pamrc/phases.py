@@ -23,6 +23,17 @@ their own load during a phase; the others follow ``load`` (or keep theirs)::
 
     Phase.washout(sine, 500, load=100, rig_loads={"sim-1": LoadSchedule.ramp(100, 200, 10, 50)})
 
+A phase can also learn its readout online (issue 26): recursive least squares or
+(normalised) LMS, teacher forced, in an OPEN phase, FORCE in a CLOSED one::
+
+    from pamrc import Online
+
+    Phase.online(sine, 5000, Online.rls(forgetting_factor=0.999))
+    Phase.closed(2000, signal=sine, online=Online.force(alpha=1.0))
+
+Each update is a new readout version (:attr:`pamrc.StepEvent.readout_version`,
+``session.readout(version=...)``).
+
 Wherever a signal is asked for, a signal constructor (:class:`pamrc.Sine`, ...), a 1-D
 array of pressures (becomes a :class:`pamrc.Sequence`), or a list with one signal per rig
 is accepted.
@@ -30,6 +41,7 @@ is accepted.
 
 from __future__ import annotations
 
+import math
 import numbers
 import warnings
 from dataclasses import dataclass
@@ -40,7 +52,7 @@ import numpy as np
 
 from pamrc._check import U32_MAX, whole
 from pamrc.errors import InvalidArgument
-from pamrc.models import PhaseKind, TargetKind
+from pamrc.models import OnlineIntercept, OnlineLearnerKind, PhaseKind, TargetKind
 from pamrc.signals import Sequence, Signal, is_signal, signal_from_proto
 from pamrc.v1 import service_pb2 as pb
 
@@ -52,6 +64,8 @@ __all__ = [
     "Ridge",
     "RidgeLike",
     "Target",
+    "Online",
+    "OnlineLike",
     "Phase",
     "SignalLike",
     "signals_tuple",
@@ -251,6 +265,309 @@ class Target:
         return pb.Target(kind=_proto_enum(self.kind), sensor=self.sensor, subsample=int(self.subsample))
 
 
+#: How the intercept of RLS / FORCE is learned: an :class:`pamrc.OnlineIntercept`, or its
+#: name (``"joint"``, ``"error_mean"``, ``"fixed"``).
+InterceptLike = Union[OnlineIntercept, str]
+
+#: The server's default learning rate of LMS.
+_LMS_DEFAULT_RATE = 0.1
+#: Normalised LMS diverges at and above this rate.
+_NLMS_MAX_RATE = 2.0
+
+
+def _intercept(value: Optional[InterceptLike]) -> OnlineIntercept:
+    if value is None:
+        return OnlineIntercept.UNSPECIFIED
+    if isinstance(value, str):
+        try:
+            return OnlineIntercept[value.upper()]
+        except KeyError:
+            raise InvalidArgument(
+                f"intercept must be 'joint', 'error_mean' or 'fixed' (or a pamrc.OnlineIntercept), got {value!r}"
+            ) from None
+    return OnlineIntercept(value)
+
+
+def _positive(name: str, value: Optional[float], note: str) -> Optional[float]:
+    """``value`` as a finite float > 0 (``None`` stays ``None``: the server's default)."""
+    if value is None:
+        return None
+    if not isinstance(value, numbers.Real) or isinstance(value, bool):
+        raise TypeError(f"{name} must be a number > 0, got {value!r} ({type(value).__name__})")
+    x = float(value)
+    if not (math.isfinite(x) and x > 0.0):
+        raise InvalidArgument(f"{name} must be a finite number > 0 ({note}), got {value!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class Online:
+    """Online learning of a phase's readout (``pamrc.v1.OnlineLearning``). Build with
+    :meth:`rls`, :meth:`lms` or :meth:`force` and give it to :meth:`Phase.online`,
+    ``Phase.open(..., online=...)`` or ``Phase.closed(..., online=...)``.
+
+    ``None`` leaves a setting to the server's default: forgetting factor 1, alpha 1,
+    learning rate 0.1, normalised LMS, intercept learned jointly, an update every step,
+    learning in standard units (from the session's states before the phase: run a washout
+    first, or ``standardise=False``). The learner learns against the phase's target (the next
+    input of the phase's signal, or a sensor: :class:`Target`); an OPEN phase without a
+    readout starts from zero weights.
+
+    Checked when built: :class:`pamrc.errors.InvalidArgument` (a ``ValueError``) names
+    the argument and what to use instead. The server checks the rest (the window against
+    the phase, the signal's length, the update's cost against its
+    ``max_online_work_per_s``: then it names ``online.every_steps``)."""
+
+    #: RLS or LMS (OPEN phases), FORCE (CLOSED phases).
+    learner: OnlineLearnerKind
+    #: RLS / FORCE: lambda_f in (0, 1]; 1 forgets nothing, 0.999 remembers about 1,000 steps.
+    forgetting_factor: Optional[float] = None
+    #: RLS / FORCE: alpha > 0 of P0 = I / alpha (in the learner's units: standard units
+    #: unless ``standardise=False``).
+    alpha: Optional[float] = None
+    #: RLS / FORCE: how the intercept is learned (``UNSPECIFIED``: joint).
+    intercept: OnlineIntercept = OnlineIntercept.UNSPECIFIED
+    #: LMS: the rate mu > 0 (< 2 when normalised).
+    learning_rate: Optional[float] = None
+    #: LMS: divide each step by |phi|^2 (normalised LMS).
+    normalised: Optional[bool] = None
+    #: LMS: learn the intercept.
+    fit_intercept: Optional[bool] = None
+    #: Update every k-th step of the window (k >= 1).
+    every_steps: Optional[int] = None
+    #: First phase step that updates.
+    start_step: int = 0
+    #: Phase step where the updates stop, exclusive (``None``: the phase's end).
+    stop_step: Optional[int] = None
+    #: Continue the previous online phase's learner (its P and count) instead of P0.
+    resume: bool = False
+    #: Learn in standard units (each state value centred and scaled by the session's
+    #: states before the phase: the session needs some, e.g. a washout, or the server
+    #: refuses); ``False``: on the raw state, as ReservoirPy does.
+    standardise: Optional[bool] = None
+
+    def __post_init__(self) -> None:
+        try:
+            kind = OnlineLearnerKind(self.learner)
+        except ValueError:
+            kind = OnlineLearnerKind.UNSPECIFIED
+        if kind == OnlineLearnerKind.UNSPECIFIED:
+            raise InvalidArgument(
+                f"learner must be RLS or LMS (an OPEN phase) or FORCE (a CLOSED phase), got {self.learner!r}: "
+                "build it with Online.rls(...), Online.lms(...) or Online.force(...)"
+            )
+        object.__setattr__(self, "learner", kind)
+        object.__setattr__(self, "intercept", _intercept(self.intercept))
+        name = kind.name.lower()
+        if kind == OnlineLearnerKind.LMS:
+            for arg in ("forgetting_factor", "alpha"):
+                if getattr(self, arg) is not None:
+                    raise InvalidArgument(f"{arg} is an RLS/FORCE setting; LMS takes learning_rate and normalised")
+            if self.intercept != OnlineIntercept.UNSPECIFIED:
+                raise InvalidArgument("intercept is an RLS/FORCE setting; LMS takes fit_intercept=True/False")
+        else:
+            for arg in ("learning_rate", "normalised", "fit_intercept"):
+                if getattr(self, arg) is not None:
+                    raise InvalidArgument(f"{arg} is an LMS setting; {name} takes forgetting_factor, alpha, intercept")
+        f = self.forgetting_factor
+        if f is not None:
+            if not isinstance(f, numbers.Real) or isinstance(f, bool):
+                raise TypeError(f"forgetting_factor must be a number in (0, 1], got {f!r} ({type(f).__name__})")
+            if not (math.isfinite(float(f)) and 0.0 < float(f) <= 1.0):
+                raise InvalidArgument(
+                    f"forgetting_factor must lie in (0, 1], got {f!r}: 1 forgets nothing, 0.999 remembers about "
+                    "1,000 steps"
+                )
+            object.__setattr__(self, "forgetting_factor", float(f))
+        object.__setattr__(self, "alpha", _positive("alpha", self.alpha, "P0 = I/alpha; small: the data count at once"))
+        rate = _positive("learning_rate", self.learning_rate, "the LMS step size; 0.1 is conservative")
+        object.__setattr__(self, "learning_rate", rate)
+        normalised = True if self.normalised is None else bool(self.normalised)
+        if kind == OnlineLearnerKind.LMS and normalised and (rate if rate is not None else _LMS_DEFAULT_RATE) >= 2:
+            raise InvalidArgument(
+                f"learning_rate must be < {_NLMS_MAX_RATE:g} for normalised LMS (it diverges above), got {rate!r}; "
+                "use 0 < rate < 2 (0.1 is conservative), or normalised=False"
+            )
+        if self.every_steps is not None:
+            object.__setattr__(
+                self, "every_steps", whole("every_steps", self.every_steps, 1, note="1 updates at every step")
+            )
+        object.__setattr__(self, "start_step", whole("start_step", self.start_step, 0))
+        if self.stop_step is not None:
+            stop = whole("stop_step", self.stop_step, 0, note="exclusive; None: the phase's end")
+            if stop <= self.start_step:
+                raise InvalidArgument(
+                    f"stop_step must be > start_step ({self.start_step}), got {stop}: the updates run from "
+                    "start_step up to, not including, stop_step"
+                )
+            object.__setattr__(self, "stop_step", stop)
+        joint = (
+            (self.fit_intercept is None or bool(self.fit_intercept))
+            if kind == OnlineLearnerKind.LMS
+            else self.intercept in (OnlineIntercept.UNSPECIFIED, OnlineIntercept.JOINT)
+        )
+        if (self.standardise is None or self.standardise) and not joint:
+            what = "fit_intercept=False" if kind == OnlineLearnerKind.LMS else f"intercept={self.intercept.name}"
+            raise InvalidArgument(
+                f"standardise=True (the default) needs the intercept learned jointly, but {what}: centring the state "
+                "moves the intercept. Learn it jointly, or pass standardise=False (raw state, as ReservoirPy)"
+            )
+
+    @classmethod
+    def rls(
+        cls,
+        forgetting_factor: Optional[float] = None,
+        alpha: Optional[float] = None,
+        intercept: Optional[InterceptLike] = None,
+        *,
+        every_steps: Optional[int] = None,
+        start_step: int = 0,
+        stop_step: Optional[int] = None,
+        resume: bool = False,
+        standardise: Optional[bool] = None,
+    ) -> Online:
+        """Recursive least squares, teacher forced (an OPEN phase): ``forgetting_factor``
+        in (0, 1] (default 1), ``alpha`` > 0 of P0 = I/alpha (default 1), ``intercept``
+        ``"joint"`` (default), ``"error_mean"`` (ReservoirPy's rule) or ``"fixed"``."""
+        return cls(
+            OnlineLearnerKind.RLS,
+            forgetting_factor=forgetting_factor,
+            alpha=alpha,
+            intercept=_intercept(intercept),
+            every_steps=every_steps,
+            start_step=start_step,
+            stop_step=stop_step,
+            resume=resume,
+            standardise=standardise,
+        )
+
+    @classmethod
+    def lms(
+        cls,
+        learning_rate: Optional[float] = None,
+        normalised: Optional[bool] = None,
+        fit_intercept: Optional[bool] = None,
+        *,
+        every_steps: Optional[int] = None,
+        start_step: int = 0,
+        stop_step: Optional[int] = None,
+        resume: bool = False,
+        standardise: Optional[bool] = None,
+    ) -> Online:
+        """Least mean squares, teacher forced (an OPEN phase): ``learning_rate`` mu > 0
+        (default 0.1; < 2 when ``normalised``, the default), ``fit_intercept`` (default
+        ``True``)."""
+        return cls(
+            OnlineLearnerKind.LMS,
+            learning_rate=learning_rate,
+            normalised=normalised,
+            fit_intercept=fit_intercept,
+            every_steps=every_steps,
+            start_step=start_step,
+            stop_step=stop_step,
+            resume=resume,
+            standardise=standardise,
+        )
+
+    @classmethod
+    def force(
+        cls,
+        forgetting_factor: Optional[float] = None,
+        alpha: Optional[float] = None,
+        intercept: Optional[InterceptLike] = None,
+        *,
+        every_steps: Optional[int] = None,
+        start_step: int = 0,
+        stop_step: Optional[int] = None,
+        resume: bool = False,
+        standardise: Optional[bool] = None,
+    ) -> Online:
+        """FORCE (Sussillo & Abbott 2009), a CLOSED phase: the RLS rule while the
+        readout's clamped output drives the rigs, against the phase's signal as the target
+        cycle. Settings as :meth:`rls`."""
+        return cls(
+            OnlineLearnerKind.FORCE,
+            forgetting_factor=forgetting_factor,
+            alpha=alpha,
+            intercept=_intercept(intercept),
+            every_steps=every_steps,
+            start_step=start_step,
+            stop_step=stop_step,
+            resume=resume,
+            standardise=standardise,
+        )
+
+    @classmethod
+    def reservoirpy_rls(cls, alpha: float = 1e-6, forgetting: float = 1.0, fit_bias: bool = True) -> Online:
+        """RLS with ReservoirPy 0.4.2's conventions (``reservoirpy.nodes.RLS(alpha,
+        forgetting, fit_bias)``): on the raw state, P0 = I/alpha over the state, the
+        intercept following the errors' running mean (``fit_bias``) or not learned."""
+        return cls.rls(
+            forgetting_factor=forgetting,
+            alpha=alpha,
+            intercept=OnlineIntercept.ERROR_MEAN if fit_bias else OnlineIntercept.FIXED,
+            standardise=False,
+        )
+
+    @property
+    def phase_kind(self) -> PhaseKind:
+        """The kind of phase this learner runs in: OPEN for RLS and LMS, CLOSED for FORCE."""
+        return PhaseKind.CLOSED if self.learner == OnlineLearnerKind.FORCE else PhaseKind.OPEN
+
+    def to_proto(self) -> pb.OnlineLearning:
+        """The ``pamrc.v1.OnlineLearning`` message (unset optionals stay unset)."""
+        msg = pb.OnlineLearning(
+            learner=_proto_enum(self.learner),
+            intercept=_proto_enum(self.intercept),
+            start_step=int(self.start_step),
+            resume=bool(self.resume),
+        )
+        for name in (
+            "forgetting_factor",
+            "alpha",
+            "learning_rate",
+            "normalised",
+            "fit_intercept",
+            "every_steps",
+            "stop_step",
+            "standardise",
+        ):
+            value = getattr(self, name)
+            if value is not None:
+                setattr(msg, name, value)
+        return msg
+
+    @classmethod
+    def from_proto(cls, m: pb.OnlineLearning) -> Online:
+        """From ``pamrc.v1.OnlineLearning``."""
+
+        def opt(name: str) -> Any:
+            return getattr(m, name) if m.HasField(name) else None
+
+        return cls(
+            learner=OnlineLearnerKind(m.learner)
+            if m.learner in OnlineLearnerKind._value2member_map_
+            else OnlineLearnerKind.UNSPECIFIED,
+            forgetting_factor=opt("forgetting_factor"),
+            alpha=opt("alpha"),
+            intercept=OnlineIntercept(m.intercept)
+            if m.intercept in OnlineIntercept._value2member_map_
+            else OnlineIntercept.UNSPECIFIED,
+            learning_rate=opt("learning_rate"),
+            normalised=opt("normalised"),
+            fit_intercept=opt("fit_intercept"),
+            every_steps=opt("every_steps"),
+            start_step=m.start_step,
+            stop_step=opt("stop_step"),
+            resume=m.resume,
+            standardise=opt("standardise"),
+        )
+
+
+#: What ``online=`` takes: an :class:`Online` (``None``: the phase does not learn).
+OnlineLike = Optional[Online]
+
+
 def _is_count(x: object) -> bool:
     """Whether ``x`` is a single number (a step count), not a drive."""
     return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
@@ -307,7 +624,8 @@ class Phase:
 
     ``steps`` must be a whole number >= 1 (except for TRAIN) and ``offset`` >= 0:
     :class:`pamrc.errors.InvalidArgument` (a ``ValueError``) naming the argument
-    otherwise, before anything is sent."""
+    otherwise, before anything is sent. :attr:`online_learning` is for OPEN (RLS, LMS) and
+    CLOSED (FORCE) phases only, and its ``stop_step`` within ``steps``."""
 
     kind: PhaseKind
     #: Steps (not for TRAIN).
@@ -319,7 +637,7 @@ class Phase:
     #: Load schedule applied to every rig during the phase, but those of
     #: :attr:`rig_loads` (``None``: keep).
     load: Optional[LoadSchedule] = None
-    #: COLLECT only.
+    #: COLLECT, and phases that learn online (:attr:`online`).
     target: Optional[Target] = None
     #: Label for recordings and progress.
     label: str = ""
@@ -328,6 +646,9 @@ class Phase:
     #: Loads of single rigs during the phase, as ``(rig_id, schedule)`` pairs: each
     #: replaces :attr:`load` for its rig (multi-PAM). Build with ``rig_loads={...}``.
     rig_loads: Tuple[Tuple[str, LoadSchedule], ...] = ()
+    #: OPEN or CLOSED: the readout learns online during the phase (see :class:`Online`;
+    #: the builders take it as ``online=``, :meth:`online` builds such a phase).
+    online_learning: Optional[Online] = None
 
     def __post_init__(self) -> None:
         # Whole numbers the message can carry; the server checks the rest (its maximum
@@ -345,6 +666,38 @@ class Phase:
             raise InvalidArgument(f"rig_loads names a rig twice ({rigs}); give one load per rig")
         if self.rig_loads and self.kind == PhaseKind.TRAIN:
             raise InvalidArgument("a TRAIN phase takes no steps, so no rig_loads; give them to the phases around it")
+        if self.online_learning is not None:
+            self._check_online(self.online_learning)
+
+    def _check_online(self, online: Online) -> None:
+        if not isinstance(online, Online):
+            raise TypeError(
+                f"online must be a pamrc.Online (Online.rls(...), Online.lms(...), Online.force(...)), "
+                f"got {type(online).__name__}"
+            )
+        if self.kind not in (PhaseKind.OPEN, PhaseKind.CLOSED):
+            raise InvalidArgument(
+                f"online learning runs in OPEN (RLS, LMS: teacher forced) or CLOSED (FORCE) phases, not in a "
+                f"{self.kind.name} phase; use Phase.online(signal, steps, learner)"
+            )
+        if online.phase_kind != self.kind:
+            fix = (
+                "FORCE learns while the loop is closed on the readout: use it in a CLOSED phase, or Online.rls/lms "
+                "in an OPEN one"
+                if self.kind == PhaseKind.OPEN
+                else "in a CLOSED phase the readout learns from its own fed-back output: use Online.force(...)"
+            )
+            raise InvalidArgument(f"online.learner is {online.learner.name} but the phase is {self.kind.name}: {fix}")
+        stop = online.stop_step if online.stop_step is not None else self.steps
+        if stop > self.steps:
+            raise InvalidArgument(
+                f"online.stop_step must be <= steps ({self.steps}), got {stop}; leave it None for the phase's end"
+            )
+        if online.start_step >= stop:
+            raise InvalidArgument(
+                f"online.start_step must be < the phase's {stop} steps (where the updates stop), "
+                f"got {online.start_step}"
+            )
 
     def load_of(self, rig_id: str) -> Optional[LoadSchedule]:
         """The load schedule rig ``rig_id`` follows during the phase: its
@@ -426,11 +779,14 @@ class Phase:
         load: Union[LoadSchedule, float, None] = None,
         rig_loads: Optional[RigLoadsLike] = None,
         label: str = "",
+        online: OnlineLike = None,
     ) -> Phase:
         """Open loop with ``signal``; the readout's outputs are computed (and their NMSE
         against the next input is reported: :attr:`pamrc.PhaseResult.nmse`, the mean of
         :attr:`pamrc.PhaseResult.output_nmse`). ``load`` and ``rig_loads`` as in
-        :meth:`washout`."""
+        :meth:`washout`. ``online`` (:meth:`Online.rls`, :meth:`Online.lms`): the readout
+        learns teacher forced against the next input meanwhile (the signal then needs
+        ``offset + steps + 1`` values); see :meth:`online`."""
         signal, steps = _signal_steps("open", signal, steps)
         return cls(
             PhaseKind.OPEN,
@@ -441,6 +797,52 @@ class Phase:
             None,
             label,
             rig_loads=rig_loads_tuple(rig_loads),
+            online_learning=online,
+        )
+
+    @classmethod
+    def online(
+        cls,
+        signal: SignalLike,
+        steps: int,
+        learner: Optional[Online] = None,
+        *,
+        target: Optional[Target] = None,
+        offset: int = 0,
+        load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
+        label: str = "",
+    ) -> Phase:
+        """A phase whose readout learns online (``Phase.online`` of ``service.proto``),
+        one update per step by default, each a new readout version.
+
+        - RLS or LMS (``learner=Online.rls(...)``, the default ``Online.rls()``;
+          ``Online.lms(...)``): an OPEN phase, ``signal`` (pressures, MPa) drives the
+          rigs and the readout learns teacher forced; its outputs are a priori (each made
+          before its step's update).
+        - FORCE (``Online.force(...)``): a CLOSED phase; the readout's clamped output
+          drives the rigs and ``signal`` is only the target cycle it learns to produce.
+
+        ``target``: the next input of ``signal`` (the default: ``signal`` then needs
+        ``offset + steps + 1`` values) or :meth:`Target.sensor_at`. Without a readout an
+        OPEN phase starts from zero weights. ``load`` and ``rig_loads`` as in
+        :meth:`washout`."""
+        learner = Online.rls() if learner is None else learner
+        if not isinstance(learner, Online):
+            raise TypeError(
+                f"learner must be a pamrc.Online (Online.rls(...), Online.lms(...), Online.force(...)), "
+                f"got {type(learner).__name__}"
+            )
+        return cls(
+            learner.phase_kind,
+            steps,
+            signals_tuple(signal),
+            offset,
+            _load(load),
+            target,
+            label,
+            rig_loads=rig_loads_tuple(rig_loads),
+            online_learning=learner,
         )
 
     @classmethod
@@ -453,11 +855,14 @@ class Phase:
         signal: Optional[SignalLike] = None,
         offset: int = 0,
         label: str = "",
+        online: OnlineLike = None,
     ) -> Phase:
         """Closed loop (paper Eq. 6) for ``steps`` steps: each output, clamped (to its
         rig's clamp range), drives its rig. ``signal`` is optional: the reference the
         outputs are compared with, and what drives the rigs if the phase is switched to
-        open loop. ``load`` and ``rig_loads`` as in :meth:`washout`."""
+        open loop. ``load`` and ``rig_loads`` as in :meth:`washout`. ``online``
+        (:meth:`Online.force`): the readout learns FORCE against ``signal``'s next value
+        (the target cycle, ``offset + steps + 1`` values)."""
         return cls(
             PhaseKind.CLOSED,
             steps,
@@ -467,6 +872,7 @@ class Phase:
             None,
             label,
             rig_loads=rig_loads_tuple(rig_loads),
+            online_learning=online,
         )
 
     def to_proto(self) -> pb.Phase:
@@ -485,6 +891,8 @@ class Phase:
         if self.ridge is not None:
             msg.ridge.CopyFrom(self.ridge.to_proto())
         msg.rig_loads.extend(rig_loads_proto(self.rig_loads))
+        if self.online_learning is not None:
+            msg.online.CopyFrom(self.online_learning.to_proto())
         return msg
 
     @classmethod
@@ -502,6 +910,7 @@ class Phase:
             label=m.label,
             ridge=Ridge(getattr(m.ridge, "lambda"), tuple(m.ridge.lambda_grid)) if m.HasField("ridge") else None,
             rig_loads=tuple((r.rig_id, LoadSchedule.from_proto(r.schedule)) for r in m.rig_loads),
+            online_learning=Online.from_proto(m.online) if m.HasField("online") else None,
         )
 
 

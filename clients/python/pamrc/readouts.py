@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from typing import Any, Mapping, Optional, Union
 
+from pamrc._check import whole
 from pamrc.models import Readout, Visibility, visibility_of
 from pamrc.transport import Transport
 from pamrc.v1 import service_pb2 as pb
@@ -17,9 +18,15 @@ __all__ = ["ReadoutLike", "get_readout", "put_readout", "set_readout_visibility"
 ReadoutLike = Union[Readout, str, Mapping[str, Any]]
 
 
-def get_readout(transport: Transport, session_id: str, *, timeout_s: Optional[float] = None) -> Readout:
-    """The trained readout of a session (``Readouts.GetReadout``)."""
+def get_readout(
+    transport: Transport, session_id: str, *, version: Optional[int] = None, timeout_s: Optional[float] = None
+) -> Readout:
+    """The readout of a session (``Readouts.GetReadout``): the current one, or with
+    ``version`` a kept snapshot (:attr:`pamrc.Readout.kept_versions` lists them; another
+    version is :class:`pamrc.errors.NotFound`, naming the versions kept)."""
     req = pb.GetReadoutRequest(session_id=session_id)
+    if version is not None:
+        req.version = whole("version", version, 0, note="a version of Readout.kept_versions")
     return Readout.from_proto(transport.unary("Readouts", "GetReadout", req, timeout_s=timeout_s))
 
 
@@ -27,7 +34,8 @@ def put_readout(
     transport: Transport, session_id: str, readout: ReadoutLike, *, timeout_s: Optional[float] = None
 ) -> Readout:
     """Sets a session's readout from a document of :func:`get_readout`
-    (``Readouts.PutReadout``)."""
+    (``Readouts.PutReadout``); a snapshot's document restores it. Returns the document
+    as set, with its new :attr:`pamrc.Readout.version`."""
     if isinstance(readout, Readout):
         text = readout.json
     elif isinstance(readout, str):

@@ -19,7 +19,7 @@ analysis and recording through :mod:`pamrc.readouts`, :mod:`pamrc.analysis_servi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Dict, Iterable, Iterator, List, Optional, Tuple, Union, overload
 
 import numpy as np
@@ -52,6 +52,7 @@ from pamrc.models import (
 )
 from pamrc.phases import (
     LoadSchedule,
+    Online,
     Phase,
     RidgeLike,
     RigLoadsLike,
@@ -273,16 +274,43 @@ class Session:
         load: Union[LoadSchedule, float, None] = None,
         rig_loads: Optional[RigLoadsLike] = None,
         label: str = "",
+        online: Optional[Online] = None,
         wait: bool = True,
         timeout_s: Optional[float] = None,
     ) -> RunResult:
         """Drives open loop with ``signal`` for ``steps`` steps (an OPEN phase: with a
-        readout, its outputs are computed and streamed)."""
+        readout, its outputs are computed and streamed). ``online``
+        (:meth:`pamrc.Online.rls`, :meth:`pamrc.Online.lms`): the readout learns teacher
+        forced meanwhile (see :meth:`pamrc.Phase.online`; the results'
+        :attr:`pamrc.PhaseResult.online_updates` and ``readout_version``)."""
         return self.run(
-            Phase.open(signal, steps, offset=offset, load=load, rig_loads=rig_loads, label=label),
+            Phase.open(signal, steps, offset=offset, load=load, rig_loads=rig_loads, label=label, online=online),
             wait=wait,
             timeout_s=timeout_s,
         )
+
+    def learn_online(
+        self,
+        signal: SignalLike,
+        steps: int,
+        learner: Optional[Online] = None,
+        *,
+        target: Optional[Target] = None,
+        offset: int = 0,
+        load: Union[LoadSchedule, float, None] = None,
+        rig_loads: Optional[RigLoadsLike] = None,
+        label: str = "",
+        wait: bool = True,
+        timeout_s: Optional[float] = None,
+    ) -> RunResult:
+        """Runs a phase whose readout learns online (``Sessions.Run`` of
+        :meth:`pamrc.Phase.online`): RLS or LMS in open loop driven by ``signal`` (MPa),
+        FORCE in closed loop with ``signal`` as the target cycle. Each update is a new
+        readout version (:meth:`readout` with ``version``)."""
+        phase = Phase.online(
+            signal, steps, learner, target=target, offset=offset, load=load, rig_loads=rig_loads, label=label
+        )
+        return self.run(phase, wait=wait, timeout_s=timeout_s)
 
     def train(self, ridge: RidgeLike = None, *, timeout_s: Optional[float] = None) -> TrainResult:
         """Fits the readout on everything collected (``Sessions.Train``); ``ridge``
@@ -531,9 +559,14 @@ class Session:
 
     # -- readout, analysis, recording --------------------------------------------------
 
-    def readout(self, *, timeout_s: Optional[float] = None) -> Readout:
-        """The trained readout (``Readouts.GetReadout``)."""
-        return readouts.get_readout(self._transport, self.id, timeout_s=timeout_s)
+    def readout(self, version: Optional[int] = None, *, timeout_s: Optional[float] = None) -> Readout:
+        """The readout (``Readouts.GetReadout``): the current one, or with ``version`` a
+        kept snapshot of an earlier one (a readout that learns online changes at every
+        update; :attr:`pamrc.Readout.kept_versions` lists the versions kept, and
+        :attr:`pamrc.Readout.step` says after which session step each was taken). A version
+        not kept raises :class:`pamrc.errors.NotFound` naming the versions kept; give the
+        snapshot to :meth:`put_readout` to go back to it."""
+        return readouts.get_readout(self._transport, self.id, version=version, timeout_s=timeout_s)
 
     def set_readout_visibility(
         self, visibility: Union[str, Visibility], *, timeout_s: Optional[float] = None
@@ -544,7 +577,9 @@ class Session:
 
     def put_readout(self, readout: ReadoutLike, *, timeout_s: Optional[float] = None) -> Readout:
         """Sets the readout from a document of :meth:`readout` (a :class:`pamrc.Readout`,
-        its JSON text, or the parsed dict) (``Readouts.PutReadout``)."""
+        its JSON text, or the parsed dict) (``Readouts.PutReadout``). Returns the document
+        as set; its :attr:`pamrc.Readout.version` is the new version (a put readout is a new
+        one, also when it restores a snapshot)."""
         return readouts.put_readout(self._transport, self.id, readout, timeout_s=timeout_s)
 
     def _recording_id(self) -> str:
@@ -601,6 +636,12 @@ class StepTable:
     load_n: FloatArray
     #: x_n rows (T x D), when the protocol included the state.
     state: Optional[FloatArray]
+    #: The readout version after each step (:attr:`pamrc.StepEvent.readout_version`);
+    #: empty when the table was built without it.
+    readout_version: np.ndarray[Any, np.dtype[np.uint64]] = field(default_factory=lambda: np.zeros(0, dtype=np.uint64))
+    #: The online update's weight change at each step (NaN where the step did not
+    #: update; :attr:`pamrc.StepEvent.weight_change_norm`).
+    weight_change_norm: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     def __len__(self) -> int:
         return int(self.n.shape[0])
@@ -617,6 +658,10 @@ class StepTable:
             target=self.target[mask],
             load_n=self.load_n[mask],
             state=self.state[mask] if self.state is not None else None,
+            readout_version=self.readout_version[mask] if len(self.readout_version) else self.readout_version,
+            weight_change_norm=self.weight_change_norm[mask]
+            if len(self.weight_change_norm)
+            else self.weight_change_norm,
         )
 
     def of_phase(self, label_or_kind: Union[str, PhaseKind]) -> StepTable:
@@ -627,7 +672,8 @@ class StepTable:
 
     def to_pandas(self) -> Any:
         """A ``pandas.DataFrame``: ``n``, ``phase``, ``phase_kind``, ``closed``, then
-        ``u_mpa_K``, ``y_hat_K``, ``target_K``, ``load_n_K`` per rig/output K."""
+        ``u_mpa_K``, ``y_hat_K``, ``target_K``, ``load_n_K`` per rig/output K, then
+        ``readout_version`` and ``weight_change_norm`` (NaN: no update at that step)."""
         import pandas as pd
 
         cols: Dict[str, Any] = {
@@ -642,6 +688,10 @@ class StepTable:
             arr = getattr(self, name)
             for k in range(arr.shape[1]):
                 cols[f"{name}_{k}"] = arr[:, k]
+        if len(self.readout_version) == len(self):
+            cols["readout_version"] = self.readout_version
+        if len(self.weight_change_norm) == len(self):
+            cols["weight_change_norm"] = self.weight_change_norm
         return pd.DataFrame(cols)
 
     @classmethod
@@ -668,6 +718,11 @@ class StepTable:
             target=matrix("target"),
             load_n=matrix("load_n"),
             state=matrix("state") if has_state else None,
+            readout_version=np.asarray([e.readout_version for e in events], dtype=np.uint64),
+            weight_change_norm=np.asarray(
+                [e.weight_change_norm if e.HasField("weight_change_norm") else np.nan for e in events],
+                dtype=np.float64,
+            ),
         )
 
 

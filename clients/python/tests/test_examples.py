@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from test_experiment_a import EXAMPLES, load_example
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -32,6 +33,15 @@ def test_ipc_of_recording(server, tmp_path):
     out = run_example("ipc_of_recording", "--server", server.address, "--out", str(png))
     assert "IPC total" in out.stdout and "3200 rows" in out.stdout
     assert png.read_bytes()[:8] == PNG
+
+
+def test_reservoirpy_pam(server):
+    pytest.importorskip(
+        "reservoirpy", minversion="0.4.2", reason='needs the reservoirpy extra: pip install "pamrc[reservoirpy]"'
+    )
+    out = run_example("reservoirpy_pam", "--server", server.address)
+    assert "pam >> Ridge(ridge=1e-6): test NMSE" in out.stdout and "pam >> RLS()" in out.stdout
+    assert "the server runs the readout: open-loop NMSE" in out.stdout
 
 
 def test_dashboard_drives_its_own_server(tmp_path):

@@ -13,7 +13,8 @@ The layers, bottom first (``LAYERS``). Why this order:
   ``recording``, then ``queue_api`` and ``session``) call only the transport and the
   services below them, never the client;
 - ``client`` is a facade that wires the services together, ``local`` starts a server and
-  hands out clients, and the package's ``__init__`` re-exports names lazily.
+  hands out clients, ``reservoirpy`` wraps a session as a ReservoirPy node, and the
+  package's ``__init__`` re-exports names lazily.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ LAYERS: List[Tuple[str, Tuple[str, ...]]] = [
     ("queue and sessions", ("pamrc.queue_api", "pamrc.session")),
     ("facade", ("pamrc.client",)),
     ("local server", ("pamrc.local",)),
+    # ReservoirPy interop: a ReservoirPy node over a session (imported only with the extra).
+    ("interop", ("pamrc.reservoirpy",)),
     ("package", ("pamrc",)),
 ]
 

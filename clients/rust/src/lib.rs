@@ -917,10 +917,18 @@ impl Session {
         Ok(self.client.sessions.clone().run_protocol(r).await?.into_inner())
     }
 
-    /// The readout document (JSON).
+    /// The readout document (JSON), current: its `version`, the `step` it was taken after
+    /// and the `kept_versions` (a readout learning online changes at every update).
     pub async fn readout(&self) -> Result<proto::ReadoutDocument> {
+        self.readout_version(None).await
+    }
+
+    /// The readout document of a kept version (`None`: the current one; see
+    /// [`Session::readout`]).
+    pub async fn readout_version(&self, version: Option<u64>) -> Result<proto::ReadoutDocument> {
         let r = proto::GetReadoutRequest {
             session_id: self.id.clone(),
+            version,
         };
         Ok(self
             .client
@@ -1102,6 +1110,47 @@ pub mod phase {
     /// Closed loop.
     pub fn closed(steps: u64) -> proto::Phase {
         of(proto::PhaseKind::Closed, steps, None)
+    }
+
+    /// Closed loop compared with `signal` (the target cycle; it drives nothing), for
+    /// FORCE learning ([`online`]) or an NMSE against a reference.
+    pub fn closed_with(signal: proto::Signal, steps: u64) -> proto::Phase {
+        of(proto::PhaseKind::Closed, steps, Some(signal))
+    }
+
+    /// Learns the readout online during an OPEN (RLS, LMS) or CLOSED (FORCE) phase; see
+    /// [`rls`], [`lms`], [`force`] for the settings (every update is a new readout version).
+    pub fn online(mut p: proto::Phase, online: proto::OnlineLearning) -> proto::Phase {
+        p.online = Some(online);
+        p
+    }
+
+    /// RLS with forgetting factor λ_f ∈ (0, 1] and P₀ = I/α (teacher forced: OPEN phases).
+    pub fn rls(forgetting_factor: f64, alpha: f64) -> proto::OnlineLearning {
+        proto::OnlineLearning {
+            learner: proto::OnlineLearnerKind::Rls as i32,
+            forgetting_factor: Some(forgetting_factor),
+            alpha: Some(alpha),
+            ..Default::default()
+        }
+    }
+
+    /// FORCE (Sussillo & Abbott 2009): the RLS rule while the loop is closed on the
+    /// readout's output (CLOSED phases).
+    pub fn force(forgetting_factor: f64, alpha: f64) -> proto::OnlineLearning {
+        proto::OnlineLearning {
+            learner: proto::OnlineLearnerKind::Force as i32,
+            ..rls(forgetting_factor, alpha)
+        }
+    }
+
+    /// Normalised LMS with rate μ ∈ (0, 2) (OPEN phases).
+    pub fn lms(learning_rate: f64) -> proto::OnlineLearning {
+        proto::OnlineLearning {
+            learner: proto::OnlineLearnerKind::Lms as i32,
+            learning_rate: Some(learning_rate),
+            ..Default::default()
+        }
     }
 
     /// Reads the signal from index `offset` (continue a signal across phases).

@@ -32,6 +32,20 @@ class TargetKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     TARGET_KIND_NEXT_INPUT: _ClassVar[TargetKind]
     TARGET_KIND_SENSOR: _ClassVar[TargetKind]
 
+class OnlineLearnerKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    ONLINE_LEARNER_KIND_UNSPECIFIED: _ClassVar[OnlineLearnerKind]
+    ONLINE_LEARNER_KIND_RLS: _ClassVar[OnlineLearnerKind]
+    ONLINE_LEARNER_KIND_LMS: _ClassVar[OnlineLearnerKind]
+    ONLINE_LEARNER_KIND_FORCE: _ClassVar[OnlineLearnerKind]
+
+class OnlineIntercept(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    ONLINE_INTERCEPT_UNSPECIFIED: _ClassVar[OnlineIntercept]
+    ONLINE_INTERCEPT_JOINT: _ClassVar[OnlineIntercept]
+    ONLINE_INTERCEPT_ERROR_MEAN: _ClassVar[OnlineIntercept]
+    ONLINE_INTERCEPT_FIXED: _ClassVar[OnlineIntercept]
+
 class Visibility(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
     VISIBILITY_UNSPECIFIED: _ClassVar[Visibility]
@@ -87,6 +101,14 @@ PHASE_KIND_CLOSED: PhaseKind
 TARGET_KIND_UNSPECIFIED: TargetKind
 TARGET_KIND_NEXT_INPUT: TargetKind
 TARGET_KIND_SENSOR: TargetKind
+ONLINE_LEARNER_KIND_UNSPECIFIED: OnlineLearnerKind
+ONLINE_LEARNER_KIND_RLS: OnlineLearnerKind
+ONLINE_LEARNER_KIND_LMS: OnlineLearnerKind
+ONLINE_LEARNER_KIND_FORCE: OnlineLearnerKind
+ONLINE_INTERCEPT_UNSPECIFIED: OnlineIntercept
+ONLINE_INTERCEPT_JOINT: OnlineIntercept
+ONLINE_INTERCEPT_ERROR_MEAN: OnlineIntercept
+ONLINE_INTERCEPT_FIXED: OnlineIntercept
 VISIBILITY_UNSPECIFIED: Visibility
 VISIBILITY_PRIVATE: Visibility
 VISIBILITY_LAB: Visibility
@@ -379,7 +401,7 @@ class Target(_message.Message):
     def __init__(self, kind: _Optional[_Union[TargetKind, str]] = ..., sensor: _Optional[str] = ..., subsample: _Optional[int] = ...) -> None: ...
 
 class Phase(_message.Message):
-    __slots__ = ("kind", "steps", "signals", "signal_offset", "load", "target", "label", "ridge", "new_training_set", "rig_loads")
+    __slots__ = ("kind", "steps", "signals", "signal_offset", "load", "target", "label", "ridge", "new_training_set", "rig_loads", "online")
     KIND_FIELD_NUMBER: _ClassVar[int]
     STEPS_FIELD_NUMBER: _ClassVar[int]
     SIGNALS_FIELD_NUMBER: _ClassVar[int]
@@ -390,6 +412,7 @@ class Phase(_message.Message):
     RIDGE_FIELD_NUMBER: _ClassVar[int]
     NEW_TRAINING_SET_FIELD_NUMBER: _ClassVar[int]
     RIG_LOADS_FIELD_NUMBER: _ClassVar[int]
+    ONLINE_FIELD_NUMBER: _ClassVar[int]
     kind: PhaseKind
     steps: int
     signals: _containers.RepeatedCompositeFieldContainer[Signal]
@@ -400,7 +423,36 @@ class Phase(_message.Message):
     ridge: RidgeSettings
     new_training_set: bool
     rig_loads: _containers.RepeatedCompositeFieldContainer[RigLoad]
-    def __init__(self, kind: _Optional[_Union[PhaseKind, str]] = ..., steps: _Optional[int] = ..., signals: _Optional[_Iterable[_Union[Signal, _Mapping]]] = ..., signal_offset: _Optional[int] = ..., load: _Optional[_Union[LoadSchedule, _Mapping]] = ..., target: _Optional[_Union[Target, _Mapping]] = ..., label: _Optional[str] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., new_training_set: _Optional[bool] = ..., rig_loads: _Optional[_Iterable[_Union[RigLoad, _Mapping]]] = ...) -> None: ...
+    online: OnlineLearning
+    def __init__(self, kind: _Optional[_Union[PhaseKind, str]] = ..., steps: _Optional[int] = ..., signals: _Optional[_Iterable[_Union[Signal, _Mapping]]] = ..., signal_offset: _Optional[int] = ..., load: _Optional[_Union[LoadSchedule, _Mapping]] = ..., target: _Optional[_Union[Target, _Mapping]] = ..., label: _Optional[str] = ..., ridge: _Optional[_Union[RidgeSettings, _Mapping]] = ..., new_training_set: _Optional[bool] = ..., rig_loads: _Optional[_Iterable[_Union[RigLoad, _Mapping]]] = ..., online: _Optional[_Union[OnlineLearning, _Mapping]] = ...) -> None: ...
+
+class OnlineLearning(_message.Message):
+    __slots__ = ("learner", "forgetting_factor", "alpha", "intercept", "learning_rate", "normalised", "fit_intercept", "every_steps", "start_step", "stop_step", "resume", "standardise")
+    LEARNER_FIELD_NUMBER: _ClassVar[int]
+    FORGETTING_FACTOR_FIELD_NUMBER: _ClassVar[int]
+    ALPHA_FIELD_NUMBER: _ClassVar[int]
+    INTERCEPT_FIELD_NUMBER: _ClassVar[int]
+    LEARNING_RATE_FIELD_NUMBER: _ClassVar[int]
+    NORMALISED_FIELD_NUMBER: _ClassVar[int]
+    FIT_INTERCEPT_FIELD_NUMBER: _ClassVar[int]
+    EVERY_STEPS_FIELD_NUMBER: _ClassVar[int]
+    START_STEP_FIELD_NUMBER: _ClassVar[int]
+    STOP_STEP_FIELD_NUMBER: _ClassVar[int]
+    RESUME_FIELD_NUMBER: _ClassVar[int]
+    STANDARDISE_FIELD_NUMBER: _ClassVar[int]
+    learner: OnlineLearnerKind
+    forgetting_factor: float
+    alpha: float
+    intercept: OnlineIntercept
+    learning_rate: float
+    normalised: bool
+    fit_intercept: bool
+    every_steps: int
+    start_step: int
+    stop_step: int
+    resume: bool
+    standardise: bool
+    def __init__(self, learner: _Optional[_Union[OnlineLearnerKind, str]] = ..., forgetting_factor: _Optional[float] = ..., alpha: _Optional[float] = ..., intercept: _Optional[_Union[OnlineIntercept, str]] = ..., learning_rate: _Optional[float] = ..., normalised: _Optional[bool] = ..., fit_intercept: _Optional[bool] = ..., every_steps: _Optional[int] = ..., start_step: _Optional[int] = ..., stop_step: _Optional[int] = ..., resume: _Optional[bool] = ..., standardise: _Optional[bool] = ...) -> None: ...
 
 class RigLoad(_message.Message):
     __slots__ = ("rig_id", "schedule")
@@ -627,7 +679,7 @@ class StreamStepsRequest(_message.Message):
     def __init__(self, session_id: _Optional[str] = ..., include_state: _Optional[bool] = ..., include_samples: _Optional[bool] = ..., from_step: _Optional[int] = ..., max_rate_hz: _Optional[float] = ...) -> None: ...
 
 class StepEvent(_message.Message):
-    __slots__ = ("n", "phase", "phase_kind", "closed", "u_mpa", "y_hat", "target", "load_n", "state", "samples", "skipped", "server_time_unix_ns", "decimated", "replayed")
+    __slots__ = ("n", "phase", "phase_kind", "closed", "u_mpa", "y_hat", "target", "load_n", "state", "samples", "skipped", "server_time_unix_ns", "decimated", "replayed", "readout_version", "weight_change_norm")
     N_FIELD_NUMBER: _ClassVar[int]
     PHASE_FIELD_NUMBER: _ClassVar[int]
     PHASE_KIND_FIELD_NUMBER: _ClassVar[int]
@@ -642,6 +694,8 @@ class StepEvent(_message.Message):
     SERVER_TIME_UNIX_NS_FIELD_NUMBER: _ClassVar[int]
     DECIMATED_FIELD_NUMBER: _ClassVar[int]
     REPLAYED_FIELD_NUMBER: _ClassVar[int]
+    READOUT_VERSION_FIELD_NUMBER: _ClassVar[int]
+    WEIGHT_CHANGE_NORM_FIELD_NUMBER: _ClassVar[int]
     n: int
     phase: str
     phase_kind: PhaseKind
@@ -656,7 +710,9 @@ class StepEvent(_message.Message):
     server_time_unix_ns: int
     decimated: int
     replayed: bool
-    def __init__(self, n: _Optional[int] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., closed: _Optional[bool] = ..., u_mpa: _Optional[_Iterable[float]] = ..., y_hat: _Optional[_Iterable[float]] = ..., target: _Optional[_Iterable[float]] = ..., load_n: _Optional[_Iterable[float]] = ..., state: _Optional[_Iterable[float]] = ..., samples: _Optional[_Iterable[_Union[_rig_pb2.StepSamples, _Mapping]]] = ..., skipped: _Optional[int] = ..., server_time_unix_ns: _Optional[int] = ..., decimated: _Optional[int] = ..., replayed: _Optional[bool] = ...) -> None: ...
+    readout_version: int
+    weight_change_norm: float
+    def __init__(self, n: _Optional[int] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., closed: _Optional[bool] = ..., u_mpa: _Optional[_Iterable[float]] = ..., y_hat: _Optional[_Iterable[float]] = ..., target: _Optional[_Iterable[float]] = ..., load_n: _Optional[_Iterable[float]] = ..., state: _Optional[_Iterable[float]] = ..., samples: _Optional[_Iterable[_Union[_rig_pb2.StepSamples, _Mapping]]] = ..., skipped: _Optional[int] = ..., server_time_unix_ns: _Optional[int] = ..., decimated: _Optional[int] = ..., replayed: _Optional[bool] = ..., readout_version: _Optional[int] = ..., weight_change_norm: _Optional[float] = ...) -> None: ...
 
 class WatchSessionsRequest(_message.Message):
     __slots__ = ()
@@ -693,7 +749,7 @@ class RunProtocolRequest(_message.Message):
     def __init__(self, session: _Optional[_Union[CreateSessionRequest, _Mapping]] = ..., session_id: _Optional[str] = ..., phases: _Optional[_Iterable[_Union[Phase, _Mapping]]] = ..., stream_steps: _Optional[bool] = ..., include_state: _Optional[bool] = ...) -> None: ...
 
 class PhaseResult(_message.Message):
-    __slots__ = ("index", "label", "kind", "first_step", "steps", "train", "nmse", "output_nmse")
+    __slots__ = ("index", "label", "kind", "first_step", "steps", "train", "nmse", "output_nmse", "online_updates", "readout_version")
     INDEX_FIELD_NUMBER: _ClassVar[int]
     LABEL_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
@@ -702,6 +758,8 @@ class PhaseResult(_message.Message):
     TRAIN_FIELD_NUMBER: _ClassVar[int]
     NMSE_FIELD_NUMBER: _ClassVar[int]
     OUTPUT_NMSE_FIELD_NUMBER: _ClassVar[int]
+    ONLINE_UPDATES_FIELD_NUMBER: _ClassVar[int]
+    READOUT_VERSION_FIELD_NUMBER: _ClassVar[int]
     index: int
     label: str
     kind: PhaseKind
@@ -710,7 +768,9 @@ class PhaseResult(_message.Message):
     train: TrainResponse
     nmse: float
     output_nmse: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, index: _Optional[int] = ..., label: _Optional[str] = ..., kind: _Optional[_Union[PhaseKind, str]] = ..., first_step: _Optional[int] = ..., steps: _Optional[int] = ..., train: _Optional[_Union[TrainResponse, _Mapping]] = ..., nmse: _Optional[float] = ..., output_nmse: _Optional[_Iterable[float]] = ...) -> None: ...
+    online_updates: int
+    readout_version: int
+    def __init__(self, index: _Optional[int] = ..., label: _Optional[str] = ..., kind: _Optional[_Union[PhaseKind, str]] = ..., first_step: _Optional[int] = ..., steps: _Optional[int] = ..., train: _Optional[_Union[TrainResponse, _Mapping]] = ..., nmse: _Optional[float] = ..., output_nmse: _Optional[_Iterable[float]] = ..., online_updates: _Optional[int] = ..., readout_version: _Optional[int] = ...) -> None: ...
 
 class Progress(_message.Message):
     __slots__ = ("phase_index", "label", "done_steps", "total_steps")
@@ -773,10 +833,12 @@ class SetReadoutVisibilityResponse(_message.Message):
     def __init__(self, visibility: _Optional[_Union[Visibility, str]] = ...) -> None: ...
 
 class GetReadoutRequest(_message.Message):
-    __slots__ = ("session_id",)
+    __slots__ = ("session_id", "version")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
+    VERSION_FIELD_NUMBER: _ClassVar[int]
     session_id: str
-    def __init__(self, session_id: _Optional[str] = ...) -> None: ...
+    version: int
+    def __init__(self, session_id: _Optional[str] = ..., version: _Optional[int] = ...) -> None: ...
 
 class PutReadoutRequest(_message.Message):
     __slots__ = ("session_id", "json")
@@ -787,19 +849,25 @@ class PutReadoutRequest(_message.Message):
     def __init__(self, session_id: _Optional[str] = ..., json: _Optional[str] = ...) -> None: ...
 
 class ReadoutDocument(_message.Message):
-    __slots__ = ("json", "state_dim", "outputs", "owner", "visibility")
+    __slots__ = ("json", "state_dim", "outputs", "owner", "visibility", "version", "step", "kept_versions")
     JSON_FIELD_NUMBER: _ClassVar[int]
     STATE_DIM_FIELD_NUMBER: _ClassVar[int]
     OUTPUTS_FIELD_NUMBER: _ClassVar[int]
     LAMBDA_FIELD_NUMBER: _ClassVar[int]
     OWNER_FIELD_NUMBER: _ClassVar[int]
     VISIBILITY_FIELD_NUMBER: _ClassVar[int]
+    VERSION_FIELD_NUMBER: _ClassVar[int]
+    STEP_FIELD_NUMBER: _ClassVar[int]
+    KEPT_VERSIONS_FIELD_NUMBER: _ClassVar[int]
     json: str
     state_dim: int
     outputs: int
     owner: str
     visibility: Visibility
-    def __init__(self, json: _Optional[str] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., owner: _Optional[str] = ..., visibility: _Optional[_Union[Visibility, str]] = ..., **kwargs) -> None: ...
+    version: int
+    step: int
+    kept_versions: _containers.RepeatedScalarFieldContainer[int]
+    def __init__(self, json: _Optional[str] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., owner: _Optional[str] = ..., visibility: _Optional[_Union[Visibility, str]] = ..., version: _Optional[int] = ..., step: _Optional[int] = ..., kept_versions: _Optional[_Iterable[int]] = ..., **kwargs) -> None: ...
 
 class Matrix(_message.Message):
     __slots__ = ("rows", "cols", "values")

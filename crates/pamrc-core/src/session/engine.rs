@@ -406,15 +406,16 @@ impl Engine {
     }
 
     /// Call when a new phase starts: clears the mode override, and a phase with its own
-    /// load schedule replaces a load override. The phase does not learn online (see
-    /// [`Engine::begin_phase_online`]).
+    /// load schedule replaces a load override. A phase with [`PhaseSpec::online`] learns
+    /// online (see [`Engine::begin_phase_online`]).
     pub fn begin_phase(&mut self, phase: &PhaseSpec) -> Result<(), SessionError> {
-        self.begin_phase_online(phase, None)
+        self.begin_phase_online(phase, phase.online.as_ref())
     }
 
-    /// [`Engine::begin_phase`] for a phase that may learn online: with `online`, the readout
-    /// is updated by its learner at the end of the phase's updating steps (an OPEN phase
-    /// without a readout starts from zero weights). Nothing changes if it is refused.
+    /// [`Engine::begin_phase`] with the online setting given apart from the phase (it
+    /// replaces [`PhaseSpec::online`]): with `online`, the readout is updated by its learner
+    /// at the end of the phase's updating steps (an OPEN phase without a readout starts from
+    /// zero weights). Nothing changes if it is refused.
     pub fn begin_phase_online(&mut self, phase: &PhaseSpec, online: Option<&OnlineSpec>) -> Result<(), SessionError> {
         phase.check(&self.each_limits)?;
         if phase.kind == PhaseKind::Closed && self.last_y_hat.is_none() {

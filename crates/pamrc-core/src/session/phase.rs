@@ -172,6 +172,9 @@ pub struct PhaseSpec {
     /// phase's target (a trained readout stays). Without it, a COLLECT whose target differs
     /// from the rows already collected is refused: mixed rows would fit both targets at once.
     pub new_training_set: bool,
+    /// OPEN or CLOSED only: the readout learns online during the phase (issue 26; see
+    /// [`OnlineSpec`]). `None`: the readout stays as it is.
+    pub online: Option<OnlineSpec>,
 }
 
 impl PhaseSpec {
@@ -187,7 +190,14 @@ impl PhaseSpec {
             target: TargetSpec::NextInput,
             label: label.into(),
             new_training_set: false,
+            online: None,
         }
+    }
+
+    /// Learns the readout online during the phase (see [`PhaseSpec::online`]).
+    pub fn with_online(mut self, online: OnlineSpec) -> Self {
+        self.online = Some(online);
+        self
     }
 
     /// Starts a new training set (COLLECT; see [`PhaseSpec::new_training_set`]).
@@ -320,6 +330,11 @@ impl PhaseSpec {
                     "phase {label}: signal {k} asks for {v} MPa at value {i}, outside the rigs' pressure limits [{lo}, {hi}] MPa; scale the signal into them"
                 )));
             }
+        }
+        if let Some(online) = &self.online {
+            online
+                .check(self)
+                .map_err(|e| SessionError::Invalid(format!("phase {label}: {e}")))?;
         }
         Ok(())
     }
@@ -609,11 +624,17 @@ mod tests {
         )
         .unwrap();
         assert_eq!(spec.every_steps, 2);
-        assert_eq!((spec.start_step, spec.stop_step, spec.resume, spec.standardise), (0, None, false, true));
+        assert_eq!(
+            (spec.start_step, spec.stop_step, spec.resume, spec.standardise),
+            (0, None, false, true)
+        );
         let p = spec.learner.rls().unwrap();
         assert_eq!((p.forgetting_factor, p.alpha), (0.999, 1.0));
         assert_eq!(p.intercept, crate::reservoir::online::Intercept::Joint);
-        assert_eq!(serde_json::from_str::<OnlineSpec>(&serde_json::to_string(&spec).unwrap()).unwrap(), spec);
+        assert_eq!(
+            serde_json::from_str::<OnlineSpec>(&serde_json::to_string(&spec).unwrap()).unwrap(),
+            spec
+        );
         assert!(serde_json::from_str::<OnlineSpec>(r#"{"learner": {"learner": "sgd"}}"#).is_err());
     }
 }

@@ -67,6 +67,18 @@ pub const MAX_RIGS_PER_SESSION: usize = 16;
 /// State dimension D of a session (sensors × L × rigs): each step updates D × D Gram
 /// matrices and training solves D × D systems (512: 2 MB per matrix; the paper's D is 20).
 pub const MAX_STATE_DIM: usize = 512;
+/// Online readout learning (a phase's `online`), multiply-adds per second at the rigs'
+/// nominal step rate 1/τ: one update's count ([`pamrc_core::reservoir::online::UpdateCost`],
+/// O(D²) for RLS) divided by its every_steps and by τ. 5·10⁷ is a few per cent of one core
+/// of the 2-core reference machine (benches/README.md, "Online learning"): RLS at every step
+/// of a τ = 0.01 s session up to D ≈ 500, of the paper's τ = 0.1 s session at any D this
+/// server admits.
+pub const MAX_ONLINE_WORK_PER_S: f64 = 5e7;
+/// Readout snapshots a session keeps (GetReadout `version`): the newest this many; each is
+/// D × K + K values (at most 512 × 16 + 16: 66 KB).
+pub const MAX_READOUT_SNAPSHOTS: usize = 64;
+/// An online phase keeps a snapshot of the readout every this many steps (and at its end).
+pub const READOUT_SNAPSHOT_EVERY_STEPS: u64 = 1_000;
 /// Sessions of one server (each is a thread with its rigs' leases and, if recording, a
 /// writer thread).
 pub const MAX_SESSIONS: usize = 256;
@@ -272,6 +284,12 @@ pub struct Limits {
     pub max_rigs_per_session: usize,
     /// [`MAX_STATE_DIM`].
     pub max_state_dim: usize,
+    /// [`MAX_ONLINE_WORK_PER_S`].
+    pub max_online_work_per_s: f64,
+    /// [`MAX_READOUT_SNAPSHOTS`].
+    pub max_readout_snapshots: usize,
+    /// [`READOUT_SNAPSHOT_EVERY_STEPS`].
+    pub readout_snapshot_every_steps: u64,
     /// [`MAX_SESSIONS`].
     pub max_sessions: usize,
     /// [`MAX_CONTROL_MESSAGE_BYTES`].
@@ -318,6 +336,9 @@ impl Default for Limits {
             max_label_len: MAX_LABEL_LEN,
             max_rigs_per_session: MAX_RIGS_PER_SESSION,
             max_state_dim: MAX_STATE_DIM,
+            max_online_work_per_s: MAX_ONLINE_WORK_PER_S,
+            max_readout_snapshots: MAX_READOUT_SNAPSHOTS,
+            readout_snapshot_every_steps: READOUT_SNAPSHOT_EVERY_STEPS,
             max_sessions: MAX_SESSIONS,
             max_control_message_bytes: MAX_CONTROL_MESSAGE_BYTES,
             max_run_message_bytes: MAX_RUN_MESSAGE_BYTES,
@@ -353,6 +374,8 @@ impl Limits {
             ("max_label_len", self.max_label_len as u64),
             ("max_rigs_per_session", self.max_rigs_per_session as u64),
             ("max_state_dim", self.max_state_dim as u64),
+            ("max_readout_snapshots", self.max_readout_snapshots as u64),
+            ("readout_snapshot_every_steps", self.readout_snapshot_every_steps),
             ("max_sessions", self.max_sessions as u64),
             ("max_control_message_bytes", self.max_control_message_bytes as u64),
             ("max_run_message_bytes", self.max_run_message_bytes as u64),
@@ -371,6 +394,7 @@ impl Limits {
             ("rate_per_s", self.rate_per_s),
             ("rate_burst", self.rate_burst),
             ("step_rate_per_s", self.step_rate_per_s),
+            ("max_online_work_per_s", self.max_online_work_per_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("limit {name} must be a finite number > 0, got {v}"));

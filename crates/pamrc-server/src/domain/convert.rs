@@ -1,9 +1,10 @@
 //! Validated conversions from the API's protobuf messages to domain types, at the edge:
 //! a missing or bad field becomes `INVALID_ARGUMENT` with a message saying what to fix.
 
+use pamrc_core::reservoir::online::{Intercept, Learner, LmsParams, RlsParams};
 use pamrc_core::reservoir::ridge::{Lambda, DEFAULT_LAMBDA};
 use pamrc_core::reservoir::Signal;
-use pamrc_core::session::{LoadSchedule, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
+use pamrc_core::session::{LoadSchedule, OnlineSpec, PhaseKind, PhaseSpec, RigLimits, TargetSpec};
 use pamrc_proto::v1;
 use pamrc_rig::RigInfo;
 
@@ -134,6 +135,56 @@ pub fn ridge(r: Option<&v1::RidgeSettings>) -> ApiResult<Lambda> {
     Ok(Lambda::Fixed(if r.lambda == 0.0 { DEFAULT_LAMBDA } else { r.lambda }))
 }
 
+/// A phase's online learning as an [`OnlineSpec`]: unset optionals take the core's
+/// defaults; the numbers are checked with the phase ([`PhaseSpec::check`]), each error
+/// naming its field (`online.forgetting_factor`, ...).
+pub fn online(o: &v1::OnlineLearning, label: &str) -> ApiResult<OnlineSpec> {
+    let rls = || -> ApiResult<RlsParams> {
+        let d = RlsParams::default();
+        let intercept = match v1::OnlineIntercept::try_from(o.intercept) {
+            Ok(v1::OnlineIntercept::Unspecified | v1::OnlineIntercept::Joint) => Intercept::Joint,
+            Ok(v1::OnlineIntercept::ErrorMean) => Intercept::ErrorMean,
+            Ok(v1::OnlineIntercept::Fixed) => Intercept::Fixed,
+            Err(_) => {
+                return Err(bad(format!(
+                    "phase {label}: online.intercept {} is unknown: use JOINT, ERROR_MEAN or FIXED",
+                    o.intercept
+                )))
+            }
+        };
+        Ok(RlsParams {
+            forgetting_factor: o.forgetting_factor.unwrap_or(d.forgetting_factor),
+            alpha: o.alpha.unwrap_or(d.alpha),
+            intercept,
+        })
+    };
+    let learner = match v1::OnlineLearnerKind::try_from(o.learner) {
+        Ok(v1::OnlineLearnerKind::Rls) => Learner::Rls(rls()?),
+        Ok(v1::OnlineLearnerKind::Force) => Learner::Force(rls()?),
+        Ok(v1::OnlineLearnerKind::Lms) => {
+            let d = LmsParams::default();
+            Learner::Lms(LmsParams {
+                learning_rate: o.learning_rate.unwrap_or(d.learning_rate),
+                normalised: o.normalised.unwrap_or(d.normalised),
+                fit_intercept: o.fit_intercept.unwrap_or(d.fit_intercept),
+            })
+        }
+        _ => {
+            return Err(bad(format!(
+                "phase {label}: online.learner: set RLS or LMS (an OPEN phase) or FORCE (a CLOSED phase)"
+            )))
+        }
+    };
+    Ok(OnlineSpec {
+        learner,
+        every_steps: o.every_steps.unwrap_or(1),
+        start_step: o.start_step,
+        stop_step: o.stop_step,
+        resume: o.resume,
+        standardise: o.standardise.unwrap_or(true),
+    })
+}
+
 /// A proto phase as a [`PhaseSpec`] for a session on `rigs`: its signals generated over
 /// `offset + steps + 1` values (τ of the first rig; random signals from their seed).
 pub fn phase(p: &v1::Phase, index: usize, rigs: &[RigInfo]) -> ApiResult<(PhaseSpec, Option<Lambda>)> {
@@ -214,6 +265,7 @@ pub fn phase(p: &v1::Phase, index: usize, rigs: &[RigInfo]) -> ApiResult<(PhaseS
         (Some(r), PhaseKind::Train) => Some(ridge(Some(r))?),
         _ => None,
     };
+    let online_spec = p.online.as_ref().map(|o| online(o, &label)).transpose()?;
     let spec = PhaseSpec {
         kind,
         steps: if kind == PhaseKind::Train { 0 } else { p.steps },
@@ -224,6 +276,7 @@ pub fn phase(p: &v1::Phase, index: usize, rigs: &[RigInfo]) -> ApiResult<(PhaseS
         target,
         label,
         new_training_set: p.new_training_set,
+        online: online_spec,
     };
     spec.check(&RigLimits::each(rigs))?;
     Ok((spec, lambda))

@@ -8,8 +8,14 @@ use crate::domain::{access, readouts};
 use pamrc_proto::v1;
 
 impl App {
-    /// The readout document of session `id`, if `p` may see it (`Readouts.GetReadout`).
-    pub async fn readout_document(&self, p: &Principal, id: &str) -> ApiResult<v1::ReadoutDocument> {
+    /// The readout document of session `id`, if `p` may see it (`Readouts.GetReadout`):
+    /// the current readout, or the kept snapshot `version`.
+    pub async fn readout_document(
+        &self,
+        p: &Principal,
+        id: &str,
+        version: Option<u64>,
+    ) -> ApiResult<v1::ReadoutDocument> {
         let info = self.sessions.info(id)?;
         let visibility = self.access.readout(id);
         if !access::may_see(p, &info.owner, visibility) {
@@ -20,10 +26,13 @@ impl App {
             ));
         }
         let infos = self.sessions.rig_infos(id)?;
-        let readout = self.sessions.readout(id).await?.ok_or_else(|| {
-            ApiError::FailedPrecondition(format!("session {id} has no readout yet: collect and train first"))
+        let versions = self.sessions.readout(id, version).await?.ok_or_else(|| {
+            ApiError::FailedPrecondition(format!(
+                "session {id} has no readout yet: collect and train first, or learn one online (a phase's online setting)"
+            ))
         })?;
-        let json = readouts::document_json(&info, infos.first().map_or(0, |i| i.subsamples), &readout)?;
+        let readout = &versions.snapshot.readout;
+        let json = readouts::document_json(&info, infos.first().map_or(0, |i| i.subsamples), readout)?;
         Ok(v1::ReadoutDocument {
             json,
             state_dim: readout.dim as u32,
@@ -31,6 +40,9 @@ impl App {
             lambda: readout.lambda,
             owner: info.owner,
             visibility: visibility.to_proto() as i32,
+            version: versions.snapshot.version,
+            step: versions.snapshot.step,
+            kept_versions: versions.kept,
         })
     }
 
@@ -43,7 +55,15 @@ impl App {
         let subsamples = self.sessions.rig_infos(id)?.first().map_or(0, |i| i.subsamples);
         let ro = readouts::readout_for_session(&json, &info, subsamples)?;
         self.sessions.put_readout(id, &acting.name, ro.clone()).await?;
+        // Its version (a put readout is a new one; an online phase may have moved on since).
+        let (version, step, kept_versions) = match self.sessions.readout(id, None).await? {
+            Some(v) => (v.snapshot.version, v.snapshot.step, v.kept),
+            None => (0, 0, Vec::new()),
+        };
         Ok(v1::ReadoutDocument {
+            version,
+            step,
+            kept_versions,
             json,
             state_dim: ro.dim as u32,
             outputs: ro.outputs as u32,

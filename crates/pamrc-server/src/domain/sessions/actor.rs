@@ -12,12 +12,13 @@ use std::time::{Duration, Instant};
 use tokio::sync::{broadcast, watch};
 
 use super::command::{Command, Sink};
+use super::snapshots::{ReadoutSnapshot, Snapshots};
 use super::{live, timing, Live, IDLE_POLL, PROGRESS_EVERY, TRAINING_POLL};
 use crate::base::error::{ApiError, ApiResult};
 use crate::base::limits::exhausted;
 use crate::domain::rigs::{RigHub, SessionRigs};
 use crate::state::jobs::{JobHandle, Jobs};
-use crate::state::recording::{Recorder, Row};
+use crate::state::recording::{ReadoutRow, Recorder, Row};
 use pamrc_core::reservoir::metrics::nmse;
 use pamrc_core::reservoir::Lambda;
 use pamrc_core::session::{check_target_mix, Engine, PhaseKind, PhaseSpec, StepOutcome, TrainReport, TrainingOutcome};
@@ -41,8 +42,11 @@ pub(super) struct Current {
     step: u64,
     first_step: u64,
     label: Arc<str>,
-    /// (ŷ, target) per output for the OPEN-phase NMSE.
+    /// (ŷ, target) per output for the NMSE of an OPEN phase or of a CLOSED one that learns
+    /// online (a priori: each ŷ before its step's update).
     pairs: Vec<(Vec<f64>, Vec<f64>)>,
+    /// Online updates made in the phase.
+    online_updates: u64,
 }
 
 pub(super) struct Actor {
@@ -71,6 +75,10 @@ pub(super) struct Actor {
     /// The same, for the refusal of later runs.
     pub(super) fatal: Option<ApiError>,
     pub(super) max_queued_steps: u64,
+    /// Online learning, multiply-adds per second at the step rate 1/τ (admission).
+    pub(super) max_online_work_per_s: f64,
+    /// The readout versions kept for GetReadout.
+    pub(super) snapshots: Snapshots,
     pub(super) jobs: Arc<Jobs>,
     /// The training of the running TRAIN phase, on the job pool.
     pub(super) training: Option<JobHandle<TrainingOutcome>>,
@@ -305,11 +313,17 @@ impl Actor {
                 self.announce(v1::SessionChangeKind::Stopped, None, why);
                 let _ = reply.send(());
             }
-            Command::GetReadout { reply } => {
-                let _ = reply.send(self.engine.readout().cloned());
+            Command::GetReadout { version, reply } => {
+                let current = self.engine.readout().map(|r| ReadoutSnapshot {
+                    version: self.engine.readout_version(),
+                    step: self.engine.steps(),
+                    readout: r.clone(),
+                });
+                let _ = reply.send(self.snapshots.answer(&self.id, version, current));
             }
             Command::PutReadout { readout, reply } => {
                 let r = self.engine.set_readout(readout).map_err(ApiError::from);
+                self.keep_readout();
                 self.publish_info();
                 let _ = reply.send(r);
             }
@@ -341,6 +355,7 @@ impl Actor {
                 step: 0,
                 label,
                 pairs: Vec::new(),
+                online_updates: 0,
             });
             self.publish_info();
             self.announce(v1::SessionChangeKind::PhaseStarted, None, String::new());
@@ -366,7 +381,11 @@ impl Actor {
         let switched = out.closed != self.closed;
         self.closed = out.closed;
         cur.step += 1;
-        if cur.phase.spec.kind == PhaseKind::Open && !out.y_hat.is_empty() && !out.target.is_empty() {
+        let scored = cur.phase.spec.kind == PhaseKind::Open || cur.phase.spec.online.is_some();
+        if out.online.is_some() {
+            cur.online_updates += 1;
+        }
+        if scored && !out.y_hat.is_empty() && !out.target.is_empty() {
             let outputs = out.y_hat.len().min(out.target.len());
             cur.pairs.resize_with(outputs, Default::default);
             for (k, (y, t)) in cur.pairs.iter_mut().enumerate() {
@@ -378,6 +397,9 @@ impl Actor {
         let label = cur.label.clone();
         let (run, index, done, total) = (cur.phase.run, cur.phase.index, cur.step, cur.phase.spec.steps);
         self.emit(&out, kind, &label, run)?;
+        if out.online.is_some() && self.snapshots.due(self.engine.steps()) {
+            self.keep_readout();
+        }
         self.live.steps.store(self.engine.steps(), Ordering::Relaxed);
         self.live.collected.store(self.engine.collected(), Ordering::Relaxed);
         if switched {
@@ -431,6 +453,25 @@ impl Actor {
                 self.max_queued_steps,
                 "wait for the queued phases to run, or stop them (Sessions.StopSession)",
             ));
+        }
+        // Online learning: its work per second at the rigs' rate, against the server's bound.
+        for (p, _) in phases {
+            let Some(o) = &p.online else { continue };
+            let per_step = self.engine.online_multiply_adds_per_step(o);
+            let per_s = per_step / self.tau_s;
+            if per_s > self.max_online_work_per_s {
+                let every = o.every_steps.max(1);
+                let needed = (per_s * every as f64 / self.max_online_work_per_s).ceil() as u64;
+                return Err(ApiError::InvalidArgument(format!(
+                    "phase {}: online learning ({} on D = {} state values, {} outputs, every {every} steps at tau = {} s) would cost {per_s:.3e} multiply-adds per second, above the server's max_online_work_per_s = {:.3e}: set online.every_steps >= {needed}, use LMS (O(D) per update), or a smaller state (fewer sensors or sub-samples)",
+                    p.label,
+                    o.learner.name(),
+                    self.engine.dim(),
+                    self.engine.outputs(),
+                    self.tau_s,
+                    self.max_online_work_per_s
+                )));
+            }
         }
         // The training target after everything queued so far, then each new COLLECT.
         let mut target = self.engine.training_target();
@@ -517,6 +558,8 @@ impl Actor {
             server_time_unix_ns: crate::base::clock::unix_now_ns(),
             decimated: 0,
             replayed: false,
+            readout_version: out.readout_version,
+            weight_change_norm: out.online.as_ref().map(|u| u.weight_change_norm),
         });
         {
             let mut recent = self.recent.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
@@ -612,7 +655,15 @@ impl Actor {
             train,
             nmse: nmse_open,
             output_nmse,
+            online_updates: cur.online_updates,
+            readout_version: if cur.phase.spec.online.is_some() {
+                self.engine.readout_version()
+            } else {
+                0
+            },
         };
+        // Every phase's last readout is kept (a TRAIN's fit, an online phase's last weights).
+        self.keep_readout();
         if result.train.is_some() {
             self.last_train = result.train.clone();
         }
@@ -637,6 +688,29 @@ impl Actor {
             }
         }
         Ok(())
+    }
+
+    /// Keeps a snapshot of the current readout (if it is a version not kept yet), and
+    /// records it in the recording's weight trajectory.
+    fn keep_readout(&mut self) {
+        let Some(r) = self.engine.readout() else { return };
+        let (version, step) = (self.engine.readout_version(), self.engine.steps());
+        if !self.snapshots.keep(version, step, r) {
+            return;
+        }
+        if let Some(rec) = &self.recorder {
+            let row = ReadoutRow {
+                n: step,
+                version,
+                dim: r.dim,
+                weights: r.weights.clone(),
+                bias: r.bias.clone(),
+            };
+            // A writer that failed fails the session at its next step's row, with the reason.
+            if let Err(e) = rec.record_readout(row) {
+                tracing::warn!(session = %self.id, "readout version {version} is not in the recording: {e}");
+            }
+        }
     }
 
     fn complete_run(&self, state: RunState, outcome: Result<(), ApiError>) {

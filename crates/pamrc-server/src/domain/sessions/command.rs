@@ -3,6 +3,7 @@
 
 use tokio::sync::oneshot;
 
+use super::snapshots::ReadoutVersions;
 use crate::base::error::{ApiError, ApiResult};
 use pamrc_core::reservoir::{Lambda, Readout};
 use pamrc_core::session::{LoadSchedule, PhaseSpec};
@@ -48,7 +49,10 @@ pub(super) enum Command {
         reply: oneshot::Sender<()>,
     },
     GetReadout {
-        reply: oneshot::Sender<Option<Readout>>,
+        /// A kept version; `None`: the current readout.
+        version: Option<u64>,
+        /// `Ok(None)`: the session has no readout yet.
+        reply: oneshot::Sender<ApiResult<Option<ReadoutVersions>>>,
     },
     PutReadout {
         readout: Readout,

@@ -9,6 +9,7 @@
 //! - `request`: a validated CreateSession request ([`SessionRequest`]).
 //! - `command`: what the hub says to a session's thread.
 //! - `actor`: the session thread (phases, steps, training, recording, expiry).
+//! - `snapshots`: the readout versions a session keeps (GetReadout `version`).
 //! - [`live`]: the live bifurcation diagram the thread feeds.
 //! - [`timing`]: control latency and step-start spread in HDR histograms.
 //! - [`changes`]: what `WatchSessions` streams.
@@ -18,6 +19,7 @@ pub mod changes;
 mod command;
 pub mod live;
 mod request;
+mod snapshots;
 pub mod timing;
 
 pub use request::SessionRequest;
@@ -33,6 +35,7 @@ use tokio::sync::{broadcast, oneshot, watch};
 
 use actor::Actor;
 use command::{Command, Sink};
+use snapshots::ReadoutVersions;
 
 use crate::base::error::{ApiError, ApiResult};
 use crate::base::ids::SessionIds;
@@ -232,6 +235,11 @@ impl SessionHub {
                     ended: ended_tx,
                     fatal: None,
                     max_queued_steps: self.limits.max_queued_steps,
+                    max_online_work_per_s: self.limits.max_online_work_per_s,
+                    snapshots: snapshots::Snapshots::new(
+                        self.limits.max_readout_snapshots,
+                        self.limits.readout_snapshot_every_steps,
+                    ),
                     jobs: self.jobs.clone(),
                     training: None,
                     idle_timeout: *self.idle_timeout.lock().unwrap_or_else(PoisonError::into_inner),
@@ -550,13 +558,15 @@ impl SessionHub {
         self.info(id)
     }
 
-    /// The readout of session `id`.
-    pub async fn readout(&self, id: &str) -> ApiResult<Option<Readout>> {
+    /// The readout of session `id`, current (`version` None) or a kept snapshot, with the
+    /// versions the session keeps (`Ok(None)`: it has no readout yet).
+    pub async fn readout(&self, id: &str, version: Option<u64>) -> ApiResult<Option<ReadoutVersions>> {
         let (reply, rx) = oneshot::channel();
         self.with(id, None, |h| {
-            h.tx.send(Command::GetReadout { reply }).map_err(|_| stopped(id))
+            h.tx.send(Command::GetReadout { version, reply })
+                .map_err(|_| stopped(id))
         })?;
-        rx.await.map_err(|_| stopped(id))
+        rx.await.map_err(|_| stopped(id))?
     }
 
     /// Replaces the readout of session `id`.

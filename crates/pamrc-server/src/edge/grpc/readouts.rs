@@ -12,7 +12,7 @@ impl readouts_server::Readouts for Api {
         let call = self.begin(&req, Target::Nothing)?;
         Ok(Response::new(
             self.app
-                .readout_document(call.principal(), &req.get_ref().session_id)
+                .readout_document(call.principal(), &req.get_ref().session_id, req.get_ref().version)
                 .await?,
         ))
     }

@@ -126,6 +126,34 @@ pub struct Manifest {
     /// before this field existed).
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub reason: String,
+    /// The readout's weight trajectory (issue 26), beside the parts: `readouts-NNNNN.parquet`
+    /// files, in order, one row per snapshot the session kept (columns `n`, `version`,
+    /// `w{k}_{i}` for output k and state value i, `b{k}`); none without a readout.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub readout_parts: Vec<String>,
+    /// Snapshots in them.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub readout_rows: u64,
+}
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
+}
+
+/// One snapshot of the readout for the recording's weight trajectory: after `n` steps it was
+/// `version`, with K × D `weights` (output major) and K `bias`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReadoutRow {
+    /// Steps of the session so far.
+    pub n: u64,
+    /// The readout's version.
+    pub version: u64,
+    /// D, state values per output.
+    pub dim: usize,
+    /// K × D weights, output major.
+    pub weights: Vec<f64>,
+    /// K intercepts.
+    pub bias: Vec<f64>,
 }
 
 impl Manifest {

@@ -36,7 +36,7 @@ use std::time::Duration;
 use crate::base::error::{ApiError, ApiResult};
 
 pub use catalog::{not_found, stream_file, RecordingStore};
-pub use format::{Layout, Manifest, Row, Status};
+pub use format::{Layout, Manifest, ReadoutRow, Row, Status};
 pub use replay::ReplayCursor;
 pub use writer::Recorder;
 

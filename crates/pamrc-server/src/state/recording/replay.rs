@@ -131,6 +131,9 @@ fn events_of(b: &RecordBatch, cols: &Columns, from: u64, out: &mut Vec<v1::StepE
             server_time_unix_ns: 0,
             decimated: 0,
             replayed: true,
+            // The recording keeps no readout versions.
+            readout_version: 0,
+            weight_change_norm: None,
         });
     }
     Ok(())

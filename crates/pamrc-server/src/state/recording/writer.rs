@@ -14,7 +14,7 @@ use arrow_array::{ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray
 use parquet::arrow::ArrowWriter;
 
 use super::catalog::RecordingStore;
-use super::format::{Layout, Manifest, Row, Status};
+use super::format::{Layout, Manifest, ReadoutRow, Row, Status};
 use super::{fsync_dir, io, is_disk_full, FLUSH_INTERVAL, MAX_ROWS_PER_PART, QUEUE_ROWS, RESERVE_BYTES, RESERVE_FILE};
 use crate::base::clock::unix_now_secs_f64;
 use crate::base::error::{ApiError, ApiResult};
@@ -55,6 +55,8 @@ impl RecordingStore {
                 .to_string(),
             session: settings,
             reason: String::new(),
+            readout_parts: Vec::new(),
+            readout_rows: 0,
         };
         self.write_manifest(&manifest)?;
         let (tx, rx) = mpsc::sync_channel(QUEUE_ROWS);
@@ -69,6 +71,7 @@ impl RecordingStore {
                     dir,
                     manifest,
                     rows: Vec::new(),
+                    readouts: Vec::new(),
                     last_flush: Instant::now(),
                     reserve,
                     failure: f,
@@ -87,6 +90,7 @@ impl RecordingStore {
 
 enum Msg {
     Row(Box<Row>),
+    Readout(Box<ReadoutRow>),
     Finish,
 }
 
@@ -108,11 +112,20 @@ impl Recorder {
 
     /// Queues a row (blocks while the writer is [`QUEUE_ROWS`] behind; never drops).
     pub fn record(&self, row: Row) -> ApiResult<()> {
+        self.send(Msg::Row(Box::new(row)))
+    }
+
+    /// Queues a snapshot of the readout for the weight trajectory (as [`Recorder::record`]).
+    pub fn record_readout(&self, row: ReadoutRow) -> ApiResult<()> {
+        self.send(Msg::Readout(Box::new(row)))
+    }
+
+    fn send(&self, msg: Msg) -> ApiResult<()> {
         let tx = self
             .tx
             .as_ref()
             .ok_or_else(|| ApiError::Internal("the recording is finished".into()))?;
-        tx.send(Msg::Row(Box::new(row))).map_err(|_| {
+        tx.send(msg).map_err(|_| {
             self.failure
                 .lock()
                 .unwrap_or_else(std::sync::PoisonError::into_inner)
@@ -164,6 +177,7 @@ struct Writer {
     dir: PathBuf,
     manifest: Manifest,
     rows: Vec<Row>,
+    readouts: Vec<ReadoutRow>,
     last_flush: Instant,
     reserve: PathBuf,
     failure: Arc<std::sync::Mutex<Option<ApiError>>>,
@@ -226,6 +240,7 @@ impl Writer {
                         self.flush()?;
                     }
                 }
+                Ok(Msg::Readout(r)) => self.readouts.push(*r),
                 Err(RecvTimeoutError::Timeout) => self.flush()?,
                 Ok(Msg::Finish) | Err(RecvTimeoutError::Disconnected) => {
                     self.flush()?;
@@ -266,27 +281,78 @@ impl Writer {
         RecordBatch::try_new(l.schema(), cols).map_err(|e| ApiError::Internal(format!("recording batch: {e}")))
     }
 
-    fn flush(&mut self) -> ApiResult<()> {
-        self.last_flush = Instant::now();
-        if self.rows.is_empty() {
-            return Ok(());
+    /// The readout snapshots as one batch: `n`, `version`, then `w{k}_{i}` and `b{k}` per
+    /// output k (the shape of the first snapshot; a session's readout keeps its shape).
+    fn readout_batch(&self) -> ApiResult<RecordBatch> {
+        use arrow_schema::{DataType, Field, Schema};
+        let rows = &self.readouts;
+        let (dim, outputs) = rows.first().map_or((0, 0), |r| (r.dim, r.bias.len()));
+        if let Some(r) = rows.iter().find(|r| r.dim != dim || r.bias.len() != outputs) {
+            return Err(ApiError::Internal(format!(
+                "readout snapshot of version {} is {} x {}, the recording's {outputs} x {dim}",
+                r.version,
+                r.bias.len(),
+                r.dim
+            )));
         }
-        let batch = self.batch()?;
-        let name = format!("part-{:05}.parquet", self.manifest.parts.len());
-        let path = self.dir.join(&name);
+        let mut fields = vec![
+            Field::new("n", DataType::UInt64, false),
+            Field::new("version", DataType::UInt64, false),
+        ];
+        let mut cols: Vec<ArrayRef> = vec![
+            Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.n))),
+            Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.version))),
+        ];
+        for k in 0..outputs {
+            for i in 0..dim {
+                fields.push(Field::new(format!("w{k}_{i}"), DataType::Float64, false));
+                cols.push(Arc::new(Float64Array::from_iter_values(
+                    rows.iter().map(|r| r.weights[k * dim + i]),
+                )));
+            }
+            fields.push(Field::new(format!("b{k}"), DataType::Float64, false));
+            cols.push(Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.bias[k]))));
+        }
+        RecordBatch::try_new(Arc::new(Schema::new(fields)), cols)
+            .map_err(|e| ApiError::Internal(format!("readout trajectory batch: {e}")))
+    }
+
+    /// Writes `batch` as `name` in the parts directory: a temporary file, fsynced, renamed.
+    fn write_file(&self, name: &str, batch: &RecordBatch) -> ApiResult<()> {
+        let path = self.dir.join(name);
         let mut tmp = tempfile::NamedTempFile::new_in(&self.dir).map_err(|e| io(&path, e))?;
         {
             let mut w = ArrowWriter::try_new(tmp.as_file_mut(), batch.schema(), None).map_err(|e| io(&path, e))?;
-            w.write(&batch).map_err(|e| io(&path, e))?;
+            w.write(batch).map_err(|e| io(&path, e))?;
             w.close().map_err(|e| io(&path, e))?;
         }
         tmp.as_file().sync_all().map_err(|e| io(&path, e))?;
         tmp.persist(&path).map_err(|e| io(&path, e))?;
-        fsync_dir(&self.dir)?;
-        self.manifest.rows += self.rows.len() as u64;
-        self.manifest.parts.push(name);
+        fsync_dir(&self.dir)
+    }
+
+    fn flush(&mut self) -> ApiResult<()> {
+        self.last_flush = Instant::now();
+        if self.rows.is_empty() && self.readouts.is_empty() {
+            return Ok(());
+        }
+        if !self.rows.is_empty() {
+            let batch = self.batch()?;
+            let name = format!("part-{:05}.parquet", self.manifest.parts.len());
+            self.write_file(&name, &batch)?;
+            self.manifest.rows += self.rows.len() as u64;
+            self.manifest.parts.push(name);
+            self.rows.clear();
+        }
+        if !self.readouts.is_empty() {
+            let batch = self.readout_batch()?;
+            let name = format!("readouts-{:05}.parquet", self.manifest.readout_parts.len());
+            self.write_file(&name, &batch)?;
+            self.manifest.readout_rows += self.readouts.len() as u64;
+            self.manifest.readout_parts.push(name);
+            self.readouts.clear();
+        }
         self.manifest.updated_unix_s = unix_now_secs_f64();
-        self.rows.clear();
         self.store.write_manifest(&self.manifest)
     }
 }
