@@ -11,6 +11,7 @@
 //!   [`embed`], [`bifurcation_closed`] (Fig. 7 A–D and Fig. S6), [`sensitivity`],
 //!   [`ipc_table`], [`ipc_load`], [`ipc_conditions`]: one module per experiment.
 //! - [`lambda_rule`]: the closed loop's readout settings and the rule that chooses λ.
+//! - [`online_drift`]: online readout learning on an ageing twin (issue 26).
 //! - [`arm`]: the antagonistic arm and multi-muscle reservoirs (issue 16, spec 8):
 //!   `arm-limit-cycle`, `arm-rossler`, `arm-bifurcation`.
 //! - [`protocol`]: stepping, teacher-forced collection and training, the paper's
@@ -36,6 +37,7 @@ pub mod ipc_table;
 pub mod lambda_rule;
 pub mod length_emulation;
 pub mod narma2;
+pub mod online_drift;
 pub mod output;
 pub mod plot;
 pub mod protocol;
@@ -284,7 +286,9 @@ pub struct Options {
 /// Experiments `all` runs only when asked ([`Options::with`]): the sensitivity grid takes
 /// about 4,900 CPU-seconds (540 closed-loop sweeps and 60 runs of the λ rule), the rest of
 /// `all` a few hundred.
-pub const OPT_IN: [&str; 1] = ["bifurcation-sensitivity"];
+/// `online-drift` ages the in-process twin (4 × 42,000 steps, about a minute of CPU) and
+/// cannot run on a remote rig.
+pub const OPT_IN: [&str; 2] = ["bifurcation-sensitivity", "online-drift"];
 
 /// Everything an experiment needs besides its own settings.
 pub struct Context<'a> {
@@ -341,7 +345,7 @@ pub struct Outcome {
 }
 
 /// Names accepted by [`run`], in the order `all` runs them.
-pub const NAMES: [&str; 21] = [
+pub const NAMES: [&str; 22] = [
     "bifurcation-open",
     "sensor-responses",
     "length-emulation",
@@ -361,6 +365,7 @@ pub const NAMES: [&str; 21] = [
     "arm-limit-cycle",
     "arm-rossler",
     "arm-bifurcation",
+    "online-drift",
     "all",
     "list",
 ];
@@ -389,6 +394,7 @@ fn title(name: &str) -> &'static str {
         "arm-limit-cycle" => "Arm: joint-angle limit cycle with both muscles in closed loop (issue 16, spec 8)",
         "arm-rossler" => "Rössler with 1, 2, 3 muscles and the arm (issue 16; paper Fig. 6 for one)",
         "arm-bifurcation" => "Arm: bifurcation of the joint angle under one muscle's load (issue 16)",
+        "online-drift" => "Online learning on an ageing muscle: ridge once, RLS recalibration, FORCE (issue 26)",
         _ => "Experiment",
     }
 }
@@ -427,6 +433,7 @@ fn run_one(name: &str, ctx: &Context<'_>, st: &Staging, opts: &Options) -> Resul
         "arm-limit-cycle" => arm::limit_cycle::run(ctx, st),
         "arm-rossler" => arm::rossler::run(ctx, st),
         "arm-bifurcation" => arm::bifurcation::run(ctx, st),
+        "online-drift" => online_drift::run(ctx, st),
         other => Err(ExperimentError::Unknown(other.to_string())),
     }
 }

@@ -17,7 +17,7 @@ pub mod twin;
 pub use model::Muscle;
 pub use params::{PamParams, ValveLaw};
 pub use sets::{NamedSet, SetInfo};
-pub use twin::{PamTwin, Sensor, TwinState, SENSOR_COUNT};
+pub use twin::{Ageing, PamTwin, Sensor, TwinState, SENSOR_COUNT};
 
 use thiserror::Error;
 

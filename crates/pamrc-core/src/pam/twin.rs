@@ -326,6 +326,55 @@ pub struct PamTwin {
     seq: u64,
     /// Slow drift of the resistance reading, on its clock of substeps.
     drift: ResistanceDrift,
+    /// The muscle's ageing since the reset (none unless [`PamTwin::with_ageing`]).
+    ageing: Ageing,
+    /// R_ref(t)/R_ref of the ageing, applied to the resistance reading.
+    resistance_scale: f64,
+}
+
+/// A slow, deterministic change of the muscle over the twin's time since its reset: the
+/// rubber stiffens (or softens) and the electrode's reference resistance creeps (issue 26:
+/// a readout trained once degrades over hours, one that learns online follows). Not one of
+/// the paper's parameters, and no parameter set has it: a setting of one twin
+/// ([`PamTwin::with_ageing`]), constant within a step of τ.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Ageing {
+    /// δ_A, h⁻¹: the stiffness A of paper Eq. 18 at time t (hours since the reset) is
+    /// A (1 + δ_A t), floored at A/10.
+    pub stiffness_per_h: f64,
+    /// δ_R, Ω h⁻¹: the reference resistance R_ref of spec Eq. 10 at time t is R_ref + δ_R t
+    /// (the reading scales with it), floored at R_ref/10.
+    pub resistance_ref_ohm_per_h: f64,
+}
+
+impl Ageing {
+    /// Checks the rates: finite.
+    pub fn check(&self) -> Result<(), PamError> {
+        for (field, v) in [
+            ("ageing.stiffness_per_h", self.stiffness_per_h),
+            ("ageing.resistance_ref_ohm_per_h", self.resistance_ref_ohm_per_h),
+        ] {
+            if !v.is_finite() {
+                return Err(PamError::InvalidParam {
+                    field: field.to_string(),
+                    reason: format!("must be a finite rate per hour, got {v}"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn active(&self) -> bool {
+        self.stiffness_per_h != 0.0 || self.resistance_ref_ohm_per_h != 0.0
+    }
+
+    /// (A(t)/A, R_ref(t)/R_ref) after `hours`.
+    fn factors(&self, hours: f64, resistance_ref_ohm: f64) -> (f64, f64) {
+        (
+            (1.0 + self.stiffness_per_h * hours).max(0.1),
+            (1.0 + self.resistance_ref_ohm_per_h * hours / resistance_ref_ohm).max(0.1),
+        )
+    }
 }
 
 impl PamTwin {
@@ -356,10 +405,30 @@ impl PamTwin {
             seed,
             seq: 0,
             drift: ResistanceDrift::default(),
+            ageing: Ageing::default(),
+            resistance_scale: 1.0,
             params,
         };
         twin.restart(seed);
         Ok(twin)
+    }
+
+    /// The twin ages by `ageing` from its last reset on (the clock restarts at every reset).
+    pub fn with_ageing(mut self, ageing: Ageing) -> Result<Self, PamError> {
+        ageing.check()?;
+        self.ageing = ageing;
+        Ok(self)
+    }
+
+    /// The ageing setting.
+    pub fn ageing(&self) -> Ageing {
+        self.ageing
+    }
+
+    /// The stiffness A of paper Eq. 18 the twin integrates with now, s⁻² (its parameter's
+    /// value unless it ages).
+    pub fn stiffness_now_a_per_s2(&self) -> f64 {
+        self.muscle.a_per_s2
     }
 
     /// A twin with the spec's default parameters.
@@ -391,6 +460,9 @@ impl PamTwin {
         self.seed = seed;
         self.rng = NoiseStreams::new(seed);
         self.seq = 0;
+        // The ageing's clock restarts with the muscle as it was.
+        self.muscle.a_per_s2 = self.params.stiffness_a_per_s2;
+        self.resistance_scale = 1.0;
         let p0 = self.params.initial_pressure_mpa;
         let x0 = self.muscle.static_displacement_m(p0, self.load_n);
         let l0 = self.muscle.length_mm(x0);
@@ -489,7 +561,8 @@ impl PamTwin {
             + p.load_cell_pressure_gain_n_per_mpa * (s.pressure_mpa - p.load_cell_reference_pressure_mpa);
         let mut resistance = self
             .muscle
-            .resistance_ohm(p, s.fast_thickness_mm, s.slow_thickness_mm, s.pressure_mpa);
+            .resistance_ohm(p, s.fast_thickness_mm, s.slow_thickness_mm, s.pressure_mpa)
+            * self.resistance_scale;
         if p.noise {
             pressure += p.pressure_noise_mpa * gauss(&mut self.rng.pressure);
             length += p.length_noise_mm * gauss(&mut self.rng.length);
@@ -511,6 +584,12 @@ impl PamTwin {
         let l = self.params.subsamples;
         debug_assert_eq!(out.len(), l * SENSOR_COUNT);
         let per_subsample = self.k.substeps_per_subsample;
+        if self.ageing.active() {
+            let hours = self.seq as f64 * self.params.tau_s / 3600.0;
+            let (stiffness, resistance) = self.ageing.factors(hours, self.params.resistance_ref_ohm);
+            self.muscle.a_per_s2 = self.params.stiffness_a_per_s2 * stiffness;
+            self.resistance_scale = resistance;
+        }
         with_fma(
             #[inline(always)]
             || {
@@ -746,6 +825,45 @@ mod tests {
         let s = twin.step(&StepCommand::pressure(0.0)).unwrap();
         assert!((s.get(1, p_idx) - (0.3 - 0.02)).abs() < 1e-9);
         assert!((twin.state().pressure_mpa - 0.2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn ageing_changes_stiffness_and_resistance_with_the_twin_time_and_restarts_with_a_reset() {
+        let ageing = Ageing {
+            stiffness_per_h: 0.05,
+            resistance_ref_ohm_per_h: 17.2,
+        };
+        let p = quiet();
+        let (a0, r0) = (p.stiffness_a_per_s2, p.resistance_ref_ohm);
+        let mut aged = PamTwin::new("a", p.clone(), 3).unwrap().with_ageing(ageing).unwrap();
+        let mut fresh = PamTwin::new("f", p.clone(), 3).unwrap();
+        let steps = (3600.0 / p.tau_s).round() as u64;
+        let mut out = vec![0.0; p.subsamples * SENSOR_COUNT];
+        let mut fresh_out = out.clone();
+        for _ in 0..=steps {
+            aged.advance(0.3, &mut out);
+            fresh.advance(0.3, &mut fresh_out);
+        }
+        // One hour: A 5 % higher, R_ref 17.2 ohm (10 %) higher.
+        let a = aged.stiffness_now_a_per_s2();
+        assert!((a / a0 - 1.05).abs() < 1e-9, "A {a} of {a0}");
+        assert_eq!(fresh.stiffness_now_a_per_s2(), a0);
+        let r = Sensor::Resistance.index();
+        let (ra, rf) = (out[r], fresh_out[r]);
+        assert!(ra > rf * 1.05, "aged resistance {ra} vs {rf} (R_ref {r0})");
+        // A stiffer muscle under the same pressure and load sits elsewhere.
+        let l = Sensor::Length.index();
+        assert!((out[l] - fresh_out[l]).abs() > 1e-3, "{} vs {}", out[l], fresh_out[l]);
+        aged.reset(&RigReset::seed(3)).unwrap();
+        assert_eq!(aged.stiffness_now_a_per_s2(), a0);
+        assert!(Ageing {
+            stiffness_per_h: f64::NAN,
+            ..ageing
+        }
+        .check()
+        .unwrap_err()
+        .to_string()
+        .contains("ageing.stiffness_per_h"));
     }
 
     #[test]
