@@ -18,21 +18,9 @@ use std::time::{Duration, Instant};
 use pamrc_client::{phase, proto, signal, Client, SessionOptions};
 
 mod common;
-use common::{binary, Guard};
+use common::{arg, binary, free_endpoint, Guard};
 
 const TAU_S: f64 = 0.1;
-
-fn arg(args: &[String], name: &str) -> Option<String> {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .cloned()
-}
-
-fn free_endpoint() -> String {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
-}
 
 /// Trains session `s` and runs `steps` closed-loop steps, learning with FORCE if `online`.
 async fn closed_loop(s: pamrc_client::Session, steps: u64, online: bool) -> (proto::ControlTiming, proto::PhaseResult) {

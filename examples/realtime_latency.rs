@@ -19,27 +19,15 @@ use pamrc_client::{phase, proto, signal, Client, SessionOptions};
 use tokio_stream::StreamExt;
 
 mod common;
-use common::{binary, Guard};
+use common::{arg, binary, free_endpoint, Guard};
 
 /// StreamSteps observers per session (the figure).
 const OBSERVERS: usize = 20;
-
-fn arg(args: &[String], name: &str) -> Option<String> {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .cloned()
-}
 
 fn list<T: std::str::FromStr>(s: &str) -> Vec<T> {
     s.split(',')
         .map(|v| v.parse().ok().expect("a list of numbers"))
         .collect()
-}
-
-fn free_endpoint() -> String {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
 }
 
 async fn measure(tau_s: f64, rigs: usize, minutes: f64, rt_priority: Option<&str>) {

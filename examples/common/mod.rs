@@ -40,3 +40,19 @@ pub fn serve(data: &Path, args: &[&str]) -> (Guard, String) {
     let addr = line.split_whitespace().nth(4).expect("address").to_string();
     (Guard(child), addr)
 }
+
+/// The value after flag `name` in `args` (`--minutes 10`), if given.
+#[allow(dead_code)] // not every example that includes this module takes flags this way
+pub fn arg(args: &[String], name: &str) -> Option<String> {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
+}
+
+/// A zenoh endpoint on a loopback port that was free a moment ago.
+#[allow(dead_code)] // only the examples that start rig processes need one
+pub fn free_endpoint() -> String {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("a free loopback port");
+    format!("tcp/127.0.0.1:{}", l.local_addr().expect("its address").port())
+}
