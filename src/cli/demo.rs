@@ -186,6 +186,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
                     }
                 }
                 Some(proto::protocol_event::Event::Finished(_)) => break,
+                // A booking of the demo's rig ahead (a shared server): say so above the bar.
+                Some(proto::protocol_event::Event::Notice(n)) => bar.println(format!("notice: {n}")),
                 Some(proto::protocol_event::Event::Step(_)) | None => {}
             }
         }

@@ -2,6 +2,7 @@
 //! its `run`; errors surface as one line on stderr and a non-zero exit code.
 
 mod audit;
+mod book;
 mod calibrate;
 mod certs;
 mod config;
@@ -73,6 +74,8 @@ enum Command {
     Audit(audit::AuditArgs),
     /// The experiment queue of a server: submit a protocol file, list, watch, cancel.
     Queue(queue::QueueArgs),
+    /// Bookings of a server's rigs and pools: book a window, list, cancel, approve.
+    Book(book::BookArgs),
     /// The lab's certificate authority and node certificates for TLS and access control on the rig network.
     Certs(certs::CertsArgs),
 }
@@ -123,6 +126,7 @@ pub fn main() -> ExitCode {
         Command::Keys(args) => keys::run(args),
         Command::Audit(args) => audit::run(args),
         Command::Queue(args) => queue::run(args),
+        Command::Book(args) => book::run(args),
         Command::Certs(args) => certs::run(args),
     };
     match result {

@@ -163,6 +163,8 @@ pub async fn run_closed_protocol(
             }
             Some(cproto::protocol_event::Event::PhaseDone(r)) => base += r.steps,
             Some(cproto::protocol_event::Event::Finished(_)) => break,
+            // Another principal's booking of the rig ahead: the experiment will be ended.
+            Some(cproto::protocol_event::Event::Notice(n)) => tracing::warn!("{n}"),
             _ => {}
         }
     }

@@ -105,6 +105,30 @@ pub struct ServeArgs {
     #[arg(long, value_name = "STEPS", default_value_t = server::DEFAULT_MAX_STEPS_PER_ITEM,
           value_parser = clap::value_parser!(u64).range(1..))]
     queue_max_steps: u64,
+    /// A pool of equivalent rigs, NAME=RIG,RIG,... (repeat for several): sessions, protocols
+    /// and queue items may ask for `pool:NAME` and run on its first free rig. Its rigs must
+    /// have the same sensors, L, tau, timing and limits (checked at start: a mismatch is
+    /// refused, naming what differs).
+    #[arg(long = "pool", value_name = "NAME=RIG,RIG", value_parser = parse_pool)]
+    pools: Vec<server::PoolSpec>,
+    /// How long the start waits for the pools' rigs to appear, s.
+    #[arg(long, value_name = "S", default_value_t = server::DEFAULT_POOL_WAIT.as_secs_f64())]
+    pool_wait_s: f64,
+    /// Hours one principal may book per calendar week (Monday 00:00 UTC on); admins are not
+    /// bound.
+    #[arg(long, value_name = "H", default_value_t = server::DEFAULT_MAX_HOURS_PER_WEEK)]
+    booking_max_hours_per_week: f64,
+    /// How far ahead a booking may begin, days.
+    #[arg(long, value_name = "DAYS", default_value_t = server::DEFAULT_HORIZON_DAYS)]
+    booking_horizon_days: f64,
+    /// Who approves a booking: auto (approved at once within the rules) or admin (pending
+    /// until an admin runs `pamrc book approve`).
+    #[arg(long, value_name = "WHO", default_value = "auto", value_parser = parse_approval)]
+    booking_approval: server::Approval,
+    /// Sessions of others on a booked rig are warned this long before the booking begins
+    /// (and ended at its start), s.
+    #[arg(long, value_name = "S", default_value_t = server::DEFAULT_WARN_BEFORE.as_secs_f64())]
+    booking_warn_s: f64,
     #[command(flatten)]
     pub log: LogArgs,
     #[command(flatten)]
@@ -337,6 +361,12 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
     limits.check().map_err(|e| anyhow::anyhow!("{e}"))?;
     let connections = args.connections.limits();
     connections.check().map_err(|e| anyhow::anyhow!("{e}"))?;
+    fn seconds(flag: &str, s: f64) -> anyhow::Result<std::time::Duration> {
+        if !(s.is_finite() && (0.0..=1e7).contains(&s)) {
+            anyhow::bail!("{flag} must be a number of seconds in [0, 1e7], got {s}");
+        }
+        Ok(std::time::Duration::from_secs_f64(s))
+    }
     let hours = args.retention_max_age_h;
     if !(hours.is_finite() && hours >= 0.0) {
         anyhow::bail!("--retention-max-age-h must be a finite number of hours >= 0, got {hours}");
@@ -377,6 +407,14 @@ pub fn config(args: &ServeArgs) -> anyhow::Result<ServerConfig> {
         connections,
         retention,
         sim_arms: args.sim_arm,
+        pools: args.pools.clone(),
+        pool_wait: seconds("--pool-wait-s", args.pool_wait_s)?,
+        bookings: server::BookingRules {
+            max_hours_per_week: args.booking_max_hours_per_week,
+            horizon_days: args.booking_horizon_days,
+            approval: args.booking_approval,
+            warn_before: seconds("--booking-warn-s", args.booking_warn_s)?,
+        },
     })
 }
 
@@ -469,3 +507,11 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
 
 /// How long the runtime waits for blocking threads at exit.
 const RUNTIME_SHUTDOWN: std::time::Duration = std::time::Duration::from_millis(250);
+
+fn parse_pool(s: &str) -> Result<server::PoolSpec, String> {
+    server::PoolSpec::parse(s)
+}
+
+fn parse_approval(s: &str) -> Result<server::Approval, String> {
+    server::Approval::parse(s)
+}

@@ -10,6 +10,7 @@ mod dashboard;
 mod deploy;
 mod experiments;
 mod house;
+mod labs;
 mod multirig;
 mod online;
 mod queue;

@@ -15,11 +15,13 @@ Modules, from the top of the client down (a module imports only modules below it
   :class:`pamrc.reservoirpy.PamNode`, a pneumatic artificial muscle as a ReservoirPy node
   (``pam >> Ridge(ridge=1e-6)``), and pamrc's ridge convention in ReservoirPy terms.
 - :mod:`pamrc.local`: :class:`LocalServer`, a ``pamrc serve`` child process.
-- :mod:`pamrc.client`: :class:`Client`, a facade over the modules below (rigs, grants,
-  sessions, analysis, recordings, the queue, access).
+- :mod:`pamrc.client`: :class:`Client`, a facade over the modules below (rigs, pools,
+  grants, sessions, analysis, recordings, the queue, bookings, access).
 - :mod:`pamrc.session`: :class:`Session`, :class:`ProtocolRun`, :class:`StepTable`.
 - :mod:`pamrc.queue_api`: :class:`Queue` (``client.queue``), :class:`QueueItem`: the
   experiment queue (submit protocol files, wait for results, watch).
+- :mod:`pamrc.bookings`: :class:`Bookings` (``client.bookings``), :class:`Booking`: rigs
+  and pools reserved for a window.
 - :mod:`pamrc.rigs`: the Rigs service: :class:`Grant`, the rig calls of ``Client``.
 - :mod:`pamrc.recording`: :class:`Recording` (Parquet export, pandas).
 - :mod:`pamrc.readouts`, :mod:`pamrc.analysis_service`, :mod:`pamrc.admin`: the Readouts,
@@ -69,6 +71,11 @@ _EXPORTS: Dict[str, str] = {
     "QueueRig": "pamrc.queue_api",
     "ProtocolFileError": "pamrc.queue_api",
     "load_protocol": "pamrc.queue_api",
+    # bookings
+    "Bookings": "pamrc.bookings",
+    "Booking": "pamrc.bookings",
+    "BookingList": "pamrc.bookings",
+    "BookingRules": "pamrc.bookings",
     # sessions
     "Session": "pamrc.session",
     "ProtocolRun": "pamrc.session",
@@ -108,6 +115,8 @@ _EXPORTS: Dict[str, str] = {
     "RigInfo": "pamrc.models",
     "RigState": "pamrc.models",
     "RigChange": "pamrc.models",
+    "RigPool": "pamrc.models",
+    "PoolMember": "pamrc.models",
     "Samples": "pamrc.models",
     "SessionInfo": "pamrc.models",
     "RigSettings": "pamrc.models",
@@ -119,6 +128,7 @@ _EXPORTS: Dict[str, str] = {
     "Progress": "pamrc.models",
     "PhaseDone": "pamrc.models",
     "Finished": "pamrc.models",
+    "Notice": "pamrc.models",
     "ProtocolEvent": "pamrc.models",
     "Readout": "pamrc.models",
     "IpcResult": "pamrc.models",
@@ -135,6 +145,7 @@ _EXPORTS: Dict[str, str] = {
     "Recording": "pamrc.recording",
     # errors
     "PamrcError": "pamrc.errors",
+    "Aborted": "pamrc.errors",
     "InvalidArgument": "pamrc.errors",
     "NotFound": "pamrc.errors",
     "FailedPrecondition": "pamrc.errors",
@@ -155,11 +166,16 @@ _EXPORTS: Dict[str, str] = {
 
 # Literal, so type checkers see the re-exports; tests check it equals sorted(_EXPORTS).
 __all__ = [
+    "Aborted",
     "AlreadyExists",
     "AuditEntry",
     "AuthMode",
     "Bifurcation",
     "BifurcationKind",
+    "Booking",
+    "BookingList",
+    "BookingRules",
+    "Bookings",
     "Cancelled",
     "Client",
     "Constant",
@@ -178,6 +194,7 @@ __all__ = [
     "Logistic",
     "Narma2",
     "NotFound",
+    "Notice",
     "Online",
     "OnlineIntercept",
     "OnlineLearnerKind",
@@ -187,6 +204,7 @@ __all__ = [
     "PhaseDone",
     "PhaseKind",
     "PhaseResult",
+    "PoolMember",
     "Progress",
     "ProtocolError",
     "ProtocolEvent",
@@ -208,6 +226,7 @@ __all__ = [
     "RigChangeKind",
     "RigInfo",
     "RigKind",
+    "RigPool",
     "RigSettings",
     "RigState",
     "Role",
@@ -249,6 +268,7 @@ _SUBMODULES = frozenset(
         "analysis",
         "analysis_service",
         "api",
+        "bookings",
         "client",
         "errors",
         "local",
@@ -285,8 +305,10 @@ def __dir__() -> List[str]:
 
 if TYPE_CHECKING:
     from pamrc._stream import Stream
+    from pamrc.bookings import Booking, BookingList, BookingRules, Bookings
     from pamrc.client import Client
     from pamrc.errors import (
+        Aborted,
         AlreadyExists,
         Cancelled,
         DeadlineExceeded,
@@ -312,11 +334,13 @@ if TYPE_CHECKING:
         IpcResult,
         KeyInfo,
         LoadBranch,
+        Notice,
         OnlineIntercept,
         OnlineLearnerKind,
         PhaseDone,
         PhaseKind,
         PhaseResult,
+        PoolMember,
         Progress,
         ProtocolEvent,
         Readout,
@@ -326,6 +350,7 @@ if TYPE_CHECKING:
         RigChangeKind,
         RigInfo,
         RigKind,
+        RigPool,
         RigSettings,
         RigState,
         Role,

@@ -1,6 +1,6 @@
-"""Which high-level method calls which RPC: every method of the six pamrc services
-(``proto/pamrc/v1/service.proto``, ``admin.proto``) and the standard health check, with the public Python
-callables that reach it.
+"""Which high-level method calls which RPC: every method of the eight pamrc services
+(``proto/pamrc/v1/service.proto``, ``admin.proto``, ``queue.proto``, ``bookings.proto``)
+and the standard health check, with the public Python callables that reach it.
 
 ``tests/test_api_coverage.py`` checks this table against the protobuf descriptors (no RPC
 left out, every name resolves to a public callable) and, against a real server, that each
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Dict, List, Tuple
 
-__all__ = ["RPC_API", "SERVICES", "ADMIN_SERVICES", "QUEUE_SERVICES", "service_methods"]
+__all__ = ["RPC_API", "SERVICES", "ADMIN_SERVICES", "QUEUE_SERVICES", "BOOKINGS_SERVICES", "service_methods"]
 
 #: The pamrc services of ``service.proto``.
 SERVICES: Tuple[str, ...] = (
@@ -25,12 +25,14 @@ SERVICES: Tuple[str, ...] = (
 ADMIN_SERVICES: Tuple[str, ...] = ("pamrc.v1.Admin",)
 #: The pamrc services of ``queue.proto``.
 QUEUE_SERVICES: Tuple[str, ...] = ("pamrc.v1.Queue",)
+#: The pamrc services of ``bookings.proto``.
+BOOKINGS_SERVICES: Tuple[str, ...] = ("pamrc.v1.Bookings",)
 
 #: Full RPC name -> the public callables that send it (``Class.method``, classes of
 #: package ``pamrc``).
 RPC_API: Dict[str, Tuple[str, ...]] = {
     # Rigs
-    "/pamrc.v1.Rigs/ListRigs": ("Client.rigs", "Client.rig"),
+    "/pamrc.v1.Rigs/ListRigs": ("Client.rigs", "Client.rig", "Client.pools"),
     "/pamrc.v1.Rigs/WatchRigs": ("Client.watch_rigs",),
     "/pamrc.v1.Rigs/StreamSamples": ("Client.stream_samples",),
     "/pamrc.v1.Rigs/SetLoad": ("Client.set_load",),
@@ -99,6 +101,11 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
     "/pamrc.v1.Queue/Pause": ("Queue.pause",),
     "/pamrc.v1.Queue/Resume": ("Queue.resume",),
     "/pamrc.v1.Queue/Watch": ("Queue.watch",),
+    # Bookings
+    "/pamrc.v1.Bookings/AddBooking": ("Bookings.add",),
+    "/pamrc.v1.Bookings/ListBookings": ("Bookings.list",),
+    "/pamrc.v1.Bookings/CancelBooking": ("Bookings.cancel",),
+    "/pamrc.v1.Bookings/DecideBooking": ("Bookings.approve", "Bookings.reject"),
     # Standard services
     "/grpc.health.v1.Health/Check": ("Client.health",),
 }
@@ -107,10 +114,10 @@ RPC_API: Dict[str, Tuple[str, ...]] = {
 def service_methods() -> List[str]:
     """Every RPC of the pamrc services, from the protobuf descriptors, as
     ``/package.Service/Method``."""
-    from pamrc.v1 import admin_pb2, queue_pb2, service_pb2
+    from pamrc.v1 import admin_pb2, bookings_pb2, queue_pb2, service_pb2
 
     out = []
-    for file in (service_pb2.DESCRIPTOR, admin_pb2.DESCRIPTOR, queue_pb2.DESCRIPTOR):
+    for file in (service_pb2.DESCRIPTOR, admin_pb2.DESCRIPTOR, queue_pb2.DESCRIPTOR, bookings_pb2.DESCRIPTOR):
         for svc in file.services_by_name.values():
             for m in svc.methods:
                 out.append(f"/{svc.full_name}/{m.name}")

@@ -16,7 +16,7 @@
 (``client.transport``), and each service's calls live in their own module below this one
 (:mod:`pamrc.rigs`, :mod:`pamrc.session`, :mod:`pamrc.readouts`,
 :mod:`pamrc.analysis_service`, :mod:`pamrc.recording`, :mod:`pamrc.queue_api`,
-:mod:`pamrc.admin`); this module only wires them together.
+:mod:`pamrc.bookings`, :mod:`pamrc.admin`); this module only wires them together.
 
 Identity: on a shared server, the API key (``api_key=``, or ``PAMRC_API_KEY``), sent as
 ``authorization: Bearer <key>``; its principal owns what it creates. A TLS server needs its
@@ -43,6 +43,7 @@ import numpy.typing as npt
 from pamrc import admin, analysis_service, readouts
 from pamrc._stream import Stream
 from pamrc.analysis_service import MaxDelayLike
+from pamrc.bookings import Bookings
 from pamrc.models import (
     AuditEntry,
     Bifurcation,
@@ -53,6 +54,7 @@ from pamrc.models import (
     RecordingInfo,
     RigChange,
     RigInfo,
+    RigPool,
     RigState,
     Role,
     Samples,
@@ -168,6 +170,8 @@ class Client:
         self._rigs = Rigs(self.transport)
         #: The experiment queue (``pamrc.v1.Queue``): submit protocols, list, watch.
         self.queue = Queue(self.transport)
+        #: Bookings of rigs and pools (``pamrc.v1.Bookings``): add, list, cancel, decide.
+        self.bookings = Bookings(self.transport)
 
     # -- the connection ---------------------------------------------------------------
 
@@ -243,6 +247,13 @@ class Client:
         """One rig's state (from ``Rigs.ListRigs``); :class:`pamrc.errors.NotFound` if
         the server does not know it."""
         return self._rigs.get(rig_id, timeout_s=timeout_s)
+
+    def pools(self, *, timeout_s: Optional[float] = None) -> List[RigPool]:
+        """The server's pools of equivalent rigs (``pamrc serve --pool NAME=RIG,RIG``), with
+        their members (online, compatible, or what excludes them) and how many are free
+        (``Rigs.ListRigs``). ``pool:NAME`` in the rigs of :meth:`create_session`,
+        :meth:`run_protocol` or ``client.queue.submit`` takes a free member."""
+        return self._rigs.pools(timeout_s=timeout_s)
 
     def watch_rigs(
         self, *, idle_timeout_s: Optional[float] = None, timeout_s: Optional[float] = None
@@ -333,7 +344,10 @@ class Client:
 
         Args:
             rigs: a :class:`pamrc.SessionSettings` with everything, or the rig id, or ids
-                (multi-PAM: their sensors side by side, one output each).
+                (multi-PAM: their sensors side by side, one output each). An entry
+                ``pool:NAME`` takes a free rig of pool NAME (:meth:`pools`;
+                :class:`pamrc.errors.Unavailable` naming the pool when none is free);
+                :attr:`pamrc.Session.rig_ids` names the rigs taken.
             settings: the other fields of :class:`pamrc.SessionSettings` as keywords
                 (with a ``SessionSettings``, they replace its fields):
 
@@ -356,6 +370,12 @@ class Client:
         sensors and ranges valid for them: the server checks
         (:class:`pamrc.errors.InvalidArgument` naming the rig otherwise).
         :attr:`pamrc.SessionInfo.rig_settings` reports what every rig uses.
+
+        A rig another principal booked for now (:attr:`bookings`) is refused
+        (:class:`pamrc.errors.FailedPrecondition` naming the booking); a session still on
+        a rig when another principal's booking of it begins is warned first
+        (:attr:`pamrc.SessionInfo.notice`, :attr:`pamrc.StepEvent.notice`) and ended then
+        (:class:`pamrc.errors.Aborted` on its streams).
 
         The session is deleted when its ``with`` block ends.
         """

@@ -11,9 +11,15 @@ exception                   when the server uses it
 :class:`InvalidArgument`    non-finite numbers, wrong sizes, out-of-range values, empty
                             protocols (also raised by the client before the call for
                             arguments out of range; a ``ValueError`` too)
-:class:`NotFound`           unknown rig, session, recording
-:class:`FailedPrecondition` no readout yet, rig used by a session, nothing running
-:class:`Unavailable`        rig lost, server unreachable
+:class:`NotFound`           unknown rig, session, recording, booking
+:class:`FailedPrecondition` no readout yet, rig used by a session, nothing running, rig
+                            booked by another principal now (the message names the
+                            booking), a booking overlapping another
+:class:`ResourceExhausted`  a server limit, e.g. a principal's booking hours of a week
+:class:`Aborted`            a stream ended by the server: an admin stopped the session,
+                            or another principal's booking of its rig began (the message
+                            names the booking)
+:class:`Unavailable`        rig lost, server unreachable, no rig of a pool free
 :class:`DeadlineExceeded`   a call or a stream ran past its timeout
 :class:`PermissionDenied`   a rig, session or result of another principal, or a call
                             above the key's role (then :attr:`PermissionDenied.needed_role`

@@ -28,10 +28,13 @@ from typing import IO, Any, Deque, Iterable, List, Mapping, Optional, Sequence, 
 
 from pamrc.client import Client
 
-__all__ = ["LocalServer", "find_pamrc_binary", "BinaryNotFound", "ServerStartError", "LISTENING_RE"]
+__all__ = ["LocalServer", "find_pamrc_binary", "BinaryNotFound", "ServerStartError", "LISTENING_RE", "DASHBOARD_RE"]
 
 #: The line ``pamrc serve`` prints once its gRPC listener is bound.
 LISTENING_RE = re.compile(r"listening on (?:grpc://|http://)?(\[[0-9a-fA-F:]+\]:\d+|[\w.\-]+:\d+)")
+#: The same line's tail when the server also serves the dashboard (``--http``):
+#: ``..., dashboard on http://HOST:PORT/``.
+DASHBOARD_RE = re.compile(r"dashboard on (https?://[^\s/]+)/?\s*$")
 #: How long to wait for that line by default, s.
 STARTUP_TIMEOUT_S = 60.0
 #: How long a stopping server gets before it is killed, s.
@@ -113,7 +116,8 @@ class LocalServer:
     Args:
         sim: simulated rigs to start inside the server (``--sim N``).
         binary: the ``pamrc`` binary (default: :func:`find_pamrc_binary`).
-        args: extra arguments after ``serve`` (e.g. ``["--data-dir", "/tmp/rec"]``).
+        args: extra arguments after ``serve`` (e.g. ``["--data-dir", "/tmp/rec"]``; with
+            ``["--http", "127.0.0.1:0"]`` the dashboard too, at :attr:`dashboard_url`).
         listen: the gRPC address to bind (``--grpc``).
         startup_timeout_s: how long to wait for the address line.
         env: extra environment variables.
@@ -172,6 +176,9 @@ class LocalServer:
         self.proc: Optional[subprocess.Popen[bytes]] = None
         #: ``host:port`` of the gRPC endpoint once started.
         self.address: str = ""
+        #: ``http://host:port`` of the dashboard once started, with ``--http`` in ``args``
+        #: (empty without).
+        self.dashboard_url: str = ""
         self._stdout_tail: Deque[str] = deque(maxlen=_TAIL_LINES)
         self._found = threading.Event()
         self._reader: Optional[threading.Thread] = None
@@ -185,6 +192,9 @@ class LocalServer:
                 m = LISTENING_RE.search(line)
                 if m:
                     self.address = m.group(1)
+                    d = DASHBOARD_RE.search(line)
+                    if d:
+                        self.dashboard_url = d.group(1)
                     self._found.set()
 
     def output_tail(self) -> str:

@@ -36,6 +36,8 @@ __all__ = [
     "RigInfo",
     "RigState",
     "RigChange",
+    "PoolMember",
+    "RigPool",
     "Samples",
     "RigSettings",
     "SessionInfo",
@@ -48,6 +50,7 @@ __all__ = [
     "Progress",
     "PhaseDone",
     "Finished",
+    "Notice",
     "ProtocolEvent",
     "Readout",
     "IpcResult",
@@ -516,6 +519,52 @@ class RigChange:
         return cls(kind=_enum(RigChangeKind, m.kind), rig=RigState.from_proto(m.rig), reason=m.reason)
 
 
+@dataclass(frozen=True)
+class PoolMember:
+    """A rig of a pool (``pamrc.v1.PoolMember``)."""
+
+    rig_id: str
+    #: Seen by the server now.
+    online: bool
+    #: Online and equal to the pool's first member in sensors, L, tau and limits.
+    compatible: bool
+    #: When not :attr:`compatible`: what differs, or that the rig was never seen.
+    excluded: str = ""
+
+    @classmethod
+    def from_proto(cls, m: pb.PoolMember) -> PoolMember:
+        """From ``pamrc.v1.PoolMember``."""
+        return cls(rig_id=m.rig_id, online=m.online, compatible=m.compatible, excluded=m.excluded)
+
+
+@dataclass(frozen=True)
+class RigPool:
+    """A pool of equivalent rigs (``pamrc.v1.RigPool``, ``pamrc serve --pool NAME=RIG,RIG``):
+    a session, a protocol or a queue item that names :attr:`target` (``pool:NAME``) among
+    its rigs runs on whichever members are free first."""
+
+    name: str
+    #: Its configured members, in the pool's order.
+    members: Tuple[PoolMember, ...]
+    #: Members that are online, compatible and free now (no session, no grant).
+    free: int
+
+    @property
+    def target(self) -> str:
+        """``pool:NAME``: how rig lists ask for a rig of this pool."""
+        return f"pool:{self.name}"
+
+    @property
+    def rig_ids(self) -> Tuple[str, ...]:
+        """The members' rig ids, in the pool's order."""
+        return tuple(m.rig_id for m in self.members)
+
+    @classmethod
+    def from_proto(cls, m: pb.RigPool) -> RigPool:
+        """From ``pamrc.v1.RigPool``."""
+        return cls(name=m.name, members=tuple(PoolMember.from_proto(x) for x in m.members), free=m.free)
+
+
 @dataclass(frozen=True, eq=False)
 class Samples:
     """What a rig measured during one step (``pamrc.v1.StepSamples``, with the rig id and
@@ -664,6 +713,9 @@ class SessionInfo:
     #: Per rig, in :attr:`rig_ids` order: the sensors and clamp range it uses (empty
     #: from a server that predates per-rig settings).
     rig_settings: Tuple[RigSettings, ...] = ()
+    #: A notice for the session's owner: another principal's booking of one of its rigs
+    #: that will end the session, and when; empty if none.
+    notice: str = ""
 
     def settings_of(self, rig_id: str) -> RigSettings:
         """The sensors and clamp range rig ``rig_id`` uses in this session (from
@@ -700,6 +752,7 @@ class SessionInfo:
             phase_kind=_enum(PhaseKind, m.phase_kind),
             last_train=TrainResult.from_proto(m.last_train) if m.HasField("last_train") else None,
             rig_settings=tuple(RigSettings.from_proto(r) for r in m.rig_settings),
+            notice=m.notice,
         )
 
 
@@ -853,6 +906,10 @@ class StepEvent:
     #: intercepts included, in the readout's units: MPa per state unit); ``None`` on steps
     #: that did not update.
     weight_change_norm: Optional[float] = None
+    #: A notice for whoever watches the session, on every step while it holds (another
+    #: principal's booking of one of its rigs begins at the time it names and will end the
+    #: session then); empty when none.
+    notice: str = ""
 
     @classmethod
     def from_proto(cls, m: pb.StepEvent, rig_ids: Tuple[str, ...] = ()) -> StepEvent:
@@ -877,6 +934,7 @@ class StepEvent:
             replayed=m.replayed,
             readout_version=m.readout_version,
             weight_change_norm=m.weight_change_norm if m.HasField("weight_change_norm") else None,
+            notice=m.notice,
         )
 
 
@@ -916,8 +974,21 @@ class Finished:
     session: SessionInfo
 
 
+@dataclass(frozen=True)
+class Notice:
+    """RunProtocol event: a notice for whoever runs the protocol, sent once when it is
+    given (``ProtocolEvent.notice``): another principal's booking of one of the session's
+    rigs begins at the time it names and will end the session then (its stream ends with
+    :class:`pamrc.errors.Aborted` naming the booking)."""
+
+    text: str
+
+    def __str__(self) -> str:
+        return self.text
+
+
 #: What iterating a protocol run yields.
-ProtocolEvent = Union[Started, Progress, PhaseDone, StepEvent, Finished]
+ProtocolEvent = Union[Started, Progress, PhaseDone, StepEvent, Finished, Notice]
 
 
 def protocol_event_from_proto(m: pb.ProtocolEvent, rig_ids: Tuple[str, ...] = ()) -> Optional[ProtocolEvent]:
@@ -933,6 +1004,8 @@ def protocol_event_from_proto(m: pb.ProtocolEvent, rig_ids: Tuple[str, ...] = ()
         return StepEvent.from_proto(m.step, rig_ids)
     if which == "finished":
         return Finished(SessionInfo.from_proto(m.finished))
+    if which == "notice":
+        return Notice(m.notice)
     return None
 
 

@@ -214,7 +214,12 @@ class QueueItem:
         #: ``q12``.
         self.item_id: str = m.item_id
         self.owner: str = m.owner
+        #: The rigs it runs or ran on once started (while queued, the same as
+        #: :attr:`requested_rig_ids`).
         self.rig_ids: Tuple[str, ...] = tuple(m.rig_ids)
+        #: The rigs as submitted, with ``pool:NAME`` entries (one per rig wanted from the
+        #: pool); empty from a server that predates pools.
+        self.requested_rig_ids: Tuple[str, ...] = tuple(m.requested_rig_ids)
         self.label: str = m.label
         self.state: QueueItemState = _enum(QueueItemState, m.state)
         #: Queued: 1 + the queued items ahead of it on its rigs.
@@ -297,7 +302,10 @@ class Queue:
     ) -> QueueItem:
         """Queues ``protocol`` (a path, JSON text, dict or ``pamrc.v1.Protocol``) on
         ``rigs`` (default: the protocol's own) (``Queue.Submit``); returns the item, whose
-        ``position`` says how many are ahead of it."""
+        ``position`` says how many are ahead of it. An entry ``pool:NAME`` of ``rigs`` asks
+        for one rig of pool NAME: the item runs on the first members to be free, FIFO per
+        pool (:attr:`QueueItem.requested_rig_ids` keeps the entries,
+        :attr:`QueueItem.rig_ids` names the rigs once it started)."""
         if isinstance(rigs, str):
             rigs = [rigs]
         req = qpb.SubmitRequest(protocol=load_protocol(protocol), rig_ids=list(rigs), label=label)

@@ -1,5 +1,6 @@
-"""The Rigs service over a :class:`pamrc.transport.Transport`: listing and watching rigs,
-their live samples, control grants (:class:`Grant`), loads, resets and single steps.
+"""The Rigs service over a :class:`pamrc.transport.Transport`: listing and watching rigs
+(and their pools), their live samples, control grants (:class:`Grant`), loads, resets and
+single steps.
 
 :class:`Rigs` keeps what one connection knows about rigs: their sensor names (so samples
 carry them) and which rigs it acquired explicitly (``AcquireRig``), which a session's
@@ -15,7 +16,7 @@ from typing import Dict, Iterable, List, Optional, Set, Tuple, Union
 from pamrc._check import whole, within
 from pamrc._stream import Stream
 from pamrc.errors import NotFound, PamrcError
-from pamrc.models import RigChange, RigInfo, RigState, Samples
+from pamrc.models import RigChange, RigInfo, RigPool, RigState, Samples
 from pamrc.transport import Transport
 from pamrc.v1 import service_pb2 as pb
 
@@ -105,6 +106,14 @@ class Rigs:
         for r in out:
             self._learn(r.id, r.info.sensor_names)
         return out
+
+    def pools(self, *, timeout_s: Optional[float] = None) -> List[RigPool]:
+        """The server's pools of equivalent rigs, with their members and how many are free
+        (``Rigs.ListRigs``)."""
+        resp = self.transport.unary("Rigs", "ListRigs", pb.ListRigsRequest(), timeout_s=timeout_s)
+        for r in resp.rigs:
+            self._learn(r.info.id, tuple(s.name for s in r.info.sensors))
+        return [RigPool.from_proto(p) for p in resp.pools]
 
     def get(self, rig_id: str, *, timeout_s: Optional[float] = None) -> RigState:
         """One rig's state (from ``Rigs.ListRigs``); :class:`pamrc.errors.NotFound` if

@@ -34,6 +34,7 @@ from pamrc.models import (
     Finished,
     FloatArray,
     IpcResult,
+    Notice,
     PhaseDone,
     PhaseKind,
     PhaseResult,
@@ -519,7 +520,9 @@ class Session:
         (:attr:`StepEvent.replayed`), then the live ones, without a gap or a duplicate and
         without skipping. ``max_rate_hz``: the server sends at most that many live events
         per second and counts the others in :attr:`StepEvent.decimated` (not with
-        ``from_step``)."""
+        ``from_step``). While another principal's booking of one of the session's rigs
+        is about to begin, every step carries :attr:`StepEvent.notice`; at its start the
+        stream ends with :class:`pamrc.errors.Aborted` naming the booking."""
         rig_ids = self.rig_ids
         req = pb.StreamStepsRequest(
             session_id=self.id, include_state=bool(include_state), include_samples=bool(include_samples)
@@ -736,6 +739,9 @@ class ProtocolResult:
     results: Tuple[PhaseResult, ...]
     #: The streamed steps (``None`` unless the run streamed steps and they were kept).
     steps: Optional[StepTable]
+    #: The notices the run was given (:class:`pamrc.Notice`: a booking that will end the
+    #: session), in order.
+    notices: Tuple[str, ...] = ()
 
     def phase(self, label: str) -> PhaseResult:
         """The result of the phase labelled ``label``."""
@@ -756,7 +762,9 @@ class ProtocolRun(Iterator[ProtocolEvent]):
 
     Iterate it for events -- :class:`pamrc.Started`, :class:`pamrc.Progress`,
     :class:`pamrc.PhaseDone`, :class:`pamrc.StepEvent` (with ``stream_steps``),
-    :class:`pamrc.Finished` -- or call :meth:`wait` for the results.
+    :class:`pamrc.Notice` (another principal's booking will end the session: sent once
+    when given, kept in :attr:`notices`), :class:`pamrc.Finished` -- or call :meth:`wait`
+    for the results.
 
     The protocol runs on the server whether or not anyone listens: closing the stream
     alone does not stop it. :meth:`close` (and leaving a ``with`` block) before the end
@@ -789,6 +797,8 @@ class ProtocolRun(Iterator[ProtocolEvent]):
         self.results: List[PhaseResult] = []
         #: The last progress event.
         self.progress: Optional[Progress] = None
+        #: The notices received so far (:class:`pamrc.Notice`), in order.
+        self.notices: List[str] = []
         #: The session's info at the end (``None`` until finished).
         self.finished: Optional[SessionInfo] = None
         self._stream: Stream[Any] = transport.stream(
@@ -813,6 +823,8 @@ class ProtocolRun(Iterator[ProtocolEvent]):
             self.progress = ev
         elif isinstance(ev, PhaseDone):
             self.results.append(ev.result)
+        elif isinstance(ev, Notice):
+            self.notices.append(ev.text)
         elif isinstance(ev, Finished):
             self.finished = ev.session
             if self.session is not None:
@@ -869,6 +881,7 @@ class ProtocolRun(Iterator[ProtocolEvent]):
             session=self.finished,
             results=tuple(self.results),
             steps=StepTable.from_events(raw) if raw else None,
+            notices=tuple(self.notices),
         )
 
     @property

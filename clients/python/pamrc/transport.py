@@ -6,9 +6,9 @@ the metadata every call carries (``x-pamrc-client`` and the API key), the deadli
 (``timeout_s`` for unary calls, ``wait_timeout_s`` for calls that wait for phases), the
 mapping of a failed call to a :class:`pamrc.errors.PamrcError` (with a hint when a
 connection failure is about TLS) and the count of RPCs sent. :mod:`pamrc.rigs`,
-:mod:`pamrc.session`, :mod:`pamrc.recording`, :mod:`pamrc.queue_api`, ... sit above it
-and call only :meth:`Transport.unary` and :meth:`Transport.stream`; :class:`pamrc.Client`
-is a facade over them.
+:mod:`pamrc.session`, :mod:`pamrc.recording`, :mod:`pamrc.queue_api`,
+:mod:`pamrc.bookings`, ... sit above it and call only :meth:`Transport.unary` and
+:meth:`Transport.stream`; :class:`pamrc.Client` is a facade over them.
 
 ::
 
@@ -39,6 +39,7 @@ import grpc
 from pamrc._stream import Stream
 from pamrc.errors import PamrcError, Unavailable, error_from_rpc
 from pamrc.v1 import admin_pb2_grpc as apb_grpc
+from pamrc.v1 import bookings_pb2_grpc as bpb_grpc
 from pamrc.v1 import queue_pb2_grpc as qpb_grpc
 from pamrc.v1 import service_pb2_grpc as pb_grpc
 
@@ -85,6 +86,7 @@ SERVICES: Dict[str, Callable[[grpc.Channel], Any]] = {
     "Recordings": pb_grpc.RecordingsStub,
     "Admin": apb_grpc.AdminStub,
     "Queue": qpb_grpc.QueueStub,
+    "Bookings": bpb_grpc.BookingsStub,
 }
 
 R = TypeVar("R")

@@ -1,4 +1,4 @@
-"""Every RPC of the six pamrc services is reachable from the high-level API.
+"""Every RPC of the eight pamrc services is reachable from the high-level API.
 
 1. The table ``pamrc.api.RPC_API`` lists every method of the protobuf descriptors (and no
    other), and every callable it names exists, is public and documented, and names its RPC
@@ -10,8 +10,10 @@
 from __future__ import annotations
 
 import inspect
+from datetime import datetime, timedelta, timezone
 
 import numpy as np
+import pytest
 from util import LONG_PHASE_STEPS, STREAM_IDLE_S
 
 import pamrc
@@ -22,6 +24,7 @@ TINY = __import__("pathlib").Path(__file__).resolve().parents[3] / "examples" / 
 #: Sent by tests/test_access.py against a server with keys: creating a key here would end
 #: the shared server's single-user mode for every later test.
 KEYED_ONLY = {"/pamrc.v1.Admin/CreateKey", "/pamrc.v1.Admin/RevokeKey"}
+DECIDE = "/pamrc.v1.Bookings/DecideBooking"
 
 
 def resolve(name: str):
@@ -30,14 +33,15 @@ def resolve(name: str):
     return getattr(cls, attr)
 
 
-def test_descriptors_have_the_six_services():
-    from pamrc.api import ADMIN_SERVICES, QUEUE_SERVICES
-    from pamrc.v1 import admin_pb2, queue_pb2, service_pb2
+def test_descriptors_have_the_eight_services():
+    from pamrc.api import ADMIN_SERVICES, BOOKINGS_SERVICES, QUEUE_SERVICES
+    from pamrc.v1 import admin_pb2, bookings_pb2, queue_pb2, service_pb2
 
     assert sorted(s.full_name for s in service_pb2.DESCRIPTOR.services_by_name.values()) == sorted(SERVICES)
     assert sorted(s.full_name for s in admin_pb2.DESCRIPTOR.services_by_name.values()) == sorted(ADMIN_SERVICES)
     assert sorted(s.full_name for s in queue_pb2.DESCRIPTOR.services_by_name.values()) == sorted(QUEUE_SERVICES)
-    assert len(service_methods()) == 9 + 12 + 3 + 2 + 5 + 5 + 8
+    assert sorted(s.full_name for s in bookings_pb2.DESCRIPTOR.services_by_name.values()) == sorted(BOOKINGS_SERVICES)
+    assert len(service_methods()) == 9 + 12 + 3 + 2 + 5 + 5 + 8 + 4
 
 
 def test_the_table_lists_exactly_the_rpcs_of_the_descriptors():
@@ -71,6 +75,7 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
 
     # Rigs
     check("/pamrc.v1.Rigs/ListRigs", client.rigs)
+    assert check("/pamrc.v1.Rigs/ListRigs", client.pools) == []
     with check("/pamrc.v1.Rigs/WatchRigs", client.watch_rigs, idle_timeout_s=STREAM_IDLE_S) as w:
         assert next(w).kind is pamrc.RigChangeKind.PRESENT
     g = check("/pamrc.v1.Rigs/AcquireRig", client.acquire, rig1, ttl_s=10.0)
@@ -136,6 +141,19 @@ def test_every_rpc_is_sent_by_its_high_level_call(client, rig_ids, tmp_path):
         check("/pamrc.v1.Queue/Cancel", q.cancel, item.item_id)
     finally:
         check("/pamrc.v1.Queue/Resume", q.resume, rig0)
+    # Bookings (far ahead, cancelled at once). The shared server approves bookings at once
+    # (--booking-approval auto): deciding one is refused, but sent (tests/test_bookings.py
+    # decides pending ones on a server with --booking-approval admin).
+    start = datetime.now(timezone.utc).replace(microsecond=0) + timedelta(days=20)
+    b = check("/pamrc.v1.Bookings/AddBooking", client.bookings.add, rig0, start, start + timedelta(hours=1))
+    assert b.state == "approved"
+    assert b.booking_id in [x.booking_id for x in check("/pamrc.v1.Bookings/ListBookings", client.bookings.list)]
+    before = client.rpc_counts[DECIDE]
+    with pytest.raises(pamrc.FailedPrecondition, match="not pending"):
+        client.bookings.approve(b)
+    assert client.rpc_counts[DECIDE] > before
+    calls.append(DECIDE)
+    assert check("/pamrc.v1.Bookings/CancelBooking", client.bookings.cancel, b, reason="coverage").state == "cancelled"
     # Admin (the test client is an admin of the single-user server)
     me = check("/pamrc.v1.Admin/WhoAmI", client.whoami)
     assert (me.principal, me.role, me.mode) == ("pytest-main", pamrc.Role.ADMIN, pamrc.AuthMode.SINGLE_USER)

@@ -35,7 +35,7 @@ LAYERS: List[Tuple[str, Tuple[str, ...]]] = [
     ("session settings", ("pamrc.settings",)),
     ("streams", ("pamrc._stream",)),
     ("transport", ("pamrc.transport",)),
-    ("services", ("pamrc.rigs", "pamrc.readouts", "pamrc.analysis_service", "pamrc.admin")),
+    ("services", ("pamrc.rigs", "pamrc.readouts", "pamrc.analysis_service", "pamrc.admin", "pamrc.bookings")),
     ("recordings", ("pamrc.recording",)),
     ("queue and sessions", ("pamrc.queue_api", "pamrc.session")),
     ("facade", ("pamrc.client",)),

@@ -70,11 +70,24 @@ def test_the_address_is_read_from_stdout(tmp_path):
     )
     with LocalServer(binary=exe, startup_timeout_s=60) as server:
         assert server.address == "127.0.0.1:45678" and server.running
+        assert server.dashboard_url == ""
         assert server.argv[1:5] == ["serve", "--sim", "1", "--grpc"] and "--data-dir" in server.argv
         data = server.data_dir
         assert data is not None and data.is_dir()
     assert not data.exists()  # the temporary data directory goes with the server
     assert not server.running
+
+
+@pytest.mark.skipif(os.name != "posix", reason="shebang scripts")
+def test_the_dashboard_address_is_read_from_the_same_line(tmp_path):
+    line = (
+        "pamrc serve listening on 127.0.0.1:45680 (rigs: sim-0; auth: single-user: no keys, every local caller is "
+        "an admin; plaintext), dashboard on http://127.0.0.1:45681/"
+    )
+    exe = _script(tmp_path, f"import time; print({line!r}, flush=True); time.sleep(30)")
+    with LocalServer(binary=exe, startup_timeout_s=60, args=["--http", "127.0.0.1:0"]) as server:
+        assert (server.address, server.dashboard_url) == ("127.0.0.1:45680", "http://127.0.0.1:45681")
+        assert server.argv[-2:] == ["--http", "127.0.0.1:0"]
 
 
 def test_the_repositorys_release_binary_is_found_from_a_hint(monkeypatch, tmp_path):

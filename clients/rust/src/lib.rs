@@ -3,7 +3,8 @@
 //! Rust client of the pamrc gRPC API (`proto/pamrc/v1/service.proto`): an async [`Client`]
 //! with typed helpers over the generated stubs, a [`Session`] handle, builders for signals
 //! and phases ([`signal`], [`phase`]), and a [`blocking`] wrapper. The experiment queue is
-//! [`Client::queue`] ([`queue`]); protocol files (JSON) are read by [`protocol`].
+//! [`Client::queue`] ([`queue`]), bookings [`Client::bookings`] ([`bookings`]); protocol
+//! files (JSON) are read by [`protocol`].
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), pamrc_client::Error> {
@@ -25,6 +26,7 @@
 //! ```
 
 pub mod blocking;
+pub mod bookings;
 mod config;
 pub mod protocol;
 pub mod queue;
@@ -45,9 +47,9 @@ use tonic::{Request, Status, Streaming};
 pub use pamrc_proto::v1 as proto;
 
 use proto::{
-    admin_client::AdminClient, analysis_client::AnalysisClient, queue_client::QueueClient,
-    readouts_client::ReadoutsClient, recordings_client::RecordingsClient, rigs_client::RigsClient,
-    sessions_client::SessionsClient,
+    admin_client::AdminClient, analysis_client::AnalysisClient, bookings_client::BookingsClient,
+    queue_client::QueueClient, readouts_client::ReadoutsClient, recordings_client::RecordingsClient,
+    rigs_client::RigsClient, sessions_client::SessionsClient,
 };
 
 /// Metadata entry that names the client (a display label; a server with keys identifies the
@@ -186,6 +188,7 @@ pub struct Client {
     recordings: RecordingsClient<Svc>,
     admin: AdminClient<Svc>,
     queue: QueueClient<Svc>,
+    bookings: BookingsClient<Svc>,
     timeout: Duration,
     wait_timeout: Duration,
 }
@@ -340,6 +343,7 @@ impl Client {
             queue: QueueClient::new(svc.clone())
                 .max_decoding_message_size(MAX_MESSAGE_BYTES)
                 .max_encoding_message_size(MAX_MESSAGE_BYTES),
+            bookings: BookingsClient::new(svc.clone()),
             admin: AdminClient::new(svc),
             timeout: config.timeout,
             wait_timeout: config.wait_timeout,
@@ -375,6 +379,17 @@ impl Client {
             .await?
             .into_inner()
             .rigs)
+    }
+
+    /// The server's pools of equivalent rigs (`pool:NAME` in rig ids runs on a free member).
+    pub async fn pools(&self) -> Result<Vec<proto::RigPool>> {
+        Ok(self
+            .rigs
+            .clone()
+            .list_rigs(req(proto::ListRigsRequest {}, self.timeout))
+            .await?
+            .into_inner()
+            .pools)
     }
 
     /// Rigs appearing, disappearing and changing hands (the current set first).

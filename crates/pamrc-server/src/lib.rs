@@ -53,7 +53,9 @@ use tokio_util::sync::CancellationToken;
 use base::ids::SessionIds;
 use domain::access::Access;
 use domain::auth::Auth;
+use domain::bookings::Bookings;
 use domain::queue::QueueHandle;
+use domain::rigs::pools::Pools;
 use domain::rigs::RigHub;
 use domain::sessions::SessionHub;
 use domain::takeover::Takeovers;
@@ -75,8 +77,12 @@ pub use base::limits::{self, ConnectionLimits, Limits, SHUTDOWN_DRAIN};
 pub use base::model::{AuthMode, ItemState, Role};
 pub use domain::auth::keys::{create_key, rfc3339};
 pub use domain::auth::AuthOptions;
+pub use domain::bookings::{
+    Approval, BookingRules, DEFAULT_HORIZON_DAYS, DEFAULT_MAX_HOURS_PER_WEEK, DEFAULT_WARN_BEFORE,
+};
 pub use domain::queue::items::encode_results;
 pub use domain::queue::{QueueOptions, DEFAULT_MAX_QUEUED_PER_PRINCIPAL, DEFAULT_MAX_STEPS_PER_ITEM};
+pub use domain::rigs::pools::PoolSpec;
 pub use edge::conn::raise_fd_limit;
 pub use edge::grpc::code_name;
 pub use edge::tls::TlsFiles;
@@ -164,7 +170,17 @@ pub struct ServerConfig {
     /// SCHED_FIFO priority of the session threads and of the embedded realtime sim rigs'
     /// clocks (`--session-rt-priority`, 1..=99; none: normal threads). Refused without the right: the thread logs it and runs as normal.
     pub session_rt_priority: Option<i32>,
+    /// Pools of equivalent rigs (`--pool NAME=RIG,RIG`), checked at start.
+    pub pools: Vec<PoolSpec>,
+    /// How long the start waits for the pools' rigs to appear (`--pool-wait-s`).
+    pub pool_wait: Duration,
+    /// The booking rules (`--booking-*`).
+    pub bookings: BookingRules,
 }
+
+/// Default of `--pool-wait-s`: rigs on the network announce themselves within a second or
+/// two of starting.
+pub const DEFAULT_POOL_WAIT: Duration = Duration::from_secs(10);
 
 /// Default of `--session-idle-timeout`: a lab's coffee break, not a night.
 pub const DEFAULT_SESSION_IDLE_TIMEOUT: Duration = Duration::from_secs(30 * 60);
@@ -188,6 +204,9 @@ impl Default for ServerConfig {
             session_idle_timeout: Some(DEFAULT_SESSION_IDLE_TIMEOUT),
             sim_arms: 0,
             session_rt_priority: None,
+            pools: Vec::new(),
+            pool_wait: DEFAULT_POOL_WAIT,
+            bookings: BookingRules::default(),
         }
     }
 }
@@ -205,6 +224,8 @@ struct Parts {
 fn build(config: &ServerConfig) -> ApiResult<Parts> {
     config.limits.check().map_err(ApiError::InvalidArgument)?;
     config.connections.check().map_err(ApiError::InvalidArgument)?;
+    config.bookings.check().map_err(ApiError::InvalidArgument)?;
+    let pools = Arc::new(Pools::new(config.pools.clone()).map_err(ApiError::InvalidArgument)?);
     let session = config.zenoh.open()?;
     if config.sim_arms > 0 && config.sim_timing == TimingMode::Realtime {
         return Err(ApiError::InvalidArgument(
@@ -260,6 +281,9 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
             )));
         }
     }
+    pools
+        .check_at_start(&rigs, config.pool_wait)
+        .map_err(|e| ApiError::InvalidArgument(format!("the server's pools are refused:\n{e}")))?;
     let recordings = RecordingStore::open(&config.data_dir)?;
     let limits = Arc::new(config.limits.clone());
     let jobs = Jobs::new(&limits)?;
@@ -283,7 +307,9 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
     }
     let keys = state.keys()?;
     let visibility = state.recording_visibilities()?;
+    let live_bookings = Bookings::live_in(&state)?;
     let state = StoreHandle::spawn(state)?;
+    let bookings = Arc::new(Bookings::new(state.clone(), config.bookings, live_bookings));
     let auth = Auth::load(state.clone(), keys, config.auth);
     let queue = QueueHandle::new(state.clone(), config.queue);
     let shutdown = CancellationToken::new();
@@ -300,6 +326,8 @@ fn build(config: &ServerConfig) -> ApiResult<Parts> {
         limits,
         jobs,
         queue,
+        pools,
+        bookings,
     };
     Ok(Parts {
         api: Api::new(app, metrics),
@@ -381,6 +409,7 @@ impl Server {
         app.auth.spawn_refresh(shutdown.clone());
         app.queue.spawn(app.clone());
         app.spawn_expiry_notices();
+        app.spawn_booking_guard();
         // The dashboard stops with the server, or when the gRPC server ends by itself.
         let web_stop = shutdown.child_token();
         let web = match self.http {
@@ -416,6 +445,9 @@ impl Server {
             .await;
         health_reporter
             .set_serving::<v1::admin_server::AdminServer<Api>>()
+            .await;
+        health_reporter
+            .set_serving::<v1::bookings_server::BookingsServer<Api>>()
             .await;
         health_reporter
             .set_serving::<v1::queue_server::QueueServer<Api>>()
@@ -477,6 +509,7 @@ impl Server {
             .add_service(v1::readouts_server::ReadoutsServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::analysis_server::AnalysisServer::new(api.clone()).max_decoding_message_size(max))
             .add_service(v1::recordings_server::RecordingsServer::new(api.clone()).max_decoding_message_size(max))
+            .add_service(v1::bookings_server::BookingsServer::new(api.clone()))
             .serve_with_incoming_shutdown(
                 edge::conn::grpc_incoming(listener, grpc_budget, idle_connections, conns),
                 shutdown.cancelled(),

@@ -317,7 +317,7 @@ function renderOverview() {
     h('h1', {}, 'Overview'),
     h('p', { class: 'sub' }, 'The rigs this server sees, the sessions running on them, and who holds what. Updates live.'),
     h('div', { class: 'grid stats', id: 'ov-stats' }),
-    h('div', { class: 'card' }, h('h2', {}, 'Rigs'), h('div', { id: 'ov-rigs' })),
+    h('div', { class: 'card' }, h('h2', {}, 'Rigs'), h('div', { id: 'ov-rigs' }), h('div', { id: 'ov-pools' })),
     h('div', { class: 'card' }, h('h2', {}, 'Sessions'), h('div', { id: 'ov-sessions' })),
     h('div', { class: 'card' }, h('h2', {}, 'Queue'), h('div', { id: 'ov-queue' })),
   );
@@ -334,6 +334,11 @@ function drawOverview(o) {
     stat('Sessions', h('span', {}, `${o.sessions.length}`, h('small', {}, ` (${running} running)`))),
     stat('Steps/s (all sessions)', fmtInt(Math.round(o.sessions.reduce((a, s) => a + (s.steps_per_s || 0), 0)))),
     stat('Up', `${Math.floor(o.uptime_s / 60)} min`),
+  );
+  document.getElementById('ov-pools').replaceChildren(
+    ...(o.pools || []).map((p) => h('p', { class: 'pool', 'data-pool': p.name },
+      h('strong', {}, `pool:${p.name}`), ` — ${p.free} of ${p.members.length} free: `,
+      p.members.map((m, i) => h('span', { title: m.excluded || 'in the pool' }, i ? ', ' : '', m.compatible ? m.rig_id : h('s', {}, m.rig_id))))),
   );
   const rigRows = o.rigs.map((r) =>
     h(
@@ -818,6 +823,64 @@ function renderSession(id) {
 }
 
 // ----------------------------------------------------------------------------------------
+// Bookings
+// ----------------------------------------------------------------------------------------
+
+function utcDay(ms) { return new Date(ms).toISOString().slice(0, 10); }
+function utcTime(ms) { return new Date(ms).toISOString().slice(11, 16); }
+
+async function renderBookings() {
+  const root = app();
+  root.replaceChildren(
+    h('h1', {}, 'Bookings'),
+    h('p', { class: 'sub' }, 'Who has booked which rig or pool, and when (UTC). During an approved booking only its principal and admins may use its rigs. ',
+      h('a', { href: '/api/bookings.ics', id: 'ics-link' }, 'iCalendar feed'), ' for your own calendar; book with ', h('code', {}, 'pamrc book add'), '.'),
+    h('div', { class: 'card', id: 'book-rules' }),
+    h('div', { class: 'card', id: 'book-week' }, h('p', { class: 'muted' }, 'Loading…')),
+    h('div', { class: 'card', id: 'book-list' }),
+  );
+  setConn(true, 'up to date');
+  const load = async () => {
+    const d = await getJSON('/api/bookings');
+    S.bookings = d.bookings;
+    const r = d.rules;
+    document.getElementById('book-rules').replaceChildren(
+      h('p', {}, `Rules: at most ${r.max_hours_per_week} h per principal per week, up to ${r.horizon_days} days ahead, approval ${r.approval}; sessions in a booking's way are warned ${Math.round(r.warn_before_s)} s before it begins and ended at its start.`),
+    );
+    // Two weeks from this week's Monday, one column per day.
+    const now = Date.now();
+    const day0 = Math.floor(now / 86400000);
+    const monday = (day0 - ((day0 + 3) % 7)) * 86400000;
+    const weeks = [0, 1].map((w) => {
+      const cells = [...Array(7).keys()].map((k) => {
+        const start = monday + (w * 7 + k) * 86400000;
+        const end = start + 86400000;
+        const inDay = d.bookings.filter((b) => b.start_unix_ms < end && b.end_unix_ms > start);
+        return h('td', { class: utcDay(now) === utcDay(start) ? 'today' : '' },
+          h('div', { class: 'day' }, utcDay(start)),
+          inDay.map((b) => h('div', { class: `slot ${b.state}`, 'data-booking': b.booking_id, title: b.note || '' },
+            `${utcTime(Math.max(b.start_unix_ms, start))}–${b.end_unix_ms >= end ? '24:00' : utcTime(b.end_unix_ms)} ${b.target} · ${b.principal}`)));
+      });
+      return h('tr', {}, cells);
+    });
+    document.getElementById('book-week').replaceChildren(
+      h('table', { class: 'calendar' }, h('thead', {}, h('tr', {}, ['Mon', 'Tue', 'Wed', 'Thu', 'Fri', 'Sat', 'Sun'].map((t) => h('th', {}, t)))), h('tbody', {}, weeks)),
+    );
+    const rows = d.bookings.map((b) => h('tr', { 'data-booking': b.booking_id },
+      h('td', {}, b.booking_id), h('td', {}, b.principal), h('td', {}, b.target), h('td', {}, b.rig_ids.join(', ')),
+      h('td', {}, `${utcDay(b.start_unix_ms)} ${utcTime(b.start_unix_ms)}`), h('td', {}, `${utcDay(b.end_unix_ms)} ${utcTime(b.end_unix_ms)}`),
+      h('td', {}, pill(b.state)), h('td', {}, b.note)));
+    document.getElementById('book-list').replaceChildren(
+      d.bookings.length
+        ? h('table', {}, h('thead', {}, h('tr', {}, ['Booking', 'Principal', 'Booked', 'Rigs', 'From (UTC)', 'To (UTC)', 'State', 'Note'].map((t) => h('th', {}, t)))), h('tbody', {}, rows))
+        : h('div', { class: 'empty' }, 'No booking from a week ago to the horizon. Book a rig with pamrc book add RIG --from ... --to ...'),
+    );
+  };
+  await load();
+  const timer = setInterval(() => { if (S.page !== 'bookings') clearInterval(timer); else load().catch(() => {}); }, 5000);
+}
+
+// ----------------------------------------------------------------------------------------
 // Recordings
 // ----------------------------------------------------------------------------------------
 
@@ -1000,6 +1063,7 @@ async function main() {
     else if ((m = path.match(/^\/sessions\/(.+)$/))) { S.page = 'session'; renderSession(m[1]); }
     else if (path === '/recordings') { S.page = 'recordings'; nav = 'recordings'; await renderRecordings(); }
     else if ((m = path.match(/^\/recordings\/(.+)$/))) { S.page = 'recording'; nav = 'recordings'; await renderRecording(m[1]); }
+    else if (path === '/bookings') { S.page = 'bookings'; nav = 'bookings'; await renderBookings(); }
     else app().replaceChildren(h('h1', {}, 'Not found'), h('p', {}, link('/', 'Back to the overview')));
   } catch (e) {
     S.errors.push(String(e));

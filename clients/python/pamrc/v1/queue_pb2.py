@@ -25,15 +25,15 @@ _sym_db = _symbol_database.Default()
 from pamrc.v1 import service_pb2 as pamrc_dot_v1_dot_service__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x14pamrc/v1/queue.proto\x12\x08pamrc.v1\x1a\x16pamrc/v1/service.proto\"\x80\x01\n\x08Protocol\x12/\n\x07session\x18\x01 \x01(\x0b\x32\x1e.pamrc.v1.CreateSessionRequest\x12\x1f\n\x06phases\x18\x02 \x03(\x0b\x32\x0f.pamrc.v1.Phase\x12\r\n\x05label\x18\x03 \x01(\t\x12\x13\n\x0b\x64\x65scription\x18\x04 \x01(\t\"U\n\rSubmitRequest\x12$\n\x08protocol\x18\x01 \x01(\x0b\x32\x12.pamrc.v1.Protocol\x12\x0f\n\x07rig_ids\x18\x02 \x03(\t\x12\r\n\x05label\x18\x03 \x01(\t\"E\n\x0eSubmitResponse\x12!\n\x04item\x18\x01 \x01(\x0b\x32\x13.pamrc.v1.QueueItem\x12\x10\n\x08position\x18\x02 \x01(\r\"\x9a\x03\n\tQueueItem\x12\x0f\n\x07item_id\x18\x01 \x01(\t\x12\r\n\x05owner\x18\x02 \x01(\t\x12\x0f\n\x07rig_ids\x18\x03 \x03(\t\x12\r\n\x05label\x18\x04 \x01(\t\x12\'\n\x05state\x18\x05 \x01(\x0e\x32\x18.pamrc.v1.QueueItemState\x12\x10\n\x08position\x18\x06 \x01(\r\x12\x19\n\x11submitted_unix_ms\x18\x07 \x01(\x03\x12\x17\n\x0fstarted_unix_ms\x18\x08 \x01(\x03\x12\x18\n\x10\x66inished_unix_ms\x18\t \x01(\x03\x12\x12\n\nsession_id\x18\n \x01(\t\x12\x14\n\x0crecording_id\x18\x0b \x01(\t\x12&\n\x07results\x18\x0c \x03(\x0b\x32\x15.pamrc.v1.PhaseResult\x12\r\n\x05\x65rror\x18\r \x01(\t\x12\x13\n\x0btotal_steps\x18\x0e \x01(\x04\x12\x12\n\ndone_steps\x18\x0f \x01(\x04\x12$\n\x08protocol\x18\x10 \x01(\x0b\x32\x12.pamrc.v1.Protocol\x12\x14\n\x0c\x63\x61ncelled_by\x18\x11 \x01(\t\"\x82\x01\n\x10ListQueueRequest\x12(\n\x06states\x18\x01 \x03(\x0e\x32\x18.pamrc.v1.QueueItemState\x12\x0e\n\x06rig_id\x18\x02 \x01(\t\x12\r\n\x05owner\x18\x03 \x01(\t\x12\r\n\x05limit\x18\x04 \x01(\r\x12\x16\n\x0e\x62\x65\x66ore_item_id\x18\x05 \x01(\t\"Y\n\x11ListQueueResponse\x12\"\n\x05items\x18\x01 \x03(\x0b\x32\x13.pamrc.v1.QueueItem\x12 \n\x04rigs\x18\x02 \x03(\x0b\x32\x12.pamrc.v1.QueueRig\"z\n\x08QueueRig\x12\x0e\n\x06rig_id\x18\x01 \x01(\t\x12\x0e\n\x06paused\x18\x02 \x01(\x08\x12\x17\n\x0frunning_item_id\x18\x03 \x01(\t\x12\x0e\n\x06queued\x18\x04 \x01(\r\x12\x12\n\nblocked_by\x18\x05 \x01(\t\x12\x11\n\tpaused_by\x18\x06 \x01(\t\"&\n\x13GetQueueItemRequest\x12\x0f\n\x07item_id\x18\x01 \x01(\t\"9\n\x16\x43\x61ncelQueueItemRequest\x12\x0f\n\x07item_id\x18\x01 \x01(\t\x12\x0e\n\x06reason\x18\x02 \x01(\t\"9\n\x14MoveQueueItemRequest\x12\x0f\n\x07item_id\x18\x01 \x01(\t\x12\x10\n\x08position\x18\x02 \x01(\r\"3\n\x11PauseQueueRequest\x12\x0e\n\x06rig_id\x18\x01 \x01(\t\x12\x0e\n\x06reason\x18\x02 \x01(\t\"$\n\x12ResumeQueueRequest\x12\x0e\n\x06rig_id\x18\x01 \x01(\t\"&\n\x11WatchQueueRequest\x12\x11\n\tafter_seq\x18\x01 \x01(\x04\"\xc6\x01\n\x0fQueueTransition\x12\x0b\n\x03seq\x18\x01 \x01(\x04\x12\x0f\n\x07item_id\x18\x02 \x01(\t\x12&\n\x04\x66rom\x18\x03 \x01(\x0e\x32\x18.pamrc.v1.QueueItemState\x12$\n\x02to\x18\x04 \x01(\x0e\x32\x18.pamrc.v1.QueueItemState\x12\x14\n\x0ctime_unix_ms\x18\x05 \x01(\x03\x12\x0e\n\x06reason\x18\x06 \x01(\t\x12!\n\x04item\x18\x07 \x01(\x0b\x32\x13.pamrc.v1.QueueItem\"b\n\rQueueSnapshot\x12\"\n\x05items\x18\x01 \x03(\x0b\x32\x13.pamrc.v1.QueueItem\x12 \n\x04rigs\x18\x02 \x03(\x0b\x32\x12.pamrc.v1.QueueRig\x12\x0b\n\x03seq\x18\x03 \x01(\x04\"o\n\rQueueProgress\x12\x0f\n\x07item_id\x18\x01 \x01(\t\x12$\n\x08progress\x18\x02 \x01(\x0b\x32\x12.pamrc.v1.Progress\x12\x12\n\ndone_steps\x18\x03 \x01(\x04\x12\x13\n\x0btotal_steps\x18\x04 \x01(\x04\"\xf1\x01\n\nQueueEvent\x12+\n\x08snapshot\x18\x01 \x01(\x0b\x32\x17.pamrc.v1.QueueSnapshotH\x00\x12/\n\ntransition\x18\x02 \x01(\x0b\x32\x19.pamrc.v1.QueueTransitionH\x00\x12+\n\x08progress\x18\x03 \x01(\x0b\x32\x17.pamrc.v1.QueueProgressH\x00\x12!\n\x03rig\x18\x04 \x01(\x0b\x32\x12.pamrc.v1.QueueRigH\x00\x12,\n\treordered\x18\x05 \x01(\x0b\x32\x17.pamrc.v1.QueueSnapshotH\x00\x42\x07\n\x05\x65vent*\xe7\x01\n\x0eQueueItemState\x12 \n\x1cQUEUE_ITEM_STATE_UNSPECIFIED\x10\x00\x12\x1b\n\x17QUEUE_ITEM_STATE_QUEUED\x10\x01\x12\x1c\n\x18QUEUE_ITEM_STATE_RUNNING\x10\x02\x12\x19\n\x15QUEUE_ITEM_STATE_DONE\x10\x03\x12\x1b\n\x17QUEUE_ITEM_STATE_FAILED\x10\x04\x12\x1e\n\x1aQUEUE_ITEM_STATE_CANCELLED\x10\x05\x12 \n\x1cQUEUE_ITEM_STATE_INTERRUPTED\x10\x06\x32\xf2\x03\n\x05Queue\x12;\n\x06Submit\x12\x17.pamrc.v1.SubmitRequest\x1a\x18.pamrc.v1.SubmitResponse\x12?\n\x04List\x12\x1a.pamrc.v1.ListQueueRequest\x1a\x1b.pamrc.v1.ListQueueResponse\x12\x39\n\x03Get\x12\x1d.pamrc.v1.GetQueueItemRequest\x1a\x13.pamrc.v1.QueueItem\x12?\n\x06\x43\x61ncel\x12 .pamrc.v1.CancelQueueItemRequest\x1a\x13.pamrc.v1.QueueItem\x12;\n\x04Move\x12\x1e.pamrc.v1.MoveQueueItemRequest\x1a\x13.pamrc.v1.QueueItem\x12\x38\n\x05Pause\x12\x1b.pamrc.v1.PauseQueueRequest\x1a\x12.pamrc.v1.QueueRig\x12:\n\x06Resume\x12\x1c.pamrc.v1.ResumeQueueRequest\x1a\x12.pamrc.v1.QueueRig\x12<\n\x05Watch\x12\x1b.pamrc.v1.WatchQueueRequest\x1a\x14.pamrc.v1.QueueEvent0\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x14pamrc/v1/queue.proto\x12\x08pamrc.v1\x1a\x16pamrc/v1/service.proto\"\x80\x01\n\x08Protocol\x12/\n\x07session\x18\x01 \x01(\x0b\x32\x1e.pamrc.v1.CreateSessionRequest\x12\x1f\n\x06phases\x18\x02 \x03(\x0b\x32\x0f.pamrc.v1.Phase\x12\r\n\x05label\x18\x03 \x01(\t\x12\x13\n\x0b\x64\x65scription\x18\x04 \x01(\t\"U\n\rSubmitRequest\x12$\n\x08protocol\x18\x01 \x01(\x0b\x32\x12.pamrc.v1.Protocol\x12\x0f\n\x07rig_ids\x18\x02 \x03(\t\x12\r\n\x05label\x18\x03 \x01(\t\"E\n\x0eSubmitResponse\x12!\n\x04item\x18\x01 \x01(\x0b\x32\x13.pamrc.v1.QueueItem\x12\x10\n\x08position\x18\x02 \x01(\r\"\xb5\x03\n\tQueueItem\x12\x0f\n\x07item_id\x18\x01 \x01(\t\x12\r\n\x05owner\x18\x02 \x01(\t\x12\x0f\n\x07rig_ids\x18\x03 \x03(\t\x12\r\n\x05label\x18\x04 \x01(\t\x12\'\n\x05state\x18\x05 \x01(\x0e\x32\x18.pamrc.v1.QueueItemState\x12\x10\n\x08position\x18\x06 \x01(\r\x12\x19\n\x11submitted_unix_ms\x18\x07 \x01(\x03\x12\x17\n\x0fstarted_unix_ms\x18\x08 \x01(\x03\x12\x18\n\x10\x66inished_unix_ms\x18\t \x01(\x03\x12\x12\n\nsession_id\x18\n \x01(\t\x12\x14\n\x0crecording_id\x18\x0b \x01(\t\x12&\n\x07results\x18\x0c \x03(\x0b\x32\x15.pamrc.v1.PhaseResult\x12\r\n\x05\x65rror\x18\r \x01(\t\x12\x13\n\x0btotal_steps\x18\x0e \x01(\x04\x12\x12\n\ndone_steps\x18\x0f \x01(\x04\x12$\n\x08protocol\x18\x10 \x01(\x0b\x32\x12.pamrc.v1.Protocol\x12\x14\n\x0c\x63\x61ncelled_by\x18\x11 \x01(\t\x12\x19\n\x11requested_rig_ids\x18\x12 \x03(\t\"\x82\x01\n\x10ListQueueRequest\x12(\n\x06states\x18\x01 \x03(\x0e\x32\x18.pamrc.v1.QueueItemState\x12\x0e\n\x06rig_id\x18\x02 \x01(\t\x12\r\n\x05owner\x18\x03 \x01(\t\x12\r\n\x05limit\x18\x04 \x01(\r\x12\x16\n\x0e\x62\x65\x66ore_item_id\x18\x05 \x01(\t\"Y\n\x11ListQueueResponse\x12\"\n\x05items\x18\x01 \x03(\x0b\x32\x13.pamrc.v1.QueueItem\x12 \n\x04rigs\x18\x02 \x03(\x0b\x32\x12.pamrc.v1.QueueRig\"z\n\x08QueueRig\x12\x0e\n\x06rig_id\x18\x01 \x01(\t\x12\x0e\n\x06paused\x18\x02 \x01(\x08\x12\x17\n\x0frunning_item_id\x18\x03 \x01(\t\x12\x0e\n\x06queued\x18\x04 \x01(\r\x12\x12\n\nblocked_by\x18\x05 \x01(\t\x12\x11\n\tpaused_by\x18\x06 \x01(\t\"&\n\x13GetQueueItemRequest\x12\x0f\n\x07item_id\x18\x01 \x01(\t\"9\n\x16\x43\x61ncelQueueItemRequest\x12\x0f\n\x07item_id\x18\x01 \x01(\t\x12\x0e\n\x06reason\x18\x02 \x01(\t\"9\n\x14MoveQueueItemRequest\x12\x0f\n\x07item_id\x18\x01 \x01(\t\x12\x10\n\x08position\x18\x02 \x01(\r\"3\n\x11PauseQueueRequest\x12\x0e\n\x06rig_id\x18\x01 \x01(\t\x12\x0e\n\x06reason\x18\x02 \x01(\t\"$\n\x12ResumeQueueRequest\x12\x0e\n\x06rig_id\x18\x01 \x01(\t\"&\n\x11WatchQueueRequest\x12\x11\n\tafter_seq\x18\x01 \x01(\x04\"\xc6\x01\n\x0fQueueTransition\x12\x0b\n\x03seq\x18\x01 \x01(\x04\x12\x0f\n\x07item_id\x18\x02 \x01(\t\x12&\n\x04\x66rom\x18\x03 \x01(\x0e\x32\x18.pamrc.v1.QueueItemState\x12$\n\x02to\x18\x04 \x01(\x0e\x32\x18.pamrc.v1.QueueItemState\x12\x14\n\x0ctime_unix_ms\x18\x05 \x01(\x03\x12\x0e\n\x06reason\x18\x06 \x01(\t\x12!\n\x04item\x18\x07 \x01(\x0b\x32\x13.pamrc.v1.QueueItem\"b\n\rQueueSnapshot\x12\"\n\x05items\x18\x01 \x03(\x0b\x32\x13.pamrc.v1.QueueItem\x12 \n\x04rigs\x18\x02 \x03(\x0b\x32\x12.pamrc.v1.QueueRig\x12\x0b\n\x03seq\x18\x03 \x01(\x04\"o\n\rQueueProgress\x12\x0f\n\x07item_id\x18\x01 \x01(\t\x12$\n\x08progress\x18\x02 \x01(\x0b\x32\x12.pamrc.v1.Progress\x12\x12\n\ndone_steps\x18\x03 \x01(\x04\x12\x13\n\x0btotal_steps\x18\x04 \x01(\x04\"\xf1\x01\n\nQueueEvent\x12+\n\x08snapshot\x18\x01 \x01(\x0b\x32\x17.pamrc.v1.QueueSnapshotH\x00\x12/\n\ntransition\x18\x02 \x01(\x0b\x32\x19.pamrc.v1.QueueTransitionH\x00\x12+\n\x08progress\x18\x03 \x01(\x0b\x32\x17.pamrc.v1.QueueProgressH\x00\x12!\n\x03rig\x18\x04 \x01(\x0b\x32\x12.pamrc.v1.QueueRigH\x00\x12,\n\treordered\x18\x05 \x01(\x0b\x32\x17.pamrc.v1.QueueSnapshotH\x00\x42\x07\n\x05\x65vent*\xe7\x01\n\x0eQueueItemState\x12 \n\x1cQUEUE_ITEM_STATE_UNSPECIFIED\x10\x00\x12\x1b\n\x17QUEUE_ITEM_STATE_QUEUED\x10\x01\x12\x1c\n\x18QUEUE_ITEM_STATE_RUNNING\x10\x02\x12\x19\n\x15QUEUE_ITEM_STATE_DONE\x10\x03\x12\x1b\n\x17QUEUE_ITEM_STATE_FAILED\x10\x04\x12\x1e\n\x1aQUEUE_ITEM_STATE_CANCELLED\x10\x05\x12 \n\x1cQUEUE_ITEM_STATE_INTERRUPTED\x10\x06\x32\xf2\x03\n\x05Queue\x12;\n\x06Submit\x12\x17.pamrc.v1.SubmitRequest\x1a\x18.pamrc.v1.SubmitResponse\x12?\n\x04List\x12\x1a.pamrc.v1.ListQueueRequest\x1a\x1b.pamrc.v1.ListQueueResponse\x12\x39\n\x03Get\x12\x1d.pamrc.v1.GetQueueItemRequest\x1a\x13.pamrc.v1.QueueItem\x12?\n\x06\x43\x61ncel\x12 .pamrc.v1.CancelQueueItemRequest\x1a\x13.pamrc.v1.QueueItem\x12;\n\x04Move\x12\x1e.pamrc.v1.MoveQueueItemRequest\x1a\x13.pamrc.v1.QueueItem\x12\x38\n\x05Pause\x12\x1b.pamrc.v1.PauseQueueRequest\x1a\x12.pamrc.v1.QueueRig\x12:\n\x06Resume\x12\x1c.pamrc.v1.ResumeQueueRequest\x1a\x12.pamrc.v1.QueueRig\x12<\n\x05Watch\x12\x1b.pamrc.v1.WatchQueueRequest\x1a\x14.pamrc.v1.QueueEvent0\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'pamrc.v1.queue_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_QUEUEITEMSTATE']._serialized_start=2056
-  _globals['_QUEUEITEMSTATE']._serialized_end=2287
+  _globals['_QUEUEITEMSTATE']._serialized_start=2083
+  _globals['_QUEUEITEMSTATE']._serialized_end=2314
   _globals['_PROTOCOL']._serialized_start=59
   _globals['_PROTOCOL']._serialized_end=187
   _globals['_SUBMITREQUEST']._serialized_start=189
@@ -41,33 +41,33 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_SUBMITRESPONSE']._serialized_start=276
   _globals['_SUBMITRESPONSE']._serialized_end=345
   _globals['_QUEUEITEM']._serialized_start=348
-  _globals['_QUEUEITEM']._serialized_end=758
-  _globals['_LISTQUEUEREQUEST']._serialized_start=761
-  _globals['_LISTQUEUEREQUEST']._serialized_end=891
-  _globals['_LISTQUEUERESPONSE']._serialized_start=893
-  _globals['_LISTQUEUERESPONSE']._serialized_end=982
-  _globals['_QUEUERIG']._serialized_start=984
-  _globals['_QUEUERIG']._serialized_end=1106
-  _globals['_GETQUEUEITEMREQUEST']._serialized_start=1108
-  _globals['_GETQUEUEITEMREQUEST']._serialized_end=1146
-  _globals['_CANCELQUEUEITEMREQUEST']._serialized_start=1148
-  _globals['_CANCELQUEUEITEMREQUEST']._serialized_end=1205
-  _globals['_MOVEQUEUEITEMREQUEST']._serialized_start=1207
-  _globals['_MOVEQUEUEITEMREQUEST']._serialized_end=1264
-  _globals['_PAUSEQUEUEREQUEST']._serialized_start=1266
-  _globals['_PAUSEQUEUEREQUEST']._serialized_end=1317
-  _globals['_RESUMEQUEUEREQUEST']._serialized_start=1319
-  _globals['_RESUMEQUEUEREQUEST']._serialized_end=1355
-  _globals['_WATCHQUEUEREQUEST']._serialized_start=1357
-  _globals['_WATCHQUEUEREQUEST']._serialized_end=1395
-  _globals['_QUEUETRANSITION']._serialized_start=1398
-  _globals['_QUEUETRANSITION']._serialized_end=1596
-  _globals['_QUEUESNAPSHOT']._serialized_start=1598
-  _globals['_QUEUESNAPSHOT']._serialized_end=1696
-  _globals['_QUEUEPROGRESS']._serialized_start=1698
-  _globals['_QUEUEPROGRESS']._serialized_end=1809
-  _globals['_QUEUEEVENT']._serialized_start=1812
-  _globals['_QUEUEEVENT']._serialized_end=2053
-  _globals['_QUEUE']._serialized_start=2290
-  _globals['_QUEUE']._serialized_end=2788
+  _globals['_QUEUEITEM']._serialized_end=785
+  _globals['_LISTQUEUEREQUEST']._serialized_start=788
+  _globals['_LISTQUEUEREQUEST']._serialized_end=918
+  _globals['_LISTQUEUERESPONSE']._serialized_start=920
+  _globals['_LISTQUEUERESPONSE']._serialized_end=1009
+  _globals['_QUEUERIG']._serialized_start=1011
+  _globals['_QUEUERIG']._serialized_end=1133
+  _globals['_GETQUEUEITEMREQUEST']._serialized_start=1135
+  _globals['_GETQUEUEITEMREQUEST']._serialized_end=1173
+  _globals['_CANCELQUEUEITEMREQUEST']._serialized_start=1175
+  _globals['_CANCELQUEUEITEMREQUEST']._serialized_end=1232
+  _globals['_MOVEQUEUEITEMREQUEST']._serialized_start=1234
+  _globals['_MOVEQUEUEITEMREQUEST']._serialized_end=1291
+  _globals['_PAUSEQUEUEREQUEST']._serialized_start=1293
+  _globals['_PAUSEQUEUEREQUEST']._serialized_end=1344
+  _globals['_RESUMEQUEUEREQUEST']._serialized_start=1346
+  _globals['_RESUMEQUEUEREQUEST']._serialized_end=1382
+  _globals['_WATCHQUEUEREQUEST']._serialized_start=1384
+  _globals['_WATCHQUEUEREQUEST']._serialized_end=1422
+  _globals['_QUEUETRANSITION']._serialized_start=1425
+  _globals['_QUEUETRANSITION']._serialized_end=1623
+  _globals['_QUEUESNAPSHOT']._serialized_start=1625
+  _globals['_QUEUESNAPSHOT']._serialized_end=1723
+  _globals['_QUEUEPROGRESS']._serialized_start=1725
+  _globals['_QUEUEPROGRESS']._serialized_end=1836
+  _globals['_QUEUEEVENT']._serialized_start=1839
+  _globals['_QUEUEEVENT']._serialized_end=2080
+  _globals['_QUEUE']._serialized_start=2317
+  _globals['_QUEUE']._serialized_end=2815
 # @@protoc_insertion_point(module_scope)

@@ -56,7 +56,7 @@ class SubmitResponse(_message.Message):
     def __init__(self, item: _Optional[_Union[QueueItem, _Mapping]] = ..., position: _Optional[int] = ...) -> None: ...
 
 class QueueItem(_message.Message):
-    __slots__ = ("item_id", "owner", "rig_ids", "label", "state", "position", "submitted_unix_ms", "started_unix_ms", "finished_unix_ms", "session_id", "recording_id", "results", "error", "total_steps", "done_steps", "protocol", "cancelled_by")
+    __slots__ = ("item_id", "owner", "rig_ids", "label", "state", "position", "submitted_unix_ms", "started_unix_ms", "finished_unix_ms", "session_id", "recording_id", "results", "error", "total_steps", "done_steps", "protocol", "cancelled_by", "requested_rig_ids")
     ITEM_ID_FIELD_NUMBER: _ClassVar[int]
     OWNER_FIELD_NUMBER: _ClassVar[int]
     RIG_IDS_FIELD_NUMBER: _ClassVar[int]
@@ -74,6 +74,7 @@ class QueueItem(_message.Message):
     DONE_STEPS_FIELD_NUMBER: _ClassVar[int]
     PROTOCOL_FIELD_NUMBER: _ClassVar[int]
     CANCELLED_BY_FIELD_NUMBER: _ClassVar[int]
+    REQUESTED_RIG_IDS_FIELD_NUMBER: _ClassVar[int]
     item_id: str
     owner: str
     rig_ids: _containers.RepeatedScalarFieldContainer[str]
@@ -91,7 +92,8 @@ class QueueItem(_message.Message):
     done_steps: int
     protocol: Protocol
     cancelled_by: str
-    def __init__(self, item_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., label: _Optional[str] = ..., state: _Optional[_Union[QueueItemState, str]] = ..., position: _Optional[int] = ..., submitted_unix_ms: _Optional[int] = ..., started_unix_ms: _Optional[int] = ..., finished_unix_ms: _Optional[int] = ..., session_id: _Optional[str] = ..., recording_id: _Optional[str] = ..., results: _Optional[_Iterable[_Union[_service_pb2.PhaseResult, _Mapping]]] = ..., error: _Optional[str] = ..., total_steps: _Optional[int] = ..., done_steps: _Optional[int] = ..., protocol: _Optional[_Union[Protocol, _Mapping]] = ..., cancelled_by: _Optional[str] = ...) -> None: ...
+    requested_rig_ids: _containers.RepeatedScalarFieldContainer[str]
+    def __init__(self, item_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., label: _Optional[str] = ..., state: _Optional[_Union[QueueItemState, str]] = ..., position: _Optional[int] = ..., submitted_unix_ms: _Optional[int] = ..., started_unix_ms: _Optional[int] = ..., finished_unix_ms: _Optional[int] = ..., session_id: _Optional[str] = ..., recording_id: _Optional[str] = ..., results: _Optional[_Iterable[_Union[_service_pb2.PhaseResult, _Mapping]]] = ..., error: _Optional[str] = ..., total_steps: _Optional[int] = ..., done_steps: _Optional[int] = ..., protocol: _Optional[_Union[Protocol, _Mapping]] = ..., cancelled_by: _Optional[str] = ..., requested_rig_ids: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class ListQueueRequest(_message.Message):
     __slots__ = ("states", "rig_id", "owner", "limit", "before_item_id")

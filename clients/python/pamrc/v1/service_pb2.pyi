@@ -165,10 +165,34 @@ class ListRigsRequest(_message.Message):
     def __init__(self) -> None: ...
 
 class ListRigsResponse(_message.Message):
-    __slots__ = ("rigs",)
+    __slots__ = ("rigs", "pools")
     RIGS_FIELD_NUMBER: _ClassVar[int]
+    POOLS_FIELD_NUMBER: _ClassVar[int]
     rigs: _containers.RepeatedCompositeFieldContainer[RigState]
-    def __init__(self, rigs: _Optional[_Iterable[_Union[RigState, _Mapping]]] = ...) -> None: ...
+    pools: _containers.RepeatedCompositeFieldContainer[RigPool]
+    def __init__(self, rigs: _Optional[_Iterable[_Union[RigState, _Mapping]]] = ..., pools: _Optional[_Iterable[_Union[RigPool, _Mapping]]] = ...) -> None: ...
+
+class RigPool(_message.Message):
+    __slots__ = ("name", "members", "free")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    MEMBERS_FIELD_NUMBER: _ClassVar[int]
+    FREE_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    members: _containers.RepeatedCompositeFieldContainer[PoolMember]
+    free: int
+    def __init__(self, name: _Optional[str] = ..., members: _Optional[_Iterable[_Union[PoolMember, _Mapping]]] = ..., free: _Optional[int] = ...) -> None: ...
+
+class PoolMember(_message.Message):
+    __slots__ = ("rig_id", "online", "compatible", "excluded")
+    RIG_ID_FIELD_NUMBER: _ClassVar[int]
+    ONLINE_FIELD_NUMBER: _ClassVar[int]
+    COMPATIBLE_FIELD_NUMBER: _ClassVar[int]
+    EXCLUDED_FIELD_NUMBER: _ClassVar[int]
+    rig_id: str
+    online: bool
+    compatible: bool
+    excluded: str
+    def __init__(self, rig_id: _Optional[str] = ..., online: _Optional[bool] = ..., compatible: _Optional[bool] = ..., excluded: _Optional[str] = ...) -> None: ...
 
 class WatchRigsRequest(_message.Message):
     __slots__ = ()
@@ -508,7 +532,7 @@ class RigSettings(_message.Message):
     def __init__(self, rig_id: _Optional[str] = ..., sensors: _Optional[_Iterable[str]] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ...) -> None: ...
 
 class SessionInfo(_message.Message):
-    __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa", "phase", "phase_kind", "last_train", "rig_settings", "control")
+    __slots__ = ("session_id", "owner", "rig_ids", "sensors", "state_dim", "outputs", "state", "steps", "collected", "has_readout", "closed_loop", "recording_id", "error", "queued_phases", "clamp_min_mpa", "clamp_max_mpa", "phase", "phase_kind", "last_train", "rig_settings", "control", "notice")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     OWNER_FIELD_NUMBER: _ClassVar[int]
     RIG_IDS_FIELD_NUMBER: _ClassVar[int]
@@ -530,6 +554,7 @@ class SessionInfo(_message.Message):
     LAST_TRAIN_FIELD_NUMBER: _ClassVar[int]
     RIG_SETTINGS_FIELD_NUMBER: _ClassVar[int]
     CONTROL_FIELD_NUMBER: _ClassVar[int]
+    NOTICE_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     owner: str
     rig_ids: _containers.RepeatedScalarFieldContainer[str]
@@ -551,7 +576,8 @@ class SessionInfo(_message.Message):
     last_train: TrainResponse
     rig_settings: _containers.RepeatedCompositeFieldContainer[RigSettings]
     control: ControlTiming
-    def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., last_train: _Optional[_Union[TrainResponse, _Mapping]] = ..., rig_settings: _Optional[_Iterable[_Union[RigSettings, _Mapping]]] = ..., control: _Optional[_Union[ControlTiming, _Mapping]] = ...) -> None: ...
+    notice: str
+    def __init__(self, session_id: _Optional[str] = ..., owner: _Optional[str] = ..., rig_ids: _Optional[_Iterable[str]] = ..., sensors: _Optional[_Iterable[str]] = ..., state_dim: _Optional[int] = ..., outputs: _Optional[int] = ..., state: _Optional[_Union[SessionStateKind, str]] = ..., steps: _Optional[int] = ..., collected: _Optional[int] = ..., has_readout: _Optional[bool] = ..., closed_loop: _Optional[bool] = ..., recording_id: _Optional[str] = ..., error: _Optional[str] = ..., queued_phases: _Optional[int] = ..., clamp_min_mpa: _Optional[float] = ..., clamp_max_mpa: _Optional[float] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., last_train: _Optional[_Union[TrainResponse, _Mapping]] = ..., rig_settings: _Optional[_Iterable[_Union[RigSettings, _Mapping]]] = ..., control: _Optional[_Union[ControlTiming, _Mapping]] = ..., notice: _Optional[str] = ...) -> None: ...
 
 class ControlTiming(_message.Message):
     __slots__ = ("steps", "latency_p50_s", "latency_p99_s", "latency_p999_s", "latency_max_s", "start_spread_p50_s", "start_spread_p99_s", "start_spread_max_s", "late_steps", "late_steps_server")
@@ -679,7 +705,7 @@ class StreamStepsRequest(_message.Message):
     def __init__(self, session_id: _Optional[str] = ..., include_state: _Optional[bool] = ..., include_samples: _Optional[bool] = ..., from_step: _Optional[int] = ..., max_rate_hz: _Optional[float] = ...) -> None: ...
 
 class StepEvent(_message.Message):
-    __slots__ = ("n", "phase", "phase_kind", "closed", "u_mpa", "y_hat", "target", "load_n", "state", "samples", "skipped", "server_time_unix_ns", "decimated", "replayed", "readout_version", "weight_change_norm")
+    __slots__ = ("n", "phase", "phase_kind", "closed", "u_mpa", "y_hat", "target", "load_n", "state", "samples", "skipped", "server_time_unix_ns", "decimated", "replayed", "readout_version", "weight_change_norm", "notice")
     N_FIELD_NUMBER: _ClassVar[int]
     PHASE_FIELD_NUMBER: _ClassVar[int]
     PHASE_KIND_FIELD_NUMBER: _ClassVar[int]
@@ -696,6 +722,7 @@ class StepEvent(_message.Message):
     REPLAYED_FIELD_NUMBER: _ClassVar[int]
     READOUT_VERSION_FIELD_NUMBER: _ClassVar[int]
     WEIGHT_CHANGE_NORM_FIELD_NUMBER: _ClassVar[int]
+    NOTICE_FIELD_NUMBER: _ClassVar[int]
     n: int
     phase: str
     phase_kind: PhaseKind
@@ -712,7 +739,8 @@ class StepEvent(_message.Message):
     replayed: bool
     readout_version: int
     weight_change_norm: float
-    def __init__(self, n: _Optional[int] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., closed: _Optional[bool] = ..., u_mpa: _Optional[_Iterable[float]] = ..., y_hat: _Optional[_Iterable[float]] = ..., target: _Optional[_Iterable[float]] = ..., load_n: _Optional[_Iterable[float]] = ..., state: _Optional[_Iterable[float]] = ..., samples: _Optional[_Iterable[_Union[_rig_pb2.StepSamples, _Mapping]]] = ..., skipped: _Optional[int] = ..., server_time_unix_ns: _Optional[int] = ..., decimated: _Optional[int] = ..., replayed: _Optional[bool] = ..., readout_version: _Optional[int] = ..., weight_change_norm: _Optional[float] = ...) -> None: ...
+    notice: str
+    def __init__(self, n: _Optional[int] = ..., phase: _Optional[str] = ..., phase_kind: _Optional[_Union[PhaseKind, str]] = ..., closed: _Optional[bool] = ..., u_mpa: _Optional[_Iterable[float]] = ..., y_hat: _Optional[_Iterable[float]] = ..., target: _Optional[_Iterable[float]] = ..., load_n: _Optional[_Iterable[float]] = ..., state: _Optional[_Iterable[float]] = ..., samples: _Optional[_Iterable[_Union[_rig_pb2.StepSamples, _Mapping]]] = ..., skipped: _Optional[int] = ..., server_time_unix_ns: _Optional[int] = ..., decimated: _Optional[int] = ..., replayed: _Optional[bool] = ..., readout_version: _Optional[int] = ..., weight_change_norm: _Optional[float] = ..., notice: _Optional[str] = ...) -> None: ...
 
 class WatchSessionsRequest(_message.Message):
     __slots__ = ()
@@ -785,18 +813,20 @@ class Progress(_message.Message):
     def __init__(self, phase_index: _Optional[int] = ..., label: _Optional[str] = ..., done_steps: _Optional[int] = ..., total_steps: _Optional[int] = ...) -> None: ...
 
 class ProtocolEvent(_message.Message):
-    __slots__ = ("started", "progress", "phase_done", "step", "finished")
+    __slots__ = ("started", "progress", "phase_done", "step", "finished", "notice")
     STARTED_FIELD_NUMBER: _ClassVar[int]
     PROGRESS_FIELD_NUMBER: _ClassVar[int]
     PHASE_DONE_FIELD_NUMBER: _ClassVar[int]
     STEP_FIELD_NUMBER: _ClassVar[int]
     FINISHED_FIELD_NUMBER: _ClassVar[int]
+    NOTICE_FIELD_NUMBER: _ClassVar[int]
     started: SessionInfo
     progress: Progress
     phase_done: PhaseResult
     step: StepEvent
     finished: SessionInfo
-    def __init__(self, started: _Optional[_Union[SessionInfo, _Mapping]] = ..., progress: _Optional[_Union[Progress, _Mapping]] = ..., phase_done: _Optional[_Union[PhaseResult, _Mapping]] = ..., step: _Optional[_Union[StepEvent, _Mapping]] = ..., finished: _Optional[_Union[SessionInfo, _Mapping]] = ...) -> None: ...
+    notice: str
+    def __init__(self, started: _Optional[_Union[SessionInfo, _Mapping]] = ..., progress: _Optional[_Union[Progress, _Mapping]] = ..., phase_done: _Optional[_Union[PhaseResult, _Mapping]] = ..., step: _Optional[_Union[StepEvent, _Mapping]] = ..., finished: _Optional[_Union[SessionInfo, _Mapping]] = ..., notice: _Optional[str] = ...) -> None: ...
 
 class StopSessionRequest(_message.Message):
     __slots__ = ("session_id", "reason")

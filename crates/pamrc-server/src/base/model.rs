@@ -50,6 +50,12 @@ pub mod scope {
     pub const ADMIN_KEYS: &str = "admin:apikeys";
     /// Read the audit log.
     pub const ADMIN_AUDIT: &str = "admin:audit:read";
+    /// The bookings of rigs and pools.
+    pub const READ_BOOKINGS: &str = "read:bookings";
+    /// Book rigs and pools, cancel one's bookings.
+    pub const WRITE_BOOKINGS: &str = "write:bookings:edit";
+    /// Approve or reject bookings, cancel anyone's.
+    pub const ADMIN_BOOKINGS: &str = "admin:bookings:decide";
 }
 
 const OBSERVER_SCOPES: &[&str] = &[
@@ -59,6 +65,7 @@ const OBSERVER_SCOPES: &[&str] = &[
     scope::READ_SESSIONS,
     scope::READ_READOUTS,
     scope::READ_RECORDINGS,
+    scope::READ_BOOKINGS,
 ];
 const OPERATOR_SCOPES: &[&str] = &[
     scope::READ_STATUS,
@@ -71,6 +78,8 @@ const OPERATOR_SCOPES: &[&str] = &[
     scope::WRITE_RIGS,
     scope::WRITE_SESSIONS,
     scope::WRITE_VISIBILITY,
+    scope::READ_BOOKINGS,
+    scope::WRITE_BOOKINGS,
 ];
 const ADMIN_SCOPES: &[&str] = &[
     scope::READ_STATUS,
@@ -87,6 +96,9 @@ const ADMIN_SCOPES: &[&str] = &[
     scope::ADMIN_TAKEOVER,
     scope::ADMIN_KEYS,
     scope::ADMIN_AUDIT,
+    scope::READ_BOOKINGS,
+    scope::WRITE_BOOKINGS,
+    scope::ADMIN_BOOKINGS,
 ];
 
 impl Role {

@@ -1,6 +1,8 @@
 //! # domain: the lab's rules over the state
 //!
-//! - [`rigs`]: discovery, grants, telemetry fan-out, leased handles ([`rigs::RigHub`]).
+//! - [`rigs`]: discovery, grants, telemetry fan-out, leased handles ([`rigs::RigHub`]),
+//!   pools of equivalent rigs ([`rigs::pools`]).
+//! - [`bookings`]: reservations of rigs and pools for a window, and who may use a rig when.
 //! - [`sessions`]: one owner thread per session around an `Engine` ([`sessions::SessionHub`]).
 //! - [`analysis`]: IPC and bifurcation diagrams of recordings, bounded and cancellable.
 //! - [`convert`]: the validated domain values of proto messages (phases, signals, loads,
@@ -22,6 +24,7 @@ pub mod access;
 pub mod analysis;
 pub mod app;
 pub mod auth;
+pub mod bookings;
 pub mod convert;
 pub mod queue;
 pub mod readouts;

@@ -5,6 +5,7 @@
 //! One owner: [`RigHub`] holds all of it behind one lock that is never held across a
 //! network call; blocking calls (connect, step, reset) run on the caller's blocking thread.
 
+pub mod pools;
 pub mod status;
 
 use std::collections::BTreeMap;

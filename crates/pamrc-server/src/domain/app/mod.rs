@@ -16,10 +16,13 @@
 //! - `recordings`: who may read a recording, its list, analysis and export on the job
 //!   pool, sharing, deletion.
 //! - `readouts`: the readout document of a session, putting one, sharing it.
+//! - `bookings`: pools and bookings in a session's start, the guard that warns and ends
+//!   the sessions in a booking's way.
 //! - `queue_host`: the queue's [`crate::domain::queue::Host`], the narrow handle its
 //!   scheduler holds.
 
 mod acting;
+mod bookings;
 mod queue_host;
 mod readouts;
 mod recordings;
@@ -34,7 +37,9 @@ use crate::base::error::{ApiError, ApiResult};
 use crate::base::limits::Limits;
 use crate::domain::access::Access;
 use crate::domain::auth::Auth;
+use crate::domain::bookings::Bookings;
 use crate::domain::queue::QueueHandle;
+use crate::domain::rigs::pools::Pools;
 use crate::domain::rigs::RigHub;
 use crate::domain::sessions::SessionHub;
 use crate::domain::takeover::Takeovers;
@@ -66,6 +71,10 @@ pub struct App {
     pub jobs: Arc<Jobs>,
     /// The experiment queue.
     pub queue: QueueHandle,
+    /// Pools of equivalent rigs.
+    pub pools: Arc<Pools>,
+    /// Bookings of rigs and pools.
+    pub bookings: Arc<Bookings>,
 }
 
 /// Runs `f` on tokio's blocking pool (short blocking work: a file read, a thread join).

@@ -21,12 +21,26 @@ impl Host for App {
         self.rigs.watch()
     }
 
+    fn pool_members(&self, name: &str) -> Vec<String> {
+        self.pools.members(&self.rigs, name).unwrap_or_default()
+    }
+
+    fn booked(&self, rig: &str, owner: &str, from_unix_ms: i64, to_unix_ms: i64) -> Option<String> {
+        self.bookings
+            .barring(rig, owner, from_unix_ms, to_unix_ms)
+            .map(|b| crate::domain::bookings::describe(&b))
+    }
+
+    fn booking_changes(&self) -> broadcast::Receiver<()> {
+        self.bookings.changes()
+    }
+
     fn shutdown(&self) -> &CancellationToken {
         &self.shutdown
     }
 
     async fn create_session(&self, owner: &str, settings: v1::CreateSessionRequest) -> ApiResult<v1::SessionInfo> {
-        App::create_session(self, owner.to_string(), &settings).await
+        App::create_session(self, owner.to_string(), false, &settings).await
     }
 
     async fn phases(&self, owner: &str, session: &str, phases: Vec<v1::Phase>) -> ApiResult<Phases> {

@@ -17,10 +17,19 @@ use pamrc_proto::v1;
 pub type Phases = Vec<(PhaseSpec, Option<Lambda>)>;
 
 impl App {
-    /// Creates a session of `owner` (`Sessions.CreateSession`, a queue item's session).
-    pub async fn create_session(&self, owner: String, r: &v1::CreateSessionRequest) -> ApiResult<v1::SessionInfo> {
+    /// Creates a session of `owner` (`Sessions.CreateSession`, a queue item's session):
+    /// `pool:NAME` rig entries become free members of the pool; a rig another principal has
+    /// booked for now is refused unless `admin`.
+    pub async fn create_session(
+        &self,
+        owner: String,
+        admin: bool,
+        r: &v1::CreateSessionRequest,
+    ) -> ApiResult<v1::SessionInfo> {
         let visibility = Visibility::from_proto(r.visibility)?;
-        let req = SessionRequest::from_proto(r)?;
+        let mut r = r.clone();
+        r.rig_ids = self.session_rigs(&owner, admin, &r.rig_ids)?;
+        let req = SessionRequest::from_proto(&r)?;
         let sessions = self.sessions.clone();
         let info = if req.reset.is_some() {
             // Resetting the rigs integrates their settling run: long work.

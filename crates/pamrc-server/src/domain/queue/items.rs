@@ -49,6 +49,7 @@ pub fn item_proto(row: &ItemRow, position: u32, done_steps: u64) -> v1::QueueIte
         done_steps,
         protocol: None,
         cancelled_by: row.cancelled_by.clone(),
+        requested_rig_ids: row.requested.clone(),
     }
 }
 

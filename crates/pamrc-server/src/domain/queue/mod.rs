@@ -18,6 +18,19 @@
 //! other rig). Items waiting for a paused rig reserve nothing (a pause must not stall other
 //! rigs).
 //!
+//! **Pools:** an entry `pool:NAME` of an item's rigs asks for any one member of the pool;
+//! the item starts on the first free members (in the pool's order) that no earlier item
+//! waits for, and while it waits it reserves every member of its pools, so each pool is
+//! first in, first out too and nothing overtakes an item on its pool. The rigs it got are
+//! the item's `rig_ids` from its start on (its requested entries stay in
+//! `requested_rig_ids`).
+//!
+//! **Bookings:** an item does not start on a rig that another principal's approved booking
+//! holds at any time between now and the item's estimated end (a realtime rig: steps × τ;
+//! a lockstep rig: steps at the rate measured on that rig by the items before, or
+//! [`DEFAULT_LOCKSTEP_STEPS_PER_S`] until one ran there, plus [`ESTIMATE_MARGIN`]). It
+//! reserves nothing a booking bars it from, so the booker's own items run in the booking.
+//!
 //! **Persistence:** a transition is committed before anything acts on it (`running` is on
 //! disk before the session is created), so after a SIGKILL the item that ran is found
 //! `running` at the next start and becomes `interrupted` (its recording's manifest too,
@@ -67,6 +80,11 @@ pub const RESCHEDULE_EVERY: Duration = Duration::from_millis(250);
 /// How long an item that could not start (its rig was taken in between) waits before the
 /// next try, so a rig that stays taken is not hammered.
 pub const RETRY_AFTER: Duration = Duration::from_secs(1);
+/// The rate assumed for a lockstep rig on which no item has run yet, steps/s: below what a
+/// twin does through zenoh (2-10 thousand), so an estimate errs on the long side.
+pub const DEFAULT_LOCKSTEP_STEPS_PER_S: f64 = 200.0;
+/// Added to every duration estimate: a session's start (reset, recording) and slack.
+pub const ESTIMATE_MARGIN: Duration = Duration::from_secs(10);
 /// Messages waiting for the scheduler; senders wait when it is full.
 pub const SCHEDULER_QUEUE: usize = 1024;
 /// Events kept for slow watchers (transitions they miss are re-read from the store;
@@ -101,6 +119,14 @@ pub trait Host: Clone + Send + Sync + 'static {
     fn rigs(&self) -> Vec<v1::RigState>;
     /// Changes of the rigs (a hint to look again).
     fn rig_changes(&self) -> broadcast::Receiver<v1::RigChange>;
+    /// The members of pool `name` that may serve it now (online, equivalent), in the
+    /// pool's order; none for an unknown pool.
+    fn pool_members(&self, name: &str) -> Vec<String>;
+    /// Why `owner` may not use rig `rig` during `[from, to)` (Unix ms): another
+    /// principal's booking, named; none if it may.
+    fn booked(&self, rig: &str, owner: &str, from_unix_ms: i64, to_unix_ms: i64) -> Option<String>;
+    /// A hint after every change of the bookings.
+    fn booking_changes(&self) -> broadcast::Receiver<()>;
     /// Cancelled when the server shuts down.
     fn shutdown(&self) -> &CancellationToken;
     /// Creates the recorded session of an item of `owner`, as `Sessions.CreateSession`.

@@ -15,10 +15,14 @@ use tokio_util::sync::CancellationToken;
 use super::items::{encode_results, item_proto, transition_proto};
 use super::messages::{Canceller, Msg, Outcome, Submission, Subscription};
 use super::runner;
-use super::{Host, QueueOptions, RESCHEDULE_EVERY, RETRY_AFTER, SCHEDULER_QUEUE, WATCH_BUFFER};
+use super::{
+    Host, QueueOptions, DEFAULT_LOCKSTEP_STEPS_PER_S, ESTIMATE_MARGIN, RESCHEDULE_EVERY, RETRY_AFTER, SCHEDULER_QUEUE,
+    WATCH_BUFFER,
+};
 use crate::base::clock::unix_now_ms;
 use crate::base::error::{ApiError, ApiResult};
 use crate::base::model::{item_name, ItemState};
+use crate::domain::rigs::pools::pool_name;
 use crate::state::store::queue::{ItemChange, ItemRow, PausedRow, TransitionRow};
 use crate::state::store::{Store, StoreHandle, StoreResult};
 use pamrc_proto::v1;
@@ -183,6 +187,8 @@ struct Active {
     cancelled: Option<Canceller>,
     /// Not to be tried again before this (it could not start).
     not_before: Option<Instant>,
+    /// Running: when it started (its rigs' measured rate).
+    started: Option<Instant>,
 }
 
 struct Scheduler<H> {
@@ -191,6 +197,8 @@ struct Scheduler<H> {
     /// Queued and running items, in queue order.
     active: Vec<Active>,
     paused: BTreeMap<String, PausedRow>,
+    /// Steps per second measured on each lockstep rig by the items that ran there.
+    rates: HashMap<String, f64>,
     seq: u64,
     /// Messages from the runners.
     own: mpsc::Sender<Msg>,
@@ -218,31 +226,78 @@ fn rig_blocker(rigs: &HashMap<String, v1::RigState>, id: &str) -> Option<String>
     }
 }
 
-/// Indexes of the queued items of `items` (queue order) that may start now: all their
-/// rigs free (`free`), none paused, and none waited for by an earlier queued item (every
-/// queued item not held back by a pause reserves its rigs), nor used by a running one.
+/// How a rig stands for one queued item.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Avail {
+    /// It may start on it now.
+    Free,
+    /// Taken (a session, a grant, offline): the item waits for it and reserves it.
+    Busy,
+    /// Not for this item now (paused; another principal's booking): it neither starts on it
+    /// nor reserves it.
+    Barred,
+}
+
+/// The queued items of `items` (queue order) that may start now, each with the rigs it
+/// gets: its named rigs, and for each `pool:NAME` entry the first member of `members(NAME)`
+/// that is [`Avail::Free`] for it and not reserved. Running items reserve their rigs;
+/// every queued item that cannot start reserves its named rigs and every member of its
+/// pools not barred to it (no later item overtakes it on any of them); an item with a
+/// barred named rig steps aside and reserves nothing.
 pub fn startable<'a>(
     items: impl IntoIterator<Item = (&'a [String], ItemState, bool)>,
-    free: impl Fn(&str) -> bool,
-    paused: impl Fn(&str) -> bool,
-) -> Vec<usize> {
+    members: impl Fn(&str) -> Vec<String>,
+    avail: impl Fn(usize, &str) -> Avail,
+) -> Vec<(usize, Vec<String>)> {
     let items: Vec<_> = items.into_iter().collect();
-    let mut reserved: BTreeSet<&str> = BTreeSet::new();
+    let mut reserved: BTreeSet<String> = BTreeSet::new();
     for (rigs, state, _) in &items {
         if *state == ItemState::Running {
-            reserved.extend(rigs.iter().map(String::as_str));
+            reserved.extend(rigs.iter().cloned());
         }
     }
     let mut out = Vec::new();
     for (i, (rigs, state, ready)) in items.iter().enumerate() {
-        if *state != ItemState::Queued || rigs.iter().any(|r| paused(r)) {
+        if *state != ItemState::Queued {
             continue;
         }
-        let all_free = rigs.iter().all(|r| !reserved.contains(r.as_str()) && free(r));
-        if all_free && *ready {
-            out.push(i);
+        let named: Vec<&String> = rigs.iter().filter(|r| pool_name(r).is_none()).collect();
+        if named.iter().any(|r| avail(i, r) == Avail::Barred) {
+            continue;
         }
-        reserved.extend(rigs.iter().map(String::as_str));
+        let mut assignment: Vec<String> = Vec::with_capacity(rigs.len());
+        let mut complete = true;
+        for entry in rigs.iter() {
+            match pool_name(entry) {
+                None => {
+                    if reserved.contains(entry) || avail(i, entry) != Avail::Free {
+                        complete = false;
+                    }
+                    assignment.push(entry.clone());
+                }
+                Some(pool) => {
+                    let pick = members(pool).into_iter().find(|m| {
+                        !reserved.contains(m)
+                            && !rigs.contains(m)
+                            && !assignment.contains(m)
+                            && avail(i, m) == Avail::Free
+                    });
+                    match pick {
+                        Some(m) => assignment.push(m),
+                        None => complete = false,
+                    }
+                }
+            }
+        }
+        if complete && *ready {
+            reserved.extend(assignment.iter().cloned());
+            out.push((i, assignment));
+            continue;
+        }
+        reserved.extend(named.into_iter().cloned());
+        for pool in rigs.iter().filter_map(|r| pool_name(r)) {
+            reserved.extend(members(pool).into_iter().filter(|m| avail(i, m) != Avail::Barred));
+        }
     }
     out
 }
@@ -265,9 +320,11 @@ impl<H: Host> Scheduler<H> {
                     cancel: None,
                     cancelled: None,
                     not_before: None,
+                    started: None,
                 })
                 .collect(),
             paused: paused.into_iter().map(|p| (p.rig_id.clone(), p)).collect(),
+            rates: HashMap::new(),
             seq: seq as u64,
             own,
         })
@@ -276,6 +333,8 @@ impl<H: Host> Scheduler<H> {
     async fn run(mut self, mut rx: mpsc::Receiver<Msg>) {
         self.publish();
         let mut rigs = self.host.rig_changes();
+        let mut bookings = self.host.booking_changes();
+        let mut bookings_open = true;
         let mut tick = tokio::time::interval(RESCHEDULE_EVERY);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let shutdown = self.host.shutdown().clone();
@@ -290,6 +349,9 @@ impl<H: Host> Scheduler<H> {
                 r = rigs.recv(), if rigs_open => {
                     // A rig changed hands or appeared: look again (the tick covers the rest).
                     rigs_open = !matches!(r, Err(broadcast::error::RecvError::Closed));
+                }
+                b = bookings.recv(), if bookings_open => {
+                    bookings_open = !matches!(b, Err(broadcast::error::RecvError::Closed));
                 }
                 _ = tick.tick() => {}
             }
@@ -333,11 +395,27 @@ impl<H: Host> Scheduler<H> {
         if item.row.state != ItemState::Queued {
             return 0;
         }
+        let mine = self.covered(&item.row.rigs);
         let ahead = self.active[..i]
             .iter()
-            .filter(|a| a.row.state == ItemState::Queued && a.row.rigs.iter().any(|r| item.row.rigs.contains(r)))
+            .filter(|a| a.row.state == ItemState::Queued && !self.covered(&a.row.rigs).is_disjoint(&mine))
             .count();
         1 + ahead as u32
+    }
+
+    /// The rigs an item's entries may run on: its named rigs and every member of its pools.
+    fn covered(&self, rigs: &[String]) -> BTreeSet<String> {
+        let mut out = BTreeSet::new();
+        for r in rigs {
+            match pool_name(r) {
+                Some(p) => out.extend(self.host.pool_members(p)),
+                None => {
+                    out.insert(r.clone());
+                }
+            }
+            out.insert(r.clone());
+        }
+        out
     }
 
     fn proto_at(&self, i: usize) -> v1::QueueItem {
@@ -367,10 +445,11 @@ impl<H: Host> Scheduler<H> {
                     .filter(|a| a.row.state == ItemState::Queued && a.row.rigs.contains(&id))
                     .count() as u32;
                 let paused = self.paused.get(&id);
-                let blocked_by = match (running, paused) {
-                    (Some(_), _) => String::new(),
-                    (None, Some(p)) => format!("paused by `{}`", p.paused_by),
-                    (None, None) => rig_blocker(&states, &id).unwrap_or_default(),
+                let blocked_by = match (running, paused, pool_name(&id)) {
+                    (Some(_), _, _) => String::new(),
+                    (None, Some(p), _) => format!("paused by `{}`", p.paused_by),
+                    (None, None, Some(pool)) => format!("waits for a free rig of pool `{pool}`"),
+                    (None, None, None) => rig_blocker(&states, &id).unwrap_or_default(),
                 };
                 v1::QueueRig {
                     rig_id: id.clone(),
@@ -488,6 +567,7 @@ impl<H: Host> Scheduler<H> {
             } => {
                 if let Some(i) = self.index(id) {
                     self.active[i].done_steps = done_steps;
+                    self.measure(i);
                     let total_steps = self.active[i].row.total_steps;
                     self.send(v1::queue_event::Event::Progress(v1::QueueProgress {
                         item_id: item_name(id),
@@ -522,6 +602,7 @@ impl<H: Host> Scheduler<H> {
             cancel: None,
             cancelled: None,
             not_before: None,
+            started: None,
         });
         let i = self.active.len() - 1;
         let item = self.proto_at(i);
@@ -646,10 +727,43 @@ impl<H: Host> Scheduler<H> {
         Ok(state)
     }
 
+    /// How long item `a` is expected to run on rigs `rigs`, ms (the longest of its rigs:
+    /// realtime steps × τ; lockstep steps at the measured rate), with the margin.
+    fn estimate_ms(&self, a: &Active, rigs: &[String], states: &HashMap<String, v1::RigState>) -> i64 {
+        let steps = a.row.total_steps.saturating_sub(a.done_steps) as f64;
+        let longest_s = rigs
+            .iter()
+            .map(|r| {
+                let info = states.get(r).and_then(|s| s.info.as_ref());
+                match info {
+                    Some(i) if i.timing == v1::TimingMode::Realtime as i32 => steps * i.tau_s,
+                    _ => steps / self.rates.get(r).copied().unwrap_or(DEFAULT_LOCKSTEP_STEPS_PER_S),
+                }
+            })
+            .fold(0.0, f64::max);
+        ((longest_s + ESTIMATE_MARGIN.as_secs_f64()) * 1e3).min(i64::MAX as f64 / 4.0) as i64
+    }
+
     /// Starts every item the rule allows now.
     async fn schedule(&mut self) {
         let states = rig_states(&self.host);
         let now = Instant::now();
+        let now_ms = unix_now_ms();
+        let avail = |i: usize, r: &str| -> Avail {
+            if self.paused.contains_key(r) {
+                return Avail::Barred;
+            }
+            let a = &self.active[i];
+            let end = now_ms + self.estimate_ms(a, &[r.to_string()], &states);
+            if self.host.booked(r, &a.row.owner, now_ms, end).is_some() {
+                return Avail::Barred;
+            }
+            if rig_blocker(&states, r).is_some() {
+                Avail::Busy
+            } else {
+                Avail::Free
+            }
+        };
         let starts = startable(
             self.active.iter().map(|a| {
                 (
@@ -658,18 +772,21 @@ impl<H: Host> Scheduler<H> {
                     a.not_before.is_none_or(|t| t <= now),
                 )
             }),
-            |r| rig_blocker(&states, r).is_none(),
-            |r| self.paused.contains_key(r),
+            |pool| self.host.pool_members(pool),
+            avail,
         );
-        let ids: Vec<i64> = starts.iter().map(|i| self.active[*i].row.id).collect();
-        for id in ids {
-            if let Err(e) = self.start(id).await {
+        let starts: Vec<(i64, Vec<String>)> = starts
+            .into_iter()
+            .map(|(i, rigs)| (self.active[i].row.id, rigs))
+            .collect();
+        for (id, rigs) in starts {
+            if let Err(e) = self.start(id, rigs).await {
                 tracing::error!(item = %item_name(id), "starting the item failed: {e}");
             }
         }
     }
 
-    async fn start(&mut self, id: i64) -> ApiResult<()> {
+    async fn start(&mut self, id: i64, rigs: Vec<String>) -> ApiResult<()> {
         let stored = self.handle.store.call(move |s| s.queue_get(id)).await?;
         let Some((_, bytes)) = stored else {
             return Err(ApiError::Internal(format!("{} vanished from the store", item_name(id))));
@@ -688,9 +805,11 @@ impl<H: Host> Scheduler<H> {
                 return Ok(());
             }
         };
-        // On disk before the session exists: a crash from here on finds it running.
+        // On disk before the session exists: a crash from here on finds it running, on the
+        // rigs it got.
         let change = ItemChange {
             started_unix_ms: Some(unix_now_ms()),
+            rigs: Some(rigs),
             ..ItemChange::default()
         };
         self.transition(id, &[ItemState::Queued], ItemState::Running, change, String::new())
@@ -699,6 +818,7 @@ impl<H: Host> Scheduler<H> {
         let Some(i) = self.index(id) else { return Ok(()) };
         self.active[i].cancel = Some(cancel.clone());
         self.active[i].not_before = None;
+        self.active[i].started = Some(Instant::now());
         let row = self.active[i].row.clone();
         let host = self.host.clone();
         let own = self.own.clone();
@@ -710,6 +830,20 @@ impl<H: Host> Scheduler<H> {
         Ok(())
     }
 
+    /// The rate of running item `i` so far, as its rigs' rate (after a second of running).
+    fn measure(&mut self, i: usize) {
+        let a = &self.active[i];
+        let Some(started) = a.started else { return };
+        let elapsed_s = started.elapsed().as_secs_f64();
+        if elapsed_s < 1.0 || a.done_steps == 0 {
+            return;
+        }
+        let rate = a.done_steps as f64 / elapsed_s;
+        for r in a.row.rigs.clone() {
+            self.rates.insert(r, rate);
+        }
+    }
+
     async fn ended(&mut self, id: i64, outcome: Outcome) {
         let cancelled = self.index(id).and_then(|i| self.active[i].cancelled.clone());
         let now = unix_now_ms();
@@ -718,11 +852,20 @@ impl<H: Host> Scheduler<H> {
                 // The rig was taken between the check and the session (or the session hub
                 // is full): back in its place, tried again after a pause.
                 let why = format!("could not start, waits again: {e}");
-                if let Some(i) = self.index(id) {
+                let requested = self.index(id).map(|i| {
                     self.active[i].not_before = Some(Instant::now() + RETRY_AFTER);
                     self.active[i].cancel = None;
-                }
-                (ItemState::Queued, ItemChange::default(), why)
+                    self.active[i].started = None;
+                    self.active[i].row.requested.clone()
+                });
+                (
+                    ItemState::Queued,
+                    ItemChange {
+                        rigs: requested,
+                        ..ItemChange::default()
+                    },
+                    why,
+                )
             }
             Outcome::Done { results } => (
                 ItemState::Done,
@@ -781,6 +924,27 @@ mod tests {
         r.iter().map(|s| s.to_string()).collect()
     }
 
+    fn none(_: &str) -> Vec<String> {
+        Vec::new()
+    }
+
+    /// `free` rigs are Free, `paused` ones Barred, the rest Busy (for every item).
+    fn avail<'a>(free: &'a [&str], paused: &'a [&str]) -> impl Fn(usize, &str) -> Avail + 'a {
+        move |_, r| {
+            if paused.contains(&r) {
+                Avail::Barred
+            } else if free.contains(&r) {
+                Avail::Free
+            } else {
+                Avail::Busy
+            }
+        }
+    }
+
+    fn indexes(v: Vec<(usize, Vec<String>)>) -> Vec<usize> {
+        v.into_iter().map(|(i, _)| i).collect()
+    }
+
     #[test]
     fn a_multi_rig_item_reserves_its_rigs_so_later_items_cannot_overtake_it() {
         // X runs on sim-0; Y needs sim-0 and sim-1; Z needs sim-1 only and came after Y.
@@ -791,36 +955,109 @@ mod tests {
             (z.as_slice(), ItemState::Queued, true),
         ];
         // sim-1 is free, but Y waits for it: Z must not start.
-        assert_eq!(startable(items, |r| r == "sim-1", |_| false), Vec::<usize>::new());
+        assert!(startable(items, none, avail(&["sim-1"], &[])).is_empty());
         // Without the reservation Z would take sim-1; with Y gone it may.
         let items = [
             (x.as_slice(), ItemState::Running, true),
             (z.as_slice(), ItemState::Queued, true),
         ];
-        assert_eq!(startable(items, |r| r == "sim-1", |_| false), vec![1]);
+        assert_eq!(
+            startable(items, none, avail(&["sim-1"], &[])),
+            vec![(1, rigs(&["sim-1"]))]
+        );
     }
 
     #[test]
     fn fifo_per_rig_independent_rigs_in_parallel_and_paused_rigs_reserve_nothing() {
         let (a, b) = (rigs(&["sim-0"]), rigs(&["sim-1"]));
+        let all = ["sim-0", "sim-1"];
         let items = [
             (a.as_slice(), ItemState::Queued, true),
             (a.as_slice(), ItemState::Queued, true),
             (b.as_slice(), ItemState::Queued, true),
         ];
-        assert_eq!(startable(items, |_| true, |_| false), vec![0, 2]);
+        assert_eq!(indexes(startable(items, none, avail(&all, &[]))), vec![0, 2]);
         let ab = rigs(&["sim-0", "sim-1"]);
         let items = [
             (ab.as_slice(), ItemState::Queued, true),
             (b.as_slice(), ItemState::Queued, true),
         ];
         // sim-0 paused: the two-rig item steps aside, sim-1 serves the next.
-        assert_eq!(startable(items, |_| true, |r| r == "sim-0"), vec![1]);
+        assert_eq!(indexes(startable(items, none, avail(&all, &["sim-0"]))), vec![1]);
         // An item that is not ready yet (retry pause) still holds its place.
         let items = [
             (a.as_slice(), ItemState::Queued, false),
             (a.as_slice(), ItemState::Queued, true),
         ];
-        assert_eq!(startable(items, |_| true, |_| false), Vec::<usize>::new());
+        assert!(startable(items, none, avail(&all, &[])).is_empty());
+    }
+
+    #[test]
+    fn pool_items_take_the_first_free_members_in_order_and_nothing_overtakes_them() {
+        let pool = |_: &str| rigs(&["sim-0", "sim-1"]);
+        let p = rigs(&["pool:std"]);
+        let p2 = rigs(&["pool:std", "pool:std"]);
+        let one = rigs(&["sim-1"]);
+        // Three one-rig items on a free pool of two: the first two start, on sim-0 then
+        // sim-1; the third waits.
+        let items = [
+            (p.as_slice(), ItemState::Queued, true),
+            (p.as_slice(), ItemState::Queued, true),
+            (p.as_slice(), ItemState::Queued, true),
+        ];
+        assert_eq!(
+            startable(items, pool, avail(&["sim-0", "sim-1"], &[])),
+            vec![(0, rigs(&["sim-0"])), (1, rigs(&["sim-1"]))]
+        );
+        // sim-0 runs an item: the next pool item takes sim-1.
+        let running = rigs(&["sim-0"]);
+        let items = [
+            (running.as_slice(), ItemState::Running, true),
+            (p.as_slice(), ItemState::Queued, true),
+        ];
+        assert_eq!(
+            startable(items, pool, avail(&["sim-0", "sim-1"], &[])),
+            vec![(1, rigs(&["sim-1"]))]
+        );
+        // An item wanting two rigs of the pool waits for both and reserves them: a later
+        // item on sim-1 alone does not overtake it.
+        let items = [
+            (running.as_slice(), ItemState::Running, true),
+            (p2.as_slice(), ItemState::Queued, true),
+            (one.as_slice(), ItemState::Queued, true),
+        ];
+        assert!(startable(items, pool, avail(&["sim-0", "sim-1"], &[])).is_empty());
+        // With both free it starts on both, in order.
+        let items = [(p2.as_slice(), ItemState::Queued, true)];
+        assert_eq!(
+            startable(items, pool, avail(&["sim-0", "sim-1"], &[])),
+            vec![(0, rigs(&["sim-0", "sim-1"]))]
+        );
+    }
+
+    #[test]
+    fn a_rig_barred_to_an_item_by_a_booking_is_neither_used_nor_reserved_by_it() {
+        let pool = |_: &str| rigs(&["sim-0", "sim-1"]);
+        let p = rigs(&["pool:std"]);
+        let s0 = rigs(&["sim-0"]);
+        // Item 0 (alice) is barred from sim-0 by bob's booking and sim-1 is busy; item 1 (bob)
+        // wants sim-0: it starts, since item 0 reserves nothing it is barred from.
+        let booked = |i: usize, r: &str| match (i, r) {
+            (0, "sim-0") => Avail::Barred,
+            (_, "sim-1") => Avail::Busy,
+            _ => Avail::Free,
+        };
+        let items = [
+            (p.as_slice(), ItemState::Queued, true),
+            (s0.as_slice(), ItemState::Queued, true),
+        ];
+        assert_eq!(startable(items, pool, booked), vec![(1, rigs(&["sim-0"]))]);
+        // A named rig barred by a booking: the item steps aside for later ones.
+        let items = [
+            (s0.as_slice(), ItemState::Queued, true),
+            (s0.as_slice(), ItemState::Queued, true),
+        ];
+        let barred_first = |i: usize, _: &str| if i == 0 { Avail::Barred } else { Avail::Free };
+        assert_eq!(indexes(startable(items, none, barred_first)), vec![1]);
     }
 }

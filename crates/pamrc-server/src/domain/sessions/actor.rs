@@ -93,6 +93,10 @@ pub(super) struct Actor {
     pub(super) last_train: Option<v1::TrainResponse>,
     /// Control latency and step-start spread of every step (no allocation per step).
     pub(super) timer: Box<timing::StepTimer>,
+    /// The notice on every step event and the info while it holds (a booking ahead).
+    pub(super) notice: String,
+    /// Set by [`Command::End`]: the session ends with this message after the command.
+    pub(super) end_why: Option<String>,
 }
 
 fn phase_kind_proto(k: PhaseKind) -> v1::PhaseKind {
@@ -175,6 +179,7 @@ impl Actor {
                 .collect(),
             // Filled by the hub when read (Handle::info_now), from the timer's histograms.
             control: None,
+            notice: self.notice.clone(),
         };
         self.info.send_replace(info);
     }
@@ -222,20 +227,29 @@ impl Actor {
             }
         }
         self.timer.flush_now();
+        if let Some(why) = self.end_why.take() {
+            return self.end_with(why);
+        }
         self.finish();
     }
 
-    /// No step and no call for `timeout`: the recording is finished, the rigs go back, the
-    /// info says EXPIRED and why, and the owner's streams are told (through the server's
-    /// announcer, [`SessionHub::expirations`]). The hub keeps the session's handle (and
-    /// with it the step channel, so its streams end with the notice, not before it).
-    fn expire(mut self, timeout: Duration) {
+    /// No step and no call for `timeout`: the session ends ([`Actor::end_with`]).
+    fn expire(self, timeout: Duration) {
         let why = format!(
             "session {} of `{}` expired: no steps and no calls for {} (the server's --session-idle-timeout); its rigs were released and its recording finished",
             self.id,
             self.owner,
             humantime::format_duration(Duration::from_secs(timeout.as_secs().max(1)))
         );
+        self.end_with(why);
+    }
+
+    /// The session ends for `why` (idle expiry, another's booking): the recording is
+    /// finished, the rigs go back, the info says EXPIRED and why, and the owner's streams
+    /// are told (through the server's announcer, [`SessionHub::expirations`]). The hub keeps
+    /// the session's handle (and with it the step channel, so its streams end with the
+    /// notice, not before it).
+    fn end_with(mut self, why: String) {
         tracing::info!(session = %self.id, "{why}");
         if let Some(rec) = self.recorder.take() {
             if let Err(e) = rec.finish() {
@@ -332,6 +346,26 @@ impl Actor {
                 if let Some(r) = reply {
                     let _ = r.send(());
                 }
+                return false;
+            }
+            Command::Notice { text } => {
+                if text != self.notice {
+                    self.notice = text;
+                    if !self.notice.is_empty() {
+                        for run in self.runs.values() {
+                            if let Sink::Protocol { tx, .. } = &run.sink {
+                                let _ = tx.try_send(Ok(v1::ProtocolEvent {
+                                    event: Some(v1::protocol_event::Event::Notice(self.notice.clone())),
+                                }));
+                            }
+                        }
+                    }
+                    self.publish_info();
+                }
+            }
+            Command::End { why } => {
+                self.abort_all(ApiError::Aborted(why.clone()));
+                self.end_why = Some(why);
                 return false;
             }
         }
@@ -560,6 +594,7 @@ impl Actor {
             replayed: false,
             readout_version: out.readout_version,
             weight_change_norm: out.online.as_ref().map(|u| u.weight_change_norm),
+            notice: self.notice.clone(),
         });
         {
             let mut recent = self.recent.lock().unwrap_or_else(std::sync::PoisonError::into_inner);

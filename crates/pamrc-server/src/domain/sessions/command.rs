@@ -61,4 +61,14 @@ pub(super) enum Command {
     Shutdown {
         reply: Option<oneshot::Sender<()>>,
     },
+    /// A notice for the session's watchers (StepEvent.notice from now on, SessionInfo.notice,
+    /// one ProtocolEvent.notice); empty clears it.
+    Notice {
+        text: String,
+    },
+    /// Ends the session as an expiry does (runs aborted with `why`, recording finished, rigs
+    /// back, state EXPIRED, streams told): another principal's booking begins.
+    End {
+        why: String,
+    },
 }

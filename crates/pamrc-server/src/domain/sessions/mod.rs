@@ -249,6 +249,8 @@ impl SessionHub {
                     windows,
                     last_train: None,
                     timer,
+                    notice: String::new(),
+                    end_why: None,
                 };
                 actor.publish_info();
                 let info = actor.info.borrow().clone();
@@ -567,6 +569,23 @@ impl SessionHub {
                 .map_err(|_| stopped(id))
         })?;
         rx.await.map_err(|_| stopped(id))?
+    }
+
+    /// Sets the notice of session `id` for its watchers (empty: none), whoever owns it.
+    pub fn notify(&self, id: &str, text: String) -> ApiResult<()> {
+        self.with(id, None, |h| {
+            h.tx.send(Command::Notice { text })
+                .map_err(|_| ApiError::Unavailable(format!("session {id} has stopped")))
+        })
+    }
+
+    /// Ends session `id` (whoever owns it) as an idle expiry does, for `why`: its runs are
+    /// aborted with it, its recording finished, its rigs released; its streams end with it.
+    pub fn end(&self, id: &str, why: String) -> ApiResult<()> {
+        self.with(id, None, |h| {
+            h.tx.send(Command::End { why })
+                .map_err(|_| ApiError::Unavailable(format!("session {id} has stopped")))
+        })
     }
 
     /// Replaces the readout of session `id`.

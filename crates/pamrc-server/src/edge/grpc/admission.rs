@@ -402,6 +402,10 @@ admit_ids! {
     v1::ListKeysRequest => [],
     v1::RevokeKeyRequest => [key],
     v1::ListAuditRequest => [principal, target, method],
+    v1::AddBookingRequest => [target],
+    v1::ListBookingsRequest => [principal, rig_id],
+    v1::CancelBookingRequest => [booking_id],
+    v1::DecideBookingRequest => [booking_id],
 }
 
 #[cfg(test)]

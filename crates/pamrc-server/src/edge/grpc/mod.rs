@@ -8,7 +8,7 @@
 //! # Layout
 //!
 //! - one file per service: `rigs`, `sessions`, `readouts`, `analysis`, `recordings`,
-//!   `admin`, `queue`.
+//!   `admin`, `queue`, `bookings`.
 //! - [`admission`]: the cost bound of each request type, checked before any work.
 //! - [`msgsize`]: the message size of each method, checked before the body is read.
 //! - [`auth_layer`]: the tower layer that authenticates, authorizes and audits every call,
@@ -23,6 +23,7 @@ mod admin;
 pub mod admission;
 mod analysis;
 pub mod auth_layer;
+mod bookings;
 pub mod caller;
 pub mod msgsize;
 mod queue;

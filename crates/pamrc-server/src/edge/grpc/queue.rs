@@ -18,6 +18,7 @@ use crate::base::quota::Held;
 use crate::domain::convert;
 use crate::domain::queue::items::{item_proto, transition_proto};
 use crate::domain::queue::{Canceller, Submission, DEFAULT_LIST_LIMIT};
+use crate::domain::rigs::pools::pool_name;
 use crate::domain::sessions::SessionRequest;
 use crate::state::store::queue::{FinishedFilter, NewItem, MAX_PAGE};
 use crate::state::store::StoreHandle;
@@ -55,13 +56,29 @@ impl Api {
                 "no rigs: name the rigs of the item (rig_ids, `--rig sim-0`; Rigs.ListRigs lists them)".into(),
             ));
         }
-        let distinct: BTreeSet<&String> = rigs.iter().collect();
-        if distinct.len() != rigs.len() {
+        let named: Vec<&String> = rigs.iter().filter(|r| pool_name(r).is_none()).collect();
+        let distinct: BTreeSet<&String> = named.iter().copied().collect();
+        if distinct.len() != named.len() {
             return Err(ApiError::InvalidArgument(format!("rig_ids {rigs:?} name a rig twice")));
         }
+        for pool in rigs.iter().filter_map(|r| pool_name(r)).collect::<BTreeSet<_>>() {
+            let wanted = rigs.iter().filter(|r| pool_name(r) == Some(pool)).count();
+            let members = self.app.pools.all_members(pool)?;
+            let left = members.iter().filter(|m| !named.contains(m)).count();
+            if wanted > left {
+                return Err(ApiError::InvalidArgument(format!(
+                    "rig_ids ask for {wanted} rigs of pool `{pool}`, which has {left} to give ({}): ask for fewer",
+                    members.join(", ")
+                )));
+            }
+        }
+        // A pool entry stands for the pool's reference rig: its members are equivalent.
         let infos = rigs
             .iter()
-            .map(|id| self.app.rigs.info(id))
+            .map(|id| match pool_name(id) {
+                Some(pool) => self.app.pools.info(pool),
+                None => self.app.rigs.info(id),
+            })
             .collect::<ApiResult<Vec<_>>>()?;
         settings.rig_ids = rigs.clone();
         settings.record = true;

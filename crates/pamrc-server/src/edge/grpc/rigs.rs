@@ -9,10 +9,21 @@ use tonic::{Request, Response, Status};
 
 use super::streams::{self, Decimator};
 use super::{Api, Target, STREAM_BUFFER};
+use crate::base::error::ApiResult;
 use crate::domain::app::blocking;
 use crate::domain::rigs::{self as hub, TimedSamples};
 use pamrc_proto::v1::{self, rigs_server};
 use pamrc_rig::{RigReset, StepCommand};
+
+impl Api {
+    /// FAILED_PRECONDITION naming the booking when another principal's booking holds rig
+    /// `rig` now (admins pass).
+    fn check_booking(&self, acting: &crate::domain::Acting, rig: &str) -> ApiResult<()> {
+        self.app
+            .bookings
+            .check_use(&[rig.to_string()], &acting.name, acting.principal.overrides_owners())
+    }
+}
 
 #[tonic::async_trait]
 impl rigs_server::Rigs for Api {
@@ -20,6 +31,7 @@ impl rigs_server::Rigs for Api {
         self.begin(&req, Target::Nothing)?;
         Ok(Response::new(v1::ListRigsResponse {
             rigs: self.app.rigs.list(),
+            pools: self.app.pools.view(&self.app.rigs),
         }))
     }
 
@@ -100,6 +112,7 @@ impl rigs_server::Rigs for Api {
     async fn acquire_rig(&self, req: Request<v1::AcquireRigRequest>) -> Result<Response<v1::RigGrant>, Status> {
         let call = self.begin(&req, Target::Ids(&[&req.get_ref().rig_id]))?;
         let r = req.get_ref();
+        self.check_booking(&call.acting, &r.rig_id)?;
         Ok(Response::new(self.app.rigs.acquire(
             &r.rig_id,
             &call.acting.name,
@@ -146,6 +159,7 @@ impl rigs_server::Rigs for Api {
     async fn reset_rig(&self, req: Request<v1::ResetRigRequest>) -> Result<Response<v1::ResetRigResponse>, Status> {
         let call = self.begin(&req, Target::Ids(&[&req.get_ref().rig_id]))?;
         let r = req.into_inner();
+        self.check_booking(&call.acting, &r.rig_id)?;
         let reset = RigReset {
             seed: r.seed,
             tau_s: r.tau_s,
@@ -168,6 +182,7 @@ impl rigs_server::Rigs for Api {
     async fn step_rig(&self, req: Request<v1::StepRigRequest>) -> Result<Response<v1::StepRigResponse>, Status> {
         let call = self.begin(&req, Target::Ids(&[&req.get_ref().rig_id]))?;
         let r = req.into_inner();
+        self.check_booking(&call.acting, &r.rig_id)?;
         if !r.pressure_mpa.is_finite() {
             return Err(Status::invalid_argument(format!(
                 "pressure_mpa must be finite, got {}",

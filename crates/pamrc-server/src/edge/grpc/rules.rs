@@ -97,6 +97,11 @@ pub const RULES: &[Rule] = &[
     admin("/pamrc.v1.Queue/Pause", scope::ADMIN_QUEUE, true),
     admin("/pamrc.v1.Queue/Resume", scope::ADMIN_QUEUE, true),
     read("/pamrc.v1.Queue/Watch", scope::READ_QUEUE),
+    // Bookings
+    write("/pamrc.v1.Bookings/AddBooking", scope::WRITE_BOOKINGS),
+    read("/pamrc.v1.Bookings/ListBookings", scope::READ_BOOKINGS),
+    write("/pamrc.v1.Bookings/CancelBooking", scope::WRITE_BOOKINGS),
+    admin("/pamrc.v1.Bookings/DecideBooking", scope::ADMIN_BOOKINGS, true),
     // Admin
     read("/pamrc.v1.Admin/WhoAmI", scope::READ_STATUS),
     admin("/pamrc.v1.Admin/CreateKey", scope::ADMIN_KEYS, true),

@@ -60,7 +60,11 @@ impl sessions_server::Sessions for Api {
     ) -> Result<Response<v1::SessionInfo>, Status> {
         let rigs: Vec<&str> = req.get_ref().rig_ids.iter().map(String::as_str).collect();
         let call = self.begin(&req, Target::Ids(&rigs))?;
-        let info = self.app.create_session(call.acting.name.clone(), req.get_ref()).await?;
+        let admin = call.acting.principal.overrides_owners();
+        let info = self
+            .app
+            .create_session(call.acting.name.clone(), admin, req.get_ref())
+            .await?;
         call.note([&info.session_id, &info.recording_id]);
         Ok(Response::new(info))
     }
@@ -262,7 +266,10 @@ impl sessions_server::Sessions for Api {
                 .session
                 .clone()
                 .ok_or_else(|| Status::invalid_argument("give session (settings of a new session) or session_id"))?;
-            self.app.create_session(client.clone(), &create).await?.session_id
+            self.app
+                .create_session(client.clone(), call.acting.principal.overrides_owners(), &create)
+                .await?
+                .session_id
         } else {
             r.session_id.clone()
         };

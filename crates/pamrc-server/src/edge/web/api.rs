@@ -132,6 +132,13 @@ pub fn session_dto(state: &WebState, s: &v1::SessionInfo) -> dto::Session {
 pub fn overview_of(state: &WebState) -> dto::Overview {
     dto::Overview {
         rigs: state.app.rigs.list().iter().map(dto::Rig::from).collect(),
+        pools: state
+            .app
+            .pools
+            .view(&state.app.rigs)
+            .iter()
+            .map(dto::Pool::from)
+            .collect(),
         sessions: state
             .app
             .sessions

@@ -198,6 +198,8 @@ impl Session {
 pub struct Overview {
     /// Every rig.
     pub rigs: Vec<Rig>,
+    /// The pools of equivalent rigs.
+    pub pools: Vec<Pool>,
     /// Every session.
     pub sessions: Vec<Session>,
     /// The experiment queue (queued and running items, the rigs' queues); `null` before the
@@ -205,6 +207,46 @@ pub struct Overview {
     pub queue: Option<Queue>,
     /// Seconds since the dashboard started.
     pub uptime_s: f64,
+}
+
+/// A pool of equivalent rigs.
+#[derive(Debug, Clone, Serialize)]
+pub struct Pool {
+    /// Its name (`pool:NAME` asks for one of its rigs).
+    pub name: String,
+    /// Its rigs, in the order they are tried.
+    pub members: Vec<PoolMember>,
+    /// Members online, equivalent and free now.
+    pub free: u32,
+}
+
+/// A rig of a pool.
+#[derive(Debug, Clone, Serialize)]
+pub struct PoolMember {
+    /// The rig.
+    pub rig_id: String,
+    /// In the pool now (online and equivalent).
+    pub compatible: bool,
+    /// Why not, when it is not.
+    pub excluded: String,
+}
+
+impl From<&v1::RigPool> for Pool {
+    fn from(p: &v1::RigPool) -> Self {
+        Self {
+            name: p.name.clone(),
+            members: p
+                .members
+                .iter()
+                .map(|m| PoolMember {
+                    rig_id: m.rig_id.clone(),
+                    compatible: m.compatible,
+                    excluded: m.excluded.clone(),
+                })
+                .collect(),
+            free: p.free,
+        }
+    }
 }
 
 /// A recording.

@@ -21,6 +21,7 @@
 //! - [`controls`]: stop a session, switch open/closed, set a granted rig's load — through
 //!   one authorization function (observers none; operators their own; admins all).
 //! - [`dto`]: the JSON shapes.
+//! - [`calendar`]: the bookings as JSON and as an iCalendar feed (`/api/bookings.ics`).
 //!
 //! **Architecture invariant:** nothing here waits on a session or a rig: feeds read
 //! broadcast channels without blocking them (`try_recv` on a timer, so a session's `send`
@@ -29,6 +30,7 @@
 
 pub mod api;
 pub mod assets;
+pub mod calendar;
 pub mod controls;
 pub mod dto;
 pub mod feed;
@@ -103,6 +105,7 @@ pub fn router(state: Arc<WebState>) -> Router {
         .route("/api/sessions/{id}", get(api::session))
         .route("/api/recordings", get(api::recordings))
         .route("/api/recordings/{id}/bifurcation", get(api::bifurcation))
+        .route("/api/bookings", get(calendar::bookings))
         .route("/recordings/{id}/download", get(api::download))
         // Live streams (server-sent events).
         .route("/api/overview/events", get(live::overview))
@@ -121,6 +124,9 @@ pub fn router(state: Arc<WebState>) -> Router {
         .route("/sessions/{id}", get(assets::page))
         .route("/recordings", get(assets::page))
         .route("/recordings/{id}", get(assets::page))
+        .route("/bookings", get(assets::page))
+        // Its own authentication: the login cookie or a Bearer API key (calendar apps).
+        .route("/api/bookings.ics", get(calendar::bookings_ics))
         .route("/assets/{file}", get(assets::asset))
         .route("/api/whoami", get(login::whoami))
         .route(

@@ -134,6 +134,7 @@ fn events_of(b: &RecordBatch, cols: &Columns, from: u64, out: &mut Vec<v1::StepE
             // The recording keeps no readout versions.
             readout_version: 0,
             weight_change_norm: None,
+            notice: String::new(),
         });
     }
     Ok(())

@@ -21,9 +21,11 @@
 //! - [`audit`]: the `audit` table (every mutating call).
 //! - [`visibility`]: the `recording_visibility` table (recordings shared with the lab).
 //! - [`queue`]: the queue's tables (items, their numbered transitions, paused rigs).
+//! - [`bookings`]: the `bookings` table (reservations of rigs and pools for a window).
 //! - [`worker`]: the thread that owns the server's connection, and its async handle.
 
 pub mod audit;
+pub mod bookings;
 pub mod keys;
 pub mod queue;
 pub mod visibility;
@@ -126,6 +128,26 @@ pub const MIGRATIONS: &[Migration] = &[
             reason TEXT NOT NULL,
             paused_unix_ms INTEGER NOT NULL
         );
+    ",
+    },
+    Migration {
+        name: "rig pools and bookings: an item's rigs as submitted, the bookings",
+        sql: "
+        ALTER TABLE queue_items ADD COLUMN requested TEXT NOT NULL DEFAULT '';
+        CREATE TABLE bookings (
+            id INTEGER PRIMARY KEY AUTOINCREMENT,
+            principal TEXT NOT NULL,
+            target TEXT NOT NULL,
+            rigs TEXT NOT NULL,
+            start_unix_ms INTEGER NOT NULL,
+            end_unix_ms INTEGER NOT NULL CHECK (end_unix_ms > start_unix_ms),
+            state TEXT NOT NULL CHECK (state IN ('pending', 'approved', 'cancelled', 'rejected')),
+            note TEXT NOT NULL DEFAULT '',
+            created_unix_ms INTEGER NOT NULL,
+            decided_by TEXT NOT NULL DEFAULT '',
+            reason TEXT NOT NULL DEFAULT ''
+        );
+        CREATE INDEX bookings_by_end ON bookings (end_unix_ms);
     ",
     },
 ];

@@ -13,7 +13,7 @@ use crate::base::ItemState;
 
 /// Columns of an item row, without the protocol (List never reads it).
 const ITEM_COLUMNS: &str = "id, owner, rigs, label, state, order_key, total_steps, submitted_unix_ms, \
-     started_unix_ms, finished_unix_ms, session_id, recording_id, results, error, cancelled_by";
+     started_unix_ms, finished_unix_ms, session_id, recording_id, results, error, cancelled_by, requested";
 
 /// Most rows one page of finished items or transitions returns.
 pub const MAX_PAGE: u32 = 1000;
@@ -25,8 +25,11 @@ pub struct ItemRow {
     pub id: i64,
     /// The submitting principal.
     pub owner: String,
-    /// Its rigs, in state order.
+    /// Its rigs, in state order: as submitted while queued, the rigs it runs or ran on once
+    /// started (a `pool:NAME` entry becomes a member of the pool).
     pub rigs: Vec<String>,
+    /// Its rigs as submitted (with `pool:NAME` entries).
+    pub requested: Vec<String>,
     /// Its label.
     pub label: String,
     /// Its state.
@@ -100,6 +103,9 @@ pub struct ItemChange {
     pub error: Option<String>,
     /// Sets who cancelled.
     pub cancelled_by: Option<String>,
+    /// Sets the rigs (those a pool item was given when it started; its requested rigs when
+    /// it waits again).
+    pub rigs: Option<Vec<String>>,
 }
 
 /// A paused rig.
@@ -147,6 +153,14 @@ fn item_from_row(r: &Row<'_>) -> rusqlite::Result<ItemRow> {
         results: r.get::<_, Option<Vec<u8>>>(12)?.unwrap_or_default(),
         error: r.get(13)?,
         cancelled_by: r.get(14)?,
+        requested: {
+            let requested: String = r.get(15)?;
+            if requested.is_empty() {
+                serde_json::from_str(&rigs).unwrap_or_default()
+            } else {
+                serde_json::from_str(&requested).unwrap_or_default()
+            }
+        },
     })
 }
 
@@ -204,8 +218,8 @@ impl Store {
             })?;
             let rigs = serde_json::to_string(&item.rigs).unwrap_or_else(|_| "[]".into());
             tx.execute(
-                "INSERT INTO queue_items (owner, rigs, label, state, order_key, protocol, total_steps, submitted_unix_ms)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                "INSERT INTO queue_items (owner, rigs, label, state, order_key, protocol, total_steps, submitted_unix_ms, requested)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?2)",
                 params![
                     item.owner,
                     rigs,
@@ -260,7 +274,8 @@ impl Store {
                     recording_id = COALESCE(?6, recording_id),
                     results = COALESCE(?7, results),
                     error = COALESCE(?8, error),
-                    cancelled_by = COALESCE(?9, cancelled_by)
+                    cancelled_by = COALESCE(?9, cancelled_by),
+                    rigs = COALESCE(?10, rigs)
                  WHERE id = ?1",
                 params![
                     id,
@@ -271,7 +286,11 @@ impl Store {
                     change.session.as_ref().map(|s| s.1.as_str()),
                     change.results,
                     change.error,
-                    change.cancelled_by
+                    change.cancelled_by,
+                    change
+                        .rigs
+                        .as_ref()
+                        .map(|r| serde_json::to_string(r).unwrap_or_else(|_| "[]".into()))
                 ],
             )?;
             let t = append_transition(tx, id, Some(current.state), to, now_unix_ms, reason)?;
