@@ -198,6 +198,11 @@ fn minimum_role(method: &str) -> &'static str {
         "List" | "Get" | "Watch" => "observer",
         "Submit" | "Cancel" => "operator",
         "Move" | "Pause" | "Resume" => "admin",
+        // Bookings (issue 27): observers list, operators book and cancel their own, admins
+        // decide.
+        "ListBookings" => "observer",
+        "AddBooking" | "CancelBooking" => "operator",
+        "DecideBooking" => "admin",
         "SetLoad"
         | "AcquireRig"
         | "RenewRig"

@@ -274,14 +274,14 @@ fn a_booking_bars_others_warns_and_ends_their_session_makes_long_items_wait_and_
             keyed(&server, &bob).await,
             keyed(&server, &ops).await,
         );
-        // Alice works on sim-0 when Bob books it from 15 s from now.
+        // Alice works on sim-0 when Bob books it from 30 s from now.
         let session = a.create_session(SessionOptions::new(&["sim-0"])).await.unwrap();
         let mut steps = session.steps(false).await.unwrap();
         session
             .run(vec![phase::washout(signal::sine(0.2, 0.3, 1.2), 800_000)], false)
             .await
             .unwrap();
-        let start = now_ms() + 15_000;
+        let start = now_ms() + 30_000;
         let b1 = b
             .bookings()
             .add("sim-0", start, start + 3_600_000, "class")
@@ -294,7 +294,7 @@ fn a_booking_bars_others_warns_and_ends_their_session_makes_long_items_wait_and_
         );
         // Warned on her stream (the booking is within --booking-warn-s), then ended at its
         // start with a status naming it.
-        let deadline = Instant::now() + EVENT + Duration::from_secs(15);
+        let deadline = Instant::now() + EVENT + Duration::from_secs(30);
         let mut warned = false;
         let end = loop {
             assert!(
@@ -593,4 +593,104 @@ fn an_operator_s_bookings_are_pending_under_admin_approval_and_bound_by_the_week
         assert_eq!(listed.bookings.len(), 2, "{listed:?}");
         assert_eq!(listed.rules.unwrap().approval, "admin");
     });
+}
+
+/// The words of a shell command line: spaces split, double quotes group.
+fn words(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
+    for c in line.chars() {
+        match c {
+            '"' => quoted = !quoted,
+            ' ' if !quoted => {
+                if !cur.is_empty() {
+                    out.push(std::mem::take(&mut cur));
+                }
+            }
+            c => cur.push(c),
+        }
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
+}
+
+#[test]
+fn deploy_readme_s_class_booking_runs_as_written() {
+    // The section's `$ pamrc book ...` commands, run in order against a server of the doc's
+    // settings (twins for the lab's rigs), each printing what the doc shows. The teacher's
+    // key runs the first block, the admin's the second (the doc's prose). The doc's date is
+    // moved to a week from today, so that the booking stays ahead of the clock.
+    let doc = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/README.md")).unwrap();
+    let start = doc.find("## Book a rig for a class").expect("the section");
+    let section = &doc[start..];
+    let section = &section[..section[3..].find("\n## ").map_or(section.len(), |i| i + 3)];
+    let mut blocks: Vec<Vec<(String, Vec<String>)>> = Vec::new();
+    let mut in_sh = false;
+    for line in section.lines() {
+        if line.starts_with("```sh") {
+            in_sh = true;
+            blocks.push(Vec::new());
+        } else if line.starts_with("```") {
+            in_sh = false;
+        } else if in_sh {
+            let block = blocks.last_mut().unwrap();
+            if let Some(cmd) = line.strip_prefix("$ ") {
+                block.push((cmd.to_string(), Vec::new()));
+            } else if let Some(last) = block.last_mut() {
+                last.1.push(line.to_string());
+            }
+        }
+    }
+    let book: Vec<&Vec<(String, Vec<String>)>> = blocks
+        .iter()
+        .filter(|b| b.iter().any(|(c, _)| c.starts_with("pamrc book")))
+        .collect();
+    assert_eq!(book.len(), 2, "the teacher's and the admin's blocks: {blocks:?}");
+    let dir = tempfile::tempdir().unwrap();
+    let teacher = add_key(dir.path(), "teacher", "operator");
+    let ops = add_key(dir.path(), "ops", "admin");
+    let data = dir.path().to_str().unwrap().to_string();
+    let server = ServerProcess::start(&[
+        "--sim",
+        "2",
+        "--data-dir",
+        &data,
+        "--pool",
+        "pam-std=sim-0,sim-1",
+        "--booking-approval",
+        "admin",
+    ]);
+    let day = 86_400_000;
+    let then = UNIX_EPOCH + Duration::from_millis((now_ms() + 7 * day) as u64);
+    let date = humantime::format_rfc3339_seconds(then).to_string()[..10].to_string();
+    let local = |s: &str| {
+        s.replace("2027-01-05", &date)
+            .replace("rig-a", "sim-0")
+            .replace("rig-b", "sim-1")
+            .replace("https://server.lab:50051", &server.url())
+    };
+    let mut ran = 0;
+    for (block, key) in book.iter().zip([&teacher, &ops]) {
+        for (cmd, expected) in block.iter() {
+            let argv = words(&local(cmd));
+            assert_eq!(argv[0], "pamrc", "{cmd}");
+            let out = super::util::pamrc()
+                .args(&argv[1..])
+                .env("PAMRC_API_KEY", key)
+                .env_remove("PAMRC_CA_CERT")
+                .output()
+                .unwrap();
+            let expected = local(&expected.join("\n"));
+            let got = if expected.starts_with("error:") {
+                String::from_utf8_lossy(&out.stderr).trim().to_string()
+            } else {
+                assert!(out.status.success(), "{cmd}: {}", String::from_utf8_lossy(&out.stderr));
+                String::from_utf8_lossy(&out.stdout).trim().to_string()
+            };
+            assert_eq!(got, expected.trim(), "deploy/README.md's `{cmd}` printed otherwise");
+            ran += 1;
+        }
+    }
+    assert_eq!(ran, 4, "the doc's booking commands");
 }
