@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context;
-use pamrc_client::{proto, Client, ClientConfig};
+use pamrc_client::{proto, Client};
 
 /// Arguments of `pamrc book`.
 #[derive(Debug, clap::Args)]
@@ -127,12 +127,13 @@ fn line(b: &proto::Booking) -> String {
 }
 
 async fn connect(args: &BookArgs) -> anyhow::Result<Client> {
-    let mut c = ClientConfig::new(&args.server).client_id("pamrc-book");
-    c.api_key = args.api_key.clone();
-    if let Some(p) = &args.ca_cert {
-        c.ca_pem = Some(std::fs::read(p).with_context(|| format!("reading the CA certificate {}", p.display()))?);
-    }
-    Ok(Client::connect_with(c).await?)
+    super::net::api_client(
+        &args.server,
+        "pamrc-book",
+        args.api_key.as_deref(),
+        args.ca_cert.as_deref(),
+    )
+    .await
 }
 
 /// Runs `pamrc book`.

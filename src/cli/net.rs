@@ -1,10 +1,11 @@
 //! The zenoh flags of every subcommand that opens a zenoh session (`rig sim`, `router`,
 //! `experiment --rig zenoh:ID`; `serve` has its own spellings of the endpoints and shares
-//! [`TlsArgs`]): endpoints, a configuration file, scouting, the mode and TLS.
+//! [`TlsArgs`]): endpoints, a configuration file, scouting, the mode and TLS; and the gRPC
+//! client of the subcommands that talk to a server (`queue`, `book`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::bail;
+use anyhow::{bail, Context};
 use pamrc_rig::{TlsOptions, ZenohMode, ZenohOptions};
 
 /// TLS of the zenoh links: the lab CA, and this node's certificate and key for mutual TLS
@@ -117,4 +118,20 @@ impl ZenohArgs {
     pub fn open_as(&self, mode: ZenohMode) -> anyhow::Result<zenoh::Session> {
         Ok(self.options_as(mode)?.open()?)
     }
+}
+
+/// A client of the server at `server` calling itself `client_id`, with `api_key` and the CA
+/// certificate file `ca_cert` when given (else `PAMRC_API_KEY` / `PAMRC_CA_CERT`).
+pub async fn api_client(
+    server: &str,
+    client_id: &str,
+    api_key: Option<&str>,
+    ca_cert: Option<&Path>,
+) -> anyhow::Result<pamrc_client::Client> {
+    let mut c = pamrc_client::ClientConfig::new(server).client_id(client_id);
+    c.api_key = api_key.map(str::to_string);
+    if let Some(p) = ca_cert {
+        c.ca_pem = Some(std::fs::read(p).with_context(|| format!("reading the CA certificate {}", p.display()))?);
+    }
+    Ok(pamrc_client::Client::connect_with(c).await?)
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime};
 
 use anyhow::Context;
-use pamrc_client::{proto, Client, ClientConfig};
+use pamrc_client::{proto, Client};
 use tokio_stream::StreamExt;
 
 /// Arguments of `pamrc queue`.
@@ -150,12 +150,13 @@ fn results(i: &proto::QueueItem) -> String {
 }
 
 async fn connect(args: &QueueArgs) -> anyhow::Result<Client> {
-    let mut c = ClientConfig::new(&args.server).client_id("pamrc-queue");
-    c.api_key = args.api_key.clone();
-    if let Some(p) = &args.ca_cert {
-        c.ca_pem = Some(std::fs::read(p).with_context(|| format!("reading the CA certificate {}", p.display()))?);
-    }
-    Ok(Client::connect_with(c).await?)
+    super::net::api_client(
+        &args.server,
+        "pamrc-queue",
+        args.api_key.as_deref(),
+        args.ca_cert.as_deref(),
+    )
+    .await
 }
 
 /// Runs `pamrc queue`.

@@ -8,44 +8,18 @@
 use std::path::Path;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use pamrc_client::{phase, proto, signal, Client, ClientConfig, Error, SessionOptions};
+use pamrc_client::{phase, proto, signal, Client, Error, SessionOptions};
 use tokio_stream::StreamExt;
 use tonic::Code;
 
-use super::util::{http, run, ServerProcess};
+use super::util::{add_key, http, keyed, local, rt, run, ServerProcess};
 
 /// Deadline of a queue draining, of a booking's start, of one awaited event.
 const DRAIN: Duration = Duration::from_secs(300);
 const EVENT: Duration = Duration::from_secs(90);
 
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap()
-}
-
 fn now_ms() -> i64 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_millis() as i64
-}
-
-fn add_key(dir: &Path, name: &str, role: &str) -> String {
-    let out = run(&["keys", "add", name, "--role", role, "--data-dir", dir.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().trim().to_string()
-}
-
-async fn keyed(server: &ServerProcess, key: &str) -> Client {
-    Client::connect_with(ClientConfig::new(&server.url()).without_env().api_key(key))
-        .await
-        .unwrap()
-}
-
-async fn local(server: &ServerProcess, name: &str) -> Client {
-    Client::connect_with(ClientConfig::new(&server.url()).without_env().client_id(name))
-        .await
-        .unwrap()
 }
 
 /// A recorded protocol of one washout phase of `steps` steps.

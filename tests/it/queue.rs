@@ -7,44 +7,18 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use arrow_array::{Array, Float64Array};
-use pamrc_client::{proto, Client, ClientConfig, Error, SessionOptions};
+use pamrc_client::{proto, Client, Error, SessionOptions};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use prost::Message;
 use tokio_stream::StreamExt;
 use tonic::Code;
 
-use super::util::{run, ServerProcess};
+use super::util::{add_key, keyed, local, rt, run, ServerProcess};
 
 /// Deadline of a whole queue draining in these tests.
 const DRAIN: Duration = Duration::from_secs(180);
 /// Deadline of one awaited event.
 const EVENT: Duration = Duration::from_secs(60);
-
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap()
-}
-
-fn add_key(dir: &Path, name: &str, role: &str) -> String {
-    let out = run(&["keys", "add", name, "--role", role, "--data-dir", dir.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().trim().to_string()
-}
-
-async fn keyed(server: &ServerProcess, key: &str) -> Client {
-    Client::connect_with(ClientConfig::new(&server.url()).without_env().api_key(key))
-        .await
-        .unwrap()
-}
-
-async fn local(server: &ServerProcess, name: &str) -> Client {
-    Client::connect_with(ClientConfig::new(&server.url()).without_env().client_id(name))
-        .await
-        .unwrap()
-}
 
 fn sine() -> proto::Signal {
     pamrc_client::signal::sine(0.2, 0.3, 1.2)

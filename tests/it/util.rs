@@ -209,6 +209,36 @@ pub fn rss_bytes(pid: u32) -> u64 {
 /// Deadline of one awaited stream item in the tests of a server process.
 pub const ITEM: std::time::Duration = std::time::Duration::from_secs(30);
 
+/// Adds an API key of `role` for `name` to the data directory `dir` (`pamrc keys add`);
+/// the key.
+pub fn add_key(dir: &Path, name: &str, role: &str) -> String {
+    let out = run(&["keys", "add", name, "--role", role, "--data-dir", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap().trim().to_string()
+}
+
+/// A client of `server` with API key `key` (no environment).
+pub async fn keyed(server: &ServerProcess, key: &str) -> pamrc_client::Client {
+    pamrc_client::Client::connect_with(
+        pamrc_client::ClientConfig::new(&server.url())
+            .without_env()
+            .api_key(key),
+    )
+    .await
+    .unwrap()
+}
+
+/// A client of a single-user `server` calling itself `name` (no environment).
+pub async fn local(server: &ServerProcess, name: &str) -> pamrc_client::Client {
+    pamrc_client::Client::connect_with(
+        pamrc_client::ClientConfig::new(&server.url())
+            .without_env()
+            .client_id(name),
+    )
+    .await
+    .unwrap()
+}
+
 /// The runtime the client side of a test runs on.
 pub fn rt() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread()

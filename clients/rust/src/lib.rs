@@ -372,24 +372,22 @@ impl Client {
 
     /// Every rig the server sees.
     pub async fn rigs(&self) -> Result<Vec<proto::RigState>> {
+        Ok(self.list_rigs().await?.rigs)
+    }
+
+    /// `Rigs.ListRigs`: the rigs and the pools.
+    pub async fn list_rigs(&self) -> Result<proto::ListRigsResponse> {
         Ok(self
             .rigs
             .clone()
             .list_rigs(req(proto::ListRigsRequest {}, self.timeout))
             .await?
-            .into_inner()
-            .rigs)
+            .into_inner())
     }
 
     /// The server's pools of equivalent rigs (`pool:NAME` in rig ids runs on a free member).
     pub async fn pools(&self) -> Result<Vec<proto::RigPool>> {
-        Ok(self
-            .rigs
-            .clone()
-            .list_rigs(req(proto::ListRigsRequest {}, self.timeout))
-            .await?
-            .into_inner()
-            .pools)
+        Ok(self.list_rigs().await?.pools)
     }
 
     /// Rigs appearing, disappearing and changing hands (the current set first).
