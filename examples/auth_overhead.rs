@@ -72,6 +72,9 @@ async fn block(client: &Client, steps: u64, out: &mut Vec<f64>) {
 
 #[tokio::main]
 async fn main() {
+    if common::help("usage: cargo build --release && cargo run --release --example auth_overhead -- [--steps 2000] [--rounds 5]\n\nWhat it measures and how: the header of examples/auth_overhead.rs (and benches/README.md).") {
+        return;
+    }
     let arg = |name: &str, default: u64| {
         std::env::args()
             .skip_while(|a| a != name)

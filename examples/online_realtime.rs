@@ -49,6 +49,9 @@ async fn closed_loop(s: pamrc_client::Session, steps: u64, online: bool) -> (pro
 
 #[tokio::main]
 async fn main() {
+    if common::help("usage: cargo build --release && cargo run --release --example online_realtime -- [--minutes 10]\n\nWhat it measures and how: the header of examples/online_realtime.rs (and benches/README.md).") {
+        return;
+    }
     let args: Vec<String> = std::env::args().collect();
     let minutes: f64 = arg(&args, "--minutes").map_or(10.0, |m| m.parse().expect("--minutes"));
     let ep = free_endpoint();

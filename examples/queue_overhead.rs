@@ -52,7 +52,11 @@ fn protocol(seed: u64, steps: u64) -> proto::Protocol {
     }
 }
 
+/// Quantile `p` of a sorted series (NaN for an empty one: nothing was measured).
 fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
     let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
     sorted[i.min(sorted.len() - 1)]
 }
@@ -84,7 +88,8 @@ async fn overhead(items: usize, steps: u64) {
     let total = items * steps as usize;
     let mut arrivals: Vec<Instant> = Vec::with_capacity(total);
     let mut skipped = 0u64;
-    while arrivals.len() + (skipped as usize) < total {
+    // Every step has its arrival time (a skipped sample's is the next one's).
+    while arrivals.len() < total {
         let s = tokio::time::timeout(Duration::from_secs(60), samples.next())
             .await
             .expect("a sample within 60 s")
@@ -98,8 +103,9 @@ async fn overhead(items: usize, steps: u64) {
         }
         arrivals.push(now);
     }
+    // The last item's samples are in before its session is deleted: wait for each to end.
     for id in &ids {
-        let i = q.get(id).await.unwrap();
+        let i = q.item(id).await.unwrap().wait(Duration::from_secs(60)).await.unwrap();
         assert_eq!(i.state, proto::QueueItemState::Done as i32, "{i:?}");
     }
     let s = steps as usize;
@@ -123,7 +129,7 @@ async fn overhead(items: usize, steps: u64) {
         "  end of an item -> first step of the next, minus one step: p50 {:.1} ms, p90 {:.1} ms, max {:.1} ms (target <= 50 ms)",
         percentile(&over, 0.5),
         percentile(&over, 0.9),
-        over[over.len() - 1]
+        percentile(&over, 1.0)
     );
 }
 
@@ -216,6 +222,9 @@ async fn latency(finished: usize, calls: usize) {
 }
 
 fn main() {
+    if common::help("usage: cargo build --release && cargo run --release --example queue_overhead -- [--items 20] [--steps 300] [--finished 10000]\n\nWhat it measures and how: the header of examples/queue_overhead.rs (and benches/README.md).") {
+        return;
+    }
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

@@ -138,6 +138,9 @@ async fn measure(tau_s: f64, rigs: usize, minutes: f64, rt_priority: Option<&str
 
 #[tokio::main]
 async fn main() {
+    if common::help("usage: cargo build --release && cargo run --release --example realtime_latency -- [--minutes 10] [--rt-priority 50] [--taus 0.01,0.1] [--rigs 1,4]\n\nWhat it measures and how: the header of examples/realtime_latency.rs (and benches/README.md).") {
+        return;
+    }
     let args: Vec<String> = std::env::args().collect();
     let minutes: f64 = arg(&args, "--minutes").map_or(10.0, |m| m.parse().expect("--minutes"));
     let taus: Vec<f64> = arg(&args, "--taus").map_or(vec![0.01, 0.1], |s| list(&s));

@@ -12,6 +12,10 @@
 //! a warm-up of 3 steps per rig) and, over the whole run, by the rig process itself.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+// Only its `help` here.
+#[allow(dead_code)]
+mod common;
+
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -100,6 +104,9 @@ fn drive(mut rigs: Vec<RemoteRig>, stop: Arc<AtomicBool>, tau_s: f64, started: I
 }
 
 fn main() {
+    if common::help("usage: cargo build --release && cargo run --release --example rig_realtime_load -- --rigs 100 --duration-s 600\n\nWhat it measures and how: the header of examples/rig_realtime_load.rs (and benches/README.md).") {
+        return;
+    }
     let args: Vec<String> = std::env::args().collect();
     let n: usize = arg(&args, "--rigs", 100);
     let duration_s: f64 = arg(&args, "--duration-s", 60.0);

@@ -12,6 +12,10 @@
 //! digital twin, which integrates ~39 µs per step).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+// Only its `help` here.
+#[allow(dead_code)]
+mod common;
+
 use std::io::Read;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -209,6 +213,9 @@ fn rig(session: &zenoh::Session, id: &str, name: &'static str, steps: usize) -> 
 }
 
 fn main() {
+    if common::help("usage: cargo run --release --example rig_roundtrip -- [--steps 20000]\n\nWhat it measures and how: the header of examples/rig_roundtrip.rs (and benches/README.md).") {
+        return;
+    }
     let args: Vec<String> = std::env::args().collect();
     if args.get(1).map(String::as_str) == Some("serve") {
         return serve(&args[2]);

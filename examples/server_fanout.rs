@@ -9,6 +9,10 @@
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
+// Only its `help` here.
+#[allow(dead_code)]
+mod common;
+
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -41,6 +45,9 @@ fn proc_stats(pid: u32) -> (u64, u64) {
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
+    if common::help("usage: cargo build --release && cargo run --release --example server_fanout -- [--seconds 60] [--subscribers 100]\n\nWhat it measures and how: the header of examples/server_fanout.rs (and benches/README.md).") {
+        return;
+    }
     let seconds = arg("--seconds", 60);
     let subscribers = arg("--subscribers", 100) as usize;
     let dir = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| "target".into());

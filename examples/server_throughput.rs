@@ -100,6 +100,9 @@ async fn measure(label: &str, url: &str, rig: &str, steps: u64) {
 
 #[tokio::main]
 async fn main() {
+    if common::help("usage: cargo build --release && cargo run --release --example server_throughput -- [--steps 3000]\n\nWhat it measures and how: the header of examples/server_throughput.rs (and benches/README.md).") {
+        return;
+    }
     let steps: u64 = std::env::args()
         .skip_while(|a| a != "--steps")
         .nth(1)

@@ -20,6 +20,10 @@
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
+// Only its `help` here.
+#[allow(dead_code)]
+mod common;
+
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -204,6 +208,9 @@ async fn observer(url: String, i: usize, end: Instant, c: Arc<Counters>) {
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
+    if common::help("usage: cargo build --release && cargo run --release --example soak -- --minutes 30 [--warmup 5]\n\nWhat it measures and how: the header of examples/soak.rs (and benches/README.md).") {
+        return;
+    }
     let minutes = arg("--minutes", 30.0);
     let warmup_min = arg("--warmup", 5.0).min(minutes / 2.0);
     let dir = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| "target".into());

@@ -7,6 +7,16 @@ use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
+/// Whether the command line asks for help (`--help`, `-h`); then prints `usage`. The
+/// example returns at once, before it starts anything.
+pub fn help(usage: &str) -> bool {
+    let asked = std::env::args().skip(1).any(|a| a == "--help" || a == "-h");
+    if asked {
+        println!("{usage}");
+    }
+    asked
+}
+
 /// Kills its process (and reaps it) when dropped.
 pub struct Guard(pub Child);
 

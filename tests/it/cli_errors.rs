@@ -144,3 +144,40 @@ fn experiment_list_names_every_experiment() {
         assert!(text.lines().any(|l| l == name), "{name} missing from:\n{text}");
     }
 }
+
+#[test]
+fn every_example_answers_help_with_its_usage_and_starts_nothing() {
+    // The benchmark programs of examples/ (built beside the binary by the test command's
+    // build): `--help` prints the usage and exits 0 before any server or rig starts
+    // (issue 28: queue_overhead ran on with `--help` and panicked on its own data).
+    let bin = std::path::PathBuf::from(env!("CARGO_BIN_EXE_pamrc"));
+    let examples = bin.parent().unwrap().join("examples");
+    let mut names: Vec<String> = std::fs::read_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples"))
+        .unwrap()
+        .filter_map(|e| {
+            let p = e.unwrap().path();
+            (p.extension().is_some_and(|x| x == "rs")).then(|| p.file_stem().unwrap().to_string_lossy().into_owned())
+        })
+        .collect();
+    names.sort();
+    assert!(names.len() >= 9, "{names:?}");
+    for name in names {
+        let path = examples.join(&name);
+        assert!(
+            path.exists(),
+            "{} is not built: run `cargo test --release --no-run` (tests/run-all.sh does)",
+            path.display()
+        );
+        let out = std::process::Command::new(&path).arg("--help").output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{name} --help: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            stdout.starts_with("usage: ") && stdout.contains(&format!("--example {name}")),
+            "{name}: {stdout}"
+        );
+    }
+}
