@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Iterator, List
 
 import pytest
-from util import TIMEOUT_S, WAIT_TIMEOUT_S
+from util import TIMEOUT_S, WAIT_TIMEOUT_S, started_server
 
 import pamrc
 from pamrc.local import LocalServer, find_pamrc_binary
@@ -31,14 +31,7 @@ def pamrc_bin() -> Path:
 def server(pamrc_bin: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[LocalServer]:
     """``pamrc serve --sim 2 --grpc 127.0.0.1:0``, run in a temporary directory."""
     work = tmp_path_factory.mktemp("serve")
-    srv = LocalServer(
-        sim=2,
-        binary=pamrc_bin,
-        cwd=work,
-        startup_timeout_s=120.0,
-        log_path=work / "serve.log",
-    )
-    srv.start()
+    srv = started_server(pamrc_bin, work)
     yield srv
     srv.stop()
 

@@ -24,7 +24,7 @@ from typing import Dict, Iterator, Optional, Tuple
 
 import icalendar
 import pytest
-from util import LONG_PHASE_STEPS, STREAM_IDLE_S, TIMEOUT_S, WAIT_TIMEOUT_S, wait_for
+from util import LONG_PHASE_STEPS, STREAM_IDLE_S, TIMEOUT_S, WAIT_TIMEOUT_S, started_server, wait_for
 
 import pamrc
 from pamrc.bookings import unix_ms, utc_of_ms
@@ -85,13 +85,10 @@ def test_the_notice_fields_and_the_notice_event_of_a_protocol_run():
 def booking_server(pamrc_bin: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[LocalServer]:
     """``pamrc serve --sim 2 --http 127.0.0.1:0`` with explicit booking rules."""
     work = tmp_path_factory.mktemp("serve-bookings")
-    srv = LocalServer(
-        sim=2,
-        binary=pamrc_bin,
-        cwd=work,
-        startup_timeout_s=120.0,
-        log_path=work / "serve.log",
-        args=[
+    srv = started_server(
+        pamrc_bin,
+        work,
+        [
             "--http",
             "127.0.0.1:0",
             "--booking-horizon-days",
@@ -102,7 +99,6 @@ def booking_server(pamrc_bin: Path, tmp_path_factory: pytest.TempPathFactory) ->
             "120",
         ],
     )
-    srv.start()
     yield srv
     srv.stop()
 
@@ -264,13 +260,10 @@ def approvals(
         "lab-b": add_key(pamrc_bin, data, "lab-b", "operator"),
         "watcher": add_key(pamrc_bin, data, "watcher", "observer"),
     }
-    srv = LocalServer(
-        sim=2,
-        binary=pamrc_bin,
-        data_dir=data,
-        startup_timeout_s=120.0,
-        log_path=data / "serve.log",
-        args=[
+    srv = started_server(
+        pamrc_bin,
+        data,
+        [
             "--booking-approval",
             "admin",
             "--booking-max-hours-per-week",
@@ -278,8 +271,8 @@ def approvals(
             "--booking-warn-s",
             str(WARN_S),
         ],
+        data_dir=data,
     )
-    srv.start()
     clients = {
         name: srv.client(api_key=key, timeout_s=TIMEOUT_S, wait_timeout_s=WAIT_TIMEOUT_S) for name, key in keys.items()
     }

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Iterator
 
 import pytest
-from util import TIMEOUT_S, WAIT_TIMEOUT_S
+from util import TIMEOUT_S, WAIT_TIMEOUT_S, started_server
 
 import pamrc
 from pamrc.local import LocalServer
@@ -24,15 +24,7 @@ TINY = REPO / "examples" / "protocols" / "tiny.json"
 def pooled(pamrc_bin: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[LocalServer]:
     """``pamrc serve --sim 2 --pool std=sim-0,sim-1``."""
     work = tmp_path_factory.mktemp("serve-pools")
-    srv = LocalServer(
-        sim=2,
-        binary=pamrc_bin,
-        cwd=work,
-        startup_timeout_s=120.0,
-        log_path=work / "serve.log",
-        args=["--pool", "std=sim-0,sim-1"],
-    )
-    srv.start()
+    srv = started_server(pamrc_bin, work, ["--pool", "std=sim-0,sim-1"])
     yield srv
     srv.stop()
 

@@ -4,7 +4,10 @@ tests/ on sys.path)."""
 from __future__ import annotations
 
 import time
-from typing import Callable, TypeVar
+from pathlib import Path
+from typing import Callable, Optional, Sequence, TypeVar
+
+from pamrc.local import LocalServer
 
 T = TypeVar("T")
 
@@ -33,3 +36,19 @@ def wait_for(condition: Callable[[], T], what: str, timeout_s: float = TIMEOUT_S
         if time.monotonic() >= deadline:
             raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
         time.sleep(poll_s)
+
+
+def started_server(binary: Path, work: Path, args: Sequence[str] = (), data_dir: Optional[Path] = None) -> LocalServer:
+    """A started ``pamrc serve --sim 2`` in ``work`` (its log ``work/serve.log``), with
+    ``args`` and the data directory ``data_dir`` when given."""
+    kwargs = {"data_dir": data_dir} if data_dir is not None else {"cwd": work}
+    srv = LocalServer(
+        sim=2,
+        binary=binary,
+        startup_timeout_s=120.0,
+        log_path=work / "serve.log",
+        args=list(args),
+        **kwargs,
+    )
+    srv.start()
+    return srv
