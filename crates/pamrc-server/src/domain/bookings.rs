@@ -541,6 +541,12 @@ impl Bookings {
             .collect())
     }
 
+    /// Whether any booking is approved and not yet ended (the guard has nothing to do
+    /// otherwise).
+    pub fn any_approved(&self) -> bool {
+        self.live().iter().any(|b| b.state == BookingState::Approved)
+    }
+
     /// The approved booking of another principal than `principal` on rig `rig` that
     /// overlaps `[from, to)`, earliest first.
     pub fn barring(&self, rig: &str, principal: &str, from_unix_ms: i64, to_unix_ms: i64) -> Option<BookingRow> {

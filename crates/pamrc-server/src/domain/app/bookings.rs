@@ -103,6 +103,10 @@ impl App {
     }
 
     fn guard_round(&self, warned: &mut BTreeSet<(String, i64)>) {
+        // Nothing booked and nobody warned: no session to look at.
+        if warned.is_empty() && !self.bookings.any_approved() {
+            return;
+        }
         let warn = self.bookings.rules().warn_before;
         let now = unix_now_ms();
         let mut alive = BTreeSet::new();
