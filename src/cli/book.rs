@@ -1,26 +1,19 @@
 //! `pamrc book`: bookings of a `pamrc serve` server: book a rig or a pool for a window,
 //! list them, cancel one, and (admins) approve or reject a pending one.
 
-use std::path::PathBuf;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{SystemTime, UNIX_EPOCH};
 
+use super::net::rfc3339_ms;
 use anyhow::Context;
-use pamrc_client::{proto, Client};
+use pamrc_client::proto;
 
 /// Arguments of `pamrc book`.
 #[derive(Debug, clap::Args)]
 pub struct BookArgs {
     #[command(subcommand)]
     command: BookCommand,
-    /// The server's gRPC address.
-    #[arg(long, global = true, value_name = "ADDR", default_value = "http://127.0.0.1:50051")]
-    server: String,
-    /// API key (default: the PAMRC_API_KEY environment variable).
-    #[arg(long, global = true, value_name = "KEY")]
-    api_key: Option<String>,
-    /// CA certificate (PEM) of a TLS server (default: the file PAMRC_CA_CERT names).
-    #[arg(long, global = true, value_name = "PEM")]
-    ca_cert: Option<PathBuf>,
+    #[command(flatten)]
+    server: super::net::ServerArgs,
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -93,11 +86,6 @@ fn parse_time(flag: &str, s: &str) -> anyhow::Result<i64> {
     Ok(t.duration_since(UNIX_EPOCH).map_or(0, |d| d.as_millis() as i64))
 }
 
-fn time(ms: i64) -> String {
-    let t = UNIX_EPOCH + Duration::from_millis(ms.max(0) as u64);
-    humantime::format_rfc3339_seconds(t).to_string()
-}
-
 fn state_name(s: i32) -> &'static str {
     match proto::BookingState::try_from(s) {
         Ok(proto::BookingState::Pending) => "pending",
@@ -115,8 +103,8 @@ fn line(b: &proto::Booking) -> String {
         state_name(b.state),
         b.principal,
         b.target,
-        time(b.start_unix_ms),
-        time(b.end_unix_ms),
+        rfc3339_ms(b.start_unix_ms),
+        rfc3339_ms(b.end_unix_ms),
         b.rig_ids.join(","),
         if b.note.is_empty() {
             String::new()
@@ -124,16 +112,6 @@ fn line(b: &proto::Booking) -> String {
             format!("  \"{}\"", b.note)
         }
     )
-}
-
-async fn connect(args: &BookArgs) -> anyhow::Result<Client> {
-    super::net::api_client(
-        &args.server,
-        "pamrc-book",
-        args.api_key.as_deref(),
-        args.ca_cert.as_deref(),
-    )
-    .await
 }
 
 /// Runs `pamrc book`.
@@ -160,7 +138,7 @@ pub fn run(args: BookArgs) -> anyhow::Result<()> {
         .build()
         .context("starting the async runtime")?;
     rt.block_on(async move {
-        let client = connect(&args).await?;
+        let client = args.server.connect("pamrc-book").await?;
         let bookings = client.bookings();
         let out = match &args.command {
             BookCommand::Add { target, note, .. } => {

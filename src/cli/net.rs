@@ -3,7 +3,7 @@
 //! [`TlsArgs`]): endpoints, a configuration file, scouting, the mode and TLS; and the gRPC
 //! client of the subcommands that talk to a server (`queue`, `book`).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use pamrc_rig::{TlsOptions, ZenohMode, ZenohOptions};
@@ -120,18 +120,38 @@ impl ZenohArgs {
     }
 }
 
-/// A client of the server at `server` calling itself `client_id`, with `api_key` and the CA
-/// certificate file `ca_cert` when given (else `PAMRC_API_KEY` / `PAMRC_CA_CERT`).
-pub async fn api_client(
-    server: &str,
-    client_id: &str,
-    api_key: Option<&str>,
-    ca_cert: Option<&Path>,
-) -> anyhow::Result<pamrc_client::Client> {
-    let mut c = pamrc_client::ClientConfig::new(server).client_id(client_id);
-    c.api_key = api_key.map(str::to_string);
-    if let Some(p) = ca_cert {
-        c.ca_pem = Some(std::fs::read(p).with_context(|| format!("reading the CA certificate {}", p.display()))?);
+/// Where a client subcommand (`queue`, `book`) reaches the server, and with what key.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServerArgs {
+    /// The server's gRPC address.
+    #[arg(long, global = true, value_name = "ADDR", default_value = "http://127.0.0.1:50051")]
+    pub server: String,
+    /// API key (default: the PAMRC_API_KEY environment variable).
+    #[arg(long, global = true, value_name = "KEY")]
+    pub api_key: Option<String>,
+    /// CA certificate (PEM) of a TLS server (default: the file PAMRC_CA_CERT names).
+    #[arg(long, global = true, value_name = "PEM")]
+    pub ca_cert: Option<PathBuf>,
+}
+
+impl ServerArgs {
+    /// A client of the server calling itself `client_id`, with the key and CA certificate
+    /// when given (else `PAMRC_API_KEY` / `PAMRC_CA_CERT`).
+    pub async fn connect(&self, client_id: &str) -> anyhow::Result<pamrc_client::Client> {
+        let mut c = pamrc_client::ClientConfig::new(&self.server).client_id(client_id);
+        c.api_key = self.api_key.clone();
+        if let Some(p) = &self.ca_cert {
+            c.ca_pem = Some(std::fs::read(p).with_context(|| format!("reading the CA certificate {}", p.display()))?);
+        }
+        Ok(pamrc_client::Client::connect_with(c).await?)
     }
-    Ok(pamrc_client::Client::connect_with(c).await?)
+}
+
+/// Unix milliseconds as an RFC 3339 UTC time to the second (`-` for 0 or less: not yet).
+pub fn rfc3339_ms(ms: i64) -> String {
+    if ms <= 0 {
+        return "-".into();
+    }
+    let t = std::time::UNIX_EPOCH + std::time::Duration::from_millis(ms as u64);
+    humantime::format_rfc3339_seconds(t).to_string()
 }

@@ -2,10 +2,11 @@
 //! list, watch, cancel (and, for admins, move, pause, resume).
 
 use std::path::PathBuf;
-use std::time::{Duration, SystemTime};
+use std::time::Duration;
 
+use super::net::rfc3339_ms;
 use anyhow::Context;
-use pamrc_client::{proto, Client};
+use pamrc_client::proto;
 use tokio_stream::StreamExt;
 
 /// Arguments of `pamrc queue`.
@@ -13,15 +14,8 @@ use tokio_stream::StreamExt;
 pub struct QueueArgs {
     #[command(subcommand)]
     command: QueueCommand,
-    /// The server's gRPC address.
-    #[arg(long, global = true, value_name = "ADDR", default_value = "http://127.0.0.1:50051")]
-    server: String,
-    /// API key (default: the PAMRC_API_KEY environment variable).
-    #[arg(long, global = true, value_name = "KEY")]
-    api_key: Option<String>,
-    /// CA certificate (PEM) of a TLS server (default: the file PAMRC_CA_CERT names).
-    #[arg(long, global = true, value_name = "PEM")]
-    ca_cert: Option<PathBuf>,
+    #[command(flatten)]
+    server: super::net::ServerArgs,
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -102,14 +96,6 @@ fn state_name(s: i32) -> &'static str {
     }
 }
 
-fn time(ms: i64) -> String {
-    if ms <= 0 {
-        return "-".into();
-    }
-    let t = SystemTime::UNIX_EPOCH + Duration::from_millis(ms as u64);
-    humantime::format_rfc3339_seconds(t).to_string()
-}
-
 fn line(i: &proto::QueueItem) -> String {
     let mut s = format!(
         "{:<6} {:<11} {:<12} {:<14} {:<20} {:>7}/{:<7} {}",
@@ -117,7 +103,7 @@ fn line(i: &proto::QueueItem) -> String {
         state_name(i.state),
         i.owner,
         i.rig_ids.join(","),
-        time(i.submitted_unix_ms),
+        rfc3339_ms(i.submitted_unix_ms),
         i.done_steps,
         i.total_steps,
         i.label
@@ -149,16 +135,6 @@ fn results(i: &proto::QueueItem) -> String {
     out.join("\n")
 }
 
-async fn connect(args: &QueueArgs) -> anyhow::Result<Client> {
-    super::net::api_client(
-        &args.server,
-        "pamrc-queue",
-        args.api_key.as_deref(),
-        args.ca_cert.as_deref(),
-    )
-    .await
-}
-
 /// Runs `pamrc queue`.
 pub fn run(args: QueueArgs) -> anyhow::Result<()> {
     // A malformed file is refused before any connection.
@@ -171,7 +147,7 @@ pub fn run(args: QueueArgs) -> anyhow::Result<()> {
         .build()
         .context("starting the async runtime")?;
     rt.block_on(async move {
-        let client = connect(&args).await?;
+        let client = args.server.connect("pamrc-queue").await?;
         let queue = client.queue();
         match &args.command {
             QueueCommand::Submit { rigs, label, wait, .. } => {

@@ -24,22 +24,23 @@ impl App {
     /// members of the pool that no other principal's booking holds now; a named rig that
     /// another principal has booked for now is refused (admins pass).
     pub(super) fn session_rigs(&self, owner: &str, admin: bool, wanted: &[String]) -> ApiResult<Vec<String>> {
-        let states: std::collections::HashMap<String, v1::RigState> = self
-            .rigs
-            .list()
-            .into_iter()
-            .filter_map(|r| r.info.as_ref().map(|i| i.id.clone()).map(|id| (id, r)))
-            .collect();
-        let rigs = self.pools.resolve(&self.rigs, wanted, |rig| {
-            let free = states
-                .get(rig)
-                .is_some_and(|s| s.online && s.session_id.is_empty() && (s.holder.is_empty() || s.holder == owner));
-            free && (admin
-                || self
-                    .bookings
-                    .barring(rig, owner, unix_now_ms(), unix_now_ms() + 1)
-                    .is_none())
-        })?;
+        let rigs = if wanted.iter().any(|r| pool_name(r).is_some()) {
+            let states: std::collections::HashMap<String, v1::RigState> = self
+                .rigs
+                .list()
+                .into_iter()
+                .filter_map(|r| r.info.as_ref().map(|i| i.id.clone()).map(|id| (id, r)))
+                .collect();
+            let now = unix_now_ms();
+            self.pools.resolve(&self.rigs, wanted, |rig| {
+                let free = states
+                    .get(rig)
+                    .is_some_and(|s| s.online && s.session_id.is_empty() && (s.holder.is_empty() || s.holder == owner));
+                free && (admin || self.bookings.barring(rig, owner, now, now + 1).is_none())
+            })?
+        } else {
+            wanted.to_vec()
+        };
         self.bookings.check_use(&rigs, owner, admin)?;
         Ok(rigs)
     }

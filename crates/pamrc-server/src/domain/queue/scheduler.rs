@@ -389,37 +389,55 @@ impl<H: Host> Scheduler<H> {
         let _ = self.handle.events.send(Arc::new(v1::QueueEvent { event: Some(event) }));
     }
 
-    /// 1 + queued items before index `i` sharing a rig with it (0 if not queued).
-    fn position(&self, i: usize) -> u32 {
-        let item = &self.active[i];
-        if item.row.state != ItemState::Queued {
-            return 0;
-        }
-        let mine = self.covered(&item.row.rigs);
-        let ahead = self.active[..i]
+    /// The members of every pool the active items name, one look at the host each.
+    fn pool_members(&self) -> HashMap<String, Vec<String>> {
+        let mut out: HashMap<String, Vec<String>> = HashMap::new();
+        for pool in self
+            .active
             .iter()
-            .filter(|a| a.row.state == ItemState::Queued && !self.covered(&a.row.rigs).is_disjoint(&mine))
-            .count();
-        1 + ahead as u32
-    }
-
-    /// The rigs an item's entries may run on: its named rigs and every member of its pools.
-    fn covered(&self, rigs: &[String]) -> BTreeSet<String> {
-        let mut out = BTreeSet::new();
-        for r in rigs {
-            match pool_name(r) {
-                Some(p) => out.extend(self.host.pool_members(p)),
-                None => {
-                    out.insert(r.clone());
-                }
+            .flat_map(|a| a.row.rigs.iter().filter_map(|r| pool_name(r)))
+        {
+            if !out.contains_key(pool) {
+                out.insert(pool.to_string(), self.host.pool_members(pool));
             }
-            out.insert(r.clone());
         }
         out
     }
 
+    /// Per active item, the rigs its entries may run on: its named rigs and every member
+    /// of its pools (and the pool entries themselves).
+    fn covers(&self) -> Vec<BTreeSet<String>> {
+        let pools = self.pool_members();
+        self.active
+            .iter()
+            .map(|a| {
+                let mut out: BTreeSet<String> = a.row.rigs.iter().cloned().collect();
+                for p in a.row.rigs.iter().filter_map(|r| pool_name(r)) {
+                    out.extend(pools.get(p).into_iter().flatten().cloned());
+                }
+                out
+            })
+            .collect()
+    }
+
+    /// 1 + queued items before index `i` sharing a rig with it (0 if not queued), given
+    /// every item's [`Scheduler::covers`].
+    fn position(&self, i: usize, covers: &[BTreeSet<String>]) -> u32 {
+        if self.active[i].row.state != ItemState::Queued {
+            return 0;
+        }
+        let ahead = (0..i)
+            .filter(|k| self.active[*k].row.state == ItemState::Queued && !covers[*k].is_disjoint(&covers[i]))
+            .count();
+        1 + ahead as u32
+    }
+
+    fn proto_with(&self, i: usize, covers: &[BTreeSet<String>]) -> v1::QueueItem {
+        item_proto(&self.active[i].row, self.position(i, covers), self.active[i].done_steps)
+    }
+
     fn proto_at(&self, i: usize) -> v1::QueueItem {
-        item_proto(&self.active[i].row, self.position(i), self.active[i].done_steps)
+        self.proto_with(i, &self.covers())
     }
 
     fn index(&self, id: i64) -> Option<usize> {
@@ -473,7 +491,10 @@ impl<H: Host> Scheduler<H> {
 
     fn snapshot(&self) -> v1::QueueSnapshot {
         v1::QueueSnapshot {
-            items: (0..self.active.len()).map(|i| self.proto_at(i)).collect(),
+            items: {
+                let covers = self.covers();
+                (0..self.active.len()).map(|i| self.proto_with(i, &covers)).collect()
+            },
             rigs: self.rigs(),
             seq: self.seq,
         }
@@ -727,26 +748,21 @@ impl<H: Host> Scheduler<H> {
         Ok(state)
     }
 
-    /// How long item `a` is expected to run on rigs `rigs`, ms (the longest of its rigs:
-    /// realtime steps × τ; lockstep steps at the measured rate), with the margin.
-    fn estimate_ms(&self, a: &Active, rigs: &[String], states: &HashMap<String, v1::RigState>) -> i64 {
+    /// How long item `a` is expected to run on rig `rig`, ms (realtime: steps × τ;
+    /// lockstep: steps at the rate measured there), with the margin.
+    fn estimate_ms(&self, a: &Active, rig: &str, states: &HashMap<String, v1::RigState>) -> i64 {
         let steps = a.row.total_steps.saturating_sub(a.done_steps) as f64;
-        let longest_s = rigs
-            .iter()
-            .map(|r| {
-                let info = states.get(r).and_then(|s| s.info.as_ref());
-                match info {
-                    Some(i) if i.timing == v1::TimingMode::Realtime as i32 => steps * i.tau_s,
-                    _ => steps / self.rates.get(r).copied().unwrap_or(DEFAULT_LOCKSTEP_STEPS_PER_S),
-                }
-            })
-            .fold(0.0, f64::max);
-        ((longest_s + ESTIMATE_MARGIN.as_secs_f64()) * 1e3).min(i64::MAX as f64 / 4.0) as i64
+        let s = match states.get(rig).and_then(|s| s.info.as_ref()) {
+            Some(i) if i.timing == v1::TimingMode::Realtime as i32 => steps * i.tau_s,
+            _ => steps / self.rates.get(rig).copied().unwrap_or(DEFAULT_LOCKSTEP_STEPS_PER_S),
+        };
+        ((s + ESTIMATE_MARGIN.as_secs_f64()) * 1e3).min(i64::MAX as f64 / 4.0) as i64
     }
 
     /// Starts every item the rule allows now.
     async fn schedule(&mut self) {
         let states = rig_states(&self.host);
+        let pools = self.pool_members();
         let now = Instant::now();
         let now_ms = unix_now_ms();
         let avail = |i: usize, r: &str| -> Avail {
@@ -754,7 +770,7 @@ impl<H: Host> Scheduler<H> {
                 return Avail::Barred;
             }
             let a = &self.active[i];
-            let end = now_ms + self.estimate_ms(a, &[r.to_string()], &states);
+            let end = now_ms + self.estimate_ms(a, r, &states);
             if self.host.booked(r, &a.row.owner, now_ms, end).is_some() {
                 return Avail::Barred;
             }
@@ -772,7 +788,7 @@ impl<H: Host> Scheduler<H> {
                     a.not_before.is_none_or(|t| t <= now),
                 )
             }),
-            |pool| self.host.pool_members(pool),
+            |pool| pools.get(pool).cloned().unwrap_or_default(),
             avail,
         );
         let starts: Vec<(i64, Vec<String>)> = starts
